@@ -1,0 +1,1 @@
+"""auvsim control library: Laguerre CMPC, IMPC, NMPC, QP methods and observers (numpy, scipy, qpsolvers only)."""

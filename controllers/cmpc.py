@@ -1,0 +1,288 @@
+"""Continuous-time MPC with Laguerre functions (CMPC, thesis chapter 2).
+
+``design(model, p, N, Tp, Q, R)`` computes the cost matrices of (2.19)::
+
+    J = ηᵀΩη − 2ηᵀ(Ψ₁ r − Ψ X) + const,   Ω = ∫₀^Tp Φ Q Φᵀ dτ + R̄,   Ψ = ∫₀^Tp Φ Q C e^{Aτ} dτ
+
+in the augmented coordinates X = [ẋ_m; y] (2.11), so the unconstrained optimum is
+η = Ω⁻¹(Ψ₁ r − Ψ X) (2.20) and the receding-horizon move is u̇(t_i) = Λ(0)η.
+
+Exact matrices from one Gramian
+-------------------------------
+With G = [[A, BΛ0], [0, Ā_pᵀ]] the extended state ξ = [X; e^{Ā_pᵀτ}η] obeys ξ̇ = Gξ,
+so e^{Gτ} = [[e^{Aτ}, S(τ)], [0, e^{Ā_pᵀτ}]] with S(τ) the I_int of (2.14). With
+Q̂ = blockdiag(CᵀQC, 0) the Gramian W = ∫₀^Tp e^{Gᵀτ} Q̂ e^{Gτ} dτ holds Ω − R̄ in its
+lower-right block and Ψ in its lower-left block. W is computed by Van Loan's block
+exponential over a short first segment h = Tp/2^k with ‖G‖h ≤ 1 and k doublings
+W(2h) = W(h) + e^{Gᵀh} W(h) e^{Gh}; no quadrature and no Sylvester equation (which is
+singular when a plant pole equals −p).
+
+Exponential data weighting (α ≥ 0) weights the tracking term by e^{−2ατ}: the
+Gramian of G − αI. It keeps Ω well conditioned for integrating or unstable models
+over long horizons.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.linalg as sla
+
+from controllers.errors import DesignError
+from controllers.laguerre import Laguerre
+from controllers.models import LinearModel, augment
+
+__all__ = ["CMPCDesign", "design", "gramian"]
+
+
+def gramian(G: np.ndarray, Qhat: np.ndarray, T: float) -> np.ndarray:
+    """W = ∫₀^T e^{Gᵀτ} Q̂ e^{Gτ} dτ by Van Loan's block exponential and doubling.
+
+    Parameters
+    ----------
+    G : ndarray, shape (m, m)
+    Qhat : ndarray, shape (m, m), symmetric
+    T : float
+        Horizon, s (> 0).
+
+    Returns
+    -------
+    ndarray, shape (m, m)
+        Symmetric.
+    """
+    m = G.shape[0]
+    norm = float(np.linalg.norm(G, 1))
+    k = max(0, int(np.ceil(np.log2(max(norm * T, 1e-300))))) if norm > 0 else 0
+    h = T / 2.0**k
+    H = np.zeros((2 * m, 2 * m))
+    H[:m, :m] = -G.T * h
+    H[:m, m:] = Qhat * h
+    H[m:, m:] = G * h
+    F = sla.expm(H)
+    E = F[m:, m:]
+    W = E.T @ F[:m, m:]
+    W = 0.5 * (W + W.T)
+    for _ in range(k):
+        W = W + E.T @ W @ E
+        E = E @ E
+    return 0.5 * (W + W.T)
+
+
+def _weight(name: str, value: object, size: int) -> np.ndarray:
+    if value is None:
+        return np.eye(size)
+    try:
+        w = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise DesignError(f"{name} must be numeric, got {value!r}") from None
+    if w.ndim == 0:
+        w = w * np.eye(size)
+    elif w.ndim == 1:
+        if w.size == 1:
+            w = float(w[0]) * np.eye(size)
+        elif w.size == size:
+            w = np.diag(w)
+        else:
+            raise DesignError(f"{name} must be a scalar, {size} diagonal values or a {size}×{size} matrix, "
+                              f"got {w.size} values")
+    if w.shape != (size, size):
+        raise DesignError(f"{name} must be {size}×{size}, got shape {w.shape}")
+    if not np.all(np.isfinite(w)):
+        raise DesignError(f"{name} has non-finite entries")
+    if not np.allclose(w, w.T, rtol=1e-12, atol=1e-14):
+        raise DesignError(f"{name} must be symmetric")
+    return 0.5 * (w + w.T)
+
+
+@dataclass
+class CMPCDesign:
+    """The result of :func:`design`.
+
+    Attributes
+    ----------
+    model : LinearModel
+        The plant model (A_m, B_m, C_m): n states, r inputs, q outputs.
+    augmented : LinearModel
+        The velocity-form model (2.11), n + q states, input u̇.
+    laguerre : Laguerre
+        The stacked networks (p, N per input).
+    Tp : float
+        Prediction horizon, s.
+    Q : ndarray, shape (q, q)
+        Output weight.
+    R : ndarray, shape (r, r)
+        Input-rate weight.
+    alpha : float
+        Exponential data weighting, 1/s.
+    omega : ndarray, shape (ΣN, ΣN)
+        Π of (2.19), R̄ included; symmetric positive definite.
+    psi : ndarray, shape (ΣN, n + q)
+        Ψ (Ψ₂ of the thesis) in the augmented coordinates.
+    psi1 : ndarray, shape (ΣN, q)
+        Ψ₁ = the last q columns of Ψ (C e^{Aτ} maps [0; y] to y).
+    rbar : ndarray, shape (ΣN, ΣN)
+        The input-rate weight in η.
+    """
+
+    model: LinearModel
+    augmented: LinearModel
+    laguerre: Laguerre
+    Tp: float
+    Q: np.ndarray
+    R: np.ndarray
+    alpha: float
+    omega: np.ndarray
+    psi: np.ndarray
+    psi1: np.ndarray
+    rbar: np.ndarray
+    _chol: tuple = field(repr=False, default=None)  # type: ignore[assignment]
+    Kx: np.ndarray = field(repr=False, default=None)  # type: ignore[assignment]
+    Kr: np.ndarray = field(repr=False, default=None)  # type: ignore[assignment]
+
+    def __post_init__(self) -> None:
+        try:
+            self._chol = sla.cho_factor(self.omega)
+        except np.linalg.LinAlgError:
+            raise DesignError(
+                "Ω is not positive definite; increase R, shorten Tp or add exponential weighting alpha"
+            ) from None
+        #: η = Ω⁻¹(Ψ₁ r − Ψ X) = Hr r − Hx X
+        self.Hx = sla.cho_solve(self._chol, self.psi)
+        self.Hr = sla.cho_solve(self._chol, self.psi1)
+        L0 = self.laguerre.Lambda0
+        self.Kx = L0 @ self.Hx
+        self.Kr = L0 @ self.Hr
+
+    @property
+    def n_eta(self) -> int:
+        """ΣN, the number of decision variables."""
+        return self.laguerre.size
+
+    def check_state(self, X: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Normalise X (n+q,) and r (q,) and check their shapes."""
+        X = np.asarray(X, dtype=float).reshape(-1)
+        r = np.asarray(r, dtype=float).reshape(-1)
+        na, q = self.augmented.n, self.model.q
+        if X.shape != (na,):
+            raise DesignError(f"augmented state must have shape ({na},), got {X.shape}")
+        if r.shape != (q,):
+            raise DesignError(f"set-point must have shape ({q},), got {r.shape}")
+        return X, r
+
+    def eta(self, X: np.ndarray, r: np.ndarray) -> np.ndarray:
+        """Unconstrained optimum η = Ω⁻¹(Ψ₁ r − Ψ X) (2.20), shape (ΣN,)."""
+        X, r = self.check_state(X, r)
+        return self.Hr @ r - self.Hx @ X
+
+    def udot(self, X: np.ndarray, r: np.ndarray) -> np.ndarray:
+        """Unconstrained receding-horizon move u̇(t_i) = Λ(0)η, shape (r,)."""
+        X, r = self.check_state(X, r)
+        return self.Kr @ r - self.Kx @ X
+
+    def linear_term(self, X: np.ndarray, r: np.ndarray) -> np.ndarray:
+        """F of the QP ½ηᵀEη + ηᵀF with E = 2Ω: F = −2(Ψ₁ r − Ψ X)."""
+        return -2.0 * (self.psi1 @ r - self.psi @ X)
+
+    @property
+    def hessian(self) -> np.ndarray:
+        """E = 2Ω of the QP form (3.6)."""
+        return 2.0 * self.omega
+
+    def closed_loop_eigenvalues(self) -> np.ndarray:
+        """Eigenvalues of A − B K_x, the nominal unconstrained closed loop in the augmented coordinates."""
+        A, B = self.augmented.A, self.augmented.B
+        return np.linalg.eigvals(A - B @ self.Kx)
+
+    def is_stable(self) -> bool:
+        """True when every unconstrained closed-loop eigenvalue has a negative real part."""
+        return bool(np.all(self.closed_loop_eigenvalues().real < 0))
+
+
+def _positive(name: str, value: object) -> float:
+    try:
+        v = float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        raise DesignError(f"{name} must be a number, got {value!r}") from None
+    if not (v > 0 and np.isfinite(v)):
+        raise DesignError(f"{name} must be positive and finite, got {value!r}")
+    return v
+
+
+def design(model: LinearModel, p: float | Sequence[float], N: int | Sequence[int], Tp: float,
+           Q: np.ndarray | float | None = None, R: np.ndarray | float | None = None, *,
+           alpha: float = 0.0, rbar: str = "thesis") -> CMPCDesign:
+    """Design a Laguerre CMPC for ``model``.
+
+    Parameters
+    ----------
+    model : LinearModel
+        Plant model (A_m, B_m, C_m), n states, r inputs, q outputs.
+    p : float or sequence of r floats
+        Laguerre scale factor per input, 1/s (> 0).
+    N : int or sequence of r ints
+        Number of Laguerre terms per input (≥ 1).
+    Tp : float
+        Prediction horizon, s (> 0).
+    Q : array_like, optional
+        Output weight, q×q (or a scalar or q diagonal values); default I.
+    R : array_like, optional
+        Input-rate weight, r×r (or a scalar or r diagonal values); default I.
+    alpha : float, keyword-only
+        Exponential data weighting e^{−2ατ} on the tracking term, 1/s (≥ 0).
+    rbar : {"thesis", "horizon"}, keyword-only
+        ``"thesis"``: R̄ = blockdiag(R_ii·I_Ni), from orthonormality on [0, ∞) (2.18; R must be
+        diagonal). ``"horizon"``: R̄ = ∫₀^Tp Λᵀ R Λ dτ exactly, any symmetric R.
+
+    Returns
+    -------
+    CMPCDesign
+
+    Raises
+    ------
+    DesignError
+        On p ≤ 0, N < 1, Tp ≤ 0, α < 0, weights of the wrong shape or not positive definite.
+    """
+    if not isinstance(model, LinearModel):
+        raise DesignError(f"design() expects a controllers.models.LinearModel, got {type(model).__name__}")
+    Tp = _positive("Tp", Tp)
+    try:
+        alpha = float(alpha)
+    except (TypeError, ValueError):
+        raise DesignError(f"alpha must be a number ≥ 0, got {alpha!r}") from None
+    if not (alpha >= 0 and np.isfinite(alpha)):
+        raise DesignError(f"alpha must be ≥ 0, got {alpha!r}")
+    lag = Laguerre(p, N, model.r)
+    Qm = _weight("Q", Q, model.q)
+    Rm = _weight("R", R, model.r)
+    if np.any(np.linalg.eigvalsh(Qm) < -1e-12):
+        raise DesignError("Q must be positive semidefinite")
+    if np.any(np.linalg.eigvalsh(Rm) <= 0):
+        raise DesignError("R must be positive definite (the input-rate weight keeps Ω invertible)")
+    aug = augment(model)
+    na = aug.n
+    nL = lag.size
+    G = np.zeros((na + nL, na + nL))
+    G[:na, :na] = aug.A
+    G[:na, na:] = aug.B @ lag.Lambda0
+    G[na:, na:] = lag.Ap_bar.T
+    Qhat = np.zeros_like(G)
+    Qhat[:na, :na] = aug.C.T @ Qm @ aug.C
+    W = gramian(G - alpha * np.eye(G.shape[0]), Qhat, Tp)
+    if rbar == "thesis":
+        if not np.allclose(Rm, np.diag(np.diag(Rm))):
+            raise DesignError('rbar="thesis" needs a diagonal R; use rbar="horizon" for a coupled R')
+        Rbar = np.diag(np.repeat(np.diag(Rm), lag.N))
+    elif rbar == "horizon":
+        Gl = lag.Ap_bar.T
+        Rbar = gramian(Gl, lag.Lambda0.T @ Rm @ lag.Lambda0, Tp)
+    else:
+        raise DesignError(f'rbar must be "thesis" or "horizon", got {rbar!r}')
+    omega = W[na:, na:] + Rbar
+    omega = 0.5 * (omega + omega.T)
+    psi = W[na:, :na].copy()
+    psi1 = psi[:, model.n:].copy()
+    if not (np.all(np.isfinite(omega)) and np.all(np.isfinite(psi))):
+        raise DesignError(f"design overflowed for Tp={Tp}; use exponential weighting alpha > 0")
+    return CMPCDesign(model, aug, lag, Tp, Qm, Rm, alpha, omega, psi, psi1, Rbar)

@@ -1,0 +1,117 @@
+"""Quadratic programming for the constrained controllers (thesis chapter 3).
+
+One front door, :func:`solve`, over the in-house methods of chapter 3 and the
+qpsolvers backends::
+
+    from controllers.qp import QP, solve
+    res = solve(QP(E, F, M, gamma), method="daqp")
+    res.x, res.lam, res.status, res.iterations, res.solve_time
+
+An unknown method raises :class:`~controllers.errors.SolverNotFound` listing
+the available ones.
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Callable
+
+import numpy as np
+
+from controllers.errors import ProblemError, QPError, SolverNotFound
+from controllers.qp.backends import BACKENDS, available_backends, make_backend
+from controllers.qp.problem import QP, QPResult, Status, kkt_residuals
+
+__all__ = [
+    "DEFAULT_METHOD",
+    "IN_HOUSE",
+    "QP",
+    "ProblemError",
+    "QPError",
+    "QPResult",
+    "SolverNotFound",
+    "Status",
+    "available_methods",
+    "kkt_residuals",
+    "solve",
+]
+
+#: in-house methods of chapter 3: name -> "module:function"
+IN_HOUSE: dict[str, str] = {
+    "hildreth": "controllers.qp.hildreth:solve",
+    "active_set": "controllers.qp.active_set:solve",
+    "pdip": "controllers.qp.pdip:solve",
+    "shor": "controllers.qp.shor:solve",
+}
+
+#: the CMPC default (see README, "Choosing the QP method")
+DEFAULT_METHOD = "daqp"
+
+_cache: dict[str, Callable[..., QPResult]] = {}
+
+
+def _in_house_available() -> list[str]:
+    out = []
+    for name, target in IN_HOUSE.items():
+        mod = target.split(":")[0]
+        if importlib.util.find_spec(mod) is not None:
+            out.append(name)
+    return out
+
+
+def available_methods() -> list[str]:
+    """Every method name :func:`solve` accepts on this machine."""
+    return _in_house_available() + available_backends()
+
+
+def _resolve(method: str) -> Callable[..., QPResult]:
+    fn = _cache.get(method)
+    if fn is not None:
+        return fn
+    if method in IN_HOUSE and method in _in_house_available():
+        mod, attr = IN_HOUSE[method].split(":")
+        fn = getattr(importlib.import_module(mod), attr)
+    elif method in BACKENDS:
+        fn = make_backend(method)
+    else:
+        missing = [f"{b} (pip install {pkg})" for b, pkg in BACKENDS.items() if b not in available_backends()]
+        hint = f"; not installed: {', '.join(missing)}" if missing else ""
+        raise SolverNotFound(
+            f"unknown QP method {method!r}; available: {available_methods()}{hint}"
+        )
+    _cache[method] = fn
+    return fn
+
+
+def solve(qp: QP, method: str = DEFAULT_METHOD, warm_start: QPResult | np.ndarray | None = None,
+          **options) -> QPResult:
+    """Solve ``qp`` with ``method``.
+
+    Parameters
+    ----------
+    qp : QP
+        ½xᵀEx + xᵀF subject to Mx ≤ γ.
+    method : str
+        ``"hildreth"``, ``"active_set"``, ``"pdip"``, ``"shor"`` or a qpsolvers backend
+        (``"daqp"``, ``"piqp"``, ``"osqp"``, ``"proxqp"``, ``"quadprog"``, ``"clarabel"``).
+    warm_start : QPResult or ndarray, optional
+        The previous sample's result (active set / duals) or a primal guess.
+    **options
+        Passed to the method (tolerances, iteration limits).
+
+    Returns
+    -------
+    QPResult
+        Always with a finite ``x``; check ``status`` before trusting it.
+    """
+    if not isinstance(qp, QP):
+        raise ProblemError(f"solve() expects a controllers.qp.QP, got {type(qp).__name__}")
+    fn = _resolve(method)
+    if qp.m == 0:
+        import time
+
+        t0 = time.perf_counter()
+        x = qp.unconstrained()
+        return QPResult(x, np.zeros(0), Status.OPTIMAL, 0, time.perf_counter() - t0, method, 0.0,
+                        *kkt_residuals(qp, x, np.zeros(0))[1:])
+    return fn(qp, warm_start=warm_start, **options)
