@@ -286,3 +286,151 @@ def design(model: LinearModel, p: float | Sequence[float], N: int | Sequence[int
     if not (np.all(np.isfinite(omega)) and np.all(np.isfinite(psi))):
         raise DesignError(f"design overflowed for Tp={Tp}; use exponential weighting alpha > 0")
     return CMPCDesign(model, aug, lag, Tp, Qm, Rm, alpha, omega, psi, psi1, Rbar)
+
+
+# ---------------------------------------------------------------------------
+# The receding-horizon controller
+# ---------------------------------------------------------------------------
+
+POLICIES = ("hold", "soft", "raise")
+
+#: penalties of the soft policy: linear (exact-penalty) and quadratic weight per unit violation,
+#: relative to the largest diagonal entry of E
+_SOFT_LINEAR = 1e4
+_SOFT_QUAD = 1e2
+
+
+class CMPCController:
+    """Laguerre CMPC in closed loop: observer, unconstrained or constrained η, u̇ = Λ(0)η.
+
+    Parameters
+    ----------
+    design : CMPCDesign
+    dt : float
+        Sampling interval Δt, s.
+    observer_gain : ndarray, shape (n + q, q)
+        Current-estimator gain L of the sampled observer (:func:`controllers.observer.discrete_gain`).
+    constraints : ConstraintMatrices, optional
+        M η ≤ γ(u_prev, X̂); ``None`` or zero rows for unconstrained control.
+    method : str
+        QP method for :func:`controllers.qp.solve`.
+    policy : {"hold", "soft", "raise"}
+        What to do when the QP is infeasible or fails: keep playing the last feasible
+        Laguerre trajectory, re-solve with penalised slacks on every limit, or raise
+        :class:`~controllers.errors.QPFailure`. Never a NaN into the plant.
+    qp_options : dict, optional
+        Passed to the QP method.
+    """
+
+    def __init__(self, design: CMPCDesign, dt: float, observer_gain: np.ndarray, constraints=None,
+                 method: str | None = None, policy: str = "hold", qp_options: dict | None = None) -> None:
+        from controllers.observer import Observer
+        from controllers.qp import DEFAULT_METHOD
+
+        if policy not in POLICIES:
+            raise DesignError(f"QP failure policy must be one of {POLICIES}, got {policy!r}")
+        self.design = design
+        self.dt = float(dt)
+        self.observer = Observer(design.augmented, observer_gain, dt)
+        self.constraints = constraints if constraints is not None and constraints.m > 0 else None
+        self.method = method or DEFAULT_METHOD
+        self.policy = policy
+        self.qp_options = dict(qp_options or {})
+        self._T = design.laguerre.transition(dt)
+        self._E = design.hessian
+        self._udot = np.zeros(design.model.r)
+        self._zeta: np.ndarray | None = None  # the last feasible η advanced to now ("hold")
+        self._warm = None
+        if self.constraints is not None:
+            from controllers.qp import solve
+
+            self._solve = solve
+
+    def reset(self, y0: np.ndarray, u0: np.ndarray) -> None:
+        """Start from rest at the measured output y0: X̂ = [0; y0]."""
+        n = self.design.model.n
+        x0 = np.zeros(self.design.augmented.n)
+        x0[n:] = np.asarray(y0, dtype=float).reshape(-1)
+        self.observer.reset(x0)
+        self._udot = np.zeros(self.design.model.r)
+        self._zeta = None
+        self._warm = None
+
+    def _qp(self, X: np.ndarray, r: np.ndarray, u_prev: np.ndarray):
+        from controllers.qp import QP
+
+        c = self.constraints
+        F = self.design.linear_term(X, r)
+        return QP(self._E, F, c.M, c.gamma(u_prev, X))
+
+    def optimise(self, X: np.ndarray, r: np.ndarray, u_prev: np.ndarray):
+        """η at the estimate X (n+q,), set-point r (q,), previous input u_prev (r,).
+
+        Returns
+        -------
+        eta : ndarray, shape (ΣN,)
+        stats : dict
+            ``status``, ``iterations``, ``solve_time``, ``active``, ``solved``.
+        """
+        from controllers.errors import QPFailure
+        from controllers.qp import QP, Status
+
+        d = self.design
+        eta = d.Hr @ r - d.Hx @ X
+        if self.constraints is None:
+            return eta, {"status": "unconstrained", "iterations": 0, "solve_time": 0.0, "active": 0,
+                         "solved": False}
+        c = self.constraints
+        gamma = c.g0 + c.Gu @ u_prev + c.Gx @ X
+        if np.all(c.M @ eta <= gamma):
+            # the unconstrained optimum is feasible, hence the constrained one
+            self._zeta = eta
+            return eta, {"status": "optimal", "iterations": 0, "solve_time": 0.0, "active": 0, "solved": True}
+        qp = QP(self._E, d.linear_term(X, r), c.M, gamma)
+        res = self._solve(qp, method=self.method, warm_start=self._warm, **self.qp_options)
+        stats = {"status": str(res.status), "iterations": int(res.iterations), "solve_time": res.solve_time,
+                 "active": int(np.count_nonzero(res.lam > 0)), "solved": True}
+        if res.status == Status.OPTIMAL and np.all(np.isfinite(res.x)):
+            self._warm = res
+            self._zeta = res.x
+            return res.x, stats
+        # the QP failed
+        if self.policy == "raise":
+            worst = int(np.argmax(qp.M @ res.x - qp.gamma)) if qp.m else -1
+            raise QPFailure(f"QP {res.status} with method {self.method!r} "
+                            f"(most violated row {c.labels[worst] if worst >= 0 else '-'})", res)
+        self._warm = None
+        if self.policy == "soft":
+            m = c.m
+            scale = float(np.max(np.diag(self._E)))
+            E = np.zeros((d.n_eta + m, d.n_eta + m))
+            E[:d.n_eta, :d.n_eta] = self._E
+            E[d.n_eta:, d.n_eta:] = _SOFT_QUAD * scale * np.eye(m)
+            F = np.concatenate([qp.F, np.full(m, _SOFT_LINEAR * scale)])
+            M = np.block([[c.M, -np.eye(m)], [np.zeros((m, d.n_eta)), -np.eye(m)]])
+            g = np.concatenate([gamma, np.zeros(m)])
+            soft = self._solve(QP(E, F, M, g), method=self.method, **self.qp_options)
+            stats["iterations"] += int(soft.iterations)
+            stats["solve_time"] += soft.solve_time
+            if soft.status == Status.OPTIMAL and np.all(np.isfinite(soft.x)):
+                stats["status"] = f"soft({res.status})"
+                self._zeta = soft.x[:d.n_eta]
+                return soft.x[:d.n_eta], stats
+        # hold: keep playing the last feasible Laguerre trajectory (or nothing)
+        stats["status"] = f"hold({res.status})"
+        if self._zeta is None:
+            return np.zeros(d.n_eta), stats
+        return self._zeta, stats
+
+    def step(self, meas, r: np.ndarray):
+        """One sample: observer update with y(t_i), then u̇(t_i) = Λ(0)η."""
+        from controllers.base import Move
+
+        X = self.observer.update(self._udot, meas.y)
+        if self._zeta is not None:
+            self._zeta = self._T @ self._zeta  # the held trajectory moves on by Δt
+        eta, stats = self.optimise(X, r, meas.u_prev)
+        udot = self.design.laguerre.Lambda0 @ eta
+        self._udot = udot
+        return Move(udot=udot, xhat=X, solved=stats["solved"], status=stats["status"],
+                    iterations=stats["iterations"], solve_time=stats["solve_time"], active=stats["active"])

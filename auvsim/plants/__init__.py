@@ -1,0 +1,58 @@
+"""The thesis plants and the REMUS vehicle, by scenario name.
+
+``make_plant(name, **options)`` builds one; each factory's keyword arguments are
+the keys its ``[plant]`` section accepts.
+"""
+
+from __future__ import annotations
+
+import importlib
+import inspect
+from typing import Any
+
+from auvsim.errors import ScenarioError
+from auvsim.plants.base import Plant, PlantBase
+
+__all__ = ["PLANTS", "Plant", "PlantBase", "make_plant"]
+
+#: scenario plant name -> "module:factory"
+PLANTS: dict[str, str] = {
+    "extruder": "auvsim.plants.extruder:extruder",
+    "copolymer": "auvsim.plants.copolymer:copolymer",
+    "tanks": "auvsim.plants.tanks:CoupledTanks",
+    "tanks_linear": "auvsim.plants.tanks:linear_tanks",
+    "mimo515": "auvsim.plants.nonlinear:Mimo515",
+    "mimo517": "auvsim.plants.nonlinear:Mimo517",
+    "ballbeam_thesis": "auvsim.plants.nonlinear:BallBeamThesis",
+    "ballbeam": "auvsim.plants.nonlinear:BallBeam",
+    "cstr": "auvsim.plants.nonlinear:CSTR",
+    "remus_diveturn_nonlinear": "auvsim.plants.nonlinear:RemusDiveTurnNonlinear",
+    "remus_linear": "auvsim.remus.linear:RemusLinear",
+    "remus": "auvsim.remus.vehicle:RemusVehicle",
+}
+
+
+def _factory(name: str):
+    if name not in PLANTS:
+        raise ScenarioError(f"unknown plant {name!r}; available: {', '.join(sorted(PLANTS))}", key="plant.name")
+    mod, attr = PLANTS[name].split(":")
+    try:
+        return getattr(importlib.import_module(mod), attr)
+    except (ImportError, AttributeError) as exc:
+        raise ScenarioError(f"plant {name!r} is not available in this build: {exc}", key="plant.name") from None
+
+
+def make_plant(name: str, **options: Any):
+    """Build plant ``name`` with its ``[plant]`` options (unknown options are a ScenarioError)."""
+    fn = _factory(name)
+    sig = inspect.signature(fn)
+    accepts_kw = any(p.kind is p.VAR_KEYWORD for p in sig.parameters.values())
+    valid = [p for p in sig.parameters if p != "self"]
+    for k in options:
+        if k not in sig.parameters and not accepts_kw:
+            raise ScenarioError(f"plant {name!r} takes no option {k!r}; it takes: {', '.join(valid) or 'none'}",
+                                key=f"plant.{k}")
+    try:
+        return fn(**options)
+    except TypeError as exc:
+        raise ScenarioError(f"plant {name!r}: {exc}", key="plant") from None

@@ -1,0 +1,170 @@
+"""An independent 6-DOF ODE of Prestero's REMUS equations: the yardstick for the MuJoCo vehicle.
+
+Written without MuJoCo and independently of :mod:`auvsim.remus.vehicle`; it shares only
+:mod:`auvsim.remus.params` and :mod:`auvsim.remus.hydro`. The equations::
+
+    (M_RB + M_A) ν̇ + C_RB(ν) ν = f_hydro(ν, φ, θ, δ)          (kinetics, body frame at the CB)
+    ṗ_NED = R(φ, θ, ψ) [u v w]ᵀ,   [φ̇ θ̇ ψ̇]ᵀ = T(φ, θ) [p q r]ᵀ    (kinematics (6.3)-(6.4), ZYX Euler)
+
+State X = [x, y, z, φ, θ, ψ, u, v, w, p, q, r] (NED m, rad, body m/s, rad/s); ψ is continuous (not wrapped).
+Integration: scipy ``solve_ivp`` (DOP853, rtol 1e-9 by default), restarted at the fin schedule's
+breakpoints so that steps of the fins do not spoil the error control.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from auvsim.errors import PlantError, SimulationError
+from auvsim.remus.hydro import HydroModel, total_mass_matrix
+from auvsim.remus.params import RemusParams
+
+__all__ = ["STATE_NAMES", "Dynamics", "euler_rates", "rotation_ned", "simulate"]
+
+STATE_NAMES = ("x", "y", "z", "phi", "theta", "psi", "u", "v", "w", "p", "q", "r")
+
+
+def rotation_ned(phi: float, theta: float, psi: float) -> np.ndarray:
+    """R = R_z(ψ) R_y(θ) R_x(φ), body → NED, shape (3, 3) ((6.3) with its typo in row 2 corrected)."""
+    cf, sf = math.cos(phi), math.sin(phi)
+    ct, st = math.cos(theta), math.sin(theta)
+    cp, sp = math.cos(psi), math.sin(psi)
+    return np.array([
+        [cp * ct, -sp * cf + cp * st * sf, sp * sf + cp * st * cf],
+        [sp * ct, cp * cf + sp * st * sf, -cp * sf + sp * st * cf],
+        [-st, ct * sf, ct * cf],
+    ])
+
+
+def euler_rates(phi: float, theta: float, p: float, q: float, r: float) -> tuple[float, float, float]:
+    """(φ̇, θ̇, ψ̇) from body rates, (6.4); singular at θ = ±90°."""
+    cf, sf = math.cos(phi), math.sin(phi)
+    ct, tt = math.cos(theta), math.tan(theta)
+    return (p + (sf * q + cf * r) * tt, cf * q - sf * r, (sf * q + cf * r) / ct)
+
+
+class Dynamics:
+    """Right-hand side Ẋ = f(X, δ) of the 12-state model.
+
+    Parameters
+    ----------
+    params : RemusParams
+    """
+
+    def __init__(self, params: RemusParams) -> None:
+        self.params = params
+        self.hydro = HydroModel(params)
+        self.Minv = np.linalg.inv(total_mass_matrix(params))
+        self.m = params.m
+        self.rg = np.asarray(params.r_g, dtype=float)
+        self.I = np.array([params.Ixx, params.Iyy, params.Izz])
+
+    def __call__(self, X: np.ndarray, fins: Sequence[float]) -> np.ndarray:
+        """Ẋ, shape (12,), for state X (12,) and fins (δr, δs) in rad."""
+        phi, theta, psi = float(X[3]), float(X[4]), float(X[5])
+        u, v, w, p, q, r = (float(c) for c in X[6:12])
+        cth = math.cos(theta)
+        g = (-math.sin(theta), cth * math.sin(phi), cth * math.cos(phi))
+        f = np.array(self.hydro.scalar(u, v, w, p, q, r, g[0], g[1], g[2], float(fins[0]), float(fins[1])))
+        vel = np.array([u, v, w])
+        om = np.array([p, q, r])
+        wxv = np.cross(om, vel)
+        f[:3] -= self.m * (wxv + np.cross(om, np.cross(om, self.rg)))
+        f[3:] -= np.cross(om, self.I * om) + self.m * np.cross(self.rg, wxv)
+        nudot = self.Minv @ f
+        out = np.empty(12)
+        out[:3] = rotation_ned(phi, theta, psi) @ vel
+        out[3:6] = euler_rates(phi, theta, p, q, r)
+        out[6:] = nudot
+        return out
+
+
+def simulate(params: RemusParams, fins_of_t: Callable[[float], Sequence[float]], t_final: float,
+             x0: Sequence[float], *, t_eval: np.ndarray | None = None,
+             breakpoints: Sequence[float] | None = None, rtol: float = 1e-9, atol: float = 1e-10,
+             method: str = "DOP853") -> tuple[np.ndarray, np.ndarray]:
+    """Integrate the reference ODE.
+
+    Parameters
+    ----------
+    params : RemusParams
+    fins_of_t : callable
+        t (s) → (δr, δs) in rad. Should be smooth between ``breakpoints``.
+    t_final : float
+        End time, s.
+    x0 : array_like, shape (12,)
+        Initial state [x y z φ θ ψ u v w p q r].
+    t_eval : ndarray, shape (N,), optional
+        Output times (default: 0.1 s grid including t_final).
+    breakpoints : sequence of float, optional
+        Times where the fins jump; integration restarts there (the fins are evaluated just after).
+    rtol, atol : float
+        Tolerances of ``solve_ivp``.
+
+    Returns
+    -------
+    t : ndarray, shape (N,)
+    X : ndarray, shape (12, N)
+        Time last.
+
+    Raises
+    ------
+    PlantError
+        For a bad x0 or t_final.
+    SimulationError
+        When the integrator fails (names the time).
+    """
+    x0 = np.asarray(x0, dtype=float).reshape(-1)
+    if x0.shape != (12,) or not np.all(np.isfinite(x0)):
+        raise PlantError(f"reference.simulate: x0 must be 12 finite numbers {STATE_NAMES}, got shape {x0.shape}")
+    if not (t_final > 0 and math.isfinite(t_final)):
+        raise PlantError(f"reference.simulate: t_final must be positive, got {t_final!r}")
+    dyn = Dynamics(params)
+    if t_eval is None:
+        n = int(round(t_final / 0.1))
+        t_eval = np.linspace(0.0, t_final, n + 1)
+    t_eval = np.asarray(t_eval, dtype=float)
+    bps = sorted({float(b) for b in (breakpoints or ()) if 0.0 < b < t_final})
+    edges = [0.0, *bps, float(t_final)]
+    ts: list[np.ndarray] = []
+    xs: list[np.ndarray] = []
+    x = x0
+    for k in range(len(edges) - 1):
+        a, b = edges[k], edges[k + 1]
+        mid = 0.5 * (a + b)
+        # fins are piecewise smooth: evaluate strictly inside the segment
+        last = k == len(edges) - 2
+        sel = t_eval[(t_eval >= a) & ((t_eval <= b) if last else (t_eval < b))]
+        fins_const = None
+        try:
+            f_mid = np.asarray(fins_of_t(mid), dtype=float)
+            f_a = np.asarray(fins_of_t(a + 1e-12 * max(1.0, b)), dtype=float)
+            if np.array_equal(f_mid, f_a) and np.array_equal(f_mid, np.asarray(fins_of_t(b - 1e-9), dtype=float)):
+                fins_const = f_mid
+        except Exception as exc:  # noqa: BLE001 - user callable
+            raise PlantError(f"reference.simulate: fins_of_t failed at t = {mid:.6g} s: {exc}") from exc
+
+        if fins_const is not None:
+            def rhs(t: float, X: np.ndarray, _f: np.ndarray = fins_const) -> np.ndarray:
+                return dyn(X, _f)
+        else:
+            def rhs(t: float, X: np.ndarray) -> np.ndarray:
+                return dyn(X, fins_of_t(t))
+
+        t_seg = np.union1d(sel, [b])
+        sol = solve_ivp(rhs, (a, b), x, method=method, rtol=rtol, atol=atol, t_eval=t_seg)
+        if not sol.success:
+            raise SimulationError(f"reference.simulate: integration failed near t = {sol.t[-1]:.6g} s: "
+                                  f"{sol.message}", time=float(sol.t[-1]), quantity="ode")
+        keep = np.isin(sol.t, sel)
+        if np.any(keep):
+            ts.append(sol.t[keep])
+            xs.append(sol.y[:, keep])
+        x = sol.y[:, -1]
+    t_out = np.concatenate(ts) if ts else np.array([float(t_final)])
+    X_out = np.concatenate(xs, axis=1) if xs else x.reshape(12, 1)
+    return t_out, X_out

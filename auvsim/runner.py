@@ -1,0 +1,248 @@
+"""The closed loop (DESIGN.md): the only place that knows both plant and controller.
+
+One step at t_i = iΔt:
+
+1. the plant's output y(t_i) is measured (plus output disturbance and noise);
+2. the controller updates its observer and returns a move for [t_i, t_i + Δt);
+3. u(t_i) = u(t_i − Δt) + Δt·u̇(t_i) (or the controller's u), input disturbance added;
+4. the plant advances by Δt;
+5. everything is appended to the :class:`~auvsim.trajectory.Trajectory`.
+
+A run that stops early (divergence, plant error, a raised QP policy, Ctrl-C) raises
+:class:`~auvsim.errors.SimulationError` carrying the trajectory up to that point
+(and writes it to ``partial_dir`` when given).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from auvsim.errors import AuvsimError, SimulationError
+from auvsim.trajectory import Trajectory
+from controllers.base import Measurement
+from controllers.errors import ControllersError
+
+__all__ = ["Disturbance", "Schedule", "run"]
+
+#: |y| or |u| above this is divergence
+DIVERGENCE_BOUND = 1e9
+
+
+@dataclass
+class Schedule:
+    """A piecewise-constant set-point schedule.
+
+    Parameters
+    ----------
+    times : sequence of float, shape (S,)
+        Switching times, s, increasing; the first entry applies from t = −∞.
+    values : array_like, shape (S, q)
+        Set-point from each switching time on.
+    """
+
+    times: Sequence[float]
+    values: np.ndarray
+
+    def __post_init__(self) -> None:
+        self.times = np.asarray(self.times, dtype=float).reshape(-1)
+        self.values = np.atleast_2d(np.asarray(self.values, dtype=float))
+        if self.values.shape[0] != self.times.size:
+            raise AuvsimError(f"set-point schedule: {self.times.size} times but {self.values.shape[0]} values")
+        if np.any(np.diff(self.times) < 0):
+            raise AuvsimError(f"set-point schedule times must increase, got {self.times.tolist()}")
+
+    def __call__(self, t: float) -> np.ndarray:
+        k = int(np.searchsorted(self.times, t + 1e-12, side="right")) - 1
+        return self.values[max(k, 0)]
+
+
+@dataclass
+class Disturbance:
+    """A step or pulse added to the inputs or to the measured outputs.
+
+    Attributes
+    ----------
+    kind : {"input", "output"}
+    magnitude : ndarray, shape (r,) or (q,)
+        Added value per channel while active.
+    start : float
+        s.
+    stop : float
+        s (inf for a step).
+    """
+
+    kind: str
+    magnitude: np.ndarray
+    start: float
+    stop: float = float("inf")
+
+    def value(self, t: float) -> np.ndarray | None:
+        if self.start - 1e-12 <= t < self.stop - 1e-12:
+            return self.magnitude
+        return None
+
+
+def run(plant, controller, *, duration: float, dt: float, setpoint: Schedule,
+        disturbances: Sequence[Disturbance] = (), noise_std: np.ndarray | float | None = None, seed: int = 0,
+        limits: dict | None = None, names: dict | None = None, meta: dict | None = None,
+        progress: Callable[[int, int], None] | None = None, partial_dir: str | Path | None = None,
+        state_feedback: bool = False) -> Trajectory:
+    """Run the closed loop for ``duration`` seconds at sampling interval ``dt``.
+
+    Parameters
+    ----------
+    plant : Plant
+    controller : Controller
+    duration, dt : float
+        s; the run has K = round(duration/dt) + 1 samples (t = 0 … duration).
+    setpoint : Schedule
+    disturbances : sequence of Disturbance
+    noise_std : float or array (q,), optional
+        Standard deviation of white measurement noise added to y.
+    seed : int
+        Noise seed.
+    limits : dict, optional
+        The limits (lists, None where absent), stored for metrics.
+    state_feedback : bool
+        Pass the plant state to the controller (the chapter 5 NMPC assumes it measured).
+
+    Returns
+    -------
+    Trajectory
+
+    Raises
+    ------
+    SimulationError
+        With ``.trajectory`` holding everything computed before the stop.
+    """
+    if not (dt > 0 and np.isfinite(dt)):
+        raise AuvsimError(f"run: dt must be positive, got {dt!r}")
+    if not (duration > 0 and np.isfinite(duration)):
+        raise AuvsimError(f"run: duration must be positive, got {duration!r}")
+    K = int(round(duration / dt)) + 1
+    rng = np.random.default_rng(seed)
+    y0 = np.asarray(plant.reset(), dtype=float)
+    q = y0.size
+    u_prev = np.asarray(plant.u0, dtype=float).copy()
+    r_dim = u_prev.size
+    x_dim = np.asarray(plant.state).size
+    noise = None
+    if noise_std is not None and np.any(np.asarray(noise_std) > 0):
+        noise = np.broadcast_to(np.asarray(noise_std, dtype=float), (q,))
+    controller.reset(y0, u_prev)
+    xhat_dim = 0
+    T = np.arange(K) * dt
+    Y = np.zeros((q, K))
+    R = np.zeros((q, K))
+    U = np.zeros((r_dim, K))
+    UD = np.zeros((r_dim, K))
+    X = np.zeros((x_dim, K))
+    XH: np.ndarray | None = None
+    solved = np.zeros(K, dtype=bool)
+    ok = np.ones(K, dtype=bool)
+    iters = np.zeros(K, dtype=int)
+    qtime = np.zeros(K)
+    active = np.zeros(K, dtype=int)
+    status: list[str] = []
+    in_dist = [d for d in disturbances if d.kind == "input"]
+    out_dist = [d for d in disturbances if d.kind == "output"]
+    y_true = y0
+    k = 0
+    t_wall = time.perf_counter()
+    ctrl_time = 0.0
+
+    def make(kk: int) -> Trajectory:
+        xh = XH[:, :kk] if XH is not None else np.zeros((0, kk))
+        return Trajectory(T[:kk], Y[:, :kk], R[:, :kk], U[:, :kk], UD[:, :kk], xh, X[:, :kk], solved[:kk],
+                          iters[:kk], qtime[:kk], active[:kk], ok[:kk], status[:kk], names=dict(names or {}),
+                          limits=dict(limits or {}), meta=dict(meta or {}))
+
+    def fail(msg: str, t: float, quantity: str, cause: BaseException | None = None) -> SimulationError:
+        traj = make(k)
+        traj.meta["stopped"] = msg
+        path = None
+        if partial_dir is not None:
+            try:
+                path = str(traj.save(Path(partial_dir) / "partial.npz"))
+            except OSError:
+                path = None
+        where = f"; partial trajectory ({k} samples) saved to {path}" if path else f" after {k} samples"
+        err = SimulationError(f"{msg}{where}", time=t, quantity=quantity, trajectory=traj, partial_path=path)
+        if cause is not None:
+            err.__cause__ = cause
+        return err
+
+    try:
+        for k in range(K):  # noqa: B007 - k is read by make()/fail()
+            t = T[k]
+            y = y_true.copy()
+            for d in out_dist:
+                v = d.value(t)
+                if v is not None:
+                    y = y + v
+            if noise is not None:
+                y = y + noise * rng.standard_normal(q)
+            r = setpoint(t)
+            meas = Measurement(t=t, y=y, u_prev=u_prev, x=plant.state if state_feedback else None)
+            c0 = time.perf_counter()
+            move = controller.step(meas, r)
+            ctrl_time += time.perf_counter() - c0
+            if move.u is not None:
+                u = np.asarray(move.u, dtype=float)
+                udot = (u - u_prev) / dt
+            else:
+                udot = np.asarray(move.udot, dtype=float)
+                u = u_prev + dt * udot
+            if not (np.all(np.isfinite(u)) and np.all(np.isfinite(udot))):
+                bad = int(np.flatnonzero(~np.isfinite(u))[0]) if not np.all(np.isfinite(u)) else 0
+                raise fail(f"controller returned a non-finite input at t = {t:.4g} s", t, f"u[{bad}]")
+            if move.xhat is not None:
+                if XH is None:
+                    xhat_dim = np.asarray(move.xhat).size
+                    XH = np.zeros((xhat_dim, K))
+                XH[:, k] = move.xhat
+            Y[:, k] = y
+            R[:, k] = r
+            U[:, k] = u
+            UD[:, k] = udot
+            X[:, k] = plant.state
+            solved[k] = move.solved
+            ok[k] = (not move.solved) or move.status == "optimal"
+            iters[k] = move.iterations
+            qtime[k] = move.solve_time
+            active[k] = move.active
+            status.append(move.status)
+            u_applied = u
+            for d in in_dist:
+                v = d.value(t)
+                if v is not None:
+                    u_applied = u_applied + v
+            u_prev = u
+            if k == K - 1:
+                break
+            y_true = np.asarray(plant.step(u_applied, dt), dtype=float)
+            if not np.all(np.isfinite(y_true)) or np.any(np.abs(y_true) > DIVERGENCE_BOUND):
+                i = int(np.argmax(~np.isfinite(y_true) | (np.abs(y_true) > DIVERGENCE_BOUND)))
+                name = (names or {}).get("outputs", [f"y{j + 1}" for j in range(q)])[i]
+                k += 1
+                raise fail(f"the simulation diverged at t = {t + dt:.4g} s: {name} = {y_true[i]!r}",
+                           t + dt, f"y[{i}]")
+            if progress is not None:
+                progress(k + 1, K)
+    except SimulationError as exc:
+        if exc.trajectory is None:
+            raise fail(str(exc), getattr(exc, "time", T[k]), getattr(exc, "quantity", ""), exc) from exc
+        raise
+    except KeyboardInterrupt as exc:
+        raise fail(f"interrupted at t = {T[k]:.4g} s", T[k], "interrupt", exc) from exc
+    except (ControllersError, AuvsimError) as exc:
+        raise fail(f"{type(exc).__name__} at t = {T[k]:.4g} s: {exc}", T[k], type(exc).__name__, exc) from exc
+    traj = make(K)
+    traj.meta["wall_time_s"] = time.perf_counter() - t_wall
+    traj.meta["controller_time_s"] = ctrl_time
+    return traj

@@ -1,0 +1,189 @@
+"""Closed-loop results: time-last arrays with named channels, metrics, .npz save/load.
+
+Shapes (K samples): ``t`` (K,), ``y`` and ``r`` (q, K), ``u`` and ``udot`` (r, K),
+``xhat`` (n_a, K), ``x`` (n, K), QP statistics (K,). The same for SISO and MIMO.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from auvsim.errors import AuvsimError
+
+__all__ = ["Trajectory", "step_metrics"]
+
+_ARRAYS = ("t", "y", "r", "u", "udot", "xhat", "x", "qp_solved", "qp_iterations", "qp_time", "qp_active",
+           "qp_ok")
+
+#: settling band of the 2 % settling time
+SETTLING_BAND = 0.02
+
+
+def _nan_to_none(v: float) -> float | None:
+    return None if v is None or not np.isfinite(v) else float(v)
+
+
+def step_metrics(t: np.ndarray, y: np.ndarray, r: np.ndarray) -> dict:
+    """Step-response metrics of one output channel.
+
+    The step is the last change of the set-point (or t = 0): from y at that instant to the
+    set-point after it. Rise time 10–90 % of the step, 2 % settling time, overshoot in %
+    of the step; IAE over the whole run; final error r − y at the end.
+
+    Parameters
+    ----------
+    t : ndarray, shape (K,)
+    y, r : ndarray, shape (K,)
+
+    Returns
+    -------
+    dict
+        ``rise_time``, ``settling_time`` (s, None when not reached or no step),
+        ``overshoot`` (%), ``iae``, ``final_error``.
+    """
+    iae = float(np.sum(np.abs(r - y)[:-1] * np.diff(t))) if t.size > 1 else 0.0
+    out = {"rise_time": None, "settling_time": None, "overshoot": None, "iae": iae,
+           "final_error": float(r[-1] - y[-1])}
+    changes = np.flatnonzero(np.abs(np.diff(r)) > 0)
+    k0 = int(changes[-1] + 1) if changes.size else 0
+    target = float(r[-1])
+    start = float(y[k0])
+    delta = target - start
+    if abs(delta) < 1e-12 * max(1.0, abs(target)):
+        return out
+    ts, frac = t[k0:] - t[k0], (y[k0:] - start) / delta
+    i10 = np.flatnonzero(frac >= 0.1)
+    i90 = np.flatnonzero(frac >= 0.9)
+    if i10.size and i90.size:
+        out["rise_time"] = float(ts[i90[0]] - ts[i10[0]])
+    outside = np.flatnonzero(np.abs(frac - 1.0) > SETTLING_BAND)
+    if outside.size == 0:
+        out["settling_time"] = 0.0
+    elif outside[-1] < frac.size - 1:
+        out["settling_time"] = float(ts[outside[-1] + 1])
+    out["overshoot"] = float(max(0.0, (np.max(frac) - 1.0) * 100.0))
+    return out
+
+
+@dataclass
+class Trajectory:
+    """A closed-loop run.
+
+    Attributes
+    ----------
+    t : ndarray, shape (K,)
+        Sample times t_i, s.
+    y, r : ndarray, shape (q, K)
+        Measured output and set-point at t_i.
+    u, udot : ndarray, shape (r, K)
+        Input applied over [t_i, t_i + Δt) and its rate u̇(t_i).
+    xhat : ndarray, shape (n_a, K)
+        Observer estimate at t_i (empty rows for controllers without one).
+    x : ndarray, shape (n, K)
+        Plant state at t_i.
+    qp_solved, qp_ok : ndarray of bool, shape (K,)
+        Whether a QP ran at t_i, and whether it ended optimal.
+    qp_iterations, qp_active : ndarray of int, shape (K,)
+    qp_time : ndarray, shape (K,)
+        QP wall time, s.
+    qp_status : list of str
+        Per-sample status.
+    names : dict
+        ``outputs``, ``inputs``, ``states`` channel names.
+    limits : dict
+        ``u_min`` … ``y_max`` as lists (None when absent), for metrics and plots.
+    meta : dict
+        Scenario name, controller, timings, anything JSON-serialisable.
+    """
+
+    t: np.ndarray
+    y: np.ndarray
+    r: np.ndarray
+    u: np.ndarray
+    udot: np.ndarray
+    xhat: np.ndarray
+    x: np.ndarray
+    qp_solved: np.ndarray
+    qp_iterations: np.ndarray
+    qp_time: np.ndarray
+    qp_active: np.ndarray
+    qp_ok: np.ndarray
+    qp_status: list[str] = field(default_factory=list)
+    names: dict = field(default_factory=dict)
+    limits: dict = field(default_factory=dict)
+    meta: dict = field(default_factory=dict)
+
+    @property
+    def n_samples(self) -> int:
+        """K."""
+        return int(self.t.size)
+
+    def truncated(self, k: int) -> Trajectory:
+        """The first ``k`` samples."""
+        kw = {a: getattr(self, a)[..., :k] for a in _ARRAYS}
+        return Trajectory(**kw, qp_status=self.qp_status[:k], names=self.names, limits=self.limits,
+                          meta=dict(self.meta))
+
+    # ----------------------------------------------------------------- metrics
+    def violations(self) -> dict:
+        """Largest violation of each limit (0 when held), in the limit's units."""
+        out = {}
+        for key, series, sign in (("udot_min", self.udot, -1), ("udot_max", self.udot, 1),
+                                  ("u_min", self.u, -1), ("u_max", self.u, 1),
+                                  ("y_min", self.y, -1), ("y_max", self.y, 1)):
+            lim = self.limits.get(key)
+            if lim is None:
+                continue
+            lim = np.asarray([np.nan if v is None else v for v in lim], dtype=float)
+            if not np.any(np.isfinite(lim)) or series.shape[1] == 0:
+                continue
+            diff = sign * (series - lim[:, None])
+            diff = np.where(np.isfinite(lim)[:, None], diff, -np.inf)
+            out[key] = float(max(0.0, np.max(diff)))
+        return out
+
+    def metrics(self) -> dict:
+        """Per-output step metrics, constraint violations and QP statistics (the ``--json`` body)."""
+        outputs = []
+        for i in range(self.y.shape[0]):
+            m = step_metrics(self.t, self.y[i], self.r[i])
+            m = {k: (_nan_to_none(v) if isinstance(v, float) or v is None else v) for k, v in m.items()}
+            m["name"] = self.names.get("outputs", [f"y{i + 1}"] * (i + 1))[i]
+            outputs.append(m)
+        times = self.qp_time[self.qp_solved & (self.qp_iterations > 0)] * 1e6
+        qp = {
+            "solves": int(np.count_nonzero(self.qp_solved)),
+            "qp_calls": int(times.size),
+            "median_us": float(np.median(times)) if times.size else 0.0,
+            "p99_us": float(np.percentile(times, 99)) if times.size else 0.0,
+            "failures": int(np.count_nonzero(self.qp_solved & ~self.qp_ok)),
+            "mean_iterations": float(np.mean(self.qp_iterations[self.qp_solved])) if self.qp_solved.any() else 0.0,
+        }
+        return {"outputs": outputs, "constraints": self.violations(), "qp": qp}
+
+    # -------------------------------------------------------------- save/load
+    def save(self, path: str | Path) -> Path:
+        """Write an .npz (arrays plus a JSON header); returns the path."""
+        path = Path(path)
+        if path.suffix != ".npz":
+            path = path.with_suffix(".npz")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        header = json.dumps({"qp_status": self.qp_status, "names": self.names, "limits": self.limits,
+                             "meta": self.meta}, default=str)
+        np.savez_compressed(path, header=np.array(header), **{a: getattr(self, a) for a in _ARRAYS})
+        return path
+
+    @classmethod
+    def load(cls, path: str | Path) -> Trajectory:
+        """Read a trajectory written by :meth:`save`."""
+        try:
+            with np.load(Path(path), allow_pickle=False) as z:
+                header = json.loads(str(z["header"]))
+                arrays = {a: z[a] for a in _ARRAYS}
+        except (OSError, KeyError, ValueError) as exc:
+            raise AuvsimError(f"cannot read trajectory {path}: {exc}") from None
+        return cls(**arrays, **header)

@@ -1,0 +1,236 @@
+"""Observers of the augmented state X = [ẋ_m; y] (thesis §2.3, appendix A.1).
+
+A continuous observer dX̂/dt = A X̂ + B u̇ + K (y − C X̂) with gain K from pole
+placement (default poles −2·max(p) − 0.5k, k = 0 … n+q−1, as the thesis's case
+studies use) or from the steady-state Kalman filter (continuous ARE), exactly
+discretised at the sampling interval Δt with u̇ and y held over the interval::
+
+    X̂(t_i) = Φ_o X̂(t_{i−1}) + Γ_u u̇(t_{i−1}) + Γ_y y(t_i)
+
+where [Φ_o, Γ_u, Γ_y] is the zero-order-hold discretisation of (A − KC, [B, K]).
+The newest measurement y(t_i) is the one held, as the thesis's code does, so the
+controller at t_i sees it. With u̇ = 0 and X = [0; y] the update is stationary,
+so the estimate has no offset.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Sequence
+
+import numpy as np
+import scipy.linalg as sla
+import scipy.signal as sig
+
+from controllers.errors import ObserverError
+from controllers.models import LinearModel
+
+__all__ = [
+    "Observer",
+    "default_poles",
+    "discrete_gain",
+    "discrete_kalman_gain",
+    "kalman_gain",
+    "observability_rank",
+    "place_gain",
+]
+
+
+def default_poles(p: float | Sequence[float], n: int) -> np.ndarray:
+    """−2·max(p) − 0.5k for k = 0 … n−1 (the thesis's choice), shape (n,)."""
+    pmax = float(np.max(np.atleast_1d(np.asarray(p, dtype=float))))
+    return -2.0 * pmax - 0.5 * np.arange(n)
+
+
+def observability_rank(model: LinearModel) -> int:
+    """Numerical rank of the observability matrix of (A, C)."""
+    A, C = model.A, model.C
+    n = model.n
+    blocks = [C]
+    for _ in range(n - 1):
+        blocks.append(blocks[-1] @ A)
+    O = np.vstack(blocks)
+    s = np.linalg.svd(O, compute_uv=False)
+    return int(np.sum(s > s[0] * max(O.shape) * 1e-12)) if s.size and s[0] > 0 else 0
+
+
+def _check_observable(model: LinearModel) -> None:
+    rank = observability_rank(model)
+    if rank < model.n:
+        # PBH: name the unobservable modes
+        ev, V = np.linalg.eig(model.A)
+        bad = [complex(e) for e, v in zip(ev, V.T, strict=True)
+               if np.linalg.norm(model.C @ v) < 1e-9 * max(1.0, np.linalg.norm(model.C))]
+        raise ObserverError(
+            f"(A, C) is not observable: observability rank {rank} < {model.n} states; "
+            f"unobservable eigenvalues {np.round(bad, 6).tolist()}"
+        )
+
+
+def place_gain(model: LinearModel, poles: Sequence[float]) -> np.ndarray:
+    """Observer gain K (n × q) placing eig(A − KC) at ``poles`` (len n, distinct or up to rank C repeated)."""
+    poles = np.asarray(poles, dtype=complex if np.iscomplexobj(poles) else float).reshape(-1)
+    if poles.size != model.n:
+        raise ObserverError(f"observer needs {model.n} poles (n + q), got {poles.size}")
+    if np.any(np.real(poles) >= 0):
+        raise ObserverError(f"observer poles must have negative real parts, got {poles.tolist()}")
+    _check_observable(model)
+    try:
+        with warnings.catch_warnings():
+            # YT's "tolerance not reached" concerns robustness, not placement; checked below
+            warnings.simplefilter("ignore", UserWarning)
+            res = sig.place_poles(model.A.T, model.C.T, poles, method="YT", maxiter=50)
+    except ValueError as exc:
+        raise ObserverError(f"observer pole placement failed: {exc}") from None
+    K = res.gain_matrix.T
+    got = np.sort_complex(np.linalg.eigvals(model.A - K @ model.C))
+    want = np.sort_complex(poles.astype(complex))
+    if np.max(np.abs(got - want)) > 1e-6 * max(1.0, float(np.max(np.abs(want)))):
+        raise ObserverError(f"observer pole placement is inaccurate: asked {want.tolist()}, got {got.tolist()}")
+    return K
+
+
+def kalman_gain(model: LinearModel, process_noise: np.ndarray | float = 1.0,
+                measurement_noise: np.ndarray | float = 1.0) -> np.ndarray:
+    """Steady-state Kalman gain K = P Cᵀ V⁻¹ from the continuous ARE.
+
+    Parameters
+    ----------
+    process_noise : (n, n) array or scalar
+        W, the covariance intensity of the state noise.
+    measurement_noise : (q, q) array or scalar
+        V, the covariance intensity of the measurement noise (positive definite).
+    """
+    _check_observable(model)
+    n, q = model.n, model.q
+    W = np.asarray(process_noise, dtype=float)
+    V = np.asarray(measurement_noise, dtype=float)
+    W = W * np.eye(n) if W.ndim == 0 else (np.diag(W) if W.ndim == 1 else W)
+    V = V * np.eye(q) if V.ndim == 0 else (np.diag(V) if V.ndim == 1 else V)
+    if W.shape != (n, n) or V.shape != (q, q):
+        raise ObserverError(f"Kalman weights must be {n}×{n} and {q}×{q}, got {W.shape} and {V.shape}")
+    if np.any(np.linalg.eigvalsh(0.5 * (V + V.T)) <= 0):
+        raise ObserverError("Kalman measurement-noise intensity must be positive definite")
+    try:
+        P = sla.solve_continuous_are(model.A.T, model.C.T, W, V)
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        raise ObserverError(f"Kalman Riccati equation has no stabilising solution: {exc}") from None
+    return P @ model.C.T @ np.linalg.inv(V)
+
+
+def discrete_gain(model: LinearModel, dt: float, poles: Sequence[float]) -> np.ndarray:
+    """Current-estimator gain L (n × q) whose error dynamics (I − LC)Φ have the eigenvalues e^{λΔt}.
+
+    This is the exact sampled counterpart of a continuous observer with poles λ: the
+    error of the sampled estimator decays as e^{λ t_i}.
+    """
+    poles = np.asarray(poles).reshape(-1)
+    if poles.size != model.n:
+        raise ObserverError(f"observer needs {model.n} poles (n + q), got {poles.size}")
+    if np.any(np.real(poles) >= 0):
+        raise ObserverError(f"observer poles must have negative real parts, got {poles.tolist()}")
+    _check_observable(model)
+    Phi, _ = model.discretize(dt)
+    zp = np.exp(poles * dt)
+    CPhi = model.C @ Phi
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)
+            res = sig.place_poles(Phi.T, CPhi.T, zp, method="YT", maxiter=50)
+    except ValueError as exc:
+        raise ObserverError(f"observer pole placement failed: {exc}") from None
+    L = res.gain_matrix.T
+    got = np.sort_complex(np.linalg.eigvals(Phi - L @ CPhi))
+    want = np.sort_complex(zp.astype(complex))
+    if np.max(np.abs(got - want)) > 1e-6:
+        raise ObserverError(f"observer pole placement is inaccurate: asked {want.tolist()}, got {got.tolist()}")
+    return L
+
+
+def discrete_kalman_gain(model: LinearModel, dt: float, process_noise: np.ndarray | float = 1.0,
+                         measurement_noise: np.ndarray | float = 1.0) -> np.ndarray:
+    """Steady-state current-estimator Kalman gain for the sampled model.
+
+    The continuous intensities W (state) and V (measurement) are sampled exactly:
+    Q_d = ∫₀^Δt e^{Aτ} W e^{Aᵀτ} dτ (Van Loan), R_d = V/Δt.
+    """
+    _check_observable(model)
+    n, q = model.n, model.q
+    W = np.asarray(process_noise, dtype=float)
+    V = np.asarray(measurement_noise, dtype=float)
+    W = W * np.eye(n) if W.ndim == 0 else (np.diag(W) if W.ndim == 1 else W)
+    V = V * np.eye(q) if V.ndim == 0 else (np.diag(V) if V.ndim == 1 else V)
+    if W.shape != (n, n) or V.shape != (q, q):
+        raise ObserverError(f"Kalman weights must be {n}×{n} and {q}×{q}, got {W.shape} and {V.shape}")
+    if np.any(np.linalg.eigvalsh(0.5 * (V + V.T)) <= 0):
+        raise ObserverError("Kalman measurement-noise intensity must be positive definite")
+    A = model.A
+    blk = np.zeros((2 * n, 2 * n))
+    blk[:n, :n] = -A * dt
+    blk[:n, n:] = W * dt
+    blk[n:, n:] = A.T * dt
+    E = sla.expm(blk)
+    Phi = E[n:, n:].T
+    Qd = Phi @ E[:n, n:]
+    Qd = 0.5 * (Qd + Qd.T)
+    Rd = V / dt
+    try:
+        P = sla.solve_discrete_are(Phi.T, model.C.T, Qd, Rd)  # a-priori covariance
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        raise ObserverError(f"Kalman Riccati equation has no stabilising solution: {exc}") from None
+    C = model.C
+    return P @ C.T @ np.linalg.inv(C @ P @ C.T + Rd)
+
+
+class Observer:
+    """The sampled observer (current estimator) of an augmented model.
+
+    Prediction with the exact zero-order-hold model, then correction with the newest
+    measurement::
+
+        X̄(t_i) = Φ X̂(t_{i−1}) + Γ u̇(t_{i−1}),   X̂(t_i) = X̄(t_i) + L (y(t_i) − C X̄(t_i))
+
+    so the controller at t_i sees y(t_i). With u̇ = 0 and X = [0; y] the update is
+    stationary: no estimation offset.
+
+    Parameters
+    ----------
+    model : LinearModel
+        The augmented model (2.11) (or any model whose state is estimated).
+    L : ndarray, shape (n, q)
+        Current-estimator gain (:func:`discrete_gain`, :func:`discrete_kalman_gain`).
+    dt : float
+        Sampling interval, s.
+    """
+
+    def __init__(self, model: LinearModel, L: np.ndarray, dt: float) -> None:
+        L = np.asarray(L, dtype=float)
+        if L.shape != (model.n, model.q):
+            raise ObserverError(f"observer gain must be {model.n}×{model.q}, got {L.shape}")
+        if not (dt > 0 and np.isfinite(dt)):
+            raise ObserverError(f"observer dt must be positive, got {dt!r}")
+        self.model = model
+        self.L = L
+        self.dt = float(dt)
+        self.Phi, self.Gamma = model.discretize(dt)
+        n = model.n
+        IminusLC = np.eye(n) - L @ model.C
+        # X̂_i = (I − LC)(Φ X̂ + Γ u̇) + L y, precomputed
+        self._A = IminusLC @ self.Phi
+        self._B = IminusLC @ self.Gamma
+        self.xhat = np.zeros(n)
+
+    @property
+    def poles(self) -> np.ndarray:
+        """Continuous-equivalent poles log(eig((I − LC)Φ))/Δt."""
+        z = np.linalg.eigvals(self._A).astype(complex)
+        return np.log(z) / self.dt
+
+    def reset(self, xhat0: np.ndarray) -> None:
+        """Set the estimate, shape (n,)."""
+        self.xhat = np.asarray(xhat0, dtype=float).reshape(self.model.n).copy()
+
+    def update(self, udot_prev: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Advance one interval with the previous input rate (r,) and the new measurement (q,); returns X̂."""
+        self.xhat = self._A @ self.xhat + self._B @ udot_prev + self.L @ y
+        return self.xhat

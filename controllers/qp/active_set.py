@@ -1,0 +1,455 @@
+"""Primal active-set method for the Laguerre MPC QP (thesis §3.2, eqs. 3.1–3.5).
+
+The QP ``min ½xᵀEx + xᵀF  s.t.  Mx ≤ γ`` is first turned into a least-distance
+problem: with the Cholesky factor E = LLᵀ and z = Lᵀx it reads::
+
+    min ½‖z‖² + fᵀz   s.t.   Â z ≤ b,      f = L⁻¹F,  Â = M L⁻ᵀ (rows normalised)
+
+so the Hessian is the identity and the equality-constrained sub-problem on a
+working set W is a range-space solve with the Gram matrix ``P_WW = Â_W Â_Wᵀ``
+(``P = ÂÂᵀ`` is formed once per (E, M) pair and cached, since MPC re-solves
+with the same E and M and a new F, γ every sample).  Each iteration
+
+1. solves the EQP on W: λ_W = −P_WW⁻¹ Â_W g, p = −g − Â_Wᵀλ_W  (g = z + f; this
+   p equals the null-space step −ZZᵀ∇f of (3.1) in the z metric);
+2. if p ≠ 0 takes the longest feasible step ᾱ (3.2) capped at 1 and adds the
+   blocking constraint (3.4–3.5);
+3. if p = 0 tests the multiplier signs (3.3): all λ_W ≥ 0 is optimal, otherwise
+   the constraint with the most negative multiplier leaves W.
+
+Degeneracy: ties in the ratio test go to the smallest index, and after a few
+consecutive zero-length steps the dropping rule switches to Bland's
+smallest-index rule, which rules out cycling.
+
+Feasible start, in this order: the warm start's working set (the EQP point of
+the previous active set, when feasible), the warm start's x when feasible, the
+unconstrained optimum when feasible, otherwise an elastic phase 1 that runs the
+same iteration on ``min ½‖z + f‖² + ρs + ½s²  s.t.  Âz − s ≤ b, s ≥ 0`` from the
+trivially feasible (z₀, s₀ = max violation) and stops as soon as s reaches 0.
+If it ends with s > 0 for a huge ρ the problem is declared infeasible (checked
+against a HiGHS phase-1 LP before saying so).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from scipy.linalg.lapack import dposv as _dposv
+
+from controllers.errors import ProblemError
+from controllers.qp.problem import QP, QPResult, Status, kkt_residuals
+
+__all__ = ["phase1_lp", "solve"]
+
+METHOD = "active_set"
+
+#: scaled KKT residual above which a result is never called optimal (the test-bank bound)
+ACCEPT_TOL = 1e-6
+#: a row whose norm in the z metric is below this (relative) is treated as 0ᵀx ≤ γ
+_ZERO_ROW = 1e-13
+#: relative independence threshold for rows of a warm-start working set
+_DEP_TOL = 1e-9
+#: consecutive zero-length steps after which the dropping rule becomes Bland's
+_BLAND_AFTER = 3
+#: elastic phase-1 penalty growth and number of increases before declaring infeasible
+_RHO_GROWTH = 1e3
+_RHO_TRIES = 3
+_EMPTY = np.zeros(0)
+
+
+class _Factor:
+    """What depends only on (E, M): cached between calls with identical matrices."""
+
+    __slots__ = ("A", "E_bytes", "LT", "Linv", "LinvT", "M_bytes", "P", "elastic", "nonzero", "rnorm")
+
+    def __init__(self, E: np.ndarray, M: np.ndarray) -> None:
+        try:
+            L = np.linalg.cholesky(E)
+        except np.linalg.LinAlgError:
+            raise ProblemError(
+                f"active_set: E ({E.shape[0]}x{E.shape[0]}) is not symmetric positive definite "
+                "(Cholesky failed)"
+            ) from None
+        Linv = np.linalg.inv(L)
+        A = M @ Linv.T
+        rnorm = np.sqrt(np.einsum("ij,ij->i", A, A))
+        big = float(np.max(rnorm, initial=0.0))
+        nonzero = rnorm > _ZERO_ROW * max(big, 1.0)
+        safe = np.where(nonzero, rnorm, 1.0)
+        A = A / safe[:, None]
+        A[~nonzero] = 0.0
+        self.E_bytes = E.tobytes()
+        self.M_bytes = M.tobytes()
+        self.Linv = Linv
+        self.LT = np.ascontiguousarray(L.T)
+        self.LinvT = np.ascontiguousarray(Linv.T)
+        self.A = A
+        self.rnorm = safe
+        self.nonzero = nonzero
+        self.P = A @ A.T
+        self.elastic: tuple[np.ndarray, np.ndarray] | None = None
+
+
+_cache: list[_Factor] = []
+
+
+def _factor(qp: QP) -> _Factor:
+    E, M = qp.E, qp.M
+    if _cache:
+        fac = _cache[0]
+        if (fac.A.shape == M.shape and fac.Linv.shape == E.shape and fac.E_bytes == E.tobytes()
+                and fac.M_bytes == M.tobytes()):
+            return fac
+    fac = _Factor(E, M)
+    _cache[:] = [fac]
+    return fac
+
+
+def _core(A: np.ndarray, P: np.ndarray, b: np.ndarray, c: np.ndarray, w: np.ndarray, W: list[int],
+          max_iter: int, stop_row: int = -1) -> tuple[np.ndarray, list[int], np.ndarray, str, int]:
+    """Primal active set for ``min ½‖w‖² + cᵀw s.t. Aw ≤ b`` from a feasible ``w``.
+
+    Parameters
+    ----------
+    A : ndarray, shape (m, d)
+        Constraint rows.
+    P : ndarray, shape (m, m)
+        Gram matrix ``A Aᵀ``.
+    b : ndarray, shape (m,)
+    c : ndarray, shape (d,)
+    w : ndarray, shape (d,)
+        Feasible start (a modified copy is returned).
+    W : list of int
+        Initial working set: linearly independent rows active at ``w``.
+    max_iter : int
+    stop_row : int
+        Return ``"stopped"`` as soon as this row becomes active (phase 1).
+
+    Returns
+    -------
+    w, W, lam_W, outcome, iterations
+        ``outcome`` is ``"optimal"``, ``"stopped"``, ``"max_iterations"`` or ``"singular"``.
+    """
+    m = A.shape[0]
+    inW = np.zeros(m, dtype=bool)
+    inW[W] = True
+    w = w.copy()
+    r = b - A @ w  # slacks, kept up to date along the steps
+    zero_steps = 0
+    lam = _EMPTY
+    it = 0
+    inf_row = np.full(m, np.inf)
+    while it < max_iter:
+        it += 1
+        g = w + c
+        gmax = float(abs(g).max())
+        if W:
+            Wa = np.array(W)
+            AW = A.take(Wa, 0)
+            _, lam, info = _dposv(P.take(Wa, 0).take(Wa, 1), -(AW @ g))
+            if info != 0:
+                return w, W, lam, "singular", it
+            p = -g - AW.T @ lam
+        else:
+            lam = _EMPTY
+            p = -g
+        pmax = float(abs(p).max())
+        if pmax > 1e-11 * (1.0 + gmax):
+            Ap = A @ p
+            cand = Ap > 1e-12 * pmax
+            cand[inW] = False
+            block = -1
+            alpha = 1.0
+            if cand.any():
+                ratios = np.divide(np.maximum(r, 0.0), Ap, out=inf_row.copy(), where=cand)
+                k = int(ratios.argmin())
+                amin = float(ratios[k])
+                if amin < 1.0:
+                    # Bland's tie break: the smallest index among (near) ties; argmin already
+                    # returns the first minimum, widen it to near ties
+                    block = int(np.flatnonzero(ratios <= amin + 1e-14 * (1.0 + amin))[0])
+                    alpha = amin
+            if block >= 0:
+                w += alpha * p
+                r -= alpha * Ap
+                r[block] = 0.0
+                W.append(block)
+                inW[block] = True
+                zero_steps = zero_steps + 1 if alpha <= 1e-14 else 0
+                if block == stop_row:
+                    return w, W, lam, "stopped", it
+                continue
+            w += p
+            r -= Ap
+            zero_steps = 0
+        # here w minimises the objective on W (either p = 0 or a full step was taken);
+        # lam is also the multiplier at the new w because g + p = −A_Wᵀ lam
+        if not W:
+            return w, W, lam, "optimal", it
+        neg = lam < -1e-10 * (1.0 + gmax)
+        if not neg.any():
+            return w, W, lam, "optimal", it
+        if zero_steps >= _BLAND_AFTER:
+            cand_drop = np.flatnonzero(neg)
+            j = int(cand_drop[np.argmin(np.asarray(W)[cand_drop])])
+        else:
+            j = int(lam.argmin())
+        inW[W[j]] = False
+        del W[j]
+    return w, W, lam, "max_iterations", it
+
+
+def _independent(A: np.ndarray, W: list[int]) -> list[int]:
+    """The rows of W (in order) that are linearly independent of the earlier ones."""
+    if not W:
+        return []
+    R = np.linalg.qr(A[W].T, mode="r")
+    k = min(R.shape)
+    diag = np.abs(np.diag(R)[:k])
+    keep = [W[i] for i in range(k) if diag[i] > _DEP_TOL]
+    return keep
+
+
+def phase1_lp(M: np.ndarray, gamma: np.ndarray) -> tuple[np.ndarray | None, float]:
+    """Minimise the largest violation of ``Mx ≤ γ`` (HiGHS LP).
+
+    Parameters
+    ----------
+    M : ndarray, shape (m, n)
+    gamma : ndarray, shape (m,)
+        Finite right-hand sides.
+
+    Returns
+    -------
+    x : ndarray, shape (n,) or None
+        A minimiser of max(Mx − γ)₊ (``None`` when the LP solver failed).
+    violation : float
+        The minimal largest violation (0 when feasible, ``inf`` on failure).
+    """
+    from scipy.optimize import linprog
+
+    m, n = M.shape
+    if m == 0:
+        return np.zeros(n), 0.0
+    c = np.zeros(n + 1)
+    c[-1] = 1.0
+    A_ub = np.hstack([M, -np.ones((m, 1))])
+    bounds = [(None, None)] * n + [(0, None)]
+    res = linprog(c, A_ub=A_ub, b_ub=gamma, bounds=bounds, method="highs")
+    if res.status != 0 or res.x is None:
+        return None, float("inf")
+    return np.asarray(res.x[:n]), float(res.fun)
+
+
+def _result(qp: QP, x: np.ndarray, lam: np.ndarray, status: Status, it: int, t0: float,
+            active: np.ndarray) -> QPResult:
+    if not np.all(np.isfinite(x)):
+        x = np.zeros(qp.n)
+        status = Status.NUMERICAL_ERROR
+    pr, du, co = kkt_residuals(qp, x, lam)
+    if status == Status.OPTIMAL:
+        fin = qp.gamma[np.isfinite(qp.gamma)]
+        scale = 1.0 + max(float(abs(qp.F).max()), float(abs(fin).max()) if fin.size else 0.0)
+        if max(pr, du, co) > ACCEPT_TOL * scale:
+            status = Status.NUMERICAL_ERROR
+    return QPResult(x, lam, status, it, time.perf_counter() - t0, METHOD, pr, du, co, active)
+
+
+def solve(qp: QP, warm_start: QPResult | np.ndarray | None = None, *, max_iter: int | None = None,
+          feas_tol: float = 1e-9) -> QPResult:
+    """Solve ``qp`` with the primal active-set method.
+
+    Parameters
+    ----------
+    qp : QP
+        ½xᵀEx + xᵀF subject to Mx ≤ γ (rows with γ = +inf are ignored).
+    warm_start : QPResult or ndarray of shape (n,), optional
+        The previous result: its working set ``active`` (and ``x``) seed the start.
+        An array is taken as a primal guess, used when feasible.
+    max_iter : int, optional
+        Iteration limit (working-set changes); default ``10(m + n) + 100``.
+    feas_tol : float
+        Relative feasibility tolerance used to accept a starting point.
+
+    Returns
+    -------
+    QPResult
+        ``active`` is the final working set (original row indices).
+    """
+    t0 = time.perf_counter()
+    n, m = qp.n, qp.m
+    fac = _factor(qp)
+    f = fac.Linv @ qp.F
+    z0 = -f
+    lam_full = np.zeros(m)
+    if max_iter is None:
+        max_iter = 10 * (m + n) + 100
+
+    ws_x: np.ndarray | None = None
+    ws_active: np.ndarray | None = None
+    if isinstance(warm_start, QPResult):
+        if warm_start.x is not None and np.shape(warm_start.x) == (n,) and np.all(np.isfinite(warm_start.x)):
+            ws_x = np.asarray(warm_start.x, dtype=float)
+        if warm_start.active is not None and len(warm_start.active):
+            ws_active = np.asarray(warm_start.active, dtype=int)
+    elif warm_start is not None:
+        arr = np.asarray(warm_start, dtype=float).reshape(-1)
+        if arr.shape != (n,):
+            raise ProblemError(f"active_set: warm_start array must have shape ({n},), got {arr.shape}")
+        if np.all(np.isfinite(arr)):
+            ws_x = arr
+
+    gamma = qp.gamma
+    if np.any(gamma == -np.inf):
+        return _result(qp, qp.unconstrained(), lam_full, Status.INFEASIBLE, 0, t0, np.zeros(0, dtype=int))
+    finite = gamma < np.inf
+    b_all = gamma / fac.rnorm
+    # zero rows: 0 ≤ γ must hold, then they are dropped
+    zero_rows = finite & ~fac.nonzero
+    if zero_rows.any() and np.any(gamma[zero_rows] < -feas_tol * (1.0 + np.max(np.abs(gamma[finite])))):
+        return _result(qp, qp.unconstrained(), lam_full, Status.INFEASIBLE, 0, t0, np.zeros(0, dtype=int))
+    rows = finite & fac.nonzero
+    if rows.all():
+        rows_idx = None
+        A, P, b = fac.A, fac.P, b_all
+    else:
+        rows_idx = np.flatnonzero(rows)
+        A = fac.A[rows_idx]
+        P = fac.P[np.ix_(rows_idx, rows_idx)]
+        b = b_all[rows_idx]
+    mr = A.shape[0]
+    if mr == 0:
+        x = fac.LinvT @ z0
+        return _result(qp, x, lam_full, Status.OPTIMAL, 0, t0, np.zeros(0, dtype=int))
+    ftol = feas_tol * (1.0 + float(abs(b).max()))
+
+    def to_reduced(idx: np.ndarray) -> list[int]:
+        if rows_idx is None:
+            return [int(i) for i in idx if 0 <= i < m]
+        pos = np.full(m, -1)
+        pos[rows_idx] = np.arange(mr)
+        return [int(pos[i]) for i in idx if 0 <= i < m and pos[i] >= 0]
+
+    z: np.ndarray | None = None
+    W: list[int] = []
+    it_total = 0
+    # 1. the previous working set
+    if ws_active is not None:
+        Wc = _independent(A, to_reduced(ws_active))[: A.shape[1]]
+        if Wc:
+            AW = A[Wc]
+            try:
+                lamW = np.linalg.solve(P[np.ix_(Wc, Wc)], -(AW @ f) - b[Wc])
+                zc = -f - AW.T @ lamW
+                if np.all(A @ zc - b <= ftol):
+                    z, W = zc, Wc
+            except np.linalg.LinAlgError:
+                pass
+    # 2. the previous x
+    if z is None and ws_x is not None:
+        zc = fac.LT @ ws_x
+        viol = A @ zc - b
+        if np.all(viol <= ftol):
+            z = zc
+            act = np.flatnonzero(viol >= -ftol)
+            pref = to_reduced(ws_active) if ws_active is not None else []
+            order = [i for i in pref if i in set(act.tolist())] + [i for i in act.tolist() if i not in pref]
+            W = _independent(A, order)[: A.shape[1]]
+    # 3. the unconstrained optimum
+    if z is None:
+        viol = A @ z0 - b
+        if np.all(viol <= ftol):
+            z, W = z0, []
+    # 4. elastic phase 1
+    if z is None:
+        if rows_idx is None:
+            if fac.elastic is None:
+                fac.elastic = _elastic(A, P)
+            elastic = fac.elastic
+        else:
+            elastic = None
+        z, W, it1, infeasible = _phase1(A, P, b, f, z0, ftol, max_iter, elastic)
+        it_total += it1
+        if infeasible:
+            # confirm with an independent LP before declaring infeasibility
+            keep = np.flatnonzero(finite)
+            xf, v = phase1_lp(qp.M[keep], gamma[keep])
+            scale = 1.0 + float(np.max(np.abs(gamma[keep])))
+            if xf is None or v > 1e-9 * scale:
+                x = fac.LinvT @ z
+                return _result(qp, x, lam_full, Status.INFEASIBLE, it_total, t0, np.zeros(0, dtype=int))
+            z = fac.LT @ xf
+            W = []
+        elif z is None:
+            x = fac.LinvT @ z0
+            return _result(qp, x, lam_full, Status.MAX_ITERATIONS, it_total, t0, np.zeros(0, dtype=int))
+
+    w, W, lamW, outcome, it2 = _core(A, P, b, f, z, W, max_iter - it_total)
+    it_total += it2
+    x = fac.LinvT @ w
+    Warr = np.asarray(W, dtype=int)
+    orig = Warr if rows_idx is None else rows_idx[Warr]
+    if outcome == "optimal":
+        if len(W):
+            lam_full[orig] = np.maximum(lamW, 0.0) / fac.rnorm[orig]
+        status = Status.OPTIMAL
+    elif outcome == "max_iterations":
+        status = Status.MAX_ITERATIONS
+    else:
+        status = Status.NUMERICAL_ERROR
+    return _result(qp, x, lam_full, status, it_total, t0, np.sort(orig))
+
+
+def _elastic(A: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Rows and Gram matrix of the elastic phase-1 problem in (z, s)."""
+    mr, d = A.shape
+    A1 = np.zeros((mr + 1, d + 1))
+    A1[:mr, :d] = A
+    A1[:mr, d] = -1.0
+    A1[mr, d] = -1.0
+    P1 = np.ones((mr + 1, mr + 1))
+    P1[:mr, :mr] += P
+    return A1, P1
+
+
+def _phase1(A: np.ndarray, P: np.ndarray, b: np.ndarray, f: np.ndarray, z0: np.ndarray, ftol: float,
+            max_iter: int, elastic: tuple[np.ndarray, np.ndarray] | None = None,
+            ) -> tuple[np.ndarray | None, list[int], int, bool]:
+    """Elastic phase 1: a feasible z and working set, or evidence of infeasibility.
+
+    Returns
+    -------
+    z : ndarray, shape (d,) or None
+        Feasible point (``None`` when the iteration limit was hit); on infeasibility
+        the elastic minimiser (finite).
+    W : list of int
+        Working set valid at z for the original problem.
+    iterations : int
+    infeasible : bool
+    """
+    mr, d = A.shape
+    A1, P1 = elastic if elastic is not None else _elastic(A, P)
+    b1 = np.zeros(mr + 1)
+    b1[:mr] = b
+    viol = A @ z0 - b
+    k = int(np.argmax(viol))
+    w = np.empty(d + 1)
+    w[:d] = z0
+    w[d] = viol[k]
+    rho = 10.0 * (1.0 + float(abs(f).max()) + float(abs(b).max()))
+    c1 = np.zeros(d + 1)
+    c1[:d] = f
+    W = [k]
+    it = 0
+    for _ in range(_RHO_TRIES):
+        c1[d] = rho
+        w, W, _lam, outcome, it1 = _core(A1, P1, b1, c1, w, W, max_iter - it, stop_row=mr)
+        it += it1
+        if outcome == "stopped" or (outcome == "optimal" and w[d] <= ftol):
+            # rows independent in the elastic space stay independent without the s column
+            return w[:d].copy(), [i for i in W if i != mr], it, False
+        if outcome != "optimal":
+            return None, [], it, False
+        rho *= _RHO_GROWTH
+    return w[:d].copy(), [], it, True
