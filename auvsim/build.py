@@ -113,10 +113,10 @@ def _observer_gain(cfg: dict, design) -> np.ndarray:
     if kind == "poles":
         poles = c.get("observer_poles")
         poles = default_poles(design.laguerre.p, aug.n) if poles is None else np.atleast_1d(poles)
-        return discrete_gain(aug, dt, poles)
+        return discrete_gain(aug, dt, poles, plant_model=design.model)
     if kind == "kalman":
         return discrete_kalman_gain(aug, dt, c.get("kalman_process_noise", 1.0),
-                                    c.get("kalman_measurement_noise", 1.0))
+                                    c.get("kalman_measurement_noise", 1.0), plant_model=design.model)
     raise ScenarioError(f'observer must be "poles" or "kalman", got {kind!r}', source=_src(cfg),
                         key="controller.observer")
 
@@ -148,6 +148,7 @@ def _make_cmpc(cfg: dict, plant, spec: RunSpec):
                                                                                     list) else [cons["instants"]],
                                shrink_rate=cons.get("shrink_rate", 0.0),
                                shrink_amplitude=cons.get("shrink_amplitude", 0.0),
+                               shrink_relative=cons.get("shrink_relative", False),
                                amplitude=cons.get("amplitude", "continuous"),
                                output_instants=cons.get("output_instants"))
     qp = cfg.get("qp", {})

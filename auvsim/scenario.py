@@ -49,7 +49,7 @@ SCHEMA: dict[str, dict[str, str]] = {
                    "open_loop_interval": "float", "predicted_steps": "int", "options": "table"},
     "constraints": {"udot_min": "floats", "udot_max": "floats", "u_min": "floats", "u_max": "floats",
                     "y_min": "floats", "y_max": "floats", "instants": "floats", "output_instants": "floats",
-                    "shrink_rate": "float", "shrink_amplitude": "float", "policy": "str", "amplitude": "str"},
+                    "shrink_rate": "float", "shrink_amplitude": "float", "shrink_relative": "bool", "policy": "str", "amplitude": "str"},
     "qp": {"method": "str", "options": "table"},
     "simulation": {"duration": "float", "dt": "float", "setpoint": "tables", "r": "floats",
                    "disturbances": "tables", "noise_std": "floats", "seed": "int"},

@@ -154,7 +154,7 @@ class Trajectory:
             m = {k: (_nan_to_none(v) if isinstance(v, float) or v is None else v) for k, v in m.items()}
             m["name"] = self.names.get("outputs", [f"y{i + 1}"] * (i + 1))[i]
             outputs.append(m)
-        times = self.qp_time[self.qp_solved & (self.qp_iterations > 0)] * 1e6
+        times = self.qp_time[self.qp_solved & (self.qp_time > 0)] * 1e6
         qp = {
             "solves": int(np.count_nonzero(self.qp_solved)),
             "qp_calls": int(times.size),

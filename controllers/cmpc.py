@@ -331,7 +331,7 @@ class CMPCController:
             raise DesignError(f"QP failure policy must be one of {POLICIES}, got {policy!r}")
         self.design = design
         self.dt = float(dt)
-        self.observer = Observer(design.augmented, observer_gain, dt)
+        self.observer = Observer(design.augmented, observer_gain, dt, plant_model=design.model)
         self.constraints = constraints if constraints is not None and constraints.m > 0 else None
         self.method = method or DEFAULT_METHOD
         self.policy = policy

@@ -133,7 +133,7 @@ def output_prediction(design, tau: float) -> tuple[np.ndarray, np.ndarray]:
 
 
 def build_constraints(design, limits: Limits, dt: float, instants: Sequence[float] = (0.0,), *,
-                      shrink_rate: float = 0.0, shrink_amplitude: float = 0.0,
+                      shrink_rate: float = 0.0, shrink_amplitude: float = 0.0, shrink_relative: bool = False,
                       amplitude: str = "continuous", rate_matrices: Sequence[np.ndarray] | None = None,
                       output_instants: Sequence[float] | None = None) -> ConstraintMatrices:
     """Assemble the constraint rows for a CMPC/IMPC design.
@@ -147,7 +147,10 @@ def build_constraints(design, limits: Limits, dt: float, instants: Sequence[floa
     instants : sequence of float
         Future instants τ_i ≥ 0 at which rate and amplitude limits hold, s.
     shrink_rate, shrink_amplitude : float
-        δ₁, δ₂ of (3.32): instant i's limits are tightened by i·δ.
+        δ₁, δ₂ of (3.32): instant i's limits are tightened towards the interior by i·δ.
+    shrink_relative : bool
+        Tighten by i·δ·|limit| instead (δ = 0.01: 1 % per instant). With the extruder's limits
+        (a u̇₂ band 0.004 wide) the absolute reading of δ = 0.01 leaves an empty set.
     amplitude : {"continuous", "sampled"}
         How u(t_i + τ) is predicted (module docstring). ``"sampled"`` needs every τ_i to be
         a multiple of Δt and uses ``rate_matrices`` (the u̇ each fast sample plays).
@@ -207,18 +210,23 @@ def build_constraints(design, limits: Limits, dt: float, instants: Sequence[floa
             R_rate = lag.Lambda(tau)
             R_amp = dt * lag.Lambda0 + lag.Lambda_integral(tau)
         d1, d2 = i * shrink_rate, i * shrink_amplitude
+
+        def tight(v: float, d: float) -> float:
+            return d * abs(v) if shrink_relative else d
+
         for j in range(r):
             if np.isfinite(lim.udot_max[j]):
-                add(R_rate[j], lim.udot_max[j] - d1, zero_u, zero_x, "udot_max", j, tau)
+                add(R_rate[j], lim.udot_max[j] - tight(lim.udot_max[j], d1), zero_u, zero_x, "udot_max", j, tau)
             if np.isfinite(lim.udot_min[j]):
-                add(-R_rate[j], -(lim.udot_min[j] + d1), zero_u, zero_x, "udot_min", j, tau)
+                add(-R_rate[j], -(lim.udot_min[j] + tight(lim.udot_min[j], d1)), zero_u, zero_x, "udot_min", j,
+                    tau)
         for j in range(r):
             e = np.zeros(r)
             e[j] = 1.0
             if np.isfinite(lim.u_max[j]):
-                add(R_amp[j], lim.u_max[j] - d2, -e, zero_x, "u_max", j, tau)
+                add(R_amp[j], lim.u_max[j] - tight(lim.u_max[j], d2), -e, zero_x, "u_max", j, tau)
             if np.isfinite(lim.u_min[j]):
-                add(-R_amp[j], -(lim.u_min[j] + d2), e, zero_x, "u_min", j, tau)
+                add(-R_amp[j], -(lim.u_min[j] + tight(lim.u_min[j], d2)), e, zero_x, "u_min", j, tau)
     if np.any(np.isfinite(lim.y_min)) or np.any(np.isfinite(lim.y_max)):
         ots = output_instants if output_instants is not None else [t for t in taus if t > 0] or [dt]
         for tau in ots:

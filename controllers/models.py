@@ -20,7 +20,7 @@ import scipy.signal as sig
 
 from controllers.errors import ModelError
 
-__all__ = ["LinearModel", "augment", "element_response", "tf2ss"]
+__all__ = ["LinearModel", "augment", "element_response", "sampled_augmented", "tf2ss"]
 
 
 def _as_matrix(name: str, a: object, rows: int | None = None, cols: int | None = None) -> np.ndarray:
@@ -143,6 +143,30 @@ def augment(model: LinearModel) -> LinearModel:
     C = np.zeros((q, n + q))
     C[:, n:] = np.eye(q)
     return LinearModel(A, B, C)
+
+
+def sampled_augmented(model: LinearModel, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """The exact sampled velocity-form model for the runner's staircase input.
+
+    The runner applies u(t_i) = u(t_i − Δt) + Δt·u̇(t_i), held over [t_i, t_i + Δt). With
+    (Φ, Γ) the ZOH pair of the plant model, Δx_{i+1} = Φ Δx_i + Γ Δu_i, so the state
+    X_i = [Δx_i/Δt; y_i] (≈ [ẋ_m; y]) obeys exactly::
+
+        X_{i+1} = [[Φ, 0], [Δt·C Φ, I]] X_i + [[Γ], [Δt·C Γ]] u̇_i,   y_i = [0, I] X_i
+
+    Returns
+    -------
+    Phi_a : ndarray, shape (n + q, n + q)
+    Gamma_a : ndarray, shape (n + q, r)
+    """
+    Phi, Gam = model.discretize(dt)
+    n, q = model.n, model.q
+    Pa = np.zeros((n + q, n + q))
+    Pa[:n, :n] = Phi
+    Pa[n:, :n] = dt * model.C @ Phi
+    Pa[n:, n:] = np.eye(q)
+    Ga = np.vstack([Gam, dt * model.C @ Gam])
+    return Pa, Ga
 
 
 Element = tuple[Sequence[float], Sequence[float]] | None

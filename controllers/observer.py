@@ -32,6 +32,7 @@ __all__ = [
     "discrete_kalman_gain",
     "kalman_gain",
     "observability_rank",
+    "unobservable_modes",
     "place_gain",
 ]
 
@@ -42,27 +43,30 @@ def default_poles(p: float | Sequence[float], n: int) -> np.ndarray:
     return -2.0 * pmax - 0.5 * np.arange(n)
 
 
-def observability_rank(model: LinearModel) -> int:
-    """Numerical rank of the observability matrix of (A, C)."""
+def unobservable_modes(model: LinearModel, tol: float = 1e-9) -> list[complex]:
+    """Eigenvalues λ of A for which [A − λI; C] loses rank (the PBH test), relative tolerance ``tol``."""
     A, C = model.A, model.C
     n = model.n
-    blocks = [C]
-    for _ in range(n - 1):
-        blocks.append(blocks[-1] @ A)
-    O = np.vstack(blocks)
-    s = np.linalg.svd(O, compute_uv=False)
-    return int(np.sum(s > s[0] * max(O.shape) * 1e-12)) if s.size and s[0] > 0 else 0
+    scale = max(np.linalg.norm(A, 2), np.linalg.norm(C, 2), 1e-300)
+    bad = []
+    for lam in np.linalg.eigvals(A):
+        M = np.vstack([A - lam * np.eye(n), C]) / scale
+        smin = np.linalg.svd(M, compute_uv=False)[-1]
+        if smin < tol:
+            bad.append(complex(lam))
+    return bad
+
+
+def observability_rank(model: LinearModel) -> int:
+    """n minus the number of unobservable modes (PBH test; robust where the Krylov matrix is not)."""
+    return model.n - len(unobservable_modes(model))
 
 
 def _check_observable(model: LinearModel) -> None:
-    rank = observability_rank(model)
-    if rank < model.n:
-        # PBH: name the unobservable modes
-        ev, V = np.linalg.eig(model.A)
-        bad = [complex(e) for e, v in zip(ev, V.T, strict=True)
-               if np.linalg.norm(model.C @ v) < 1e-9 * max(1.0, np.linalg.norm(model.C))]
+    bad = unobservable_modes(model)
+    if bad:
         raise ObserverError(
-            f"(A, C) is not observable: observability rank {rank} < {model.n} states; "
+            f"(A, C) is not observable: {len(bad)} of {model.n} modes cannot be seen from the outputs; "
             f"unobservable eigenvalues {np.round(bad, 6).tolist()}"
         )
 
@@ -118,11 +122,25 @@ def kalman_gain(model: LinearModel, process_noise: np.ndarray | float = 1.0,
     return P @ model.C.T @ np.linalg.inv(V)
 
 
-def discrete_gain(model: LinearModel, dt: float, poles: Sequence[float]) -> np.ndarray:
+def _sampled(model: LinearModel, dt: float, plant_model: LinearModel | None):
+    if plant_model is not None:
+        from controllers.models import sampled_augmented
+
+        if plant_model.n + plant_model.q != model.n:
+            raise ObserverError(f"plant model has n + q = {plant_model.n + plant_model.q}, the observed model "
+                                f"{model.n} states")
+        return sampled_augmented(plant_model, dt)
+    return model.discretize(dt)
+
+
+def discrete_gain(model: LinearModel, dt: float, poles: Sequence[float],
+                  plant_model: LinearModel | None = None) -> np.ndarray:
     """Current-estimator gain L (n × q) whose error dynamics (I − LC)Φ have the eigenvalues e^{λΔt}.
 
     This is the exact sampled counterpart of a continuous observer with poles λ: the
-    error of the sampled estimator decays as e^{λ t_i}.
+    error of the sampled estimator decays as e^{λ t_i}. With ``plant_model`` (A_m, B_m, C_m),
+    Φ is the sampled velocity form for the runner's staircase input
+    (:func:`controllers.models.sampled_augmented`), else the ZOH of ``model``.
     """
     poles = np.asarray(poles).reshape(-1)
     if poles.size != model.n:
@@ -130,7 +148,7 @@ def discrete_gain(model: LinearModel, dt: float, poles: Sequence[float]) -> np.n
     if np.any(np.real(poles) >= 0):
         raise ObserverError(f"observer poles must have negative real parts, got {poles.tolist()}")
     _check_observable(model)
-    Phi, _ = model.discretize(dt)
+    Phi, _ = _sampled(model, dt, plant_model)
     zp = np.exp(poles * dt)
     CPhi = model.C @ Phi
     try:
@@ -148,7 +166,8 @@ def discrete_gain(model: LinearModel, dt: float, poles: Sequence[float]) -> np.n
 
 
 def discrete_kalman_gain(model: LinearModel, dt: float, process_noise: np.ndarray | float = 1.0,
-                         measurement_noise: np.ndarray | float = 1.0) -> np.ndarray:
+                         measurement_noise: np.ndarray | float = 1.0,
+                         plant_model: LinearModel | None = None) -> np.ndarray:
     """Steady-state current-estimator Kalman gain for the sampled model.
 
     The continuous intensities W (state) and V (measurement) are sampled exactly:
@@ -172,6 +191,7 @@ def discrete_kalman_gain(model: LinearModel, dt: float, process_noise: np.ndarra
     E = sla.expm(blk)
     Phi = E[n:, n:].T
     Qd = Phi @ E[:n, n:]
+    Phi, _ = _sampled(model, dt, plant_model)
     Qd = 0.5 * (Qd + Qd.T)
     Rd = V / dt
     try:
@@ -201,9 +221,15 @@ class Observer:
         Current-estimator gain (:func:`discrete_gain`, :func:`discrete_kalman_gain`).
     dt : float
         Sampling interval, s.
+    plant_model : LinearModel, optional
+        The plant model (A_m, B_m, C_m) behind an augmented ``model``: the prediction then uses
+        the exact sampled velocity form for the runner's staircase input
+        (:func:`controllers.models.sampled_augmented`) instead of the ZOH of ``model`` (which
+        would assume u ramps over the interval).
     """
 
-    def __init__(self, model: LinearModel, L: np.ndarray, dt: float) -> None:
+    def __init__(self, model: LinearModel, L: np.ndarray, dt: float,
+                 plant_model: LinearModel | None = None) -> None:
         L = np.asarray(L, dtype=float)
         if L.shape != (model.n, model.q):
             raise ObserverError(f"observer gain must be {model.n}×{model.q}, got {L.shape}")
@@ -212,7 +238,7 @@ class Observer:
         self.model = model
         self.L = L
         self.dt = float(dt)
-        self.Phi, self.Gamma = model.discretize(dt)
+        self.Phi, self.Gamma = _sampled(model, dt, plant_model)
         n = model.n
         IminusLC = np.eye(n) - L @ model.C
         # X̂_i = (I − LC)(Φ X̂ + Γ u̇) + L y, precomputed

@@ -490,6 +490,11 @@ class FeedbackLinearizationNMPC:
                 raise DesignError(f"theta must have {len(self.lin.theta)} values, got {th0.shape}")
             self._theta = lambda t: th0
         self.design: CMPCDesign = design(self.lin.brunovsky, p, N, Tp, Q, R, alpha=alpha)
+        # whitening η = L⁻ᵀξ with E = LLᵀ: the QPs are solved in ξ (Hessian I), because E is
+        # ill-conditioned for integrator chains over long horizons (cond ≈ 1e12 for (5.15), Tp = 150)
+        Lc = np.linalg.cholesky(self.design.hessian)
+        self._Linv_T = np.linalg.inv(Lc).T
+        self._build_jacobians()
         lag = self.design.laguerre
         # Δt·Λ(jΔt) for j = 0 … solve_every (the v increments over the hold and one beyond)
         self._steps = np.stack([self.dt * lag.Lambda(j * self.dt) for j in range(solve_every + 1)])
@@ -533,23 +538,69 @@ class FeedbackLinearizationNMPC:
             return np.linalg.solve(b, v - a)
         return self._damped(a, b, v)
 
-    def _predict_u(self, eta: np.ndarray, x: np.ndarray, t: float) -> np.ndarray:
-        """u_j along the Euler-predicted closed loop (5.11), j = 0 … solve_every; shape (k+1, m)."""
-        out = np.empty((self.solve_every + 1, self.lin.m))
+    def _build_jacobians(self) -> None:
+        """Lambdify ∂α/∂x, ∂β/∂x, ∂f/∂x, ∂G/∂x once, for the sensitivities of (5.11)."""
+        lin = self.lin
+        X = sp.Matrix(lin.x)
+        args = (lin.x, lin.theta)
+        n, m = lin.n, lin.m
+        self._Ja = sp.lambdify(args, lin.alpha.jacobian(X), "numpy", cse=True)
+        self._Jf = sp.lambdify(args, lin.f.jacobian(X), "numpy", cse=True)
+        self._Jb = sp.lambdify(args, [lin.beta.diff(xk) for xk in lin.x], "numpy", cse=True)
+        self._JG = sp.lambdify(args, [lin.G.diff(xk) for xk in lin.x], "numpy", cse=True)
+        self._nm = (n, m)
+
+    def _inverse(self, b: np.ndarray) -> np.ndarray:
+        """β⁻¹, or the damped pseudo-inverse when β is singular (never divides by zero)."""
+        if self._beta_ok(b):
+            return np.linalg.inv(b)
+        bb = np.where(np.isfinite(b), b, 0.0)
+        lam = self.damping * max(float(np.linalg.norm(bb, 2)), 1.0)
+        return bb.T @ np.linalg.inv(bb @ bb.T + lam**2 * np.eye(bb.shape[0]))
+
+    def _predict_u(self, eta: np.ndarray, x: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """u_j along the Euler-predicted closed loop (5.11) and ∂u_j/∂η, j = 0 … solve_every.
+
+        Returns
+        -------
+        U : ndarray, shape (k+1, m)
+        dU : ndarray, shape (k+1, m, ΣN)
+        """
+        n, m = self._nm
+        k = self.solve_every
+        ne = eta.size
+        U = np.empty((k + 1, m))
+        dU = np.empty((k + 1, m, ne))
         v = self.v.copy()  # type: ignore[union-attr]
+        S = np.zeros((m, ne))
         xj = x.copy()
-        for j in range(self.solve_every + 1):
-            th = np.asarray(self._theta(t + j * self.dt), dtype=float).reshape(-1)
-            v = v + self._steps[j] @ eta
-            uj = self.law(xj, v, th)
-            out[j] = uj
-            if j < self.solve_every:
-                with np.errstate(all="ignore"):
-                    xj = xj + self.dt * self.lin.rhs(xj, uj, th)
-                if not np.all(np.isfinite(xj)):
-                    out[j + 1:] = np.nan
-                    break
-        return out
+        dx = np.zeros((n, ne))
+        lin = self.lin
+        with np.errstate(all="ignore"):
+            for j in range(k + 1):
+                th = np.asarray(self._theta(t + j * self.dt), dtype=float).reshape(-1)
+                S = S + self._steps[j]
+                v = v + self._steps[j] @ eta
+                a, b = lin.alpha_beta(xj, th)
+                Binv = self._inverse(b)
+                uj = Binv @ (v - a)
+                Jb = np.asarray(self._Jb(xj, th), dtype=float).reshape(n, m, m)
+                D = np.einsum("kij,j->ik", Jb, uj)
+                Ja = np.asarray(self._Ja(xj, th), dtype=float).reshape(m, n)
+                du = Binv @ (S - (Ja + D) @ dx)
+                U[j], dU[j] = uj, du
+                if j < k:
+                    G = np.asarray(lin._fns["G"](xj, th), dtype=float).reshape(n, m)
+                    JG = np.asarray(self._JG(xj, th), dtype=float).reshape(n, n, m)
+                    H = np.einsum("kij,j->ik", JG, uj)
+                    Jf = np.asarray(self._Jf(xj, th), dtype=float).reshape(n, n)
+                    xdot = lin._fns["f"](xj, th)
+                    xj = xj + self.dt * (np.asarray(xdot, dtype=float).reshape(-1) + G @ uj)
+                    dx = dx + self.dt * ((Jf + H) @ dx + G @ du)
+        if not (np.all(np.isfinite(U)) and np.all(np.isfinite(dU))):
+            U = np.where(np.isfinite(U), U, 1e12)
+            dU = np.where(np.isfinite(dU), dU, 0.0)
+        return U, dU
 
     def _solve(self, X: np.ndarray, r: np.ndarray, x: np.ndarray, t: float, a: np.ndarray, b: np.ndarray,
                b_ok: bool) -> tuple[np.ndarray, dict]:
@@ -566,10 +617,11 @@ class FeedbackLinearizationNMPC:
             M = np.vstack([W, -W])
             g = np.concatenate([self.u_max - c, -self.u_min + c])
             keep = np.isfinite(g)
-            res = solve(QP(E, F, M[keep], g[keep]), method=self.qp_method)
-            eta_lin = res.x
+            Li = self._Linv_T
+            res = solve(QP(np.eye(E.shape[0]), Li.T @ F, M[keep] @ Li, g[keep]), method=self.qp_method)
+            eta_lin = Li @ res.x
             info = {"status": str(res.status), "iterations": int(res.iterations), "active": int(np.sum(
-                M[keep] @ res.x >= g[keep] - 1e-9))}
+                M[keep] @ eta_lin >= g[keep] - 1e-9))}
         else:
             eta_lin = d.eta(X, r)
             info = {"status": "singular_beta", "iterations": 0}
@@ -577,48 +629,45 @@ class FeedbackLinearizationNMPC:
             return eta_lin, info
         lo, hi = self.u_min, self.u_max
         fin_lo, fin_hi = np.isfinite(lo), np.isfinite(hi)
+        Li = self._Linv_T
+        Fw = Li.T @ F
+        cache: dict = {}
 
-        def cons(eta: np.ndarray) -> np.ndarray:
-            U = self._predict_u(eta, x, t)
-            U = np.where(np.isfinite(U), U, 1e12)
-            return np.concatenate([(hi - U)[:, fin_hi].ravel(), (U - lo)[:, fin_lo].ravel()])
+        def cons_both(xi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            key = xi.tobytes()
+            if key not in cache:
+                cache.clear()
+                U, dU = self._predict_u(Li @ xi, x, t)
+                g = np.concatenate([(hi - U)[:, fin_hi].ravel(), (U - lo)[:, fin_lo].ravel()])
+                J = np.concatenate([-dU[:, fin_hi, :].reshape(-1, dU.shape[2]),
+                                    dU[:, fin_lo, :].reshape(-1, dU.shape[2])]) @ Li
+                cache[key] = (g, J)
+            return cache[key]
 
-        def cons_jac(eta: np.ndarray) -> np.ndarray:
-            g0 = cons(eta)
-            J = np.empty((g0.size, eta.size))
-            for k in range(eta.size):
-                e = eta.copy()
-                hk = 1e-7 * max(1.0, abs(eta[k]))
-                e[k] += hk
-                J[:, k] = (cons(e) - g0) / hk
-            return J
-
+        xi0 = np.linalg.solve(Li, eta_lin)
         if self.constraint_method == "nonlinear_slsqp":
-            opts = {"maxiter": 100, "ftol": 1e-10} | self.options
-            sol = so.minimize(lambda e: (0.5 * e @ E @ e + F @ e, E @ e + F), eta_lin, jac=True,
-                              method="SLSQP", constraints=[{"type": "ineq", "fun": cons, "jac": cons_jac}],
-                              options=opts)
-            eta = sol.x if np.all(np.isfinite(sol.x)) else eta_lin
+            opts = {"maxiter": 100, "ftol": 1e-12} | self.options
+            sol = so.minimize(lambda e: (0.5 * e @ e + Fw @ e, e + Fw), xi0, jac=True, method="SLSQP",
+                              constraints=[{"type": "ineq", "fun": lambda e: cons_both(e)[0],
+                                            "jac": lambda e: cons_both(e)[1]}], options=opts)
+            eta = Li @ sol.x if np.all(np.isfinite(sol.x)) else eta_lin
             return eta, {"status": "optimal" if sol.success else f"slsqp: {sol.message}",
                          "iterations": int(sol.nit)}
-        # r-algorithm on the exact penalty ½ηᵀEη + Fᵀη + μ Σ max(0, −g(η))
-        mu = float(self.options.get("penalty", 1e3 * max(1.0, float(np.abs(E).max()))))
+        # r-algorithm on the exact penalty ½ξᵀξ + F'ᵀξ + μ Σ max(0, −g(ξ))
+        mu = float(self.options.get("penalty", 1e3 * max(1.0, float(np.abs(Fw).max()))))
         opts = {k: v for k, v in self.options.items() if k != "penalty"}
 
-        def f_and_subgrad(eta: np.ndarray) -> tuple[float, np.ndarray]:
-            g0 = cons(eta)
+        def f_and_subgrad(xi: np.ndarray) -> tuple[float, np.ndarray]:
+            g0, J = cons_both(np.asarray(xi, dtype=float))
             viol = g0 < 0
-            val = 0.5 * eta @ E @ eta + F @ eta - mu * float(np.sum(g0[viol]))
-            grad = E @ eta + F
-            if np.any(viol):
-                grad = grad - mu * cons_jac(eta)[viol].sum(axis=0)
+            val = 0.5 * xi @ xi + Fw @ xi - mu * float(np.sum(g0[viol]))
+            grad = xi + Fw - mu * J[viol].sum(axis=0)
             return float(val), grad
 
-        res = self._shor(f_and_subgrad, eta_lin, **opts)  # type: ignore[misc]
+        res = self._shor(f_and_subgrad, xi0, **opts)  # type: ignore[misc]
         x_opt = getattr(res, "x", res[0] if isinstance(res, tuple) else res)
-        eta = np.asarray(x_opt, dtype=float).reshape(-1)
-        if not np.all(np.isfinite(eta)):
-            eta = eta_lin
+        xi = np.asarray(x_opt, dtype=float).reshape(-1)
+        eta = Li @ xi if np.all(np.isfinite(xi)) else eta_lin
         return eta, {"status": str(getattr(res, "status", "done")), "iterations": int(getattr(res, "iterations", 0))}
 
     def step(self, meas: Measurement, r: np.ndarray) -> Move:

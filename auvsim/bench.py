@@ -1,0 +1,134 @@
+"""Benchmarks behind ``auvsim bench``: medians over repeats, ratios against a baseline of the same run.
+
+These machines are shared and noisy: every figure is a median, and each table has a
+baseline measured in the same process so that the ratios mean something.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+__all__ = ["bench_design", "bench_loop", "bench_qp", "format_result"]
+
+
+def _median_time(fn, repeats: int) -> tuple[float, list[float]]:
+    ts = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        ts.append(time.perf_counter() - t0)
+    return float(np.median(ts)), ts
+
+
+def bench_design(repeats: int = 5) -> dict:
+    """Exact (Gramian) vs Riemann-sum design of the copolymer controller (p = 0.1, N = 3, Tp = 100).
+
+    Goal: exact ≥ 1000× faster and < 5 ms.
+    """
+    from auvsim.plants.copolymer import copolymer_model
+    from auvsim.plants.extruder import extruder_model
+    from controllers.cmpc import design
+    from controllers.cmpc_riemann import riemann_design
+
+    rows = []
+    for name, model, p, N, Tp in (("copolymer", copolymer_model(), 0.1, 3, 100.0),
+                                  ("extruder", extruder_model(), 1 / 15, 3, 150.0)):
+        exact, _ = _median_time(lambda m=model, p=p, N=N, Tp=Tp: design(m, p, N, Tp), max(repeats, 5) * 4)
+        riem, _ = _median_time(lambda m=model, p=p, N=N, Tp=Tp: riemann_design(m, p, N, Tp), max(1, repeats // 3))
+        d = design(model, p, N, Tp)
+        om, ps = riemann_design(model, p, N, Tp)
+        rows.append({"plant": name, "n_states": model.n, "eta": int(d.n_eta), "exact_ms": exact * 1e3,
+                     "riemann_ms": riem * 1e3, "speedup": riem / exact,
+                     "omega_rel_diff": float(np.max(np.abs(om - d.omega)) / np.max(np.abs(d.omega))),
+                     "psi_rel_diff": float(np.max(np.abs(ps - d.psi)) / np.max(np.abs(d.psi)))})
+    return {"design": rows}
+
+
+def _loop_case(name: str, overrides: list[str], repeats: int) -> dict:
+    from auvsim.build import run_config
+    from auvsim.scenario import load_scenario
+
+    cfg = load_scenario(name, overrides)
+    walls, ctrls = [], []
+    traj = None
+    for _ in range(repeats):
+        traj = run_config(cfg)
+        walls.append(traj.meta["wall_time_s"] / traj.n_samples)
+        ctrls.append(traj.meta["controller_time_s"] / traj.n_samples)
+    m = traj.metrics()
+    return {"scenario": name, "samples": traj.n_samples, "step_us": float(np.median(walls) * 1e6),
+            "controller_us": float(np.median(ctrls) * 1e6), "qp_median_us": m["qp"]["median_us"],
+            "qp_calls": m["qp"]["qp_calls"], "sim_seconds": float(traj.t[-1]),
+            "controller_us_per_sim_s": float(np.median(ctrls) * traj.n_samples / max(traj.t[-1], 1e-9) * 1e6)}
+
+
+def bench_loop(repeats: int = 3) -> dict:
+    """µs per closed-loop step on the extruder, unconstrained and constrained (goals ≤ 30 and ≤ 150 µs),
+    plus the IMPC, vehicle and NMPC loops when those are present."""
+    rows = [_loop_case("extruder_cmpc_case2", [], repeats), _loop_case("extruder_cmpc_case6", [], repeats)]
+    base = rows[0]["step_us"]
+    for r in rows:
+        r["ratio_to_unconstrained"] = r["step_us"] / base
+    out = {"loop": rows}
+    try:
+        from auvsim.bench_impc import bench_impc
+    except ImportError:
+        pass
+    else:
+        out["impc"] = bench_impc(repeats=repeats)
+    try:
+        from auvsim.bench_extra import bench_extra_loops
+    except ImportError:
+        pass
+    else:
+        out.update(bench_extra_loops(repeats=repeats))
+    return out
+
+
+def bench_qp(repeats: int = 3) -> dict:
+    """The thesis's §3.6 comparison: closed-loop run time per method relative to unconstrained,
+    SISO and MIMO, plus per-QP statistics on the QPs captured from the thesis scenarios."""
+    from auvsim.qp_bench import run_qp_bench
+
+    return run_qp_bench(repeats=repeats)
+
+
+def bench_envs(repeats: int = 1) -> dict:
+    """IMPC vs a tuned PID vs a random policy on the dm_control REMUS tasks."""
+    from auvsim.envs.bench import run_env_bench
+
+    return run_env_bench(repeats=repeats)
+
+
+def bench_peers(plant: str | None = None, repeats: int = 1) -> dict:
+    """CMPC vs discrete MPC, do-mpc and python-control (issue 8)."""
+    from auvsim.peers import run_peer_bench
+
+    return run_peer_bench(plant=plant, repeats=repeats)
+
+
+def _table(rows: list[dict], cols: list[str]) -> str:
+    def f(v):
+        if isinstance(v, float):
+            return f"{v:.4g}"
+        return str(v)
+
+    widths = [max(len(c), *(len(f(r.get(c, ""))) for r in rows)) for c in cols]
+    lines = ["  ".join(c.rjust(w) for c, w in zip(cols, widths, strict=True)),
+             "  ".join("-" * w for w in widths)]
+    lines += ["  ".join(f(r.get(c, "")).rjust(w) for c, w in zip(cols, widths, strict=True)) for r in rows]
+    return "\n".join(lines)
+
+
+def format_result(what: str, result: dict) -> str:
+    """A human-readable rendering of a bench result."""
+    parts = []
+    for key, rows in result.items():
+        if isinstance(rows, list) and rows and isinstance(rows[0], dict):
+            cols = list(dict.fromkeys(k for r in rows for k in r if not isinstance(r[k], list | dict)))
+            parts.append(f"[{what}: {key}]\n" + _table(rows, cols))
+        else:
+            parts.append(f"[{what}: {key}] {rows}")
+    return "\n\n".join(parts)

@@ -1,0 +1,332 @@
+"""The ``auvsim`` command line: run | list | show | design | sweep | bench | validate.
+
+Every command that prints a table takes ``--json`` for one machine-readable object.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from auvsim.errors import AuvsimError, SimulationError
+from controllers.errors import ControllersError
+
+os.environ.setdefault("MUJOCO_GL", "disable")
+
+#: `auvsim run` with no scenario runs the REMUS 10 m dive mission (falls back to the extruder
+#: when the vehicle is not available in this build)
+DEFAULT_SCENARIO = "remus_impc_dive10"
+FALLBACK_SCENARIO = "extruder_cmpc_case2"
+
+
+def _json_default(o):
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, np.generic):
+        return o.item()
+    return str(o)
+
+
+def _print_json(obj) -> None:
+    print(json.dumps(obj, indent=2, default=_json_default))
+
+
+class Progress:
+    """A one-line progress bar on stderr, shown only for runs longer than a second."""
+
+    def __init__(self, label: str, enabled: bool = True) -> None:
+        self.label = label
+        self.enabled = enabled and sys.stderr.isatty() or os.environ.get("AUVSIM_PROGRESS") == "1"
+        self.t0 = time.perf_counter()
+        self.shown = False
+        self.last = 0.0
+
+    def __call__(self, k: int, K: int) -> None:
+        if not self.enabled:
+            return
+        now = time.perf_counter()
+        if now - self.t0 < 1.0 or (now - self.last < 0.1 and k < K):
+            return
+        self.last = now
+        frac = k / K
+        bar = "#" * int(30 * frac)
+        eta = (now - self.t0) * (1 - frac) / max(frac, 1e-9)
+        sys.stderr.write(f"\r{self.label} [{bar:<30}] {100 * frac:5.1f} %  eta {eta:5.1f} s")
+        sys.stderr.flush()
+        self.shown = True
+
+    def close(self) -> None:
+        if self.shown:
+            sys.stderr.write("\n")
+            sys.stderr.flush()
+
+
+def _fmt(v, digits: int = 4) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, float):
+        return f"{v:.{digits}g}"
+    return str(v)
+
+
+def _metrics_table(name: str, metrics: dict) -> str:
+    lines = [f"scenario {name}", ""]
+    head = f"{'output':<22}{'rise [s]':>10}{'settle [s]':>12}{'overshoot %':>13}{'IAE':>12}{'final err':>12}"
+    lines += [head, "-" * len(head)]
+    for o in metrics["outputs"]:
+        lines.append(f"{o['name'][:21]:<22}{_fmt(o['rise_time']):>10}{_fmt(o['settling_time']):>12}"
+                     f"{_fmt(o['overshoot']):>13}{_fmt(o['iae']):>12}{_fmt(o['final_error']):>12}")
+    if metrics["constraints"]:
+        lines += ["", "largest limit violation: " + ", ".join(f"{k} {v:.3g}" for k, v in metrics["constraints"].items())]
+    qp = metrics["qp"]
+    if qp["solves"]:
+        lines += ["", f"QP: {qp['solves']} solves ({qp['qp_calls']} needed the solver), median {qp['median_us']:.1f} µs, "
+                      f"p99 {qp['p99_us']:.1f} µs, {qp['failures']} failures"]
+    return "\n".join(lines)
+
+
+def _load(name: str | None, overrides: list[str]):
+    from auvsim.scenario import load_scenario, resolve_path
+
+    if name is None:
+        try:
+            resolve_path(DEFAULT_SCENARIO)
+            name = DEFAULT_SCENARIO
+        except AuvsimError:
+            name = FALLBACK_SCENARIO
+    return load_scenario(name, overrides)
+
+
+def cmd_run(args) -> int:
+    from auvsim.build import run_config
+
+    cfg = _load(args.scenario, args.set or [])
+    out_cfg = cfg.get("output", {})
+    record = args.record or out_cfg.get("record")
+    plot = args.plot or out_cfg.get("plot")
+    out_dir = Path(args.out or out_cfg.get("dir", "out"))
+    if record:
+        from auvsim.recording import check_writable
+
+        check_writable(record)
+    if plot:
+        from auvsim.recording import check_writable
+
+        check_writable(plot)
+    prog = Progress(cfg["name"], enabled=not args.json)
+    err: SimulationError | None = None
+    try:
+        traj = run_config(cfg, progress=prog, partial_dir=out_dir)
+    except SimulationError as exc:
+        err = exc
+        traj = exc.trajectory
+    finally:
+        prog.close()
+    if traj is not None and traj.n_samples:
+        if args.out or out_cfg.get("save", False):
+            traj.save(out_dir / f"{cfg['name']}.npz")
+        if record:
+            from auvsim.recording import record_trajectory
+
+            record_trajectory(traj, record)
+        if plot:
+            from auvsim.plotting import plot_trajectory
+
+            plot_trajectory(traj, plot)
+    if err is not None:
+        print(f"auvsim run: {err}", file=sys.stderr)
+        return 3
+    metrics = traj.metrics()
+    if args.json:
+        _print_json({"scenario": cfg["name"], **metrics})
+    else:
+        print(_metrics_table(cfg["name"], metrics))
+    return 0
+
+
+def cmd_list(args) -> int:
+    from auvsim.scenario import list_scenarios, load_scenario
+
+    rows = []
+    for n in list_scenarios():
+        try:
+            desc = load_scenario(n).get("description", "")
+        except AuvsimError as exc:
+            desc = f"(invalid: {exc})"
+        rows.append({"name": n, "description": desc})
+    if args.json:
+        _print_json(rows)
+    else:
+        w = max(len(r["name"]) for r in rows) if rows else 10
+        for r in rows:
+            print(f"{r['name']:<{w}}  {r['description'][:100]}")
+    return 0
+
+
+def cmd_show(args) -> int:
+    cfg = _load(args.scenario, args.set or [])
+    _print_json(cfg)
+    return 0
+
+
+def cmd_design(args) -> int:
+    from auvsim.build import build, controller_summary
+
+    cfg = _load(args.scenario, args.set or [])
+    summary = controller_summary(build(cfg))
+    if args.json:
+        _print_json(summary)
+        return 0
+    np.set_printoptions(precision=5, suppress=False, linewidth=140)
+    print(f"scenario {cfg['name']}")
+    if "laguerre" not in summary:
+        _print_json(summary)
+        return 0
+    m, lg = summary["model"], summary["laguerre"]
+    print(f"model: n = {m['n']} states, r = {m['r']} inputs, q = {m['q']} outputs; augmented n + q = {m['n'] + m['q']}")
+    print(f"Laguerre: p = {lg['p']}, N = {lg['N']}, Tp = {lg['Tp']}, alpha = {lg['alpha']}")
+    print(f"\nOmega ({len(summary['omega'])}×{len(summary['omega'])}, cond {summary['omega_condition']:.3g}):")
+    print(np.array(summary["omega"]))
+    print("\nPsi:")
+    print(np.array(summary["psi"]))
+    if "observer_gain" in summary:
+        print("\nobserver gain L (sampled current estimator):")
+        print(np.array(summary["observer_gain"]))
+        print("observer poles (continuous equivalent):", np.round([complex(*e) for e in summary["observer_poles"]], 4))
+    print("\nunconstrained closed-loop eigenvalues:", np.round([complex(*e) for e in summary["closed_loop_eigenvalues"]], 5))
+    print("stable:", summary["stable"])
+    print(f"constraint rows: {summary['constraints']['rows']}")
+    return 0
+
+
+def cmd_bench(args) -> int:
+    from auvsim import bench
+
+    fn = {"design": bench.bench_design, "loop": bench.bench_loop, "qp": bench.bench_qp,
+          "envs": bench.bench_envs, "peers": bench.bench_peers}[args.what]
+    kwargs = {}
+    if args.what == "peers" and args.plant:
+        kwargs["plant"] = args.plant
+    if args.repeats:
+        kwargs["repeats"] = args.repeats
+    result = fn(**kwargs)
+    if args.json:
+        _print_json(result)
+    else:
+        print(bench.format_result(args.what, result))
+    return 0
+
+
+def cmd_validate(args) -> int:
+    from auvsim.remus.validate import format_table, validate
+
+    result = validate(names=args.manoeuvre or None)
+    if args.json:
+        _print_json(result)
+    else:
+        print(format_table(result))
+    return 0
+
+
+def cmd_sweep(args) -> int:
+    from auvsim.sweep import parse_vary, run_sweep
+
+    if args.plot:
+        from auvsim.recording import check_writable
+
+        check_writable(args.plot)
+    vary = parse_vary(args.vary, scenario=args.scenario, base_overrides=args.set or [])
+    rows = run_sweep(args.scenario, vary, workers=args.workers, record_dir=args.record_dir,
+                     base_overrides=args.set or [])
+    if args.plot:
+        from auvsim.plotting import plot_sweep
+
+        plot_sweep([r["trajectory"] for r in rows], [r["label"] for r in rows], args.plot,
+                   title=args.scenario)
+    if args.json:
+        _print_json({"scenario": args.scenario,
+                     "runs": [{"overrides": r["overrides"], "label": r["label"], **r["metrics"]} for r in rows]})
+        return 0
+    q = len(rows[0]["metrics"]["outputs"]) if rows else 0
+    head = f"{'run':<28}" + "".join(f"{'rise y' + str(i + 1):>10}{'IAE y' + str(i + 1):>10}" for i in range(q))
+    print(head)
+    print("-" * len(head))
+    for r in rows:
+        cells = "".join(f"{_fmt(o['rise_time']):>10}{_fmt(o['iae']):>10}" for o in r["metrics"]["outputs"])
+        print(f"{r['label'][:27]:<28}{cells}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="auvsim", description=__doc__.splitlines()[0])
+    sub = ap.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("run", help="run a scenario (default: the REMUS 10 m dive)")
+    p.add_argument("scenario", nargs="?", help="a shipped name (auvsim list) or a .toml path")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a key, e.g. controller.p=0.1")
+    p.add_argument("--json", action="store_true", help="print one JSON object with the metrics")
+    p.add_argument("--out", metavar="DIR", help="save the trajectory as DIR/<scenario>.npz")
+    p.add_argument("--record", metavar="PATH.rrd", help="write a headless Rerun recording")
+    p.add_argument("--plot", metavar="PATH.png", help="write the thesis-style figure")
+    p.set_defaults(fn=cmd_run)
+
+    p = sub.add_parser("list", help="list the shipped scenarios")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(fn=cmd_list)
+
+    p = sub.add_parser("show", help="print a scenario's resolved configuration")
+    p.add_argument("scenario", nargs="?")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE")
+    p.set_defaults(fn=cmd_show)
+
+    p = sub.add_parser("design", help="Laguerre set-up, Ω, Ψ, observer gain, closed-loop eigenvalues")
+    p.add_argument("scenario", nargs="?")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(fn=cmd_design)
+
+    p = sub.add_parser("sweep", help="run a scenario over a grid of values in parallel")
+    p.add_argument("scenario")
+    p.add_argument("--vary", action="append", required=True, metavar="KEY=V1,V2,...")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE")
+    p.add_argument("--workers", type=int, default=1)
+    p.add_argument("--json", action="store_true")
+    p.add_argument("--plot", metavar="PATH.png")
+    p.add_argument("--record-dir", metavar="DIR", help="one recording per run")
+    p.set_defaults(fn=cmd_sweep)
+
+    p = sub.add_parser("bench", help="benchmarks (medians; ratios against a baseline of the same run)")
+    p.add_argument("what", choices=["design", "loop", "qp", "envs", "peers"])
+    p.add_argument("--json", action="store_true")
+    p.add_argument("--repeats", type=int)
+    p.add_argument("--plant", choices=["extruder", "tanks", "copolymer"])
+    p.set_defaults(fn=cmd_bench)
+
+    p = sub.add_parser("validate", help="the MuJoCo REMUS against the independent reference ODE")
+    p.add_argument("target", choices=["remus"])
+    p.add_argument("--manoeuvre", action="append", help="run only these (default: all)")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(fn=cmd_validate)
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.fn(args) or 0)
+    except (AuvsimError, ControllersError) as exc:
+        print(f"auvsim {args.command}: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"auvsim {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,263 @@
+"""Primal-dual interior point with Mehrotra's predictor-corrector (thesis §3.3, eqs. 3.6–3.17).
+
+With slacks t ≥ 0 the KKT conditions (3.8) of ``min ½xᵀEx + xᵀF s.t. Mx ≤ γ`` are (3.9)::
+
+    r_d = Ex + F + Mᵀλ = 0,   r_p = Mx − γ + t = 0,   TΛe = 0,   (t, λ) ≥ 0.
+
+Each iteration solves the Newton system (3.10) twice with one Cholesky factor of
+the reduced (normal) matrix ``K = E + Mᵀ(Λ/T)M`` (3.17): once for the affine
+(predictor) direction, once for the centring-corrector direction with
+σ = (μ_aff/μ)³ (3.13) and the second-order term ΔTΔΛe (3.14). The step goes to
+a fraction 0.995 of the way to the boundary of (t, λ) ≥ 0 (3.11, 3.16).
+
+One step length is used for primal and dual variables: in a QP the dual residual
+``Ex + Mᵀλ + F`` couples x and λ, so the separate lengths of (3.16), exact for
+LPs, would spoil the Newton decrease of r_d.
+
+Rows with γ = +inf are dropped. Termination (the 1e-8 of §3.3): ‖r_d‖∞ ≤ tol·(1+‖F‖∞),
+‖r_p‖∞ ≤ tol·(1+‖γ‖∞), μ ≤ tol. Infeasibility: a Farkas certificate y = λ/‖λ‖₁ ≥ 0 with
+Mᵀy ≈ 0 and γᵀy < 0 appears as λ diverges; when the iteration stalls or hits its
+limit without one, a phase-1 LP decides between ``"infeasible"`` and
+``"numerical_error"`` / ``"max_iterations"``.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from scipy.linalg.lapack import dpotrf, dpotrs
+
+from controllers.errors import ProblemError
+from controllers.qp.problem import QP, QPResult, Status, kkt_residuals
+
+__all__ = ["solve"]
+
+METHOD = "pdip"
+
+#: scaled KKT residual above which a result is never called optimal (the test-bank bound)
+ACCEPT_TOL = 1e-6
+
+
+def _result(qp: QP, x: np.ndarray, lam: np.ndarray, status: Status, it: int, t0: float,
+            active: np.ndarray) -> QPResult:
+    if not np.all(np.isfinite(x)):
+        x = qp.unconstrained()
+        lam = np.zeros(qp.m)
+        status = Status.NUMERICAL_ERROR
+    lam = np.where(np.isfinite(lam), lam, 0.0)
+    pr, du, co = kkt_residuals(qp, x, lam)
+    if status == Status.OPTIMAL:
+        fin = qp.gamma[np.isfinite(qp.gamma)]
+        scale = 1.0 + max(float(abs(qp.F).max()), float(abs(fin).max()) if fin.size else 0.0)
+        if max(pr, du, co) > ACCEPT_TOL * scale:
+            status = Status.NUMERICAL_ERROR
+    return QPResult(x, lam, status, it, time.perf_counter() - t0, METHOD, pr, du, co, active)
+
+
+def _max_step(v: np.ndarray, dv: np.ndarray) -> float:
+    """Largest α ∈ (0, 1] with v + α·dv ≥ 0 (v > 0)."""
+    neg = dv < 0.0
+    if not neg.any():
+        return 1.0
+    return min(1.0, float(np.min(-v[neg] / dv[neg])))
+
+
+def solve(qp: QP, warm_start: QPResult | np.ndarray | None = None, *, tol: float = 1e-8,
+          max_iter: int = 100, step_fraction: float = 0.995, polish: bool = True) -> QPResult:
+    """Solve ``qp`` with Mehrotra's predictor-corrector interior point method.
+
+    Parameters
+    ----------
+    qp : QP
+        ½xᵀEx + xᵀF subject to Mx ≤ γ.
+    warm_start : QPResult or ndarray of shape (n,), optional
+        Its x is used as the primal starting point (interior point methods gain
+        little from warm starts; slacks and multipliers are re-centred).
+    tol : float
+        Relative tolerance on r_d, r_p and μ.
+    max_iter : int
+        Newton iteration limit.
+    step_fraction : float
+        Fraction of the step to the boundary, in (0, 1).
+    polish : bool
+        After convergence, re-solve the equality QP on the identified active rows (λᵢ > tᵢ)
+        and keep it when it is feasible, dual feasible and has smaller KKT residuals: the
+        1e-8 stopping test leaves x off by O(√μ) when a constraint is weakly active.
+
+    Returns
+    -------
+    QPResult
+        ``active`` lists the rows with λᵢ > tᵢ at the end.
+    """
+    t0 = time.perf_counter()
+    if not 0.0 < step_fraction < 1.0:
+        raise ProblemError(f"pdip: step_fraction must be in (0, 1), got {step_fraction}")
+    n, m = qp.n, qp.m
+    E, F = qp.E, qp.F
+    Lc, info = dpotrf(E, lower=1)
+    if info != 0:
+        raise ProblemError(f"pdip: E ({n}x{n}) is not symmetric positive definite (Cholesky failed)")
+    lam_full = np.zeros(m)
+    no_active = np.zeros(0, dtype=int)
+    x_unc = -dpotrs(Lc, F, lower=1)[0]
+    if np.any(qp.gamma == -np.inf):
+        return _result(qp, x_unc, lam_full, Status.INFEASIBLE, 0, t0, no_active)
+    keep = np.flatnonzero(qp.gamma < np.inf)
+    G = qp.M[keep]
+    h = qp.gamma[keep]
+    mk = G.shape[0]
+    if mk == 0:
+        return _result(qp, x_unc, lam_full, Status.OPTIMAL, 0, t0, no_active)
+
+    x = x_unc
+    if isinstance(warm_start, QPResult):
+        if np.shape(warm_start.x) == (n,) and np.all(np.isfinite(warm_start.x)):
+            x = np.asarray(warm_start.x, dtype=float).copy()
+    elif warm_start is not None:
+        arr = np.asarray(warm_start, dtype=float).reshape(-1)
+        if arr.shape != (n,):
+            raise ProblemError(f"pdip: warm_start array must have shape ({n},), got {arr.shape}")
+        if np.all(np.isfinite(arr)):
+            x = arr.copy()
+
+    scale_d = 1.0 + float(abs(F).max())
+    scale_p = 1.0 + float(abs(h).max())
+    GT = G.T
+
+    def newton(lam: np.ndarray, t: np.ndarray, rd: np.ndarray, rp: np.ndarray, rc: np.ndarray, Kc: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(3.17): solve the reduced system for (dx, dλ, dt) given the three right-hand sides."""
+        v = (lam * rp - rc) / t
+        dx = dpotrs(Kc, -rd - GT @ v, lower=1)[0]
+        Gdx = G @ dx
+        dlam = lam / t * Gdx + v
+        dt = -rp - Gdx
+        return dx, dlam, dt
+
+    def factor(lam: np.ndarray, t: np.ndarray) -> np.ndarray | None:
+        K = E + GT @ ((lam / t)[:, None] * G)
+        Kc, inf = dpotrf(K, lower=1)
+        return Kc if inf == 0 else None
+
+    # starting point (Nocedal & Wright §16.6): one affine step from t = λ = 1, then push away from 0
+    lam = np.ones(mk)
+    t = np.ones(mk)
+    rd = E @ x + F + GT @ lam
+    rp = G @ x - h + t
+    Kc = factor(lam, t)
+    if Kc is None:
+        return _result(qp, x_unc, lam_full, Status.NUMERICAL_ERROR, 0, t0, no_active)
+    _, dlam, dt = newton(lam, t, rd, rp, lam * t, Kc)
+    t = np.maximum(1.0, np.abs(t + dt))
+    lam = np.maximum(1.0, np.abs(lam + dlam))
+
+    status = Status.MAX_ITERATIONS
+    best = (np.inf, x.copy(), lam.copy())
+    stall = 0
+    it = 0
+    for it in range(1, max_iter + 1):  # noqa: B007 - it is reported
+        rd = E @ x + F + GT @ lam
+        rp = G @ x - h + t
+        mu = float(t @ lam) / mk
+        nd = float(abs(rd).max()) / scale_d
+        npr = float(abs(rp).max()) / scale_p
+        if nd <= tol and npr <= tol and mu <= tol:
+            status = Status.OPTIMAL
+            break
+        merit = max(nd, npr, mu)
+        if merit < 0.5 * best[0]:
+            best = (merit, x.copy(), lam.copy())
+            stall = 0
+        else:
+            stall += 1
+        # λ diverging along y = λ/‖λ‖₁ with γᵀy < 0 suggests a Farkas certificate (Gᵀy = 0, hᵀy < 0);
+        # stop and let the phase-1 LP below decide
+        lsum = float(lam.sum())
+        if lsum > 1e8 * scale_d and float(h @ lam) < 0.0:
+            status = Status.INFEASIBLE
+            break
+        if stall > 15:
+            status = Status.NUMERICAL_ERROR
+            break
+        Kc = factor(lam, t)
+        if Kc is None:
+            status = Status.NUMERICAL_ERROR
+            break
+        # predictor
+        _, dl_a, dt_a = newton(lam, t, rd, rp, t * lam, Kc)
+        a_aff = min(_max_step(t, dt_a), _max_step(lam, dl_a))
+        mu_aff = float((t + a_aff * dt_a) @ (lam + a_aff * dl_a)) / mk
+        sigma = (mu_aff / mu) ** 3
+        # corrector (3.14) combined with the predictor (3.15)
+        rc = t * lam + dt_a * dl_a - sigma * mu
+        dx, dl, dt = newton(lam, t, rd, rp, rc, Kc)
+        alpha = min(1.0, step_fraction * min(_max_step(t, dt), _max_step(lam, dl)))
+        x = x + alpha * dx
+        t = t + alpha * dt
+        lam = lam + alpha * dl
+        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(lam))):
+            status = Status.NUMERICAL_ERROR
+            break
+        np.maximum(t, 1e-300, out=t)
+        np.maximum(lam, 1e-300, out=lam)
+
+    if status != Status.OPTIMAL:
+        if not np.all(np.isfinite(x)):
+            x, lam = best[1], best[2]
+        from controllers.qp.active_set import phase1_lp
+
+        _, viol = phase1_lp(G, h)
+        if np.isfinite(viol) and viol > 1e-9 * scale_p:
+            status = Status.INFEASIBLE
+        elif status == Status.INFEASIBLE:
+            status = Status.NUMERICAL_ERROR
+        if status == Status.INFEASIBLE:
+            return _result(qp, x, lam_full, status, it, t0, no_active)
+    act = lam > t
+    if polish:
+        x, lam = _polish(E, F, G, h, Lc, x, lam, act, scale_p)
+    lam_full[keep] = lam
+    return _result(qp, x, lam_full, status, it, t0, keep[act])
+
+
+def _polish(E: np.ndarray, F: np.ndarray, G: np.ndarray, h: np.ndarray, Lc: np.ndarray, x: np.ndarray,
+            lam: np.ndarray, act: np.ndarray, scale_p: float) -> tuple[np.ndarray, np.ndarray]:
+    """Solve the equality QP on the rows the interior point identified as active.
+
+    Accepted only when the polished point is feasible with nonnegative multipliers and a
+    smaller KKT error than the interior iterate (a weakly active row, λᵢ ≈ tᵢ ≈ 0, is
+    harmless either way); otherwise the interior iterate is returned unchanged.
+
+    Returns
+    -------
+    x : ndarray, shape (n,)
+    lam : ndarray, shape (mk,)
+    """
+    idx = np.flatnonzero(act)
+    Einv_F = dpotrs(Lc, F, lower=1)[0]
+    if idx.size:
+        GA = G[idx]
+        Einv_GAT = dpotrs(Lc, GA.T, lower=1)[0].reshape(GA.shape[1], idx.size)
+        S = GA @ Einv_GAT
+        rhs = -(GA @ Einv_F) - h[idx]
+        lamA = np.linalg.lstsq(S, rhs, rcond=1e-12)[0]
+        xp = -Einv_F - Einv_GAT @ lamA
+    else:
+        lamA = np.zeros(0)
+        xp = -Einv_F
+    if not np.all(np.isfinite(xp)):
+        return x, lam
+    if lamA.size and float(lamA.min()) < -1e-9 * (1.0 + float(abs(lamA).max())):
+        return x, lam
+    if float((G @ xp - h).max()) > 1e-10 * scale_p:
+        return x, lam
+    lp = np.zeros_like(lam)
+    lp[idx] = np.maximum(lamA, 0.0)
+
+    def err(xx: np.ndarray, ll: np.ndarray) -> float:
+        s = G @ xx - h
+        return max(float(abs(E @ xx + F + G.T @ ll).max()), float(np.maximum(s, 0.0).max()),
+                   float(abs(ll * s).max()))
+
+    return (xp, lp) if err(xp, lp) <= err(x, lam) else (x, lam)
