@@ -79,6 +79,12 @@ def bench_loop(repeats: int = 3) -> dict:
     else:
         out["impc"] = bench_impc(repeats=repeats)
     try:
+        from auvsim.remus.vehicle import bench_vehicle
+    except ImportError:
+        pass
+    else:
+        out["vehicle_bare"] = bench_vehicle()
+    try:
         from auvsim.bench_extra import bench_extra_loops
     except ImportError:
         pass

@@ -132,9 +132,12 @@ def cmd_run(args) -> int:
         if args.out or out_cfg.get("save", False):
             traj.save(out_dir / f"{cfg['name']}.npz")
         if record:
-            from auvsim.recording import record_trajectory
+            from auvsim.recording import record_partial, record_trajectory
 
-            record_trajectory(traj, record)
+            if err is not None:
+                record_partial(err, record)
+            else:
+                record_trajectory(traj, record)
         if plot:
             from auvsim.plotting import plot_trajectory
 
@@ -241,26 +244,36 @@ def cmd_sweep(args) -> int:
         from auvsim.recording import check_writable
 
         check_writable(args.plot)
-    vary = parse_vary(args.vary, scenario=args.scenario, base_overrides=args.set or [])
+    if args.vary:
+        vary = parse_vary(args.vary)
+    else:
+        from auvsim.sweep import scenario_sweep
+
+        vary = scenario_sweep(args.scenario)
     rows = run_sweep(args.scenario, vary, workers=args.workers, record_dir=args.record_dir,
-                     base_overrides=args.set or [])
+                     base=args.set or [])
+    rows_ok = [r for r in rows if r.get("metrics") is not None]
     if args.plot:
         from auvsim.plotting import plot_sweep
 
-        plot_sweep([r["trajectory"] for r in rows], [r["label"] for r in rows], args.plot,
+        plot_sweep([r["trajectory"] for r in rows_ok], [r["label"] for r in rows_ok], args.plot,
                    title=args.scenario)
     if args.json:
         _print_json({"scenario": args.scenario,
-                     "runs": [{"overrides": r["overrides"], "label": r["label"], **r["metrics"]} for r in rows]})
-        return 0
-    q = len(rows[0]["metrics"]["outputs"]) if rows else 0
+                     "runs": [{"overrides": r["overrides"], "label": r["label"], "error": r.get("error"),
+                               **(r["metrics"] or {})} for r in rows]})
+        return 0 if len(rows_ok) == len(rows) else 3
+    q = len(rows_ok[0]["metrics"]["outputs"]) if rows_ok else 0
     head = f"{'run':<28}" + "".join(f"{'rise y' + str(i + 1):>10}{'IAE y' + str(i + 1):>10}" for i in range(q))
     print(head)
     print("-" * len(head))
     for r in rows:
+        if r.get("metrics") is None:
+            print(f"{r['label'][:27]:<28}  failed: {r.get('error')}")
+            continue
         cells = "".join(f"{_fmt(o['rise_time']):>10}{_fmt(o['iae']):>10}" for o in r["metrics"]["outputs"])
         print(f"{r['label'][:27]:<28}{cells}")
-    return 0
+    return 0 if len(rows_ok) == len(rows) else 3
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -293,7 +306,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("sweep", help="run a scenario over a grid of values in parallel")
     p.add_argument("scenario")
-    p.add_argument("--vary", action="append", required=True, metavar="KEY=V1,V2,...")
+    p.add_argument("--vary", action="append", metavar="KEY=V1,V2,...",
+                   help="values to vary (default: the scenario's [sweep] table)")
     p.add_argument("--set", action="append", metavar="KEY=VALUE")
     p.add_argument("--workers", type=int, default=1)
     p.add_argument("--json", action="store_true")

@@ -18,8 +18,8 @@ __all__ = ["simulate"]
 Disturbance = Callable[[float], tuple[np.ndarray | float | None, np.ndarray | float | None]]
 
 
-def simulate(plant, controller, r_of_t: Callable[[float], np.ndarray] | np.ndarray, duration: float, dt: float,
-             disturbance: Disturbance | None = None) -> dict[str, np.ndarray]:
+def simulate(plant, controller, r_of_t: Callable[[float], np.ndarray] | np.ndarray, duration: float,
+             dt: float, disturbance: Disturbance | None = None) -> dict[str, np.ndarray]:
     """Run ``controller`` on ``plant`` for ``duration`` s at a sampling interval ``dt`` s.
 
     Parameters
@@ -42,11 +42,18 @@ def simulate(plant, controller, r_of_t: Callable[[float], np.ndarray] | np.ndarr
         (before the input disturbance), ``x`` (n, K), ``r`` (q, K), ``solve_time`` (K,) s,
         ``violation`` (K,) and ``moves`` (list of Move). Time is the last axis.
     """
-    K = int(round(duration / dt))
+    K = round(duration / dt)
     y = np.asarray(plant.reset(), dtype=float).reshape(-1)
     u = np.asarray(plant.u0, dtype=float).reshape(-1).copy()
     controller.reset(y, u)
-    rfun = r_of_t if callable(r_of_t) else (lambda t, _r=np.asarray(r_of_t, dtype=float): _r)
+    if callable(r_of_t):
+        rfun = r_of_t
+    else:
+        r_const = np.asarray(r_of_t, dtype=float)
+
+        def rfun(t: float) -> np.ndarray:
+            return r_const
+
     out = {k: [] for k in ("t", "y", "y_meas", "u", "x", "r", "solve_time", "violation")}
     moves = []
     for i in range(K):

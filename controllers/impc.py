@@ -187,7 +187,8 @@ class IMPCController(CMPCController):
         self.play = play_matrices(lag, float(dt), n_ol, self.predicted_steps)
         cm: ConstraintMatrices | None = None
         if limits is not None and not isinstance(limits, Limits):
-            raise DesignError(f"IMPC: limits must be a controllers.constraints.Limits, got {type(limits).__name__}")
+            raise DesignError(f"IMPC: limits must be a controllers.constraints.Limits, "
+                              f"got {type(limits).__name__}")
         if limits is not None and limits.any():
             if instants is None:
                 taus = [k * float(dt) for k in range(n_ol)]

@@ -294,7 +294,7 @@ class BallBeam(SymbolicPlant):
         """The exact model, or with ``approximate=True`` HSK's design model without B r φ̇²."""
         if not approximate:
             return self._model
-        x1, x2, x3, x4 = self._syms
+        _, x2, x3, x4 = self._syms
         f = sp.Matrix([x2, -self.B * self.g * sp.sin(x3), x4, 0])
         return SymbolicModel(self._syms, f, self._model.G, self._model.h)
 
@@ -380,4 +380,5 @@ class RemusDiveTurnNonlinear(SymbolicPlant):
 
     def _guard(self, x: np.ndarray) -> None:
         if abs(x[2]) >= 0.5 * math.pi - 1e-6:
-            raise PlantError(f"remus_diveturn_nl: pitch θ = {x[2]:.4g} rad reached ±π/2 (ψ̇ = r/cos θ is singular)")
+            raise PlantError(f"remus_diveturn_nl: pitch θ = {x[2]:.4g} rad reached ±π/2 "
+                             "(ψ̇ = r/cos θ is singular)")

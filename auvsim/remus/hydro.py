@@ -68,7 +68,9 @@ def gravity_direction(att: np.ndarray) -> tuple[float, float, float]:
         return (-math.sin(th), cth * math.sin(phi), cth * math.cos(phi))
     if a.shape == (3, 3):
         return (float(a[2, 0]), float(a[2, 1]), float(a[2, 2]))
-    raise PlantError(f"hydro: attitude must be (phi, theta, psi) shape (3,) or a rotation (3, 3), got {a.shape}")
+    raise PlantError(
+        f"hydro: attitude must be (phi, theta, psi) shape (3,) or a rotation (3, 3), got {a.shape}"
+    )
 
 
 class HydroModel:
@@ -127,7 +129,8 @@ class HydroModel:
          N_vv, N_rr, N_uv, N_ur, N_wp, N_pq, N_uudr,
          WmB, mx, my, mz) = self._c
         uu = u * u
-        X = (WmB * gx + X_uu * u * abs(u) + X_wq * w * q + X_qq * q * q + X_vr * v * r + X_rr * r * r + X_prop)
+        X = (WmB * gx + X_uu * u * abs(u) + X_wq * w * q + X_qq * q * q + X_vr * v * r + X_rr * r * r
+             + X_prop)
         Y = (WmB * gy + Y_vv * v * abs(v) + Y_rr * r * abs(r) + Y_uv * u * v + Y_ur * u * r
              + Y_wp * w * p + Y_pq * p * q + Y_uudr * uu * dr)
         Z = (WmB * gz + Z_ww * w * abs(w) + Z_qq * q * abs(q) + Z_uw * u * w + Z_uq * u * q

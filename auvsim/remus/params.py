@@ -177,7 +177,8 @@ class RemusParams:
         unknown = [k for k in keys if k not in valid]
         if unknown:
             raise PlantError(
-                f"unknown REMUS parameter(s) {', '.join(map(repr, unknown))}; valid keys are: {', '.join(valid)}"
+                f"unknown REMUS parameter(s) {', '.join(map(repr, unknown))}; "
+                f"valid keys are: {', '.join(valid)}"
             )
 
     def to_dict(self) -> dict[str, Any]:
@@ -201,7 +202,9 @@ class RemusParams:
         for name in ("X_uu", "Y_vv", "Z_ww", "K_pp", "M_qq", "N_rr"):
             v = getattr(self, name)
             if not v < 0:
-                raise PlantError(f"RemusParams.{name} = {v!r}: drag coefficients must be negative (they oppose motion)")
+                raise PlantError(
+                    f"RemusParams.{name} = {v!r}: drag coefficients must be negative (they oppose motion)"
+                )
         for name in ("X_udot", "Y_vdot", "Z_wdot", "K_pdot", "M_qdot", "N_rdot"):
             v = getattr(self, name)
             if not v <= 0:
@@ -225,13 +228,13 @@ class RemusParams:
                 continue  # inf allowed: no rate limit
             if not all(math.isfinite(c) for c in vals):
                 raise PlantError(f"RemusParams.{f.name} = {v!r}: must be finite")
-        xg, yg, zg = self.r_g
         m = self.m
         Ic = self.inertia_com
         for axis, val in zip("xyz", Ic, strict=True):
             if not val > 0:
                 raise PlantError(
-                    f"RemusParams: inertia I{axis}{axis} about the CG is {val:.4g} kg·m² after the parallel-axis "
+                    f"RemusParams: inertia I{axis}{axis} about the CG is {val:.4g} kg·m² after the "
+                    f"parallel-axis "
                     f"shift by m = {m} kg, r_g = {self.r_g} m; it must be positive"
                 )
 
@@ -255,7 +258,8 @@ class RemusParams:
         n2 = sum(c * c for c in r)
         Icb = (self.Ixx, self.Iyy, self.Izz)
         return tuple(
-            tuple((Icb[i] if i == j else 0.0) - self.m * ((n2 if i == j else 0.0) - r[i] * r[j]) for j in range(3))
+            tuple((Icb[i] if i == j else 0.0) - self.m * ((n2 if i == j else 0.0) - r[i] * r[j])
+                  for j in range(3))
             for i in range(3)
         )
 

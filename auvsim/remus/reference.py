@@ -120,12 +120,14 @@ def simulate(params: RemusParams, fins_of_t: Callable[[float], Sequence[float]],
     """
     x0 = np.asarray(x0, dtype=float).reshape(-1)
     if x0.shape != (12,) or not np.all(np.isfinite(x0)):
-        raise PlantError(f"reference.simulate: x0 must be 12 finite numbers {STATE_NAMES}, got shape {x0.shape}")
+        raise PlantError(
+            f"reference.simulate: x0 must be 12 finite numbers {STATE_NAMES}, got shape {x0.shape}"
+        )
     if not (t_final > 0 and math.isfinite(t_final)):
         raise PlantError(f"reference.simulate: t_final must be positive, got {t_final!r}")
     dyn = Dynamics(params)
     if t_eval is None:
-        n = int(round(t_final / 0.1))
+        n = round(t_final / 0.1)
         t_eval = np.linspace(0.0, t_final, n + 1)
     t_eval = np.asarray(t_eval, dtype=float)
     bps = sorted({float(b) for b in (breakpoints or ()) if 0.0 < b < t_final})
@@ -143,9 +145,10 @@ def simulate(params: RemusParams, fins_of_t: Callable[[float], Sequence[float]],
         try:
             f_mid = np.asarray(fins_of_t(mid), dtype=float)
             f_a = np.asarray(fins_of_t(a + 1e-12 * max(1.0, b)), dtype=float)
-            if np.array_equal(f_mid, f_a) and np.array_equal(f_mid, np.asarray(fins_of_t(b - 1e-9), dtype=float)):
+            f_b = np.asarray(fins_of_t(b - 1e-9), dtype=float)
+            if np.array_equal(f_mid, f_a) and np.array_equal(f_mid, f_b):
                 fins_const = f_mid
-        except Exception as exc:  # noqa: BLE001 - user callable
+        except Exception as exc:
             raise PlantError(f"reference.simulate: fins_of_t failed at t = {mid:.6g} s: {exc}") from exc
 
         if fins_const is not None:

@@ -60,6 +60,7 @@ from controllers.qp import QP, solve
 __all__ = [
     "FeedbackLinearizationNMPC",
     "Linearization",
+    "NumericLinearization",
     "SingularDecouplingError",
     "SingularityReport",
     "linearize",
@@ -228,6 +229,25 @@ class Linearization:
         """y = h(x, θ), shape (m,)."""
         return self._call("h", x, self._th(theta)).reshape(-1)
 
+    def f_G(self, x: np.ndarray, theta: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """f(x, θ) shape (n,) and G(x, θ) shape (n, m)."""
+        th = self._th(theta)
+        return self._call("f", x, th).reshape(-1), self._call("G", x, th).reshape(self.n, self.m)
+
+    def jacobians(self, x: np.ndarray, theta: np.ndarray | None = None) -> tuple[np.ndarray, ...]:
+        """∂α/∂x (m, n), ∂β/∂x (n, m, m), ∂f/∂x (n, n), ∂G/∂x (n, n, m) (lambdified on first use)."""
+        if "Ja" not in self._fns:
+            X = sp.Matrix(self.x)
+            args = (self.x, self.theta)
+            self._fns["Ja"] = sp.lambdify(args, self.alpha.jacobian(X), "numpy", cse=True)
+            self._fns["Jf"] = sp.lambdify(args, self.f.jacobian(X), "numpy", cse=True)
+            self._fns["Jb"] = sp.lambdify(args, [self.beta.diff(xk) for xk in self.x], "numpy", cse=True)
+            self._fns["JG"] = sp.lambdify(args, [self.G.diff(xk) for xk in self.x], "numpy", cse=True)
+        th = self._th(theta)
+        n, m = self.n, self.m
+        return (self._call("Ja", x, th).reshape(m, n), self._call("Jb", x, th).reshape(n, m, m),
+                self._call("Jf", x, th).reshape(n, n), self._call("JG", x, th).reshape(n, n, m))
+
     def _th(self, theta: np.ndarray | None) -> np.ndarray:
         if theta is None:
             return np.zeros(len(self.theta))
@@ -259,7 +279,8 @@ def _as_matrix(name: str, e: Any, rows: int | None = None) -> sp.Matrix:
     try:
         M = sp.Matrix(e)
     except (TypeError, ValueError, sp.SympifyError) as exc:
-        raise ModelError(f"{name} must be a sympy matrix/vector expression, got {type(e).__name__}: {exc}") from None
+        raise ModelError(f"{name} must be a sympy matrix/vector expression, got {type(e).__name__}: "
+                         f"{exc}") from None
     if rows is not None and M.shape[0] != rows:
         if M.shape == (1, rows):
             M = M.T
@@ -349,7 +370,8 @@ def linearize(x: Sequence[sp.Symbol], f: Any, G: Any, h: Any, theta: Sequence[sp
     if m <= 4:
         det = sp.factor(sp.simplify(beta.det())) if m <= 3 else beta.det()
         if _is_zero(det, syms, rng):
-            raise DesignError(f"β(x) is identically singular (det β ≡ 0) for relative degrees {rdeg}: the outputs "
+            raise DesignError(f"β(x) is identically singular (det β ≡ 0) for relative degrees {rdeg}: "
+                              "the outputs "
                               "are not input-decoupled; dynamic extension is not implemented")
     T = sp.Matrix([lie[i][k] for i in range(m) for k in range(rdeg[i])])
     nz = int(sum(rdeg))
@@ -392,9 +414,176 @@ def linearize_callables(f: Callable, G: Callable, h: Callable, n: int, n_theta: 
         try:
             out.append(sp.Matrix(fn(sp.Matrix(xs), sp.Matrix(ths) if ths else ())))
         except Exception as exc:  # user code: report what failed, never a bare traceback
-            raise ModelError(f"{name}(x, θ) could not be traced with sympy symbols ({type(exc).__name__}: {exc}); "
-                             "write it with sympy functions (sympy.sin, sympy.sqrt) or pass sympy expressions") from None
+            raise ModelError(f"{name}(x, θ) could not be traced with sympy symbols ({type(exc).__name__}: "
+                             f"{exc}); write it with sympy functions (sympy.sin, sympy.sqrt) or pass sympy "
+                             "expressions") from None
     return linearize(xs, out[0], out[1], out[2], ths)
+
+
+def _central(fun: Callable[[np.ndarray], np.ndarray], x: np.ndarray, eps: float) -> np.ndarray:
+    """Central-difference Jacobian of ``fun`` at x: shape fun(x).shape + (n,)."""
+    cols = []
+    for k in range(x.size):
+        e = np.zeros_like(x)
+        e[k] = eps * max(1.0, abs(x[k]))
+        cols.append((np.asarray(fun(x + e)) - np.asarray(fun(x - e))) / (2 * e[k]))
+    return np.stack(cols, axis=-1)
+
+
+class NumericLinearization:
+    """Feedback linearisation from callables: f(x), G(x), h(x) and the Jacobian ∂h/∂x.
+
+    L_f h = (∂h/∂x) f and L_g h = (∂h/∂x) G are exact; each further Lie derivative
+    differentiates the previous one by central differences (step ``eps``), so the error grows
+    by about 1/eps per order: accurate to ~1e-7 for relative degree ≤ 2, usable for 3, and
+    a sympy model (:func:`linearize`) is the better choice beyond. Relative degrees are
+    decided at the probe states (a Lie derivative counts as zero when it is below ``tol``
+    at all of them). The interface is that of :class:`Linearization`.
+
+    Parameters
+    ----------
+    f, G, h : callable
+        x (n,) -> f (n,), G (n, m), h (m,); with ``n_theta > 0`` they take (x, θ).
+    jac_h : callable
+        x -> ∂h/∂x, shape (m, n) (same signature as h).
+    n : int
+        Number of states.
+    jac_f : callable, optional
+        x -> ∂f/∂x (n, n); central differences otherwise.
+    x_probe : array_like, shape (k, n), optional
+        States at which relative degrees are decided (default: 5 random states in [−1, 1]ⁿ).
+    eps, tol : float
+        Difference step (relative) and zero threshold.
+    n_theta : int
+        Number of θ parameters.
+    """
+
+    def __init__(self, f: Callable, G: Callable, h: Callable, jac_h: Callable, n: int, *,
+                 jac_f: Callable | None = None, x_probe: Any = None, eps: float = 1e-5, tol: float = 1e-7,
+                 n_theta: int = 0) -> None:
+        self.n = int(n)
+        self.theta = tuple(range(n_theta))
+        wrap = (lambda fn: fn) if n_theta else (lambda fn: (lambda x, th: fn(x)))
+        self._f = wrap(f)
+        self._Gf = wrap(G)
+        self._h = wrap(h)
+        self._jh = wrap(jac_h)
+        self._jf = wrap(jac_f) if jac_f is not None else None
+        self.eps = float(eps)
+        x0 = np.zeros(self.n)
+        th0 = np.zeros(n_theta)
+        try:
+            G0 = np.asarray(self._Gf(x0, th0), dtype=float).reshape(self.n, -1)
+            h0 = np.asarray(self._h(x0, th0), dtype=float).reshape(-1)
+        except Exception as exc:  # user code: say which callable failed
+            raise ModelError(f"G(x) or h(x) failed at x = 0: {type(exc).__name__}: {exc}") from None
+        self._m = G0.shape[1]
+        if h0.size != self._m:
+            raise ModelError(f"h must have as many outputs as G has inputs (m = {self._m}), got {h0.size}")
+        probes = (np.random.default_rng(0).uniform(-1, 1, (5, self.n)) if x_probe is None
+                  else np.atleast_2d(np.asarray(x_probe, dtype=float)))
+        rdeg = []
+        for i in range(self._m):
+            for k in range(1, self.n + 1):
+                vals = [np.abs(self._grad(i, k - 1, xp, th0) @ self._G(xp, th0)).max() for xp in probes]
+                if max(vals) > tol:
+                    rdeg.append(k)
+                    break
+            else:
+                raise DesignError(f"output {i} has no relative degree ≤ n = {self.n} at the probe states")
+        if sum(rdeg) > self.n:
+            raise DesignError(f"relative degrees {rdeg} sum to more than n = {self.n}")
+        self.relative_degrees = tuple(rdeg)
+        nz = int(sum(rdeg))
+        A, B, C = np.zeros((nz, nz)), np.zeros((nz, self._m)), np.zeros((self._m, nz))
+        off = 0
+        for i, ri in enumerate(rdeg):
+            for k in range(ri - 1):
+                A[off + k, off + k + 1] = 1.0
+            B[off + ri - 1, i] = 1.0
+            C[i, off] = 1.0
+            off += ri
+        self.brunovsky = LinearModel(A, B, C)
+
+    @property
+    def m(self) -> int:
+        """Number of inputs (= outputs)."""
+        return self._m
+
+    @property
+    def zero_dynamics(self) -> int:
+        """n − Σr_i."""
+        return self.n - int(sum(self.relative_degrees))
+
+    def _th(self, theta: np.ndarray | None) -> np.ndarray:
+        return np.zeros(len(self.theta)) if theta is None else np.asarray(theta, dtype=float).reshape(-1)
+
+    def _G(self, x: np.ndarray, th: np.ndarray) -> np.ndarray:
+        return np.asarray(self._Gf(x, th), dtype=float).reshape(self.n, self._m)
+
+    def _phi(self, i: int, k: int, x: np.ndarray, th: np.ndarray) -> float:
+        """L_f^k h_i(x)."""
+        if k == 0:
+            return float(np.asarray(self._h(x, th), dtype=float).reshape(-1)[i])
+        return float(self._grad(i, k - 1, x, th) @ np.asarray(self._f(x, th), dtype=float).reshape(-1))
+
+    def _grad(self, i: int, k: int, x: np.ndarray, th: np.ndarray) -> np.ndarray:
+        """∇L_f^k h_i(x), shape (n,)."""
+        if k == 0:
+            return np.asarray(self._jh(x, th), dtype=float).reshape(self._m, self.n)[i]
+        return _central(lambda xx: self._phi(i, k, xx, th), x, self.eps)
+
+    def z(self, x: np.ndarray, theta: np.ndarray | None = None) -> np.ndarray:
+        """z = T(x), shape (Σr,)."""
+        th = self._th(theta)
+        return np.array([self._phi(i, k, x, th) for i, r in enumerate(self.relative_degrees)
+                         for k in range(r)])
+
+    def alpha_beta(self, x: np.ndarray, theta: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """α (m,), β (m, m)."""
+        th = self._th(theta)
+        Gx = self._G(x, th)
+        a = np.array([self._phi(i, r, x, th) for i, r in enumerate(self.relative_degrees)])
+        b = np.array([self._grad(i, r - 1, x, th) @ Gx for i, r in enumerate(self.relative_degrees)])
+        return a, b
+
+    def f_G(self, x: np.ndarray, theta: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """f (n,), G (n, m)."""
+        th = self._th(theta)
+        return np.asarray(self._f(x, th), dtype=float).reshape(-1), self._G(x, th)
+
+    def rhs(self, x: np.ndarray, u: np.ndarray, theta: np.ndarray | None = None) -> np.ndarray:
+        """f + G u, shape (n,)."""
+        fx, Gx = self.f_G(x, theta)
+        return fx + Gx @ u
+
+    def output(self, x: np.ndarray, theta: np.ndarray | None = None) -> np.ndarray:
+        """h(x), shape (m,)."""
+        return np.asarray(self._h(x, self._th(theta)), dtype=float).reshape(-1)
+
+    def jacobians(self, x: np.ndarray, theta: np.ndarray | None = None) -> tuple[np.ndarray, ...]:
+        """∂α/∂x (m, n), ∂β/∂x (n, m, m), ∂f/∂x (n, n), ∂G/∂x (n, n, m), by central differences."""
+        th = self._th(theta)
+        eps = self.eps
+        Ja = _central(lambda xx: self.alpha_beta(xx, th)[0], x, eps)
+        Jb = np.moveaxis(_central(lambda xx: self.alpha_beta(xx, th)[1], x, eps), -1, 0)
+        Jf = (np.asarray(self._jf(x, th), dtype=float).reshape(self.n, self.n) if self._jf is not None
+              else _central(lambda xx: np.asarray(self._f(xx, th), dtype=float).reshape(-1), x, eps))
+        JG = np.moveaxis(_central(lambda xx: self._G(xx, th), x, eps), -1, 0)
+        return Ja, Jb, Jf, JG
+
+    def report(self, t: float, beta: np.ndarray, x: np.ndarray, theta: np.ndarray) -> SingularityReport:
+        """Like :meth:`Linearization.report`; the states are those that move det β the most."""
+        th = self._th(theta)
+        with np.errstate(all="ignore"):
+            U, sv, _ = np.linalg.svd(np.where(np.isfinite(beta), beta, 0.0))
+            w = np.abs(U[:, -1])
+            gd = np.abs(_central(lambda xx: np.linalg.det(self.alpha_beta(xx, th)[1]), x, self.eps))
+        top = np.flatnonzero(gd >= 0.1 * gd.max()) if gd.max() > 0 else np.arange(self.n)
+        cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else float("inf")
+        return SingularityReport(float(t), cond, float(sv[-1]),
+                                 [int(i) for i in np.flatnonzero(w >= 0.3 * w.max())],
+                                 {f"x[{k}]": float(x[k]) for k in top}, "")
 
 
 def _limits(name: str, val: Any, m: int, default: float) -> np.ndarray:
@@ -415,7 +604,7 @@ class FeedbackLinearizationNMPC:
 
     Parameters
     ----------
-    system : Linearization or model with x, f, G, h (theta)
+    system : Linearization, NumericLinearization or model with x, f, G, h (theta)
         The design model; a SymbolicModel is linearised here.
     p, N, Tp, Q, R, alpha
         Laguerre CMPC tuning, passed to :func:`controllers.cmpc.design` (p 1/s, Tp s); Q weights
@@ -454,15 +643,17 @@ class FeedbackLinearizationNMPC:
                  u_max: Any = None, constraint_method: str = "linear_qp", qp_method: str = "daqp",
                  solve_every: int = 1, singular_policy: str = "saturate", cond_max: float = 1e8,
                  sigma_min: float = 1e-9, damping: float = 1e-3, clip: bool = False,
-                 theta: Callable[[float], Any] | Any = None, zdot: str = "model",
+                 theta: Callable[[float], Any] | Any = None, zdot: str = "difference",
                  optimizer_options: dict | None = None) -> None:
-        self.lin = system if isinstance(system, Linearization) else linearize_model(system)
+        self.lin = (system if isinstance(system, Linearization | NumericLinearization)
+                    else linearize_model(system))
         m = self.lin.m
         if not (isinstance(dt, int | float) and dt > 0 and np.isfinite(dt)):
             raise DesignError(f"dt must be a positive number of seconds, got {dt!r}")
         self.dt = float(dt)
         if constraint_method not in CONSTRAINT_METHODS:
-            raise DesignError(f"constraint_method must be one of {CONSTRAINT_METHODS}, got {constraint_method!r}")
+            raise DesignError(f"constraint_method must be one of {CONSTRAINT_METHODS}, "
+                              f"got {constraint_method!r}")
         if singular_policy not in POLICIES:
             raise DesignError(f"singular_policy must be one of {POLICIES}, got {singular_policy!r}")
         if zdot not in ("model", "difference"):
@@ -494,7 +685,6 @@ class FeedbackLinearizationNMPC:
         # ill-conditioned for integrator chains over long horizons (cond ≈ 1e12 for (5.15), Tp = 150)
         Lc = np.linalg.cholesky(self.design.hessian)
         self._Linv_T = np.linalg.inv(Lc).T
-        self._build_jacobians()
         lag = self.design.laguerre
         # Δt·Λ(jΔt) for j = 0 … solve_every (the v increments over the hold and one beyond)
         self._steps = np.stack([self.dt * lag.Lambda(j * self.dt) for j in range(solve_every + 1)])
@@ -505,6 +695,9 @@ class FeedbackLinearizationNMPC:
             except (ImportError, AttributeError):
                 raise DesignError("constraint_method='nonlinear_shor' needs controllers.qp.shor.r_algorithm, "
                                   "which is not available yet; use 'nonlinear_slsqp'") from None
+        if constraint_method != "linear_qp" and isinstance(self.lin, Linearization):
+            with np.errstate(all="ignore"):
+                self.lin.jacobians(np.full(self.lin.n, 0.5), self.lin._th(None))  # lambdify now, not mid-run
         self.events: list[SingularityReport] = []
         self.reset(np.zeros(m), np.zeros(m))
 
@@ -538,18 +731,6 @@ class FeedbackLinearizationNMPC:
             return np.linalg.solve(b, v - a)
         return self._damped(a, b, v)
 
-    def _build_jacobians(self) -> None:
-        """Lambdify ∂α/∂x, ∂β/∂x, ∂f/∂x, ∂G/∂x once, for the sensitivities of (5.11)."""
-        lin = self.lin
-        X = sp.Matrix(lin.x)
-        args = (lin.x, lin.theta)
-        n, m = lin.n, lin.m
-        self._Ja = sp.lambdify(args, lin.alpha.jacobian(X), "numpy", cse=True)
-        self._Jf = sp.lambdify(args, lin.f.jacobian(X), "numpy", cse=True)
-        self._Jb = sp.lambdify(args, [lin.beta.diff(xk) for xk in lin.x], "numpy", cse=True)
-        self._JG = sp.lambdify(args, [lin.G.diff(xk) for xk in lin.x], "numpy", cse=True)
-        self._nm = (n, m)
-
     def _inverse(self, b: np.ndarray) -> np.ndarray:
         """β⁻¹, or the damped pseudo-inverse when β is singular (never divides by zero)."""
         if self._beta_ok(b):
@@ -566,7 +747,7 @@ class FeedbackLinearizationNMPC:
         U : ndarray, shape (k+1, m)
         dU : ndarray, shape (k+1, m, ΣN)
         """
-        n, m = self._nm
+        n, m = self.lin.n, self.lin.m
         k = self.solve_every
         ne = eta.size
         U = np.empty((k + 1, m))
@@ -584,18 +765,14 @@ class FeedbackLinearizationNMPC:
                 a, b = lin.alpha_beta(xj, th)
                 Binv = self._inverse(b)
                 uj = Binv @ (v - a)
-                Jb = np.asarray(self._Jb(xj, th), dtype=float).reshape(n, m, m)
+                Ja, Jb, Jf, JG = lin.jacobians(xj, th)
                 D = np.einsum("kij,j->ik", Jb, uj)
-                Ja = np.asarray(self._Ja(xj, th), dtype=float).reshape(m, n)
                 du = Binv @ (S - (Ja + D) @ dx)
                 U[j], dU[j] = uj, du
                 if j < k:
-                    G = np.asarray(lin._fns["G"](xj, th), dtype=float).reshape(n, m)
-                    JG = np.asarray(self._JG(xj, th), dtype=float).reshape(n, n, m)
+                    fx, G = lin.f_G(xj, th)
                     H = np.einsum("kij,j->ik", JG, uj)
-                    Jf = np.asarray(self._Jf(xj, th), dtype=float).reshape(n, n)
-                    xdot = lin._fns["f"](xj, th)
-                    xj = xj + self.dt * (np.asarray(xdot, dtype=float).reshape(-1) + G @ uj)
+                    xj = xj + self.dt * (fx + G @ uj)
                     dx = dx + self.dt * ((Jf + H) @ dx + G @ du)
         if not (np.all(np.isfinite(U)) and np.all(np.isfinite(dU))):
             U = np.where(np.isfinite(U), U, 1e12)
@@ -617,11 +794,16 @@ class FeedbackLinearizationNMPC:
             M = np.vstack([W, -W])
             g = np.concatenate([self.u_max - c, -self.u_min + c])
             keep = np.isfinite(g)
-            Li = self._Linv_T
-            res = solve(QP(np.eye(E.shape[0]), Li.T @ F, M[keep] @ Li, g[keep]), method=self.qp_method)
-            eta_lin = Li @ res.x
-            info = {"status": str(res.status), "iterations": int(res.iterations), "active": int(np.sum(
-                M[keep] @ eta_lin >= g[keep] - 1e-9))}
+            eta_u = d.eta(X, r)
+            if np.all(M[keep] @ eta_u <= g[keep]):
+                # the unconstrained optimum is feasible: it is the QP's solution, exactly
+                eta_lin, info = eta_u, {"status": "optimal", "iterations": 0, "active": 0}
+            else:
+                Li = self._Linv_T
+                res = solve(QP(np.eye(E.shape[0]), Li.T @ F, M[keep] @ Li, g[keep]), method=self.qp_method)
+                eta_lin = Li @ res.x
+                info = {"status": str(res.status), "iterations": int(res.iterations), "active": int(np.sum(
+                    M[keep] @ eta_lin >= g[keep] - 1e-9))}
         else:
             eta_lin = d.eta(X, r)
             info = {"status": "singular_beta", "iterations": 0}
@@ -644,9 +826,13 @@ class FeedbackLinearizationNMPC:
                 cache[key] = (g, J)
             return cache[key]
 
+        if np.all(cons_both(np.linalg.solve(Li, eta_lin))[0] >= 0):
+            # the linear-QP optimum already satisfies (5.12) along the whole hold: it is optimal for
+            # the nonlinear problem too (same cost, same j = 0 constraints, a smaller feasible set)
+            return eta_lin, info | {"nonlinear": "linear_qp_feasible"}
         xi0 = np.linalg.solve(Li, eta_lin)
         if self.constraint_method == "nonlinear_slsqp":
-            opts = {"maxiter": 100, "ftol": 1e-12} | self.options
+            opts = {"maxiter": 50, "ftol": 1e-12} | self.options
             sol = so.minimize(lambda e: (0.5 * e @ e + Fw @ e, e + Fw), xi0, jac=True, method="SLSQP",
                               constraints=[{"type": "ineq", "fun": lambda e: cons_both(e)[0],
                                             "jac": lambda e: cons_both(e)[1]}], options=opts)
@@ -668,7 +854,9 @@ class FeedbackLinearizationNMPC:
         x_opt = getattr(res, "x", res[0] if isinstance(res, tuple) else res)
         xi = np.asarray(x_opt, dtype=float).reshape(-1)
         eta = Li @ xi if np.all(np.isfinite(xi)) else eta_lin
-        return eta, {"status": str(getattr(res, "status", "done")), "iterations": int(getattr(res, "iterations", 0))}
+        ok = bool(getattr(res, "converged", True))
+        return eta, {"status": "optimal" if ok else f"r_algorithm: {getattr(res, 'message', '')}",
+                     "iterations": int(getattr(res, "iterations", 0))}
 
     def step(self, meas: Measurement, r: np.ndarray) -> Move:
         """One sample: the measured state ``meas.x`` (n,) is required; returns Move(u=(m,))."""
@@ -699,7 +887,8 @@ class FeedbackLinearizationNMPC:
                 zd = (z - self._z_prev) / self.dt
             else:
                 zd = A @ z + B @ self.v
-            y = np.asarray(meas.y, dtype=float).reshape(-1) if meas.y is not None else self.lin.brunovsky.C @ z
+            y = (np.asarray(meas.y, dtype=float).reshape(-1) if meas.y is not None
+                 else self.lin.brunovsky.C @ z)
             X = np.concatenate([zd, y])
             self.eta, info = self._solve(X, r, x, t, a, b, b_ok)
             self._j = 0

@@ -22,8 +22,10 @@ consecutive zero-length steps the dropping rule switches to Bland's
 smallest-index rule, which rules out cycling.
 
 Feasible start, in this order: the warm start's working set (the EQP point of
-the previous active set, when feasible), the warm start's x when feasible, the
-unconstrained optimum when feasible, otherwise an elastic phase 1 that runs the
+the previous active set, when feasible); the unconstrained optimum when feasible,
+else a greedy start (add the most violated row to W and move to the EQP point of
+W, at most n times, counted as iterations); the warm start's x when feasible;
+otherwise an elastic phase 1 that runs the
 same iteration on ``min ½‖z + f‖² + ρs + ½s²  s.t.  Âz − s ≤ b, s ≥ 0`` from the
 trivially feasible (z₀, s₀ = max violation) and stops as soon as s reaches 0.
 If it ends with s > 0 for a huge ρ the problem is declared infeasible (checked
@@ -36,6 +38,7 @@ import time
 
 import numpy as np
 from scipy.linalg.lapack import dposv as _dposv
+from scipy.linalg.lapack import dpotrf as _dpotrf
 
 from controllers.errors import ProblemError
 from controllers.qp.problem import QP, QPResult, Status, kkt_residuals
@@ -61,7 +64,8 @@ _EMPTY = np.zeros(0)
 class _Factor:
     """What depends only on (E, M): cached between calls with identical matrices."""
 
-    __slots__ = ("A", "E_bytes", "LT", "Linv", "LinvT", "M_bytes", "P", "elastic", "nonzero", "rnorm")
+    __slots__ = ("A", "E_bytes", "LT", "Linv", "LinvT", "M_bytes", "P", "all_nonzero", "elastic", "nonzero",
+                 "rnorm")
 
     def __init__(self, E: np.ndarray, M: np.ndarray) -> None:
         try:
@@ -87,6 +91,7 @@ class _Factor:
         self.A = A
         self.rnorm = safe
         self.nonzero = nonzero
+        self.all_nonzero = bool(nonzero.all())
         self.P = A @ A.T
         self.elastic: tuple[np.ndarray, np.ndarray] | None = None
 
@@ -149,7 +154,14 @@ def _core(A: np.ndarray, P: np.ndarray, b: np.ndarray, c: np.ndarray, w: np.ndar
             AW = A.take(Wa, 0)
             _, lam, info = _dposv(P.take(Wa, 0).take(Wa, 1), -(AW @ g))
             if info != 0:
-                return w, W, lam, "singular", it
+                # rounding made W dependent: keep an independent subset and carry on
+                Wi = _independent(A, P, W)
+                if len(Wi) == len(W):
+                    return w, W, lam, "singular", it
+                inW[:] = False
+                W = Wi
+                inW[W] = True
+                continue
             p = -g - AW.T @ lam
         else:
             lam = _EMPTY
@@ -200,15 +212,59 @@ def _core(A: np.ndarray, P: np.ndarray, b: np.ndarray, c: np.ndarray, w: np.ndar
     return w, W, lam, "max_iterations", it
 
 
-def _independent(A: np.ndarray, W: list[int]) -> list[int]:
-    """The rows of W (in order) that are linearly independent of the earlier ones."""
+def _eqp_point(A: np.ndarray, P: np.ndarray, b: np.ndarray, f: np.ndarray, W: list[int],
+               ) -> tuple[np.ndarray, np.ndarray] | None:
+    """argmin ½‖z‖² + fᵀz subject to A_W z = b_W and its multipliers (None if P_WW is singular)."""
+    Wa = np.array(W)
+    AW = A.take(Wa, 0)
+    _, lam, info = _dposv(P.take(Wa, 0).take(Wa, 1), -(AW @ f) - b.take(Wa))
+    if info != 0:
+        return None
+    return -f - AW.T @ lam, lam
+
+
+def _greedy_start(A: np.ndarray, P: np.ndarray, b: np.ndarray, f: np.ndarray, z0: np.ndarray, ftol: float,
+                  ) -> tuple[np.ndarray, list[int], int] | None:
+    """A feasible (z, W, steps) from z₀ by adding the most violated row to W, at most d times.
+
+    Each z is the EQP point of W, so W is active at the returned z. None when that does
+    not reach feasibility (then the elastic phase 1 takes over).
+    """
+    d = A.shape[1]
+    W: list[int] = []
+    z = z0
+    for _ in range(d + 1):
+        viol = A @ z - b
+        j = int(viol.argmax())
+        if viol[j] <= ftol:
+            return z, W, len(W)
+        if len(W) == d or j in W:
+            return None
+        W.append(j)
+        eqp = _eqp_point(A, P, b, f, W)
+        if eqp is None:
+            return None
+        z = eqp[0]
+    return None
+
+
+def _independent(A: np.ndarray, P: np.ndarray, W: list[int]) -> list[int]:
+    """The rows of W (in order) that are linearly independent of the earlier ones.
+
+    The Cholesky pivots of the Gram matrix P_WW are the distances of each (unit) row from
+    the span of the rows before it, the same numbers as the diagonal of R in A_Wᵀ = QR;
+    the QR is only done when some pivot is small.
+    """
     if not W:
         return []
-    R = np.linalg.qr(A[W].T, mode="r")
+    Wa = np.array(W)
+    c, info = _dpotrf(P.take(Wa, 0).take(Wa, 1), lower=1)
+    if info == 0 and float(np.abs(c.diagonal()).min()) > _DEP_TOL:
+        return list(W)
+    R = np.linalg.qr(A.take(Wa, 0).T, mode="r")
     k = min(R.shape)
     diag = np.abs(np.diag(R)[:k])
-    keep = [W[i] for i in range(k) if diag[i] > _DEP_TOL]
-    return keep
+    return [W[i] for i in range(k) if diag[i] > _DEP_TOL]
 
 
 def phase1_lp(M: np.ndarray, gamma: np.ndarray) -> tuple[np.ndarray | None, float]:
@@ -301,23 +357,22 @@ def solve(qp: QP, warm_start: QPResult | np.ndarray | None = None, *, max_iter: 
             ws_x = arr
 
     gamma = qp.gamma
-    if np.any(gamma == -np.inf):
+    gmax, gmin = float(gamma.max(initial=-np.inf)), float(gamma.min(initial=np.inf))
+    if gmin == -np.inf:
         return _result(qp, qp.unconstrained(), lam_full, Status.INFEASIBLE, 0, t0, np.zeros(0, dtype=int))
-    finite = gamma < np.inf
-    b_all = gamma / fac.rnorm
-    # zero rows: 0 ≤ γ must hold, then they are dropped
-    zero_rows = finite & ~fac.nonzero
-    if zero_rows.any() and np.any(gamma[zero_rows] < -feas_tol * (1.0 + np.max(np.abs(gamma[finite])))):
-        return _result(qp, qp.unconstrained(), lam_full, Status.INFEASIBLE, 0, t0, np.zeros(0, dtype=int))
-    rows = finite & fac.nonzero
-    if rows.all():
+    if gmax < np.inf and fac.all_nonzero:
         rows_idx = None
-        A, P, b = fac.A, fac.P, b_all
+        A, P, b = fac.A, fac.P, gamma / fac.rnorm
     else:
-        rows_idx = np.flatnonzero(rows)
+        finite = gamma < np.inf
+        # zero rows: 0 ≤ γ must hold, then they are dropped
+        zero_rows = finite & ~fac.nonzero
+        if zero_rows.any() and np.any(gamma[zero_rows] < -feas_tol * (1.0 + np.max(np.abs(gamma[finite])))):
+            return _result(qp, qp.unconstrained(), lam_full, Status.INFEASIBLE, 0, t0, np.zeros(0, dtype=int))
+        rows_idx = np.flatnonzero(finite & fac.nonzero)
         A = fac.A[rows_idx]
         P = fac.P[np.ix_(rows_idx, rows_idx)]
-        b = b_all[rows_idx]
+        b = gamma[rows_idx] / fac.rnorm[rows_idx]
     mr = A.shape[0]
     if mr == 0:
         x = fac.LinvT @ z0
@@ -326,7 +381,7 @@ def solve(qp: QP, warm_start: QPResult | np.ndarray | None = None, *, max_iter: 
 
     def to_reduced(idx: np.ndarray) -> list[int]:
         if rows_idx is None:
-            return [int(i) for i in idx if 0 <= i < m]
+            return idx[(idx >= 0) & (idx < m)].tolist()
         pos = np.full(m, -1)
         pos[rows_idx] = np.arange(mr)
         return [int(pos[i]) for i in idx if 0 <= i < m and pos[i] >= 0]
@@ -336,17 +391,21 @@ def solve(qp: QP, warm_start: QPResult | np.ndarray | None = None, *, max_iter: 
     it_total = 0
     # 1. the previous working set
     if ws_active is not None:
-        Wc = _independent(A, to_reduced(ws_active))[: A.shape[1]]
+        Wc = _independent(A, P, to_reduced(ws_active))[: A.shape[1]]
         if Wc:
-            AW = A[Wc]
-            try:
-                lamW = np.linalg.solve(P[np.ix_(Wc, Wc)], -(AW @ f) - b[Wc])
-                zc = -f - AW.T @ lamW
-                if np.all(A @ zc - b <= ftol):
-                    z, W = zc, Wc
-            except np.linalg.LinAlgError:
-                pass
-    # 2. the previous x
+            eqp = _eqp_point(A, P, b, f, Wc)
+            if eqp is not None and float((A @ eqp[0] - b).max()) <= ftol:
+                z, W = eqp[0], Wc
+                if float(eqp[1].min()) >= -1e-10 * (1.0 + float(abs(f).max())):
+                    # the previous active set is still optimal: done (the MPC common case)
+                    return _finish(qp, fac, rows_idx, z, W, eqp[1], "optimal", 1, t0)
+    # 2. the unconstrained optimum, or a greedy start: add the most violated row and move to
+    #    the EQP point of the rows so far, until feasible (often already the optimum)
+    if z is None:
+        g = _greedy_start(A, P, b, f, z0, ftol)
+        if g is not None:
+            z, W, it_total = g
+    # 3. the previous x (a feasible point, though maybe far from the new optimum)
     if z is None and ws_x is not None:
         zc = fac.LT @ ws_x
         viol = A @ zc - b
@@ -355,12 +414,7 @@ def solve(qp: QP, warm_start: QPResult | np.ndarray | None = None, *, max_iter: 
             act = np.flatnonzero(viol >= -ftol)
             pref = to_reduced(ws_active) if ws_active is not None else []
             order = [i for i in pref if i in set(act.tolist())] + [i for i in act.tolist() if i not in pref]
-            W = _independent(A, order)[: A.shape[1]]
-    # 3. the unconstrained optimum
-    if z is None:
-        viol = A @ z0 - b
-        if np.all(viol <= ftol):
-            z, W = z0, []
+            W = _independent(A, P, order)[: A.shape[1]]
     # 4. elastic phase 1
     if z is None:
         if rows_idx is None:
@@ -373,7 +427,7 @@ def solve(qp: QP, warm_start: QPResult | np.ndarray | None = None, *, max_iter: 
         it_total += it1
         if infeasible:
             # confirm with an independent LP before declaring infeasibility
-            keep = np.flatnonzero(finite)
+            keep = np.flatnonzero(gamma < np.inf)
             xf, v = phase1_lp(qp.M[keep], gamma[keep])
             scale = 1.0 + float(np.max(np.abs(gamma[keep])))
             if xf is None or v > 1e-9 * scale:
@@ -386,19 +440,26 @@ def solve(qp: QP, warm_start: QPResult | np.ndarray | None = None, *, max_iter: 
             return _result(qp, x, lam_full, Status.MAX_ITERATIONS, it_total, t0, np.zeros(0, dtype=int))
 
     w, W, lamW, outcome, it2 = _core(A, P, b, f, z, W, max_iter - it_total)
-    it_total += it2
+    return _finish(qp, fac, rows_idx, w, W, lamW, outcome, it_total + it2, t0)
+
+
+def _finish(qp: QP, fac: _Factor, rows_idx: np.ndarray | None, w: np.ndarray, W: list[int],
+            lamW: np.ndarray, outcome: str, it: int, t0: float) -> QPResult:
+    """Map the z-space answer back to x, multipliers to the original rows."""
     x = fac.LinvT @ w
-    Warr = np.asarray(W, dtype=int)
+    lam_full = np.zeros(qp.m)
+    Warr = np.array(W, dtype=int)
     orig = Warr if rows_idx is None else rows_idx[Warr]
     if outcome == "optimal":
-        if len(W):
+        if Warr.size:
             lam_full[orig] = np.maximum(lamW, 0.0) / fac.rnorm[orig]
         status = Status.OPTIMAL
     elif outcome == "max_iterations":
         status = Status.MAX_ITERATIONS
     else:
         status = Status.NUMERICAL_ERROR
-    return _result(qp, x, lam_full, status, it_total, t0, np.sort(orig))
+    orig.sort()
+    return _result(qp, x, lam_full, status, it, t0, orig)
 
 
 def _elastic(A: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -446,9 +507,12 @@ def _phase1(A: np.ndarray, P: np.ndarray, b: np.ndarray, f: np.ndarray, z0: np.n
         c1[d] = rho
         w, W, _lam, outcome, it1 = _core(A1, P1, b1, c1, w, W, max_iter - it, stop_row=mr)
         it += it1
-        if outcome == "stopped" or (outcome == "optimal" and w[d] <= ftol):
-            # rows independent in the elastic space stay independent without the s column
+        if outcome == "stopped":
+            # with the s ≥ 0 row in W, the other rows of W stay independent without the s column
             return w[:d].copy(), [i for i in W if i != mr], it, False
+        if outcome == "optimal" and w[d] <= ftol:
+            # without it they need not be: [aᵢ, −1] independent does not make the aᵢ independent
+            return w[:d].copy(), _independent(A, P, [i for i in W if i != mr])[:d], it, False
         if outcome != "optimal":
             return None, [], it, False
         rho *= _RHO_GROWTH

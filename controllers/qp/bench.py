@@ -14,7 +14,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from controllers.errors import SolverNotFound
+from controllers.errors import ProblemError, SolverNotFound
 from controllers.qp.problem import QP, QPResult, Status
 
 __all__ = ["bench_methods"]
@@ -58,7 +58,7 @@ def bench_methods(qps: list[QP], methods: list[str], repeats: int = 5) -> list[d
         ``max_kkt`` (largest KKT residual over the QPs a method called optimal; nan if none).
     """
     if repeats < 1:
-        raise ValueError(f"bench_methods: repeats must be >= 1, got {repeats}")
+        raise ProblemError(f"bench_methods: repeats must be >= 1, got {repeats}")
     out: list[dict] = []
     for method in methods:
         fn = _solver(method)
@@ -71,13 +71,15 @@ def bench_methods(qps: list[QP], methods: list[str], repeats: int = 5) -> list[d
         max_kkt = float("nan")
         k = 0
         for qp in qps:
-            res = None
-            for _ in range(repeats):
+            t = time.perf_counter()
+            res = fn(qp)
+            times[k] = time.perf_counter() - t
+            k += 1
+            for _ in range(repeats - 1):
                 t = time.perf_counter()
-                res = fn(qp)
+                fn(qp)
                 times[k] = time.perf_counter() - t
                 k += 1
-            assert res is not None  # repeats >= 1
             iters.append(res.iterations)
             statuses[str(res.status)] = statuses.get(str(res.status), 0) + 1
             if res.status != Status.OPTIMAL:

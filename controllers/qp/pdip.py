@@ -37,6 +37,8 @@ METHOD = "pdip"
 
 #: scaled KKT residual above which a result is never called optimal (the test-bank bound)
 ACCEPT_TOL = 1e-6
+#: when polishing fails at ``tol`` the iteration goes on to ``tol·_REFINE`` and polishes again
+_REFINE = 1e-4
 
 
 def _result(qp: QP, x: np.ndarray, lam: np.ndarray, status: Status, it: int, t0: float,
@@ -83,7 +85,9 @@ def solve(qp: QP, warm_start: QPResult | np.ndarray | None = None, *, tol: float
     polish : bool
         After convergence, re-solve the equality QP on the identified active rows (λᵢ > tᵢ)
         and keep it when it is feasible, dual feasible and has smaller KKT residuals: the
-        1e-8 stopping test leaves x off by O(√μ) when a constraint is weakly active.
+        1e-8 stopping test leaves x off by O(√μ) when a constraint is weakly active. When
+        that fails (λᵢ > tᵢ not yet the active set) the iteration continues to tol·1e-4 and
+        polishes once more.
 
     Returns
     -------
@@ -156,15 +160,25 @@ def solve(qp: QP, warm_start: QPResult | np.ndarray | None = None, *, tol: float
     best = (np.inf, x.copy(), lam.copy())
     stall = 0
     it = 0
+    tol_now = tol
+    polished: tuple[np.ndarray, np.ndarray] | None = None
     for it in range(1, max_iter + 1):  # noqa: B007 - it is reported
         rd = E @ x + F + GT @ lam
         rp = G @ x - h + t
         mu = float(t @ lam) / mk
         nd = float(abs(rd).max()) / scale_d
         npr = float(abs(rp).max()) / scale_p
-        if nd <= tol and npr <= tol and mu <= tol:
+        if nd <= tol_now and npr <= tol_now and mu <= tol_now:
             status = Status.OPTIMAL
-            break
+            if not polish:
+                break
+            pol = _polish(E, F, G, h, Lc, x, lam, lam > t)
+            if pol[0] is not x or tol_now < tol:
+                polished = pol
+                break
+            # the rows with λ > t were not yet the active set: a few more Newton steps
+            tol_now = tol * _REFINE
+            status = Status.MAX_ITERATIONS
         merit = max(nd, npr, mu)
         if merit < 0.5 * best[0]:
             best = (merit, x.copy(), lam.copy())
@@ -188,7 +202,7 @@ def solve(qp: QP, warm_start: QPResult | np.ndarray | None = None, *, tol: float
         _, dl_a, dt_a = newton(lam, t, rd, rp, t * lam, Kc)
         a_aff = min(_max_step(t, dt_a), _max_step(lam, dl_a))
         mu_aff = float((t + a_aff * dt_a) @ (lam + a_aff * dl_a)) / mk
-        sigma = (mu_aff / mu) ** 3
+        sigma = (mu_aff / mu) ** 3 if mu > 0.0 else 0.0
         # corrector (3.14) combined with the predictor (3.15)
         rc = t * lam + dt_a * dl_a - sigma * mu
         dx, dl, dt = newton(lam, t, rd, rp, rc, Kc)
@@ -215,19 +229,85 @@ def solve(qp: QP, warm_start: QPResult | np.ndarray | None = None, *, tol: float
         if status == Status.INFEASIBLE:
             return _result(qp, x, lam_full, status, it, t0, no_active)
     act = lam > t
-    if polish:
-        x, lam = _polish(E, F, G, h, Lc, x, lam, act, scale_p)
+    if polished is not None:
+        x, lam = polished
+    elif polish:
+        x, lam = _polish(E, F, G, h, Lc, x, lam, act)
     lam_full[keep] = lam
     return _result(qp, x, lam_full, status, it, t0, keep[act])
 
 
-def _polish(E: np.ndarray, F: np.ndarray, G: np.ndarray, h: np.ndarray, Lc: np.ndarray, x: np.ndarray,
-            lam: np.ndarray, act: np.ndarray, scale_p: float) -> tuple[np.ndarray, np.ndarray]:
-    """Solve the equality QP on the rows the interior point identified as active.
+def polish(Lc: np.ndarray, F: np.ndarray, G: np.ndarray, h: np.ndarray, rows: np.ndarray,
+           ) -> tuple[np.ndarray, np.ndarray] | None:
+    """Solve the equality QP on candidate active rows; None unless primal and dual feasible.
 
-    Accepted only when the polished point is feasible with nonnegative multipliers and a
-    smaller KKT error than the interior iterate (a weakly active row, λᵢ ≈ tᵢ ≈ 0, is
-    harmless either way); otherwise the interior iterate is returned unchanged.
+    Parameters
+    ----------
+    Lc : ndarray, shape (n, n)
+        Lower Cholesky factor of E (LAPACK ``dpotrf`` output).
+    F : ndarray, shape (n,)
+    G : ndarray, shape (mk, n)
+    h : ndarray, shape (mk,)
+    rows : ndarray of int
+        Candidate active rows, most trusted first. A row (nearly) dependent on the rows
+        before it is skipped (so of a pair a ≤ x ≤ a + ε only the first is kept), then rows
+        with negative multipliers are dropped once and the EQP re-solved.
+
+    Returns
+    -------
+    (x, lam) with x shape (n,), lam shape (mk,), or None
+    """
+    n = G.shape[1]
+    Einv_F = dpotrs(Lc, F, lower=1)[0]
+    scale = 1.0 + float(abs(h).max())
+    sel = _independent_rows(G, rows)
+    for _ in range(2):
+        if sel.size:
+            GA = G[sel]
+            Einv_GAT = dpotrs(Lc, GA.T, lower=1)[0].reshape(n, sel.size)
+            lamA = np.linalg.lstsq(GA @ Einv_GAT, -(GA @ Einv_F) - h[sel], rcond=1e-12)[0]
+            x = -Einv_F - Einv_GAT @ lamA
+        else:
+            lamA = np.zeros(0)
+            x = -Einv_F
+        if not np.all(np.isfinite(x)):
+            return None
+        neg = lamA < -1e-9 * (1.0 + float(abs(lamA).max(initial=0.0)))
+        if neg.any():
+            sel = sel[~neg]
+            continue
+        if float((G @ x - h).max()) > 1e-10 * scale:
+            return None
+        lam = np.zeros(G.shape[0])
+        lam[sel] = np.maximum(lamA, 0.0)
+        return x, lam
+    return None
+
+
+def _independent_rows(G: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """The rows (in the given order) whose normalised direction is not in the span of earlier ones."""
+    rows = np.asarray(rows, dtype=int)
+    if rows.size == 0:
+        return rows
+    U = G[rows]
+    U = U / np.maximum(np.linalg.norm(U, axis=1), 1e-300)[:, None]
+    keep: list[int] = []
+    Q = np.zeros((G.shape[1], 0))
+    for k in range(rows.size):
+        v = U[k] - Q @ (Q.T @ U[k])
+        v = v - Q @ (Q.T @ v)  # re-orthogonalise
+        nv = float(np.linalg.norm(v))
+        if nv > 1e-9:
+            keep.append(k)
+            Q = np.column_stack([Q, v / nv])
+            if Q.shape[1] == G.shape[1]:
+                break
+    return rows[keep]
+
+
+def _polish(E: np.ndarray, F: np.ndarray, G: np.ndarray, h: np.ndarray, Lc: np.ndarray, x: np.ndarray,
+            lam: np.ndarray, act: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`polish` on the rows with λᵢ > tᵢ (largest λ first); keep it only if its KKT error is smaller.
 
     Returns
     -------
@@ -235,25 +315,11 @@ def _polish(E: np.ndarray, F: np.ndarray, G: np.ndarray, h: np.ndarray, Lc: np.n
     lam : ndarray, shape (mk,)
     """
     idx = np.flatnonzero(act)
-    Einv_F = dpotrs(Lc, F, lower=1)[0]
-    if idx.size:
-        GA = G[idx]
-        Einv_GAT = dpotrs(Lc, GA.T, lower=1)[0].reshape(GA.shape[1], idx.size)
-        S = GA @ Einv_GAT
-        rhs = -(GA @ Einv_F) - h[idx]
-        lamA = np.linalg.lstsq(S, rhs, rcond=1e-12)[0]
-        xp = -Einv_F - Einv_GAT @ lamA
-    else:
-        lamA = np.zeros(0)
-        xp = -Einv_F
-    if not np.all(np.isfinite(xp)):
+    idx = idx[np.argsort(-lam[idx], kind="stable")]
+    pol = polish(Lc, F, G, h, idx)
+    if pol is None:
         return x, lam
-    if lamA.size and float(lamA.min()) < -1e-9 * (1.0 + float(abs(lamA).max())):
-        return x, lam
-    if float((G @ xp - h).max()) > 1e-10 * scale_p:
-        return x, lam
-    lp = np.zeros_like(lam)
-    lp[idx] = np.maximum(lamA, 0.0)
+    xp, lp = pol
 
     def err(xx: np.ndarray, ll: np.ndarray) -> float:
         s = G @ xx - h

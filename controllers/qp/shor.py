@@ -37,6 +37,7 @@ from scipy.linalg.lapack import dpotrf, dpotrs
 from scipy.optimize import nnls
 
 from controllers.errors import ProblemError
+from controllers.qp.pdip import polish as polish_eqp
 from controllers.qp.problem import QP, QPResult, Status, kkt_residuals
 
 __all__ = ["RAlgResult", "r_algorithm", "solve"]
@@ -187,26 +188,6 @@ def _multipliers(E: np.ndarray, F: np.ndarray, G: np.ndarray, x: np.ndarray, act
     return lam
 
 
-def _polish(Lc: np.ndarray, F: np.ndarray, G: np.ndarray, h: np.ndarray, act: np.ndarray,
-            ) -> tuple[np.ndarray, np.ndarray] | None:
-    """Equality QP on the rows ``act``; None when it is not primal and dual feasible."""
-    Einv_F = dpotrs(Lc, F, lower=1)[0]
-    if act.size == 0:
-        return -Einv_F, np.zeros(G.shape[0])
-    GA = G[act]
-    Einv_GAT = dpotrs(Lc, GA.T, lower=1)[0].reshape(GA.shape[1], act.size)
-    lamA = np.linalg.lstsq(GA @ Einv_GAT, -(GA @ Einv_F) - h[act], rcond=1e-12)[0]
-    x = -Einv_F - Einv_GAT @ lamA
-    scale = 1.0 + float(abs(h).max())
-    if not np.all(np.isfinite(x)) or float((G @ x - h).max()) > 1e-10 * scale:
-        return None
-    if float(lamA.min()) < -1e-9 * (1.0 + float(abs(lamA).max())):
-        return None
-    lam = np.zeros(G.shape[0])
-    lam[act] = np.maximum(lamA, 0.0)
-    return x, lam
-
-
 def solve(qp: QP, warm_start: QPResult | np.ndarray | None = None, *, alpha: float = 3.0,
           penalty: float | None = None, max_iter: int = 5000, xtol: float = 1e-8, ftol: float = 1e-8,
           polish: bool = True, accept_tol: float = ACCEPT_TOL) -> QPResult:
@@ -305,7 +286,9 @@ def solve(qp: QP, warm_start: QPResult | np.ndarray | None = None, *, alpha: flo
     act = np.flatnonzero(s >= -act_tol)
     lam = _multipliers(E, F, G, x, act)
     if polish:
-        pol = _polish(Lc, F, G, h, act)
+        # candidates: rows carrying NNLS multipliers (largest first), then the other near-active rows
+        order = act[np.argsort(-lam[act], kind="stable")]
+        pol = polish_eqp(Lc, F, G, h, order)
         if pol is not None:
             x, lam = pol
     lam_full[keep] = lam

@@ -1,0 +1,735 @@
+"""The REMUS 100 as a MuJoCo body with Prestero's hydrodynamics applied every physics step.
+
+Frames and the NED mapping
+--------------------------
+The MJCF world is z-up with (x, y, z)_MuJoCo = (north, −east, −depth) and the MJCF body frame sits at the
+CB with x forward, y port, z up. Both differ from the SNAME frames (earth NED, body forward-starboard-down)
+by the same rotation T = diag(1, −1, −1) (180° about x), so::
+
+    p_NED = T p_mj,   R_NED = T R_mj T,   ν_FSD = T₆ ν_mj  (T₆ = blockdiag(T, T)).
+
+Gravity is off in the MJCF: weight and buoyancy are part of :mod:`auvsim.remus.hydro`.
+
+Added mass, implicitly (DESIGN.md "REMUS in MuJoCo")
+----------------------------------------------------
+Between ``mj_step1`` and ``mj_step2`` of every physics step, with the free joint's qvel = [world-frame
+linear velocity of the CB, body-frame angular velocity] and J = blockdiag(Rᵀ, I) so that ν = J q̇
+(MJCF body axes), J̇ q̇ = [−ω × v; 0], M = ``mj_fullM`` and f_h = Jᵀ f_body:
+
+    solve (M + Jᵀ M_A J) q̈ = f_h − qfrc_bias − Jᵀ M_A J̇ q̇,   set qfrc_applied = f_h − Jᵀ M_A (J q̈ + J̇ q̇).
+
+MuJoCo's own acceleration is then exactly the solution of (M_RB + M_A) ν̇ + C_RB ν = f_hydro. For a free
+body M = Jᵀ M_b J with a constant body-frame M_b, and J is orthogonal, so the solve is done as
+J q̈ = (M_b + M_A)⁻¹ J(rhs) with the inverse computed once at load; M_b is taken from ``mj_fullM``
+(and checked against Prestero's M_RB, so the MJCF and the parameters cannot drift apart).
+The fins are held over a physics step; the hydro forces use the state at the start of the step
+(semi-implicit Euler), the added-mass inertia enters implicitly (no "last step's acceleration").
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from auvsim.errors import PlantError, SimulationError
+from auvsim.plants.base import PlantBase
+from auvsim.remus.hydro import HydroModel, added_mass_matrix, rigid_body_mass_matrix, total_mass_matrix
+from auvsim.remus.params import RemusParams
+from controllers.models import LinearModel
+
+__all__ = [
+    "ASSETS",
+    "STATE_NAMES",
+    "STATE_UNITS",
+    "HydroApplier",
+    "RemusVehicle",
+    "Trim",
+    "apply_params",
+    "bench_vehicle",
+    "load_model",
+]
+
+ASSETS = Path(__file__).resolve().parents[2] / "assets"
+STATE_NAMES = ("x", "y", "z", "phi", "theta", "psi", "u", "v", "w", "p", "q", "r")
+STATE_UNITS = ("m", "m", "m", "rad", "rad", "rad", "m/s", "m/s", "m/s", "rad/s", "rad/s", "rad/s")
+_T6 = np.array([1.0, -1.0, -1.0, 1.0, -1.0, -1.0])
+BODY = "remus"
+
+
+@dataclass(frozen=True)
+class Trim:
+    """An operating point: NED state (12,) and fin angles (δr, δs) in rad."""
+
+    state: np.ndarray
+    fins: np.ndarray
+
+    def __post_init__(self) -> None:
+        x = np.asarray(self.state, dtype=float).reshape(-1)
+        f = np.asarray(self.fins, dtype=float).reshape(-1)
+        if x.shape != (12,) or not np.all(np.isfinite(x)):
+            raise PlantError(f"Trim.state must be 12 finite numbers {STATE_NAMES}, got shape {x.shape}")
+        if f.shape != (2,) or not np.all(np.isfinite(f)):
+            raise PlantError(f"Trim.fins must be 2 finite numbers (delta_r, delta_s) rad, got {f.shape}")
+        object.__setattr__(self, "state", x)
+        object.__setattr__(self, "fins", f)
+
+
+def _euler_from_R(R: np.ndarray) -> tuple[float, float, float]:
+    """ZYX Euler angles (φ, θ, ψ) of R (body → NED)."""
+    phi = math.atan2(R[2, 1], R[2, 2])
+    theta = -math.asin(max(-1.0, min(1.0, R[2, 0])))
+    psi = math.atan2(R[1, 0], R[0, 0])
+    return phi, theta, psi
+
+
+def _R_from_euler(phi: float, theta: float, psi: float) -> np.ndarray:
+    cf, sf = math.cos(phi), math.sin(phi)
+    ct, st = math.cos(theta), math.sin(theta)
+    cp, sp = math.cos(psi), math.sin(psi)
+    return np.array([
+        [cp * ct, -sp * cf + cp * st * sf, sp * sf + cp * st * cf],
+        [sp * ct, cp * cf + sp * st * sf, -cp * sf + sp * st * cf],
+        [-st, ct * sf, ct * cf],
+    ])
+
+
+def load_model(xml: str | Path | None = None) -> mujoco.MjModel:
+    """Load ``assets/remus100.xml`` (or the given file) as an MjModel; PlantError when it fails."""
+    path = Path(xml) if xml is not None else ASSETS / "remus100.xml"
+    if not path.is_file():
+        raise PlantError(f"REMUS model file not found: {path}")
+    try:
+        return mujoco.MjModel.from_xml_path(str(path))
+    except ValueError as exc:
+        raise PlantError(f"could not load {path}: {exc}") from exc
+
+
+def apply_params(model: mujoco.MjModel, params: RemusParams, body: str = BODY) -> None:
+    """Write mass, COM and inertia (about the COM) of ``params`` into ``model`` (MJCF axes)."""
+    bid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, body)
+    if bid < 0:
+        raise PlantError(f"REMUS model has no body named {body!r}")
+    T = np.diag([1.0, -1.0, -1.0])
+    I_com = T @ np.array(params.inertia_com_full()) @ T
+    evals, evecs = np.linalg.eigh(I_com)
+    if np.linalg.det(evecs) < 0:
+        evecs[:, 0] = -evecs[:, 0]
+    quat = np.zeros(4)
+    mujoco.mju_mat2Quat(quat, evecs.reshape(-1))
+    model.body_mass[bid] = params.m
+    model.body_ipos[bid] = T @ np.asarray(params.r_g)
+    model.body_inertia[bid] = evals
+    model.body_iquat[bid] = quat
+    # the compiler flagged the inertial frame as sharing the body's rotation (iquat = identity); the
+    # parameters may rotate it, so clear that shortcut (mjSAMEFRAME_NONE) or MuJoCo would ignore iquat
+    model.body_sameframe[bid] = mujoco.mjtSameFrame.mjSAMEFRAME_NONE
+    # fin travel as the actuators' ctrlrange
+    for name in ("rudder", "stern_plane"):
+        aid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, name)
+        if aid >= 0:
+            model.actuator_ctrlrange[aid] = (-params.fin_max, params.fin_max)
+
+
+def _lin(coeffs: Sequence[float], names: Sequence[str]) -> str:
+    """Source of Σ c_i·name_i over the nonzero c_i (``0.0`` when all vanish)."""
+    terms = [f"{float(c)!r} * {n}" for c, n in zip(coeffs, names, strict=True) if c != 0.0]
+    return " + ".join(terms) if terms else "0.0"
+
+
+def _build_kernel(Kinv: np.ndarray, MA: np.ndarray):
+    """Compile the per-step added-mass algebra with the constant matrices baked in (sparse, scalar).
+
+    The generated function takes R (row-major, MJCF world ← body), the body-frame (MJCF axes) linear
+    velocity b, the angular velocity w, the hydro wrench fb (MJCF body axes) and qfrc_bias (q coords) and
+    returns qfrc_applied (q coords, 6-tuple)::
+
+        a = J̇q̇ = [−ω × v; 0];  rhs = fb − J bias − M_A a;  ν̇ = (M_b + M_A)⁻¹ rhs + a;  f = fb − M_A ν̇;
+        qfrc_applied = Jᵀ f = [R f_lin; f_ang]
+    """
+    a = ("a0", "a1", "a2", "0.0", "0.0", "0.0")
+    nd = ("n0", "n1", "n2", "n3", "n4", "n5")
+    rs = ("r0", "r1", "r2", "r3", "r4", "r5")
+    lines = [
+        "def kernel(R00, R01, R02, R10, R11, R12, R20, R21, R22, bx, by, bz, wx, wy, wz, fb, bias):",
+        "    b0, b1, b2, b3, b4, b5 = bias",
+        "    f0, f1, f2, f3, f4, f5 = fb",
+        "    a0 = wz * by - wy * bz",
+        "    a1 = wx * bz - wz * bx",
+        "    a2 = wy * bx - wx * by",
+        "    r0 = f0 - (R00 * b0 + R10 * b1 + R20 * b2)",
+        "    r1 = f1 - (R01 * b0 + R11 * b1 + R21 * b2)",
+        "    r2 = f2 - (R02 * b0 + R12 * b1 + R22 * b2)",
+        "    r3 = f3 - b3",
+        "    r4 = f4 - b4",
+        "    r5 = f5 - b5",
+    ]
+    for i in range(6):
+        ma = _lin(MA[i, :3], a[:3])
+        if ma != "0.0":
+            lines.append(f"    r{i} -= {ma}")
+    for i in range(6):
+        extra = f" + a{i}" if i < 3 else ""
+        lines.append(f"    n{i} = {_lin(Kinv[i], rs)}{extra}")
+    for i in range(6):
+        lines.append(f"    g{i} = f{i} - ({_lin(MA[i], nd)})")
+    lines.append("    return (R00 * g0 + R01 * g1 + R02 * g2, R10 * g0 + R11 * g1 + R12 * g2,")
+    lines.append("            R20 * g0 + R21 * g1 + R22 * g2, g3, g4, g5)")
+    ns: dict = {}
+    exec("\n".join(lines), ns)
+    kernel = ns["kernel"]
+    kernel.source = "\n".join(lines)
+    return kernel
+
+
+class HydroApplier:
+    """Hydrodynamics plus implicit added mass for one MuJoCo free body, between mj_step1 and mj_step2.
+
+    Usable from any loop over the same MJCF (the plant here, a dm_control Physics): call
+    :meth:`apply` after ``mj_step1`` and before ``mj_step2``.
+
+    Parameters
+    ----------
+    model : mujoco.MjModel
+    data : mujoco.MjData
+    params : RemusParams
+        Must agree with the model's mass and inertia (see :func:`apply_params`).
+    body : str
+        Name of the vehicle body (its frame at the CB, the free joint at its origin).
+    """
+
+    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, params: RemusParams,
+                 body: str = BODY) -> None:
+        self.model = model
+        self.data = data
+        self.params = params
+        self.hydro = HydroModel(params)
+        self.body_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, body)
+        if self.body_id < 0:
+            raise PlantError(f"REMUS model has no body named {body!r}")
+        jid = model.body_jntadr[self.body_id]
+        if model.body_jntnum[self.body_id] != 1 or model.jnt_type[jid] != mujoco.mjtJoint.mjJNT_FREE:
+            raise PlantError(f"body {body!r} must have exactly one free joint")
+        if model.nv != 6:
+            raise PlantError(f"the REMUS model must have 6 DOFs (one free body), got nv = {model.nv}")
+        self.qadr = int(model.jnt_qposadr[jid])
+        self.vadr = int(model.jnt_dofadr[jid])
+        # body-frame mass matrix from MuJoCo: M_b = J M Jᵀ at the current pose
+        mujoco.mj_forward(model, data)
+        M = np.zeros((6, 6))
+        mujoco.mj_fullM(model, data, M)
+        R = data.xmat[self.body_id].reshape(3, 3)
+        J = np.zeros((6, 6))
+        J[:3, :3] = R.T
+        J[3:, 3:] = np.eye(3)
+        M_b = J @ M @ J.T
+        M_rb = _T6[:, None] * rigid_body_mass_matrix(params) * _T6[None, :]
+        err = np.max(np.abs(M_b - M_rb))
+        if err > 1e-8 * max(1.0, np.max(np.abs(M_rb))):
+            raise PlantError(
+                f"MJCF mass matrix differs from RemusParams' M_RB by {err:.3g} (mass/inertia not applied?)"
+            )
+        self.M_b = M_b
+        self.MA = _T6[:, None] * added_mass_matrix(params) * _T6[None, :]  # MJCF body axes
+        self.Kinv = np.linalg.inv(M_b + self.MA)
+        self._kernel = _build_kernel(self.Kinv, self.MA)
+
+    def nu_fsd(self) -> tuple[list[float], tuple[float, float, float], np.ndarray]:
+        """Body velocity in FSD axes, gravity direction in FSD, and R (MJCF world ← body)."""
+        d = self.data
+        R = d.xmat[self.body_id].reshape(3, 3)
+        qv = d.qvel
+        va = self.vadr
+        vw = qv[va:va + 3]
+        vb = R.T @ vw
+        om = qv[va + 3:va + 6]
+        nu = [vb[0], -vb[1], -vb[2], om[0], -om[1], -om[2]]
+        g = (-R[2, 0], R[2, 1], R[2, 2])
+        return nu, g, R
+
+    def apply(self, fins: Sequence[float]) -> None:
+        """Compute the hydro forces and the implicit added mass and write ``qfrc_applied``.
+
+        Parameters
+        ----------
+        fins : sequence of 2 floats
+            (δr, δs), rad, held over this physics step.
+        """
+        d = self.data
+        bid = self.body_id
+        va = self.vadr
+        xm = d.xmat[bid]
+        R00, R01, R02, R10, R11, R12, R20, R21, R22 = xm.tolist()
+        vx, vy, vz, wx, wy, wz = d.qvel[va:va + 6].tolist()
+        # body-frame (MJCF axes) linear velocity v = Rᵀ v_world
+        bx = R00 * vx + R10 * vy + R20 * vz
+        by = R01 * vx + R11 * vy + R21 * vz
+        bz = R02 * vx + R12 * vy + R22 * vz
+        # FSD: u, v, w, p, q, r and the downward vertical
+        f = self.hydro.scalar(bx, -by, -bz, wx, -wy, -wz, -R20, R21, R22, fins[0], fins[1])
+        fb = (f[0], -f[1], -f[2], f[3], -f[4], -f[5])  # FSD → MJCF body axes
+        d.qfrc_applied[va:va + 6] = self._kernel(R00, R01, R02, R10, R11, R12, R20, R21, R22,
+                                                 bx, by, bz, wx, wy, wz, fb, d.qfrc_bias[va:va + 6].tolist())
+
+    # -------------------------------------------------------------------------------------------
+    def get_state(self) -> np.ndarray:
+        """NED state [x y z φ θ ψ u v w p q r] (ψ wrapped to (−π, π]), shape (12,)."""
+        d = self.data
+        qa, va = self.qadr, self.vadr
+        pos = d.qpos[qa:qa + 3]
+        R = d.xmat[self.body_id].reshape(3, 3)
+        Rn = R * _T6[:3, None] * _T6[None, :3]  # T R T
+        phi, theta, psi = _euler_from_R(Rn)
+        vb = R.T @ d.qvel[va:va + 3]
+        om = d.qvel[va + 3:va + 6]
+        return np.array([pos[0], -pos[1], -pos[2], phi, theta, psi,
+                         vb[0], -vb[1], -vb[2], om[0], -om[1], -om[2]])
+
+    def set_state(self, x: np.ndarray) -> None:
+        """Write an NED state (12,) into qpos/qvel (MJCF world) and run ``mj_forward``."""
+        d = self.data
+        qa, va = self.qadr, self.vadr
+        x = np.asarray(x, dtype=float)
+        Rn = _R_from_euler(x[3], x[4], x[5])
+        R = Rn * _T6[:3, None] * _T6[None, :3]
+        quat = np.zeros(4)
+        mujoco.mju_mat2Quat(quat, R.reshape(-1))
+        d.qpos[qa:qa + 3] = (x[0], -x[1], -x[2])
+        d.qpos[qa + 3:qa + 7] = quat
+        vb = np.array([x[6], -x[7], -x[8]])
+        d.qvel[va:va + 3] = R @ vb
+        d.qvel[va + 3:va + 6] = (x[9], -x[10], -x[11])
+        d.qfrc_applied[:] = 0.0
+        mujoco.mj_forward(self.model, d)
+
+    def state_derivative(self, x: np.ndarray, fins: Sequence[float]) -> np.ndarray:
+        """Ẋ (12,) of MuJoCo's model at NED state x and fins: MuJoCo's qacc with the added-mass forces.
+
+        Overwrites the data's state (callers save and restore).
+        """
+        self.set_state(x)
+        self.apply(fins)
+        mujoco.mj_forward(self.model, self.data)  # qacc from qfrc_applied
+        d = self.data
+        va = self.vadr
+        R = d.xmat[self.body_id].reshape(3, 3)
+        vw = d.qvel[va:va + 3]
+        vb = R.T @ vw
+        om = d.qvel[va + 3:va + 6]
+        acc = d.qacc[va:va + 6]
+        nud = np.concatenate([R.T @ acc[:3] - np.cross(om, vb), acc[3:]])  # J q̈ + J̇ q̇
+        phi, theta = x[3], x[4]
+        p, q, r = x[9], x[10], x[11]
+        cf, sf, ct, tt = math.cos(phi), math.sin(phi), math.cos(theta), math.tan(theta)
+        out = np.empty(12)
+        out[:3] = vw * np.array([1.0, -1.0, -1.0])
+        out[3:6] = (p + (sf * q + cf * r) * tt, cf * q - sf * r, (sf * q + cf * r) / ct)
+        out[6:] = nud * _T6
+        return out
+
+
+class RemusVehicle(PlantBase):
+    """REMUS 100 plant on MuJoCo: inputs (δr, δs) in rad, outputs a choice of the NED state.
+
+    Parameters
+    ----------
+    params : RemusParams or mapping, optional
+        Vehicle parameters (a mapping is passed to :meth:`RemusParams.from_dict`).
+    physics_dt : float
+        MuJoCo time step, s (default 0.01).
+    control_dt : float, optional
+        Control step, s; must be an integer multiple of ``physics_dt``. ``step(u, dt)`` checks its own dt
+        the same way.
+    outputs : sequence of str
+        State names returned by :meth:`step` (default ``("z", "theta", "psi")``).
+    x0 : array_like, shape (12,), optional
+        Initial NED state (default: origin, level, u = √(X_prop/−X_uu), all else zero).
+    rate_limit : bool
+        Rate-limit the fins to ``params.fin_rate_max`` (per physics step).
+    speed_bound : float
+        |v| (m/s) beyond which the run is declared diverged (SimulationError, quantity ``"speed"``).
+    rate_bound : float
+        |ω| (rad/s) beyond which the run is declared diverged (quantity ``"angular_rate"``).
+    xml : path, optional
+        MJCF file (default ``assets/remus100.xml``; ``assets/scene.xml`` works too).
+
+    Notes
+    -----
+    ========  ===================  =======
+    input     meaning              unit
+    ========  ===================  =======
+    delta_r   rudder angle         rad
+    delta_s   stern-plane angle    rad
+    ========  ===================  =======
+
+    Fin commands are clipped to ±``fin_max`` and (if ``rate_limit``) slewed at ``fin_rate_max``.
+    ``u0`` is the neutral fins (0, 0). The state is [x y z φ θ ψ u v w p q r] (NED m, rad; body m/s, rad/s)
+    with ψ unwrapped (continuous).
+    """
+
+    name = "remus_mujoco"
+    input_names = ("delta_r [rad]", "delta_s [rad]")
+    state_names = tuple(f"{n} [{u}]" for n, u in zip(STATE_NAMES, STATE_UNITS, strict=True))
+
+    def __init__(self, params: RemusParams | Mapping | None = None, *, physics_dt: float = 0.01,
+                 control_dt: float | None = None, outputs: Sequence[str] = ("z", "theta", "psi"),
+                 x0: Sequence[float] | None = None, rate_limit: bool = True, speed_bound: float = 10.0,
+                 rate_bound: float = 20.0, xml: str | Path | None = None) -> None:
+        if params is None:
+            params = RemusParams()
+        elif isinstance(params, Mapping):
+            params = RemusParams.from_dict(params)
+        elif not isinstance(params, RemusParams):
+            raise PlantError(
+                f"RemusVehicle: params must be RemusParams or a mapping, got {type(params).__name__}"
+            )
+        self.params = params
+        if not (physics_dt > 0 and math.isfinite(physics_dt)):
+            raise PlantError(f"RemusVehicle: physics_dt must be positive, got {physics_dt!r}")
+        self.physics_dt = float(physics_dt)
+        self.control_dt = None if control_dt is None else float(control_dt)
+        if self.control_dt is not None:
+            self._substeps(self.control_dt)
+        outs = tuple(outputs)
+        bad = [o for o in outs if o not in STATE_NAMES]
+        if bad or not outs:
+            raise PlantError(f"RemusVehicle: unknown output(s) {bad}; choose from {STATE_NAMES}")
+        self.outputs = outs
+        self._out_idx = [STATE_NAMES.index(o) for o in outs]
+        self.output_names = tuple(f"{o} [{STATE_UNITS[STATE_NAMES.index(o)]}]" for o in outs)
+        self.rate_limit = bool(rate_limit) and math.isfinite(params.fin_rate_max)
+        if not (speed_bound > 0 and rate_bound > 0):
+            raise PlantError(f"RemusVehicle: bounds must be positive, got {speed_bound!r}, {rate_bound!r}")
+        self.speed_bound = float(speed_bound)
+        self.rate_bound = float(rate_bound)
+        self.u0 = np.zeros(2)
+        if x0 is None:
+            x0 = np.zeros(12)
+            x0[6] = params.trim_speed
+        x0 = np.asarray(x0, dtype=float).reshape(-1)
+        if x0.shape != (12,) or not np.all(np.isfinite(x0)):
+            raise PlantError(f"RemusVehicle: x0 must be 12 finite numbers {STATE_NAMES}, got {x0}")
+        self.x0 = x0
+
+        self.mj_model = load_model(xml)
+        apply_params(self.mj_model, params)
+        self.mj_model.opt.timestep = self.physics_dt
+        self.mj_model.opt.gravity[:] = 0.0
+        self.mj_data = mujoco.MjData(self.mj_model)
+        self.applier = HydroApplier(self.mj_model, self.mj_data, params)
+        self.reset()
+
+    # ------------------------------------------------------------------------------------------
+    def _substeps(self, dt: float) -> int:
+        n = round(dt / self.physics_dt)
+        if n < 1 or abs(n * self.physics_dt - dt) > 1e-9 * max(dt, self.physics_dt):
+            raise PlantError(
+                f"RemusVehicle: control step {dt!r} s must be an integer multiple of the physics step "
+                f"{self.physics_dt!r} s"
+            )
+        return n
+
+    def reset(self, x0: Sequence[float] | None = None) -> np.ndarray:
+        """Back to ``x0`` (or the given state) with neutral fins; returns y(0)."""
+        if x0 is not None:
+            x = np.asarray(x0, dtype=float).reshape(-1)
+            if x.shape != (12,) or not np.all(np.isfinite(x)):
+                raise PlantError(f"RemusVehicle.reset: x0 must be 12 finite numbers, got {x0}")
+            self.x0 = x
+        mujoco.mj_resetData(self.mj_model, self.mj_data)
+        self.applier.set_state(self.x0)
+        self.fins = np.zeros(2)
+        self._fins = [0.0, 0.0]
+        self.mj_data.ctrl[:] = 0.0
+        self._psi_prev = float(self.x0[5])
+        self._psi_turns = self.x0[5] - math.atan2(math.sin(self.x0[5]), math.cos(self.x0[5]))
+        self._warn0 = self._warnings()
+        self.history_t: list[float] = [0.0]
+        self.history_x: list[np.ndarray] = [self.state]
+        return self.output()
+
+    def _warnings(self) -> int:
+        return int(self.mj_data.warning.number.sum())
+
+    @property
+    def time(self) -> float:
+        """Simulated time, s."""
+        return float(self.mj_data.time)
+
+    @property
+    def state(self) -> np.ndarray:
+        """NED state [x y z φ θ ψ u v w p q r], shape (12,), ψ continuous."""
+        x = self.applier.get_state()
+        psi = x[5] + self._psi_turns
+        # unwrap against the previous reading
+        k = round((self._psi_prev - psi) / (2 * math.pi))
+        if k:
+            self._psi_turns += 2 * math.pi * k
+            psi += 2 * math.pi * k
+        self._psi_prev = psi
+        x[5] = psi
+        return x
+
+    def output(self) -> np.ndarray:
+        """y = selected state entries, shape (q,)."""
+        return self.state[self._out_idx]
+
+    def physics_step(self, cmd: Sequence[float]) -> None:
+        """One MuJoCo step with fin command ``cmd`` (rad, already clipped): rate limit, hydro, added mass."""
+        m, d = self.mj_model, self.mj_data
+        fins = self._fins
+        if self.rate_limit:
+            lim = self.params.fin_rate_max * self.physics_dt
+            for i in (0, 1):
+                dlt = cmd[i] - fins[i]
+                fins[i] += lim if dlt > lim else (-lim if dlt < -lim else dlt)
+        else:
+            fins[0], fins[1] = cmd[0], cmd[1]
+        mujoco.mj_step1(m, d)
+        self.applier.apply(fins)
+        mujoco.mj_step2(m, d)
+
+    def _check(self) -> None:
+        d = self.mj_data
+        vx, vy, vz, wx, wy, wz = d.qvel.tolist()
+        s2 = vx * vx + vy * vy + vz * vz
+        w2 = wx * wx + wy * wy + wz * wz
+        problem: tuple[str, str] | None = None
+        if not (math.isfinite(s2) and math.isfinite(w2)) or not np.all(np.isfinite(d.qpos)):
+            problem = ("state", "NaN or inf in the state")
+        elif s2 > self.speed_bound ** 2:
+            problem = ("speed", f"speed |v| = {math.sqrt(s2):.4g} m/s > bound {self.speed_bound:g} m/s")
+        elif w2 > self.rate_bound ** 2:
+            problem = ("angular_rate",
+                       f"angular rate |ω| = {math.sqrt(w2):.4g} rad/s > bound {self.rate_bound:g} rad/s")
+        elif self._warnings() != self._warn0:
+            names = [mujoco.mjtWarning(i).name for i, n in enumerate(d.warning.number) if n]
+            problem = ("mujoco_warning", f"MuJoCo warning {names}")
+        if problem is not None:
+            t = self.time
+            traj = {"t": np.array(self.history_t), "X": np.array(self.history_x).T,
+                    "state_names": STATE_NAMES}
+            raise SimulationError(f"{self.name}: diverged at t = {t:.4f} s: {problem[1]}", time=t,
+                                  quantity=problem[0], trajectory=traj)
+
+    def step(self, u: np.ndarray, dt: float) -> np.ndarray:
+        """Hold fin command ``u`` = (δr, δs) rad for ``dt`` s (an integer multiple of ``physics_dt``).
+
+        Returns
+        -------
+        ndarray, shape (q,)
+            The selected outputs at the end of the step.
+
+        Raises
+        ------
+        PlantError
+            Bad input shape, non-finite input, or dt not a multiple of the physics step.
+        SimulationError
+            When the state diverges (names time and quantity; ``trajectory`` holds the states so far).
+        """
+        u = self._check_input(u, dt)
+        n = self._substeps(float(dt))
+        fm = self.params.fin_max
+        cmd = (min(fm, max(-fm, float(u[0]))), min(fm, max(-fm, float(u[1]))))
+        d = self.mj_data
+        d.ctrl[0], d.ctrl[1] = cmd
+        for _ in range(n):
+            self.physics_step(cmd)
+            vx, vy, vz, wx, wy, wz = d.qvel.tolist()
+            if not (vx * vx + vy * vy + vz * vz < self.speed_bound ** 2
+                    and wx * wx + wy * wy + wz * wz < self.rate_bound ** 2):
+                self._check()
+        self._check()
+        self.fins = np.array(self._fins)
+        x = self.state
+        self.history_t.append(self.time)
+        self.history_x.append(x)
+        return x[self._out_idx]
+
+    # ------------------------------------------------------------------------------------------
+    def kinetic_energy(self) -> float:
+        """½ νᵀ (M_RB + M_A) ν, J (rigid body plus added mass)."""
+        nu = self.state[6:]
+        return 0.5 * float(nu @ total_mass_matrix(self.params) @ nu)
+
+    def potential_energy(self) -> float:
+        """Hydrostatic potential, J: −W z_CG + B z_CB (NED depth; W pulls down at the CG, B up at the CB)."""
+        x = self.state
+        R = _R_from_euler(x[3], x[4], x[5])
+        p = self.params
+        z_cg = x[2] + (R @ np.asarray(p.r_g))[2]
+        z_cb = x[2] + (R @ np.asarray(p.r_b))[2]
+        return -p.W * z_cg + p.B * z_cb
+
+    # ------------------------------------------------------------------------------------------
+    def _save(self) -> tuple:
+        d = self.mj_data
+        return (d.qpos.copy(), d.qvel.copy(), d.time, d.qfrc_applied.copy(), d.ctrl.copy())
+
+    def _restore(self, s: tuple) -> None:
+        d = self.mj_data
+        d.qpos[:], d.qvel[:], d.time, d.qfrc_applied[:], d.ctrl[:] = s[0], s[1], s[2], s[3], s[4]
+        mujoco.mj_forward(self.mj_model, d)
+
+    def xdot(self, x: Sequence[float], fins: Sequence[float]) -> np.ndarray:
+        """Continuous-time Ẋ (12,) of the MuJoCo model (qacc with the added-mass forces) at state x, fins."""
+        saved = self._save()
+        try:
+            return self.applier.state_derivative(np.asarray(x, dtype=float), fins)
+        finally:
+            self._restore(saved)
+
+    def trim(self, speed: float | None = None, depth: float = 0.0) -> Trim:
+        """Straight, level flight: solve Ẋ = 0 for (u, v, w, φ, θ, δr, δs) at heading 0, with ż = ẏ = 0.
+
+        ``speed`` is not imposed (the propeller thrust X_prop is constant, so the drag balance fixes u);
+        it only seeds the solver. The propeller torque K_prop rolls the vehicle slightly (φ ≈ −5°), so the
+        trim has small v, δr as well.
+
+        Raises
+        ------
+        PlantError
+            When no trim within the fin travel is found.
+        """
+        from scipy.optimize import least_squares
+
+        u0 = self.params.trim_speed if speed is None else float(speed)
+
+        def state(z: np.ndarray) -> np.ndarray:
+            x = np.zeros(12)
+            x[2] = depth
+            x[3], x[4], x[5] = z[3], z[4], z[5]
+            x[6], x[7], x[8] = z[0], z[1], z[2]
+            return x
+
+        def res(z: np.ndarray) -> np.ndarray:
+            xd = self.xdot(state(z), z[6:8])
+            return np.concatenate([xd[6:], xd[1:3]])
+
+        sol = least_squares(res, np.array([u0, 0, 0, 0, 0, 0, 0, 0], dtype=float), xtol=1e-14, ftol=1e-14,
+                            gtol=1e-14)
+        fins = sol.x[6:8]
+        if not (np.max(np.abs(sol.fun)) < 1e-8 and np.all(np.abs(fins) <= self.params.fin_max)):
+            raise PlantError(f"RemusVehicle.trim: no straight-level trim found "
+                             f"(residual {np.max(np.abs(sol.fun)):.3g}, "
+                             f"fins {np.degrees(fins)} deg)")
+        return Trim(state(sol.x), fins)
+
+    def linearize(self, trim: Trim | None = None, outputs: Sequence[str] | None = None,
+                  states: Sequence[str] | None = None, eps: float = 1e-6) -> LinearModel:
+        """Continuous LinearModel by central finite differences of MuJoCo's Ẋ about a trim.
+
+        Parameters
+        ----------
+        trim : Trim, optional
+            Operating point (default :meth:`trim`). Not necessarily an equilibrium.
+        outputs : sequence of str, optional
+            State names as outputs (default: the plant's outputs).
+        states : sequence of str, optional
+            Keep only these states (default all 12). The dropped states must not drive the kept ones
+            (e.g. x, y, ψ, z of a straight run); PlantError otherwise.
+        eps : float
+            Relative central-difference step.
+
+        Returns
+        -------
+        LinearModel
+            A (n, n), B (n, 2), C (q, n) with the state order of ``states``.
+        """
+        if trim is None:
+            trim = self.trim()
+        outs = tuple(self.outputs if outputs is None else outputs)
+        keep = tuple(STATE_NAMES if states is None else states)
+        for nm in (*outs, *keep):
+            if nm not in STATE_NAMES:
+                raise PlantError(f"linearize: unknown state {nm!r}; choose from {STATE_NAMES}")
+        missing = [o for o in outs if o not in keep]
+        if missing:
+            raise PlantError(f"linearize: outputs {missing} are not among the kept states {keep}")
+        A, B = self.jacobians(trim, eps)
+        idx = [STATE_NAMES.index(s) for s in keep]
+        drop = [i for i in range(12) if i not in idx]
+        if drop:
+            coupling = np.max(np.abs(A[np.ix_(idx, drop)]))
+            if coupling > 1e-6:
+                raise PlantError(
+                    f"linearize: dropped states {[STATE_NAMES[i] for i in drop]} drive the kept ones "
+                    f"(max |A| entry {coupling:.3g}); keep them"
+                )
+        A = A[np.ix_(idx, idx)]
+        B = B[idx, :]
+        C = np.zeros((len(outs), len(idx)))
+        for k, o in enumerate(outs):
+            C[k, keep.index(o)] = 1.0
+        return LinearModel(A, B, C)
+
+    def jacobians(self, trim: Trim, eps: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:
+        """(∂Ẋ/∂X, ∂Ẋ/∂δ) of the MuJoCo model at ``trim`` by central differences, shapes (12, 12), (12, 2)."""
+        x0, f0 = trim.state, trim.fins
+        A = np.zeros((12, 12))
+        B = np.zeros((12, 2))
+        saved = self._save()
+        try:
+            for j in range(12):
+                h = eps * max(1.0, abs(x0[j]))
+                xp, xm = x0.copy(), x0.copy()
+                xp[j] += h
+                xm[j] -= h
+                sd = self.applier.state_derivative
+                A[:, j] = (sd(xp, f0) - sd(xm, f0)) / (2 * h)
+            for j in range(2):
+                h = eps
+                fp, fm_ = f0.copy(), f0.copy()
+                fp[j] += h
+                fm_[j] -= h
+                sd = self.applier.state_derivative
+                B[:, j] = (sd(x0, fp) - sd(x0, fm_)) / (2 * h)
+        finally:
+            self._restore(saved)
+        return A, B
+
+    def model(self) -> LinearModel:
+        """Linearisation about straight-level trim, all 12 states, the plant's outputs."""
+        return self.linearize(self.trim())
+
+
+def bench_vehicle(physics_dt: float = 0.01, sim_seconds: float = 20.0, control_dt: float = 0.1,
+                  repeats: int = 20000) -> dict[str, float]:
+    """Speed of the bare vehicle (for ``auvsim bench``).
+
+    Returns
+    -------
+    dict
+        ``real_time_factor`` of :meth:`RemusVehicle.step` (fins (0.05, 0.02) rad, steps of ``control_dt``),
+        ``us_per_physics_step`` of that loop, ``us_hydro_added_mass`` (one :meth:`HydroApplier.apply`:
+        hydro forces plus the implicit added mass) and ``us_mujoco_step`` (bare mj_step1 + mj_step2).
+    """
+    import time
+
+    veh = RemusVehicle(physics_dt=physics_dt, control_dt=control_dt)
+    n = round(sim_seconds / control_dt)
+    u = np.array([0.05, 0.02])
+    t0 = time.perf_counter()
+    for _ in range(n):
+        veh.step(u, control_dt)
+    wall = time.perf_counter() - t0
+    m, d, ap = veh.mj_model, veh.mj_data, veh.applier
+    fins = (0.05, 0.02)
+    t0 = time.perf_counter()
+    for _ in range(repeats):
+        ap.apply(fins)
+    us_apply = (time.perf_counter() - t0) / repeats * 1e6
+    veh.reset()
+    d.qfrc_applied[:] = 0.0  # bare MuJoCo: the free body coasts
+    t0 = time.perf_counter()
+    for _ in range(repeats):
+        mujoco.mj_step1(m, d)
+        mujoco.mj_step2(m, d)
+    us_mj = (time.perf_counter() - t0) / repeats * 1e6
+    return {"physics_dt": physics_dt, "real_time_factor": sim_seconds / wall,
+            "us_per_physics_step": wall / (sim_seconds / physics_dt) * 1e6,
+            "us_hydro_added_mass": us_apply, "us_mujoco_step": us_mj}

@@ -1,0 +1,352 @@
+"""Parameter sweeps: a grid of ``--vary KEY=V1,V2,...`` overrides run in parallel processes.
+
+``parse_vary(["controller.p=1/20,1/15,1/10", "controller.N=3,5"])`` gives
+``{"controller.p": ["1/20", "1/15", "1/10"], "controller.N": [3, 5]}`` (values parsed with
+:func:`auvsim.scenario.parse_value`, so ``1/20`` stays the fraction string the scenario
+loader understands); :func:`grid` turns it into one override list per run (the cartesian
+product, the first key varying slowest); :func:`run_sweep` validates every grid point by
+loading the scenario with its overrides *before* any run starts, then runs them in
+worker processes (``spawn`` context, so results do not depend on inherited state) and
+returns one row per run in grid order::
+
+    {"overrides": ["controller.p=1/20"], "label": "p=1/20", "metrics": {...},
+     "trajectory": Trajectory, "error": None, "recording": None}
+
+Ctrl-C stops the whole sweep (``KeyboardInterrupt``). A run that stops early otherwise
+(divergence, a raised QP policy) gives a row with ``error`` set and
+the partial trajectory and its metrics; a scenario that cannot be built (e.g. an
+infeasible design) gives ``error`` and no trajectory.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import itertools
+import json
+import multiprocessing
+import os
+import re
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
+from typing import Any
+
+from auvsim.errors import AuvsimError, ScenarioError, SimulationError
+from auvsim.scenario import SCHEMA, TOP_LEVEL, apply_overrides, load_scenario, parse_value, validate
+from auvsim.trajectory import Trajectory
+
+__all__ = ["format_value", "grid", "labels", "parse_vary", "run_sweep", "scenario_sweep", "validate_grid"]
+
+#: a minimal valid scenario, to type-check a --vary value without a scenario file
+_SKELETON = {"plant": {"name": "skeleton"}, "simulation": {"duration": 1.0, "dt": 1.0, "r": 0.0}}
+
+
+def _split_top(text: str) -> list[str]:
+    """Split on commas outside brackets, braces and quotes (``[1, 2],[3, 4]`` -> two items)."""
+    out, depth, quote, cur = [], 0, "", []
+    for ch in text:
+        if quote:
+            cur.append(ch)
+            if ch == quote:
+                quote = ""
+            continue
+        if ch in "\"'":
+            quote = ch
+        elif ch in "[{":
+            depth += 1
+        elif ch in "]}":
+            depth -= 1
+        elif ch == "," and depth == 0:
+            out.append("".join(cur).strip())
+            cur = []
+            continue
+        cur.append(ch)
+    out.append("".join(cur).strip())
+    return out
+
+
+def format_value(value: Any) -> str:
+    """A value as ``--set`` text that :func:`auvsim.scenario.parse_value` reads back to the same value."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int | float):
+        return repr(value)
+    if isinstance(value, str):
+        return value if (parse_value(value) == value and "," not in value) else json.dumps(value)
+    if isinstance(value, list):
+        return "[" + ", ".join(json.dumps(v) if isinstance(v, str) else format_value(v) for v in value) + "]"
+    if isinstance(value, dict):
+        return (
+            "{"
+            + ", ".join(
+                f"{k} = {json.dumps(v) if isinstance(v, str) else format_value(v)}" for k, v in value.items()
+            )
+            + "}"
+        )
+    return str(value)
+
+
+def _check_key(key: str) -> None:
+    parts = key.split(".")
+    if len(parts) < 2:
+        if key in TOP_LEVEL:
+            raise ScenarioError(
+                f"--vary {key!r}: top-level keys cannot be swept; use section.key with a section "
+                f"of {', '.join(SCHEMA)}",
+                key=key,
+            )
+        raise ScenarioError(
+            f"--vary: unknown key {key!r}; use section.key with a section of "
+            f"{', '.join(SCHEMA)} (e.g. controller.p)",
+            key=key,
+        )
+    sec, name = parts[0], parts[1]
+    if sec not in SCHEMA:
+        raise ScenarioError(
+            f"--vary: unknown section {sec!r} in {key!r}; valid: {', '.join(SCHEMA)}", key=key
+        )
+    if name not in SCHEMA[sec]:
+        raise ScenarioError(
+            f"--vary: unknown key {name!r} in [{sec}]; valid: {', '.join(sorted(SCHEMA[sec]))}", key=key
+        )
+
+
+def _check_value(key: str, value: Any) -> None:
+    """Type-check one value against the schema on a minimal scenario (no file needed)."""
+    raw = apply_overrides(_SKELETON, [f"{key}={format_value(value)}"], source="--vary")
+    try:
+        validate(raw, source="--vary")
+    except ScenarioError as exc:
+        raise ScenarioError(
+            f"--vary value {format_value(value)!r}: {str(exc).removeprefix('--vary: ')}"
+        ) from None
+
+
+def parse_vary(items: Iterable[str] | Mapping[str, Sequence[Any]]) -> dict[str, list[Any]]:
+    """Parse ``KEY=V1,V2,...`` items into ``{key: [values]}`` and check them against the schema.
+
+    Parameters
+    ----------
+    items : iterable of str, or mapping
+        ``--vary`` arguments (commas inside ``[...]``, ``{...}`` or quotes do not split), or an
+        already split mapping such as a scenario's ``[sweep]`` table.
+
+    Returns
+    -------
+    dict
+        Keys in the order given, each with its parsed values.
+
+    Raises
+    ------
+    ScenarioError
+        Naming the key: not ``KEY=VALUES``, an unknown section or key, a key given twice,
+        no values, or a value of the wrong type.
+    """
+    pairs: list[tuple[str, list[Any]]] = []
+    if isinstance(items, Mapping):
+        for key, values in items.items():
+            vals = list(values) if isinstance(values, list | tuple) else [values]
+            pairs.append((str(key).strip(), vals))
+    else:
+        if isinstance(items, str):
+            items = [items]
+        for item in items:
+            if "=" not in item:
+                raise ScenarioError(
+                    f"--vary expects KEY=V1,V2,... (e.g. controller.p=1/20,1/15,1/10), got {item!r}"
+                )
+            key, text = item.split("=", 1)
+            texts = _split_top(text.strip())
+            if any(t == "" for t in texts):
+                raise ScenarioError(f"--vary {key.strip()}: empty value in {text!r}", key=key.strip())
+            pairs.append((key.strip(), [parse_value(t) for t in texts]))
+    out: dict[str, list[Any]] = {}
+    for key, vals in pairs:
+        _check_key(key)
+        if key in out:
+            raise ScenarioError(f"--vary {key} given twice; put all its values in one --vary", key=key)
+        if not vals:
+            raise ScenarioError(f"--vary {key}: no values", key=key)
+        for v in vals:
+            _check_value(key, v)
+        out[key] = vals
+    return out
+
+
+def grid(vary: Mapping[str, Sequence[Any]]) -> list[list[str]]:
+    """The cartesian product of ``vary`` as override lists (``["controller.p=1/20", ...]``).
+
+    The first key varies slowest.
+    """
+    keys = list(vary)
+    return [
+        [f"{k}={format_value(v)}" for k, v in zip(keys, combo, strict=True)]
+        for combo in itertools.product(*(vary[k] for k in keys))
+    ]
+
+
+def labels(vary: Mapping[str, Sequence[Any]]) -> list[str]:
+    """Legend labels of the grid points (``"p=1/20"``, ``"p=1/20, N=3"``), in grid order."""
+    keys = list(vary)
+    short = [k.split(".")[-1] for k in keys]
+    if len(set(short)) != len(short):
+        short = keys
+    out = []
+    for combo in itertools.product(*(vary[k] for k in keys)):
+        out.append(", ".join(f"{s}={format_value(v)}" for s, v in zip(short, combo, strict=True)))
+    return out
+
+
+def scenario_sweep(name: str) -> dict[str, list[Any]]:
+    """A scenario's own ``[sweep]`` table as a checked ``vary`` mapping (empty when it has none)."""
+    cfg = load_scenario(name)
+    table = cfg.get("sweep") or {}
+    return parse_vary(table) if table else {}
+
+
+def validate_grid(name: str, vary: Mapping[str, Sequence[Any]], base: Sequence[str] = ()) -> list[list[str]]:
+    """Load the scenario once per grid point (base overrides first); returns the override lists.
+
+    Raises
+    ------
+    ScenarioError
+        For the first grid point that does not load, naming its overrides.
+    """
+    points = grid(vary)
+    for ov in points:
+        try:
+            load_scenario(name, [*base, *ov])
+        except ScenarioError as exc:
+            raise ScenarioError(f"sweep point {', '.join(ov)}: {exc}") from None
+    return points
+
+
+def _run_point(name: str, overrides: list[str]) -> tuple[str, Any, str | None]:
+    """Worker: load and run one grid point. Returns (status, trajectory or None, error text)."""
+    from auvsim.build import run_config
+
+    try:
+        cfg = load_scenario(name, overrides)
+        return "ok", run_config(cfg), None
+    except SimulationError as exc:
+        if exc.quantity == "interrupt":  # Ctrl-C stops the sweep, not just this point
+            raise KeyboardInterrupt(str(exc)) from exc
+        return "stopped", exc.trajectory, str(exc)
+    except AuvsimError as exc:
+        return "error", None, f"{type(exc).__name__}: {exc}"
+
+
+#: set in the workers' environment (unless already set): one BLAS thread per worker process
+_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+@contextlib.contextmanager
+def _one_blas_thread() -> Iterator[None]:
+    """Spawned workers inherit the environment: give each one BLAS thread (N workers on N cores)."""
+    added = [v for v in _THREAD_VARS if v not in os.environ]
+    for v in added:
+        os.environ[v] = "1"
+    try:
+        yield
+    finally:
+        for v in added:
+            os.environ.pop(v, None)
+
+
+_SLUG = re.compile(r"[^A-Za-z0-9._=-]+")
+
+
+def _slug(text: str) -> str:
+    return _SLUG.sub("_", text.replace("/", "_")).strip("_") or "run"
+
+
+def run_sweep(
+    name: str,
+    vary: Mapping[str, Sequence[Any]] | Iterable[str],
+    workers: int = 1,
+    record_dir: str | Path | None = None,
+    *,
+    base: Sequence[str] = (),
+    on_result: Callable[[int, dict], None] | None = None,
+) -> list[dict]:
+    """Run a scenario over the grid of ``vary``.
+
+    Parameters
+    ----------
+    name : str
+        Scenario name or path.
+    vary : mapping or iterable of str
+        ``{key: [values]}`` from :func:`parse_vary`, or raw ``KEY=V1,V2`` items.
+    workers : int
+        Worker processes (1: in this process, no pool). Workers are spawned with one BLAS
+        thread each (``OMP_NUM_THREADS`` etc. set to 1 unless already set).
+    record_dir : str or Path, optional
+        Write one Rerun recording per run there (``NN_label.rrd``); checked writable first.
+    base : sequence of str
+        ``--set`` overrides applied to every point before the varied ones.
+    on_result : callable(index, row), optional
+        Called as each run finishes (in completion order; the returned list is in grid order).
+
+    Returns
+    -------
+    list of dict
+        Per run, in grid order: ``overrides``, ``label``, ``metrics`` (``traj.metrics()``, None when
+        the scenario failed to build), ``trajectory``, ``error`` (None or the message) and
+        ``recording`` (path or None).
+
+    Raises
+    ------
+    ScenarioError
+        An unknown key or a bad value, before any run starts.
+    RecordingError
+        ``record_dir`` not writable, before any run starts.
+    """
+    vary = parse_vary(vary)
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise AuvsimError(f"workers must be a positive integer, got {workers!r}")
+    points = validate_grid(name, vary, base)
+    names = labels(vary)
+    rec_dir = None
+    if record_dir is not None:
+        from auvsim.recording import check_writable_dir
+
+        rec_dir = check_writable_dir(record_dir)
+    rows: list[dict | None] = [None] * len(points)
+
+    def finish(i: int, result: tuple[str, Any, str | None]) -> None:
+        _status, traj, err = result
+        row = {
+            "overrides": points[i],
+            "label": names[i],
+            "metrics": traj.metrics() if traj is not None else None,
+            "trajectory": traj,
+            "error": err,
+            "recording": None,
+        }
+        if rec_dir is not None and isinstance(traj, Trajectory):
+            from auvsim.recording import record_trajectory
+
+            traj.meta.setdefault("sweep_label", names[i])
+            row["recording"] = str(record_trajectory(traj, rec_dir / f"{i:02d}_{_slug(names[i])}.rrd"))
+        rows[i] = row
+        if on_result is not None:
+            on_result(i, row)
+
+    full = [[*base, *ov] for ov in points]
+    if workers == 1 or len(points) == 1:
+        for i, ov in enumerate(full):
+            finish(i, _run_point(name, ov))
+    else:
+        ctx = multiprocessing.get_context("spawn")
+        with (
+            _one_blas_thread(),
+            ProcessPoolExecutor(max_workers=min(workers, len(points)), mp_context=ctx) as pool,
+        ):
+            futures = {pool.submit(_run_point, name, ov): i for i, ov in enumerate(full)}
+            try:
+                for fut in as_completed(futures):
+                    finish(futures[fut], fut.result())
+            except BaseException:
+                pool.shutdown(wait=False, cancel_futures=True)
+                raise
+    return [r for r in rows if r is not None]

@@ -1,0 +1,232 @@
+"""Laguerre networks and the exact CMPC design against independent references."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.linalg as sla
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.integrate import quad, solve_ivp
+
+from auvsim.plants.copolymer import copolymer_model
+from auvsim.plants.extruder import extruder_model
+from auvsim.plants.tanks import two_io
+from controllers.cmpc import design
+from controllers.cmpc_riemann import riemann_design
+from controllers.errors import DesignError, ModelError
+from controllers.laguerre import Laguerre, a_p, l0, laguerre_integral, laguerre_t
+from controllers.models import LinearModel, augment
+
+#: quad's absolute accuracy on ∫₀^∞ l_i l_j
+ORTHO_TOL = 1e-7
+#: the printed appendix matrices have 5 significant digits
+PUBLISHED_TOL = 3e-4
+#: the rectangle rule has relative error O(h·|fastest rate|) ≈ 1e-3 with h = 1 ms and poles at −2, −3
+RIEMANN_TOL = 2e-3
+
+
+@settings(max_examples=25, deadline=None)
+@given(p=st.floats(0.05, 5.0), N=st.integers(1, 6))
+def test_laguerre_orthonormal_on_half_line(p, N):
+    """∫₀^∞ l_i l_j dt = δ_ij (2.2), by adaptive quadrature of the closed form."""
+    Ap, L0 = a_p(p, N), l0(p, N)
+    gram = np.zeros((N, N))
+    for i in range(N):
+        for j in range(i, N):
+            f = lambda t, i=i, j=j: (sla.expm(Ap * t) @ L0)[i] * (sla.expm(Ap * t) @ L0)[j]  # noqa: E731
+            gram[i, j] = gram[j, i] = quad(f, 0, np.inf, limit=200, epsabs=1e-10)[0]
+    assert np.allclose(gram, np.eye(N), atol=ORTHO_TOL)
+
+
+@settings(max_examples=20, deadline=None)
+@given(p=st.floats(0.05, 5.0), N=st.integers(1, 6), t=st.floats(0.0, 20.0))
+@pytest.mark.filterwarnings("ignore::scipy.integrate.IntegrationWarning")
+def test_laguerre_laplace_form(p, N, t):
+    """l_1(t) = √(2p)e^{−pt} and the integral is the antiderivative of L(t)."""
+    L = laguerre_t(p, N, t)
+    assert L.shape == (N,)
+    assert np.isclose(L[0], np.sqrt(2 * p) * np.exp(-p * t), rtol=1e-10, atol=1e-14)
+    I = laguerre_integral(p, N, t)
+    ref = np.array([quad(lambda s, k=k: laguerre_t(p, N, s)[k], 0, t, epsabs=1e-12, limit=200)[0]
+                    for k in range(N)])
+    assert np.allclose(I, ref, atol=1e-8)
+
+
+def test_laguerre_bad_input():
+    with pytest.raises(DesignError, match="positive"):
+        a_p(0.0, 3)
+    with pytest.raises(DesignError, match="integer"):
+        l0(0.1, 0)
+    with pytest.raises(DesignError, match="one value per input"):
+        Laguerre([0.1, 0.2, 0.3], 3, r=2)
+
+
+def test_linear_model_shapes():
+    with pytest.raises(ModelError, match="square"):
+        LinearModel(np.zeros((2, 3)), np.zeros((2, 1)), np.zeros((1, 2)))
+    with pytest.raises(ModelError, match="rows"):
+        LinearModel(np.eye(2), np.zeros((3, 1)), np.zeros((1, 2)))
+    with pytest.raises(ModelError, match="columns"):
+        LinearModel(np.eye(2), np.zeros((2, 1)), np.zeros((1, 3)))
+    with pytest.raises(ModelError, match="non-finite"):
+        LinearModel(np.array([[np.nan]]), [[1.0]], [[1.0]])
+    with pytest.raises(ModelError, match="numeric"):
+        LinearModel("abc", [[1.0]], [[1.0]])
+
+
+def test_design_bad_input():
+    m = extruder_model()
+    for kw, msg in (({"p": 0.0}, "positive"), ({"p": -1}, "positive"), ({"N": 0}, "integer"),
+                    ({"Tp": 0.0}, "Tp"), ({"Tp": -5}, "Tp")):
+        args = {"p": 0.1, "N": 3, "Tp": 100.0, **kw}
+        with pytest.raises(DesignError, match=msg):
+            design(m, args["p"], args["N"], args["Tp"])
+    with pytest.raises(DesignError, match="2×2"):
+        design(m, 0.1, 3, 100, Q=np.eye(3))
+    with pytest.raises(DesignError, match="positive definite"):
+        design(m, 0.1, 3, 100, R=[1.0, 0.0])
+    with pytest.raises(DesignError, match="alpha"):
+        design(m, 0.1, 3, 100, alpha=-1)
+    with pytest.raises(DesignError, match="LinearModel"):
+        design(np.eye(2), 0.1, 3, 100)
+
+
+def test_published_tank_matrices():
+    """The thesis appendix's In, Cinf, Setwei (cmpc_trm, TwoIO(50), p = 1/15, N = 3, Tp = 100)."""
+    In = 1e9 * np.array([
+        [2.6684, -1.7067, 0.6543, 0.9653, -0.6141, 0.2324], [-1.7067, 1.2582, -0.5709, -0.6141, 0.4484, -0.2004],
+        [0.6543, -0.5709, 0.3433, 0.2324, -0.2004, 0.1176], [0.9653, -0.6141, 0.2324, 0.5099, -0.3335, 0.1346],
+        [-0.6141, 0.4484, -0.2004, -0.3335, 0.2556, -0.1227], [0.2324, -0.2004, 0.1176, 0.1346, -0.1227, 0.0803]])
+    Cinf = 1e6 * np.array([
+        [9.8461, 3.5697, 0.4426, 0.1261], [-5.9236, -2.1403, -0.2456, -0.0667], [2.1481, 0.7648, 0.0865, 0.0205],
+        [3.5697, 1.8640, 0.1261, 0.1605], [-2.1403, -1.1378, -0.0667, -0.0965], [0.7648, 0.4379, 0.0205, 0.0406]])
+    Setwei = 1e5 * np.array([[4.4256, 1.2612], [-2.4565, -0.6669], [0.8653, 0.2055], [1.2612, 1.6054],
+                             [-0.6669, -0.9653], [0.2055, 0.4058]])
+    d = design(two_io(50.0), 1 / 15, 3, 100.0, R=1e-3)  # R is negligible against 1e9
+    for got, ref in ((d.omega, In), (d.psi, Cinf), (d.psi1, Setwei)):
+        assert np.max(np.abs(got - ref)) / np.max(np.abs(ref)) < PUBLISHED_TOL
+
+
+@pytest.mark.parametrize("p,N", [(0.01, 1), (0.1, 3), (1.0, 6), (5.0, 12)])
+def test_exact_design_equals_riemann_sum(p, N):
+    """Gramian design vs Wang's Riemann sum on a 2-state SISO plant (poles −2, −3), horizon 5/p."""
+    m = LinearModel([[0.0, 1.0], [-6.0, -5.0]], [[0.0], [1.0]], [[1.0, 0.0]])
+    Tp = min(5.0 / p, 40.0)
+    d = design(m, p, N, Tp)
+    # Wang's step 0.001/p, capped at 0.001 s because this plant (poles −2, −3) is faster than 1/p
+    om, ps = riemann_design(m, p, N, Tp, step=min(0.001 / p, 1e-3))
+    assert np.max(np.abs(om - d.omega)) / np.max(np.abs(d.omega)) < RIEMANN_TOL
+    assert np.max(np.abs(ps - d.psi)) / np.max(np.abs(d.psi)) < RIEMANN_TOL
+
+
+def _ode_design(model, p, N, Tp, R):
+    """Ω, Ψ by integrating the predictions with solve_ivp (independent of the Gramian and of Sylvester)."""
+    aug = augment(model)
+    lag = Laguerre(p, N, model.r)
+    na, nL = aug.n, lag.size
+    # state: S (na×nL), E = e^{Aτ} (na×na), Ω (nL×nL), Ψ (nL×na)
+    def rhs(t, z):
+        S = z[:na * nL].reshape(na, nL)
+        E = z[na * nL:na * nL + na * na].reshape(na, na)
+        Lam = lag.Lambda0 @ sla.expm(lag.Ap_bar.T * t)
+        dS = aug.A @ S + aug.B @ Lam
+        dE = aug.A @ E
+        CS = aug.C @ S
+        dOm = CS.T @ CS
+        dPs = CS.T @ aug.C @ E
+        return np.concatenate([dS.ravel(), dE.ravel(), dOm.ravel(), dPs.ravel()])
+    z0 = np.concatenate([np.zeros(na * nL), np.eye(na).ravel(), np.zeros(nL * nL), np.zeros(nL * na)])
+    sol = solve_ivp(rhs, (0, Tp), z0, rtol=1e-10, atol=1e-12, method="DOP853")
+    z = sol.y[:, -1]
+    o = na * nL + na * na
+    return z[o:o + nL * nL].reshape(nL, nL) + R * np.eye(nL), z[o + nL * nL:].reshape(nL, na)
+
+
+def test_exact_design_with_plant_pole_at_minus_p():
+    """A plant pole at exactly −p breaks Wang's Sylvester route; the Gramian does not care."""
+    p = 0.5
+    m = LinearModel([[-p]], [[1.0]], [[1.0]])
+    with pytest.raises(DesignError, match="singular"):
+        riemann_design(m, p, 3, 10.0)
+    d = design(m, p, 3, 10.0)
+    om, ps = _ode_design(m, p, 3, 10.0, 1.0)
+    assert np.allclose(d.omega, om, rtol=1e-7)
+    assert np.allclose(d.psi, ps, rtol=1e-7, atol=1e-10)
+
+
+@pytest.mark.parametrize("p,Tp", [(23.0, 150.0), (5.0, 150.0), (1.0, 3500.0)])
+def test_design_finite_symmetric_pd_for_long_horizons(p, Tp):
+    """Up to p·Tp = 3,500 (the chapter 5 examples): Ω finite, symmetric, positive definite."""
+    # a double integrator (Brunovsky) and a stable plant
+    for m in (LinearModel([[0, 1], [0, 0]], [[0], [1]], [[1, 0]]), extruder_model()):
+        d = design(m, p, 3, Tp, alpha=0.0)
+        assert np.all(np.isfinite(d.omega)) and np.all(np.isfinite(d.psi))
+        assert np.allclose(d.omega, d.omega.T, rtol=0, atol=1e-12 * np.abs(d.omega).max())
+        assert np.all(np.linalg.eigvalsh(d.omega) > 0)
+
+
+def test_exponential_weighting_improves_conditioning():
+    """α > 0 keeps Ω well conditioned for a triple integrator over Tp = 150."""
+    m = LinearModel([[0, 1, 0], [0, 0, 1], [0, 0, 0]], [[0], [0], [1]], [[1, 0, 0]])
+    c0 = np.linalg.cond(design(m, 1.0, 3, 150.0).omega)
+    c1 = np.linalg.cond(design(m, 1.0, 3, 150.0, alpha=0.5).omega)
+    assert c1 < c0 / 1e3
+
+
+def test_cmpc_gain_approaches_lqr():
+    """With growing N and Tp the CMPC gain tends to the continuous LQR gain of the augmented model."""
+    m = LinearModel([[0.0, 1.0], [-1.0, -0.5]], [[0.0], [1.0]], [[1.0, 0.0]])
+    aug = augment(m)
+    Qx = aug.C.T @ aug.C
+    R = 0.5
+    P = sla.solve_continuous_are(aug.A, aug.B, Qx, R * np.eye(1))
+    K_lqr = aug.B.T @ P / R
+    gaps = []
+    # measured: 0.249, 0.246, 0.107, 0.051, 0.016, 0.005 for N = 2 … 12 at Tp = 40
+    for N in (2, 4, 6, 8, 10, 12):
+        d = design(m, 1.0, N, 40.0, R=R)
+        gaps.append(np.linalg.norm(d.Kx - K_lqr) / np.linalg.norm(K_lqr))
+    assert all(b < a for a, b in zip(gaps, gaps[1:], strict=False)), gaps
+    assert gaps[-1] < 1e-2, gaps
+
+
+def test_unconstrained_optimum_matches_brute_force_cost():
+    """η = Ω⁻¹(Ψ₁r − ΨX) minimises the simulated cost (2.17) (finite differences of J around it)."""
+    m = LinearModel([[-0.5]], [[1.0]], [[1.0]])
+    d = design(m, 0.5, 2, 8.0, R=0.3)
+    X = np.array([0.2, 0.1])
+    r = np.array([1.0])
+    eta = d.eta(X, r)
+    aug = augment(m)
+
+    def J(e):
+        ts = np.linspace(0, 8.0, 4001)
+        y, ud = [], []
+        for t in ts:
+            Lam = d.laguerre.Lambda(t)
+            # X(τ) by the exact block exponential of a fresh extended system
+            G = np.zeros((2 + 2, 2 + 2))
+            G[:2, :2] = aug.A
+            G[:2, 2:] = aug.B @ d.laguerre.Lambda0
+            G[2:, 2:] = d.laguerre.Ap_bar.T
+            xi = sla.expm(G * t) @ np.concatenate([X, e])
+            y.append(xi[1])
+            ud.append(Lam @ e)
+        y = np.array(y)
+        return np.trapezoid((r[0] - y) ** 2, ts) + 0.3 * e @ e
+
+    j0 = J(eta)
+    for k in range(2):
+        for s in (1e-2, -1e-2):
+            e = eta.copy()
+            e[k] += s
+            assert J(e) > j0
+
+
+def test_copolymer_design_is_fast_and_right_size():
+    m = copolymer_model()
+    assert m.n == 18
+    d = design(m, 0.1, 3, 100.0)
+    assert d.omega.shape == (15, 15) and d.psi.shape == (15, 22)
+    assert d.is_stable()

@@ -1,0 +1,116 @@
+"""Shipped scenarios: validation, closed-loop stability, zero offset, limits held; bad input."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from auvsim.build import build, run_config
+from auvsim.cli import main
+from auvsim.errors import ScenarioError
+from auvsim.scenario import list_scenarios, load_scenario
+
+CH2 = [n for n in list_scenarios() if n.startswith(("extruder_cmpc", "copolymer_cmpc"))]
+#: steady-state error allowed at the end of an unconstrained run, relative to the set-point step
+OFFSET_TOL = 5e-3
+#: limits hold to QP tolerance (daqp's primal feasibility ~1e-9; slack for accumulation in u)
+LIMIT_TOL = 1e-7
+
+
+@pytest.mark.parametrize("name", list_scenarios())
+def test_every_shipped_scenario_validates(name):
+    cfg = load_scenario(name)
+    assert cfg["name"] == name
+    assert "_" in name and name.split("_")[1] in {"cmpc", "impc", "nmpcfl", "nmpctaylor", "linear", "diveturn"}
+
+
+@pytest.mark.parametrize("name", CH2)
+def test_chapter2_closed_loops(name):
+    cfg = load_scenario(name, ["qp.method=daqp"])
+    spec = build(cfg)
+    assert spec.design.is_stable()
+    traj = run_config(cfg)
+    m = traj.metrics()
+    assert np.all(np.isfinite(traj.y))
+    constrained = bool(cfg.get("constraints"))
+    if constrained:
+        for key, v in m["constraints"].items():
+            assert v <= LIMIT_TOL * max(1.0, max(abs(x) for x in traj.limits[key] if x is not None)), (key, v)
+    else:
+        for o in m["outputs"]:
+            assert abs(o["final_error"]) < OFFSET_TOL, o
+
+
+def test_disturbance_rejected_after_pulse():
+    traj = run_config(load_scenario("extruder_cmpc_case4"))
+    during = (traj.t > 100) & (traj.t < 150)
+    assert np.max(np.abs(traj.r - traj.y)[:, during]) > 1e-3  # the pulse is felt
+    assert np.max(np.abs(traj.r[:, -1] - traj.y[:, -1])) < OFFSET_TOL  # and rejected
+
+
+def test_larger_p_rejects_disturbance_better():
+    def peak(p):
+        tr = run_config(load_scenario("extruder_cmpc_case4", [f'controller.p="{p}"']))
+        sel = (tr.t > 100) & (tr.t < 250)
+        return np.max(np.abs(tr.r - tr.y)[:, sel])
+    assert peak("1/15") < peak("1/50")
+
+
+def test_unknown_key_and_bad_values(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[plant]\nname = "extruder"\n[controller]\np = 0.1\nN = 3\nTp = 100\nfoo = 1\n'
+                   '[simulation]\nduration = 1\ndt = 0.1\nr = [1, 1]\n')
+    with pytest.raises(ScenarioError, match=r"bad.toml.*controller.foo.*valid keys"):
+        load_scenario(str(bad))
+    bad.write_text('[plant]\nname = "extruder"\n[controller]\np = "fast"\nN = 3\nTp = 100\n'
+                   '[simulation]\nduration = 1\ndt = 0.1\nr = [1, 1]\n')
+    with pytest.raises(ScenarioError, match=r"controller.p.*expected a number.*'fast'"):
+        load_scenario(str(bad))
+    with pytest.raises(ScenarioError, match="unknown key 'pp' in \\[controller\\]"):
+        load_scenario("extruder_cmpc_case1", ["controller.pp=1"])
+    with pytest.raises(ScenarioError, match="unknown scenario"):
+        load_scenario("no_such_scenario")
+    bad.write_text("[plant\nname=")
+    with pytest.raises(ScenarioError, match="not valid TOML"):
+        load_scenario(str(bad))
+    cfg = load_scenario("extruder_cmpc_case1", ["simulation.r=[1, 1, 1]"])
+    with pytest.raises(ScenarioError, match="needs 2 values"):
+        build(cfg)
+    cfg = load_scenario("extruder_cmpc_case1", ["controller.p=-1"])
+    with pytest.raises(ScenarioError, match="positive"):
+        build(cfg)
+
+
+def test_fraction_and_degree_values():
+    cfg = load_scenario("extruder_cmpc_case1", ['controller.p="1/15"', 'constraints.u_max="15 deg"'])
+    assert cfg["controller"]["p"] == pytest.approx(1 / 15)
+    assert cfg["constraints"]["u_max"] == pytest.approx(np.radians(15))
+
+
+def test_cli_run_json(capsys):
+    rc = main(["run", "extruder_cmpc_case2", "--json", "--set", "simulation.duration=50"])
+    assert rc == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["scenario"] == "extruder_cmpc_case2"
+    assert {"rise_time", "settling_time", "overshoot", "iae", "final_error"} <= set(out["outputs"][0])
+    assert "constraints" in out and "qp" in out
+
+
+def test_cli_design_and_errors(capsys):
+    assert main(["design", "extruder_cmpc_case6", "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["stable"] and d["constraints"]["rows"] == 8
+    assert main(["run", "extruder_cmpc_case1", "--set", "controller.nope=1"]) == 2
+    assert "unknown key" in capsys.readouterr().err
+
+
+def test_trajectory_roundtrip(tmp_path):
+    tr = run_config(load_scenario("extruder_cmpc_case6", ["simulation.duration=20"]))
+    p = tr.save(tmp_path / "t.npz")
+    from auvsim.trajectory import Trajectory
+
+    back = Trajectory.load(p)
+    assert np.array_equal(back.y, tr.y) and back.qp_status == tr.qp_status
+    assert back.metrics() == tr.metrics()
