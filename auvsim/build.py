@@ -129,7 +129,7 @@ def _design(cfg: dict, plant):
         if req not in c:
             raise ScenarioError(f"missing [controller] {req}", source=_src(cfg), key=f"controller.{req}")
     N = c["N"]
-    N = [int(round(v)) for v in N] if isinstance(N, list) else int(round(N))
+    N = [round(v) for v in N] if isinstance(N, list) else round(N)
     return design(plant.model(), c["p"], N, c["Tp"], c.get("Q"), c.get("R"), alpha=c.get("alpha", 0.0),
                   rbar=c.get("rbar", "thesis"))
 

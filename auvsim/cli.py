@@ -42,7 +42,7 @@ class Progress:
 
     def __init__(self, label: str, enabled: bool = True) -> None:
         self.label = label
-        self.enabled = enabled and sys.stderr.isatty() or os.environ.get("AUVSIM_PROGRESS") == "1"
+        self.enabled = (enabled and sys.stderr.isatty()) or os.environ.get("AUVSIM_PROGRESS") == "1"
         self.t0 = time.perf_counter()
         self.shown = False
         self.last = 0.0
@@ -83,11 +83,12 @@ def _metrics_table(name: str, metrics: dict) -> str:
         lines.append(f"{o['name'][:21]:<22}{_fmt(o['rise_time']):>10}{_fmt(o['settling_time']):>12}"
                      f"{_fmt(o['overshoot']):>13}{_fmt(o['iae']):>12}{_fmt(o['final_error']):>12}")
     if metrics["constraints"]:
-        lines += ["", "largest limit violation: " + ", ".join(f"{k} {v:.3g}" for k, v in metrics["constraints"].items())]
+        worst = ", ".join(f"{k} {v:.3g}" for k, v in metrics["constraints"].items())
+        lines += ["", "largest limit violation: " + worst]
     qp = metrics["qp"]
     if qp["solves"]:
-        lines += ["", f"QP: {qp['solves']} solves ({qp['qp_calls']} needed the solver), median {qp['median_us']:.1f} µs, "
-                      f"p99 {qp['p99_us']:.1f} µs, {qp['failures']} failures"]
+        lines += ["", f"QP: {qp['solves']} solves ({qp['qp_calls']} needed the solver), "
+                      f"median {qp['median_us']:.1f} µs, p99 {qp['p99_us']:.1f} µs, {qp['failures']} failures"]
     return "\n".join(lines)
 
 
@@ -192,7 +193,8 @@ def cmd_design(args) -> int:
         _print_json(summary)
         return 0
     m, lg = summary["model"], summary["laguerre"]
-    print(f"model: n = {m['n']} states, r = {m['r']} inputs, q = {m['q']} outputs; augmented n + q = {m['n'] + m['q']}")
+    print(f"model: n = {m['n']} states, r = {m['r']} inputs, q = {m['q']} outputs; "
+          f"augmented n + q = {m['n'] + m['q']}")
     print(f"Laguerre: p = {lg['p']}, N = {lg['N']}, Tp = {lg['Tp']}, alpha = {lg['alpha']}")
     print(f"\nOmega ({len(summary['omega'])}×{len(summary['omega'])}, cond {summary['omega_condition']:.3g}):")
     print(np.array(summary["omega"]))

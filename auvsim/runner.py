@@ -124,7 +124,7 @@ def run(plant, controller, *, duration: float, dt: float, setpoint: Schedule,
         raise AuvsimError(f"run: dt must be positive, got {dt!r}")
     if not (duration > 0 and np.isfinite(duration)):
         raise AuvsimError(f"run: duration must be positive, got {duration!r}")
-    K = int(round(duration / dt)) + 1
+    K = round(duration / dt) + 1
     rng = np.random.default_rng(seed)
     y0 = np.asarray(plant.reset(), dtype=float)
     q = y0.size
@@ -178,7 +178,7 @@ def run(plant, controller, *, duration: float, dt: float, setpoint: Schedule,
         return err
 
     try:
-        for k in range(K):  # noqa: B007 - k is read by make()/fail()
+        for k in range(K):
             t = T[k]
             y = y_true.copy()
             for d in out_dist:

@@ -43,7 +43,7 @@ def riemann_design(model: LinearModel, p, N, Tp: float, Q=None, R=None, step: fl
     A, B, C = aug.A, aug.B, aug.C
     na = aug.n
     h = step if step is not None else 0.001 / float(np.max(lag.p))
-    K = int(round(Tp / h))
+    K = round(Tp / h)
     lus = []
     for i in range(model.r):
         M = A + lag.p[i] * np.eye(na)

@@ -235,7 +235,7 @@ def tf2ss(G: Sequence[Sequence[Element]], tol: float = 1e-9) -> LinearModel:
                     f"tf2ss: element ({i},{j}) is not strictly proper (numerator degree {num.size - 1}"
                     f" ≥ denominator degree {den.size - 1})"
                 )
-            a, b, c, d = sig.tf2ss(num, den)
+            a, b, c, _d = sig.tf2ss(num, den)
             blocks_A.append(a)
             bb = np.zeros((a.shape[0], r))
             bb[:, j] = b[:, 0]

@@ -32,8 +32,8 @@ __all__ = [
     "discrete_kalman_gain",
     "kalman_gain",
     "observability_rank",
-    "unobservable_modes",
     "place_gain",
+    "unobservable_modes",
 ]
 
 

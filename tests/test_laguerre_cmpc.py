@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 import scipy.linalg as sla
@@ -187,7 +189,7 @@ def test_cmpc_gain_approaches_lqr():
     for N in (2, 4, 6, 8, 10, 12):
         d = design(m, 1.0, N, 40.0, R=R)
         gaps.append(np.linalg.norm(d.Kx - K_lqr) / np.linalg.norm(K_lqr))
-    assert all(b < a for a, b in zip(gaps, gaps[1:], strict=False)), gaps
+    assert all(b < a for a, b in itertools.pairwise(gaps)), gaps
     assert gaps[-1] < 1e-2, gaps
 
 

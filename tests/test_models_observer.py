@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from auvsim.errors import PlantError
-from auvsim.plants.copolymer import COPOLYMER_TF, copolymer_model
+from auvsim.plants.copolymer import COPOLYMER_TF
 from auvsim.plants.extruder import EXTRUDER_TF, extruder_model
 from auvsim.plants.tanks import CoupledTanks, steady_inflows, tanks_linear_model
 from controllers.errors import ModelError, ObserverError
@@ -74,13 +74,13 @@ def test_unobservable_pair_is_reported():
     # the second state never reaches the output
     m = LinearModel([[-1.0, 0.0], [0.0, -2.0]], [[1.0], [1.0]], [[1.0, 0.0]])
     aug = augment(m)
-    with pytest.raises(ObserverError, match="not observable.*-2"):
+    with pytest.raises(ObserverError, match=r"not observable.*-2"):
         discrete_gain(aug, 0.1, [-1, -2, -3])
 
 
 def test_observer_bad_poles():
     aug = augment(extruder_model())
-    with pytest.raises(ObserverError, match="needs 11 poles"):
+    with pytest.raises(ObserverError, match=r"needs 11 poles"):
         discrete_gain(aug, 0.1, [-1.0, -2.0])
     with pytest.raises(ObserverError, match="negative real"):
         discrete_gain(aug, 0.1, np.linspace(-1, 0.5, 11))

@@ -1,7 +1,10 @@
 """Feedback-linearisation NMPC with Laguerre functions (thesis §5.2, (5.1)–(5.14)).
 
-The user gives ẋ = f(x, θ) + G(x, θ) u, y = h(x, θ) (sympy expressions, or callables that
-can be traced with sympy symbols). :func:`linearize` finds each output's relative degree
+The user gives ẋ = f(x, θ) + G(x, θ) u, y = h(x, θ) as sympy expressions (:func:`linearize`,
+:func:`linearize_model`), as callables that can be traced with sympy symbols
+(:func:`linearize_callables`), or as numpy callables plus ∂h/∂x (and optionally ∂f/∂x)
+(:class:`NumericLinearization`, central differences for the higher Lie derivatives; slow and
+less accurate beyond relative degree 2). :func:`linearize` finds each output's relative degree
 r_i, the Lie derivatives L_f^k h_i, the coordinates z = T(x) = [h_i, L_f h_i, …,
 L_f^{r_i−1} h_i]_i (5.2), α(x) = [L_f^{r_i} h_i]_i and β(x) = [L_{g_j} L_f^{r_i−1} h_i]_{ij}
 (5.3–5.4), and builds the Brunovsky model ż = Az + Bv, y = Cz as a
@@ -31,6 +34,11 @@ Interpretations (the thesis is terse or garbled here)
   nominal constant otherwise (the "unknown" case).
 * (5.16) prints A with an extra 1 in position (2, 3); the Brunovsky A for relative degrees
   (2, 1) has only A[0, 1] = 1, which is what :func:`linearize` builds.
+
+Per-step ``Move.info``: ``"v"`` (the v the law inverted), ``"violation"`` (max limit excess of u,
+0 inside), ``"singular"`` (a :class:`SingularityReport`, only when β was singular),
+``"nonlinear"`` (``"linear_qp_feasible"`` when the linear-QP optimum already met (5.12)).
+Expressions are lambdified once (numpy backend, common subexpressions eliminated).
 
 Singular β. β is checked at every sample (its condition number). Near singularity the law
 never divides: the event is recorded in ``Move.info["singular"]`` (which outputs' rows
