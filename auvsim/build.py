@@ -154,7 +154,7 @@ def _make_cmpc(cfg: dict, plant, spec: RunSpec):
     qp = cfg.get("qp", {})
     spec.design, spec.observer_gain = d, K
     return CMPCController(d, dt, K, cm, method=qp.get("method"), policy=cons.get("policy", "hold"),
-                          qp_options=qp.get("options"))
+                          qp_options=qp.get("options"), shortcut=qp.get("shortcut", True))
 
 
 def _make_impc(cfg: dict, plant, spec: RunSpec):

@@ -212,7 +212,8 @@ def run(plant, controller, *, duration: float, dt: float, setpoint: Schedule,
             UD[:, k] = udot
             X[:, k] = plant.state
             solved[k] = move.solved
-            ok[k] = (not move.solved) or move.status == "optimal"
+            # a singular decoupling matrix (feedback-linearisation NMPC) is reported, not a QP failure
+            ok[k] = (not move.solved) or move.status in ("optimal", "singular_beta")
             iters[k] = move.iterations
             qtime[k] = move.solve_time
             active[k] = move.active

@@ -42,7 +42,7 @@ SCENARIO_DIR = Path(__file__).resolve().parents[1] / "scenarios"
 SCHEMA: dict[str, dict[str, str]] = {
     "plant": {"name": "str", "levels0": "floats", "u0": "floats", "design_level": "float",
               "linearization": "str", "targets": "floats", "params": "table", "outputs": "any",
-              "physics_dt": "float", "x0": "floats", "theta": "str", "model": "str"},
+              "physics_dt": "float", "x0": "floats", "model": "str"},
     "controller": {"type": "str", "p": "floats", "N": "floats", "Tp": "float", "Q": "matrix", "R": "matrix",
                    "alpha": "float", "rbar": "str", "observer": "str", "observer_poles": "floats",
                    "kalman_process_noise": "matrix", "kalman_measurement_noise": "matrix",
@@ -51,7 +51,7 @@ SCHEMA: dict[str, dict[str, str]] = {
                     "y_min": "floats", "y_max": "floats", "instants": "floats", "output_instants": "floats",
                     "shrink_rate": "float", "shrink_amplitude": "float", "shrink_relative": "bool",
                     "policy": "str", "amplitude": "str"},
-    "qp": {"method": "str", "options": "table"},
+    "qp": {"method": "str", "options": "table", "shortcut": "bool"},
     "simulation": {"duration": "float", "dt": "float", "setpoint": "tables", "r": "floats",
                    "disturbances": "tables", "noise_std": "floats", "seed": "int"},
     "output": {"dir": "str", "save": "bool", "record": "str", "plot": "str"},

@@ -162,6 +162,9 @@ class Trajectory:
             "p99_us": float(np.percentile(times, 99)) if times.size else 0.0,
             "failures": int(np.count_nonzero(self.qp_solved & ~self.qp_ok)),
             "mean_iterations": float(np.mean(self.qp_iterations[self.qp_solved])) if self.qp_solved.any() else 0.0,
+            "held": sum(1 for s in self.qp_status if s.startswith("hold(")),
+            "softened": sum(1 for s in self.qp_status if s.startswith("soft(")),
+            "singular": sum(1 for s in self.qp_status if s == "singular_beta"),
         }
         return {"outputs": outputs, "constraints": self.violations(), "qp": qp}
 

@@ -24,6 +24,7 @@ over long horizons.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -320,10 +321,15 @@ class CMPCController:
         :class:`~controllers.errors.QPFailure`. Never a NaN into the plant.
     qp_options : dict, optional
         Passed to the QP method.
+    shortcut : bool
+        Skip the QP when the unconstrained optimum satisfies every row (it is then the
+        constrained optimum). Off, the QP is solved at every sample (for benchmarks of the
+        methods, as the thesis timed them).
     """
 
     def __init__(self, design: CMPCDesign, dt: float, observer_gain: np.ndarray, constraints=None,
-                 method: str | None = None, policy: str = "hold", qp_options: dict | None = None) -> None:
+                 method: str | None = None, policy: str = "hold", qp_options: dict | None = None,
+                 shortcut: bool = True) -> None:
         from controllers.observer import Observer
         from controllers.qp import DEFAULT_METHOD
 
@@ -336,15 +342,29 @@ class CMPCController:
         self.method = method or DEFAULT_METHOD
         self.policy = policy
         self.qp_options = dict(qp_options or {})
+        self.shortcut = bool(shortcut)
         self._T = design.laguerre.transition(dt)
         self._E = design.hessian
         self._udot = np.zeros(design.model.r)
         self._zeta: np.ndarray | None = None  # the last feasible η advanced to now ("hold")
         self._warm = None
+        self._daqp = None
         if self.constraints is not None:
             from controllers.qp import solve
 
             self._solve = solve
+            if self.method == "daqp" and not self.qp_options:
+                try:
+                    import daqp
+                except ImportError:  # pragma: no cover - daqp is a dependency
+                    daqp = None
+                if daqp is not None:
+                    self._daqp = daqp
+                    m = self.constraints.m
+                    self._blower = np.full(m, -1e30)
+                    self._sense = np.zeros(m, dtype=np.intc)
+                    self._Ec = np.ascontiguousarray(self._E)
+                    self._Mc = np.ascontiguousarray(self.constraints.M)
 
     def reset(self, y0: np.ndarray, u0: np.ndarray) -> None:
         """Start from rest at the measured output y0: X̂ = [0; y0]."""
@@ -382,11 +402,16 @@ class CMPCController:
                          "solved": False}
         c = self.constraints
         gamma = c.g0 + c.Gu @ u_prev + c.Gx @ X
-        if np.all(c.M @ eta <= gamma):
+        if self.shortcut and np.all(c.M @ eta <= gamma):
             # the unconstrained optimum is feasible, hence the constrained one
             self._zeta = eta
             return eta, {"status": "optimal", "iterations": 0, "solve_time": 0.0, "active": 0, "solved": True}
-        qp = QP(self._E, d.linear_term(X, r), c.M, gamma)
+        F = d.linear_term(X, r)
+        if self._daqp is not None:
+            fast = self._daqp_step(F, gamma)
+            if fast is not None:
+                return fast
+        qp = QP(self._E, F, c.M, gamma)
         res = self._solve(qp, method=self.method, warm_start=self._warm, **self.qp_options)
         stats = {"status": str(res.status), "iterations": int(res.iterations), "solve_time": res.solve_time,
                  "active": int(np.count_nonzero(res.lam > 0)), "solved": True}
@@ -421,6 +446,26 @@ class CMPCController:
         if self._zeta is None:
             return np.zeros(d.n_eta), stats
         return self._zeta, stats
+
+    def _daqp_step(self, F: np.ndarray, gamma: np.ndarray):
+        """The default method's hot path: DAQP's own API on the fixed E and M, warm-started from the
+        last working set; None when DAQP does not report optimal (the general path then decides)."""
+        t0 = time.perf_counter()
+        x, _f, flag, info = self._daqp.solve(self._Ec, F, self._Mc, gamma, self._blower, self._sense)
+        dt = time.perf_counter() - t0
+        if flag not in (1, 2) or not np.all(np.isfinite(x)):
+            self._sense[:] = 0
+            return None
+        x = np.asarray(x, dtype=float)
+        if np.max(self._Mc @ x - gamma) > 1e-6 * (1.0 + float(np.max(np.abs(gamma)))):
+            self._sense[:] = 0
+            return None
+        lam = np.asarray(info["lam"])
+        act = lam > 0
+        self._sense[:] = act
+        self._zeta = x
+        return x, {"status": "optimal", "iterations": int(info.get("iterations", 0)), "solve_time": dt,
+                   "active": int(np.count_nonzero(act)), "solved": True}
 
     def step(self, meas, r: np.ndarray):
         """One sample: observer update with y(t_i), then u̇(t_i) = Λ(0)η."""

@@ -142,3 +142,12 @@ def with_infinite_rows(rng: np.random.Generator, n: int, m: int) -> BankQP:
     off[0] = False
     gamma[off] = np.inf
     return BankQP(QP(base.E, base.F, base.M, gamma), "inf_rows")
+
+
+def with_zero_rows(rng: np.random.Generator, n: int, m: int, infeasible: bool = False) -> BankQP:
+    """A random active QP plus rows 0ᵀx ≤ 0 and 0ᵀx ≤ 1 (and 0ᵀx ≤ −1 when ``infeasible``)."""
+    base = random_qp(rng, n, m, active=True).qp
+    extra = [0.0, 1.0] + ([-1.0] if infeasible else [])
+    M = np.vstack([base.M, np.zeros((len(extra), n))])
+    gamma = np.concatenate([base.gamma, extra])
+    return BankQP(QP(base.E, base.F, M, gamma), "zero_rows", feasible=not infeasible)

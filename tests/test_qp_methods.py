@@ -36,6 +36,7 @@ ALLOWED_FAILURES = {
 KNOWN_BACKEND_ISSUES = {
     ("proxqp", "random"): "proxqp claims optimal with complementarity ~1e-5",
     ("proxqp", "redundant"): "proxqp fails on duplicated rows",
+    ("proxqp", "zero_rows"): "proxqp claims optimal with x off by ~2e-6",
     ("piqp", "known_solution"): "piqp claims optimal with x off by ~4e-5 (weakly active rows)",
     ("clarabel", "known_solution"): "clarabel claims optimal with x off by ~7e-6 (weakly active rows)",
 }
@@ -166,6 +167,14 @@ def test_contradictory_bounds(method: str) -> None:
 def test_infinite_rows(method: str, seed: int, n: int, m: int) -> None:
     item = qp_bank.with_infinite_rows(np.random.default_rng(seed), n, m)
     check(method, item, run(method, item.qp))
+
+
+@pytest.mark.parametrize("method", methods_for("zero_rows"))
+@pytest.mark.parametrize("infeasible", [False, True])
+def test_zero_rows(method: str, infeasible: bool) -> None:
+    for seed in range(3):
+        item = qp_bank.with_zero_rows(np.random.default_rng(seed), 4, 5, infeasible)
+        check(method, item, run(method, item.qp))
 
 
 @pytest.mark.parametrize("method", methods_for("unconstrained"))

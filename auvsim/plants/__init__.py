@@ -18,6 +18,7 @@ __all__ = ["PLANTS", "Plant", "PlantBase", "make_plant"]
 #: scenario plant name -> "module:factory"
 PLANTS: dict[str, str] = {
     "extruder": "auvsim.plants.extruder:extruder",
+    "extruder_siso": "auvsim.plants.extruder:extruder_siso",
     "copolymer": "auvsim.plants.copolymer:copolymer",
     "tanks": "auvsim.plants.tanks:CoupledTanks",
     "tanks_linear": "auvsim.plants.tanks:linear_tanks",

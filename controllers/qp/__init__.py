@@ -71,6 +71,16 @@ def _resolve(method: str) -> Callable[..., QPResult]:
     if method in IN_HOUSE and method in _in_house_available():
         mod, attr = IN_HOUSE[method].split(":")
         fn = getattr(importlib.import_module(mod), attr)
+    elif method == "daqp" and "daqp" in available_backends():
+        # DAQP through its own API (≈ 2× faster than through qpsolvers; same solver, same answers)
+        from controllers.qp.daqp_native import solve as daqp_solve
+
+        def fn(qp, warm_start=None, **options):
+            res = daqp_solve(qp, warm_start=warm_start, **options)
+            res.method = "daqp"
+            return res
+    elif method == "daqp_qpsolvers":
+        fn = make_backend("daqp")
     elif method in BACKENDS:
         fn = make_backend(method)
     else:

@@ -96,18 +96,26 @@ class _Factor:
         self.elastic: tuple[np.ndarray, np.ndarray] | None = None
 
 
+#: factors of the most recently used (E, M) pairs, newest first (a controller alternating between
+#: its QP and its soft-constrained fallback keeps both)
 _cache: list[_Factor] = []
+_CACHE_SIZE = 4
 
 
 def _factor(qp: QP) -> _Factor:
     E, M = qp.E, qp.M
-    if _cache:
-        fac = _cache[0]
-        if (fac.A.shape == M.shape and fac.Linv.shape == E.shape and fac.E_bytes == E.tobytes()
-                and fac.M_bytes == M.tobytes()):
-            return fac
+    Eb = Mb = None
+    for k, fac in enumerate(_cache):
+        if fac.A.shape == M.shape and fac.Linv.shape == E.shape:
+            if Eb is None:
+                Eb, Mb = E.tobytes(), M.tobytes()
+            if fac.E_bytes == Eb and fac.M_bytes == Mb:
+                if k:
+                    _cache.insert(0, _cache.pop(k))
+                return fac
     fac = _Factor(E, M)
-    _cache[:] = [fac]
+    _cache.insert(0, fac)
+    del _cache[_CACHE_SIZE:]
     return fac
 
 

@@ -27,6 +27,9 @@ BACKENDS: dict[str, str] = {
     "clarabel": "clarabel",
 }
 
+#: backends that want scipy.sparse matrices (they warn and convert otherwise)
+_SPARSE = {"osqp", "clarabel"}
+
 #: residual above which a backend's "found" answer is not called optimal
 _ACCEPT_TOL = 1e-6
 
@@ -76,7 +79,12 @@ def make_backend(name: str) -> Callable[..., QPResult]:
             initvals = warm_start.x
         elif warm_start is not None:
             initvals = np.asarray(warm_start, dtype=float)
-        problem = qpsolvers.Problem(qp.E, qp.F, G if G.shape[0] else None, h if G.shape[0] else None)
+        P = qp.E
+        if name in _SPARSE and G.shape[0]:
+            import scipy.sparse as sp
+
+            P, G = sp.csc_matrix(qp.E), sp.csc_matrix(G)
+        problem = qpsolvers.Problem(P, qp.F, G if G.shape[0] else None, h if G.shape[0] else None)
         t0 = time.perf_counter()
         try:
             sol = qpsolvers.solve_problem(problem, solver=name, initvals=initvals, **opts)
@@ -94,8 +102,13 @@ def make_backend(name: str) -> Callable[..., QPResult]:
             lam[keep] = np.maximum(np.asarray(sol.z, dtype=float), 0.0)
         pr, du, co = kkt_residuals(qp, x, lam)
         scale = 1.0 + float(np.max(np.abs(qp.gamma[keep]), initial=0.0))
+        # dual and complementarity scaled by the size of the gradient terms: a backend's "solved"
+        # is not taken on trust (proxqp, piqp and clarabel claim optimal with x off by 1e-5 at times)
+        gscale = 1.0 + float(np.max(np.abs(qp.F))) + float(np.max(np.abs(qp.E @ x)))
         if pr > _ACCEPT_TOL * scale:
             status = Status.INFEASIBLE if _is_infeasible(qp) else Status.NUMERICAL_ERROR
+        elif du > _ACCEPT_TOL * gscale or co > _ACCEPT_TOL * gscale * scale:
+            status = Status.NUMERICAL_ERROR
         else:
             status = Status.OPTIMAL
         active = np.flatnonzero(lam > 1e-12)

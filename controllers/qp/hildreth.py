@@ -10,7 +10,8 @@ sweep updates every multiplier in turn (3.22)::
 and the primal is recovered by (3.21), x = x₀ − E⁻¹Mᵀλ. Wang stops after 38
 sweeps or when ‖Δλ‖² < 1e-8 and returns whatever it has; here the sweep limit
 and tolerance are options and the answer is called optimal only when its KKT
-residuals are small. Coordinate ascent converges linearly (slowly for
+residuals are small and the duality gap certifies x (‖x − x*‖ ≤ √(2·gap/λ_min(E)),
+since x(λ) minimises the Lagrangian exactly). Coordinate ascent converges linearly (slowly for
 degenerate or strongly coupled constraints) and diverges for infeasible
 problems; a phase-1 LP tells the two apart when the sweeps run out.
 """
@@ -53,7 +54,7 @@ def _scale(qp: QP) -> float:
 
 
 def solve(qp: QP, warm_start: QPResult | np.ndarray | None = None, *, max_sweeps: int = 38,
-          tol: float = 1e-10, accept_tol: float = ACCEPT_TOL) -> QPResult:
+          tol: float = 1e-14, accept_tol: float = ACCEPT_TOL, x_tol: float = 1e-7) -> QPResult:
     """Solve ``qp`` with Hildreth's procedure.
 
     Parameters
@@ -67,7 +68,10 @@ def solve(qp: QP, warm_start: QPResult | np.ndarray | None = None, *, max_sweeps
     tol : float
         Stop when max|Δλ| over a sweep ≤ tol·(1 + max λ).
     accept_tol : float
-        The result is called optimal only when every KKT residual ≤ accept_tol·(1 + max(|F|, |γ|)).
+        The result is called optimal only when every KKT residual ≤ accept_tol·(1 + max(|F|, |γ|))
+    x_tol : float
+        ... and when the duality-gap bound on ‖x − x*‖₂ is ≤ x_tol·(1 + ‖x‖∞): small residuals
+        alone allow an x error of order √(complementarity) on slowly converging problems.
 
     Returns
     -------
@@ -167,7 +171,12 @@ def solve(qp: QP, warm_start: QPResult | np.ndarray | None = None, *, max_sweeps
     lam_full[keep] = lam
     res = _result(qp, x, lam_full, Status.OPTIMAL, sweeps, t0)
     if max(res.primal_residual, res.dual_residual, res.complementarity) <= accept_tol * scale:
-        return res
+        # x = x(λ) is the exact minimiser of the Lagrangian, so with x feasible the duality gap
+        # Σλᵢ(γᵢ − mᵢᵀx) bounds ½‖x − x*‖²_E; with 1/λ_min(E) ≤ ‖L⁻¹‖²_F this certifies x
+        gap = max(float(lam @ (h - G @ x)), 0.0)
+        bound = float(np.sqrt(2.0 * gap)) * float(np.linalg.norm(Linv))
+        if bound <= x_tol * (1.0 + float(abs(x).max())):
+            return res
     # not (yet) a KKT point: out of sweeps, numerically stuck, or an empty feasible set
     from controllers.qp.active_set import phase1_lp
 

@@ -108,6 +108,13 @@ def solve(qp: QP, warm_start: QPResult | np.ndarray | None = None, *, tol: float
     if np.any(qp.gamma == -np.inf):
         return _result(qp, x_unc, lam_full, Status.INFEASIBLE, 0, t0, no_active)
     keep = np.flatnonzero(qp.gamma < np.inf)
+    # zero rows 0ᵀx ≤ γᵢ: infeasible when γᵢ < 0, otherwise dropped (their slack could never reach 0)
+    rn = np.abs(qp.M[keep]).max(axis=1, initial=0.0)
+    zero = rn <= 1e-14 * max(1.0, float(rn.max(initial=0.0)))
+    if zero.any():
+        if np.any(qp.gamma[keep[zero]] < -1e-9 * (1.0 + float(abs(qp.gamma[keep]).max()))):
+            return _result(qp, x_unc, lam_full, Status.INFEASIBLE, 0, t0, no_active)
+        keep = keep[~zero]
     G = qp.M[keep]
     h = qp.gamma[keep]
     mk = G.shape[0]

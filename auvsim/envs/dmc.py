@@ -1,0 +1,452 @@
+"""dm_control environments on the REMUS 100: ``load(domain="remus", task="depth" | "heading")``.
+
+The environment is a :class:`dm_control.rl.control.Environment` over the same MJCF
+(``assets/scene.xml`` = ``assets/remus100.xml`` plus a visual world) and the same hydrodynamics code
+as the closed-loop runner's :class:`auvsim.remus.vehicle.RemusVehicle`: mass and inertia from
+:class:`~auvsim.remus.params.RemusParams` (:func:`~auvsim.remus.vehicle.apply_params`), gravity off, and
+at **every physics step** ``mj_step1 → HydroApplier.apply(fins) → mj_step2``
+(:class:`~auvsim.remus.vehicle.HydroApplier`: Prestero's forces plus the implicit added mass). The
+forces are recomputed at each physics substep, never held across a control step:
+:meth:`RemusPhysics.step` replaces dm_control's ``Physics.step`` (dm_control 1.0.x has no
+``Task.before_substep``), and ends with one ``mj_step1`` so that the kinematics the observations
+read are those of the new state. The NED state comes from ``HydroApplier.get_state``.
+
+Physics / Task / Environment are kept apart (DESIGN.md): :class:`RemusPhysics` knows the vehicle,
+:class:`DepthTask` and :class:`HeadingTask` know set-points, observations and rewards, and
+:func:`load` puts them into a ``control.Environment``.
+
+Episodes
+--------
+Every episode starts in straight-and-level trim (:meth:`RemusVehicle.trim`: u ≈ 1.48 m/s, φ ≈ −5.3°,
+θ ≈ −2.7°, fins at the trim angles δr ≈ −0.93°, δs ≈ −9.3°) at an initial depth and heading drawn
+from the task's ``random`` (so a seed fixes the episode):
+
+=========  ===================================  ===================================================
+task       start                                target (drawn per episode)
+=========  ===================================  ===================================================
+depth      depth U(initial_depth), heading 0    depth U(target_depth) m, default U(5, 15)
+heading    depth U(initial_depth), heading 0    heading U(target_heading) rad, default U(−π/2, π/2)
+=========  ===================================  ===================================================
+
+``initial_depth`` defaults to U(8, 12) m. Episodes last ``time_limit`` (default 60 s) and never
+terminate early; a MuJoCo warning (a diverged state) raises dm_control's ``PhysicsError``.
+
+Action space
+------------
+``BoundedArray(shape=(2,), dtype=float64)`` built from the model's actuators
+(``dm_control.mujoco.action_spec``: their ``ctrlrange`` is the fin travel ±``fin_max``):
+
+===  ===========  ==============================  =========  =========  ====
+idx  actuator     meaning                         min        max        unit
+===  ===========  ==============================  =========  =========  ====
+0    rudder       rudder command δr               −0.2618    0.2618     rad
+1    stern_plane  stern-plane command δs          −0.2618    0.2618     rad
+===  ===========  ==============================  =========  =========  ====
+
+Positive δr turns the vehicle to port (ψ decreases); positive δs pitches the nose down (depth
+increases). The command is clipped to ``ctrlrange``; the fins then slew toward it at
+``fin_rate_max`` (20 °/s) per physics step exactly as in ``RemusVehicle`` (``rate_limit=False``
+applies the command at once). The actuators have zero gain: the fin forces are in the hydrodynamics.
+
+Observation space
+-----------------
+An ``OrderedDict`` of float64 arrays (``observation_spec()`` returns matching ``specs.Array``):
+
+=========  =====  =========================================================  =====
+key        shape  meaning                                                    unit
+=========  =====  =========================================================  =====
+depth      (1,)   depth of the CB below the surface (NED z, positive down)  m
+pitch      (1,)   pitch angle θ (ZYX Euler, nose up positive)                rad
+heading    (1,)   heading ψ, wrapped to (−π, π]                              rad
+velocity   (6,)   body velocities (u, v, w, p, q, r), forward-starboard-down m/s (u, v, w), rad/s (p, q, r)
+fins       (2,)   fin angles actually applied (δr, δs) after the slew        rad
+target     (1,)   the set-point: depth (depth task, m) or heading (rad)      m or rad
+=========  =====  =========================================================  =====
+
+Rewards
+-------
+In [0, 1], from ``dm_control.utils.rewards.tolerance`` (Gaussian sigmoid):
+
+- depth: ``tolerance(depth − target, bounds=(−0.25, 0.25), margin=2.0)`` (m; 0.1 at 2.25 m off)
+- heading: ``tolerance(wrap(ψ − target), bounds=(−2°, 2°), margin=30°)`` (0.1 at 32° off)
+
+Time steps
+----------
+``environment_kwargs`` may hold ``physics_timestep`` (default 0.01 s, the MuJoCo step),
+``control_timestep`` (default 0.05 s), ``time_limit`` (s, default 60) and ``flat_observation``. The
+control step must be an integer multiple of the physics step, else ``ValueError`` naming both.
+
+Example
+-------
+>>> from auvsim.envs.dmc import load
+>>> env = load("remus", "depth", random=0)
+>>> ts = env.reset()
+>>> ts = env.step(env.action_spec().generate_value())
+"""
+
+from __future__ import annotations
+
+import collections
+import functools
+import math
+import os
+from collections.abc import Mapping
+from typing import Any
+
+import mujoco as mj
+import numpy as np
+
+# headless machines: no OpenGL backend (and no GLFW warning) unless the user chose one
+os.environ.setdefault("MUJOCO_GL", "disable")
+
+from dm_control import mujoco  # noqa: E402
+from dm_control.mujoco import wrapper  # noqa: E402
+from dm_control.rl import control  # noqa: E402
+from dm_control.suite import base  # noqa: E402
+from dm_control.utils import rewards  # noqa: E402
+from dm_env import specs  # noqa: E402
+
+from auvsim.remus.params import RemusParams  # noqa: E402
+from auvsim.remus.vehicle import ASSETS, HydroApplier, RemusVehicle, Trim, apply_params, load_model  # noqa: E402
+
+__all__ = [
+    "DEFAULT_CONTROL_TIMESTEP",
+    "DEFAULT_PHYSICS_TIMESTEP",
+    "DEFAULT_TIME_LIMIT",
+    "DOMAINS",
+    "DepthTask",
+    "HeadingTask",
+    "OBSERVATION_UNITS",
+    "RemusPhysics",
+    "TASKS",
+    "load",
+    "trim_point",
+]
+
+DOMAINS = ("remus",)
+DEFAULT_PHYSICS_TIMESTEP = 0.01  # s
+DEFAULT_CONTROL_TIMESTEP = 0.05  # s
+DEFAULT_TIME_LIMIT = 60.0  # s
+#: relative tolerance of "control step = n × physics step"
+_MULTIPLE_TOL = 1e-9
+
+#: units of each observation entry (the table in the module docstring)
+OBSERVATION_UNITS: dict[str, tuple[str, ...]] = {
+    "depth": ("m",),
+    "pitch": ("rad",),
+    "heading": ("rad",),
+    "velocity": ("m/s", "m/s", "m/s", "rad/s", "rad/s", "rad/s"),
+    "fins": ("rad", "rad"),
+    "target": ("m or rad",),
+}
+
+
+def _wrap(a: float) -> float:
+    """Angle wrapped to (−π, π]."""
+    return math.atan2(math.sin(a), math.cos(a))
+
+
+@functools.lru_cache(maxsize=8)
+def trim_point(params: RemusParams) -> Trim:
+    """Straight-and-level trim of the MuJoCo vehicle (``RemusVehicle.trim``), cached per parameter set."""
+    return RemusVehicle(params).trim()
+
+
+# ---------------------------------------------------------------------------------------------------
+# Physics
+# ---------------------------------------------------------------------------------------------------
+class RemusPhysics(mujoco.Physics):
+    """dm_control Physics of the REMUS 100 with the hydrodynamics applied at every physics step.
+
+    Build it with :meth:`from_params`. ``data.ctrl`` holds the fin command (set by the task's
+    ``before_step``); :attr:`fins` are the angles actually applied (slewed at ``fin_rate_max``).
+    ``legacy_step`` is ignored: every substep is ``mj_step1 → hydro → mj_step2``, and one ``mj_step1``
+    after the last substep brings the kinematics up to date with the new qpos/qvel.
+    """
+
+    _params: RemusParams
+    _rate_limit: bool
+    _applier: HydroApplier | None = None
+
+    @classmethod
+    def from_params(cls, params: RemusParams | None = None, *, physics_timestep: float = DEFAULT_PHYSICS_TIMESTEP,
+                    rate_limit: bool = True, xml: str | None = None) -> RemusPhysics:
+        """Load the MJCF (default ``assets/scene.xml``), write ``params`` into it, gravity off."""
+        params = RemusParams() if params is None else params
+        m = load_model(ASSETS / "scene.xml" if xml is None else xml)
+        apply_params(m, params)
+        m.opt.timestep = float(physics_timestep)
+        m.opt.gravity[:] = 0.0
+        # set the vehicle's attributes before the base constructor (which calls _reload_from_data)
+        obj = cls.__new__(cls)
+        obj._params = params
+        obj._rate_limit = bool(rate_limit) and math.isfinite(params.fin_rate_max)
+        obj.fins = np.zeros(2)
+        obj.__init__(wrapper.MjData(wrapper.MjModel(m)))
+        return obj
+
+    def _reload_from_data(self, data) -> None:
+        super()._reload_from_data(data)
+        self._applier = None  # bound to the old MjData; rebuilt on first use
+
+    def copy(self, share_model: bool = False) -> RemusPhysics:
+        new = super().copy(share_model=share_model)
+        new._params, new._rate_limit, new.fins = self._params, self._rate_limit, self.fins.copy()
+        return new
+
+    @property
+    def params(self) -> RemusParams:
+        """The vehicle parameters written into the model."""
+        return self._params
+
+    @property
+    def rate_limit(self) -> bool:
+        """True when the fins slew at ``params.fin_rate_max``."""
+        return self._rate_limit
+
+    @property
+    def applier(self) -> HydroApplier:
+        """The :class:`HydroApplier` bound to this Physics' MjModel/MjData."""
+        if self._applier is None:
+            self._applier = HydroApplier(self.model.ptr, self.data.ptr, self._params)
+        return self._applier
+
+    def step(self, nstep: int = 1) -> None:
+        """Advance ``nstep`` physics steps with the fin command in ``data.ctrl`` held.
+
+        Each step: slew the fins toward the (clipped) command, ``mj_step1``, hydrodynamics and added mass
+        (:meth:`HydroApplier.apply`), ``mj_step2``.
+        """
+        m, d = self.model.ptr, self.data.ptr
+        ap = self.applier
+        lo, hi = m.actuator_ctrlrange[:2, 0], m.actuator_ctrlrange[:2, 1]
+        cmd = [min(float(hi[i]), max(float(lo[i]), float(d.ctrl[i]))) for i in (0, 1)]
+        fins = [float(self.fins[0]), float(self.fins[1])]
+        lim = self._params.fin_rate_max * m.opt.timestep
+        with self.check_invalid_state():
+            for _ in range(int(nstep)):
+                if self._rate_limit:
+                    for i in (0, 1):
+                        dlt = cmd[i] - fins[i]
+                        fins[i] += lim if dlt > lim else (-lim if dlt < -lim else dlt)
+                else:
+                    fins[0], fins[1] = cmd
+                mj.mj_step1(m, d)
+                ap.apply(fins)
+                mj.mj_step2(m, d)
+            mj.mj_step1(m, d)  # kinematics of the new state for the observations
+        self.fins = np.array(fins)
+
+    # ------------------------------------------------------------------------------------------
+    def ned_state(self) -> np.ndarray:
+        """NED state [x y z φ θ ψ u v w p q r] (m, rad, m/s, rad/s; ψ wrapped), shape (12,)."""
+        return self.applier.get_state()
+
+    def set_ned_state(self, x: np.ndarray, fins: np.ndarray) -> None:
+        """Set the NED state (12,) and the applied fin angles (2,) (rad); the command follows the fins."""
+        self.applier.set_state(np.asarray(x, dtype=float))
+        self.fins = np.asarray(fins, dtype=float).reshape(2).copy()
+        self.data.ctrl[:2] = self.fins
+
+    def depth(self) -> float:
+        """Depth of the CB, m (positive down)."""
+        return float(-self.named.data.qpos["root"][2])
+
+    def body_velocity(self) -> np.ndarray:
+        """(u, v, w, p, q, r), m/s and rad/s, forward-starboard-down, shape (6,)."""
+        return self.ned_state()[6:]
+
+
+# ---------------------------------------------------------------------------------------------------
+# Tasks
+# ---------------------------------------------------------------------------------------------------
+def _range(name: str, value: Any) -> tuple[float, float]:
+    try:
+        lo, hi = (float(v) for v in value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a (low, high) pair of numbers, got {value!r}") from None
+    if not (math.isfinite(lo) and math.isfinite(hi) and lo <= hi):
+        raise ValueError(f"{name} must be finite with low <= high, got ({lo}, {hi})")
+    return lo, hi
+
+
+class _RemusTask(base.Task):
+    """Shared by the depth and heading tasks: trim start, observations; subclasses set target and reward."""
+
+    target_name = ""
+
+    def __init__(self, params: RemusParams, *, initial_depth=(8.0, 12.0), random=None) -> None:
+        super().__init__(random=random)
+        self.params = params
+        self.initial_depth = _range("initial_depth", initial_depth)
+        self.trim = trim_point(params)
+        self.target = float("nan")
+        self.start_state = self.trim.state.copy()
+
+    def _draw_target(self) -> float:
+        raise NotImplementedError
+
+    def initialize_episode(self, physics: RemusPhysics) -> None:
+        x = self.trim.state.copy()
+        x[2] = self.random.uniform(*self.initial_depth)
+        self.target = float(self._draw_target())
+        physics.set_ned_state(x, self.trim.fins)
+        self.start_state = x
+        super().initialize_episode(physics)
+
+    def get_observation(self, physics: RemusPhysics) -> collections.OrderedDict:
+        x = physics.ned_state()
+        obs = collections.OrderedDict()
+        obs["depth"] = np.array([x[2]])
+        obs["pitch"] = np.array([x[4]])
+        obs["heading"] = np.array([_wrap(x[5])])
+        obs["velocity"] = x[6:12].copy()
+        obs["fins"] = np.array(physics.fins, dtype=float)
+        obs["target"] = np.array([self.target])
+        return obs
+
+    def observation_spec(self, physics: RemusPhysics) -> collections.OrderedDict:
+        shapes = {"depth": 1, "pitch": 1, "heading": 1, "velocity": 6, "fins": 2, "target": 1}
+        return collections.OrderedDict(
+            (k, specs.Array((n,), np.float64, name=k)) for k, n in shapes.items())
+
+    def tracking_error(self, physics: RemusPhysics) -> float:
+        """Signed error of the tracked quantity (m or rad, heading wrapped)."""
+        raise NotImplementedError
+
+    def get_termination(self, physics: RemusPhysics) -> None:
+        return None
+
+
+class DepthTask(_RemusTask):
+    """Hold a commanded depth (m), drawn U(target_depth) per episode."""
+
+    target_name = "depth"
+
+    def __init__(self, params: RemusParams, *, target_depth=(5.0, 15.0), initial_depth=(8.0, 12.0),
+                 bounds: float = 0.25, margin: float = 2.0, random=None) -> None:
+        super().__init__(params, initial_depth=initial_depth, random=random)
+        self.target_depth = _range("target_depth", target_depth)
+        if not (bounds >= 0 and margin > 0):
+            raise ValueError(f"depth reward: bounds must be >= 0 and margin > 0 (m), got {bounds}, {margin}")
+        self.bounds, self.margin = float(bounds), float(margin)
+
+    def _draw_target(self) -> float:
+        return self.random.uniform(*self.target_depth)
+
+    def tracking_error(self, physics: RemusPhysics) -> float:
+        return physics.depth() - self.target
+
+    def get_reward(self, physics: RemusPhysics) -> float:
+        return float(rewards.tolerance(self.tracking_error(physics), bounds=(-self.bounds, self.bounds),
+                                       margin=self.margin))
+
+
+class HeadingTask(_RemusTask):
+    """Hold a commanded heading (rad), drawn U(target_heading) per episode; start heading 0."""
+
+    target_name = "heading"
+
+    def __init__(self, params: RemusParams, *, target_heading=(-math.pi / 2, math.pi / 2),
+                 initial_depth=(8.0, 12.0), bounds: float = math.radians(2.0), margin: float = math.radians(30.0),
+                 random=None) -> None:
+        super().__init__(params, initial_depth=initial_depth, random=random)
+        self.target_heading = _range("target_heading", target_heading)
+        if not (bounds >= 0 and margin > 0):
+            raise ValueError(f"heading reward: bounds must be >= 0 and margin > 0 (rad), got {bounds}, {margin}")
+        self.bounds, self.margin = float(bounds), float(margin)
+
+    def _draw_target(self) -> float:
+        return self.random.uniform(*self.target_heading)
+
+    def tracking_error(self, physics: RemusPhysics) -> float:
+        return _wrap(physics.ned_state()[5] - self.target)
+
+    def get_reward(self, physics: RemusPhysics) -> float:
+        return float(rewards.tolerance(self.tracking_error(physics), bounds=(-self.bounds, self.bounds),
+                                       margin=self.margin))
+
+
+TASKS: dict[str, type[_RemusTask]] = {"depth": DepthTask, "heading": HeadingTask}
+
+
+# ---------------------------------------------------------------------------------------------------
+# load
+# ---------------------------------------------------------------------------------------------------
+def _n_sub_steps(control_timestep: float, physics_timestep: float) -> int:
+    try:
+        c, p = float(control_timestep), float(physics_timestep)
+    except (TypeError, ValueError):
+        raise ValueError(f"control_timestep and physics_timestep must be numbers, got {control_timestep!r} "
+                         f"and {physics_timestep!r}") from None
+    if not (p > 0 and math.isfinite(p)):
+        raise ValueError(f"physics_timestep must be positive and finite, got {physics_timestep!r} s")
+    if not (c > 0 and math.isfinite(c)):
+        raise ValueError(f"control_timestep must be positive and finite, got {control_timestep!r} s")
+    n = round(c / p)
+    if n < 1 or abs(n * p - c) > _MULTIPLE_TOL * c:
+        raise ValueError(f"control_timestep = {c!r} s must be an integer multiple of the physics timestep "
+                         f"{p!r} s (ratio {c / p:.6g})")
+    return int(n)
+
+
+def load(domain: str = "remus", task: str = "depth", *, task_kwargs: Mapping[str, Any] | None = None,
+         environment_kwargs: Mapping[str, Any] | None = None, random=None) -> control.Environment:
+    """A dm_control Environment of the REMUS 100 (see the module docstring for specs and rewards).
+
+    Parameters
+    ----------
+    domain : str
+        ``"remus"`` (the only domain).
+    task : {"depth", "heading"}
+    task_kwargs : mapping, optional
+        ``params`` (RemusParams or a mapping of overrides), ``rate_limit`` (bool, default True), and the
+        task's own keywords: ``target_depth`` / ``target_heading`` ((low, high)), ``initial_depth``
+        ((low, high) m), ``bounds``, ``margin`` (reward shape, m or rad).
+    environment_kwargs : mapping, optional
+        ``physics_timestep`` (s, default 0.01), ``control_timestep`` (s, default 0.05), ``time_limit``
+        (s, default 60), ``flat_observation`` (bool), ``legacy_step`` (ignored: see RemusPhysics).
+    random : int, numpy.random.RandomState or None
+        Seed of the task's episode draws (initial depth and target).
+
+    Returns
+    -------
+    dm_control.rl.control.Environment
+
+    Raises
+    ------
+    ValueError
+        Unknown domain or task or keyword, or a control step that is not an integer multiple of the
+        physics step (the message gives both).
+    """
+    if domain not in DOMAINS:
+        raise ValueError(f"unknown domain {domain!r}; available: {DOMAINS}")
+    if task not in TASKS:
+        raise ValueError(f"unknown task {task!r} for domain {domain!r}; available: {tuple(TASKS)}")
+    tk = dict(task_kwargs or {})
+    ek = dict(environment_kwargs or {})
+    params = tk.pop("params", None)
+    if params is None:
+        params = RemusParams()
+    elif isinstance(params, Mapping):
+        params = RemusParams.from_dict(params)
+    elif not isinstance(params, RemusParams):
+        raise ValueError(f"task_kwargs['params'] must be RemusParams or a mapping, got {type(params).__name__}")
+    rate_limit = bool(tk.pop("rate_limit", True))
+    physics_timestep = ek.pop("physics_timestep", DEFAULT_PHYSICS_TIMESTEP)
+    control_timestep = ek.pop("control_timestep", DEFAULT_CONTROL_TIMESTEP)
+    n_sub = _n_sub_steps(control_timestep, physics_timestep)
+    if "n_sub_steps" in ek:
+        raise ValueError("give control_timestep (an integer multiple of physics_timestep), not n_sub_steps")
+    time_limit = float(ek.pop("time_limit", DEFAULT_TIME_LIMIT))
+    allowed = {"flat_observation", "legacy_step"}
+    extra = set(ek) - allowed
+    if extra:
+        raise ValueError(f"unknown environment_kwargs {sorted(extra)}; available: physics_timestep, "
+                         f"control_timestep, time_limit, {', '.join(sorted(allowed))}")
+    physics = RemusPhysics.from_params(params, physics_timestep=float(physics_timestep), rate_limit=rate_limit)
+    try:
+        the_task = TASKS[task](params, random=random, **tk)
+    except TypeError as exc:
+        raise ValueError(f"bad task_kwargs for task {task!r}: {exc}") from None
+    return control.Environment(physics, the_task, time_limit=time_limit, n_sub_steps=n_sub, **ek)
