@@ -11,11 +11,13 @@ set-point schedule, disturbances, limits and plant:
     step h = m·Δt (stated per plant in :data:`CASES`), Np = ⌈Tp/h⌉ steps covering the same Tp,
     control horizon N_c per input (moves at the first N_c prediction steps, none after).
     The model is the *exact* sampled velocity form of what the runner applies
-    (:func:`controllers.models.sampled_augmented`): a move u̇_k makes u jump by Δt·u̇_k at the
-    start of prediction step k and hold, so X_{k+1} = Φᵐ X_k + Φᵐ⁻¹Γ u̇_k. Cost
-    Σ_k h·(y_k − r)ᵀQ(y_k − r) + (Δt²/h)·u̇_kᵀR u̇_k, the sampled counterpart of CMPC's
+    (:func:`controllers.models.sampled_augmented`) with u̇ held over each prediction step (move
+    blocking on the Δt grid: the runner's staircase u climbs by Δt·u̇_k at each of the m samples
+    of step k), so X_{k+1} = Φᵐ X_k + (Σ_{j<m} Φʲ)Γ u̇_k exactly. Cost
+    Σ_k h·[(y_k − r)ᵀQ(y_k − r) + u̇_kᵀR u̇_k], the sampled counterpart of CMPC's
     ∫(r − y)ᵀQ(r − y) + u̇ᵀRu̇ dτ with the scenario's Q and R. Limits: rate limits on every
-    move (box), amplitude limits on u after every move. ``discrete_daqp``: condensed dense
+    move (box), amplitude limits on u at the end of every moving step (u is monotone within a
+    step, so the runner's samples in between hold them too). ``discrete_daqp``: condensed dense
     QP (all matrices precomputed, per step only f = F_x X̂ + F_r r and the amplitude bounds),
     the unconstrained optimum tried first exactly as CMPC does, then DAQP's native API with
     simple bounds and the last active set as warm start. ``discrete_osqp``: the sparse form
@@ -109,6 +111,16 @@ def smallest_matching_nc(iae_by_nc: dict[int, float], iae_ref: float, tol: float
 # ---------------------------------------------------------------------------
 
 
+def _held_input(Pa: np.ndarray, Ga: np.ndarray, m: int) -> np.ndarray:
+    """Σ_{j<m} Paʲ Ga: the input matrix of m runner samples with the same u̇."""
+    out = np.zeros_like(Ga)
+    P = np.eye(Pa.shape[0])
+    for _ in range(m):
+        out += P @ Ga
+        P = P @ Pa
+    return out
+
+
 class DiscreteMPC:
     """Discrete-time MPC on the exact sampled velocity-form model (module docstring).
 
@@ -150,7 +162,7 @@ class DiscreteMPC:
         self.observer = Observer(aug, observer_gain, dt, plant_model=model)
         Pa, Ga = sampled_augmented(model, dt)
         Phi = np.linalg.matrix_power(Pa, self.m)
-        Gam = np.linalg.matrix_power(Pa, self.m - 1) @ Ga
+        Gam = _held_input(Pa, Ga, self.m)
         C = aug.C
         Q = np.asarray(Q, dtype=float)
         R = np.asarray(R, dtype=float)
@@ -159,12 +171,12 @@ class DiscreteMPC:
         Np, Nc, na = self.Np, self.n_c, self.na
         nz = r * Nc
         self.nz = nz
-        w = self.dt ** 2 / self.h
-        # rate bounds on every move, amplitude rows u_prev + Δt·Σ_{j≤k} u̇_j after every move
+        w = self.h
+        # rate bounds on every move, amplitude rows u_prev + h·Σ_{j≤k} u̇_j after every moving step
         self.zlo = np.tile(np.where(np.isfinite(lim.udot_min), lim.udot_min, -_BIG), Nc)
         self.zhi = np.tile(np.where(np.isfinite(lim.udot_max), lim.udot_max, _BIG), Nc)
         amp_ch = np.flatnonzero(np.isfinite(lim.u_min) | np.isfinite(lim.u_max))
-        S = self.dt * np.kron(np.tril(np.ones((Nc, Nc))), np.eye(r))
+        S = self.h * np.kron(np.tril(np.ones((Nc, Nc))), np.eye(r))
         rows = np.array([k * r + j for k in range(Nc) for j in amp_ch], dtype=int)
         self.A_amp = S[rows] if rows.size else np.zeros((0, nz))
         self._amp_ch = np.array([j for _k in range(Nc) for j in amp_ch], dtype=int)
@@ -225,8 +237,11 @@ class DiscreteMPC:
         u = np.concatenate([np.zeros(nx), self.zhi, self._ahi])
         self._l, self._u = l, u
         self._q = np.zeros(nx + nz)
-        opts = {"verbose": False, "warm_starting": True, "polishing": False, "eps_abs": 1e-6, "eps_rel": 1e-6,
-                "max_iter": 20000, "check_termination": 10}
+        # eps 1e-5 gives the DAQP closed loop to 0.1 % of IAE; OSQP's default infeasibility tolerance
+        # (1e-4) calls about 40 % of the tanks QPs "primal infeasible" (badly scaled: levels in %, rates
+        # ~0.01), so detection is made strict
+        opts = {"verbose": False, "warm_starting": True, "polishing": False, "eps_abs": 1e-5, "eps_rel": 1e-5,
+                "eps_prim_inf": 1e-12, "eps_dual_inf": 1e-12, "max_iter": 20000, "check_termination": 10}
         opts.update(settings or {})
         self._osqp = osqp.OSQP()
         self._osqp.setup(P=sp.triu(P, format="csc"), q=self._q, A=A, l=l, u=u, **opts)
@@ -308,8 +323,9 @@ class DiscreteMPC:
             it = int(res.info.iter)
             sv = res.info.status_val
             z0 = np.asarray(res.x[nx:nx + self.r], dtype=float)
-            if sv not in (1, 2) or not np.all(np.isfinite(z0)):  # solved / solved inaccurate
+            if sv not in (1, 2):  # solved / solved inaccurate; else the last iterate, clipped below
                 status = f"osqp_{res.info.status}"
+            if not np.all(np.isfinite(z0)):
                 z0 = np.zeros(self.r)
         lo, hi = self._first_move_box(u_prev)
         udot = np.minimum(np.maximum(z0, lo), hi)
@@ -332,7 +348,7 @@ def _import_do_mpc():
 
 def _import_control():
     try:
-        import control  # noqa: F401
+        import control
         import control.optimal  # noqa: F401
     except ImportError as exc:
         return f"python-control is not installed (pip install 'auvsim[peers]'): {exc}"
@@ -344,6 +360,7 @@ class DoMPCController:
 
     def __init__(self, model, dt: float, observer_gain: np.ndarray, limits: Limits, Tp: float, h: float,
                  Q: np.ndarray, R: np.ndarray, collocation_deg: int = 2) -> None:
+        import casadi
         import do_mpc
 
         from controllers.models import augment
@@ -368,7 +385,7 @@ class DoMPCController:
         e = aug.C @ X - ref
         Qm, Rm = np.asarray(Q, dtype=float), np.asarray(R, dtype=float)
         mdl.set_expression("stage", self.h * (e.T @ Qm @ e + V.T @ Rm @ V))
-        del U
+        del U  # a state (u integrates u̇), bounded below
         mdl.setup()
         mpc = do_mpc.controller.MPC(mdl)
         mpc.settings.n_horizon = self.Np
@@ -377,8 +394,8 @@ class DoMPCController:
         mpc.settings.store_full_solution = False
         mpc.settings.collocation_deg = collocation_deg
         mpc.settings.nlpsol_opts = {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": 0}
-        mpc.set_objective(lterm=mdl.aux["stage"], mterm=0 * mdl.aux["stage"] if False else
-                          __import__("casadi").DM(0))
+        mpc.set_objective(lterm=mdl.aux["stage"], mterm=casadi.DM(0))
+        mpc.set_rterm(v=np.zeros(r))  # the rate is the input; its weight is in the stage cost
         tvp = mpc.get_tvp_template()
         self._tvp, self._ref = tvp, np.zeros(q)
 
@@ -388,8 +405,6 @@ class DoMPCController:
             return tvp
 
         mpc.set_tvp_fun(tvp_fun)
-        for j in range(r):
-            pass
         lo_v = np.where(np.isfinite(lim.udot_min), lim.udot_min, -np.inf)
         hi_v = np.where(np.isfinite(lim.udot_max), lim.udot_max, np.inf)
         lo_u = np.where(np.isfinite(lim.u_min), lim.u_min, -np.inf)
@@ -400,11 +415,13 @@ class DoMPCController:
         mpc.bounds["upper", "_x", "u"] = hi_u
         mpc.setup()
         self.mpc = mpc
-        nvar = int(mpc._opt_x_num.shape[0]) if hasattr(mpc, "_opt_x_num") else None
-        self.decision_variables = nvar
-        ng = int(mpc._lb_cons.shape[0]) if hasattr(mpc, "_lb_cons") else 0
-        nb = int(np.sum(np.isfinite(np.asarray(mpc._lb_opt_x)))) + int(np.sum(np.isfinite(np.asarray(mpc._ub_opt_x))))
-        self.constraints_per_step = int(ng + nb)
+        # NLP size: every collocation state and input is a variable; constraints = the collocation
+        # equalities plus the finite variable bounds
+        self.decision_variables = int(mpc.n_opt_x)
+        lb = np.asarray(mpc._lb_opt_x.cat.full()).ravel()
+        ub = np.asarray(mpc._ub_opt_x.cat.full()).ravel()
+        ng = int(np.asarray(casadi.DM(mpc._nlp_cons_lb).full()).size)
+        self.constraints_per_step = int(ng + np.isfinite(lb).sum() + np.isfinite(ub).sum())
         self._udot = np.zeros(r)
         self._first = True
 
@@ -441,7 +458,7 @@ class PythonControlMPC:
     """python-control's ``create_mpc_iosystem`` on the discrete model [X; u] at step h."""
 
     def __init__(self, model, dt: float, observer_gain: np.ndarray, limits: Limits, Tp: float, h: float,
-                 Q: np.ndarray, R: np.ndarray, n_c: int | None = None) -> None:
+                 Q: np.ndarray, R: np.ndarray) -> None:
         import control as ct
         import control.optimal as opt
         from scipy.optimize import LinearConstraint
@@ -460,14 +477,14 @@ class PythonControlMPC:
         self.lim = lim
         Pa, Ga = sampled_augmented(model, dt)
         Phi = np.linalg.matrix_power(Pa, self.m)
-        Gam = np.linalg.matrix_power(Pa, self.m - 1) @ Ga
+        Gam = _held_input(Pa, Ga, self.m)
         Ad = np.block([[Phi, np.zeros((na, r))], [np.zeros((r, na)), np.eye(r)]])
-        Bd = np.vstack([Gam, self.dt * np.eye(r)])
+        Bd = np.vstack([Gam, self.h * np.eye(r)])
         Cd = np.eye(na + r)
         self.sys = ct.ss(Ad, Bd, Cd, 0, dt=self.h)
         Cy = np.hstack([aug.C, np.zeros((q, r))])
         self._Qx = self.h * Cy.T @ np.asarray(Q, dtype=float) @ Cy
-        self._Ru = self.dt ** 2 / self.h * np.asarray(R, dtype=float)
+        self._Ru = self.h * np.asarray(R, dtype=float)
         self._Cy = Cy
         cons = []
         lo_v = np.where(np.isfinite(lim.udot_min), lim.udot_min, -np.inf)
@@ -482,10 +499,9 @@ class PythonControlMPC:
             cons.append((LinearConstraint, Sel, lo_u, hi_u))
         self._cons = cons
         self.timepts = np.arange(self.Np + 1) * self.h
-        self.n_c = n_c
         self._ctrl = None
         self._ref = None
-        self.decision_variables = r * (self.timepts.size if n_c is None else n_c)
+        self.decision_variables = r * self.timepts.size
         self.constraints_per_step = int(self.timepts.size * (np.isfinite(lim.udot_min).sum()
                                                              + np.isfinite(lim.udot_max).sum()
                                                              + np.isfinite(lim.u_min).sum()
@@ -500,11 +516,7 @@ class PythonControlMPC:
         xr = np.zeros(na + r)
         xr[na - q:na] = ref
         cost = opt.quadratic_cost(self.sys, self._Qx, self._Ru, x0=xr, u0=np.zeros(r))
-        kw = {}
-        if self.n_c is not None:
-            from control.flatsys import BSplineFamily  # noqa: F401
-
-        self._ctrl = opt.create_mpc_iosystem(self.sys, self.timepts, cost, self._cons, **kw)
+        self._ctrl = opt.create_mpc_iosystem(self.sys, self.timepts, cost, self._cons)
         self._ref = np.array(ref, copy=True)
         self._xs = np.zeros(self._ctrl.nstates)
 

@@ -9,7 +9,8 @@ import pytest
 import scipy.linalg as sla
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from scipy.integrate import quad, solve_ivp
+from scipy.integrate import solve_ivp
+from scipy.special import eval_laguerre, roots_laguerre
 
 from auvsim.plants.copolymer import copolymer_model
 from auvsim.plants.extruder import extruder_model
@@ -20,39 +21,43 @@ from controllers.errors import DesignError, ModelError
 from controllers.laguerre import Laguerre, a_p, l0, laguerre_integral, laguerre_t
 from controllers.models import LinearModel, augment
 
-#: quad's absolute accuracy on ∫₀^∞ l_i l_j
-ORTHO_TOL = 1e-7
+#: Gauss–Laguerre is exact here; this is rounding in expm and the weights
+ORTHO_TOL = 1e-9
 #: the printed appendix matrices have 5 significant digits
 PUBLISHED_TOL = 3e-4
 #: the rectangle rule has relative error O(h·|fastest rate|) ≈ 1e-3 with h = 1 ms and poles at −2, −3
 RIEMANN_TOL = 2e-3
 
 
-@settings(max_examples=25, deadline=None)
-@given(p=st.floats(0.05, 5.0), N=st.integers(1, 6))
+@settings(max_examples=40, deadline=None)
+@given(p=st.floats(0.01, 50.0), N=st.integers(1, 12))
 def test_laguerre_orthonormal_on_half_line(p, N):
-    """∫₀^∞ l_i l_j dt = δ_ij (2.2), by adaptive quadrature of the closed form."""
-    Ap, L0 = a_p(p, N), l0(p, N)
-    gram = np.zeros((N, N))
-    for i in range(N):
-        for j in range(i, N):
-            f = lambda t, i=i, j=j: (sla.expm(Ap * t) @ L0)[i] * (sla.expm(Ap * t) @ L0)[j]  # noqa: E731
-            gram[i, j] = gram[j, i] = quad(f, 0, np.inf, limit=200, epsabs=1e-10)[0]
-    assert np.allclose(gram, np.eye(N), atol=ORTHO_TOL)
+    """∫₀^∞ l_i l_j dt = δ_ij (2.2): Gauss–Laguerre quadrature of our L(t) (exact for these degrees),
+    and L(t) equal to the classical closed form √(2p)·e^{−pt}·L_k(2pt) (Laguerre polynomials)."""
+    x, w = roots_laguerre(N + 2)  # exact for polynomials up to degree 2N + 3
+    t = x / (2 * p)
+    L = laguerre_t(p, N, t)  # (N, nodes)
+    # ∫₀^∞ l_i l_j dt = (1/2p)∫₀^∞ e^{−x} [L e^{x/2}]_i [L e^{x/2}]_j dx
+    G = (L * np.exp(x / 2)) * np.sqrt(w / (2 * p))
+    assert np.allclose(G @ G.T, np.eye(N), atol=ORTHO_TOL)
+    closed = np.array([np.sqrt(2 * p) * np.exp(-p * t) * eval_laguerre(k, 2 * p * t) for k in range(N)])
+    assert np.allclose(L, closed, rtol=1e-9, atol=1e-12 * np.sqrt(2 * p))
 
 
 @settings(max_examples=20, deadline=None)
 @given(p=st.floats(0.05, 5.0), N=st.integers(1, 6), t=st.floats(0.0, 20.0))
-@pytest.mark.filterwarnings("ignore::scipy.integrate.IntegrationWarning")
 def test_laguerre_laplace_form(p, N, t):
     """l_1(t) = √(2p)e^{−pt} and the integral is the antiderivative of L(t)."""
     L = laguerre_t(p, N, t)
     assert L.shape == (N,)
     assert np.isclose(L[0], np.sqrt(2 * p) * np.exp(-p * t), rtol=1e-10, atol=1e-14)
     I = laguerre_integral(p, N, t)
-    ref = np.array([quad(lambda s, k=k: laguerre_t(p, N, s)[k], 0, t, epsabs=1e-12, limit=200)[0]
-                    for k in range(N)])
-    assert np.allclose(I, ref, atol=1e-8)
+    # 60-point Gauss–Legendre on [0, t] of the closed form (a smooth integrand; error far below 1e-9)
+    xg, wg = np.polynomial.legendre.leggauss(60)
+    s_ = 0.5 * t * (xg + 1)
+    closed = np.array([np.sqrt(2 * p) * np.exp(-p * s_) * eval_laguerre(k, 2 * p * s_) for k in range(N)])
+    ref = closed @ (0.5 * t * wg)
+    assert np.allclose(I, ref, atol=1e-9)
 
 
 def test_laguerre_bad_input():
@@ -202,21 +207,21 @@ def test_unconstrained_optimum_matches_brute_force_cost():
     eta = d.eta(X, r)
     aug = augment(m)
 
+    G = np.zeros((4, 4))
+    G[:2, :2] = aug.A
+    G[:2, 2:] = aug.B @ d.laguerre.Lambda0
+    G[2:, 2:] = d.laguerre.Ap_bar.T
+    h = 8.0 / 4000
+    Eh = sla.expm(G * h)
+
     def J(e):
-        ts = np.linspace(0, 8.0, 4001)
-        y, ud = [], []
-        for t in ts:
-            Lam = d.laguerre.Lambda(t)
-            # X(τ) by the exact block exponential of a fresh extended system
-            G = np.zeros((2 + 2, 2 + 2))
-            G[:2, :2] = aug.A
-            G[:2, 2:] = aug.B @ d.laguerre.Lambda0
-            G[2:, 2:] = d.laguerre.Ap_bar.T
-            xi = sla.expm(G * t) @ np.concatenate([X, e])
-            y.append(xi[1])
-            ud.append(Lam @ e)
-        y = np.array(y)
-        return np.trapezoid((r[0] - y) ** 2, ts) + 0.3 * e @ e
+        # the prediction by time stepping ξ_{k+1} = e^{Gh} ξ_k, the cost by the trapezoid rule
+        xi = np.concatenate([X, e])
+        y = np.empty(4001)
+        for k in range(4001):
+            y[k] = xi[1]
+            xi = Eh @ xi
+        return np.trapezoid((r[0] - y) ** 2, dx=h) + 0.3 * e @ e
 
     j0 = J(eta)
     for k in range(2):

@@ -5,11 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from auvsim.build import build, run_config
+from auvsim.build import run_config
 from auvsim.errors import SimulationError
-from auvsim.runner import Schedule, run
 from auvsim.scenario import load_scenario
-from controllers.base import Measurement
 from controllers.qp import available_methods
 
 #: outputs of loops whose every QP was solved to ≤1e-6 KKT agree to this (relative to the output size 1)

@@ -12,7 +12,11 @@ from auvsim.cli import main
 from auvsim.errors import ScenarioError
 from auvsim.scenario import list_scenarios, load_scenario
 
-CH2 = [n for n in list_scenarios() if n.startswith(("extruder_cmpc", "copolymer_cmpc"))]
+CH2_ALL = [n for n in list_scenarios() if n.startswith(("extruder_cmpc", "copolymer_cmpc"))]
+#: copolymer cases b/c/d are the a-runs shown through another panel of the thesis: checked equal, run once
+CH2 = [n for n in CH2_ALL if not (n.startswith("copolymer") and n[-1] in "bcd")]
+#: constrained runs are checked over their first 40 s (limits are active from the start)
+CONSTRAINED_CHECK_S = 40.0
 #: steady-state error allowed at the end of an unconstrained run, relative to the set-point step
 OFFSET_TOL = 5e-3
 #: limits hold to QP tolerance (daqp's primal feasibility ~1e-9; slack for accumulation in u)
@@ -26,9 +30,18 @@ def test_every_shipped_scenario_validates(name):
     assert "_" in name and name.split("_")[1] in {"cmpc", "impc", "nmpcfl", "nmpctaylor", "linear", "diveturn"}
 
 
+@pytest.mark.parametrize("name", [n for n in CH2_ALL if n not in CH2])
+def test_panel_variants_are_the_same_runs(name):
+    def strip(c):
+        return {k: v for k, v in c.items() if k not in ("name", "source", "description", "sweep")}
+    assert strip(load_scenario(name)) == strip(load_scenario(name[:-1] + "a"))
+
+
 @pytest.mark.parametrize("name", CH2)
 def test_chapter2_closed_loops(name):
     cfg = load_scenario(name, ["qp.method=daqp"])
+    if cfg.get("constraints"):
+        cfg["simulation"]["duration"] = min(cfg["simulation"]["duration"], CONSTRAINED_CHECK_S)
     spec = build(cfg)
     assert spec.design.is_stable()
     traj = run_config(cfg)

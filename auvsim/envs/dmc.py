@@ -99,26 +99,26 @@ import numpy as np
 # headless machines: no OpenGL backend (and no GLFW warning) unless the user chose one
 os.environ.setdefault("MUJOCO_GL", "disable")
 
-from dm_control import mujoco  # noqa: E402
-from dm_control.mujoco import wrapper  # noqa: E402
-from dm_control.rl import control  # noqa: E402
-from dm_control.suite import base  # noqa: E402
-from dm_control.utils import rewards  # noqa: E402
-from dm_env import specs  # noqa: E402
+from dm_control import mujoco
+from dm_control.mujoco import wrapper
+from dm_control.rl import control
+from dm_control.suite import base
+from dm_control.utils import rewards
+from dm_env import specs
 
-from auvsim.remus.params import RemusParams  # noqa: E402
-from auvsim.remus.vehicle import ASSETS, HydroApplier, RemusVehicle, Trim, apply_params, load_model  # noqa: E402
+from auvsim.remus.params import RemusParams
+from auvsim.remus.vehicle import ASSETS, HydroApplier, RemusVehicle, Trim, apply_params, load_model
 
 __all__ = [
     "DEFAULT_CONTROL_TIMESTEP",
     "DEFAULT_PHYSICS_TIMESTEP",
     "DEFAULT_TIME_LIMIT",
     "DOMAINS",
+    "OBSERVATION_UNITS",
+    "TASKS",
     "DepthTask",
     "HeadingTask",
-    "OBSERVATION_UNITS",
     "RemusPhysics",
-    "TASKS",
     "load",
     "trim_point",
 ]
