@@ -85,6 +85,12 @@ def bench_loop(repeats: int = 3) -> dict:
     else:
         out["vehicle_bare"] = bench_vehicle()
     try:
+        from auvsim.bench_nmpc import bench_nmpc
+    except ImportError:
+        pass
+    else:
+        out["nmpc"] = bench_nmpc(repeats=1)
+    try:
         from auvsim.bench_extra import bench_extra_loops
     except ImportError:
         pass

@@ -200,6 +200,13 @@ def build(cfg: dict) -> RunSpec:
                                     key=f"constraints.{k}")
             limits[k] = arr.tolist()
     spec = RunSpec(cfg, plant, None, _setpoint(cfg, q), _disturbances(cfg, r, q), limits)
+    rng = getattr(plant, "output_range", None)
+    if rng is not None:
+        for i, (lo, hi) in enumerate(rng):
+            vals = spec.setpoint.values[:, i]
+            if np.any(vals < lo) or np.any(vals > hi):
+                raise ScenarioError(f"set-point for {plant.output_names[i]} must lie in [{lo:g}, {hi:g}], got "
+                                    f"{vals.tolist()}", source=_src(cfg), key="simulation.r")
     mod, attr = CONTROLLERS[ctype].split(":")
     factory = getattr(importlib.import_module(mod), attr)
     try:

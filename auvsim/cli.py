@@ -204,7 +204,8 @@ def cmd_design(args) -> int:
         print("\nobserver gain L (sampled current estimator):")
         print(np.array(summary["observer_gain"]))
         print("observer poles (continuous equivalent):", np.round([complex(*e) for e in summary["observer_poles"]], 4))
-    print("\nunconstrained closed-loop eigenvalues:", np.round([complex(*e) for e in summary["closed_loop_eigenvalues"]], 5))
+    eig = np.round([complex(*e) for e in summary["closed_loop_eigenvalues"]], 5)
+    print("\nunconstrained closed-loop eigenvalues:", eig)
     print("stable:", summary["stable"])
     print(f"constraint rows: {summary['constraints']['rows']}")
     return 0

@@ -127,3 +127,9 @@ def test_trajectory_roundtrip(tmp_path):
     back = Trajectory.load(p)
     assert np.array_equal(back.y, tr.y) and back.qp_status == tr.qp_status
     assert back.metrics() == tr.metrics()
+
+
+def test_tank_setpoint_outside_range_is_rejected():
+    cfg = load_scenario("tanks_impc_case1", ["simulation.r=[120, 40]"])
+    with pytest.raises(ScenarioError, match=r"must lie in \[0, 100\]"):
+        build(cfg)

@@ -133,6 +133,8 @@ class CoupledTanks(PlantBase):
     """
 
     name = "tanks"
+    #: set-points outside this range are rejected before a run (a level is 0–100 % of the tank)
+    output_range = ((0.0, 100.0), (0.0, 100.0))
     input_names = ("q_in1 [L/s]", "q_in2 [L/s]")
     output_names = ("h1 [%]", "h2 [%]")
     state_names = ("h1 [%]", "h2 [%]")
