@@ -603,6 +603,9 @@ def _row(controller: str, n_c, times_list, traj, dv, ncons, **extra) -> dict:
            "p99_us": float(np.percentile(times, 99)), "iae": _iae(traj), "max_violation": _max_violation(traj),
            "skipped": None, "decision_variables": dv, "constraints_per_step": ncons, "ratio_to_cmpc": None}
     row["iae_total"] = float(sum(row["iae"]))
+    qt = traj.qp_time[traj.qp_solved & (traj.qp_time > 0)] * 1e6
+    row["qp_calls"] = int(qt.size)  # steps on which an optimiser ran (not the unconstrained shortcut)
+    row["qp_median_us"] = float(np.median(qt)) if qt.size else 0.0
     row["samples"] = int(traj.n_samples)
     row["duration_s"] = float(traj.t[-1])
     row.update(extra)
@@ -692,7 +695,9 @@ def run_peer_bench(plant: str | None = None, repeats: int = 1, *, duration: floa
         Q, R = _weights(cfg, model)
         Tp = float(d.Tp)
         rows = []
-        # 1. CMPC
+        # 1. CMPC (after an untimed warm-up run that pays the imports and first-call costs)
+        cfg, spec = _spec(case)
+        _closed_loop(cfg, spec, spec.controller, 20 * dt)
         times, traj_c = [], None
         for _ in range(max(1, repeats)):
             cfg, spec = _spec(case)
@@ -729,7 +734,6 @@ def run_peer_bench(plant: str | None = None, repeats: int = 1, *, duration: floa
                 extra = {"h_s": ctrl.h, "Np": ctrl.Np, "iae_matched": matched}
                 if solver == "daqp":
                     extra["nc_sweep"] = sweep
-                    extra["qp_calls"] = int(np.count_nonzero(tr.qp_solved))
                 rows.append(_row(f"discrete_{solver}", int(chosen), times, tr, ctrl.decision_variables,
                                  ctrl.constraints_per_step, **extra))
         if "do_mpc" in peers:

@@ -87,7 +87,7 @@ def test_discrete_mpc_on_the_tanks_case_heads_for_the_setpoint_within_limits(sol
     Q, R = _weights(cfg, d.model)
     ctrl = DiscreteMPC(d.model, cfg["simulation"]["dt"], spec.observer_gain, lim, d.Tp, case.h, 4, Q, R,
                        solver=solver)
-    traj, times = _closed_loop(cfg, spec, ctrl, duration=120.0)
+    traj, times = _closed_loop(cfg, spec, ctrl, duration=100.0)
     e0 = np.abs(traj.r[:, 0] - traj.y[:, 0])
     e1 = np.abs(traj.r[:, -1] - traj.y[:, -1])
     assert np.all(e1 < 0.1 * e0), (e0, e1)

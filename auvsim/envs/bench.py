@@ -54,15 +54,15 @@ __all__ = ["IMPC_TUNING", "PID_TUNING", "IMPCAgent", "PIDAgent", "RandomAgent", 
 #: IMPC design (inputs δr, δs rad; outputs z m, θ rad, ψ rad)
 IMPC_TUNING: dict = {
     "outputs": ("z", "theta", "psi"),
-    "p": 0.5,  # 1/s, Laguerre pole (both inputs)
+    "p": 1.0,  # 1/s, Laguerre pole (both inputs)
     "N": 3,  # Laguerre terms per input
-    "Tp": 20.0,  # s, prediction horizon
-    "Q": (1.0, 10.0, 10.0),  # output weights (z, θ, ψ)
+    "Tp": 6.0,  # s, prediction horizon
+    "Q": (1.0, 1.0, 10.0),  # output weights (z, θ, ψ)
     "R": (1.0, 1.0),  # input-rate weights (δr, δs)
     "alpha": 0.0,  # 1/s, exponential data weighting
     "open_loop_interval": 0.25,  # s, Δ_ol
     "pitch_limit": math.radians(30.0),  # rad, |θ − θ_trim| limit imposed as an output constraint
-    "depth_rate": 0.3,  # m/s, the depth set-point moves toward the target at this rate (None: a step)
+    "depth_rate": 0.4,  # m/s, the depth set-point moves toward the target at this rate (None: a step)
     "method": "daqp",
 }
 

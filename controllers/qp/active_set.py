@@ -41,7 +41,7 @@ from scipy.linalg.lapack import dposv as _dposv
 from scipy.linalg.lapack import dpotrf as _dpotrf
 
 from controllers.errors import ProblemError
-from controllers.qp.problem import QP, QPResult, Status, kkt_residuals
+from controllers.qp.problem import QP, QPResult, Status, finish
 
 __all__ = ["phase1_lp", "solve"]
 
@@ -308,16 +308,7 @@ def phase1_lp(M: np.ndarray, gamma: np.ndarray) -> tuple[np.ndarray | None, floa
 
 def _result(qp: QP, x: np.ndarray, lam: np.ndarray, status: Status, it: int, t0: float,
             active: np.ndarray) -> QPResult:
-    if not np.all(np.isfinite(x)):
-        x = np.zeros(qp.n)
-        status = Status.NUMERICAL_ERROR
-    pr, du, co = kkt_residuals(qp, x, lam)
-    if status == Status.OPTIMAL:
-        fin = qp.gamma[np.isfinite(qp.gamma)]
-        scale = 1.0 + max(float(abs(qp.F).max()), float(abs(fin).max()) if fin.size else 0.0)
-        if max(pr, du, co) > ACCEPT_TOL * scale:
-            status = Status.NUMERICAL_ERROR
-    return QPResult(x, lam, status, it, time.perf_counter() - t0, METHOD, pr, du, co, active)
+    return finish(qp, x, lam, status, it, t0, METHOD, active, ACCEPT_TOL)
 
 
 def solve(qp: QP, warm_start: QPResult | np.ndarray | None = None, *, max_iter: int | None = None,

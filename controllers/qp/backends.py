@@ -80,10 +80,12 @@ def make_backend(name: str) -> Callable[..., QPResult]:
         elif warm_start is not None:
             initvals = np.asarray(warm_start, dtype=float)
         P = qp.E
-        if name in _SPARSE and G.shape[0]:
+        if name in _SPARSE:
             import scipy.sparse as sp
 
-            P, G = sp.csc_matrix(qp.E), sp.csc_matrix(G)
+            P = sp.csc_matrix(qp.E)
+            if G.shape[0]:
+                G = sp.csc_matrix(G)
         problem = qpsolvers.Problem(P, qp.F, G if G.shape[0] else None, h if G.shape[0] else None)
         t0 = time.perf_counter()
         try:

@@ -18,7 +18,7 @@ import time
 import numpy as np
 
 from controllers.errors import SolverNotFound
-from controllers.qp.problem import QP, QPResult, Status, kkt_residuals
+from controllers.qp.problem import QP, QPResult, Status, finish
 
 __all__ = ["solve"]
 
@@ -110,10 +110,4 @@ def solve(qp: QP, warm_start: QPResult | np.ndarray | None = None, **options) ->
 
 def _result(qp: QP, x: np.ndarray, lam: np.ndarray, status: Status, it: int, t0: float,
             active: np.ndarray) -> QPResult:
-    pr, du, co = kkt_residuals(qp, x, lam)
-    if status == Status.OPTIMAL:
-        fin = qp.gamma[np.isfinite(qp.gamma)]
-        scale = 1.0 + max(float(abs(qp.F).max()), float(abs(fin).max()) if fin.size else 0.0)
-        if max(pr, du, co) > ACCEPT_TOL * scale:
-            status = Status.NUMERICAL_ERROR
-    return QPResult(x, lam, status, it, time.perf_counter() - t0, METHOD, pr, du, co, active)
+    return finish(qp, x, lam, status, it, t0, METHOD, active, ACCEPT_TOL)

@@ -24,7 +24,7 @@ import numpy as np
 from scipy.linalg.lapack import dpotrf
 
 from controllers.errors import ProblemError
-from controllers.qp.problem import QP, QPResult, Status, kkt_residuals
+from controllers.qp.problem import QP, QPResult, Status, finish
 
 __all__ = ["solve"]
 
@@ -39,13 +39,7 @@ _PY_SWEEP_MAX = 64
 
 
 def _result(qp: QP, x: np.ndarray, lam: np.ndarray, status: Status, it: int, t0: float) -> QPResult:
-    if not np.all(np.isfinite(x)):
-        x = qp.unconstrained()
-        lam = np.zeros(qp.m)
-        status = Status.NUMERICAL_ERROR
-    pr, du, co = kkt_residuals(qp, x, lam)
-    active = np.flatnonzero(lam > 0.0)
-    return QPResult(x, lam, status, it, time.perf_counter() - t0, METHOD, pr, du, co, active)
+    return finish(qp, x, lam, status, it, t0, METHOD)
 
 
 def _scale(qp: QP) -> float:

@@ -29,7 +29,7 @@ import numpy as np
 from scipy.linalg.lapack import dpotrf, dpotrs
 
 from controllers.errors import ProblemError
-from controllers.qp.problem import QP, QPResult, Status, kkt_residuals
+from controllers.qp.problem import QP, QPResult, Status, finish
 
 __all__ = ["solve"]
 
@@ -43,18 +43,7 @@ _REFINE = 1e-4
 
 def _result(qp: QP, x: np.ndarray, lam: np.ndarray, status: Status, it: int, t0: float,
             active: np.ndarray) -> QPResult:
-    if not np.all(np.isfinite(x)):
-        x = qp.unconstrained()
-        lam = np.zeros(qp.m)
-        status = Status.NUMERICAL_ERROR
-    lam = np.where(np.isfinite(lam), lam, 0.0)
-    pr, du, co = kkt_residuals(qp, x, lam)
-    if status == Status.OPTIMAL:
-        fin = qp.gamma[np.isfinite(qp.gamma)]
-        scale = 1.0 + max(float(abs(qp.F).max()), float(abs(fin).max()) if fin.size else 0.0)
-        if max(pr, du, co) > ACCEPT_TOL * scale:
-            status = Status.NUMERICAL_ERROR
-    return QPResult(x, lam, status, it, time.perf_counter() - t0, METHOD, pr, du, co, active)
+    return finish(qp, x, lam, status, it, t0, METHOD, active, ACCEPT_TOL)
 
 
 def _max_step(v: np.ndarray, dv: np.ndarray) -> float:

@@ -17,7 +17,7 @@ import numpy as np
 
 from controllers.errors import ProblemError
 
-__all__ = ["QP", "QPResult", "Status", "kkt_residuals"]
+__all__ = ["QP", "QPResult", "Status", "finish", "kkt_residuals"]
 
 
 class Status(StrEnum):
@@ -157,3 +157,38 @@ def kkt_residuals(qp: QP, x: np.ndarray, lam: np.ndarray) -> tuple[float, float,
     dual = max(dual, float(np.max(-lam, initial=0.0)))
     comp = float(np.max(np.abs(lam[finite] * slack[finite]), initial=0.0))
     return primal, dual, comp
+
+
+def finish(qp: QP, x: np.ndarray, lam: np.ndarray, status: Status, iterations: int, t0: float, method: str,
+           active: np.ndarray | None = None, accept_tol: float | None = None) -> QPResult:
+    """The common end of every in-house method: a finite x, KKT residuals, and no unearned "optimal".
+
+    Parameters
+    ----------
+    x, lam : ndarray, shapes (n,), (m,)
+        The method's answer; a non-finite x becomes the unconstrained optimum with status
+        ``numerical_error`` and zero multipliers.
+    t0 : float
+        ``time.perf_counter()`` at the start of the solve.
+    active : ndarray of int, optional
+        Working set to report (default: rows with λ > 0).
+    accept_tol : float, optional
+        When given, an "optimal" whose largest KKT residual exceeds accept_tol·(1 + max(|F|, |γ|))
+        is reported as ``numerical_error``.
+    """
+    import time
+
+    if not np.all(np.isfinite(x)):
+        x = qp.unconstrained()
+        lam = np.zeros(qp.m)
+        status = Status.NUMERICAL_ERROR
+    lam = np.where(np.isfinite(lam), lam, 0.0)
+    pr, du, co = kkt_residuals(qp, x, lam)
+    if accept_tol is not None and status == Status.OPTIMAL:
+        fin = qp.gamma[np.isfinite(qp.gamma)]
+        scale = 1.0 + max(float(abs(qp.F).max()), float(abs(fin).max()) if fin.size else 0.0)
+        if max(pr, du, co) > accept_tol * scale:
+            status = Status.NUMERICAL_ERROR
+    if active is None:
+        active = np.flatnonzero(lam > 0.0)
+    return QPResult(x, lam, status, iterations, time.perf_counter() - t0, method, pr, du, co, active)

@@ -38,7 +38,7 @@ from scipy.optimize import nnls
 
 from controllers.errors import ProblemError
 from controllers.qp.pdip import polish as polish_eqp
-from controllers.qp.problem import QP, QPResult, Status, kkt_residuals
+from controllers.qp.problem import QP, QPResult, Status, finish
 
 __all__ = ["RAlgResult", "r_algorithm", "solve"]
 
@@ -172,12 +172,7 @@ def r_algorithm(f_and_subgrad: Callable[[np.ndarray], tuple[float, np.ndarray]],
 
 def _result(qp: QP, x: np.ndarray, lam: np.ndarray, status: Status, it: int, t0: float,
             active: np.ndarray) -> QPResult:
-    if not np.all(np.isfinite(x)):
-        x = qp.unconstrained()
-        lam = np.zeros(qp.m)
-        status = Status.NUMERICAL_ERROR
-    pr, du, co = kkt_residuals(qp, x, lam)
-    return QPResult(x, lam, status, it, time.perf_counter() - t0, METHOD, pr, du, co, active)
+    return finish(qp, x, lam, status, it, t0, METHOD, active)
 
 
 def _multipliers(E: np.ndarray, F: np.ndarray, G: np.ndarray, x: np.ndarray, act: np.ndarray) -> np.ndarray:
