@@ -94,6 +94,20 @@ def place_gain(model: LinearModel, poles: Sequence[float]) -> np.ndarray:
     return K
 
 
+def _noise_weights(model: LinearModel, process_noise, measurement_noise) -> tuple[np.ndarray, np.ndarray]:
+    """W (n×n) and V (q×q) from scalars, diagonals or matrices; V must be positive definite."""
+    n, q = model.n, model.q
+    W = np.asarray(process_noise, dtype=float)
+    V = np.asarray(measurement_noise, dtype=float)
+    W = W * np.eye(n) if W.ndim == 0 else (np.diag(W) if W.ndim == 1 else W)
+    V = V * np.eye(q) if V.ndim == 0 else (np.diag(V) if V.ndim == 1 else V)
+    if W.shape != (n, n) or V.shape != (q, q):
+        raise ObserverError(f"Kalman weights must be {n}×{n} and {q}×{q}, got {W.shape} and {V.shape}")
+    if np.any(np.linalg.eigvalsh(0.5 * (V + V.T)) <= 0):
+        raise ObserverError("Kalman measurement-noise intensity must be positive definite")
+    return W, V
+
+
 def kalman_gain(model: LinearModel, process_noise: np.ndarray | float = 1.0,
                 measurement_noise: np.ndarray | float = 1.0) -> np.ndarray:
     """Steady-state Kalman gain K = P Cᵀ V⁻¹ from the continuous ARE.
@@ -106,15 +120,7 @@ def kalman_gain(model: LinearModel, process_noise: np.ndarray | float = 1.0,
         V, the covariance intensity of the measurement noise (positive definite).
     """
     _check_observable(model)
-    n, q = model.n, model.q
-    W = np.asarray(process_noise, dtype=float)
-    V = np.asarray(measurement_noise, dtype=float)
-    W = W * np.eye(n) if W.ndim == 0 else (np.diag(W) if W.ndim == 1 else W)
-    V = V * np.eye(q) if V.ndim == 0 else (np.diag(V) if V.ndim == 1 else V)
-    if W.shape != (n, n) or V.shape != (q, q):
-        raise ObserverError(f"Kalman weights must be {n}×{n} and {q}×{q}, got {W.shape} and {V.shape}")
-    if np.any(np.linalg.eigvalsh(0.5 * (V + V.T)) <= 0):
-        raise ObserverError("Kalman measurement-noise intensity must be positive definite")
+    W, V = _noise_weights(model, process_noise, measurement_noise)
     try:
         P = sla.solve_continuous_are(model.A.T, model.C.T, W, V)
     except (np.linalg.LinAlgError, ValueError) as exc:
@@ -174,15 +180,8 @@ def discrete_kalman_gain(model: LinearModel, dt: float, process_noise: np.ndarra
     Q_d = ∫₀^Δt e^{Aτ} W e^{Aᵀτ} dτ (Van Loan), R_d = V/Δt.
     """
     _check_observable(model)
-    n, q = model.n, model.q
-    W = np.asarray(process_noise, dtype=float)
-    V = np.asarray(measurement_noise, dtype=float)
-    W = W * np.eye(n) if W.ndim == 0 else (np.diag(W) if W.ndim == 1 else W)
-    V = V * np.eye(q) if V.ndim == 0 else (np.diag(V) if V.ndim == 1 else V)
-    if W.shape != (n, n) or V.shape != (q, q):
-        raise ObserverError(f"Kalman weights must be {n}×{n} and {q}×{q}, got {W.shape} and {V.shape}")
-    if np.any(np.linalg.eigvalsh(0.5 * (V + V.T)) <= 0):
-        raise ObserverError("Kalman measurement-noise intensity must be positive definite")
+    n = model.n
+    W, V = _noise_weights(model, process_noise, measurement_noise)
     A = model.A
     blk = np.zeros((2 * n, 2 * n))
     blk[:n, :n] = -A * dt
