@@ -198,8 +198,9 @@ def run(plant, controller, *, duration: float, dt: float, setpoint: Schedule,
             else:
                 udot = np.asarray(move.udot, dtype=float)
                 u = u_prev + dt * udot
-            if not (np.all(np.isfinite(u)) and np.all(np.isfinite(udot))):
-                bad = int(np.flatnonzero(~np.isfinite(u))[0]) if not np.all(np.isfinite(u)) else 0
+            chk = float(u.sum()) + float(udot.sum())  # NaN or inf if any entry is
+            if chk != chk or chk in (np.inf, -np.inf):
+                bad = int(np.flatnonzero(~np.isfinite(u + udot))[0])
                 raise fail(f"controller returned a non-finite input at t = {t:.4g} s", t, f"u[{bad}]")
             if move.xhat is not None:
                 if XH is None:
@@ -227,7 +228,7 @@ def run(plant, controller, *, duration: float, dt: float, setpoint: Schedule,
             if k == K - 1:
                 break
             y_true = np.asarray(plant.step(u_applied, dt), dtype=float)
-            if not np.all(np.isfinite(y_true)) or np.any(np.abs(y_true) > DIVERGENCE_BOUND):
+            if not float(np.abs(y_true).max()) <= DIVERGENCE_BOUND:  # also catches NaN
                 i = int(np.argmax(~np.isfinite(y_true) | (np.abs(y_true) > DIVERGENCE_BOUND)))
                 name = (names or {}).get("outputs", [f"y{j + 1}" for j in range(q)])[i]
                 k += 1

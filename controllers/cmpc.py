@@ -472,6 +472,11 @@ class CMPCController:
         from controllers.base import Move
 
         X = self.observer.update(self._udot, meas.y)
+        if self.constraints is None:
+            # unconstrained: u̇ = K_r r − K_x X̂ directly (no η needed, no hold trajectory)
+            udot = self.design.Kr @ r - self.design.Kx @ X
+            self._udot = udot
+            return Move(udot=udot, xhat=X)
         if self._zeta is not None:
             self._zeta = self._T @ self._zeta  # the held trajectory moves on by Δt
         eta, stats = self.optimise(X, r, meas.u_prev)

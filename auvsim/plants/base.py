@@ -77,11 +77,14 @@ class PlantBase:
         return len(self.output_names)
 
     def _check_input(self, u: np.ndarray, dt: float) -> np.ndarray:
-        u = np.asarray(u, dtype=float).reshape(-1)
-        if u.shape != (self.n_inputs,):
-            raise PlantError(f"{self.name}: input must have shape ({self.n_inputs},), got {u.shape}")
-        if not np.all(np.isfinite(u)):
+        u = np.asarray(u, dtype=float)
+        if u.shape != (len(self.input_names),):
+            u = u.reshape(-1)
+            if u.shape != (len(self.input_names),):
+                raise PlantError(f"{self.name}: input must have shape ({len(self.input_names)},), got {u.shape}")
+        chk = float(u.sum())  # NaN or inf if any entry is
+        if chk != chk or chk in (np.inf, -np.inf):
             raise PlantError(f"{self.name}: non-finite input {u}")
-        if not (dt > 0 and np.isfinite(dt)):
+        if not 0 < dt < np.inf:
             raise PlantError(f"{self.name}: time step must be positive and finite, got {dt!r}")
         return u
