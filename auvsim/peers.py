@@ -339,8 +339,12 @@ class DiscreteMPC:
 
 
 def _import_do_mpc():
+    import warnings
+
     try:
-        import do_mpc  # noqa: F401
+        with warnings.catch_warnings():  # do-mpc warns about every optional feature it lacks
+            warnings.simplefilter("ignore")
+            import do_mpc  # noqa: F401
     except ImportError as exc:
         return f"do-mpc is not installed (pip install 'auvsim[peers]'): {exc}"
     return None
@@ -360,6 +364,13 @@ class DoMPCController:
 
     def __init__(self, model, dt: float, observer_gain: np.ndarray, limits: Limits, Tp: float, h: float,
                  Q: np.ndarray, R: np.ndarray, collocation_deg: int = 2) -> None:
+        import warnings
+
+        with warnings.catch_warnings():  # do-mpc's optional-feature and CasADi's numpy-mode notices
+            warnings.simplefilter("ignore")
+            self._setup(model, dt, observer_gain, limits, Tp, h, Q, R, collocation_deg)
+
+    def _setup(self, model, dt, observer_gain, limits, Tp, h, Q, R, collocation_deg) -> None:
         import casadi
         import do_mpc
 
@@ -627,20 +638,17 @@ def _weights(cfg: dict, model) -> tuple[np.ndarray, np.ndarray]:
     return _weight("Q", c.get("Q"), model.q), _weight("R", c.get("R"), model.r)
 
 
-def _run_slow(name: str, make, cfg, cmpc_traj, budget_s: float, duration: float | None, probe: int = 10):
+def _run_slow(make, cfg, spec, cmpc_traj, budget_s: float, duration: float | None, probe: int = 5):
     """Run a slow peer: the whole schedule if it fits ``budget_s``, else the prefix that does."""
     sim = cfg["simulation"]
     full = float(duration or sim["duration"])
     dt = float(sim["dt"])
-    _cfg, spec = _spec_cache[name]()
-    ctrl = make(spec)
-    t0 = time.perf_counter()
-    _closed_loop(cfg, spec, ctrl, duration=probe * dt)
-    per_step = (time.perf_counter() - t0) / (probe + 1)
+    ctrl = make()
+    _, t = _closed_loop(cfg, spec, ctrl, duration=probe * dt)
+    per_step = float(np.median(t))
     steps = int(budget_s / max(per_step, 1e-9))
     dur = full if steps * dt >= full else max(probe, steps) * dt
-    _cfg, spec = _spec_cache[name]()
-    ctrl = make(spec)
+    ctrl = make()
     traj, times = _closed_loop(cfg, spec, ctrl, duration=dur)
     extra = {}
     if dur < full:
@@ -649,8 +657,6 @@ def _run_slow(name: str, make, cfg, cmpc_traj, budget_s: float, duration: float 
                          f"{per_step * (full / dt):.0f} s); iae over that window")
     return ctrl, traj, times, extra
 
-
-_spec_cache: dict = {}
 
 
 def run_peer_bench(plant: str | None = None, repeats: int = 1, *, duration: float | None = None,
@@ -685,8 +691,7 @@ def run_peer_bench(plant: str | None = None, repeats: int = 1, *, duration: floa
     out = []
     for nm in names:
         case = CASES[nm]
-        _spec_cache[nm] = lambda case=case: _spec(case)
-        cfg, spec = _spec(case)
+        cfg, spec = _spec(case)  # one plant and CMPC per case: run() resets both
         sim = cfg["simulation"]
         dt = float(sim["dt"])
         d = spec.design
@@ -696,11 +701,9 @@ def run_peer_bench(plant: str | None = None, repeats: int = 1, *, duration: floa
         Tp = float(d.Tp)
         rows = []
         # 1. CMPC (after an untimed warm-up run that pays the imports and first-call costs)
-        cfg, spec = _spec(case)
         _closed_loop(cfg, spec, spec.controller, 20 * dt)
         times, traj_c = [], None
         for _ in range(max(1, repeats)):
-            cfg, spec = _spec(case)
             traj_c, t = _closed_loop(cfg, spec, spec.controller, duration)
             times.append(t)
         cons = spec.controller.constraints
@@ -713,8 +716,7 @@ def run_peer_bench(plant: str | None = None, repeats: int = 1, *, duration: floa
                 ctrl = DiscreteMPC(model, dt, K, lim, Tp, case.h, nc, Q, R, solver="daqp")
                 if ctrl.n_c != nc:
                     break
-                _cfg, sp_ = _spec(case)
-                tr, t = _closed_loop(cfg, sp_, ctrl, duration)
+                tr, t = _closed_loop(cfg, spec, ctrl, duration)
                 iae_by[nc] = float(sum(_iae(tr)))
                 sweep.append({"n_c": nc, "iae_total": iae_by[nc], "median_us": float(np.median(t) * 1e6),
                               "max_violation": _max_violation(tr)})
@@ -728,8 +730,7 @@ def run_peer_bench(plant: str | None = None, repeats: int = 1, *, duration: floa
                 times, tr, ctrl = [], None, None
                 for _ in range(max(1, repeats)):
                     ctrl = DiscreteMPC(model, dt, K, lim, Tp, case.h, chosen, Q, R, solver=solver)
-                    _cfg, sp_ = _spec(case)
-                    tr, t = _closed_loop(cfg, sp_, ctrl, duration)
+                    tr, t = _closed_loop(cfg, spec, ctrl, duration)
                     times.append(t)
                 extra = {"h_s": ctrl.h, "Np": ctrl.Np, "iae_matched": matched}
                 if solver == "daqp":
@@ -743,7 +744,7 @@ def run_peer_bench(plant: str | None = None, repeats: int = 1, *, duration: floa
             else:
                 try:
                     ctrl, tr, t, extra = _run_slow(
-                        nm, lambda sp_: DoMPCController(model, dt, K, lim, Tp, case.h, Q, R), cfg, traj_c,
+                        lambda: DoMPCController(model, dt, K, lim, Tp, case.h, Q, R), cfg, spec, traj_c,
                         slow_budget_s, duration)
                     rows.append(_row("do_mpc", None, [t], tr, ctrl.decision_variables, ctrl.constraints_per_step,
                                      h_s=ctrl.h, Np=ctrl.Np, **extra))
@@ -756,7 +757,7 @@ def run_peer_bench(plant: str | None = None, repeats: int = 1, *, duration: floa
             else:
                 try:
                     ctrl, tr, t, extra = _run_slow(
-                        nm, lambda sp_: PythonControlMPC(model, dt, K, lim, Tp, case.h, Q, R), cfg, traj_c,
+                        lambda: PythonControlMPC(model, dt, K, lim, Tp, case.h, Q, R), cfg, spec, traj_c,
                         slow_budget_s, duration)
                     rows.append(_row("python_control", None, [t], tr, ctrl.decision_variables,
                                      ctrl.constraints_per_step, h_s=ctrl.h, Np=ctrl.Np, **extra))

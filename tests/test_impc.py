@@ -194,9 +194,16 @@ def test_levels_outside_0_100_percent():
         build(load_scenario("tanks_impc_case7", ["plant.levels0=[-5.0, 10.0]"]))
     with pytest.raises(PlantError, match="0–100 %"):
         build(load_scenario("tanks_impc_case7", ["plant.levels0=[50.0, 120.0]"]))
-    # a set-point above 100 %: the controller fills the tank until it overflows, a clear stop
-    with pytest.raises(SimulationError, match="tank 1 overflowed"):
-        _run("tanks_impc_case7", "simulation.r=[120.0, 40.0]", "simulation.duration=30")
+    # a set-point outside 0–100 %: rejected before the run
+    for r in ("[120.0, 40.0]", "[-5.0, 40.0]"):
+        with pytest.raises(ScenarioError, match=r"must lie in \[0, 100\]"):
+            build(load_scenario("tanks_impc_case7", [f"simulation.r={r}"]))
+    # a tank driven above 100 % overflows: a clear stop
+    plant = CoupledTanks(levels0=(99.0, 10.0))
+    plant.reset()
+    with pytest.raises(PlantError, match="tank 1 overflowed"):
+        for _ in range(100):
+            plant.step(np.array([5.0, 0.0]), 1.0)
 
 
 def test_empty_tank_clamp():
@@ -210,9 +217,6 @@ def test_empty_tank_clamp():
     for _ in range(200):
         h = plant.step(np.zeros(2), 0.1)
     assert np.all(h >= 0.0) and h[1] == 0.0
-    # a set-point below 0 % cannot be reached: the level clamps at 0 (documented physical clamp)
-    tr = _run("tanks_impc_case7", "simulation.r=[-5.0, 40.0]", "simulation.duration=30")
-    assert tr.y[0].min() == 0.0 and np.all(np.isfinite(tr.u))
 
 
 def test_bad_policy_and_limits_type():
