@@ -175,7 +175,12 @@ def cmd_list(args) -> int:
 
 def cmd_show(args) -> int:
     cfg = _load(args.scenario, args.set or [])
-    _print_json(cfg)
+    if args.toml:
+        from auvsim.scenario import dump_scenario
+
+        print(dump_scenario(cfg), end="")
+    else:
+        _print_json(cfg)
     return 0
 
 
@@ -299,6 +304,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("show", help="print a scenario's resolved configuration")
     p.add_argument("scenario", nargs="?")
     p.add_argument("--set", action="append", metavar="KEY=VALUE")
+    p.add_argument("--toml", action="store_true", help="as a runnable TOML file (extends and --set applied)")
     p.set_defaults(fn=cmd_show)
 
     p = sub.add_parser("design", help="Laguerre set-up, Ω, Ψ, observer gain, closed-loop eigenvalues")

@@ -14,6 +14,7 @@ study's variants say only what differs.
 from __future__ import annotations
 
 import copy
+import json
 import math
 import re
 import tomllib
@@ -28,6 +29,7 @@ __all__ = [
     "SCENARIO_DIR",
     "SCHEMA",
     "apply_overrides",
+    "dump_scenario",
     "list_scenarios",
     "load_scenario",
     "parse_value",
@@ -283,3 +285,49 @@ def load_scenario(name_or_path: str, overrides: Iterable[str] = ()) -> dict:
     cfg["name"] = path.stem
     cfg["source"] = str(path)
     return cfg
+
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        if math.isnan(v):
+            return "nan"
+        if math.isinf(v):
+            return "inf" if v > 0 else "-inf"
+        return repr(v)
+    if isinstance(v, str):
+        # JSON's string escapes are TOML's (\\uXXXX for control characters); TOML also forbids a raw DEL
+        return json.dumps(v, ensure_ascii=False).replace("\x7f", "\\u007f")
+    if isinstance(v, list | tuple):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    if isinstance(v, dict):
+        return "{ " + ", ".join(f"{_toml_key(k)} = {_toml_value(x)}" for k, x in v.items()) + " }"
+    raise ScenarioError(f"cannot write {type(v).__name__} {v!r} to TOML")
+
+
+def _toml_key(k: str) -> str:
+    return k if re.fullmatch(r"[A-Za-z0-9_-]+", k) else _toml_value(k)
+
+
+def dump_scenario(cfg: dict) -> str:
+    """A resolved scenario as TOML that :func:`load_scenario` reads back to the same configuration.
+
+    ``name`` and ``source`` are left out (a file's name is its stem).
+    """
+    lines = []
+    for k in ("description",):
+        if k in cfg:
+            lines.append(f"{k} = {_toml_value(cfg[k])}")
+    for sec, body in cfg.items():
+        if sec in ("name", "source", "description", "extends"):
+            continue
+        if not isinstance(body, dict):
+            lines.append(f"{_toml_key(sec)} = {_toml_value(body)}")
+            continue
+        lines.append(f"\n[{sec}]")
+        for k, v in body.items():
+            lines.append(f"{_toml_key(k)} = {_toml_value(v)}")
+    return "\n".join(lines) + "\n"

@@ -6,6 +6,8 @@ import json
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from auvsim.build import build, run_config
 from auvsim.cli import main
@@ -133,3 +135,37 @@ def test_tank_setpoint_outside_range_is_rejected():
     cfg = load_scenario("tanks_impc_case1", ["simulation.r=[120, 40]"])
     with pytest.raises(ScenarioError, match=r"must lie in \[0, 100\]"):
         build(cfg)
+
+
+@pytest.mark.parametrize("name", list_scenarios())
+def test_shipped_scenarios_round_trip_through_toml(name, tmp_path):
+    from auvsim.scenario import dump_scenario
+
+    cfg = load_scenario(name)
+    path = tmp_path / f"{name}.toml"
+    path.write_text(dump_scenario(cfg))
+    back = load_scenario(str(path))
+
+    def strip(c):
+        return {k: v for k, v in c.items() if k not in ("name", "source")}
+    assert strip(back) == strip(cfg)
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(p=st.floats(1e-3, 10.0), N=st.integers(1, 9), Tp=st.floats(1.0, 500.0),
+       r=st.lists(st.floats(-1e3, 1e3), min_size=2, max_size=2), desc=st.text(max_size=30),
+       policy=st.sampled_from(["hold", "soft", "raise"]))
+def test_scenario_round_trip_property(tmp_path, p, N, Tp, r, desc, policy):
+    """Any valid set of values survives dump → load unchanged (numbers, strings, lists, booleans)."""
+    from auvsim.scenario import dump_scenario, validate
+
+    raw = {"description": desc, "plant": {"name": "extruder"},
+           "controller": {"type": "cmpc", "p": p, "N": N, "Tp": Tp, "R": [0.1, 0.2]},
+           "constraints": {"u_max": [1.0, 2.0], "policy": policy, "shrink_relative": True},
+           "simulation": {"duration": 10.0, "dt": 0.1, "r": r,
+                          "disturbances": [{"kind": "input", "magnitude": 0.5, "start": 1.0, "stop": 2.0}]}}
+    cfg = validate(raw)
+    path = tmp_path / "rt.toml"
+    path.write_text(dump_scenario(cfg))
+    back = load_scenario(str(path))
+    assert {k: v for k, v in back.items() if k not in ("name", "source")} == cfg

@@ -68,13 +68,13 @@ IMPC_TUNING: dict = {
 
 #: cascaded PID (gains in SI: rad per m, rad per rad, rad per rad/s)
 PID_TUNING: dict = {
-    "kz": 0.1,  # rad/m, depth error → pitch command
-    "kiz": 0.005,  # rad/(m·s), integral of the depth error
-    "theta_max": math.radians(20.0),  # rad, pitch command limit about trim
+    "kz": 0.4,  # rad/m, depth error → pitch command
+    "kiz": 0.01,  # rad/(m·s), integral of the depth error
+    "theta_max": math.radians(30.0),  # rad, pitch command limit about trim
     "ktheta": 2.0,  # rad/rad, pitch error → stern plane
     "kq": 1.0,  # rad/(rad/s), pitch rate damping
-    "kpsi": 1.0,  # rad/rad, heading error → rudder
-    "kipsi": 0.0,  # rad/(rad·s)
+    "kpsi": 2.0,  # rad/rad, heading error → rudder
+    "kipsi": 0.0,  # rad/(rad·s), integral of the heading error
     "kr": 1.0,  # rad/(rad/s), yaw rate damping
 }
 
