@@ -69,8 +69,10 @@ _NUM = re.compile(r"^\s*([-+]?[\d.eE+-]+(?:\s*/\s*[-+]?[\d.eE+-]+)?)\s*(deg|rad)
 def _number(value: Any, where: str, source: str | None) -> float:
     if isinstance(value, bool):
         raise ScenarioError(f"expected a number, got the boolean {value!r}", source=source, key=where)
-    if isinstance(value, int | float):
-        return float(value)
+    if isinstance(value, int):
+        return value  # integers stay integers (N = 3), everything else is float
+    if isinstance(value, float):
+        return value
     if isinstance(value, str):
         m = _NUM.match(value)
         if m:

@@ -21,6 +21,8 @@ _ARRAYS = ("t", "y", "r", "u", "udot", "xhat", "x", "qp_solved", "qp_iterations"
 
 #: settling band of the 2 % settling time
 SETTLING_BAND = 0.02
+#: a set-point step smaller than this (relative to max(1, |r|)) has no rise time or overshoot
+STEP_THRESHOLD = 1e-4
 
 
 def _nan_to_none(v: float) -> float | None:
@@ -53,8 +55,8 @@ def step_metrics(t: np.ndarray, y: np.ndarray, r: np.ndarray) -> dict:
     target = float(r[-1])
     start = float(y[k0])
     delta = target - start
-    if abs(delta) < 1e-12 * max(1.0, abs(target)):
-        return out
+    if abs(delta) < STEP_THRESHOLD * max(1.0, abs(target)):
+        return out  # a regulated output (no step worth measuring): only IAE and final error
     ts, frac = t[k0:] - t[k0], (y[k0:] - start) / delta
     i10 = np.flatnonzero(frac >= 0.1)
     i90 = np.flatnonzero(frac >= 0.9)

@@ -30,6 +30,7 @@ PLANTS: dict[str, str] = {
     "remus_diveturn_nonlinear": "auvsim.plants.nonlinear:RemusDiveTurnNonlinear",
     "remus_linear": "auvsim.remus.linear:RemusLinear",
     "remus": "auvsim.remus.vehicle:RemusVehicle",
+    "remus_mission": "auvsim.remus.missions:RemusMission",
 }
 
 
