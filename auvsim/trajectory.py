@@ -22,7 +22,7 @@ _ARRAYS = ("t", "y", "r", "u", "udot", "xhat", "x", "qp_solved", "qp_iterations"
 #: settling band of the 2 % settling time
 SETTLING_BAND = 0.02
 #: a set-point step smaller than this (relative to max(1, |r|)) has no rise time or overshoot
-STEP_THRESHOLD = 1e-4
+STEP_THRESHOLD = 1e-3
 
 
 def _nan_to_none(v: float) -> float | None:

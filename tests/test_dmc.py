@@ -8,9 +8,9 @@ import os
 
 os.environ.setdefault("MUJOCO_GL", "disable")
 
-import mujoco  # noqa: E402
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
+import mujoco
+import numpy as np
+import pytest
 
 dm_env = pytest.importorskip("dm_env")
 pytest.importorskip("dm_control")
