@@ -173,7 +173,9 @@ def _make_impc(cfg: dict, plant, spec: RunSpec):
                                                                                    cfg["simulation"]["dt"]),
                           predicted_steps=c.get("predicted_steps"), limits=_limits(cfg),
                           instants=cons.get("instants"), method=qp.get("method"),
-                          policy=cons.get("policy", "hold"), qp_options=qp.get("options"))
+                          policy=cons.get("policy", "hold"), qp_options=qp.get("options"),
+                          shrink_rate=cons.get("shrink_rate", 0.0), shrink_amplitude=cons.get("shrink_amplitude", 0.0),
+                          shrink_relative=cons.get("shrink_relative", False))
 
 
 def build(cfg: dict) -> RunSpec:

@@ -151,6 +151,9 @@ class IMPCController(CMPCController):
         penalised slacks, or raise :class:`~controllers.errors.QPFailure`. Never NaN.
     qp_options : dict, optional
         Passed to the QP method.
+    shrink_rate, shrink_amplitude, shrink_relative
+        The thesis's tightening of the limits at the i-th instant (see
+        :func:`controllers.constraints.build_constraints`).
 
     Attributes
     ----------
@@ -178,7 +181,8 @@ class IMPCController(CMPCController):
     def __init__(self, design: CMPCDesign, dt: float, observer_gain: np.ndarray, *,
                  open_loop_interval: float, predicted_steps: int | None = None, limits: Limits | None = None,
                  instants: Sequence[float] | None = None, method: str | None = None, policy: str = "hold",
-                 qp_options: dict | None = None) -> None:
+                 qp_options: dict | None = None, shrink_rate: float = 0.0, shrink_amplitude: float = 0.0,
+                 shrink_relative: bool = False) -> None:
         n_ol = samples_per_interval(open_loop_interval, dt)
         self.open_loop_interval = float(open_loop_interval)
         self.samples_per_interval = n_ol
@@ -200,7 +204,8 @@ class IMPCController(CMPCController):
                                       f"[0, {self.open_loop_interval:g}) s (as offsets from the optimisation "
                                       f"instant), got {taus}")
             cm = build_constraints(design, limits, float(dt), taus, amplitude="sampled",
-                                   rate_matrices=list(self.play))
+                                   rate_matrices=list(self.play), shrink_rate=shrink_rate,
+                                   shrink_amplitude=shrink_amplitude, shrink_relative=shrink_relative)
         super().__init__(design, dt, observer_gain, cm, method=method, policy=policy, qp_options=qp_options)
         self._T_ol = lag.transition(self.open_loop_interval)
         self._k = 0
