@@ -237,7 +237,7 @@ def cmd_bench(args) -> int:
 def cmd_validate(args) -> int:
     from auvsim.remus.validate import format_table, validate
 
-    result = validate(names=args.manoeuvre or None)
+    result = validate(names=args.manoeuvre or None, physics_dt=args.physics_dt)
     if args.json:
         _print_json(result)
     else:
@@ -334,6 +334,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("validate", help="the MuJoCo REMUS against the independent reference ODE")
     p.add_argument("target", choices=["remus"])
     p.add_argument("--manoeuvre", action="append", help="run only these (default: all)")
+    p.add_argument("--physics-dt", type=float, default=0.005, help="MuJoCo step, s (default 0.005)")
     p.add_argument("--json", action="store_true")
     p.set_defaults(fn=cmd_validate)
     return ap

@@ -63,6 +63,9 @@ __all__ = ["CASES", "NC_GRID", "DiscreteMPC", "PeerCase", "format_peers", "run_p
 #: the N_c values tried, smallest first
 NC_GRID = (1, 2, 3, 4, 5, 6, 8, 10, 12, 16, 20, 25, 30)
 
+#: N_c values of the comparison sweep at h = Δt (the textbook discrete MPC)
+DT_GRID = (4, 16, 32)
+
 #: IAE tolerance of the N_c match
 IAE_TOL = 0.05
 
@@ -660,7 +663,8 @@ def _run_slow(make, cfg, spec, cmpc_traj, budget_s: float, duration: float | Non
 
 
 def run_peer_bench(plant: str | None = None, repeats: int = 1, *, duration: float | None = None,
-                   nc_grid: tuple[int, ...] = NC_GRID, slow_budget_s: float = 120.0,
+                   nc_grid: tuple[int, ...] = NC_GRID, dt_grid: tuple[int, ...] = DT_GRID,
+                   slow_budget_s: float = 60.0,
                    peers: tuple[str, ...] = ("discrete", "do_mpc", "python_control")) -> dict:
     """CMPC against the discrete MPC (DAQP dense, OSQP sparse), do-mpc and python-control.
 
@@ -674,6 +678,8 @@ def run_peer_bench(plant: str | None = None, repeats: int = 1, *, duration: floa
         Shorter run, s (the tests); default the scenario's.
     nc_grid : tuple of int
         N_c values of the sweep, smallest first; the sweep stops at the first match.
+    dt_grid : tuple of int
+        N_c values of the extra sweep with the textbook prediction step h = Δt (``nc_sweep_h_dt``).
     slow_budget_s : float
         Wall-time budget per do-mpc / python-control run.
     peers : tuple of str
@@ -726,6 +732,16 @@ def run_peer_bench(plant: str | None = None, repeats: int = 1, *, duration: floa
             matched = chosen is not None
             if chosen is None:
                 chosen = max(iae_by) if iae_by else nc_grid[0]
+            # the textbook set-up for comparison: prediction step h = Δt, moves at the first N_c samples
+            sweep_dt = []
+            for nc in dt_grid:
+                ctrl = DiscreteMPC(model, dt, K, lim, Tp, dt, nc, Q, R, solver="daqp")
+                tr, t = _closed_loop(cfg, spec, ctrl, duration)
+                tot = float(sum(_iae(tr)))
+                sweep_dt.append({"n_c": nc, "iae_total": tot, "median_us": float(np.median(t) * 1e6),
+                                 "max_violation": _max_violation(tr)})
+                if tot <= (1.0 + IAE_TOL) * ref_iae:
+                    break
             for solver in ("daqp", "osqp"):
                 times, tr, ctrl = [], None, None
                 for _ in range(max(1, repeats)):
@@ -735,6 +751,7 @@ def run_peer_bench(plant: str | None = None, repeats: int = 1, *, duration: floa
                 extra = {"h_s": ctrl.h, "Np": ctrl.Np, "iae_matched": matched}
                 if solver == "daqp":
                     extra["nc_sweep"] = sweep
+                    extra["nc_sweep_h_dt"] = sweep_dt
                 rows.append(_row(f"discrete_{solver}", int(chosen), times, tr, ctrl.decision_variables,
                                  ctrl.constraints_per_step, **extra))
         if "do_mpc" in peers:
@@ -798,9 +815,15 @@ def format_peers(result: dict) -> str:
                "  ".join(c.ljust(w) for c, w in zip(cols, widths, strict=True)).rstrip(),
                "  ".join("-" * w for w in widths)]
         txt += ["  ".join(v.ljust(w) for v, w in zip(ln, widths, strict=True)).rstrip() for ln in lines]
-        sweep = next((r.get("nc_sweep") for r in pl["rows"] if r.get("nc_sweep")), None)
-        if sweep:
-            txt.append("N_c sweep (discrete_daqp): " + ", ".join(
-                f"{s['n_c']}: IAE {s['iae_total']:.4g}, {s['median_us']:.0f} us" for s in sweep))
+        for r in pl["rows"]:
+            for key, what in (("nc_sweep", "N_c sweep (discrete_daqp, h as above)"),
+                              ("nc_sweep_h_dt", "N_c sweep at h = dt (textbook)")):
+                if r.get(key):
+                    txt.append(f"{what}: " + ", ".join(
+                        f"{s['n_c']}: IAE {s['iae_total']:.4g}, {s['median_us']:.0f} us" for s in r[key]))
+        cm = pl["rows"][0] if pl["rows"] else {}
+        if cm.get("controller") == "cmpc" and cm.get("iae_total") is not None:
+            txt.append(f"CMPC total IAE {cm['iae_total']:.4g}; QP on {cm.get('qp_calls')} of {cm.get('samples')} "
+                       f"steps, QP median {cm.get('qp_median_us', 0):.1f} us")
         parts.append("\n".join(txt))
     return "\n\n".join(parts)

@@ -243,3 +243,32 @@ def test_dynamics_match_the_independent_ode():
     xd_env = env.physics.applier.state_derivative(x, fins)
     xd_ref = Dynamics(RemusParams())(x, fins)
     np.testing.assert_allclose(xd_env, xd_ref, rtol=1e-9, atol=1e-9)
+
+
+def test_physics_copy_steps_identically():
+    env = load("remus", "depth", random=4)
+    env.reset()
+    env.step(np.array([0.1, -0.1]))
+    twin = env.physics.copy()
+    env.physics.data.ctrl[:] = twin.data.ctrl[:] = (-0.1, 0.2)
+    env.physics.step(5)
+    twin.step(5)
+    # equal to round-off: the copy's HydroApplier factors M_b + M_A at another pose
+    np.testing.assert_allclose(twin.data.qpos, env.physics.data.qpos, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(twin.data.qvel, env.physics.data.qvel, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(twin.fins, env.physics.fins)
+    assert twin.applier is not env.physics.applier
+
+
+def test_env_bench_smoke():
+    from auvsim.envs.bench import run_env_bench
+
+    res = run_env_bench(seeds=(0,), episode_seconds=2.0)
+    rows = res["envs"]
+    assert [(r["task"], r["agent"]) for r in rows] == [(t, a) for t in TASKS for a in ("impc", "pid", "random")]
+    for r in rows:
+        assert 0.0 <= r["seed_mean_return"] <= 2.0 / 0.05
+        assert np.isfinite(r["mean_abs_tracking_error"]) and r["mean_abs_tracking_error"] >= 0
+        assert r["returns"] == [r["seed_mean_return"]]
+    with pytest.raises(ValueError, match="unknown agent"):
+        run_env_bench(agents=("sac",))

@@ -121,7 +121,8 @@ def test_smallest_matching_nc():
 
 @pytest.fixture(scope="module")
 def short_bench():
-    return run_peer_bench(plant="extruder", duration=20.0, nc_grid=(1, 2, 3), peers=("discrete",))
+    return run_peer_bench(plant="extruder", duration=20.0, nc_grid=(1, 2, 3), dt_grid=(2,),
+                         peers=("discrete",))
 
 
 def test_sweep_stops_at_the_first_match(short_bench):

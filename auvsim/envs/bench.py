@@ -17,13 +17,13 @@ it holds the initial heading, on the heading task the initial depth.
     inputs (δr, δs) and outputs (z, θ, ψ). Set-points: (depth, trim pitch, heading); level flight at any
     depth has the trim pitch, so all three are reachable. :data:`IMPC_TUNING`: p = 1 /s, N = 3 per
     input, Tp = 6 s, Q = diag(1, 1, 10), R = diag(1, 1), α = 0, Δ_ol = 0.25 s, Δt = the control step
-    (0.05 s), the thesis's default observer poles −2p − 0.5k, limits |δ| ≤ fin_max and
-    |δ̇| ≤ fin_rate_max at every fast sample of the open-loop interval (QP by daqp, "hold" on failure).
+    (0.05 s), the thesis's default observer poles −2p − 0.5k, limits ``|δ| ≤ fin_max`` and
+    ``|δ̇| ≤ fin_rate_max`` at every fast sample of the open-loop interval (QP by daqp, "hold" on failure).
     The agent integrates u = u_prev + Δt·u̇ and sends u. The depth set-point is not stepped: it moves
     toward the target at ``depth_rate`` = 0.4 m/s (a reference governor) — with a step the linear
     design drives the pitch-unstable vehicle past 70° on the 4.5 m climb of seed 2 and loses it.
     Tuning: a grid over p ∈ {0.2 … 2}, N ∈ {3, 5}, Tp ∈ {6 … 40}, α ∈ {0, 1.2}, Q, R and the
-    ramp rate on depth seeds 0–7 (Tp ≥ 40 without α overflows Ω: the model has unstable poles
+    ramp rate on depth seeds 0–7 (Tp ≥ 40 without α leaves Ω numerically indefinite: the model has unstable poles
     0.91, 0.23 ± 0.22j, 0.12 /s); the best mean return with no seed below 900 was kept.
 ``pid``
     Cascaded PID, :data:`PID_TUNING`: depth → pitch command (PI on the depth error, 0.4 rad/m and
@@ -39,9 +39,10 @@ Figures
 -------
 Per (task, agent): ``seed_mean_return`` (mean over seeds of the episode's summed reward; at most
 ``episode_seconds / control_timestep``), ``return_std``, ``mean_abs_tracking_error`` (mean over
-seeds and control steps of |depth − target| in m, or of |wrap(ψ − target)| in rad), ``final_abs_error``
-(mean over seeds at the last step), ``max_abs_pitch_deg``, ``wall_s_per_episode`` (median over
-``repeats``) and ``returns`` (one per seed).
+seeds and control steps of ``|depth − target|`` in m, or of ``|wrap(ψ − target)|`` in rad), ``final_abs_error``
+(mean over seeds at the last step), ``max_abs_pitch_deg`` (over all seeds and steps),
+``wall_s_per_episode`` (agent plus environment; median over ``repeats``, mean over seeds) and
+``returns`` (one per seed).
 """
 
 from __future__ import annotations

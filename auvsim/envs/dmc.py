@@ -52,16 +52,17 @@ Observation space
 -----------------
 An ``OrderedDict`` of float64 arrays (``observation_spec()`` returns matching ``specs.Array``):
 
-=========  =====  =========================================================  =====
-key        shape  meaning                                                    unit
-=========  =====  =========================================================  =====
-depth      (1,)   depth of the CB below the surface (NED z, positive down)  m
-pitch      (1,)   pitch angle θ (ZYX Euler, nose up positive)                rad
-heading    (1,)   heading ψ, wrapped to (−π, π]                              rad
-velocity   (6,)   body velocities (u, v, w, p, q, r), forward-starboard-down m/s (u, v, w), rad/s (p, q, r)
-fins       (2,)   fin angles actually applied (δr, δs) after the slew        rad
-target     (1,)   the set-point: depth (depth task, m) or heading (rad)      m or rad
-=========  =====  =========================================================  =====
+=========  =====  ==========================================================  ===============
+key        shape  meaning                                                     unit
+=========  =====  ==========================================================  ===============
+depth      (1,)   depth of the CB below the surface (NED z, positive down)    m
+pitch      (1,)   pitch angle θ (ZYX Euler, nose up positive)                 rad
+heading    (1,)   heading ψ, wrapped to (−π, π]                               rad
+velocity   (6,)   body velocities u, v, w (forward-starboard-down)            m/s
+                  then p, q, r (roll, pitch, yaw rates)                       rad/s
+fins       (2,)   fin angles actually applied (δr, δs) after the slew         rad
+target     (1,)   the set-point: depth (depth task), heading (heading task)   m or rad
+=========  =====  ==========================================================  ===============
 
 Rewards
 -------

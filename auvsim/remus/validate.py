@@ -215,7 +215,7 @@ def _steady(name: str, t: np.ndarray, X: np.ndarray) -> dict[str, float]:
     return {}
 
 
-def validate(names: Sequence[str] | None = None, physics_dt: float = 0.01,
+def validate(names: Sequence[str] | None = None, physics_dt: float = 0.005,
              params: RemusParams | None = None, t_final: float | None = None) -> dict:
     """Compare the MuJoCo vehicle with the reference ODE.
 

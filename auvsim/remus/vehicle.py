@@ -545,6 +545,9 @@ class RemusVehicle(PlantBase):
                 self._check()
         self._check()
         self.fins = np.array(self._fins)
+        # mj_step2 leaves xpos/xmat at the start of the last step: bring the kinematics to the new qpos so
+        # the reported state is not one physics step stale (the dynamics recompute them in mj_step1 anyway)
+        mujoco.mj_kinematics(self.mj_model, d)
         x = self.state
         self.history_t.append(self.time)
         self.history_x.append(x)
