@@ -175,7 +175,8 @@ def _make_impc(cfg: dict, plant, spec: RunSpec):
                           instants=cons.get("instants"), method=qp.get("method"),
                           policy=cons.get("policy", "hold"), qp_options=qp.get("options"),
                           shrink_rate=cons.get("shrink_rate", 0.0), shrink_amplitude=cons.get("shrink_amplitude", 0.0),
-                          shrink_relative=cons.get("shrink_relative", False))
+                          shrink_relative=cons.get("shrink_relative", False),
+                          output_instants=cons.get("output_instants"))
 
 
 def build(cfg: dict) -> RunSpec:

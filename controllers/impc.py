@@ -154,6 +154,9 @@ class IMPCController(CMPCController):
     shrink_rate, shrink_amplitude, shrink_relative
         The thesis's tightening of the limits at the i-th instant (see
         :func:`controllers.constraints.build_constraints`).
+    output_instants : sequence of float, optional
+        Future instants (s, > 0, any length of the horizon) for output limits; default the input
+        instants inside the interval.
 
     Attributes
     ----------
@@ -182,7 +185,7 @@ class IMPCController(CMPCController):
                  open_loop_interval: float, predicted_steps: int | None = None, limits: Limits | None = None,
                  instants: Sequence[float] | None = None, method: str | None = None, policy: str = "hold",
                  qp_options: dict | None = None, shrink_rate: float = 0.0, shrink_amplitude: float = 0.0,
-                 shrink_relative: bool = False) -> None:
+                 shrink_relative: bool = False, output_instants: Sequence[float] | None = None) -> None:
         n_ol = samples_per_interval(open_loop_interval, dt)
         self.open_loop_interval = float(open_loop_interval)
         self.samples_per_interval = n_ol
@@ -205,7 +208,8 @@ class IMPCController(CMPCController):
                                       f"instant), got {taus}")
             cm = build_constraints(design, limits, float(dt), taus, amplitude="sampled",
                                    rate_matrices=list(self.play), shrink_rate=shrink_rate,
-                                   shrink_amplitude=shrink_amplitude, shrink_relative=shrink_relative)
+                                   shrink_amplitude=shrink_amplitude, shrink_relative=shrink_relative,
+                                   output_instants=output_instants)
         super().__init__(design, dt, observer_gain, cm, method=method, policy=policy, qp_options=qp_options)
         self._T_ol = lag.transition(self.open_loop_interval)
         self._k = 0
