@@ -48,6 +48,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 import scipy.linalg as sla
@@ -196,16 +197,18 @@ class DiscreteMPC:
             for _ in range(Np):
                 CPhi.append(CPhi[-1] @ Phi)
             Sx = np.vstack(CPhi[1:])
+            CPG = [c @ Gam for c in CPhi[:Np]]
             Su = np.zeros((Np * q, nz))
             for k in range(1, Np + 1):
                 for j in range(min(k, Nc)):
-                    Su[(k - 1) * q:k * q, j * r:(j + 1) * r] = CPhi[k - 1 - j] @ Gam
-            Qb = np.kron(np.eye(Np), self.h * Q)
+                    Su[(k - 1) * q:k * q, j * r:(j + 1) * r] = CPG[k - 1 - j]
+            # Q̄ = I_Np ⊗ hQ applied block by block (never formed: Np = Tp/Δt is thousands at h = Δt)
+            QSu = np.einsum("ij,kjl->kil", self.h * Q, Su.reshape(Np, q, nz)).reshape(Np * q, nz)
             Rb = np.kron(np.eye(Nc), w * R)
-            H = 2.0 * (Su.T @ Qb @ Su + Rb)
+            H = 2.0 * (Su.T @ QSu + Rb)
             self.H = 0.5 * (H + H.T)
-            self.Fx = 2.0 * Su.T @ Qb @ Sx
-            self.Fr = -2.0 * Su.T @ Qb @ np.kron(np.ones((Np, 1)), np.eye(q))
+            self.Fx = 2.0 * QSu.T @ Sx
+            self.Fr = -2.0 * QSu.reshape(Np, q, nz).sum(axis=0).T
             cho = sla.cho_factor(self.H)
             self.Kx = sla.cho_solve(cho, self.Fx)
             self.Kr = sla.cho_solve(cho, self.Fr)
@@ -219,7 +222,7 @@ class DiscreteMPC:
         import osqp
         import scipy.sparse as sp
 
-        Np, Nc, na, r, nz = self.Np, self.n_c, self.na, self.r, self.nz
+        Np, Nc, na, nz = self.Np, self.n_c, self.na, self.nz
         nx = Np * na
         Pxx = sp.kron(sp.eye(Np), sp.csc_matrix(2.0 * self.h * C.T @ Q @ C))
         Pzz = sp.kron(sp.eye(Nc), sp.csc_matrix(2.0 * w * R))
@@ -761,7 +764,7 @@ def run_peer_bench(plant: str | None = None, repeats: int = 1, *, duration: floa
             else:
                 try:
                     ctrl, tr, t, extra = _run_slow(
-                        lambda: DoMPCController(model, dt, K, lim, Tp, case.h, Q, R), cfg, spec, traj_c,
+                        partial(DoMPCController, model, dt, K, lim, Tp, case.h, Q, R), cfg, spec, traj_c,
                         slow_budget_s, duration)
                     rows.append(_row("do_mpc", None, [t], tr, ctrl.decision_variables, ctrl.constraints_per_step,
                                      h_s=ctrl.h, Np=ctrl.Np, **extra))
@@ -774,7 +777,7 @@ def run_peer_bench(plant: str | None = None, repeats: int = 1, *, duration: floa
             else:
                 try:
                     ctrl, tr, t, extra = _run_slow(
-                        lambda: PythonControlMPC(model, dt, K, lim, Tp, case.h, Q, R), cfg, spec, traj_c,
+                        partial(PythonControlMPC, model, dt, K, lim, Tp, case.h, Q, R), cfg, spec, traj_c,
                         slow_budget_s, duration)
                     rows.append(_row("python_control", None, [t], tr, ctrl.decision_variables,
                                      ctrl.constraints_per_step, h_s=ctrl.h, Np=ctrl.Np, **extra))

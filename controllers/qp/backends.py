@@ -46,7 +46,10 @@ def available_backends() -> list[str]:
 
 def _default_options(name: str) -> dict:
     if name == "osqp":
-        return {"eps_abs": 1e-9, "eps_rel": 1e-9, "max_iter": 100000, "polish": True, "verbose": False}
+        from importlib.metadata import version
+
+        polish = "polishing" if int(version("osqp").split(".")[0]) >= 1 else "polish"  # renamed in osqp 1.0
+        return {"eps_abs": 1e-9, "eps_rel": 1e-9, "max_iter": 100000, polish: True, "verbose": False}
     if name == "proxqp":
         return {"eps_abs": 1e-9, "eps_rel": 0.0}
     if name == "clarabel":
