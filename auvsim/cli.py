@@ -341,9 +341,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from threadpoolctl import threadpool_limits
+
+    from auvsim import blas_threads
+
     args = build_parser().parse_args(argv)
     try:
-        return int(args.fn(args) or 0)
+        with threadpool_limits(limits=blas_threads(), user_api="blas"):
+            return int(args.fn(args) or 0)
     except (AuvsimError, ControllersError) as exc:
         print(f"auvsim {args.command}: {exc}", file=sys.stderr)
         return 2
