@@ -71,7 +71,7 @@ def test_mission_model_is_the_vehicle_linearisation():
 # ------------------------------------------------------------------------------------------- missions
 @pytest.mark.parametrize("name, target", [("remus_impc_dive10", 10.0), ("remus_impc_dive20", 20.0)])
 def test_dive_reaches_depth_with_fins_inside_limits(missions, name, target):
-    cfg, spec, traj = missions[name]
+    _cfg, spec, traj = missions[name]
     plant = spec.plant
     fm, rm = plant.params.fin_max, plant.params.fin_rate_max
     z = traj.x[2]
@@ -95,7 +95,7 @@ def test_dive_reaches_depth_with_fins_inside_limits(missions, name, target):
 
 
 def test_heading_change(missions):
-    cfg, spec, traj = missions["remus_impc_heading"]
+    _cfg, spec, traj = missions["remus_impc_heading"]
     psi_ref = traj.r[2, -1]
     assert math.isclose(psi_ref, math.radians(90.0))
     assert abs(traj.x[5, -1] - psi_ref) < math.radians(0.5)
@@ -104,7 +104,7 @@ def test_heading_change(missions):
 
 
 def test_lateral_offset_turn(missions):
-    cfg, spec, traj = missions["remus_impc_turn"]
+    _cfg, spec, traj = missions["remus_impc_turn"]
     y = traj.x[1]
     assert abs(y[-1] - 10.0) < 0.3
     assert np.max(np.abs(traj.x[2])) < 0.1
@@ -114,7 +114,7 @@ def test_lateral_offset_turn(missions):
 
 
 def test_missions_designs_stable_and_fast(missions):
-    for name, (cfg, spec, traj) in missions.items():
+    for name, (_cfg, spec, traj) in missions.items():
         assert spec.design.is_stable() or np.max(spec.design.closed_loop_eigenvalues().real) < 1e-6, name
         assert traj.meta["wall_time_s"] < 5.0, name
 
