@@ -30,7 +30,8 @@ set-point schedule, disturbances, limits and plant:
     model Ẋ = A X + B u̇ plus u̇ → u, horizon Np steps of h, cost ∫ as CMPC's, rate limits as
     input bounds, amplitude limits as state bounds, fed the same observer estimate.
 ``python_control``
-    ``control.optimal.create_mpc_iosystem`` on the discrete model [X; u] at step h with
+    ``control.optimal.create_mpc_iosystem`` on the discrete model [X; u] at step
+    max(h, Tp/:data:`PC_STEPS`) (its SLSQP with finite-difference gradients is too slow for more) with
     linear input/state range constraints (scipy SLSQP); stepped as its I/O system is
     (output + update: two optimisations per step).
 
@@ -66,6 +67,9 @@ NC_GRID = (1, 2, 3, 4, 5, 6, 8, 10, 12, 16, 20, 25, 30)
 
 #: N_c values of the comparison sweep at h = Δt (the textbook discrete MPC)
 DT_GRID = (4, 16, 32)
+
+#: most prediction steps given to python-control (its SLSQP takes ~12 s a step at 75 steps × 2 inputs)
+PC_STEPS = 15
 
 #: IAE tolerance of the N_c match
 IAE_TOL = 0.05
@@ -644,7 +648,7 @@ def _weights(cfg: dict, model) -> tuple[np.ndarray, np.ndarray]:
     return _weight("Q", c.get("Q"), model.q), _weight("R", c.get("R"), model.r)
 
 
-def _run_slow(make, cfg, spec, cmpc_traj, budget_s: float, duration: float | None, probe: int = 5):
+def _run_slow(make, cfg, spec, cmpc_traj, budget_s: float, duration: float | None, probe: int = 2):
     """Run a slow peer: the whole schedule if it fits ``budget_s``, else the prefix that does."""
     sim = cfg["simulation"]
     full = float(duration or sim["duration"])
@@ -776,8 +780,11 @@ def run_peer_bench(plant: str | None = None, repeats: int = 1, *, duration: floa
                 rows.append(_skipped("python_control", why))
             else:
                 try:
+                    # SLSQP with finite-difference gradients grows ~cubically with the number of input
+                    # values: python-control gets at most PC_STEPS prediction steps over the same Tp
+                    h_pc = max(case.h, dt * math.ceil(Tp / PC_STEPS / dt - 1e-9))
                     ctrl, tr, t, extra = _run_slow(
-                        partial(PythonControlMPC, model, dt, K, lim, Tp, case.h, Q, R), cfg, spec, traj_c,
+                        partial(PythonControlMPC, model, dt, K, lim, Tp, h_pc, Q, R), cfg, spec, traj_c,
                         slow_budget_s, duration)
                     rows.append(_row("python_control", None, [t], tr, ctrl.decision_variables,
                                      ctrl.constraints_per_step, h_s=ctrl.h, Np=ctrl.Np, **extra))

@@ -44,6 +44,7 @@ def capture_qps(name: str, limit: int = 60, overrides: list[str] | None = None) 
         return inner(qp, **kw)
 
     ctrl._solve = grab
+    ctrl._daqp = None  # the controller's DAQP hot path would bypass the capture
     ctrl.shortcut = False
     sim = cfg["simulation"]
     run(spec.plant, ctrl, duration=sim["duration"], dt=sim["dt"], setpoint=spec.setpoint,

@@ -350,6 +350,15 @@ class CMPCController:
         self._warm = None
         self._daqp = None
         if self.constraints is not None:
+            c = self.constraints
+            na, q, r_ = design.augmented.n, design.model.q, design.model.r
+            # rows: η_unc, slack = γ − Mη_unc, γ, F = −2(Ψ₁r − ΨX); columns: X, r, u_prev, 1
+            Weta = np.hstack([-design.Hx, design.Hr, np.zeros((design.n_eta, r_)), np.zeros((design.n_eta, 1))])
+            Wgam = np.hstack([c.Gx, np.zeros((c.m, q)), c.Gu, c.g0[:, None]])
+            WF = np.hstack([2.0 * design.psi, -2.0 * design.psi1, np.zeros((design.n_eta, r_ + 1))])
+            self._W = np.ascontiguousarray(np.vstack([Weta, Wgam - c.M @ Weta, Wgam, WF]))
+            self._one = np.ones(1)
+            del na
             from controllers.qp import solve
 
             self._solve = solve
@@ -396,17 +405,23 @@ class CMPCController:
         from controllers.qp import QP, Status
 
         d = self.design
-        eta = d.Hr @ r - d.Hx @ X
         if self.constraints is None:
+            eta = d.Hr @ r - d.Hx @ X
             return eta, {"status": "unconstrained", "iterations": 0, "solve_time": 0.0, "active": 0,
                          "solved": False}
         c = self.constraints
-        gamma = c.g0 + c.Gu @ u_prev + c.Gx @ X
-        if self.shortcut and np.all(c.M @ eta <= gamma):
+        # η_unc, the slack γ − Mη_unc, γ and F are all linear in v = [X; r; u_prev; 1]: one product
+        v = np.concatenate((X, r, u_prev, self._one))
+        out = self._W @ v
+        nL, m = d.n_eta, c.m
+        eta = out[:nL]
+        slack = out[nL:nL + m]
+        gamma = out[nL + m:nL + 2 * m]
+        F = out[nL + 2 * m:]
+        if self.shortcut and slack.min() >= 0.0:
             # the unconstrained optimum is feasible, hence the constrained one
             self._zeta = eta
             return eta, {"status": "optimal", "iterations": 0, "solve_time": 0.0, "active": 0, "solved": True}
-        F = d.linear_term(X, r)
         if self._daqp is not None:
             fast = self._daqp_step(F, gamma)
             if fast is not None:
@@ -453,11 +468,11 @@ class CMPCController:
         t0 = time.perf_counter()
         x, _f, flag, info = self._daqp.solve(self._Ec, F, self._Mc, gamma, self._blower, self._sense)
         dt = time.perf_counter() - t0
-        if flag not in (1, 2) or not np.all(np.isfinite(x)):
+        if flag not in (1, 2):
             self._sense[:] = 0
             return None
-        x = np.asarray(x, dtype=float)
-        if np.max(self._Mc @ x - gamma) > 1e-6 * (1.0 + float(np.max(np.abs(gamma)))):
+        viol = float((self._Mc @ x - gamma).max())  # NaN (never ≤) when x is not finite
+        if not viol <= 1e-6 * (1.0 + float(np.abs(gamma).max())):
             self._sense[:] = 0
             return None
         lam = np.asarray(info["lam"])
