@@ -31,6 +31,7 @@ PLANTS: dict[str, str] = {
     "remus_linear": "auvsim.remus.linear:RemusLinear",
     "remus": "auvsim.remus.vehicle:RemusVehicle",
     "remus_mission": "auvsim.remus.missions:RemusMission",
+    "remus_vehicle_diveturn": "auvsim.remus.nmpc_vehicle:RemusVehicleDiveTurn",
 }
 
 
