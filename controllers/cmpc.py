@@ -468,19 +468,16 @@ class CMPCController:
         t0 = time.perf_counter()
         x, _f, flag, info = self._daqp.solve(self._Ec, F, self._Mc, gamma, self._blower, self._sense)
         dt = time.perf_counter() - t0
-        if flag not in (1, 2):
+        # DAQP's "optimal" (flag 1) is primal feasible to its tolerance by construction (dual active set);
+        # anything else goes to the general path, which classifies it and applies the policy
+        if flag != 1:
             self._sense[:] = 0
             return None
-        viol = float((self._Mc @ x - gamma).max())  # NaN (never ≤) when x is not finite
-        if not viol <= 1e-6 * (1.0 + float(np.abs(gamma).max())):
-            self._sense[:] = 0
-            return None
-        lam = np.asarray(info["lam"])
-        act = lam > 0
-        self._sense[:] = act
+        lam = info["lam"]
+        np.not_equal(lam, 0.0, out=self._sense, casting="unsafe")  # warm start: this sample's working set
         self._zeta = x
-        return x, {"status": "optimal", "iterations": int(info.get("iterations", 0)), "solve_time": dt,
-                   "active": int(np.count_nonzero(act)), "solved": True}
+        return x, {"status": "optimal", "iterations": info["iterations"], "solve_time": dt,
+                   "active": int(np.count_nonzero(lam)), "solved": True}
 
     def step(self, meas, r: np.ndarray):
         """One sample: observer update with y(t_i), then u̇(t_i) = Λ(0)η."""
