@@ -229,6 +229,10 @@ def cmd_bench(args) -> int:
     result = fn(**kwargs)
     if args.json:
         _print_json(result)
+    elif args.what == "peers":
+        from auvsim.peers import format_peers
+
+        print(format_peers(result))
     else:
         print(bench.format_result(args.what, result))
     return 0
