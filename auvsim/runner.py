@@ -237,9 +237,11 @@ def run(plant, controller, *, duration: float, dt: float, setpoint: Schedule,
             if progress is not None:
                 progress(k + 1, K)
     except SimulationError as exc:
-        if exc.trajectory is None:
-            raise fail(str(exc), getattr(exc, "time", T[k]), getattr(exc, "quantity", ""), exc) from exc
-        raise
+        if isinstance(exc.trajectory, Trajectory):
+            raise
+        # a plant's own divergence report (e.g. the vehicle's speed bound): keep its time and quantity,
+        # and return (and save) the closed-loop trajectory up to the stop
+        raise fail(str(exc), exc.time if np.isfinite(exc.time) else T[k], exc.quantity, exc) from exc
     except KeyboardInterrupt as exc:
         raise fail(f"interrupted at t = {T[k]:.4g} s", T[k], "interrupt", exc) from exc
     except (ControllersError, AuvsimError) as exc:

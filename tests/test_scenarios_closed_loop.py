@@ -169,3 +169,21 @@ def test_scenario_round_trip_property(tmp_path, p, N, Tp, r, desc, policy):
     path.write_text(dump_scenario(cfg))
     back = load_scenario(str(path))
     assert {k: v for k, v in back.items() if k not in ("name", "source")} == cfg
+
+
+def test_diverging_vehicle_saves_partial_trajectory(tmp_path):
+    """A plant's own divergence error (REMUS speed bound) reaches the user with time, quantity and the run so far."""
+    from auvsim.errors import SimulationError
+
+    cfg = load_scenario("remus_impc_dive10", ["simulation.duration=20"])
+    spec = build(cfg)
+    spec.plant.speed_bound = 1.0  # trim speed is ≈ 1.48 m/s: the first step "diverges"
+    from auvsim.runner import run
+
+    with pytest.raises(SimulationError) as exc:
+        run(spec.plant, spec.controller, duration=20.0, dt=cfg["simulation"]["dt"], setpoint=spec.setpoint,
+            partial_dir=tmp_path)
+    err = exc.value
+    assert err.quantity == "speed" and np.isfinite(err.time)
+    assert err.trajectory is not None and err.partial_path is not None
+    assert (tmp_path / "partial.npz").exists()
