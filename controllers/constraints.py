@@ -24,12 +24,16 @@ import scipy.linalg as sla
 
 from controllers.errors import DesignError
 
-__all__ = ["ConstraintMatrices", "Limits", "build_constraints", "output_prediction"]
+__all__ = ["ConstraintMatrices", "Limits", "build_constraints", "limit_vector", "output_prediction"]
 
 _FIELDS = ("udot_min", "udot_max", "u_min", "u_max", "y_min", "y_max")
 
 
-def _vec(name: str, v: object, size: int, default: float) -> np.ndarray:
+def limit_vector(name: str, v: object, size: int, default: float) -> np.ndarray:
+    """A limit as one value per channel, shape (size,): ``None`` → ``default``, a scalar is shared.
+
+    Raises DesignError on a non-numeric value, the wrong number of values or NaN (use ±inf for no limit).
+    """
     if v is None:
         return np.full(size, default)
     try:
@@ -41,7 +45,7 @@ def _vec(name: str, v: object, size: int, default: float) -> np.ndarray:
     if a.shape != (size,):
         raise DesignError(f"limit {name} must have {size} values (one per channel), got {a.size}")
     if np.any(np.isnan(a)):
-        raise DesignError(f"limit {name} has NaN entries")
+        raise DesignError(f"limit {name} has NaN entries (use ±inf for an absent limit)")
     return a
 
 
@@ -69,9 +73,9 @@ class Limits:
     def normalized(self, r: int, q: int) -> Limits:
         """Arrays of the right sizes with ±inf for absent limits; checks lower ≤ upper."""
         out = Limits(
-            _vec("udot_min", self.udot_min, r, -np.inf), _vec("udot_max", self.udot_max, r, np.inf),
-            _vec("u_min", self.u_min, r, -np.inf), _vec("u_max", self.u_max, r, np.inf),
-            _vec("y_min", self.y_min, q, -np.inf), _vec("y_max", self.y_max, q, np.inf),
+            limit_vector("udot_min", self.udot_min, r, -np.inf), limit_vector("udot_max", self.udot_max, r, np.inf),
+            limit_vector("u_min", self.u_min, r, -np.inf), limit_vector("u_max", self.u_max, r, np.inf),
+            limit_vector("y_min", self.y_min, q, -np.inf), limit_vector("y_max", self.y_max, q, np.inf),
         )
         for lo, hi in (("udot_min", "udot_max"), ("u_min", "u_max"), ("y_min", "y_max")):
             a, b = getattr(out, lo), getattr(out, hi)

@@ -55,9 +55,9 @@ import numpy as np
 from auvsim.errors import PlantError
 from auvsim.plants.base import PlantBase
 from auvsim.plants.nonlinear import RemusDiveTurnNonlinear, SymbolicModel
+from auvsim.remus.hydro import rotation_ned
 from auvsim.remus.missions import RemusMission
 from auvsim.remus.params import RemusParams
-from auvsim.remus.vehicle import _R_from_euler
 from controllers.models import LinearModel
 
 __all__ = ["MAPPINGS", "RemusVehicleDiveTurn", "map_state"]
@@ -77,7 +77,7 @@ def map_state(x: Sequence[float], origin: Sequence[float] = (0.0, 0.0), angles: 
         raise PlantError(f"map_state: angles must be one of {MAPPINGS}, got {angles!r}")
     x = np.asarray(x, dtype=float)
     phi, th, psi = x[3], x[4], x[5]
-    vn = _R_from_euler(phi, th, psi) @ x[6:9]
+    vn = rotation_ned(phi, th, psi) @ x[6:9]
     V = math.sqrt(float(vn @ vn))
     gamma = math.asin(max(-1.0, min(1.0, -vn[2] / V))) if V > 0 else th
     chi_raw = math.atan2(vn[1], vn[0]) if V > 0 else psi

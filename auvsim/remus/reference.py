@@ -20,24 +20,12 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from auvsim.errors import PlantError, SimulationError
-from auvsim.remus.hydro import HydroModel, total_mass_matrix
+from auvsim.remus.hydro import HydroModel, rotation_ned, total_mass_matrix
 from auvsim.remus.params import RemusParams
 
 __all__ = ["STATE_NAMES", "Dynamics", "euler_rates", "rotation_ned", "simulate"]
 
 STATE_NAMES = ("x", "y", "z", "phi", "theta", "psi", "u", "v", "w", "p", "q", "r")
-
-
-def rotation_ned(phi: float, theta: float, psi: float) -> np.ndarray:
-    """R = R_z(ψ) R_y(θ) R_x(φ), body → NED, shape (3, 3) ((6.3) with its typo in row 2 corrected)."""
-    cf, sf = math.cos(phi), math.sin(phi)
-    ct, st = math.cos(theta), math.sin(theta)
-    cp, sp = math.cos(psi), math.sin(psi)
-    return np.array([
-        [cp * ct, -sp * cf + cp * st * sf, sp * sf + cp * st * cf],
-        [sp * ct, cp * cf + sp * st * sf, -cp * sf + sp * st * cf],
-        [-st, ct * sf, ct * cf],
-    ])
 
 
 def euler_rates(phi: float, theta: float, p: float, q: float, r: float) -> tuple[float, float, float]:

@@ -38,7 +38,13 @@ import numpy as np
 
 from auvsim.errors import PlantError, SimulationError
 from auvsim.plants.base import PlantBase
-from auvsim.remus.hydro import HydroModel, added_mass_matrix, rigid_body_mass_matrix, total_mass_matrix
+from auvsim.remus.hydro import (
+    HydroModel,
+    added_mass_matrix,
+    rigid_body_mass_matrix,
+    rotation_ned,
+    total_mass_matrix,
+)
 from auvsim.remus.params import RemusParams
 from controllers.models import LinearModel
 
@@ -85,17 +91,6 @@ def _euler_from_R(R: np.ndarray) -> tuple[float, float, float]:
     theta = -math.asin(max(-1.0, min(1.0, R[2, 0])))
     psi = math.atan2(R[1, 0], R[0, 0])
     return phi, theta, psi
-
-
-def _R_from_euler(phi: float, theta: float, psi: float) -> np.ndarray:
-    cf, sf = math.cos(phi), math.sin(phi)
-    ct, st = math.cos(theta), math.sin(theta)
-    cp, sp = math.cos(psi), math.sin(psi)
-    return np.array([
-        [cp * ct, -sp * cf + cp * st * sf, sp * sf + cp * st * cf],
-        [sp * ct, cp * cf + sp * st * sf, -cp * sf + sp * st * cf],
-        [-st, ct * sf, ct * cf],
-    ])
 
 
 def load_model(xml: str | Path | None = None) -> mujoco.MjModel:
@@ -294,7 +289,7 @@ class HydroApplier:
         d = self.data
         qa, va = self.qadr, self.vadr
         x = np.asarray(x, dtype=float)
-        Rn = _R_from_euler(x[3], x[4], x[5])
+        Rn = rotation_ned(x[3], x[4], x[5])
         R = Rn * _T6[:3, None] * _T6[None, :3]
         quat = np.zeros(4)
         mujoco.mju_mat2Quat(quat, R.reshape(-1))
@@ -562,7 +557,7 @@ class RemusVehicle(PlantBase):
     def potential_energy(self) -> float:
         """Hydrostatic potential, J: −W z_CG + B z_CB (NED depth; W pulls down at the CG, B up at the CB)."""
         x = self.state
-        R = _R_from_euler(x[3], x[4], x[5])
+        R = rotation_ned(x[3], x[4], x[5])
         p = self.params
         z_cg = x[2] + (R @ np.asarray(p.r_g))[2]
         z_cb = x[2] + (R @ np.asarray(p.r_b))[2]

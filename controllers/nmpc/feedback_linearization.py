@@ -61,6 +61,7 @@ import sympy as sp
 
 from controllers.base import Measurement, Move
 from controllers.cmpc import CMPCDesign, design
+from controllers.constraints import limit_vector
 from controllers.errors import DesignError, ModelError
 from controllers.models import LinearModel
 from controllers.qp import QP, solve
@@ -594,17 +595,6 @@ class NumericLinearization:
                                  {f"x[{k}]": float(x[k]) for k in top}, "")
 
 
-def _limits(name: str, val: Any, m: int, default: float) -> np.ndarray:
-    if val is None:
-        return np.full(m, default)
-    a = np.asarray(val, dtype=float).reshape(-1)
-    if a.size == 1:
-        a = np.full(m, float(a[0]))
-    if a.shape != (m,):
-        raise DesignError(f"{name} must be a scalar or {m} values, got {a.size}")
-    if np.any(np.isnan(a)):
-        raise DesignError(f"{name} has NaN entries (use ±inf for an absent limit)")
-    return a
 
 
 class FeedbackLinearizationNMPC:
@@ -668,8 +658,8 @@ class FeedbackLinearizationNMPC:
             raise DesignError(f'zdot must be "model" or "difference", got {zdot!r}')
         if not (isinstance(solve_every, int) and solve_every >= 1):
             raise DesignError(f"solve_every must be an integer ≥ 1, got {solve_every!r}")
-        self.u_min = _limits("u_min", u_min, m, -np.inf)
-        self.u_max = _limits("u_max", u_max, m, np.inf)
+        self.u_min = limit_vector("u_min", u_min, m, -np.inf)
+        self.u_max = limit_vector("u_max", u_max, m, np.inf)
         if np.any(self.u_min > self.u_max):
             raise DesignError(f"u_min {self.u_min} exceeds u_max {self.u_max}")
         self.constrained = bool(np.any(np.isfinite(self.u_min)) or np.any(np.isfinite(self.u_max)))

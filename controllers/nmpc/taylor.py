@@ -44,6 +44,7 @@ import numpy as np
 import sympy as sp
 
 from controllers.base import Measurement, Move
+from controllers.constraints import limit_vector
 from controllers.errors import DesignError, ModelError
 from controllers.qp import QP, solve
 
@@ -68,17 +69,6 @@ def taylor_derivatives(x: Sequence[sp.Symbol], f: sp.Matrix, G: sp.Matrix, order
     return fd, gd
 
 
-def _vec(name: str, val: Any, m: int, default: float) -> np.ndarray:
-    if val is None:
-        return np.full(m, default)
-    a = np.asarray(val, dtype=float).reshape(-1)
-    if a.size == 1:
-        a = np.full(m, float(a[0]))
-    if a.shape != (m,):
-        raise DesignError(f"{name} must be a scalar or {m} values, got {a.size}")
-    if np.any(np.isnan(a)):
-        raise DesignError(f"{name} has NaN entries (use ±inf for an absent limit)")
-    return a
 
 
 def _weight(name: str, val: Any, m: int, default: float) -> np.ndarray:
@@ -162,8 +152,8 @@ class TaylorNMPC:
         self._c = np.array([[tj ** (k + 1) / math.factorial(k + 1) for k in range(order)] for tj in taus])
         self.Q = _weight("Q", Q, q, 1.0)
         self.R = _weight("R", R, r, 1e-3)
-        self.u_min, self.u_max = _vec("u_min", u_min, r, -np.inf), _vec("u_max", u_max, r, np.inf)
-        self.y_min, self.y_max = _vec("y_min", y_min, q, -np.inf), _vec("y_max", y_max, q, np.inf)
+        self.u_min, self.u_max = limit_vector("u_min", u_min, r, -np.inf), limit_vector("u_max", u_max, r, np.inf)
+        self.y_min, self.y_max = limit_vector("y_min", y_min, q, -np.inf), limit_vector("y_max", y_max, q, np.inf)
         if np.any(self.u_min > self.u_max) or np.any(self.y_min > self.y_max):
             raise DesignError("a lower limit exceeds its upper limit")
         self.qp_method = qp_method
