@@ -31,9 +31,12 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg as sla
 
-from controllers.errors import DesignError
+from controllers.base import Move
+from controllers.errors import DesignError, QPFailure
 from controllers.laguerre import Laguerre
 from controllers.models import LinearModel, augment
+from controllers.observer import Observer
+from controllers.qp import DEFAULT_METHOD, QP, Status, solve
 
 __all__ = ["CMPCDesign", "design", "gramian"]
 
@@ -330,9 +333,6 @@ class CMPCController:
     def __init__(self, design: CMPCDesign, dt: float, observer_gain: np.ndarray, constraints=None,
                  method: str | None = None, policy: str = "hold", qp_options: dict | None = None,
                  shortcut: bool = True) -> None:
-        from controllers.observer import Observer
-        from controllers.qp import DEFAULT_METHOD
-
         if policy not in POLICIES:
             raise DesignError(f"QP failure policy must be one of {POLICIES}, got {policy!r}")
         self.design = design
@@ -351,16 +351,13 @@ class CMPCController:
         self._daqp = None
         if self.constraints is not None:
             c = self.constraints
-            na, q, r_ = design.augmented.n, design.model.q, design.model.r
+            q, r_ = design.model.q, design.model.r
             # rows: η_unc, slack = γ − Mη_unc, γ, F = −2(Ψ₁r − ΨX); columns: X, r, u_prev, 1
             Weta = np.hstack([-design.Hx, design.Hr, np.zeros((design.n_eta, r_)), np.zeros((design.n_eta, 1))])
             Wgam = np.hstack([c.Gx, np.zeros((c.m, q)), c.Gu, c.g0[:, None]])
             WF = np.hstack([2.0 * design.psi, -2.0 * design.psi1, np.zeros((design.n_eta, r_ + 1))])
             self._W = np.ascontiguousarray(np.vstack([Weta, Wgam - c.M @ Weta, Wgam, WF]))
             self._one = np.ones(1)
-            del na
-            from controllers.qp import solve
-
             self._solve = solve
             if self.method == "daqp" and not self.qp_options:
                 try:
@@ -385,13 +382,6 @@ class CMPCController:
         self._zeta = None
         self._warm = None
 
-    def _qp(self, X: np.ndarray, r: np.ndarray, u_prev: np.ndarray):
-        from controllers.qp import QP
-
-        c = self.constraints
-        F = self.design.linear_term(X, r)
-        return QP(self._E, F, c.M, c.gamma(u_prev, X))
-
     def optimise(self, X: np.ndarray, r: np.ndarray, u_prev: np.ndarray):
         """η at the estimate X (n+q,), set-point r (q,), previous input u_prev (r,).
 
@@ -401,9 +391,6 @@ class CMPCController:
         stats : dict
             ``status``, ``iterations``, ``solve_time``, ``active``, ``solved``.
         """
-        from controllers.errors import QPFailure
-        from controllers.qp import QP, Status
-
         d = self.design
         if self.constraints is None:
             eta = d.Hr @ r - d.Hx @ X
@@ -481,8 +468,6 @@ class CMPCController:
 
     def step(self, meas, r: np.ndarray):
         """One sample: observer update with y(t_i), then u̇(t_i) = Λ(0)η."""
-        from controllers.base import Move
-
         X = self.observer.update(self._udot, meas.y)
         if self.constraints is None:
             # unconstrained: u̇ = K_r r − K_x X̂ directly (no η needed, no hold trajectory)
