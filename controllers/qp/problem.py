@@ -149,13 +149,16 @@ def kkt_residuals(qp: QP, x: np.ndarray, lam: np.ndarray) -> tuple[float, float,
     lam = np.asarray(lam, dtype=float)
     grad = qp.E @ x + qp.F
     if qp.m == 0:
-        return 0.0, float(np.max(np.abs(grad), initial=0.0)), 0.0
+        return 0.0, float(np.abs(grad).max()) if grad.size else 0.0, 0.0
     slack = qp.M @ x - qp.gamma
-    finite = np.isfinite(slack)
-    primal = float(np.max(np.maximum(slack[finite], 0.0), initial=0.0))
-    dual = float(np.max(np.abs(grad + qp.M.T @ lam), initial=0.0))
-    dual = max(dual, float(np.max(-lam, initial=0.0)))
-    comp = float(np.max(np.abs(lam[finite] * slack[finite]), initial=0.0))
+    if np.isfinite(qp.gamma).all():  # the usual case: no masking
+        primal = max(float(slack.max()), 0.0)
+        comp = float(np.abs(lam * slack).max())
+    else:
+        finite = np.isfinite(slack)
+        primal = float(np.max(np.maximum(slack[finite], 0.0), initial=0.0))
+        comp = float(np.max(np.abs(lam[finite] * slack[finite]), initial=0.0))
+    dual = max(float(np.abs(grad + qp.M.T @ lam).max()), -float(lam.min()))
     return primal, dual, comp
 
 
