@@ -237,6 +237,15 @@ def run_config(cfg: dict, *, progress=None, partial_dir=None) -> Trajectory:
 def controller_summary(spec: RunSpec) -> dict:
     """The Laguerre set-up, Ω, Ψ, observer gain and closed-loop eigenvalues (``auvsim design``)."""
     d = spec.design
+    ctrl = spec.controller
+    extra = {}
+    if d is None and getattr(ctrl, "design", None) is not None:
+        # feedback-linearisation NMPC: the Laguerre CMPC runs on the Brunovsky model ż = Az + Bv
+        d = ctrl.design
+        lin = getattr(ctrl, "lin", None)
+        if lin is not None and hasattr(lin, "relative_degrees"):
+            extra["relative_degrees"] = list(lin.relative_degrees)
+            extra["design_model"] = "Brunovsky (feedback-linearised)"
     if d is None:
         return {"controller": spec.cfg.get("controller", {}).get("type")}
     eig = d.closed_loop_eigenvalues()
@@ -249,13 +258,15 @@ def controller_summary(spec: RunSpec) -> dict:
         "omega_condition": float(np.linalg.cond(d.omega)),
         "closed_loop_eigenvalues": [[float(e.real), float(e.imag)] for e in eig],
         "stable": bool(np.all(eig.real < 0)),
+        **extra,
     }
     if spec.observer_gain is not None:
         oe = spec.controller.observer.poles if hasattr(spec.controller, "observer") else np.zeros(0)
         out["observer_gain"] = spec.observer_gain.tolist()
         out["observer_poles"] = [[float(e.real), float(e.imag)] for e in oe]
-    ctrl = spec.controller
     cons = getattr(ctrl, "constraints", None)
+    if cons is not None and not hasattr(cons, "labels"):
+        cons = None
     out["constraints"] = {"rows": int(cons.m) if cons is not None else 0,
                           "labels": list(cons.labels) if cons is not None else []}
     return out

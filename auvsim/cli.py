@@ -201,6 +201,8 @@ def cmd_design(args) -> int:
     print(f"model: n = {m['n']} states, r = {m['r']} inputs, q = {m['q']} outputs; "
           f"augmented n + q = {m['n'] + m['q']}")
     print(f"Laguerre: p = {lg['p']}, N = {lg['N']}, Tp = {lg['Tp']}, alpha = {lg['alpha']}")
+    if "relative_degrees" in summary:
+        print(f"designed on the {summary['design_model']} model; relative degrees {summary['relative_degrees']}")
     print(f"\nOmega ({len(summary['omega'])}×{len(summary['omega'])}, cond {summary['omega_condition']:.3g}):")
     print(np.array(summary["omega"]))
     print("\nPsi:")
