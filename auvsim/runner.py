@@ -124,6 +124,19 @@ def run(plant, controller, *, duration: float, dt: float, setpoint: Schedule,
         raise AuvsimError(f"run: dt must be positive, got {dt!r}")
     if not (duration > 0 and np.isfinite(duration)):
         raise AuvsimError(f"run: duration must be positive, got {duration!r}")
+    from threadpoolctl import threadpool_limits
+
+    from auvsim import blas_threads
+
+    # every matrix of a closed loop is small: BLAS threads only add synchronisation (auvsim/__init__.py)
+    with threadpool_limits(limits=blas_threads(), user_api="blas"):
+        return _run(plant, controller, duration=duration, dt=dt, setpoint=setpoint, disturbances=disturbances,
+                    noise_std=noise_std, seed=seed, limits=limits, names=names, meta=meta, progress=progress,
+                    partial_dir=partial_dir, state_feedback=state_feedback)
+
+
+def _run(plant, controller, *, duration, dt, setpoint, disturbances, noise_std, seed, limits, names, meta,
+         progress, partial_dir, state_feedback) -> Trajectory:
     K = round(duration / dt) + 1
     rng = np.random.default_rng(seed)
     y0 = np.asarray(plant.reset(), dtype=float)
