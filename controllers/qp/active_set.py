@@ -43,7 +43,7 @@ from scipy.linalg.lapack import dpotrf as _dpotrf
 from controllers.errors import ProblemError
 from controllers.qp.problem import QP, QPResult, Status, finish
 
-__all__ = ["phase1_lp", "solve"]
+__all__ = ["is_infeasible", "phase1_lp", "solve"]
 
 METHOD = "active_set"
 
@@ -304,6 +304,15 @@ def phase1_lp(M: np.ndarray, gamma: np.ndarray) -> tuple[np.ndarray | None, floa
     if res.status != 0 or res.x is None:
         return None, float("inf")
     return np.asarray(res.x[:n]), float(res.fun)
+
+
+def is_infeasible(M: np.ndarray, gamma: np.ndarray, scale: float) -> bool:
+    """True when the phase-1 LP proves {x : Mx ≤ γ} empty: its least largest violation exceeds 1e-9·scale.
+
+    A failed LP proves nothing (False), so callers then report a numerical error, not infeasibility.
+    """
+    _, viol = phase1_lp(M, gamma)
+    return bool(np.isfinite(viol) and viol > 1e-9 * scale)
 
 
 def _result(qp: QP, x: np.ndarray, lam: np.ndarray, status: Status, it: int, t0: float,

@@ -132,20 +132,11 @@ def _failed(qp: QP, name: str, elapsed: float) -> QPResult:
 
 
 def _is_infeasible(qp: QP) -> bool:
-    """Phase-1 LP: is {x : Mx ≤ γ} empty? (scipy HiGHS, independent of the QP backend)."""
-    from scipy.optimize import linprog
+    """Phase-1 LP on the finite rows: is {x : Mx ≤ γ} empty? (HiGHS, independent of the QP backend)."""
+    from controllers.qp.active_set import is_infeasible
 
     keep = np.isfinite(qp.gamma)
     G, h = qp.M[keep], qp.gamma[keep]
     if G.shape[0] == 0:
         return False
-    n = qp.n
-    # minimise s subject to Gx − s ≤ h, s ≥ 0
-    c = np.zeros(n + 1)
-    c[-1] = 1.0
-    A = np.hstack([G, -np.ones((G.shape[0], 1))])
-    bounds = [(None, None)] * n + [(0, None)]
-    res = linprog(c, A_ub=A, b_ub=h, bounds=bounds, method="highs")
-    if res.status != 0:
-        return False
-    return bool(res.fun > 1e-9 * (1.0 + np.max(np.abs(h))))
+    return is_infeasible(G, h, 1.0 + float(np.max(np.abs(h))))

@@ -172,10 +172,9 @@ def solve(qp: QP, warm_start: QPResult | np.ndarray | None = None, *, max_sweeps
         if bound <= x_tol * (1.0 + float(abs(x).max())):
             return res
     # not (yet) a KKT point: out of sweeps, numerically stuck, or an empty feasible set
-    from controllers.qp.active_set import phase1_lp
+    from controllers.qp.active_set import is_infeasible
 
-    _, viol = phase1_lp(G, h)
-    if np.isfinite(viol) and viol > 1e-9 * scale:
+    if is_infeasible(G, h, scale):
         res.status = Status.INFEASIBLE
     else:
         res.status = Status.NUMERICAL_ERROR if converged else Status.MAX_ITERATIONS

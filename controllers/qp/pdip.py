@@ -215,10 +215,9 @@ def solve(qp: QP, warm_start: QPResult | np.ndarray | None = None, *, tol: float
     if status != Status.OPTIMAL:
         if not np.all(np.isfinite(x)):
             x, lam = best[1], best[2]
-        from controllers.qp.active_set import phase1_lp
+        from controllers.qp.active_set import is_infeasible
 
-        _, viol = phase1_lp(G, h)
-        if np.isfinite(viol) and viol > 1e-9 * scale_p:
+        if is_infeasible(G, h, scale_p):
             status = Status.INFEASIBLE
         elif status == Status.INFEASIBLE:
             status = Status.NUMERICAL_ERROR

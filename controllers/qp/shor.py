@@ -291,10 +291,9 @@ def solve(qp: QP, warm_start: QPResult | np.ndarray | None = None, *, alpha: flo
     res = _result(qp, x, lam_full, Status.OPTIMAL, total_it, t0, active)
     if max(res.primal_residual, res.dual_residual, res.complementarity) <= accept_tol * fin_scale:
         return res
-    from controllers.qp.active_set import phase1_lp
+    from controllers.qp.active_set import is_infeasible
 
-    _, v = phase1_lp(G, h)
-    if np.isfinite(v) and v > 1e-9 * hscale:
+    if is_infeasible(G, h, hscale):
         res.status = Status.INFEASIBLE
     else:
         res.status = Status.NUMERICAL_ERROR if converged else Status.MAX_ITERATIONS
