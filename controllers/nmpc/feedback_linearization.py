@@ -72,6 +72,7 @@ __all__ = [
     "NumericLinearization",
     "SingularDecouplingError",
     "SingularityReport",
+    "brunovsky_model",
     "linearize",
     "linearize_callables",
     "linearize_model",
@@ -79,6 +80,21 @@ __all__ = [
 
 CONSTRAINT_METHODS = ("linear_qp", "nonlinear_slsqp", "nonlinear_shor")
 POLICIES = ("hold", "saturate", "raise")
+
+
+def brunovsky_model(relative_degrees: tuple[int, ...] | list[int]) -> LinearModel:
+    """ż = Az + Bv, y = Cz: one chain of ρ_i integrators per output (Σρ_i states, m inputs and outputs)."""
+    rdeg = [int(r) for r in relative_degrees]
+    nz, m = sum(rdeg), len(rdeg)
+    A, B, C = np.zeros((nz, nz)), np.zeros((nz, m)), np.zeros((m, nz))
+    off = 0
+    for i, ri in enumerate(rdeg):
+        for k in range(ri - 1):
+            A[off + k, off + k + 1] = 1.0
+        B[off + ri - 1, i] = 1.0
+        C[i, off] = 1.0
+        off += ri
+    return LinearModel(A, B, C)
 
 
 class SingularDecouplingError(DesignError):
@@ -383,19 +399,8 @@ def linearize(x: Sequence[sp.Symbol], f: Any, G: Any, h: Any, theta: Sequence[sp
                               "the outputs "
                               "are not input-decoupled; dynamic extension is not implemented")
     T = sp.Matrix([lie[i][k] for i in range(m) for k in range(rdeg[i])])
-    nz = int(sum(rdeg))
-    A = np.zeros((nz, nz))
-    B = np.zeros((nz, m))
-    C = np.zeros((m, nz))
-    off = 0
-    for i, ri in enumerate(rdeg):
-        for k in range(ri - 1):
-            A[off + k, off + k + 1] = 1.0
-        B[off + ri - 1, i] = 1.0
-        C[i, off] = 1.0
-        off += ri
     return Linearization(xs, ths, fM, GM, hM, tuple(rdeg), lie, T, sp.Matrix(alpha), beta, det,
-                         LinearModel(A, B, C))
+                         brunovsky_model(rdeg))
 
 
 def linearize_model(model: Any) -> Linearization:
@@ -503,16 +508,7 @@ class NumericLinearization:
         if sum(rdeg) > self.n:
             raise DesignError(f"relative degrees {rdeg} sum to more than n = {self.n}")
         self.relative_degrees = tuple(rdeg)
-        nz = int(sum(rdeg))
-        A, B, C = np.zeros((nz, nz)), np.zeros((nz, self._m)), np.zeros((self._m, nz))
-        off = 0
-        for i, ri in enumerate(rdeg):
-            for k in range(ri - 1):
-                A[off + k, off + k + 1] = 1.0
-            B[off + ri - 1, i] = 1.0
-            C[i, off] = 1.0
-            off += ri
-        self.brunovsky = LinearModel(A, B, C)
+        self.brunovsky = brunovsky_model(rdeg)
 
     @property
     def m(self) -> int:
