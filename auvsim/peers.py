@@ -260,9 +260,7 @@ class DiscreteMPC:
 
     # --------------------------------------------------------------- protocol
     def reset(self, y0: np.ndarray, u0: np.ndarray) -> None:
-        x0 = np.zeros(self.na)
-        x0[self.model.n:] = np.asarray(y0, dtype=float).reshape(-1)
-        self.observer.reset(x0)
+        self.observer.reset_at_rest(y0)
         self._udot = np.zeros(self.r)
         self._r_cached = None
         if self.solver == "daqp":
@@ -447,9 +445,7 @@ class DoMPCController:
         self._first = True
 
     def reset(self, y0: np.ndarray, u0: np.ndarray) -> None:
-        x0 = np.zeros(self.na)
-        x0[self.model.n:] = np.asarray(y0, dtype=float).reshape(-1)
-        self.observer.reset(x0)
+        self.observer.reset_at_rest(y0)
         self._udot = np.zeros(self.r)
         self._first = True
 
@@ -542,9 +538,7 @@ class PythonControlMPC:
         self._xs = np.zeros(self._ctrl.nstates)
 
     def reset(self, y0: np.ndarray, u0: np.ndarray) -> None:
-        x0 = np.zeros(self.na)
-        x0[self.model.n:] = np.asarray(y0, dtype=float).reshape(-1)
-        self.observer.reset(x0)
+        self.observer.reset_at_rest(y0)
         self._udot = np.zeros(self.r)
         self._ctrl = None
 

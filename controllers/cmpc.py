@@ -374,10 +374,7 @@ class CMPCController:
 
     def reset(self, y0: np.ndarray, u0: np.ndarray) -> None:
         """Start from rest at the measured output y0: X̂ = [0; y0]."""
-        n = self.design.model.n
-        x0 = np.zeros(self.design.augmented.n)
-        x0[n:] = np.asarray(y0, dtype=float).reshape(-1)
-        self.observer.reset(x0)
+        self.observer.reset_at_rest(y0)
         self._udot = np.zeros(self.design.model.r)
         self._zeta = None
         self._warm = None

@@ -255,6 +255,12 @@ class Observer:
         """Set the estimate, shape (n,)."""
         self.xhat = np.asarray(xhat0, dtype=float).reshape(self.model.n).copy()
 
+    def reset_at_rest(self, y0: np.ndarray) -> None:
+        """Start an augmented-model estimate at rest at the measured output: X̂ = [0; y0] (y0 shape (q,))."""
+        x0 = np.zeros(self.model.n)
+        x0[self.model.n - self.model.q:] = np.asarray(y0, dtype=float).reshape(-1)
+        self.xhat = x0
+
     def update(self, udot_prev: np.ndarray, y: np.ndarray) -> np.ndarray:
         """Advance one interval with the previous input rate (r,) and the new measurement (q,); returns X̂."""
         self.xhat = self._A @ self.xhat + self._B @ udot_prev + self.L @ y
