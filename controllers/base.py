@@ -13,7 +13,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-__all__ = ["Controller", "Measurement", "Move"]
+__all__ = ["Controller", "Measurement", "Move", "integer_ratio"]
 
 
 @dataclass
@@ -87,3 +87,15 @@ class Controller(Protocol):
     def step(self, meas: Measurement, r: np.ndarray) -> Move:
         """One sample: measurement at t_i and set-point r(t_i) (q,) -> the move for [t_i, t_i + Δt)."""
         ...
+
+
+def integer_ratio(long: float, short: float, atol: float) -> int | None:
+    """n = long/short when that is an integer ≥ 1 within ``atol`` (|n·short − long| ≤ atol), else None.
+
+    The one test behind "Δ_ol must be a multiple of Δt" and "the control step must be a multiple of the
+    physics step"; each caller raises its own error with both values.
+    """
+    n = round(long / short)
+    if n < 1 or abs(n * short - long) > atol:
+        return None
+    return int(n)

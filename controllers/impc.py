@@ -33,7 +33,7 @@ from collections.abc import Sequence
 import numpy as np
 import scipy.linalg as sla
 
-from controllers.base import Move
+from controllers.base import Move, integer_ratio
 from controllers.cmpc import CMPCController, CMPCDesign
 from controllers.constraints import ConstraintMatrices, Limits, build_constraints
 from controllers.errors import DesignError
@@ -73,11 +73,11 @@ def samples_per_interval(open_loop_interval: float, dt: float) -> int:
         raise DesignError(f"IMPC: the sampling interval dt must be positive and finite, got {dt!r}")
     if not (ol > 0 and np.isfinite(ol)):
         raise DesignError(f"IMPC: open_loop_interval must be positive and finite, got {open_loop_interval!r}")
-    n = round(ol / h)
-    if n < 1 or abs(n * h - ol) > _MULTIPLE_TOL * max(1.0, ol):
+    n = integer_ratio(ol, h, _MULTIPLE_TOL * max(1.0, ol))
+    if n is None:
         raise DesignError(f"IMPC: open_loop_interval = {ol:g} s must be an integer multiple of the sampling "
                           f"interval dt = {h:g} s (ratio {ol / h:.6g})")
-    return int(n)
+    return n
 
 
 def play_matrices(laguerre, dt: float, n_samples: int, predicted_steps: int | None = None) -> np.ndarray:

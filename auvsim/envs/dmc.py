@@ -109,6 +109,7 @@ from dm_env import specs
 
 from auvsim.remus.params import RemusParams
 from auvsim.remus.vehicle import ASSETS, HydroApplier, RemusVehicle, Trim, apply_params, load_model
+from controllers.base import integer_ratio
 
 __all__ = [
     "DEFAULT_CONTROL_TIMESTEP",
@@ -384,11 +385,11 @@ def _n_sub_steps(control_timestep: float, physics_timestep: float) -> int:
         raise ValueError(f"physics_timestep must be positive and finite, got {physics_timestep!r} s")
     if not (c > 0 and math.isfinite(c)):
         raise ValueError(f"control_timestep must be positive and finite, got {control_timestep!r} s")
-    n = round(c / p)
-    if n < 1 or abs(n * p - c) > _MULTIPLE_TOL * c:
+    n = integer_ratio(c, p, _MULTIPLE_TOL * c)
+    if n is None:
         raise ValueError(f"control_timestep = {c!r} s must be an integer multiple of the physics timestep "
                          f"{p!r} s (ratio {c / p:.6g})")
-    return int(n)
+    return n
 
 
 def load(domain: str = "remus", task: str = "depth", *, task_kwargs: Mapping[str, Any] | None = None,

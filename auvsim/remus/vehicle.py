@@ -46,6 +46,7 @@ from auvsim.remus.hydro import (
     total_mass_matrix,
 )
 from auvsim.remus.params import RemusParams
+from controllers.base import integer_ratio
 from controllers.models import LinearModel
 
 __all__ = [
@@ -420,8 +421,8 @@ class RemusVehicle(PlantBase):
 
     # ------------------------------------------------------------------------------------------
     def _substeps(self, dt: float) -> int:
-        n = round(dt / self.physics_dt)
-        if n < 1 or abs(n * self.physics_dt - dt) > 1e-9 * max(dt, self.physics_dt):
+        n = integer_ratio(dt, self.physics_dt, 1e-9 * max(dt, self.physics_dt))
+        if n is None:
             raise PlantError(
                 f"RemusVehicle: control step {dt!r} s must be an integer multiple of the physics step "
                 f"{self.physics_dt!r} s"
