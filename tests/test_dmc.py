@@ -157,6 +157,54 @@ def test_control_step_must_be_a_multiple_of_the_physics_step():
         load("remus", "depth", environment_kwargs={"n_steps": 3})
 
 
+@pytest.mark.parametrize("action", [np.array([0.1]), 0.1, np.zeros(3), np.zeros((2, 1)), [[0.1, 0.0]]])
+def test_action_of_the_wrong_shape_is_refused_not_broadcast(action):
+    env = load("remus", "depth", environment_kwargs=SHORT, random=0)
+    env.reset()
+    before = env.physics.data.ctrl.copy()
+    with pytest.raises(ValueError, match=r"shape \(2,\)"):
+        env.step(action)
+    np.testing.assert_array_equal(env.physics.data.ctrl, before)  # nothing was written
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_non_finite_action_is_refused(bad):
+    from auvsim.errors import PlantError
+
+    env = load("remus", "heading", environment_kwargs=SHORT, random=0)
+    env.reset()
+    with pytest.raises(PlantError, match="finite"):
+        env.step(np.array([0.0, bad]))
+    ts = env.step(np.array([0.01, -0.02]))  # a good action still works afterwards
+    assert np.all(np.isfinite(ts.observation["depth"]))
+
+
+@pytest.mark.parametrize("limit", [float("nan"), 0.0, -1.0, "soon", None])
+def test_time_limit_must_be_positive(limit):
+    with pytest.raises(ValueError, match="time_limit"):
+        load("remus", "depth", environment_kwargs={"time_limit": limit})
+
+
+def test_time_limit_inf_means_no_limit():
+    env = load("remus", "depth", environment_kwargs={"time_limit": float("inf")}, random=0)
+    env.reset()
+    assert env.step(np.zeros(2)).mid()
+
+
+@pytest.mark.parametrize("depth", [(-1.0, 2.0), (-5.0, -1.0)])
+def test_initial_depth_above_the_surface_is_refused(depth):
+    with pytest.raises(ValueError, match=r"initial_depth.*surface"):
+        load("remus", "depth", task_kwargs={"initial_depth": depth})
+    with pytest.raises(ValueError, match=r"initial_depth.*surface"):
+        load("remus", "heading", task_kwargs={"initial_depth": depth})
+
+
+def test_initial_depth_at_the_surface_is_allowed():
+    env = load("remus", "depth", task_kwargs={"initial_depth": (0.0, 0.0)}, environment_kwargs=SHORT,
+               random=0)
+    assert env.reset().observation["depth"][0] == pytest.approx(0.0)
+
+
 # ---------------------------------------------------------------------------------------------------
 # The environment's hydrodynamics are the runner's
 # ---------------------------------------------------------------------------------------------------

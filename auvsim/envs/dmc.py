@@ -28,8 +28,9 @@ depth      depth U(initial_depth), heading 0    depth U(target_depth) m, default
 heading    depth U(initial_depth), heading 0    heading U(target_heading) rad, default U(−π/2, π/2)
 =========  ===================================  ===================================================
 
-``initial_depth`` defaults to U(8, 12) m. Episodes last ``time_limit`` (default 60 s) and never
-terminate early; a MuJoCo warning (a diverged state) raises dm_control's ``PhysicsError``.
+``initial_depth`` defaults to U(8, 12) m (its low end must be ≥ 0: depth is positive down). Episodes
+last ``time_limit`` (default 60 s; NaN or ≤ 0 is a ValueError, inf no limit) and never terminate early;
+a MuJoCo warning (a diverged state) raises dm_control's ``PhysicsError``.
 
 Action space
 ------------
@@ -44,9 +45,11 @@ idx  actuator     meaning                         min        max        unit
 ===  ===========  ==============================  =========  =========  ====
 
 Positive δr turns the vehicle to port (ψ decreases); positive δs pitches the nose down (depth
-increases). The command is clipped to ``ctrlrange``; the fins then slew toward it at
-``fin_rate_max`` (20 °/s) per physics step exactly as in ``RemusVehicle`` (``rate_limit=False``
-applies the command at once). The actuators have zero gain: the fin forces are in the hydrodynamics.
+increases). An action must have shape (2,) and be finite (no broadcasting of a (1,) action to both
+fins; :class:`~auvsim.errors.PlantError`, a ValueError, otherwise). The command is clipped to
+``ctrlrange``; the fins then slew toward it at ``fin_rate_max`` (20 °/s) per physics step exactly as in
+``RemusVehicle`` (``rate_limit=False`` applies the command at once). The actuators have zero gain: the
+fin forces are in the hydrodynamics.
 
 Observation space
 -----------------
@@ -107,6 +110,7 @@ from dm_control.suite import base
 from dm_control.utils import rewards
 from dm_env import specs
 
+from auvsim.errors import PlantError
 from auvsim.remus.params import RemusParams
 from auvsim.remus.vehicle import ASSETS, HydroApplier, RemusVehicle, Trim, apply_params, load_model
 from controllers.base import integer_ratio
@@ -272,6 +276,25 @@ def _range(name: str, value: Any) -> tuple[float, float]:
     return lo, hi
 
 
+def _action(action: Any) -> np.ndarray:
+    """The fin command (δr, δs) rad as a float array of shape (2,); PlantError (a ValueError) otherwise.
+
+    No broadcasting: a (1,)-shaped or scalar action is refused rather than copied to both fins, and NaN
+    or inf is refused rather than handed to the clip. Values outside the travel are clipped by
+    :meth:`RemusPhysics.step` (the spec's bounds are the ``ctrlrange``).
+    """
+    action = getattr(action, "continuous_actions", action)  # dm_control's legacy wrapper
+    try:
+        a = np.asarray(action, dtype=float)
+    except (TypeError, ValueError):
+        raise PlantError(f"action must be 2 numbers (delta_r, delta_s) rad, got {action!r}") from None
+    if a.shape != (2,):
+        raise PlantError(f"action must have shape (2,) (delta_r, delta_s) rad, got shape {a.shape}: {action!r}")
+    if not np.all(np.isfinite(a)):
+        raise PlantError(f"action must be finite (delta_r, delta_s) rad, got {a.tolist()}")
+    return a
+
+
 class _RemusTask(base.Task):
     """Shared by the depth and heading tasks: trim start, observations; subclasses set target and reward."""
 
@@ -281,6 +304,9 @@ class _RemusTask(base.Task):
         super().__init__(random=random)
         self.params = params
         self.initial_depth = _range("initial_depth", initial_depth)
+        if self.initial_depth[0] < 0:
+            raise PlantError(f"initial_depth must be at or below the surface (NED depth >= 0 m), got "
+                             f"{self.initial_depth}")
         self.trim = trim_point(params)
         self.target = float("nan")
         self.start_state = self.trim.state.copy()
@@ -295,6 +321,10 @@ class _RemusTask(base.Task):
         physics.set_ned_state(x, self.trim.fins)
         self.start_state = x
         super().initialize_episode(physics)
+
+    def before_step(self, action: Any, physics: RemusPhysics) -> None:
+        """Write the fin command (shape (2,), rad, finite; else PlantError) into ``data.ctrl``."""
+        physics.set_control(_action(action))
 
     def get_observation(self, physics: RemusPhysics) -> collections.OrderedDict:
         x = physics.ned_state()
@@ -418,8 +448,10 @@ def load(domain: str = "remus", task: str = "depth", *, task_kwargs: Mapping[str
     Raises
     ------
     ValueError
-        Unknown domain or task or keyword, or a control step that is not an integer multiple of the
-        physics step (the message gives both).
+        Unknown domain or task or keyword, a control step that is not an integer multiple of the
+        physics step (the message gives both), a ``time_limit`` that is NaN or not positive, or an
+        ``initial_depth`` above the surface (:class:`~auvsim.errors.PlantError`, a ValueError).
+        ``env.step`` raises PlantError for an action that is not 2 finite numbers.
     """
     if domain not in DOMAINS:
         raise ValueError(f"unknown domain {domain!r}; available: {DOMAINS}")
@@ -440,7 +472,13 @@ def load(domain: str = "remus", task: str = "depth", *, task_kwargs: Mapping[str
     n_sub = _n_sub_steps(control_timestep, physics_timestep)
     if "n_sub_steps" in ek:
         raise ValueError("give control_timestep (an integer multiple of physics_timestep), not n_sub_steps")
-    time_limit = float(ek.pop("time_limit", DEFAULT_TIME_LIMIT))
+    raw_limit = ek.pop("time_limit", DEFAULT_TIME_LIMIT)
+    try:
+        time_limit = float(raw_limit)
+    except (TypeError, ValueError):
+        raise ValueError(f"time_limit must be a positive number of seconds, got {raw_limit!r}") from None
+    if not time_limit > 0:  # also NaN; inf is dm_control's "no limit"
+        raise ValueError(f"time_limit must be positive (s; inf for no limit), got {raw_limit!r}")
     allowed = {"flat_observation", "legacy_step"}
     extra = set(ek) - allowed
     if extra:
