@@ -10,6 +10,7 @@ from typing import Any
 
 __all__ = [
     "AuvsimError",
+    "OutputError",
     "PlantError",
     "RecordingError",
     "ScenarioError",
@@ -65,3 +66,7 @@ class SimulationError(AuvsimError, RuntimeError):
 
 class RecordingError(AuvsimError, OSError):
     """A recording or figure could not be written (unwritable path, missing rerun)."""
+
+
+class OutputError(RecordingError):
+    """An output location is unusable (a file in the way, not writable, an input, content of another kind)."""
