@@ -8,6 +8,14 @@ One step at t_i = iΔt:
 4. the plant advances by Δt;
 5. everything is appended to the :class:`~auvsim.trajectory.Trajectory`.
 
+What is recorded as the input is what the plant received: ``u`` = command + input disturbance after
+the plant's own saturation (``plant.applied_input`` after the step, when the plant has it: ndarray (r,),
+what it held over the step; else the clip of what it was sent to ``plant.input_range``, a (lo, hi) pair
+per input, None or ±inf where unbounded; else what it was sent). ``udot`` is that input's rate; the
+command goes to ``u_cmd`` when it differs anywhere. ``Measurement.u_prev`` — the base of the next
+u = u_prev + Δt·u̇ — is the command after the actuator's saturation (clipped to ``input_range``), without
+the input disturbance (unmeasured): a clipped command does not wind up beyond the actuator.
+
 A run that stops early (divergence, plant error, a raised QP policy, Ctrl-C) raises
 :class:`~auvsim.errors.SimulationError` carrying the trajectory up to that point
 (and writes it to ``partial_dir`` when given).
@@ -87,6 +95,27 @@ class Disturbance:
         return None
 
 
+def _input_bounds(plant, r_dim: int) -> tuple[np.ndarray, np.ndarray] | None:
+    """(lo, hi), each (r,), of ``plant.input_range`` (None or ±inf where unbounded); None without one."""
+    rng = getattr(plant, "input_range", None)
+    if rng is None:
+        return None
+    pairs = list(rng)
+    if len(pairs) != r_dim:
+        raise AuvsimError(f"{getattr(plant, 'name', 'plant')}.input_range has {len(pairs)} entries for "
+                          f"{r_dim} inputs")
+    lo, hi = np.full(r_dim, -np.inf), np.full(r_dim, np.inf)
+    for i, pair in enumerate(pairs):
+        if pair is None:
+            continue
+        a, b = pair
+        lo[i] = -np.inf if a is None else float(a)
+        hi[i] = np.inf if b is None else float(b)
+    if np.all(np.isinf(lo)) and np.all(np.isinf(hi)):
+        return None
+    return lo, hi
+
+
 def run(plant, controller, *, duration: float, dt: float, setpoint: Schedule,
         disturbances: Sequence[Disturbance] = (), noise_std: np.ndarray | float | None = None, seed: int = 0,
         limits: dict | None = None, names: dict | None = None, meta: dict | None = None,
@@ -154,6 +183,10 @@ def _run(plant, controller, *, duration, dt, setpoint, disturbances, noise_std, 
     R = np.zeros((q, K))
     U = np.zeros((r_dim, K))
     UD = np.zeros((r_dim, K))
+    UC = np.zeros((r_dim, K))  # the command, kept when it differs from U anywhere
+    bounds = _input_bounds(plant, r_dim)
+    # input bookkeeping: [applied over the previous interval, it equalled the command, U differs from UC]
+    inp = [u_prev.copy(), True, False]
     X = np.zeros((x_dim, K))
     XH: np.ndarray | None = None
     solved = np.zeros(K, dtype=bool)
@@ -173,7 +206,19 @@ def _run(plant, controller, *, duration, dt, setpoint, disturbances, noise_std, 
         xh = XH[:, :kk] if XH is not None else np.zeros((0, kk))
         return Trajectory(T[:kk], Y[:, :kk], R[:, :kk], U[:, :kk], UD[:, :kk], xh, X[:, :kk], solved[:kk],
                           iters[:kk], qtime[:kk], active[:kk], ok[:kk], status[:kk], names=dict(names or {}),
-                          limits=dict(limits or {}), meta=dict(meta or {}))
+                          limits=dict(limits or {}), meta=dict(meta or {}),
+                          u_cmd=UC[:, :kk] if inp[2] else np.zeros((0, kk)))
+
+    def record_input(kk: int, u_cmd: np.ndarray, udot_cmd: np.ndarray, u_app: np.ndarray,
+                     before: tuple) -> None:
+        """U, UD, UC at sample kk: the applied input, its rate, the command (``before``: inp at kk − 1)."""
+        same = u_app is u_cmd or bool(np.array_equal(u_app, u_cmd))
+        U[:, kk] = u_app
+        UC[:, kk] = u_cmd
+        # the controller's own u̇ where nothing was clipped or disturbed (bit-identical to it), else the
+        # rate of what the plant received
+        UD[:, kk] = udot_cmd if (same and before[1]) else (u_app - before[0]) / dt
+        inp[0], inp[1], inp[2] = u_app, same, before[2] or not same
 
     def fail(msg: str, t: float, quantity: str, cause: BaseException | None = None) -> SimulationError:
         traj = make(k)
@@ -220,10 +265,17 @@ def _run(plant, controller, *, duration, dt, setpoint, disturbances, noise_std, 
                     xhat_dim = np.asarray(move.xhat).size
                     XH = np.zeros((xhat_dim, K))
                 XH[:, k] = move.xhat
+            u_applied = u
+            for d in in_dist:
+                v = d.value(t)
+                if v is not None:
+                    u_applied = u_applied + v
+            before = (inp[0], inp[1], inp[2])
+            # what the plant will apply; replaced by its own report (applied_input) after the step
+            u_sat = u_applied if bounds is None else np.minimum(np.maximum(u_applied, bounds[0]), bounds[1])
+            record_input(k, u, udot, u_sat, before)
             Y[:, k] = y
             R[:, k] = r
-            U[:, k] = u
-            UD[:, k] = udot
             X[:, k] = plant.state
             solved[k] = move.solved
             # a singular decoupling matrix (feedback-linearisation NMPC) is reported, not a QP failure
@@ -232,15 +284,16 @@ def _run(plant, controller, *, duration, dt, setpoint, disturbances, noise_std, 
             qtime[k] = move.solve_time
             active[k] = move.active
             status.append(move.status)
-            u_applied = u
-            for d in in_dist:
-                v = d.value(t)
-                if v is not None:
-                    u_applied = u_applied + v
-            u_prev = u
+            # the next integration base: the command as the actuator saturates it (no disturbance)
+            u_prev = u if bounds is None else np.minimum(np.maximum(u, bounds[0]), bounds[1])
             if k == K - 1:
                 break
             y_true = np.asarray(plant.step(u_applied, dt), dtype=float)
+            held = getattr(plant, "applied_input", None)
+            if held is not None:
+                held = np.asarray(held, dtype=float).reshape(-1)
+                if held.shape == u_sat.shape and not np.array_equal(held, u_sat):
+                    record_input(k, u, udot, held, before)
             if not float(np.abs(y_true).max()) <= DIVERGENCE_BOUND:  # also catches NaN
                 i = int(np.argmax(~np.isfinite(y_true) | (np.abs(y_true) > DIVERGENCE_BOUND)))
                 name = (names or {}).get("outputs", [f"y{j + 1}" for j in range(q)])[i]

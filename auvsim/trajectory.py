@@ -1,7 +1,7 @@
 """Closed-loop results: time-last arrays with named channels, metrics, .npz save/load.
 
 Shapes (K samples): ``t`` (K,), ``y`` and ``r`` (q, K), ``u`` and ``udot`` (r, K),
-``xhat`` (n_a, K), ``x`` (n, K), QP statistics (K,). The same for SISO and MIMO.
+``u_cmd`` (r, K) or (0, K), ``xhat`` (n_a, K), ``x`` (n, K), QP statistics (K,). The same for SISO and MIMO.
 """
 
 from __future__ import annotations
@@ -17,7 +17,9 @@ from auvsim.errors import AuvsimError
 __all__ = ["Trajectory", "step_metrics"]
 
 _ARRAYS = ("t", "y", "r", "u", "udot", "xhat", "x", "qp_solved", "qp_iterations", "qp_time", "qp_active",
-           "qp_ok")
+           "qp_ok", "u_cmd")
+#: arrays that files written before they existed lack (load gives the field's default)
+_OPTIONAL = ("u_cmd",)
 
 #: settling band of the 2 % settling time
 SETTLING_BAND = 0.02
@@ -82,7 +84,15 @@ class Trajectory:
     y, r : ndarray, shape (q, K)
         Measured output and set-point at t_i.
     u, udot : ndarray, shape (r, K)
-        Input applied over [t_i, t_i + Δt) and its rate u̇(t_i).
+        The input the plant received and applied over [t_i, t_i + Δt) — the controller's command plus any
+        input disturbance, after the plant's own saturation (``plant.applied_input``, e.g. the vehicle's
+        fin clip at ±fin_max) — and its rate u̇(t_i) = (u(t_i) − u(t_i − Δt))/Δt (the controller's u̇
+        itself wherever nothing was clipped or disturbed). The limits' violations are computed on these.
+        The last sample's input is never held (the run ends): it is recorded as the plant would apply it.
+    u_cmd : ndarray, shape (r, K) or (0, K)
+        The controller's command u(t_i) when it differs from ``u`` at any sample (a clipped fin, an input
+        disturbance); shape (0, K) — no rows — when ``u`` is the command everywhere (then
+        :attr:`command` is ``u``). Files written before this field existed load with no rows.
     xhat : ndarray, shape (n_a, K)
         Observer estimate at t_i (empty rows for controllers without one).
     x : ndarray, shape (n, K)
@@ -118,11 +128,24 @@ class Trajectory:
     names: dict = field(default_factory=dict)
     limits: dict = field(default_factory=dict)
     meta: dict = field(default_factory=dict)
+    u_cmd: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+
+    def __post_init__(self) -> None:
+        self.u_cmd = np.asarray(self.u_cmd, dtype=float)
+        if self.u_cmd.size == 0:
+            self.u_cmd = np.zeros((0, np.asarray(self.t).size))
+        elif self.u_cmd.shape != np.shape(self.u):
+            raise AuvsimError(f"Trajectory: u_cmd has shape {self.u_cmd.shape}, u has {np.shape(self.u)}")
 
     @property
     def n_samples(self) -> int:
         """K."""
         return int(self.t.size)
+
+    @property
+    def command(self) -> np.ndarray:
+        """The controller's command, shape (r, K): ``u_cmd`` when stored, else ``u``."""
+        return self.u_cmd if self.u_cmd.shape[0] else self.u
 
     def truncated(self, k: int) -> Trajectory:
         """The first ``k`` samples."""
@@ -132,7 +155,10 @@ class Trajectory:
 
     # ----------------------------------------------------------------- metrics
     def violations(self) -> dict:
-        """Largest violation of each limit (0 when held), in the limit's units."""
+        """Largest violation of each limit (0 when held), in the limit's units.
+
+        On what the plant received: ``u`` and ``udot`` (not the command ``u_cmd``) and the measured ``y``.
+        """
         out = {}
         for key, series, sign in (("udot_min", self.udot, -1), ("udot_max", self.udot, 1),
                                   ("u_min", self.u, -1), ("u_max", self.u, 1),
@@ -149,7 +175,11 @@ class Trajectory:
         return out
 
     def metrics(self) -> dict:
-        """Per-output step metrics, constraint violations and QP statistics (the ``--json`` body)."""
+        """Per-output step metrics, constraint violations and QP statistics (the ``--json`` body).
+
+        ``input_applied``: ``samples_differing`` (samples where the command ``u_cmd`` differs from the
+        applied ``u``) and ``max_difference`` (largest |u_cmd − u|, the input's units); 0 when none.
+        """
         outputs = []
         for i in range(self.y.shape[0]):
             m = step_metrics(self.t, self.y[i], self.r[i])
@@ -168,7 +198,10 @@ class Trajectory:
             "softened": sum(1 for s in self.qp_status if s.startswith("soft(")),
             "singular": sum(1 for s in self.qp_status if s == "singular_beta"),
         }
-        return {"outputs": outputs, "constraints": self.violations(), "qp": qp}
+        gap = np.abs(self.u_cmd - self.u) if self.u_cmd.shape[0] else np.zeros((0, self.n_samples))
+        applied = {"samples_differing": int(np.count_nonzero(np.any(gap > 0, axis=0))) if gap.size else 0,
+                   "max_difference": float(np.max(gap)) if gap.size else 0.0}
+        return {"outputs": outputs, "constraints": self.violations(), "qp": qp, "input_applied": applied}
 
     # -------------------------------------------------------------- save/load
     def save(self, path: str | Path) -> Path:
@@ -188,7 +221,7 @@ class Trajectory:
         try:
             with np.load(Path(path), allow_pickle=False) as z:
                 header = json.loads(str(z["header"]))
-                arrays = {a: z[a] for a in _ARRAYS}
+                arrays = {a: z[a] for a in _ARRAYS if a in z.files or a not in _OPTIONAL}
         except (OSError, KeyError, ValueError) as exc:
             raise AuvsimError(f"cannot read trajectory {path}: {exc}") from None
         return cls(**arrays, **header)

@@ -92,6 +92,7 @@ class RemusMission(RemusVehicle):
         u0 = getattr(self, "u0", np.zeros(2))
         self._fins = [float(u0[0]), float(u0[1])]
         self.fins = np.array(self._fins)
+        self.applied_input = self.fins.copy()
         self.mj_data.ctrl[:] = self._fins
         self.fin_min = self.fins.copy()
         self.fin_max_seen = self.fins.copy()

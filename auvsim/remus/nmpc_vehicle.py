@@ -147,11 +147,14 @@ class RemusVehicleDiveTurn(PlantBase):
     def reset(self) -> np.ndarray:
         """Back to the start (trim state, trim fins); returns (y_m, z_m)."""
         self.vehicle.reset()
+        self._applied = np.zeros(2)
         return self.output()
 
     def step(self, u: np.ndarray, dt: float) -> np.ndarray:
         """Hold the deflections about trim ``u`` (2,) rad for ``dt`` s; returns (y_m, z_m)."""
         u = self._check_input(u, dt)
+        (lo0, hi0), (lo1, hi1) = self.input_range
+        self._applied = np.array([min(hi0, max(lo0, float(u[0]))), min(hi1, max(lo1, float(u[1])))])
         self.vehicle.step(self.fins_trim + u, dt)
         return self.output()
 
@@ -174,6 +177,25 @@ class RemusVehicleDiveTurn(PlantBase):
     def time(self) -> float:
         """Simulated time, s."""
         return self.vehicle.time
+
+    @property
+    def input_range(self) -> tuple[tuple[float, float], tuple[float, float]]:
+        """The deflections about trim the fin travel allows, per input (lo, hi), rad.
+
+        (−fin_max − trim, fin_max − trim): the vehicle clips the actual fins to ±fin_max.
+        """
+        fm = float(self.params.fin_max)
+        t = self.fins_trim
+        return ((-fm - float(t[0]), fm - float(t[0])), (-fm - float(t[1]), fm - float(t[1])))
+
+    @property
+    def applied_input(self) -> np.ndarray:
+        """The deflections about trim held over the last step after the vehicle's clip, (2,) rad.
+
+        ``u`` clipped to :attr:`input_range` (the vehicle's ``applied_input`` minus the trim, without its
+        rounding: an unclipped ``u`` is returned exactly); zeros after a reset.
+        """
+        return self._applied.copy()
 
     @property
     def fins(self) -> np.ndarray:

@@ -365,6 +365,16 @@ class RemusVehicle(PlantBase):
     Fin commands are clipped to ±``fin_max`` and (if ``rate_limit``) slewed at ``fin_rate_max``.
     ``u0`` is the neutral fins (0, 0). The state is [x y z φ θ ψ u v w p q r] (NED m, rad; body m/s, rad/s)
     with ψ unwrapped (continuous).
+
+    What was applied (read by the closed-loop runner, :mod:`auvsim.runner`):
+
+    - :attr:`input_range` — ``((-fin_max, fin_max), (-fin_max, fin_max))`` rad, the actuator's travel,
+      one (lo, hi) pair per input;
+    - :attr:`applied_input` — ndarray (2,), rad: the command held over the last :meth:`step` after the
+      clip to ±``fin_max`` (what the fin servos were told after saturation; the reset fins after a reset);
+    - :attr:`fins` — ndarray (2,), rad: the actual (slewed) fin angles at the end of the last step. With
+      the rate limit the fins move toward ``applied_input`` at ``fin_rate_max`` within the step, so they
+      lag it after a large command change.
     """
 
     name = "remus_mujoco"
@@ -440,6 +450,7 @@ class RemusVehicle(PlantBase):
         self.applier.set_state(self.x0)
         self.fins = np.zeros(2)
         self._fins = [0.0, 0.0]
+        self.applied_input = np.zeros(2)
         self.mj_data.ctrl[:] = 0.0
         self._psi_prev = float(self.x0[5])
         self._psi_turns = self.x0[5] - math.atan2(math.sin(self.x0[5]), math.cos(self.x0[5]))
@@ -447,6 +458,12 @@ class RemusVehicle(PlantBase):
         self.history_t: list[float] = [0.0]
         self.history_x: list[np.ndarray] = [self.state]
         return self.output()
+
+    @property
+    def input_range(self) -> tuple[tuple[float, float], tuple[float, float]]:
+        """The fin travel per input, ((lo, hi) for δr, (lo, hi) for δs), rad: ±``params.fin_max``."""
+        fm = float(self.params.fin_max)
+        return ((-fm, fm), (-fm, fm))
 
     def _warnings(self) -> int:
         return int(self.mj_data.warning.number.sum())
@@ -515,6 +532,9 @@ class RemusVehicle(PlantBase):
     def step(self, u: np.ndarray, dt: float) -> np.ndarray:
         """Hold fin command ``u`` = (δr, δs) rad for ``dt`` s (an integer multiple of ``physics_dt``).
 
+        The command is clipped to ±``fin_max`` (that clipped value is :attr:`applied_input`) and the fins
+        slew toward it at ``fin_rate_max`` (:attr:`fins` at the end).
+
         Returns
         -------
         ndarray, shape (q,)
@@ -531,6 +551,7 @@ class RemusVehicle(PlantBase):
         n = self._substeps(float(dt))
         fm = self.params.fin_max
         cmd = (min(fm, max(-fm, float(u[0]))), min(fm, max(-fm, float(u[1]))))
+        self.applied_input = np.array(cmd)
         d = self.mj_data
         d.ctrl[0], d.ctrl[1] = cmd
         for _ in range(n):
