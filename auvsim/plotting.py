@@ -1,4 +1,7 @@
-"""Thesis-style PNG figures (matplotlib, Agg canvas; no pyplot, no display, no global state).
+"""Thesis-style figures (matplotlib, Agg canvas; no pyplot, no display, no global state).
+
+The format follows the suffix (``.png``, ``.pdf``, ``.svg``; others are refused before
+anything is drawn), and files are written atomically (:mod:`auvsim.outputs`).
 
 The thesis shows every closed-loop response in three panels: the process output with its
 set-point, the control signal u and its derivative u̇. :func:`plot_trajectory` draws these
@@ -95,11 +98,18 @@ def _draw_limits(axes, traj: Trajectory, q: int, r: int) -> None:
 
 
 def _save(fig: Figure, path: str | Path) -> Path:
-    p = check_writable(path)
+    """Write ``fig`` atomically in the format its suffix names (.png, .pdf, .svg)."""
+    from auvsim.outputs import atomic_path, figure_format
+
+    fmt = figure_format(path)
+    p = check_writable(path, fmt)
     try:
-        fig.savefig(p, format="png")
+        with atomic_path(p) as tmp:
+            fig.savefig(tmp, format=fmt)
     except OSError as exc:
         raise RecordingError(f"cannot write the figure {p}: {exc.strerror or exc}") from None
+    except Exception as exc:  # matplotlib raises anything: a figure that fails is a RecordingError
+        raise RecordingError(f"cannot draw the figure {p}: {type(exc).__name__}: {exc}") from exc
     return p
 
 
@@ -112,13 +122,13 @@ def _check_traj(traj: object, what: str) -> Trajectory:
 
 
 def plot_trajectory(traj: Trajectory, path: str | Path, *, title: str | None = None) -> Path:
-    """Draw the three thesis panels of one run to a PNG.
+    """Draw the three thesis panels of one run to a PNG, PDF or SVG file.
 
     Parameters
     ----------
     traj : Trajectory
     path : str or Path
-        The PNG file (parents created).
+        The figure (.png, .pdf or .svg; parents created).
     title : str, optional
         Default: the scenario name and the stop reason when the run stopped early.
 
@@ -168,7 +178,7 @@ def plot_sweep(
     labels : sequence of str
         One legend entry per run (e.g. ``"p=1/20"``).
     path : str or Path
-        The PNG file.
+        The figure (.png, .pdf or .svg).
     title : str, optional
 
     Returns

@@ -45,13 +45,17 @@ A run that stops early: the runner raises :class:`~auvsim.errors.SimulationError
 everything computed; :func:`record_partial` writes it. Loops of your own can stream samples
 with :class:`Recorder` (``with Recorder(path, names=...) as rec: rec.log_sample(k, t, ...)``),
 which leaves a readable file of what was logged even when the loop raises.
+
+Files are written atomically: rerun writes to a hidden temporary file next to the
+``.rrd`` (``.<name>.tmp-<pid>-<random>``), which replaces the ``.rrd`` once it is complete
+(:mod:`auvsim.outputs`). A process killed meanwhile leaves the previous file, never a
+truncated one; :func:`record_trajectory` is all or nothing.
 """
 
 from __future__ import annotations
 
 import json
 import math
-import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -121,16 +125,22 @@ def _bare(name: str) -> str:
 
 
 # --------------------------------------------------------------------------------------- paths
-def check_writable(path: str | Path) -> Path:
+def check_writable(path: str | Path, kind: str | None = None, *, inputs: Sequence[str | Path] = ()) -> Path:
     """Fail early when a file cannot be written at ``path``.
 
-    Creates the parent directories if needed and probes the file by opening it for appending
-    (an existing file is left untouched; a probe file is removed again).
+    Creates the parent directories if needed and probes them with a temporary file (nothing
+    is created, even for a moment, under ``path`` itself; an existing file is left untouched).
+    See :func:`auvsim.outputs.check_output`.
 
     Parameters
     ----------
     path : str or Path
         The recording or figure to be written.
+    kind : str, optional
+        ``"rrd"``, ``"png"``, ``"pdf"``, ``"svg"``, ``"npz"``: refuse an existing non-empty
+        file of another kind.
+    inputs : sequence of path
+        Files the run reads; refused as outputs.
 
     Returns
     -------
@@ -139,29 +149,12 @@ def check_writable(path: str | Path) -> Path:
     Raises
     ------
     RecordingError
-        When ``path`` is a directory, its parent cannot be created, or the file cannot be opened.
+        (:class:`~auvsim.errors.OutputError`) When ``path`` is a directory, its parent cannot
+        be created or written, or it is an input or holds another kind of content.
     """
-    p = Path(path).expanduser()
-    if p.is_dir():
-        raise RecordingError(f"cannot write {p}: it is a directory (give a file name, e.g. {p / 'run.rrd'})")
-    try:
-        p.parent.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise RecordingError(
-            f"cannot write {p}: cannot create the directory {p.parent}: {exc.strerror or exc}"
-        ) from None
-    existed = p.exists()
-    try:
-        with open(p, "ab"):
-            pass
-    except OSError as exc:
-        raise RecordingError(f"cannot write {p}: {exc.strerror or exc}") from None
-    if not existed:
-        try:
-            p.unlink()
-        except OSError:
-            pass
-    return p
+    from auvsim.outputs import check_output
+
+    return check_output(path, kind, inputs=inputs)
 
 
 def check_writable_dir(directory: str | Path) -> Path:
@@ -171,11 +164,9 @@ def check_writable_dir(directory: str | Path) -> Path:
     ------
     RecordingError
     """
-    d = Path(directory).expanduser()
-    if d.exists() and not d.is_dir():
-        raise RecordingError(f"cannot write into {d}: it is a file, not a directory")
-    check_writable(d / f".auvsim-probe-{os.getpid()}")
-    return d
+    from auvsim.outputs import check_output_dir
+
+    return check_output_dir(directory)
 
 
 def is_remus(traj_or_names: Trajectory | Mapping, meta: Mapping | None = None) -> bool:
@@ -347,8 +338,12 @@ class Recorder:
         recording_id: str | None = None,
         has_xhat: bool = True,
     ) -> None:
-        self.path = check_writable(path)
+        from auvsim.outputs import temp_path
+
+        self.path = check_writable(path, "rrd")
         rr = _rr()
+        # rerun writes to a temporary file next to ``path``; close() moves it over ``path``
+        self._tmp = temp_path(self.path)
         if "outputs" not in names or "inputs" not in names:
             raise RecordingError(
                 f"Recorder needs names['outputs'] and names['inputs'], got keys {sorted(names)}"
@@ -384,11 +379,14 @@ class Recorder:
                     self.remus,
                     has_xhat,
                 )
-            self._rec.save(str(self.path), default_blueprint=bp)
+            self._rec.save(str(self._tmp), default_blueprint=bp)
             self._log_static()
-        except RecordingError:
-            raise
-        except Exception as exc:  # rerun raises its own types for sink errors
+        except BaseException as exc:
+            self._closed = True
+            self._discard()
+            if isinstance(exc, RecordingError) or not isinstance(exc, Exception):
+                raise
+            # rerun raises its own types for sink errors
             raise RecordingError(f"cannot start a recording at {self.path}: {exc}") from exc
 
     # ---- static content
@@ -684,7 +682,14 @@ class Recorder:
 
     # ---- lifecycle
     def close(self) -> Path:
-        """Send what is buffered and close the file; returns its path. Safe to call twice."""
+        """Send what is buffered, close the file and move it to :attr:`path`; returns the path.
+
+        The recording is written to a temporary file next to ``path`` and replaces ``path``
+        only once rerun has flushed it completely (:func:`auvsim.outputs.commit_temp`).
+        Safe to call twice.
+        """
+        from auvsim.outputs import commit_temp
+
         if self._closed:
             return self.path
         try:
@@ -694,14 +699,37 @@ class Recorder:
             try:
                 self._rec.flush()
                 self._rec.disconnect()
-            except Exception as exc:
+                commit_temp(self._tmp, self.path)
+            except BaseException as exc:
+                self._discard()
+                if not isinstance(exc, Exception):
+                    raise
                 raise RecordingError(f"closing the recording {self.path} failed: {exc}") from exc
         return self.path
+
+    def abort(self) -> None:
+        """Stop recording and leave :attr:`path` as it was (the temporary file is removed)."""
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            self._rec.disconnect()
+        except Exception:  # nothing of this recording is kept anyway
+            pass
+        self._discard()
+
+    def _discard(self) -> None:
+        from auvsim.outputs import discard_temp
+
+        tmp = getattr(self, "_tmp", None)
+        if tmp is not None:
+            discard_temp(tmp)
 
     def __enter__(self) -> Recorder:
         return self
 
     def __exit__(self, *exc: object) -> None:
+        # also after an exception: what was logged so far is a readable recording
         self.close()
 
 
@@ -723,7 +751,8 @@ def record_trajectory(
     ----------
     traj : Trajectory
     path : str or Path
-        The .rrd file; parents are created.
+        The .rrd file; parents are created. Written atomically: ``path`` is either left
+        as it was or replaced by the complete recording.
     blueprint : bool
         Include the default blueprint.
     recording_id : str, optional
@@ -739,7 +768,7 @@ def record_trajectory(
     """
     if not isinstance(traj, Trajectory):
         raise RecordingError(f"record_trajectory needs a Trajectory, got {type(traj).__name__}")
-    with Recorder(
+    rec = Recorder(
         path,
         names=_names_of(traj),
         limits=traj.limits,
@@ -747,9 +776,13 @@ def record_trajectory(
         blueprint=blueprint,
         recording_id=recording_id,
         has_xhat=traj.xhat.shape[0] > 0,
-    ) as rec:
+    )
+    try:
         rec.log_trajectory(traj)
-    return rec.path
+    except BaseException:
+        rec.abort()  # all or nothing: a failed write leaves the previous file in place
+        raise
+    return rec.close()
 
 
 def record_partial(
