@@ -205,14 +205,31 @@ class Trajectory:
 
     # -------------------------------------------------------------- save/load
     def save(self, path: str | Path) -> Path:
-        """Write an .npz (arrays plus a JSON header); returns the path."""
+        """Write an .npz (arrays plus a JSON header) atomically; returns the path.
+
+        The archive goes to a temporary file in the same directory, is fsynced and then
+        replaces ``path`` (:func:`auvsim.outputs.atomic_file`): a process killed while saving
+        leaves the previous file (or none), never a truncated one.
+
+        Parameters
+        ----------
+        path : str or Path
+            ``.npz`` is appended when the suffix differs; parents are created.
+
+        Returns
+        -------
+        Path
+        """
+        from auvsim.outputs import atomic_file
+
         path = Path(path)
         if path.suffix != ".npz":
             path = path.with_suffix(".npz")
         path.parent.mkdir(parents=True, exist_ok=True)
         header = json.dumps({"qp_status": self.qp_status, "names": self.names, "limits": self.limits,
                              "meta": self.meta}, default=str)
-        np.savez_compressed(path, header=np.array(header), **{a: getattr(self, a) for a in _ARRAYS})
+        with atomic_file(path) as fh:
+            np.savez_compressed(fh, header=np.array(header), **{a: getattr(self, a) for a in _ARRAYS})
         return path
 
     @classmethod
