@@ -18,11 +18,12 @@ the input disturbance (unmeasured): a clipped command does not wind up beyond th
 
 A run that stops early (divergence, plant error, a raised QP policy, Ctrl-C) raises
 :class:`~auvsim.errors.SimulationError` carrying the trajectory up to that point
-(and writes it to ``partial_dir`` when given).
+(and writes it to ``partial_dir/<scenario>.partial.npz`` when given, see :func:`partial_path`).
 """
 
 from __future__ import annotations
 
+import os
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -35,7 +36,7 @@ from auvsim.trajectory import Trajectory
 from controllers.base import Measurement
 from controllers.errors import ControllersError
 
-__all__ = ["Disturbance", "Schedule", "run"]
+__all__ = ["Disturbance", "Schedule", "partial_path", "run"]
 
 #: |y| or |u| above this is divergence
 DIVERGENCE_BOUND = 1e9
@@ -116,6 +117,25 @@ def _input_bounds(plant, r_dim: int) -> tuple[np.ndarray, np.ndarray] | None:
     return lo, hi
 
 
+def partial_path(partial_dir: str | Path, meta: dict | None = None) -> Path:
+    """Where a run that stopped early saves what it computed: ``<partial_dir>/<name>.partial.npz``.
+
+    Parameters
+    ----------
+    partial_dir : str or Path
+    meta : dict, optional
+        ``meta["scenario"]`` names the file (``"run"`` without one).
+
+    Returns
+    -------
+    Path
+        Never ``<name>.npz``: a partial result never replaces a complete one.
+    """
+    name = str((meta or {}).get("scenario") or "run")
+    name = name.replace(os.sep, "_").replace("/", "_") or "run"
+    return Path(partial_dir) / f"{name}.partial.npz"
+
+
 def run(plant, controller, *, duration: float, dt: float, setpoint: Schedule,
         disturbances: Sequence[Disturbance] = (), noise_std: np.ndarray | float | None = None, seed: int = 0,
         limits: dict | None = None, names: dict | None = None, meta: dict | None = None,
@@ -139,6 +159,9 @@ def run(plant, controller, *, duration: float, dt: float, setpoint: Schedule,
         The limits (lists, None where absent), stored for metrics.
     state_feedback : bool
         Pass the plant state to the controller (the chapter 5 NMPC assumes it measured).
+    partial_dir : str or Path, optional
+        A run that stops early (also Ctrl-C/SIGTERM) saves what it computed to
+        ``partial_dir/<meta["scenario"]>.partial.npz`` (:func:`partial_path`), atomically.
 
     Returns
     -------
@@ -225,10 +248,14 @@ def _run(plant, controller, *, duration, dt, setpoint, disturbances, noise_std, 
         traj.meta["stopped"] = msg
         path = None
         if partial_dir is not None:
-            try:
-                path = str(traj.save(Path(partial_dir) / "partial.npz"))
-            except OSError:
-                path = None
+            from auvsim.outputs import deferred_interrupts
+
+            # a second Ctrl-C/SIGTERM while saving is acted on after the save (the write is atomic anyway)
+            with deferred_interrupts(raise_pending=False):
+                try:
+                    path = str(traj.save(partial_path(partial_dir, meta)))
+                except (OSError, AuvsimError):
+                    path = None
         where = f"; partial trajectory ({k} samples) saved to {path}" if path else f" after {k} samples"
         err = SimulationError(f"{msg}{where}", time=t, quantity=quantity, trajectory=traj, partial_path=path)
         if cause is not None:
@@ -309,7 +336,9 @@ def _run(plant, controller, *, duration, dt, setpoint, disturbances, noise_std, 
         # and return (and save) the closed-loop trajectory up to the stop
         raise fail(str(exc), exc.time if np.isfinite(exc.time) else T[k], exc.quantity, exc) from exc
     except KeyboardInterrupt as exc:
-        raise fail(f"interrupted at t = {T[k]:.4g} s", T[k], "interrupt", exc) from exc
+        # Ctrl-C, or SIGTERM under auvsim.outputs.interrupt_signals (str(exc) is then the signal's name)
+        how = f"interrupted ({exc})" if str(exc) else "interrupted"
+        raise fail(f"{how} at t = {T[k]:.4g} s", T[k], "interrupt", exc) from exc
     except (ControllersError, AuvsimError) as exc:
         raise fail(f"{type(exc).__name__} at t = {T[k]:.4g} s: {exc}", T[k], type(exc).__name__, exc) from exc
     traj = make(K)
