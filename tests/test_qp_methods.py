@@ -2,9 +2,11 @@
 
 What a method may answer:
 - ``optimal``: then the KKT residuals are ≤ KKT_TOL and x equals the reference backend's
-  (and the constructed solution, where the bank knows it) within X_TOL;
+  (or the constructed solution, where the bank knows it): ‖x − x_ref‖₂ ≤ X_TOL·max(1, ‖x_ref‖₂);
 - on a feasible problem, Hildreth and the r-algorithm may instead say ``max_iterations``
-  (or ``numerical_error``), never a false optimum;
+  (or ``numerical_error``), and so may the third-party qpsolvers backends (an honest failure:
+  their "found" did not pass the certificate), never a false optimum; that they still solve
+  most problems is checked separately (test_backends_mostly_certified);
 - on an infeasible problem every method must say ``infeasible``, with a finite x.
 """
 
@@ -18,6 +20,7 @@ from hypothesis import strategies as st
 
 from controllers.errors import ProblemError
 from controllers.qp import QP, QPResult, Status, available_methods, daqp_native, kkt_residuals, shor, solve
+from controllers.qp.backends import BACKENDS
 from controllers.qp.bench import bench_methods
 
 #: the issue's bound on the KKT residuals of a claimed optimum (bank data are O(1..10))
@@ -25,33 +28,22 @@ KKT_TOL = 1e-6
 #: agreement in x with the reference (or the constructed x*). Small KKT residuals alone do not
 #: give it: with a weakly active row x can be off by ~√(complementarity / λ_min(E)), λ_min ≥ 0.5 here
 X_TOL = 1e-6
-#: methods allowed to report non-convergence on a feasible problem (the issue: "hard cases")
-MAY_NOT_CONVERGE = {"hildreth", "shor"}
+#: methods allowed to report non-convergence on a feasible problem: the slow in-house ones (the issue:
+#: "hard cases") and the third-party backends whose answer the certificate may refuse (DAQP, the
+#: default, is held to converging)
+MAY_NOT_CONVERGE = {"hildreth", "shor"} | (set(BACKENDS) - {"daqp"})
+#: share of a fixed bank sample each backend must answer with a certified optimum (an honest failure is
+#: allowed, but a backend that always failed would pass the contract vacuously)
+MIN_CERTIFIED = 0.9
 #: honest failures (not a false optimum) of a backend on a kind of problem it is known not to handle
 ALLOWED_FAILURES = {
     ("quadprog", "degenerate"): "Goldfarb–Idnani needs linearly independent active rows (LICQ)",
 }
-#: false optima from qpsolvers backends, seen with the options of controllers/qp/backends.py (whose
-#: status checks only the primal residual); xfail (non-strict) until backends.py is tightened
-KNOWN_BACKEND_ISSUES = {
-    ("proxqp", "random"): "proxqp claims optimal with complementarity ~1e-5",
-    ("proxqp", "redundant"): "proxqp fails on duplicated rows",
-    ("proxqp", "zero_rows"): "proxqp claims optimal with x off by ~2e-6",
-    ("piqp", "known_solution"): "piqp claims optimal with x off by ~4e-5 (weakly active rows)",
-    ("clarabel", "known_solution"): "clarabel claims optimal with x off by ~7e-6 (weakly active rows)",
-}
 IN_HOUSE = ["hildreth", "active_set", "pdip", "shor"]
+#: every method solve() offers on this machine (in-house and installed backends) and DAQP's native API:
+#: all of them are held to the same contract, with no expected failures
 METHODS = [*available_methods(), "daqp_native"]
 
-
-def methods_for(test: str) -> list:
-    """METHODS, with the known backend issues of ``test`` marked xfail."""
-    out = []
-    for method in METHODS:
-        reason = KNOWN_BACKEND_ISSUES.get((method, test))
-        out.append(pytest.param(method, marks=pytest.mark.xfail(reason=reason, strict=False)) if reason
-                   else method)
-    return out
 #: reference backends, in order (the bank's known x* is used instead where it exists)
 REFERENCES = [name for name in ("quadprog", "daqp") if name in available_methods()]
 
@@ -85,13 +77,10 @@ def check(method: str, item: qp_bank.BankQP, res: QPResult) -> None:
         return
     pr, du, co = kkt_residuals(qp, res.x, res.lam)
     assert max(pr, du, co) <= KKT_TOL, f"{method} on {item.kind}: KKT residuals {pr:.1e} {du:.1e} {co:.1e}"
-    if item.x_star is not None:
-        err = float(np.max(np.abs(res.x - item.x_star)))
-        assert err <= X_TOL, f"{method} on {item.kind}: |x − x*| = {err:.1e}"
-        return
-    ref = reference(qp)
-    err = float(np.max(np.abs(res.x - ref.x)))
-    assert err <= X_TOL, f"{method} on {item.kind}: |x − x_{ref.method}| = {err:.1e}"
+    x_ref, name = (item.x_star, "x*") if item.x_star is not None else (reference(qp).x, "x_ref")
+    err = float(np.linalg.norm(res.x - x_ref))
+    bound = X_TOL * max(1.0, float(np.linalg.norm(x_ref)))
+    assert err <= bound, f"{method} on {item.kind}: claimed optimal with ‖x − {name}‖ = {err:.1e} > {bound:.1e}"
 
 
 def reference(qp: QP) -> QPResult:
@@ -107,7 +96,7 @@ sizes_n = st.integers(1, 8)
 sizes_m = st.integers(1, 14)
 
 
-@pytest.mark.parametrize("method", methods_for("random"))
+@pytest.mark.parametrize("method", METHODS)
 @SETTINGS
 @given(seed=seeds, n=sizes_n, m=sizes_m, active=st.booleans())
 def test_random(method: str, seed: int, n: int, m: int, active: bool) -> None:
@@ -115,7 +104,7 @@ def test_random(method: str, seed: int, n: int, m: int, active: bool) -> None:
     check(method, item, run(method, item.qp))
 
 
-@pytest.mark.parametrize("method", methods_for("known_solution"))
+@pytest.mark.parametrize("method", METHODS)
 @SETTINGS
 @given(seed=seeds, n=st.integers(2, 6), extra=st.integers(0, 4), weak=st.integers(0, 3),
        inactive=st.integers(0, 6))
@@ -131,7 +120,7 @@ def test_known_solution_and_degenerate(method: str, seed: int, n: int, extra: in
     check(method, item, run(method, item.qp))
 
 
-@pytest.mark.parametrize("method", methods_for("redundant"))
+@pytest.mark.parametrize("method", METHODS)
 @SETTINGS
 @given(seed=seeds, n=st.integers(1, 6), m=st.integers(1, 6))
 def test_redundant(method: str, seed: int, n: int, m: int) -> None:
@@ -139,7 +128,7 @@ def test_redundant(method: str, seed: int, n: int, m: int) -> None:
     check(method, item, run(method, item.qp))
 
 
-@pytest.mark.parametrize("method", methods_for("equality_like"))
+@pytest.mark.parametrize("method", METHODS)
 @SETTINGS
 @given(seed=seeds, n=st.integers(1, 6), m=st.integers(0, 6))
 def test_equality_like(method: str, seed: int, n: int, m: int) -> None:
@@ -147,7 +136,7 @@ def test_equality_like(method: str, seed: int, n: int, m: int) -> None:
     check(method, item, run(method, item.qp))
 
 
-@pytest.mark.parametrize("method", methods_for("infeasible"))
+@pytest.mark.parametrize("method", METHODS)
 @SETTINGS
 @given(seed=seeds, n=st.integers(1, 6), m=st.integers(1, 8))
 def test_infeasible(method: str, seed: int, n: int, m: int) -> None:
@@ -155,13 +144,13 @@ def test_infeasible(method: str, seed: int, n: int, m: int) -> None:
     check(method, item, run(method, item.qp))
 
 
-@pytest.mark.parametrize("method", methods_for("contradictory"))
+@pytest.mark.parametrize("method", METHODS)
 def test_contradictory_bounds(method: str) -> None:
     item = qp_bank.contradictory_bounds(np.random.default_rng(3), 3)
     check(method, item, run(method, item.qp))
 
 
-@pytest.mark.parametrize("method", methods_for("infinite_rows"))
+@pytest.mark.parametrize("method", METHODS)
 @SETTINGS
 @given(seed=seeds, n=st.integers(1, 6), m=st.integers(2, 8))
 def test_infinite_rows(method: str, seed: int, n: int, m: int) -> None:
@@ -169,7 +158,7 @@ def test_infinite_rows(method: str, seed: int, n: int, m: int) -> None:
     check(method, item, run(method, item.qp))
 
 
-@pytest.mark.parametrize("method", methods_for("zero_rows"))
+@pytest.mark.parametrize("method", METHODS)
 @pytest.mark.parametrize("infeasible", [False, True])
 def test_zero_rows(method: str, infeasible: bool) -> None:
     for seed in range(3):
@@ -177,7 +166,7 @@ def test_zero_rows(method: str, infeasible: bool) -> None:
         check(method, item, run(method, item.qp))
 
 
-@pytest.mark.parametrize("method", methods_for("unconstrained"))
+@pytest.mark.parametrize("method", METHODS)
 def test_unconstrained(method: str) -> None:
     rng = np.random.default_rng(7)
     E = qp_bank.hessian(rng, 4)
@@ -186,6 +175,18 @@ def test_unconstrained(method: str) -> None:
     for qp in (QP(E, F), QP(E, F, np.ones((3, 4)), np.full(3, np.inf))):
         item = qp_bank.BankQP(qp, "unconstrained", x_star=x_star)
         check(method, item, run(method, qp))
+
+
+@pytest.mark.parametrize("method", [m for m in METHODS if m not in ("hildreth", "shor")])
+def test_backends_mostly_certified(method: str) -> None:
+    """Honest failures are allowed, but each method certifies most of a fixed mixed sample."""
+    items = []
+    for seed in range(8):
+        rng = np.random.default_rng(seed)
+        items += [qp_bank.random_qp(rng, 5, 8, True), qp_bank.kkt_built(rng, 4, 2, 1, 3),
+                  qp_bank.with_infinite_rows(rng, 4, 6)]
+    ok = sum(run(method, it.qp).status == Status.OPTIMAL for it in items)
+    assert ok >= MIN_CERTIFIED * len(items), f"{method}: {ok}/{len(items)} certified optima"
 
 
 @pytest.mark.parametrize("method", IN_HOUSE)
@@ -201,9 +202,10 @@ def test_in_house_direct_call_without_rows(method: str) -> None:
 
 
 @pytest.mark.parametrize("method", IN_HOUSE)
-def test_not_positive_definite_is_a_problem_error(method: str) -> None:
-    qp = QP(np.diag([1.0, -1.0]), np.zeros(2), np.eye(2), np.ones(2))
-    with pytest.raises(ProblemError, match="positive definite"):
+def test_singular_hessian_is_a_problem_error(method: str) -> None:
+    """PSD but singular E: the QP is accepted, the in-house methods say they need it definite."""
+    qp = QP(np.diag([1.0, 0.0]), np.zeros(2), np.eye(2), np.ones(2))
+    with pytest.raises(ProblemError, match=f"singular.*{method} needs a positive definite E"):
         solve(qp, method=method)
 
 

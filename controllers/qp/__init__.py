@@ -8,19 +8,22 @@ qpsolvers backends::
     res.x, res.lam, res.status, res.iterations, res.solve_time
 
 An unknown method raises :class:`~controllers.errors.SolverNotFound` listing
-the available ones.
+the available ones; an unknown option or a malformed warm start raises
+:class:`~controllers.errors.ProblemError` naming it. Every "optimal" answer,
+whichever method produced it, has passed :func:`~controllers.qp.problem.certify`.
 """
 
 from __future__ import annotations
 
 import importlib
+import inspect
 from collections.abc import Callable
 
 import numpy as np
 
 from controllers.errors import ProblemError, QPError, SolverNotFound
-from controllers.qp.backends import BACKENDS, available_backends, make_backend
-from controllers.qp.problem import QP, QPResult, Status, kkt_residuals
+from controllers.qp.backends import BACKENDS, available_backends, make_backend, valid_options
+from controllers.qp.problem import QP, QPResult, Status, check_options, check_warm_start, kkt_residuals
 
 __all__ = [
     "DEFAULT_METHOD",
@@ -33,6 +36,7 @@ __all__ = [
     "Status",
     "available_methods",
     "kkt_residuals",
+    "method_options",
     "solve",
 ]
 
@@ -62,6 +66,26 @@ def _in_house_available() -> list[str]:
 def available_methods() -> list[str]:
     """Every method name :func:`solve` accepts on this machine."""
     return _in_house_available() + available_backends()
+
+
+def method_options(method: str) -> frozenset[str]:
+    """The option names ``solve(qp, method=method, **options)`` accepts.
+
+    Parameters
+    ----------
+    method : str
+        A name from :func:`available_methods` (or ``"daqp_qpsolvers"``).
+
+    Returns
+    -------
+    frozenset of str
+        The keyword-only parameters of an in-house method, or the backend's solver settings.
+    """
+    fn = _resolve(method)
+    if method in IN_HOUSE:
+        return frozenset(p.name for p in inspect.signature(fn).parameters.values()
+                         if p.kind == inspect.Parameter.KEYWORD_ONLY)
+    return valid_options("daqp" if method == "daqp_qpsolvers" else method)
 
 
 def _resolve(method: str) -> Callable[..., QPResult]:
@@ -107,17 +131,29 @@ def solve(qp: QP, method: str = DEFAULT_METHOD, warm_start: QPResult | np.ndarra
     warm_start : QPResult or ndarray, optional
         The previous sample's result (active set / duals) or a primal guess.
     **options
-        Passed to the method (tolerances, iteration limits).
+        Passed to the method (tolerances, iteration limits); :func:`method_options` lists the valid
+        names.
 
     Returns
     -------
     QPResult
         Always with a finite ``x``; check ``status`` before trusting it.
+
+    Raises
+    ------
+    SolverNotFound
+        Unknown or uninstalled method.
+    ProblemError
+        ``qp`` is not a QP, an option is unknown, the warm start is malformed, or the method needs a
+        positive definite E and E is singular.
     """
     if not isinstance(qp, QP):
         raise ProblemError(f"solve() expects a controllers.qp.QP, got {type(qp).__name__}")
     fn = _resolve(method)
+    if options:
+        check_options(method, options, method_options(method))
     if qp.m == 0:
+        check_warm_start(qp, warm_start, method, size="m" if method == "hildreth" else "n")
         import time
 
         t0 = time.perf_counter()

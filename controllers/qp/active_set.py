@@ -40,15 +40,12 @@ import numpy as np
 from scipy.linalg.lapack import dposv as _dposv
 from scipy.linalg.lapack import dpotrf as _dpotrf
 
-from controllers.errors import ProblemError
-from controllers.qp.problem import QP, QPResult, Status, finish
+from controllers.qp.problem import QP, QPResult, Status, check_warm_start, finish
 
 __all__ = ["is_infeasible", "phase1_lp", "solve"]
 
 METHOD = "active_set"
 
-#: scaled KKT residual above which a result is never called optimal (the test-bank bound)
-ACCEPT_TOL = 1e-6
 #: a row whose norm in the z metric is below this (relative) is treated as 0ᵀx ≤ γ
 _ZERO_ROW = 1e-13
 #: relative independence threshold for rows of a warm-start working set
@@ -67,14 +64,9 @@ class _Factor:
     __slots__ = ("A", "E_bytes", "LT", "Linv", "LinvT", "M_bytes", "P", "all_nonzero", "elastic", "nonzero",
                  "rnorm")
 
-    def __init__(self, E: np.ndarray, M: np.ndarray) -> None:
-        try:
-            L = np.linalg.cholesky(E)
-        except np.linalg.LinAlgError:
-            raise ProblemError(
-                f"active_set: E ({E.shape[0]}x{E.shape[0]}) is not symmetric positive definite "
-                "(Cholesky failed)"
-            ) from None
+    def __init__(self, qp: QP) -> None:
+        E, M = qp.E, qp.M
+        L = qp.cholesky(METHOD)
         Linv = np.linalg.inv(L)
         A = M @ Linv.T
         rnorm = np.sqrt(np.einsum("ij,ij->i", A, A))
@@ -113,7 +105,7 @@ def _factor(qp: QP) -> _Factor:
                 if k:
                     _cache.insert(0, _cache.pop(k))
                 return fac
-    fac = _Factor(E, M)
+    fac = _Factor(qp)
     _cache.insert(0, fac)
     del _cache[_CACHE_SIZE:]
     return fac
@@ -317,7 +309,7 @@ def is_infeasible(M: np.ndarray, gamma: np.ndarray, scale: float) -> bool:
 
 def _result(qp: QP, x: np.ndarray, lam: np.ndarray, status: Status, it: int, t0: float,
             active: np.ndarray) -> QPResult:
-    return finish(qp, x, lam, status, it, t0, METHOD, active, ACCEPT_TOL)
+    return finish(qp, x, lam, status, it, t0, METHOD, active)
 
 
 def solve(qp: QP, warm_start: QPResult | np.ndarray | None = None, *, max_iter: int | None = None,
@@ -352,17 +344,13 @@ def solve(qp: QP, warm_start: QPResult | np.ndarray | None = None, *, max_iter: 
 
     ws_x: np.ndarray | None = None
     ws_active: np.ndarray | None = None
+    warm_start = check_warm_start(qp, warm_start, METHOD)
     if isinstance(warm_start, QPResult):
-        if warm_start.x is not None and np.shape(warm_start.x) == (n,) and np.all(np.isfinite(warm_start.x)):
-            ws_x = np.asarray(warm_start.x, dtype=float)
+        ws_x = np.asarray(warm_start.x, dtype=float)
         if warm_start.active is not None and len(warm_start.active):
             ws_active = np.asarray(warm_start.active, dtype=int)
     elif warm_start is not None:
-        arr = np.asarray(warm_start, dtype=float).reshape(-1)
-        if arr.shape != (n,):
-            raise ProblemError(f"active_set: warm_start array must have shape ({n},), got {arr.shape}")
-        if np.all(np.isfinite(arr)):
-            ws_x = arr
+        ws_x = warm_start
 
     gamma = qp.gamma
     gmax, gmin = float(gamma.max(initial=-np.inf)), float(gamma.min(initial=np.inf))

@@ -1,7 +1,8 @@
 """qpsolvers backends behind the same :class:`QP` / :class:`QPResult` call.
 
 qpsolvers solves ``min ½xᵀPx + qᵀx s.t. Gx ≤ h`` and returns the primal and the
-dual; we map our QP onto it, time the call and classify the outcome. Rows of γ
+dual; we map our QP onto it, time the call, and hand the answer to the same certificate
+as the in-house methods (:func:`controllers.qp.problem.finish`). Rows of γ
 that are +inf are dropped before the call (several backends reject inf).
 """
 
@@ -13,9 +14,9 @@ from collections.abc import Callable
 import numpy as np
 
 from controllers.errors import SolverNotFound
-from controllers.qp.problem import QP, QPResult, Status, kkt_residuals
+from controllers.qp.problem import QP, QPResult, Status, check_options, check_warm_start, finish
 
-__all__ = ["BACKENDS", "available_backends", "make_backend"]
+__all__ = ["BACKENDS", "available_backends", "make_backend", "valid_options"]
 
 #: qpsolvers names wrapped here, with the pip package that provides each.
 BACKENDS: dict[str, str] = {
@@ -30,8 +31,46 @@ BACKENDS: dict[str, str] = {
 #: backends that want scipy.sparse matrices (they warn and convert otherwise)
 _SPARSE = {"osqp", "clarabel"}
 
-#: residual above which a backend's "found" answer is not called optimal
-_ACCEPT_TOL = 1e-6
+#: solver settings accepted by each backend, besides qpsolvers' own ``verbose`` (and ``backend`` for
+#: piqp and proxqp). Read from the solver's settings object where it has one (see :func:`valid_options`);
+#: these lists are the documented names, used when that introspection is not possible.
+_OPTIONS: dict[str, frozenset[str]] = {
+    "daqp": frozenset({"primal_tol", "dual_tol", "zero_tol", "pivot_tol", "progress_tol", "cycle_tol",
+                       "iter_limit", "fval_bound", "eps_prox", "eta_prox", "rho_soft", "rel_subopt",
+                       "abs_subopt", "sing_tol", "refactor_tol", "time_limit"}),
+    "osqp": frozenset({"rho", "sigma", "scaling", "adaptive_rho", "adaptive_rho_interval",
+                       "adaptive_rho_tolerance", "adaptive_rho_fraction", "max_iter", "eps_abs", "eps_rel",
+                       "eps_prim_inf", "eps_dual_inf", "alpha", "linsys_solver", "delta", "polish",
+                       "polishing", "polish_refine_iter", "warm_start", "warm_starting", "scaled_termination",
+                       "check_termination", "check_dualgap", "time_limit", "allocate_solution",
+                       "cg_max_iter", "cg_tol_reduction", "cg_tol_fraction", "cg_precond", "profiler_level",
+                       "device", "rho_is_vec"}),
+    "proxqp": frozenset({"eps_abs", "eps_rel", "max_iter", "max_iter_in", "default_rho", "default_mu_eq",
+                         "default_mu_in", "check_duality_gap", "eps_duality_gap_abs", "eps_duality_gap_rel",
+                         "eps_primal_inf", "eps_dual_inf", "initial_guess", "compute_preconditioner",
+                         "preconditioner_max_iter", "preconditioner_accuracy", "nb_iterative_refinement",
+                         "primal_infeasibility_solving", "compute_timings"}),
+    "piqp": frozenset({"eps_abs", "eps_rel", "eps_duality_gap_abs", "eps_duality_gap_rel", "check_duality_gap",
+                       "eps_primal_inf", "eps_dual_inf", "max_iter", "rho_init", "delta_init", "tau",
+                       "preconditioner_iter", "preconditioner_scale_cost", "reg_lower_limit",
+                       "iterative_refinement_max_iter", "iterative_refinement_eps_abs",
+                       "iterative_refinement_eps_rel", "compute_timings"}),
+    "quadprog": frozenset(),
+    "clarabel": frozenset({"max_iter", "time_limit", "max_step_fraction", "tol_gap_abs", "tol_gap_rel",
+                           "tol_feas", "tol_infeas_abs", "tol_infeas_rel", "tol_ktratio", "reduced_tol_gap_abs",
+                           "reduced_tol_gap_rel", "reduced_tol_feas", "reduced_tol_infeas_abs",
+                           "reduced_tol_infeas_rel", "reduced_tol_ktratio", "equilibrate_enable",
+                           "equilibrate_max_iter", "equilibrate_min_scaling", "equilibrate_max_scaling",
+                           "linesearch_backtrack_step", "min_switch_step_length", "min_terminate_step_length",
+                           "direct_kkt_solver", "direct_solve_method", "static_regularization_enable",
+                           "static_regularization_constant", "static_regularization_proportional",
+                           "dynamic_regularization_enable", "dynamic_regularization_eps",
+                           "dynamic_regularization_delta", "iterative_refinement_enable",
+                           "iterative_refinement_reltol", "iterative_refinement_abstol",
+                           "iterative_refinement_max_iter", "iterative_refinement_stop_ratio",
+                           "presolve_enable", "max_threads"}),
+}
+_valid_cache: dict[str, frozenset[str]] = {}
 
 
 def available_backends() -> list[str]:
@@ -42,6 +81,57 @@ def available_backends() -> list[str]:
         return []
     installed = set(qpsolvers.available_solvers)
     return [name for name in BACKENDS if name in installed]
+
+
+def _introspect(name: str) -> set[str]:
+    """Setting names the installed solver itself exposes (empty when it cannot tell)."""
+    try:
+        if name == "clarabel":
+            import clarabel
+
+            obj = clarabel.DefaultSettings()
+        elif name == "piqp":
+            import piqp
+
+            obj = piqp.DenseSolver().settings
+        elif name == "proxqp":
+            import proxsuite
+
+            obj = proxsuite.proxqp.dense.QP(1, 0, 0).settings
+        elif name == "daqp":
+            import inspect
+
+            import daqp
+
+            skip = {"H", "f", "A", "bupper", "blower", "sense", "break_points", "is_avi", "primal_start",
+                    "dual_start"}
+            return {p for p in inspect.signature(daqp.solve).parameters if p not in skip}
+        else:
+            return set()
+    except Exception:
+        return set()
+    return {a for a in dir(obj) if not a.startswith("_") and not callable(getattr(obj, a))}
+
+
+def valid_options(name: str) -> frozenset[str]:
+    """The option names ``solve(qp, method=name, **options)`` accepts for backend ``name``.
+
+    Parameters
+    ----------
+    name : str
+        A key of :data:`BACKENDS`.
+
+    Returns
+    -------
+    frozenset of str
+        The solver's settings (introspected, else :data:`_OPTIONS`) plus ``verbose``.
+    """
+    out = _valid_cache.get(name)
+    if out is None:
+        extra = {"verbose"} | ({"backend"} if name in ("piqp", "proxqp") else set())
+        out = frozenset(_introspect(name) | _OPTIONS.get(name, frozenset()) | extra)
+        _valid_cache[name] = out
+    return out
 
 
 def _default_options(name: str) -> dict:
@@ -60,7 +150,12 @@ def _default_options(name: str) -> dict:
 
 
 def make_backend(name: str) -> Callable[..., QPResult]:
-    """A solve function ``f(qp, warm_start=None, **options) -> QPResult`` for backend ``name``."""
+    """A solve function ``f(qp, warm_start=None, **options) -> QPResult`` for backend ``name``.
+
+    The backend's answer is never taken on trust: a "found" solution goes through
+    :func:`~controllers.qp.problem.certify` (polished on its active set and checked), anything else
+    through the phase-1 LP (infeasible or a numerical error).
+    """
     if name not in BACKENDS:
         raise SolverNotFound(f"unknown qpsolvers backend {name!r}; wrapped: {sorted(BACKENDS)}")
 
@@ -72,16 +167,15 @@ def make_backend(name: str) -> Callable[..., QPResult]:
                 f"QP backend {name!r} is not installed; install it with `pip install {BACKENDS[name]}` "
                 f"(or `pip install auvsim[qp]`). Installed backends: {available_backends()}"
             )
+        check_options(name, options, valid_options(name))
+        warm_start = check_warm_start(qp, warm_start, name)
+        t0 = time.perf_counter()
         keep = np.isfinite(qp.gamma)
         G = qp.M[keep]
         h = qp.gamma[keep]
         opts = _default_options(name)
         opts.update(options)
-        initvals = None
-        if isinstance(warm_start, QPResult):
-            initvals = warm_start.x
-        elif warm_start is not None:
-            initvals = np.asarray(warm_start, dtype=float)
+        initvals = warm_start.x if isinstance(warm_start, QPResult) else warm_start
         P = qp.E
         if name in _SPARSE:
             import scipy.sparse as sp
@@ -90,53 +184,20 @@ def make_backend(name: str) -> Callable[..., QPResult]:
             if G.shape[0]:
                 G = sp.csc_matrix(G)
         problem = qpsolvers.Problem(P, qp.F, G if G.shape[0] else None, h if G.shape[0] else None)
-        t0 = time.perf_counter()
+        lam = np.zeros(qp.m)
         try:
             sol = qpsolvers.solve_problem(problem, solver=name, initvals=initvals, **opts)
-        except Exception:  # backends raise many kinds of errors; report, never propagate NaN
-            return _failed(qp, name, time.perf_counter() - t0)
-        elapsed = time.perf_counter() - t0
+        except Exception:
+            return finish(qp, qp.fallback_x(), lam, Status.NUMERICAL_ERROR, 0, t0, name)
+        iters = int(getattr(sol, "extras", {}).get("iter", 0) or 0)
         if sol.x is None or not np.all(np.isfinite(sol.x)):
-            status = Status.INFEASIBLE if _is_infeasible(qp) else Status.NUMERICAL_ERROR
-            res = _failed(qp, name, elapsed)
-            res.status = status
-            return res
+            return finish(qp, qp.fallback_x(), lam, Status.NUMERICAL_ERROR, iters, t0, name)
         x = np.asarray(sol.x, dtype=float)
-        lam = np.zeros(qp.m)
         if sol.z is not None and G.shape[0]:
             lam[keep] = np.maximum(np.asarray(sol.z, dtype=float), 0.0)
-        pr, du, co = kkt_residuals(qp, x, lam)
-        scale = 1.0 + float(np.max(np.abs(qp.gamma[keep]), initial=0.0))
-        # dual and complementarity scaled by the size of the gradient terms: a backend's "solved"
-        # is not taken on trust (proxqp, piqp and clarabel claim optimal with x off by 1e-5 at times)
-        gscale = 1.0 + float(np.max(np.abs(qp.F))) + float(np.max(np.abs(qp.E @ x)))
-        if pr > _ACCEPT_TOL * scale:
-            status = Status.INFEASIBLE if _is_infeasible(qp) else Status.NUMERICAL_ERROR
-        elif du > _ACCEPT_TOL * gscale or co > _ACCEPT_TOL * gscale * scale:
-            status = Status.NUMERICAL_ERROR
-        else:
-            status = Status.OPTIMAL
-        active = np.flatnonzero(lam > 1e-12)
-        return QPResult(x, lam, status, getattr(sol, "extras", {}).get("iter", 0) or 0, elapsed, name, pr, du, co,
-                        active)
+        found = bool(getattr(sol, "found", True))
+        return finish(qp, x, lam, Status.OPTIMAL if found else Status.NUMERICAL_ERROR, iters, t0, name)
 
     solve.__name__ = f"solve_{name}"
-    solve.__doc__ = f"Solve a QP with qpsolvers' {name!r} backend."
+    solve.__doc__ = f"Solve a QP with qpsolvers' {name!r} backend (answer certified, options checked)."
     return solve
-
-
-def _failed(qp: QP, name: str, elapsed: float) -> QPResult:
-    x0 = qp.unconstrained()
-    return QPResult(x=np.where(np.isfinite(x0), x0, 0.0), lam=np.zeros(qp.m), status=Status.NUMERICAL_ERROR,
-                    solve_time=elapsed, method=name)
-
-
-def _is_infeasible(qp: QP) -> bool:
-    """Phase-1 LP on the finite rows: is {x : Mx ≤ γ} empty? (HiGHS, independent of the QP backend)."""
-    from controllers.qp.active_set import is_infeasible
-
-    keep = np.isfinite(qp.gamma)
-    G, h = qp.M[keep], qp.gamma[keep]
-    if G.shape[0] == 0:
-        return False
-    return is_infeasible(G, h, 1.0 + float(np.max(np.abs(h))))

@@ -18,14 +18,12 @@ import time
 import numpy as np
 
 from controllers.errors import SolverNotFound
-from controllers.qp.problem import QP, QPResult, Status, finish
+from controllers.qp.problem import QP, QPResult, Status, check_options, check_warm_start, finish
 
 __all__ = ["solve"]
 
 METHOD = "daqp_native"
 
-#: scaled KKT residual above which a result is never called optimal (the test-bank bound)
-ACCEPT_TOL = 1e-6
 _DAQP_INF = 1e30
 
 
@@ -50,13 +48,17 @@ def solve(qp: QP, warm_start: QPResult | np.ndarray | None = None, **options) ->
         import daqp
     except ImportError:  # pragma: no cover - daqp is a hard dependency
         raise SolverNotFound("daqp_native needs the daqp package: `pip install daqp`") from None
+    from controllers.qp.backends import valid_options
+
+    check_options(METHOD, options, valid_options("daqp"))
+    warm_start = check_warm_start(qp, warm_start, METHOD)
     t0 = time.perf_counter()
-    n, m = qp.n, qp.m
+    m = qp.m
     lam_full = np.zeros(m)
     none = np.zeros(0, dtype=int)
     gamma = qp.gamma
     if np.any(gamma == -np.inf):
-        return _result(qp, qp.unconstrained(), lam_full, Status.INFEASIBLE, 0, t0, none)
+        return _result(qp, qp.fallback_x(), lam_full, Status.INFEASIBLE, 0, t0, none)
     finite = gamma < np.inf
     all_rows = bool(finite.all())
     keep = None if all_rows else np.flatnonzero(finite)
@@ -79,9 +81,7 @@ def solve(qp: QP, warm_start: QPResult | np.ndarray | None = None, **options) ->
                 p = pos[act]
                 sense[p[p >= 0]] = 1
     elif warm_start is not None:
-        arr = np.asarray(warm_start, dtype=float).reshape(-1)
-        if arr.shape == (n,) and np.all(np.isfinite(arr)):
-            kwargs["primal_start"] = arr
+        kwargs["primal_start"] = warm_start
     x, _fval, exitflag, info = daqp.solve(qp.E, qp.F, A, bu, bl, sense, **kwargs)
     it = int(info.get("iterations", 0)) if isinstance(info, dict) else 0
     x = np.asarray(x, dtype=float)
@@ -94,9 +94,6 @@ def solve(qp: QP, warm_start: QPResult | np.ndarray | None = None, **options) ->
     else:
         status = Status.NUMERICAL_ERROR
     if status != Status.OPTIMAL or not np.all(np.isfinite(x)):
-        x0 = qp.unconstrained()
-        if not np.all(np.isfinite(x)):
-            x = x0
         return _result(qp, x, lam_full, status, it, t0, none)
     lam = np.maximum(np.asarray(info["lam"], dtype=float), 0.0)
     if all_rows:
@@ -110,4 +107,4 @@ def solve(qp: QP, warm_start: QPResult | np.ndarray | None = None, **options) ->
 
 def _result(qp: QP, x: np.ndarray, lam: np.ndarray, status: Status, it: int, t0: float,
             active: np.ndarray) -> QPResult:
-    return finish(qp, x, lam, status, it, t0, METHOD, active, ACCEPT_TOL)
+    return finish(qp, x, lam, status, it, t0, METHOD, active)

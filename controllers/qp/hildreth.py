@@ -21,10 +21,9 @@ from __future__ import annotations
 import time
 
 import numpy as np
-from scipy.linalg.lapack import dpotrf
 
 from controllers.errors import ProblemError
-from controllers.qp.problem import QP, QPResult, Status, finish
+from controllers.qp.problem import QP, QPResult, Status, check_warm_start, finish, kkt_residuals
 
 __all__ = ["solve"]
 
@@ -76,11 +75,9 @@ def solve(qp: QP, warm_start: QPResult | np.ndarray | None = None, *, max_sweeps
     t0 = time.perf_counter()
     if max_sweeps < 0:
         raise ProblemError(f"hildreth: max_sweeps must be >= 0, got {max_sweeps}")
-    n, m = qp.n, qp.m
-    L, info = dpotrf(qp.E, lower=1)
-    if info != 0:
-        raise ProblemError(f"hildreth: E ({n}x{n}) is not symmetric positive definite (Cholesky failed)")
-    L = np.tril(L)
+    m = qp.m
+    L = qp.cholesky(METHOD)
+    warm_start = check_warm_start(qp, warm_start, METHOD, size="m")
     Linv = np.linalg.inv(L)
     x0 = -(Linv.T @ (Linv @ qp.F))
     lam_full = np.zeros(m)
@@ -102,16 +99,9 @@ def solve(qp: QP, warm_start: QPResult | np.ndarray | None = None, *, max_sweeps
     mk = keep.size
 
     lam = np.zeros(mk)
-    if isinstance(warm_start, QPResult):
-        wl = warm_start.lam
-        if wl is not None and np.shape(wl) == (m,) and np.all(np.isfinite(wl)):
-            lam = np.maximum(np.asarray(wl, dtype=float)[keep], 0.0)
-    elif warm_start is not None:
-        wl = np.asarray(warm_start, dtype=float).reshape(-1)
-        if wl.shape != (m,):
-            raise ProblemError(f"hildreth: warm_start multipliers must have shape ({m},), got {wl.shape}")
-        if np.all(np.isfinite(wl)):
-            lam = np.maximum(wl[keep], 0.0)
+    if warm_start is not None:
+        wl = warm_start.lam if isinstance(warm_start, QPResult) else warm_start
+        lam = np.maximum(np.asarray(wl, dtype=float)[keep], 0.0)
     lam[zero] = 0.0
     rows = np.flatnonzero(~zero)
 
@@ -163,20 +153,15 @@ def solve(qp: QP, warm_start: QPResult | np.ndarray | None = None, *, max_sweeps
         return _result(qp, x0, lam_full, Status.NUMERICAL_ERROR, sweeps, t0)
     x = x0 - Linv.T @ (B.T @ lam)
     lam_full[keep] = lam
-    res = _result(qp, x, lam_full, Status.OPTIMAL, sweeps, t0)
-    if max(res.primal_residual, res.dual_residual, res.complementarity) <= accept_tol * scale:
+    pr, du, co = kkt_residuals(qp, x, lam_full)
+    done = False
+    if max(pr, du, co) <= accept_tol * scale:
         # x = x(λ) is the exact minimiser of the Lagrangian, so with x feasible the duality gap
-        # Σλᵢ(γᵢ − mᵢᵀx) bounds ½‖x − x*‖²_E; with 1/λ_min(E) ≤ ‖L⁻¹‖²_F this certifies x
+        # Σλᵢ(γᵢ − mᵢᵀx) bounds ½‖x − x*‖²_E; with 1/λ_min(E) ≤ ‖L⁻¹‖²_F this bounds the error of x
         gap = max(float(lam @ (h - G @ x)), 0.0)
         bound = float(np.sqrt(2.0 * gap)) * float(np.linalg.norm(Linv))
-        if bound <= x_tol * (1.0 + float(abs(x).max())):
-            return res
-    # not (yet) a KKT point: out of sweeps, numerically stuck, or an empty feasible set
-    from controllers.qp.active_set import is_infeasible
-
-    if is_infeasible(G, h, scale):
-        res.status = Status.INFEASIBLE
-    else:
-        res.status = Status.NUMERICAL_ERROR if converged else Status.MAX_ITERATIONS
-    res.solve_time = time.perf_counter() - t0
-    return res
+        done = bound <= x_tol * (1.0 + float(abs(x).max()))
+    # claimed optimal only when converged by these tests (and then certified by finish); otherwise out of
+    # sweeps or numerically stuck (finish's phase-1 LP tells an empty feasible set apart)
+    status = Status.OPTIMAL if done else Status.NUMERICAL_ERROR if converged else Status.MAX_ITERATIONS
+    return _result(qp, x, lam_full, status, sweeps, t0)

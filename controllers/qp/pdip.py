@@ -29,21 +29,19 @@ import numpy as np
 from scipy.linalg.lapack import dpotrf, dpotrs
 
 from controllers.errors import ProblemError
-from controllers.qp.problem import QP, QPResult, Status, finish
+from controllers.qp.problem import QP, QPResult, Status, check_warm_start, finish
 
 __all__ = ["solve"]
 
 METHOD = "pdip"
 
-#: scaled KKT residual above which a result is never called optimal (the test-bank bound)
-ACCEPT_TOL = 1e-6
 #: when polishing fails at ``tol`` the iteration goes on to ``tol·_REFINE`` and polishes again
 _REFINE = 1e-4
 
 
 def _result(qp: QP, x: np.ndarray, lam: np.ndarray, status: Status, it: int, t0: float,
             active: np.ndarray) -> QPResult:
-    return finish(qp, x, lam, status, it, t0, METHOD, active, ACCEPT_TOL)
+    return finish(qp, x, lam, status, it, t0, METHOD, active)
 
 
 def _max_step(v: np.ndarray, dv: np.ndarray) -> float:
@@ -86,11 +84,10 @@ def solve(qp: QP, warm_start: QPResult | np.ndarray | None = None, *, tol: float
     t0 = time.perf_counter()
     if not 0.0 < step_fraction < 1.0:
         raise ProblemError(f"pdip: step_fraction must be in (0, 1), got {step_fraction}")
-    n, m = qp.n, qp.m
+    m = qp.m
     E, F = qp.E, qp.F
-    Lc, info = dpotrf(E, lower=1)
-    if info != 0:
-        raise ProblemError(f"pdip: E ({n}x{n}) is not symmetric positive definite (Cholesky failed)")
+    Lc = qp.cholesky(METHOD)
+    warm_start = check_warm_start(qp, warm_start, METHOD)
     lam_full = np.zeros(m)
     no_active = np.zeros(0, dtype=int)
     x_unc = -dpotrs(Lc, F, lower=1)[0]
@@ -112,14 +109,9 @@ def solve(qp: QP, warm_start: QPResult | np.ndarray | None = None, *, tol: float
 
     x = x_unc
     if isinstance(warm_start, QPResult):
-        if np.shape(warm_start.x) == (n,) and np.all(np.isfinite(warm_start.x)):
-            x = np.asarray(warm_start.x, dtype=float).copy()
+        x = np.asarray(warm_start.x, dtype=float).copy()
     elif warm_start is not None:
-        arr = np.asarray(warm_start, dtype=float).reshape(-1)
-        if arr.shape != (n,):
-            raise ProblemError(f"pdip: warm_start array must have shape ({n},), got {arr.shape}")
-        if np.all(np.isfinite(arr)):
-            x = arr.copy()
+        x = warm_start.copy()
 
     scale_d = 1.0 + float(abs(F).max())
     scale_p = 1.0 + float(abs(h).max())
@@ -215,14 +207,9 @@ def solve(qp: QP, warm_start: QPResult | np.ndarray | None = None, *, tol: float
     if status != Status.OPTIMAL:
         if not np.all(np.isfinite(x)):
             x, lam = best[1], best[2]
-        from controllers.qp.active_set import is_infeasible
-
-        if is_infeasible(G, h, scale_p):
-            status = Status.INFEASIBLE
-        elif status == Status.INFEASIBLE:
-            status = Status.NUMERICAL_ERROR
         if status == Status.INFEASIBLE:
-            return _result(qp, x, lam_full, status, it, t0, no_active)
+            # λ diverging only suggests infeasibility: finish's phase-1 LP decides
+            status = Status.NUMERICAL_ERROR
     act = lam > t
     if polished is not None:
         x, lam = polished

@@ -1,23 +1,70 @@
-"""The QP the controllers solve and the result every method returns.
+"""The QP the controllers solve, the result every method returns, and its certificate.
 
 The problem is (3.6) of the thesis::
 
     minimise   ½ ηᵀ E η + ηᵀ F
     subject to M η ≤ γ
 
-with E symmetric positive definite (E = 2Ω, Ω ⊇ R̄ > 0).
+with E symmetric positive definite (E = 2Ω, Ω ⊇ R̄ > 0). :class:`QP` checks its data
+once (shapes, finite entries, E symmetric and positive semidefinite); :func:`certify`
+is the one test every method's "optimal" has to pass (:func:`finish` applies it).
 """
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 from enum import StrEnum
 
 import numpy as np
+from scipy.linalg import solve_triangular
+from scipy.linalg.lapack import dpotrf, dpotrs
 
 from controllers.errors import ProblemError
 
-__all__ = ["QP", "QPResult", "Status", "finish", "kkt_residuals"]
+__all__ = [
+    "CERT_TOL",
+    "PD_TOL",
+    "PSD_TOL",
+    "QP",
+    "SYM_TOL",
+    "QPResult",
+    "Status",
+    "certify",
+    "check_options",
+    "check_warm_start",
+    "finish",
+    "kkt_residuals",
+]
+
+#: symmetry of E: max|E − Eᵀ| ≤ SYM_TOL·max|E|. A Hessian assembled in floating point (ΦᵀQΦ + R̄)
+#: is symmetric to ~1e-16 relative; a larger asymmetry is a different matrix to the methods that read
+#: one triangle (Cholesky) and those that use all of E, so their answers would disagree.
+SYM_TOL = 1e-10
+#: E positive semidefinite: λ_min(E) ≥ −PSD_TOL·max|λ(E)| (eigvalsh is accurate to ~n·eps·‖E‖)
+PSD_TOL = 1e-10
+#: E positive definite (what the in-house methods need): λ_min(E) > PD_TOL·max|λ(E)| and a Cholesky
+#: factor exists; below that E is numerically singular (condition number above 1e13)
+PD_TOL = 1e-13
+#: certificate: KKT residuals of the polished point ≤ CERT_TOL·(1 + max(|F|, |γ|, |Ex|)). The polished
+#: point solves the EQP on its active set exactly up to rounding, so its residuals are ~1e-14; 1e-9 leaves
+#: room for ill-conditioning and keeps x far inside the 1e-6 of the method contract.
+CERT_TOL = 1e-9
+#: certificate: a multiplier below −CERT_NEG_TOL·(1 + max λ) is negative (the row leaves the active set);
+#: above it it is rounding and is set to 0
+CERT_NEG_TOL = 1e-9
+#: near-active rows taken as candidates for the active set: slack ≥ −tol·(1 + max|γ|), tried in turn
+#: (tight for exact solvers, loose for interior-point answers whose x is off by up to ~1e-4)
+CERT_SLACK_TOLS = (1e-9, 1e-6, 1e-4)
+#: a multiplier above this (relative to 1 + max λ) marks its row as a candidate whatever its slack
+CERT_LAM_TOL = 1e-7
+#: a row whose largest entry is below this (relative to the largest row) is treated as 0ᵀx ≤ γ
+ZERO_ROW_TOL = 1e-14
+
+#: validation results of recently seen Hessians, keyed by their bytes (a controller builds a QP
+#: every sample with the same E; re-checking it would cost an eigendecomposition each time)
+_E_CACHE: dict[tuple[tuple[int, ...], bytes], _EInfo] = {}
+_E_CACHE_SIZE = 8
 
 
 class Status(StrEnum):
@@ -29,20 +76,85 @@ class Status(StrEnum):
     NUMERICAL_ERROR = "numerical_error"
 
 
+class _EInfo:
+    """What the checks of one E found: exact symmetry, its eigenvalue range, its Cholesky factor.
+
+    Nothing here refers to the caller's array, so a cache hit stays right if that array is later changed.
+    """
+
+    __slots__ = ("chol", "eig_max", "eig_min", "symmetric")
+
+    def __init__(self, symmetric: bool, eig_min: float, eig_max: float, chol: np.ndarray | None) -> None:
+        self.symmetric = symmetric
+        self.eig_min = eig_min
+        self.eig_max = eig_max
+        self.chol = chol
+
+
+def _check_E(E: np.ndarray) -> _EInfo:
+    """Square, finite, symmetric to SYM_TOL, PSD to PSD_TOL (cached by content)."""
+    if E.ndim != 2 or E.shape[0] != E.shape[1]:
+        raise ProblemError(f"QP: E must be a square matrix, got shape {E.shape}")
+    key = (E.shape, E.tobytes())
+    info = _E_CACHE.get(key)
+    if info is not None:
+        return info
+    if not np.all(np.isfinite(E)):
+        raise ProblemError("QP: E has non-finite entries")
+    n = E.shape[0]
+    emax = float(np.abs(E).max(initial=0.0))
+    asym = float(np.abs(E - E.T).max(initial=0.0))
+    if asym > SYM_TOL * emax:
+        raise ProblemError(f"QP: E must be symmetric; max|E − Eᵀ| = {asym:.3g} exceeds "
+                           f"{SYM_TOL:g}·max|E| = {SYM_TOL * emax:.3g}")
+    Es = E if asym == 0.0 else 0.5 * (E + E.T)
+    if n == 0:
+        info = _EInfo(True, 0.0, 0.0, np.zeros((0, 0)))
+    else:
+        eig = np.linalg.eigvalsh(Es)
+        lo, hi = float(eig[0]), float(np.abs(eig).max())
+        if lo < -PSD_TOL * hi:
+            raise ProblemError(f"QP: E must be positive semidefinite; its smallest eigenvalue is {lo:.3g} "
+                               f"(largest |eigenvalue| {hi:.3g})")
+        chol = None
+        if lo > PD_TOL * hi:
+            c, fail = dpotrf(Es, lower=1)
+            if fail == 0:
+                chol = np.tril(c)
+        info = _EInfo(asym == 0.0, lo, hi, chol)
+    if len(_E_CACHE) >= _E_CACHE_SIZE:
+        del _E_CACHE[next(iter(_E_CACHE))]
+    _E_CACHE[key] = info
+    return info
+
+
+def _as_float(name: str, a: object) -> np.ndarray:
+    try:
+        return np.asarray(a, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ProblemError(f"QP: {name} must be a real numeric array ({exc})") from None
+
+
 @dataclass(frozen=True)
 class QP:
-    """A strictly convex inequality-constrained QP.
+    """A convex inequality-constrained QP, checked on construction.
 
     Parameters
     ----------
     E : array_like, shape (n, n)
-        Hessian, symmetric positive definite.
+        Hessian: symmetric (to :data:`SYM_TOL`, relative to max|E|) and positive semidefinite (to
+        :data:`PSD_TOL`). The in-house methods also need it positive definite and say so.
     F : array_like, shape (n,)
-        Linear term.
+        Linear term, finite.
     M : array_like, shape (m, n), optional
-        Constraint matrix; ``None`` or zero rows for an unconstrained problem.
+        Constraint matrix, finite; ``None`` or zero rows for an unconstrained problem.
     gamma : array_like, shape (m,), optional
-        Constraint right-hand side.
+        Constraint right-hand side; +inf marks an absent row, NaN is refused.
+
+    Raises
+    ------
+    ProblemError
+        Any of the above does not hold.
     """
 
     E: np.ndarray
@@ -51,30 +163,31 @@ class QP:
     gamma: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     def __post_init__(self) -> None:
-        E = np.asarray(self.E, dtype=float)
-        F = np.asarray(self.F, dtype=float).reshape(-1)
-        if E.ndim != 2 or E.shape[0] != E.shape[1]:
-            raise ProblemError(f"QP: E must be a square matrix, got shape {E.shape}")
+        E = _as_float("E", self.E)
+        info = _check_E(E)
+        if not info.symmetric:
+            E = 0.5 * (E + E.T)
         n = E.shape[0]
+        F = _as_float("F", self.F).reshape(-1)
         if F.shape != (n,):
             raise ProblemError(f"QP: F must have shape ({n},) to match E {E.shape}, got {F.shape}")
-        M = np.asarray(self.M if self.M is not None else np.zeros((0, n)), dtype=float)
-        gamma = np.asarray(self.gamma if self.gamma is not None else np.zeros(0), dtype=float).reshape(-1)
+        M = _as_float("M", self.M if self.M is not None else np.zeros((0, n)))
+        gamma = _as_float("gamma", self.gamma if self.gamma is not None else np.zeros(0)).reshape(-1)
         if M.size == 0:
             M = np.zeros((0, n))
         if M.ndim != 2 or M.shape[1] != n:
             raise ProblemError(f"QP: M must have shape (m, {n}), got {M.shape}")
         if gamma.shape != (M.shape[0],):
             raise ProblemError(f"QP: gamma must have shape ({M.shape[0]},) to match M {M.shape}, got {gamma.shape}")
-        for name, a in (("E", E), ("F", F), ("M", M)):
-            if not np.all(np.isfinite(a)):
-                raise ProblemError(f"QP: {name} has non-finite entries")
-        if np.any(np.isnan(gamma)):
+        if not (np.isfinite(F).all() and np.isfinite(M).all()):
+            raise ProblemError(f"QP: {'F' if not np.isfinite(F).all() else 'M'} has non-finite entries")
+        if np.isnan(gamma).any():
             raise ProblemError("QP: gamma has NaN entries (use +inf for an absent upper limit)")
         object.__setattr__(self, "E", E)
         object.__setattr__(self, "F", F)
         object.__setattr__(self, "M", M)
         object.__setattr__(self, "gamma", gamma)
+        object.__setattr__(self, "_info", info)
 
     @property
     def n(self) -> int:
@@ -86,13 +199,49 @@ class QP:
         """Number of inequality constraints."""
         return self.M.shape[0]
 
+    @property
+    def positive_definite(self) -> bool:
+        """True when E is numerically positive definite (:data:`PD_TOL`)."""
+        return self._info.chol is not None
+
+    @property
+    def eig_min(self) -> float:
+        """Smallest eigenvalue of E."""
+        return self._info.eig_min
+
+    def cholesky(self, method: str = "QP") -> np.ndarray:
+        """Lower Cholesky factor L of E = LLᵀ (cached with the checks of E).
+
+        Parameters
+        ----------
+        method : str
+            Named in the error.
+
+        Raises
+        ------
+        ProblemError
+            E is singular (positive semidefinite only).
+        """
+        L = self._info.chol
+        if L is None:
+            raise ProblemError(f"{method}: E ({self.n}x{self.n}) is singular (smallest eigenvalue "
+                               f"{self.eig_min:.3g}); {method} needs a positive definite E")
+        return L
+
     def objective(self, x: np.ndarray) -> float:
         """½ xᵀEx + xᵀF."""
         return float(0.5 * x @ self.E @ x + x @ self.F)
 
     def unconstrained(self) -> np.ndarray:
-        """The unconstrained minimiser −E⁻¹F."""
-        return -np.linalg.solve(self.E, self.F)
+        """The unconstrained minimiser −E⁻¹F (:class:`ProblemError` when E is singular)."""
+        L = self.cholesky("the unconstrained minimiser")
+        return -dpotrs(L, self.F, lower=1)[0]
+
+    def fallback_x(self) -> np.ndarray:
+        """A finite x to report with a failure: −E⁻¹F, or its least-squares version when E is singular."""
+        if self.positive_definite:
+            return self.unconstrained()
+        return -np.linalg.lstsq(self.E, self.F, rcond=None)[0]
 
 
 @dataclass
@@ -162,36 +311,287 @@ def kkt_residuals(qp: QP, x: np.ndarray, lam: np.ndarray) -> tuple[float, float,
     return primal, dual, comp
 
 
+def _scale(qp: QP, x: np.ndarray) -> float:
+    """1 + max(|F|, |γ| (finite rows), |Ex|): the size of the terms the KKT residuals compare."""
+    fin = qp.gamma[np.isfinite(qp.gamma)]
+    return 1.0 + max(float(np.abs(qp.F).max(initial=0.0)), float(np.abs(fin).max(initial=0.0)),
+                     float(np.abs(qp.E @ x).max(initial=0.0)))
+
+
+def _independent(U: np.ndarray, order: list[int], dim: int) -> list[int]:
+    """The entries of ``order`` whose (normalised) row of U is not in the span of the earlier ones."""
+    keep: list[int] = []
+    Q = np.zeros((U.shape[1], 0))
+    for i in order:
+        u = U[i] / max(float(np.linalg.norm(U[i])), 1e-300)
+        v = u - Q @ (Q.T @ u)
+        v = v - Q @ (Q.T @ v)  # re-orthogonalise
+        nv = float(np.linalg.norm(v))
+        if nv > 1e-9:
+            keep.append(i)
+            Q = np.column_stack([Q, v / nv])
+            if len(keep) == dim:
+                break
+    return keep
+
+
+def _eqp(qp: QP, G: np.ndarray, h: np.ndarray, A: list[int]) -> tuple[np.ndarray, np.ndarray] | None:
+    """x, λ_A of the equality QP on rows A: Ex + F + G_Aᵀλ_A = 0, G_A x = h_A (None if not solvable)."""
+    L = qp._info.chol
+    n = qp.n
+    if L is not None:
+        # z = Lᵀx: min ½‖z‖² + fᵀz s.t. B z = h_A with B = G_A L⁻ᵀ; Bᵀ = QR gives λ without squaring cond(B)
+        f = solve_triangular(L, qp.F, lower=True)
+        if not A:
+            return -solve_triangular(L.T, f, lower=False), np.zeros(0)
+        Bt = solve_triangular(L, G[A].T, lower=True)
+        Q, R = np.linalg.qr(Bt)
+        if float(np.abs(np.diag(R)).min()) <= 1e-12 * float(np.abs(np.diag(R)).max()):
+            return None
+        rhs = -(Q.T @ f) - solve_triangular(R.T, h[A], lower=True)
+        lamA = solve_triangular(R, rhs, lower=False)
+        z = -f - Bt @ lamA
+        x = solve_triangular(L.T, z, lower=False)
+    else:
+        # E only semidefinite (backends may solve such a QP): the full KKT system, least squares
+        k = len(A)
+        K = np.zeros((n + k, n + k))
+        K[:n, :n] = qp.E
+        K[:n, n:] = G[A].T
+        K[n:, :n] = G[A]
+        rhs = np.concatenate([-qp.F, h[A]])
+        sol = np.linalg.lstsq(K, rhs, rcond=None)[0]
+        if float(np.abs(K @ sol - rhs).max()) > CERT_TOL * (1.0 + float(np.abs(rhs).max(initial=0.0))):
+            return None
+        x, lamA = sol[:n], sol[n:]
+    if not (np.all(np.isfinite(x)) and np.all(np.isfinite(lamA))):
+        return None
+    return x, lamA
+
+
+def certify(qp: QP, x: np.ndarray, lam: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """Polish a claimed optimum on its active set and check it; ``None`` when it cannot be certified.
+
+    The active set is read off the answer (rows with multiplier > :data:`CERT_LAM_TOL` or slack ≥
+    −tol for each tol of :data:`CERT_SLACK_TOLS` in turn), reduced to linearly independent rows
+    (largest multipliers first, then the rows nearest to active), and the equality QP on it is solved
+    exactly: Ex + F + M_Aᵀλ_A = 0, M_A x = γ_A. A negative λ_A removes its row, a violated row is
+    added, and the EQP is solved again (a few times). The polished point is accepted only when it is
+    primal feasible, λ ≥ 0 and every KKT residual is ≤ :data:`CERT_TOL`·(1 + max(|F|, |γ|, |Ex|));
+    it is then the minimiser up to rounding (KKT conditions are sufficient for a convex QP).
+
+    Parameters
+    ----------
+    qp : QP
+    x : ndarray, shape (n,)
+        The method's claimed optimum.
+    lam : ndarray, shape (m,)
+        Its multipliers (may be rough or zero; they only order the candidate rows).
+
+    Returns
+    -------
+    (x, lam, active) or None
+        The polished x (n,), multipliers (m,) with zeros off the active set, and the active rows.
+    """
+    x = np.asarray(x, dtype=float)
+    lam = np.asarray(lam, dtype=float)
+    if not (np.all(np.isfinite(x)) and x.shape == (qp.n,)):
+        return None
+    m = qp.m
+    gamma = qp.gamma
+    if m == 0:
+        out = _eqp(qp, np.zeros((0, qp.n)), np.zeros(0), [])
+        if out is None:
+            return None
+        xs = out[0]
+        _, du, _ = kkt_residuals(qp, xs, np.zeros(0))
+        return (xs, np.zeros(0), np.zeros(0, dtype=int)) if du <= CERT_TOL * _scale(qp, xs) else None
+    if np.any(gamma == -np.inf):
+        return None
+    rn = np.abs(qp.M).max(axis=1)
+    zero = rn <= ZERO_ROW_TOL * max(1.0, float(rn.max()))
+    finite = np.isfinite(gamma)
+    pscale = 1.0 + float(np.abs(gamma[finite]).max(initial=0.0))
+    if np.any(zero & finite & (gamma < -CERT_TOL * pscale)):
+        return None  # 0ᵀx ≤ γ < 0: nothing is feasible
+    rows = np.flatnonzero(finite & ~zero)
+    G, h = qp.M[rows], gamma[rows]
+    lam_r = np.where(np.isfinite(lam[rows]), np.maximum(lam[rows], 0.0), 0.0) if lam.shape == (m,) \
+        else np.zeros(rows.size)
+    s = G @ x - h
+    lmax = float(lam_r.max(initial=0.0))
+    strong = lam_r > CERT_LAM_TOL * (1.0 + lmax)
+    tried: set[tuple[int, ...]] = set()
+    for stol in CERT_SLACK_TOLS:
+        near = ~strong & (s >= -stol * pscale)
+        order = [int(i) for i in np.flatnonzero(strong)[np.argsort(-lam_r[strong], kind="stable")]]
+        order += [int(i) for i in np.flatnonzero(near)[np.argsort(-s[near], kind="stable")]]
+        A = _independent(G, order, qp.n)
+        if tuple(A) in tried:
+            continue
+        tried.add(tuple(A))
+        out = _polish_on(qp, G, h, A, pscale)
+        if out is not None:
+            xs, lamA, A = out
+            lam_full = np.zeros(m)
+            lam_full[rows[A]] = lamA
+            pr, du, co = kkt_residuals(qp, xs, lam_full)
+            if max(pr, du, co) <= CERT_TOL * _scale(qp, xs):
+                return xs, lam_full, np.sort(rows[A])
+    return None
+
+
+def _polish_on(qp: QP, G: np.ndarray, h: np.ndarray, A: list[int], pscale: float
+               ) -> tuple[np.ndarray, np.ndarray, list[int]] | None:
+    """EQP on A, repaired at most n + |A| + 2 times; (x, λ_C, C) or None.
+
+    A violated row is added to A. When λ_A has a negative entry, the multipliers are first sought by NNLS
+    over every row active at the EQP point (with more active rows than variables — LICQ failing — λ is
+    not unique and an independent subset may need a negative one); failing that, the most negative row
+    leaves A.
+    """
+    from scipy.optimize import nnls
+
+    A = list(A)
+    for _ in range(qp.n + len(A) + 2):
+        out = _eqp(qp, G, h, A)
+        if out is None:
+            return None
+        xs, lamA = out
+        viol = G @ xs - h
+        k = int(viol.argmax()) if viol.size else -1
+        if k >= 0 and viol[k] > CERT_TOL * pscale:
+            if k in A:
+                return None
+            A2 = _independent(G, [*A, k], qp.n)
+            if k not in A2:
+                return None  # the violated row is dependent on the active ones: not this set
+            A = A2
+            continue
+        if lamA.size:
+            j = int(lamA.argmin())
+            if lamA[j] < -CERT_NEG_TOL * (1.0 + float(np.abs(lamA).max())):
+                C = [int(i) for i in np.flatnonzero(viol >= -CERT_TOL * pscale)]
+                g = qp.E @ xs + qp.F
+                lamC, rnorm = nnls(G[C].T, -g)
+                if rnorm <= CERT_TOL * (1.0 + float(np.abs(g).max())):
+                    return xs, lamC, C
+                del A[j]
+                continue
+        return xs, np.maximum(lamA, 0.0), A
+    return None
+
+
 def finish(qp: QP, x: np.ndarray, lam: np.ndarray, status: Status, iterations: int, t0: float, method: str,
-           active: np.ndarray | None = None, accept_tol: float | None = None) -> QPResult:
-    """The common end of every in-house method: a finite x, KKT residuals, and no unearned "optimal".
+           active: np.ndarray | None = None) -> QPResult:
+    """The common end of every method: a finite x, a certified "optimal" or an honest failure.
 
     Parameters
     ----------
     x, lam : ndarray, shapes (n,), (m,)
-        The method's answer; a non-finite x becomes the unconstrained optimum with status
-        ``numerical_error`` and zero multipliers.
+        The method's answer; a non-finite x becomes :meth:`QP.fallback_x` with zero multipliers and the
+        status ``numerical_error`` (unless the method found the problem infeasible).
+    status : Status
+        What the method claims. ``"optimal"`` is kept only when :func:`certify` accepts the answer
+        (x and λ are then the polished ones); otherwise, as for any other non-infeasible status, a
+        phase-1 LP decides between ``"infeasible"`` and the failure (``"numerical_error"`` for a
+        refused optimum, the method's own status otherwise).
+    iterations : int
     t0 : float
         ``time.perf_counter()`` at the start of the solve.
+    method : str
     active : ndarray of int, optional
-        Working set to report (default: rows with λ > 0).
-    accept_tol : float, optional
-        When given, an "optimal" whose largest KKT residual exceeds accept_tol·(1 + max(|F|, |γ|))
-        is reported as ``numerical_error``.
-    """
-    import time
+        Working set to report for a non-optimal answer (default: rows with λ > 0).
 
-    if not np.all(np.isfinite(x)):
-        x = qp.unconstrained()
+    Returns
+    -------
+    QPResult
+    """
+    x = np.asarray(x, dtype=float)
+    lam = np.asarray(lam, dtype=float)
+    if x.shape != (qp.n,) or not np.all(np.isfinite(x)):
+        x = qp.fallback_x()
         lam = np.zeros(qp.m)
-        status = Status.NUMERICAL_ERROR
-    lam = np.where(np.isfinite(lam), lam, 0.0)
-    pr, du, co = kkt_residuals(qp, x, lam)
-    if accept_tol is not None and status == Status.OPTIMAL:
-        fin = qp.gamma[np.isfinite(qp.gamma)]
-        scale = 1.0 + max(float(abs(qp.F).max()), float(abs(fin).max()) if fin.size else 0.0)
-        if max(pr, du, co) > accept_tol * scale:
+        if status != Status.INFEASIBLE:
             status = Status.NUMERICAL_ERROR
+    lam = np.where(np.isfinite(lam), lam, 0.0) if lam.shape == (qp.m,) else np.zeros(qp.m)
+    if status == Status.OPTIMAL:
+        cert = certify(qp, x, lam)
+        if cert is not None:
+            x, lam, active = cert
+        else:
+            status = Status.NUMERICAL_ERROR
+    if status not in (Status.OPTIMAL, Status.INFEASIBLE) and _proved_infeasible(qp):
+        status = Status.INFEASIBLE
+    pr, du, co = kkt_residuals(qp, x, lam)
     if active is None:
         active = np.flatnonzero(lam > 0.0)
-    return QPResult(x, lam, status, iterations, time.perf_counter() - t0, method, pr, du, co, active)
+    return QPResult(x, lam, status, iterations, time.perf_counter() - t0, method, pr, du, co,
+                    np.asarray(active, dtype=int))
+
+
+def _proved_infeasible(qp: QP) -> bool:
+    """Phase-1 LP on the finite rows (HiGHS, independent of the method): is {x : Mx ≤ γ} empty?"""
+    from controllers.qp.active_set import is_infeasible
+
+    if np.any(qp.gamma == -np.inf):
+        return True
+    keep = np.isfinite(qp.gamma)
+    G, h = qp.M[keep], qp.gamma[keep]
+    if G.shape[0] == 0:
+        return False
+    return is_infeasible(G, h, 1.0 + float(np.max(np.abs(h))))
+
+
+def check_warm_start(qp: QP, warm_start: object, method: str, size: str = "n") -> QPResult | np.ndarray | None:
+    """Validate a warm start; :class:`ProblemError` naming ``warm_start`` when it is malformed.
+
+    Parameters
+    ----------
+    qp : QP
+    warm_start : QPResult, array_like or None
+        A previous result (x of shape (n,), lam of shape (m,), active row indices, all finite) or an
+        array.
+    method : str
+        Named in the error.
+    size : {"n", "m"}
+        Length of an array warm start: a primal guess (n) or multipliers (m).
+
+    Returns
+    -------
+    QPResult, ndarray or None
+        The warm start, an array as a float vector.
+    """
+    if warm_start is None:
+        return None
+    n, m = qp.n, qp.m
+    if isinstance(warm_start, QPResult):
+        for name, val, shape in (("x", warm_start.x, (n,)), ("lam", warm_start.lam, (m,))):
+            arr = np.asarray(val) if val is not None else None
+            if arr is None or arr.shape != shape or arr.dtype.kind not in "fiu" or not np.all(np.isfinite(arr)):
+                raise ProblemError(f"{method}: warm_start.{name} must be a finite array of shape {shape}, got "
+                                   f"{'None' if arr is None else f'shape {arr.shape}, dtype {arr.dtype}'}")
+        act = np.asarray(warm_start.active if warm_start.active is not None else np.zeros(0, dtype=int))
+        if act.ndim != 1 or (act.size and (act.dtype.kind not in "iu" or act.min() < 0 or act.max() >= m)):
+            raise ProblemError(f"{method}: warm_start.active must be integer row indices in [0, {m}), got {act!r}")
+        return warm_start
+    if isinstance(warm_start, str | bytes | dict | set) or not hasattr(warm_start, "__len__"):
+        raise ProblemError(f"{method}: warm_start must be a QPResult or an array, got {type(warm_start).__name__}")
+    try:
+        arr = np.asarray(warm_start, dtype=float)
+    except (TypeError, ValueError):
+        raise ProblemError(f"{method}: warm_start must be a QPResult or a numeric array") from None
+    want = n if size == "n" else m
+    if arr.ndim != 1 or arr.shape != (want,):
+        raise ProblemError(f"{method}: warm_start array must have shape ({want},), got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ProblemError(f"{method}: warm_start array has non-finite entries")
+    return arr
+
+
+def check_options(method: str, options: dict, valid: frozenset[str] | set[str]) -> None:
+    """:class:`ProblemError` naming the unknown option(s) of ``method`` and listing the valid ones."""
+    bad = sorted(set(options) - set(valid))
+    if bad:
+        raise ProblemError(f"{method}: unknown option{'s' if len(bad) > 1 else ''} {', '.join(map(repr, bad))}; "
+                           f"valid options: {', '.join(sorted(valid)) or '(none)'}")

@@ -33,12 +33,12 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg.lapack import dpotrf, dpotrs
+from scipy.linalg.lapack import dpotrs
 from scipy.optimize import nnls
 
 from controllers.errors import ProblemError
 from controllers.qp.pdip import polish as polish_eqp
-from controllers.qp.problem import QP, QPResult, Status, finish
+from controllers.qp.problem import QP, QPResult, Status, check_warm_start, finish, kkt_residuals
 
 __all__ = ["RAlgResult", "r_algorithm", "solve"]
 
@@ -215,9 +215,8 @@ def solve(qp: QP, warm_start: QPResult | np.ndarray | None = None, *, alpha: flo
     t0 = time.perf_counter()
     n, m = qp.n, qp.m
     E, F = qp.E, qp.F
-    Lc, info = dpotrf(E, lower=1)
-    if info != 0:
-        raise ProblemError(f"shor: E ({n}x{n}) is not symmetric positive definite (Cholesky failed)")
+    Lc = qp.cholesky(METHOD)
+    warm_start = check_warm_start(qp, warm_start, METHOD)
     x_unc = -dpotrs(Lc, F, lower=1)[0]
     lam_full = np.zeros(m)
     none = np.zeros(0, dtype=int)
@@ -233,16 +232,10 @@ def solve(qp: QP, warm_start: QPResult | np.ndarray | None = None, *, alpha: flo
     x = x_unc
     lam_hint = 0.0
     if isinstance(warm_start, QPResult):
-        if np.shape(warm_start.x) == (n,) and np.all(np.isfinite(warm_start.x)):
-            x = np.asarray(warm_start.x, dtype=float).copy()
-        if np.shape(warm_start.lam) == (m,) and np.all(np.isfinite(warm_start.lam)):
-            lam_hint = float(np.max(warm_start.lam[keep], initial=0.0))
+        x = np.asarray(warm_start.x, dtype=float).copy()
+        lam_hint = float(np.max(warm_start.lam[keep], initial=0.0))
     elif warm_start is not None:
-        arr = np.asarray(warm_start, dtype=float).reshape(-1)
-        if arr.shape != (n,):
-            raise ProblemError(f"shor: warm_start array must have shape ({n},), got {arr.shape}")
-        if np.all(np.isfinite(arr)):
-            x = arr.copy()
+        x = warm_start.copy()
 
     # penalty estimate: multipliers holding the violated rows of the unconstrained optimum active
     viol = G @ x_unc - h
@@ -288,14 +281,8 @@ def solve(qp: QP, warm_start: QPResult | np.ndarray | None = None, *, alpha: flo
             x, lam = pol
     lam_full[keep] = lam
     active = keep[lam > 0.0]
-    res = _result(qp, x, lam_full, Status.OPTIMAL, total_it, t0, active)
-    if max(res.primal_residual, res.dual_residual, res.complementarity) <= accept_tol * fin_scale:
-        return res
-    from controllers.qp.active_set import is_infeasible
-
-    if is_infeasible(G, h, hscale):
-        res.status = Status.INFEASIBLE
-    else:
-        res.status = Status.NUMERICAL_ERROR if converged else Status.MAX_ITERATIONS
-    res.solve_time = time.perf_counter() - t0
-    return res
+    # claimed optimal only when the (polished) point passes this test; finish certifies the claim and
+    # lets a phase-1 LP tell an empty feasible set from a non-converged run
+    ok = max(kkt_residuals(qp, x, lam_full)) <= accept_tol * fin_scale
+    status = Status.OPTIMAL if ok else Status.NUMERICAL_ERROR if converged else Status.MAX_ITERATIONS
+    return _result(qp, x, lam_full, status, total_it, t0, active)
