@@ -252,6 +252,12 @@ def cmd_validate(args) -> int:
 
 
 def cmd_sweep(args) -> int:
+    """``auvsim sweep``: one table row (or JSON run) per grid point.
+
+    Every row has a ``status``: ``ok``, ``stopped`` (stopped early: shown as "stopped at t = … s:
+    reason", no numbers; in JSON ``partial_metrics`` instead of the metrics) or ``error`` (could not be
+    built). Exit 0 when every run finished, 3 when any stopped or errored.
+    """
     from auvsim.sweep import parse_vary, run_sweep
 
     if args.plot:
@@ -266,28 +272,49 @@ def cmd_sweep(args) -> int:
         vary = scenario_sweep(args.scenario)
     rows = run_sweep(args.scenario, vary, workers=args.workers, record_dir=args.record_dir,
                      base=args.set or [])
-    rows_ok = [r for r in rows if r.get("metrics") is not None]
+    rows_ok = [r for r in rows if r["status"] == "ok"]
+    rc = 0 if len(rows_ok) == len(rows) else 3
     if args.plot:
-        from auvsim.plotting import plot_sweep
+        drawn = [r for r in rows if r["status"] != "error" and r["samples"] > 0]
+        if drawn:
+            from auvsim.plotting import plot_sweep
 
-        plot_sweep([r["trajectory"] for r in rows_ok], [r["label"] for r in rows_ok], args.plot,
-                   title=args.scenario)
+            plot_sweep([r["trajectory"] for r in drawn], [r["label"] for r in drawn], args.plot,
+                       title=args.scenario,
+                       stopped=[None if r["status"] == "ok" else (r["stopped_at"] or 0.0) for r in drawn])
+        else:
+            print(f"auvsim sweep: no run to draw, {args.plot} not written", file=sys.stderr)
     if args.json:
-        _print_json({"scenario": args.scenario,
-                     "runs": [{"overrides": r["overrides"], "label": r["label"], "error": r.get("error"),
-                               **(r["metrics"] or {})} for r in rows]})
-        return 0 if len(rows_ok) == len(rows) else 3
+        runs = []
+        for r in rows:
+            run = {"overrides": r["overrides"], "label": r["label"], "status": r["status"],
+                   "stop_reason": r["stop_reason"], "error": r.get("error"), "stopped_at": r["stopped_at"],
+                   "samples": r["samples"]}
+            if r["status"] == "ok":
+                run.update(r["metrics"])  # outputs, constraints, qp, ... at the top level, as before
+            else:
+                run["partial_metrics"] = r["partial_metrics"]
+            runs.append(run)
+        _print_json({"scenario": args.scenario, "runs": runs})
+        return rc
     q = len(rows_ok[0]["metrics"]["outputs"]) if rows_ok else 0
     head = f"{'run':<28}" + "".join(f"{'rise y' + str(i + 1):>10}{'IAE y' + str(i + 1):>10}" for i in range(q))
     print(head)
     print("-" * len(head))
     for r in rows:
-        if r.get("metrics") is None:
-            print(f"{r['label'][:27]:<28}  failed: {r.get('error')}")
+        if r["status"] == "stopped":
+            when = "?" if r["stopped_at"] is None else f"{r['stopped_at']:.4g}"
+            print(f"{r['label'][:27]:<28}  stopped at t = {when} s: {r['stop_reason']}")
+            continue
+        if r["status"] != "ok":
+            print(f"{r['label'][:27]:<28}  error: {r.get('error')}")
             continue
         cells = "".join(f"{_fmt(o['rise_time']):>10}{_fmt(o['iae']):>10}" for o in r["metrics"]["outputs"])
         print(f"{r['label'][:27]:<28}{cells}")
-    return 0 if len(rows_ok) == len(rows) else 3
+    if rc:
+        bad = len(rows) - len(rows_ok)
+        print(f"auvsim sweep: {bad} of {len(rows)} runs did not finish (exit 3)", file=sys.stderr)
+    return rc
 
 
 def build_parser() -> argparse.ArgumentParser:

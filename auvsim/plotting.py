@@ -167,7 +167,8 @@ def plot_trajectory(traj: Trajectory, path: str | Path, *, title: str | None = N
 
 
 def plot_sweep(
-    trajs: Sequence[Trajectory], labels: Sequence[str], path: str | Path, *, title: str | None = None
+    trajs: Sequence[Trajectory], labels: Sequence[str], path: str | Path, *, title: str | None = None,
+    stopped: Sequence[float | None] | None = None,
 ) -> Path:
     """Overlay several runs on the three thesis panels with a legend of the varied value.
 
@@ -180,6 +181,9 @@ def plot_sweep(
     path : str or Path
         The figure (.png, .pdf or .svg).
     title : str, optional
+    stopped : sequence of (float or None), optional
+        Per run: None for a finished run, else the time (s) it stopped at. A stopped run is drawn dashed
+        and thin, labelled ``"<label> (stopped at t = … s)"``, so it does not read as a finished one.
 
     Returns
     -------
@@ -198,6 +202,11 @@ def plot_sweep(
         raise AuvsimError("plot_sweep: no trajectories to draw")
     if len(labels) != len(trajs):
         raise AuvsimError(f"plot_sweep: {len(trajs)} trajectories but {len(labels)} labels")
+    stops = [None] * len(trajs) if stopped is None else list(stopped)
+    if len(stops) != len(trajs):
+        raise AuvsimError(f"plot_sweep: {len(trajs)} trajectories but {len(stops)} stopped entries")
+    labels = [lab if ts is None else f"{lab} (stopped at t = {ts:.4g} s)" for lab, ts in zip(labels, stops,
+                                                                                            strict=True)]
     shapes = {(tr.y.shape[0], tr.u.shape[0]) for tr in trajs}
     if len(shapes) != 1:
         raise AuvsimError(f"plot_sweep: the runs have different channel counts (q, r): {sorted(shapes)}")
@@ -208,12 +217,13 @@ def plot_sweep(
     ref = max(trajs, key=lambda tr: tr.n_samples)
     for i in range(q):
         axes[0][i].plot(ref.t, ref.r[i], color="black", linestyle="--", linewidth=1.0, label="set-point")
-    for tr, lab, c in zip(trajs, labels, colors, strict=True):
+    for tr, lab, c, ts in zip(trajs, labels, colors, stops, strict=True):
+        st = {"linewidth": 1.4} if ts is None else {"linewidth": 1.0, "linestyle": "--"}
         for i in range(q):
-            axes[0][i].plot(tr.t, tr.y[i], color=c, linewidth=1.4, label=lab)
+            axes[0][i].plot(tr.t, tr.y[i], color=c, label=lab, **st)
         for i in range(r):
-            axes[1][i].plot(tr.t, tr.u[i], color=c, linewidth=1.4, drawstyle="steps-post", label=lab)
-            axes[2][i].plot(tr.t, tr.udot[i], color=c, linewidth=1.4, drawstyle="steps-post", label=lab)
+            axes[1][i].plot(tr.t, tr.u[i], color=c, drawstyle="steps-post", label=lab, **st)
+            axes[2][i].plot(tr.t, tr.udot[i], color=c, drawstyle="steps-post", label=lab, **st)
     _draw_limits(axes, ref, q, r)
     _label_axes(axes, ref, q, r)
     axes[0][0].legend(loc="best", fontsize="small")

@@ -9,13 +9,22 @@ loading the scenario with its overrides *before* any run starts, then runs them 
 worker processes (``spawn`` context, so results do not depend on inherited state) and
 returns one row per run in grid order::
 
-    {"overrides": ["controller.p=1/20"], "label": "p=1/20", "metrics": {...},
+    {"overrides": ["controller.p=1/20"], "label": "p=1/20", "status": "ok", "stop_reason": None,
+     "metrics": {...}, "partial_metrics": None, "stopped_at": None, "samples": 301,
      "trajectory": Trajectory, "error": None, "recording": None}
 
-Ctrl-C stops the whole sweep (``KeyboardInterrupt``). A run that stops early otherwise
-(divergence, a raised QP policy) gives a row with ``error`` set and
-the partial trajectory and its metrics; a scenario that cannot be built (e.g. an
-infeasible design) gives ``error`` and no trajectory.
+``status`` is one of :data:`STATUSES`:
+
+- ``"ok"``: the run finished; ``metrics`` is ``traj.metrics()``, comparable across rows.
+- ``"stopped"``: the run stopped early (divergence, a plant error, a raised QP policy). ``metrics`` is
+  **None** — a partial run's IAE and rise time are not comparable with finished runs (a run that
+  diverged after 3 s has a small IAE) — and the partial run's metrics are in ``partial_metrics``;
+  ``stop_reason`` (= ``error``) says why, ``stopped_at`` when (s), ``samples`` how many were computed,
+  ``trajectory`` holds them.
+- ``"error"``: the grid point could not be built or run at all (e.g. an infeasible design): ``error``
+  says why; no trajectory, no metrics, ``stop_reason`` None.
+
+Ctrl-C stops the whole sweep (``KeyboardInterrupt``).
 """
 
 from __future__ import annotations
@@ -32,13 +41,15 @@ from pathlib import Path
 from typing import Any
 
 from auvsim.errors import AuvsimError, ScenarioError, SimulationError
-from auvsim.scenario import SCHEMA, TOP_LEVEL, apply_overrides, load_scenario, parse_value, validate
+from auvsim.scenario import SCHEMA, TOP_LEVEL, load_scenario, parse_value
+from auvsim.schema import check_key_value
 from auvsim.trajectory import Trajectory
 
-__all__ = ["format_value", "grid", "labels", "parse_vary", "run_sweep", "scenario_sweep", "validate_grid"]
+__all__ = ["STATUSES", "format_value", "grid", "labels", "parse_vary", "run_sweep", "scenario_sweep",
+           "validate_grid"]
 
-#: a minimal valid scenario, to type-check a --vary value without a scenario file
-_SKELETON = {"plant": {"name": "skeleton"}, "simulation": {"duration": 1.0, "dt": 1.0, "r": 0.0}}
+#: a sweep row's ``status``: finished, stopped early (partial run), or could not run
+STATUSES = ("ok", "stopped", "error")
 
 
 def _split_top(text: str) -> list[str]:
@@ -112,14 +123,11 @@ def _check_key(key: str) -> None:
 
 
 def _check_value(key: str, value: Any) -> None:
-    """Type-check one value against the schema on a minimal scenario (no file needed)."""
-    raw = apply_overrides(_SKELETON, [f"{key}={format_value(value)}"], source="--vary")
+    """Type-check one value against the schema's field for ``key`` (no scenario file needed)."""
     try:
-        validate(raw, source="--vary")
+        check_key_value(key, value)
     except ScenarioError as exc:
-        raise ScenarioError(
-            f"--vary value {format_value(value)!r}: {str(exc).removeprefix('--vary: ')}"
-        ) from None
+        raise ScenarioError(f"--vary value {format_value(value)!r}: {exc}") from None
 
 
 def parse_vary(items: Iterable[str] | Mapping[str, Sequence[Any]]) -> dict[str, list[Any]]:
@@ -221,19 +229,26 @@ def validate_grid(name: str, vary: Mapping[str, Sequence[Any]], base: Sequence[s
     return points
 
 
-def _run_point(name: str, overrides: list[str]) -> tuple[str, Any, str | None]:
-    """Worker: load and run one grid point. Returns (status, trajectory or None, error text)."""
+def _run_point(name: str, overrides: list[str]) -> tuple[str, Any, str | None, float | None]:
+    """Worker: load and run one grid point.
+
+    Returns (status, trajectory or None, error text, stop time in s or None).
+    """
     from auvsim.build import run_config
 
     try:
         cfg = load_scenario(name, overrides)
-        return "ok", run_config(cfg), None
+        return "ok", run_config(cfg), None, None
     except SimulationError as exc:
         if exc.quantity == "interrupt":  # Ctrl-C stops the sweep, not just this point
             raise KeyboardInterrupt(str(exc)) from exc
-        return "stopped", exc.trajectory, str(exc)
+        traj = exc.trajectory if isinstance(exc.trajectory, Trajectory) else None
+        t = float(exc.time)
+        if not t == t and traj is not None and traj.n_samples:  # NaN: the last computed sample
+            t = float(traj.t[-1])
+        return "stopped", traj, str(exc), (t if t == t else None)
     except AuvsimError as exc:
-        return "error", None, f"{type(exc).__name__}: {exc}"
+        return "error", None, f"{type(exc).__name__}: {exc}", None
 
 
 #: set in the workers' environment (unless already set): one BLAS thread per worker process
@@ -290,9 +305,11 @@ def run_sweep(
     Returns
     -------
     list of dict
-        Per run, in grid order: ``overrides``, ``label``, ``metrics`` (``traj.metrics()``, None when
-        the scenario failed to build), ``trajectory``, ``error`` (None or the message) and
-        ``recording`` (path or None).
+        Per run, in grid order: ``overrides``, ``label``, ``status`` (``"ok"``, ``"stopped"``,
+        ``"error"``; see the module docstring), ``stop_reason`` (None or why it stopped), ``metrics``
+        (``traj.metrics()`` of a finished run, None otherwise), ``partial_metrics`` (a stopped run's,
+        else None), ``stopped_at`` (s, or None), ``samples`` (computed samples, 0 without a trajectory),
+        ``trajectory``, ``error`` (None or the message) and ``recording`` (path or None).
 
     Raises
     ------
@@ -313,12 +330,18 @@ def run_sweep(
         rec_dir = check_writable_dir(record_dir)
     rows: list[dict | None] = [None] * len(points)
 
-    def finish(i: int, result: tuple[str, Any, str | None]) -> None:
-        _status, traj, err = result
+    def finish(i: int, result: tuple[str, Any, str | None, float | None]) -> None:
+        status, traj, err, t_stop = result
+        metrics = traj.metrics() if isinstance(traj, Trajectory) and traj.n_samples else None
         row = {
             "overrides": points[i],
             "label": names[i],
-            "metrics": traj.metrics() if traj is not None else None,
+            "status": status,
+            "stop_reason": err if status == "stopped" else None,
+            "metrics": metrics if status == "ok" else None,
+            "partial_metrics": metrics if status == "stopped" else None,
+            "stopped_at": t_stop,
+            "samples": traj.n_samples if isinstance(traj, Trajectory) else 0,
             "trajectory": traj,
             "error": err,
             "recording": None,

@@ -178,6 +178,9 @@ def test_a_failing_point_gives_an_error_row_and_the_others_run() -> None:
     assert rows[0]["trajectory"] is None and rows[0]["metrics"] is None
     assert "nope" in rows[0]["error"]
     assert rows[1]["error"] is None and rows[1]["trajectory"].n_samples == 81
+    assert [r["status"] for r in rows] == ["error", "ok"]
+    assert rows[0]["stop_reason"] is None and rows[0]["samples"] == 0 and rows[0]["partial_metrics"] is None
+    assert rows[1]["stop_reason"] is None and rows[1]["stopped_at"] is None and rows[1]["samples"] == 81
 
 
 def test_ctrl_c_stops_the_whole_sweep(monkeypatch) -> None:
