@@ -151,6 +151,10 @@ class IMPCController(CMPCController):
         penalised slacks, or raise :class:`~controllers.errors.QPFailure`. Never NaN.
     qp_options : dict, optional
         Passed to the QP method.
+    shortcut : bool, keyword-only
+        As in CMPC: skip the QP at an optimisation instant when the unconstrained optimum (4.1)
+        satisfies every row (it is then the constrained optimum); ``False`` solves the QP at every
+        optimisation instant (for timing the methods).
     shrink_rate, shrink_amplitude, shrink_relative
         The thesis's tightening of the limits at the i-th instant (see
         :func:`controllers.constraints.build_constraints`).
@@ -184,8 +188,9 @@ class IMPCController(CMPCController):
     def __init__(self, design: CMPCDesign, dt: float, observer_gain: np.ndarray, *,
                  open_loop_interval: float, predicted_steps: int | None = None, limits: Limits | None = None,
                  instants: Sequence[float] | None = None, method: str | None = None, policy: str = "hold",
-                 qp_options: dict | None = None, shrink_rate: float = 0.0, shrink_amplitude: float = 0.0,
-                 shrink_relative: bool = False, output_instants: Sequence[float] | None = None) -> None:
+                 qp_options: dict | None = None, shortcut: bool = True, shrink_rate: float = 0.0,
+                 shrink_amplitude: float = 0.0, shrink_relative: bool = False,
+                 output_instants: Sequence[float] | None = None) -> None:
         n_ol = samples_per_interval(open_loop_interval, dt)
         self.open_loop_interval = float(open_loop_interval)
         self.samples_per_interval = n_ol
@@ -210,7 +215,8 @@ class IMPCController(CMPCController):
                                    rate_matrices=list(self.play), shrink_rate=shrink_rate,
                                    shrink_amplitude=shrink_amplitude, shrink_relative=shrink_relative,
                                    output_instants=output_instants)
-        super().__init__(design, dt, observer_gain, cm, method=method, policy=policy, qp_options=qp_options)
+        super().__init__(design, dt, observer_gain, cm, method=method, policy=policy, qp_options=qp_options,
+                         shortcut=shortcut)
         self._T_ol = lag.transition(self.open_loop_interval)
         self._k = 0
         self._eta = np.zeros(lag.size)

@@ -71,3 +71,44 @@ def test_unconstrained_shortcut_changes_nothing():
     a = run_config(load_scenario("extruder_cmpc_qpcase1", ["simulation.duration=60"]))
     b = run_config(load_scenario("extruder_cmpc_qpcase1", ["simulation.duration=60", "qp.shortcut=false"]))
     assert np.max(np.abs(a.y - b.y)) < SAME_LOOP_TOL
+
+
+def _impc_case8(monkeypatch, shortcut: bool):
+    """tanks_impc_case8 with IMPCController(shortcut=...) forced, counting the QPs actually solved."""
+    import controllers.cmpc as cmpc
+    from controllers.impc import IMPCController
+
+    calls = {"qp": 0}
+    orig_init = IMPCController.__init__
+    orig_solve, orig_fast = cmpc.solve, cmpc.CMPCController._daqp_step
+
+    def init(self, *args, **kwargs):
+        kwargs["shortcut"] = shortcut
+        orig_init(self, *args, **kwargs)
+
+    def counted_solve(*args, **kwargs):
+        calls["qp"] += 1
+        return orig_solve(*args, **kwargs)
+
+    def counted_fast(self, *args, **kwargs):
+        calls["qp"] += 1
+        return orig_fast(self, *args, **kwargs)
+
+    with monkeypatch.context() as mp:
+        mp.setattr(IMPCController, "__init__", init)
+        mp.setattr(cmpc, "solve", counted_solve)
+        mp.setattr(cmpc.CMPCController, "_daqp_step", counted_fast)
+        tr = run_config(load_scenario("tanks_impc_case8", ["simulation.duration=60"]))
+    return tr, calls["qp"]
+
+
+def test_impc_shortcut_false_solves_every_qp_same_loop(monkeypatch):
+    """IMPC's shortcut=False solves the QP at every optimisation instant; the loop is unchanged, since
+    where the unconstrained optimum is feasible it is the constrained one."""
+    on, n_on = _impc_case8(monkeypatch, True)
+    off, n_off = _impc_case8(monkeypatch, False)
+    instants = int(np.count_nonzero(off.qp_solved))
+    assert n_off == instants  # every optimisation instant solved a QP
+    assert n_on < n_off  # the shortcut skipped the constraint-inactive ones
+    for name in ("y", "u", "udot"):
+        np.testing.assert_allclose(getattr(off, name), getattr(on, name), rtol=0, atol=1e-9, err_msg=name)
