@@ -142,8 +142,9 @@ def test_linear_case_runs_and_is_stable(name):
     d = spec.design
     if name.endswith("case1"):
         # inert controller (Q = 0): the outputs are the open-loop unit-step responses
-        assert np.all(traj.u == 0.0)
         mag = np.array(cfg["simulation"]["disturbances"][0]["magnitude"])
+        assert np.all(traj.u_cmd == 0.0)  # the controller's command
+        assert np.all(traj.u == mag[:, None])  # what the plant received: the unit step disturbance
         idx = np.searchsorted(traj.t, [1.0, 5.0, 10.0, 20.0])
         ref = _step_response(spec.plant.model(), mag, traj.t[idx])
         np.testing.assert_allclose(traj.y[:, idx], ref, rtol=1e-6, atol=1e-9)
