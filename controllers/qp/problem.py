@@ -129,6 +129,8 @@ def _check_E(E: np.ndarray) -> _EInfo:
 
 
 def _as_float(name: str, a: object) -> np.ndarray:
+    if np.iscomplexobj(a):
+        raise ProblemError(f"QP: {name} must be real, got a complex array")
     try:
         return np.asarray(a, dtype=float)
     except (TypeError, ValueError) as exc:
