@@ -58,6 +58,8 @@ CERT_NEG_TOL = 1e-9
 CERT_SLACK_TOLS = (1e-9, 1e-6, 1e-4)
 #: a multiplier above this (relative to 1 + max λ) marks its row as a candidate whatever its slack
 CERT_LAM_TOL = 1e-7
+#: iterative-refinement steps of the certificate's equality-QP solve
+_REFINE_STEPS = 1
 #: a row whose largest entry is below this (relative to the largest row) is treated as 0ᵀx ≤ γ
 ZERO_ROW_TOL = 1e-14
 
@@ -346,14 +348,23 @@ def _eqp(qp: QP, G: np.ndarray, h: np.ndarray, A: list[int]) -> tuple[np.ndarray
         f = solve_triangular(L, qp.F, lower=True)
         if not A:
             return -solve_triangular(L.T, f, lower=False), np.zeros(0)
-        Bt = solve_triangular(L, G[A].T, lower=True)
+        GA = G[A]
+        Bt = solve_triangular(L, GA.T, lower=True)
         Q, R = np.linalg.qr(Bt)
         if float(np.abs(np.diag(R)).min()) <= 1e-12 * float(np.abs(np.diag(R)).max()):
             return None
-        rhs = -(Q.T @ f) - solve_triangular(R.T, h[A], lower=True)
-        lamA = solve_triangular(R, rhs, lower=False)
-        z = -f - Bt @ lamA
-        x = solve_triangular(L.T, z, lower=False)
+
+        def eqp(fz: np.ndarray, hA: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            lamA = solve_triangular(R, -(Q.T @ fz) - solve_triangular(R.T, hA, lower=True), lower=False)
+            return solve_triangular(L.T, -fz - Bt @ lamA, lower=False), lamA
+
+        x, lamA = eqp(f, h[A])
+        for _ in range(_REFINE_STEPS):
+            # iterative refinement: with a large F (penalty terms) the cancellation in z = −f − Bᵀλ leaves
+            # the active rows off by eps·|F|; one correction EQP on the residuals restores them
+            r1 = qp.E @ x + qp.F + GA.T @ lamA
+            dx, dlam = eqp(solve_triangular(L, r1, lower=True), h[A] - GA @ x)
+            x, lamA = x + dx, lamA + dlam
     else:
         # E only semidefinite (backends may solve such a QP): the full KKT system, least squares
         k = len(A)
