@@ -104,54 +104,137 @@ def _load(name: str | None, overrides: list[str]):
     return load_scenario(name, overrides)
 
 
+#: ``auvsim run`` exit code when the run completed but an output (recording, figure) could not be written
+EXIT_OUTPUT_FAILED = 4
+#: with this environment variable set to 1, ``auvsim run`` writes READY_MARKER to stderr once the loop runs
+READY_ENV = "AUVSIM_TEST_READY"
+READY_MARKER = "auvsim run: loop started"
+
+
 def cmd_run(args) -> int:
+    """``auvsim run``: check every output location, run, then save npz, recording, figure (in that order).
+
+    Exit codes: 0 done; 2 bad input or an unusable output location (before anything runs);
+    3 stopped early (divergence, plant error, SIGINT or SIGTERM; the partial trajectory is in
+    ``<out>/<scenario>.partial.npz``, never over a complete ``<scenario>.npz``); 4 the run completed
+    but a recording or figure could not be written (the trajectory is saved). Signals that come
+    while the outputs are written are deferred until they are all written, then exit 3.
+    """
     from auvsim.build import run_config
+    from auvsim.errors import OutputError
+    from auvsim.outputs import check_output, check_output_dir, deferred_interrupts, figure_format, interrupt_signals
+    from auvsim.runner import partial_path
 
     cfg = _load(args.scenario, args.set or [])
+    name = cfg["name"]
     out_cfg = cfg.get("output", {})
     record = args.record or out_cfg.get("record")
     plot = args.plot or out_cfg.get("plot")
-    out_dir = Path(args.out or out_cfg.get("dir", "out"))
+    save = bool(args.out or out_cfg.get("save", False))
+    out_dir = Path(args.out or out_cfg.get("dir", "out")).expanduser()
+    npz = out_dir / f"{name}.npz"
+    partial = partial_path(out_dir, {"scenario": name})
+    # every output location is created and checked before anything runs (an OutputError: exit 2)
+    inputs = [cfg["source"]] if cfg.get("source") else []
+    if save:
+        check_output_dir(out_dir)
+        check_output(npz, "npz", inputs=inputs)
+        check_output(partial, "npz", inputs=inputs)
     if record:
-        from auvsim.recording import check_writable
-
-        check_writable(record)
+        record = check_output(record, "rrd", inputs=inputs)
     if plot:
-        from auvsim.recording import check_writable
+        plot = check_output(plot, figure_format(plot), inputs=inputs)
+    seen: dict[str, str] = {}
+    for what, p in (("--out", npz if save else None), ("--out", partial if save else None),
+                    ("--record", record), ("--plot", plot)):
+        if p is None:
+            continue
+        key = os.path.realpath(p)
+        if key in seen:
+            raise OutputError(f"{what} {p} is also the {seen[key]} output: give each output its own file")
+        seen[key] = what
 
-        check_writable(plot)
-    prog = Progress(cfg["name"], enabled=not args.json)
+    prog = Progress(name, enabled=not args.json)
+    ready = os.environ.get(READY_ENV) == "1"
+    started = False
+
+    def progress(k: int, K: int) -> None:
+        nonlocal started
+        if not started:
+            started = True
+            if ready:
+                sys.stderr.write(READY_MARKER + "\n")
+                sys.stderr.flush()
+        prog(k, K)
+
     err: SimulationError | None = None
-    try:
-        traj = run_config(cfg, progress=prog, partial_dir=out_dir)
-    except SimulationError as exc:
-        err = exc
-        traj = exc.trajectory
-    finally:
-        prog.close()
-    if traj is not None and traj.n_samples:
-        if args.out or out_cfg.get("save", False):
-            traj.save(out_dir / f"{cfg['name']}.npz")
-        if record:
-            from auvsim.recording import record_partial, record_trajectory
+    traj = None
+    failures: list[str] = []
+    saved: str | None = None
+    # SIGTERM (kill, timeout, schedulers) behaves like Ctrl-C: the runner saves the partial trajectory
+    with interrupt_signals() as sig:
+        try:
+            traj = run_config(cfg, progress=progress, partial_dir=out_dir)
+        except SimulationError as exc:
+            err = exc
+            traj = exc.trajectory
+        finally:
+            prog.close()
+        # from here on a signal only takes effect once every output is written
+        with deferred_interrupts(raise_pending=False):
+            if traj is not None and err is None and save:
+                try:
+                    saved = str(traj.save(npz))
+                except Exception as exc:
+                    failures.append(f"cannot save the trajectory to {npz}: {exc}")
+            elif traj is not None and err is not None:
+                saved = err.partial_path
+                if saved is None and save:
+                    try:
+                        saved = str(traj.save(partial))
+                    except Exception as exc:
+                        failures.append(f"cannot save the partial trajectory to {partial}: {exc}")
+            if traj is not None and traj.n_samples:
+                if record:
+                    from auvsim.recording import record_partial, record_trajectory
 
-            if err is not None:
-                record_partial(err, record)
-            else:
-                record_trajectory(traj, record)
-        if plot:
-            from auvsim.plotting import plot_trajectory
+                    try:
+                        if err is not None:
+                            record_partial(err, record)
+                        else:
+                            record_trajectory(traj, record)
+                    except Exception as exc:
+                        failures.append(f"the recording {record} was not written: {exc}")
+                if plot:
+                    from auvsim.plotting import plot_trajectory
 
-            plot_trajectory(traj, plot)
+                    try:
+                        plot_trajectory(traj, plot)
+                    except Exception as exc:
+                        failures.append(f"the figure {plot} was not written: {exc}")
+        late = sig.pending
+    for msg in failures:
+        print(f"auvsim run: {msg}", file=sys.stderr)
+    if failures and saved:
+        print(f"auvsim run: the trajectory is saved in {saved}", file=sys.stderr)
     if err is not None:
         print(f"auvsim run: {err}", file=sys.stderr)
         return 3
+    if save and saved and partial.exists():
+        print(f"auvsim run: note: {partial} is from an earlier run that stopped early; "
+              f"this run's complete result is {npz}", file=sys.stderr)
     metrics = traj.metrics()
     if args.json:
-        _print_json({"scenario": cfg["name"], **metrics})
+        _print_json({"scenario": name, **metrics})
     else:
-        print(_metrics_table(cfg["name"], metrics))
-    return 0
+        print(_metrics_table(name, metrics))
+    if late is not None:
+        import signal
+
+        print(f"auvsim run: {signal.Signals(late).name} received after the run completed; "
+              "every output was written before stopping", file=sys.stderr)
+        return 3
+    return EXIT_OUTPUT_FAILED if failures else 0
 
 
 def cmd_list(args) -> int:
