@@ -59,7 +59,8 @@ def test_run_that_stops_early_exits_3_and_keeps_the_partial_run(tmp_path, capsys
     assert "overflowed" in err and "partial trajectory" in err
     from auvsim.trajectory import Trajectory
 
-    part = Trajectory.load(tmp_path / "partial.npz")
+    part = Trajectory.load(tmp_path / "tanks_impc_case1.partial.npz")
+    assert not (tmp_path / "tanks_impc_case1.npz").exists()  # a partial result never takes the complete name
     assert 250 < part.n_samples < 1000 and part.meta["stopped"]
     assert (tmp_path / "p.rrd").stat().st_size > 1000  # the recording of what was computed
 
