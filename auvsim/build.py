@@ -8,14 +8,17 @@ symbolic model) and the scenario's limits.
 from __future__ import annotations
 
 import importlib
+import re
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from auvsim.errors import ScenarioError
+from auvsim.errors import PlantError, ScenarioError
 from auvsim.plants import make_plant
 from auvsim.runner import Disturbance, Schedule, run
+from auvsim.scenario import validate
+from auvsim.schema import Quantity
 from auvsim.trajectory import Trajectory
 from controllers.constraints import Limits, build_constraints
 from controllers.errors import ControllersError
@@ -31,6 +34,25 @@ CONTROLLERS: dict[str, str] = {
 }
 
 LIMIT_KEYS = ("udot_min", "udot_max", "u_min", "u_max", "y_min", "y_max")
+#: CMPC's constraint instants when the scenario gives none: τ = 0 (the input applied over the next interval)
+CMPC_INSTANTS = [0.0]
+
+
+def _as_list(v):
+    return v if v is None or isinstance(v, list) else [v]
+
+
+def _impc_shortcut(qp: dict) -> dict:
+    """``qp.shortcut`` for IMPC (the keyword exists once the controller supports it)."""
+    import inspect
+
+    from controllers.impc import IMPCController
+
+    if "shortcut" in inspect.signature(IMPCController).parameters:
+        return {"shortcut": qp["shortcut"]}
+    if not qp["shortcut"]:
+        raise ScenarioError("qp.shortcut = false is not supported by controller type 'impc'", key="qp.shortcut")
+    return {}
 
 
 @dataclass
@@ -78,7 +100,7 @@ def _setpoint(cfg: dict, q: int) -> Schedule:
 
 def _disturbances(cfg: dict, r: int, q: int) -> list[Disturbance]:
     out = []
-    for i, d in enumerate(cfg["simulation"].get("disturbances", [])):
+    for i, d in enumerate(cfg["simulation"]["disturbances"]):
         size = r if d["kind"] == "input" else q
         mag = np.atleast_1d(np.asarray(d["magnitude"], dtype=float))
         if "channel" in d:
@@ -94,20 +116,20 @@ def _disturbances(cfg: dict, r: int, q: int) -> list[Disturbance]:
         if mag.shape != (size,):
             raise ScenarioError(f"magnitude needs 1 or {size} values, got {mag.size}", source=_src(cfg),
                                 key=f"simulation.disturbances[{i}].magnitude")
-        out.append(Disturbance(d["kind"], mag, float(d["start"]), float(d.get("stop", float("inf")))))
+        out.append(Disturbance(d["kind"], mag, float(d["start"]), float(d["stop"])))
     return out
 
 
 def _limits(cfg: dict) -> Limits:
-    c = cfg.get("constraints", {})
+    c = cfg["constraints"]
     return Limits(**{k: c.get(k) for k in LIMIT_KEYS})
 
 
 def _observer_gain(cfg: dict, design) -> np.ndarray:
     from controllers.observer import default_poles, discrete_gain, discrete_kalman_gain
 
-    c = cfg.get("controller", {})
-    kind = c.get("observer", "poles")
+    c = cfg["controller"]
+    kind = c["observer"]
     aug = design.augmented
     dt = cfg["simulation"]["dt"]
     if kind == "poles":
@@ -115,8 +137,8 @@ def _observer_gain(cfg: dict, design) -> np.ndarray:
         poles = default_poles(design.laguerre.p, aug.n) if poles is None else np.atleast_1d(poles)
         return discrete_gain(aug, dt, poles, plant_model=design.model)
     if kind == "kalman":
-        return discrete_kalman_gain(aug, dt, c.get("kalman_process_noise", 1.0),
-                                    c.get("kalman_measurement_noise", 1.0), plant_model=design.model)
+        return discrete_kalman_gain(aug, dt, c["kalman_process_noise"], c["kalman_measurement_noise"],
+                                    plant_model=design.model)
     raise ScenarioError(f'observer must be "poles" or "kalman", got {kind!r}', source=_src(cfg),
                         key="controller.observer")
 
@@ -124,14 +146,9 @@ def _observer_gain(cfg: dict, design) -> np.ndarray:
 def _design(cfg: dict, plant):
     from controllers.cmpc import design
 
-    c = cfg.get("controller", {})
-    for req in ("p", "N", "Tp"):
-        if req not in c:
-            raise ScenarioError(f"missing [controller] {req}", source=_src(cfg), key=f"controller.{req}")
-    N = c["N"]
-    N = [round(v) for v in N] if isinstance(N, list) else round(N)
-    return design(plant.model(), c["p"], N, c["Tp"], c.get("Q"), c.get("R"), alpha=c.get("alpha", 0.0),
-                  rbar=c.get("rbar", "thesis"))
+    c = cfg["controller"]  # p, N (integers), Tp required and checked by the schema
+    return design(plant.model(), c["p"], c["N"], c["Tp"], c.get("Q"), c.get("R"), alpha=c["alpha"],
+                  rbar=c["rbar"])
 
 
 def _make_cmpc(cfg: dict, plant, spec: RunSpec):
@@ -140,59 +157,139 @@ def _make_cmpc(cfg: dict, plant, spec: RunSpec):
     d = _design(cfg, plant)
     K = _observer_gain(cfg, d)
     dt = cfg["simulation"]["dt"]
-    cons = cfg.get("constraints", {})
+    cons = cfg["constraints"]
     lim = _limits(cfg)
     cm = None
     if lim.any():
-        cm = build_constraints(d, lim, dt, cons.get("instants", [0.0]) if isinstance(cons.get("instants", [0.0]),
-                                                                                    list) else [cons["instants"]],
-                               shrink_rate=cons.get("shrink_rate", 0.0),
-                               shrink_amplitude=cons.get("shrink_amplitude", 0.0),
-                               shrink_relative=cons.get("shrink_relative", False),
-                               amplitude=cons.get("amplitude", "continuous"),
-                               output_instants=cons.get("output_instants"))
-    qp = cfg.get("qp", {})
+        instants = cons.get("instants", CMPC_INSTANTS)  # the schema leaves the default to the design
+        cm = build_constraints(d, lim, dt, instants if isinstance(instants, list) else [instants],
+                               shrink_rate=cons["shrink_rate"], shrink_amplitude=cons["shrink_amplitude"],
+                               shrink_relative=cons["shrink_relative"], amplitude=cons["amplitude"],
+                               output_instants=_as_list(cons.get("output_instants")))
+    qp = cfg["qp"]
     spec.design, spec.observer_gain = d, K
-    return CMPCController(d, dt, K, cm, method=qp.get("method"), policy=cons.get("policy", "hold"),
-                          qp_options=qp.get("options"), shortcut=qp.get("shortcut", True))
+    return CMPCController(d, dt, K, cm, method=qp.get("method"), policy=cons["policy"],
+                          qp_options=qp["options"], shortcut=qp["shortcut"])
 
 
 def _make_impc(cfg: dict, plant, spec: RunSpec):
-    try:
-        from controllers.impc import IMPCController
-    except ImportError as exc:  # pragma: no cover - present once the IMPC issue lands
-        raise ScenarioError(f"controller type 'impc' is not available: {exc}", source=_src(cfg),
-                            key="controller.type") from None
+    from controllers.impc import IMPCController
+
     d = _design(cfg, plant)
     K = _observer_gain(cfg, d)
-    c = cfg.get("controller", {})
-    cons = cfg.get("constraints", {})
-    qp = cfg.get("qp", {})
+    c = cfg["controller"]
+    cons = cfg["constraints"]
+    qp = cfg["qp"]
+    dt = cfg["simulation"]["dt"]
     spec.design, spec.observer_gain = d, K
-    return IMPCController(d, cfg["simulation"]["dt"], K, open_loop_interval=c.get("open_loop_interval",
-                                                                                   cfg["simulation"]["dt"]),
+    return IMPCController(d, dt, K, open_loop_interval=c.get("open_loop_interval", dt),
                           predicted_steps=c.get("predicted_steps"), limits=_limits(cfg),
-                          instants=cons.get("instants"), method=qp.get("method"),
-                          policy=cons.get("policy", "hold"), qp_options=qp.get("options"),
-                          shrink_rate=cons.get("shrink_rate", 0.0), shrink_amplitude=cons.get("shrink_amplitude", 0.0),
-                          shrink_relative=cons.get("shrink_relative", False),
-                          output_instants=cons.get("output_instants"))
+                          instants=_as_list(cons.get("instants")), method=qp.get("method"),
+                          policy=cons["policy"], qp_options=qp["options"],
+                          shrink_rate=cons["shrink_rate"], shrink_amplitude=cons["shrink_amplitude"],
+                          shrink_relative=cons["shrink_relative"],
+                          output_instants=_as_list(cons.get("output_instants")), **_impc_shortcut(qp))
+
+
+_UNIT = re.compile(r"\[([^\]]+)\]\s*$")
+
+
+def _channel_unit(name: str) -> str | None:
+    """The unit of a channel name ``"delta_r [rad]"`` (None when the name carries none)."""
+    m = _UNIT.search(name)
+    return m.group(1) if m else None
+
+
+def _check_units(cfg: dict, plant) -> None:
+    """A value written with an angle unit (``"15 deg"``) must land on an angle channel (``[rad]``), an angular
+    rate (``"20 deg/s"``) on a ``[rad/s]`` channel or on the rate of an angle input (u̇ limits)."""
+    ins, outs = list(plant.input_names), list(plant.output_names)
+    states = list(getattr(plant, "state_names", ()))
+    c, sim, pl = cfg["constraints"], cfg["simulation"], cfg["plant"]
+    checks: list[tuple[str, Any, list[str], bool]] = []
+    checks += [(f"constraints.{k}", c.get(k), ins, k.startswith("udot")) for k in LIMIT_KEYS if k[0] == "u"]
+    checks += [(f"constraints.{k}", c.get(k), outs, False) for k in ("y_min", "y_max")]
+    checks.append(("simulation.r", sim.get("r"), outs, False))
+    checks += [(f"simulation.setpoint[{i}].r", sp["r"], outs, False) for i, sp in enumerate(sim.get("setpoint", []))]
+    for i, d in enumerate(sim["disturbances"]):
+        names = ins if d["kind"] == "input" else outs
+        if "channel" in d and d["channel"] < len(names):
+            names = [names[d["channel"]]]
+        checks.append((f"simulation.disturbances[{i}].magnitude", d["magnitude"], names, False))
+    checks += [("plant.x0", pl.get("x0"), states, False), ("plant.u0", pl.get("u0"), ins, False)]
+    for key, vals, names, rate_of in checks:
+        if vals is None:
+            continue
+        vl = vals if isinstance(vals, list) else [vals] * len(names)
+        for i, (v, ch) in enumerate(zip(vl, names, strict=False)):
+            if not isinstance(v, Quantity):
+                continue
+            unit = _channel_unit(ch)
+            want = "rad" if rate_of else ("rad/s" if v.is_rate else "rad")
+            if unit != want:
+                what = "angular rate" if v.is_rate else "angle"
+                on = f"the rate of {ch!r}" if rate_of else repr(ch)
+                raise ScenarioError(f"{what} unit {v.unit!r} given for {on}, whose unit is "
+                                    f"{'[' + unit + ']' if unit else 'not given'} (an {what} needs "
+                                    f"[{want}]{' inputs' if rate_of else ''}); write a plain number in the "
+                                    f"channel's unit", source=_src(cfg),
+                                    key=f"{key}[{i}]" if isinstance(vals, list) else key)
+
+
+def _check_ranges(cfg: dict, plant, spec: RunSpec) -> None:
+    """Limits inside the actuators' range, set-points inside the outputs' physical range."""
+    rng = getattr(plant, "input_range", None)
+    if rng is not None:
+        for k in ("u_min", "u_max"):
+            lim = spec.limits.get(k)
+            if lim is None:
+                continue
+            for i, v in enumerate(lim):
+                lo_hi = rng[i] if i < len(rng) else None
+                if lo_hi is None or not np.isfinite(v):
+                    continue
+                lo, hi = lo_hi
+                if v < lo - 1e-12 or v > hi + 1e-12:
+                    raise ScenarioError(
+                        f"{v:.6g} for {plant.input_names[i]!r} is outside the actuator's range [{lo:.6g}, "
+                        f"{hi:.6g}] (the plant clips there, so the limit could never be tested against what "
+                        f"it applies); use a limit inside the range", source=_src(cfg), key=f"constraints.{k}[{i}]")
+    rng = getattr(plant, "output_range", None)
+    if rng is not None:
+        sim = cfg["simulation"]
+        key = "simulation.setpoint" if "setpoint" in sim else "simulation.r"
+        for i, (lo, hi) in enumerate(rng):
+            vals = spec.setpoint.values[:, i]
+            if np.any(vals < lo) or np.any(vals > hi):
+                raise ScenarioError(f"set-point for {plant.output_names[i]} must lie in [{lo:g}, {hi:g}], got "
+                                    f"{vals.tolist()}", source=_src(cfg), key=key)
 
 
 def build(cfg: dict) -> RunSpec:
-    """Plant, controller, set-point schedule, disturbances and limits of a validated scenario."""
+    """Plant, controller, set-point schedule, disturbances and limits of a scenario.
+
+    ``cfg`` is validated (again) against the typed schema first, so a hand-made mapping gets the same
+    checks and defaults as a file.
+
+    Raises
+    ------
+    ScenarioError
+        Anything wrong with the scenario, naming the file and the key, before any run.
+    """
+    cfg = validate(cfg, source=_src(cfg))
     pl = dict(cfg["plant"])
     name = pl.pop("name")
-    plant = make_plant(name, **pl)
+    try:
+        plant = make_plant(name, **pl)
+    except PlantError as exc:
+        raise ScenarioError(f"plant {name!r}: {exc}", source=_src(cfg), key="plant") from None
     q = len(plant.output_names)
     r = len(plant.input_names)
-    ctype = cfg.get("controller", {}).get("type", "cmpc")
-    if ctype not in CONTROLLERS:
-        raise ScenarioError(f"unknown controller type {ctype!r}; available: {', '.join(CONTROLLERS)}",
-                            source=_src(cfg), key="controller.type")
+    ctype = cfg["controller"]["type"]
+    _check_units(cfg, plant)
     limits = {}
     for k in LIMIT_KEYS:
-        v = cfg.get("constraints", {}).get(k)
+        v = cfg["constraints"].get(k)
         if v is not None:
             size = q if k.startswith("y") else r
             arr = np.atleast_1d(np.asarray(v, dtype=float))
@@ -203,13 +300,7 @@ def build(cfg: dict) -> RunSpec:
                                     key=f"constraints.{k}")
             limits[k] = arr.tolist()
     spec = RunSpec(cfg, plant, None, _setpoint(cfg, q), _disturbances(cfg, r, q), limits)
-    rng = getattr(plant, "output_range", None)
-    if rng is not None:
-        for i, (lo, hi) in enumerate(rng):
-            vals = spec.setpoint.values[:, i]
-            if np.any(vals < lo) or np.any(vals > hi):
-                raise ScenarioError(f"set-point for {plant.output_names[i]} must lie in [{lo:g}, {hi:g}], got "
-                                    f"{vals.tolist()}", source=_src(cfg), key="simulation.r")
+    _check_ranges(cfg, plant, spec)
     mod, attr = CONTROLLERS[ctype].split(":")
     factory = getattr(importlib.import_module(mod), attr)
     try:
@@ -220,16 +311,17 @@ def build(cfg: dict) -> RunSpec:
 
 
 def run_config(cfg: dict, *, progress=None, partial_dir=None) -> Trajectory:
-    """Build and run a validated scenario; returns its trajectory."""
+    """Build and run a scenario; returns its trajectory."""
     spec = build(cfg)
+    cfg = spec.cfg
     sim = cfg["simulation"]
     plant = spec.plant
     names = {"outputs": list(plant.output_names), "inputs": list(plant.input_names),
              "states": list(plant.state_names)}
-    meta = {"scenario": cfg.get("name"), "controller": cfg.get("controller", {}).get("type", "cmpc"),
+    meta = {"scenario": cfg.get("name"), "controller": cfg["controller"]["type"],
             "dt": sim["dt"], "duration": sim["duration"]}
     return run(plant, spec.controller, duration=sim["duration"], dt=sim["dt"], setpoint=spec.setpoint,
-               disturbances=spec.disturbances, noise_std=sim.get("noise_std"), seed=sim.get("seed", 0),
+               disturbances=spec.disturbances, noise_std=sim.get("noise_std"), seed=sim["seed"],
                limits=spec.limits, names=names, meta=meta, progress=progress, partial_dir=partial_dir,
                state_feedback=spec.state_feedback)
 

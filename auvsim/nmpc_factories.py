@@ -16,7 +16,9 @@ nmpctaylor
 
 Any other ``[controller]``, ``[constraints]`` or ``[qp]`` key is rejected (the Laguerre
 observer, the QP policy, u̇ limits… do not exist in these designs), as is any unknown
-``options`` key; each error lists what is valid.
+``options`` key; each error lists what is valid. The checks and defaults are the typed schema's
+(:class:`auvsim.schema.FLController`, :class:`auvsim.schema.TaylorController`), run before
+anything is built.
 
 ``[controller.options]`` of nmpcfl
     ``constraint_method`` ("linear_qp" | "nonlinear_slsqp" | "nonlinear_shor"), ``solve_every``
@@ -42,7 +44,6 @@ from typing import Any
 import numpy as np
 
 from auvsim.errors import ScenarioError
-from auvsim.scenario import _check
 from controllers.base import Measurement, Move
 from controllers.nmpc.feedback_linearization import (
     CONSTRAINT_METHODS,
@@ -75,11 +76,6 @@ TAYLOR_OPTIONS: dict[str, str] = {
     "relinearize": "integer ≥ 0",
     "theta": "zero or nominal value(s)",
 }
-_FL_CONTROLLER_KEYS = {"type", "p", "N", "Tp", "Q", "R", "alpha", "options"}
-_TAYLOR_CONTROLLER_KEYS = {"type", "Q", "R", "options"}
-_FL_CONSTRAINTS = {"u_min", "u_max"}
-_TAYLOR_CONSTRAINTS = {"u_min", "u_max", "y_min", "y_max"}
-_QP_KEYS = {"method"}
 
 
 class ScenarioFLNMPC(FeedbackLinearizationNMPC):
@@ -97,67 +93,14 @@ def _src(cfg: dict) -> str | None:
     return cfg.get("source")
 
 
-def _reject_extra(cfg: dict, section: str, allowed: set[str], ctype: str, hint: str = "") -> None:
-    for k in cfg.get(section, {}) or {}:
-        if k not in allowed:
-            raise ScenarioError(f"{k!r} is not used by controller type {ctype!r}; in [{section}] it takes: "
-                                f"{', '.join(sorted(allowed))}{hint}", source=_src(cfg), key=f"{section}.{k}")
-
-
-def _options(cfg: dict, valid: dict[str, str], ctype: str) -> dict:
-    opts = cfg.get("controller", {}).get("options", {}) or {}
-    for k in opts:
-        if k not in valid:
-            listing = "; ".join(f"{name} ({what})" for name, what in valid.items())
-            raise ScenarioError(f"unknown option {k!r} for controller type {ctype!r}; valid options: {listing}",
-                                source=_src(cfg), key=f"controller.options.{k}")
-    return dict(opts)
-
-
 def _bad(cfg: dict, key: str, msg: str) -> ScenarioError:
     return ScenarioError(msg, source=_src(cfg), key=f"controller.options.{key}")
-
-
-def _int(cfg: dict, opts: dict, key: str, default: int, lo: int) -> int:
-    v = opts.get(key, default)
-    try:
-        v = _check("int", v, f"controller.options.{key}", _src(cfg))
-    except ScenarioError:
-        raise _bad(cfg, key, f"expected an integer ≥ {lo}, got {v!r}") from None
-    if v < lo:
-        raise _bad(cfg, key, f"expected an integer ≥ {lo}, got {v}")
-    return int(v)
-
-
-def _float(cfg: dict, opts: dict, key: str, default: float | None, *, lo: float = -np.inf,
-           strict: bool = False) -> float | None:
-    if key not in opts:
-        return default
-    v = _check("float", opts[key], f"controller.options.{key}", _src(cfg))
-    if not np.isfinite(v) or (v <= lo if strict else v < lo):
-        raise _bad(cfg, key, f"expected a finite number {'>' if strict else '≥'} {lo:g}, got {opts[key]!r}")
-    return float(v)
-
-
-def _choice(cfg: dict, opts: dict, key: str, default: str, choices: tuple[str, ...]) -> str:
-    v = opts.get(key, default)
-    if v not in choices:
-        raise _bad(cfg, key, f"expected one of {', '.join(repr(c) for c in choices)}, got {v!r}")
-    return v
-
-
-def _bool(cfg: dict, opts: dict, key: str, default: bool) -> bool:
-    v = opts.get(key, default)
-    if not isinstance(v, bool):
-        raise _bad(cfg, key, f"expected true or false, got {v!r}")
-    return v
 
 
 def _theta_values(cfg: dict, v: Any, n: int) -> np.ndarray:
     if v == "zero":
         return np.zeros(n)
-    vals = _check("floats", v, "controller.options.theta", _src(cfg))
-    arr = np.atleast_1d(np.asarray(vals, dtype=float))
+    arr = np.atleast_1d(np.asarray(v, dtype=float))  # numbers, checked by the schema
     if arr.size == 1 and n > 1:
         arr = np.full(n, arr[0])
     if arr.shape != (n,):
@@ -169,8 +112,7 @@ def _symbolic(cfg: dict, plant, opts: dict):
     if not hasattr(plant, "symbolic"):
         raise ScenarioError(f"plant {getattr(plant, 'name', '?')!r} has no symbolic model; the NMPC designs need "
                             "one of the auvsim.plants.nonlinear plants", source=_src(cfg), key="plant.name")
-    kind = _choice(cfg, opts, "design_model", "exact", ("exact", "approximate"))
-    if kind == "approximate":
+    if opts.get("design_model", "exact") == "approximate":
         if "approximate" not in inspect.signature(plant.symbolic).parameters:
             raise _bad(cfg, "design_model", f"plant {plant.name!r} has only its exact model; "
                                             "'approximate' exists for ballbeam")
@@ -196,47 +138,27 @@ def make_nmpcfl(cfg: dict, plant, spec) -> FeedbackLinearizationNMPC:
     ScenarioError
         Missing p/N/Tp, an unknown or ill-typed option, or a key this design does not use.
     """
-    ctype = "nmpcfl"
-    c = cfg.get("controller", {})
-    _reject_extra(cfg, "controller", _FL_CONTROLLER_KEYS, ctype)
-    _reject_extra(cfg, "constraints", _FL_CONSTRAINTS, ctype,
-                  "; the singular-β policy is controller.options.policy" if "policy" in cfg.get("constraints", {})
-                  else "")
-    _reject_extra(cfg, "qp", _QP_KEYS, ctype)
-    for req in ("p", "N", "Tp"):
-        if req not in c:
-            raise ScenarioError(f"missing [controller] {req}", source=_src(cfg), key=f"controller.{req}")
-    opts = _options(cfg, FL_OPTIONS, ctype)
+    c = cfg["controller"]
+    opts = c["options"]  # every option checked and defaulted by auvsim.schema.FLOptions
     model = _symbolic(cfg, plant, opts)
-    method = _choice(cfg, opts, "constraint_method", "linear_qp", CONSTRAINT_METHODS)
-    policy = _choice(cfg, opts, "policy", "saturate", POLICIES)
-    zdot = _choice(cfg, opts, "zdot", "difference", ("difference", "model"))
-    solve_every = _int(cfg, opts, "solve_every", 1, 1)
-    clip = _bool(cfg, opts, "clip", False)
-    kw: dict[str, Any] = {}
-    for key, lo, strict in (("cond_max", 1.0, True), ("sigma_min", 0.0, False), ("damping", 0.0, True)):
-        v = _float(cfg, opts, key, None, lo=lo, strict=strict)
-        if v is not None:
-            kw[key] = v
-    optimizer = opts.get("optimizer", {})
-    if not isinstance(optimizer, dict):
-        raise _bad(cfg, "optimizer", f"expected a table (e.g. {{maxiter = 50}}), got {optimizer!r}")
+    method, policy, zdot = opts["constraint_method"], opts["policy"], opts["zdot"]
+    solve_every, clip, optimizer = opts["solve_every"], opts["clip"], opts["optimizer"]
+    kw: dict[str, Any] = {k: float(opts[k]) for k in ("cond_max", "sigma_min", "damping") if k in opts}
     n_th = len(getattr(model, "theta", ()))
-    theta_opt = opts.get("theta", "plant")
+    theta_opt = opts["theta"]
     if theta_opt == "plant":
         theta = plant.theta if n_th and hasattr(plant, "theta") else None
     else:
         theta = _theta_values(cfg, theta_opt, n_th)
     N = c["N"]
-    N = [round(v) for v in N] if isinstance(N, list) else round(N)
     lin = linearize_model(model)
     spec.state_feedback = True
     spec.extra["nmpc"] = {"relative_degrees": list(lin.relative_degrees), "constraint_method": method,
                           "solve_every": solve_every, "policy": policy}
-    return ScenarioFLNMPC(lin, c["p"], N, c["Tp"], _weights(c, "Q", None), _weights(c, "R", 1e-4),
-                          dt=float(cfg["simulation"]["dt"]), alpha=float(c.get("alpha", 0.0)),
+    return ScenarioFLNMPC(lin, c["p"], N, c["Tp"], _weights(c, "Q", None), _weights(c, "R", None),
+                          dt=float(cfg["simulation"]["dt"]), alpha=float(c["alpha"]),
                           u_min=_limit(spec, "u_min"), u_max=_limit(spec, "u_max"), constraint_method=method,
-                          qp_method=cfg.get("qp", {}).get("method", "daqp"), solve_every=solve_every,
+                          qp_method=cfg["qp"].get("method", "daqp"), solve_every=solve_every,
                           singular_policy=policy, clip=clip, theta=theta, zdot=zdot,
                           optimizer_options=dict(optimizer), **kw)
 
@@ -249,19 +171,12 @@ def make_nmpctaylor(cfg: dict, plant, spec) -> TaylorNMPC:
     ScenarioError
         An unknown or ill-typed option, or a key this design does not use.
     """
-    ctype = "nmpctaylor"
-    c = cfg.get("controller", {})
-    _reject_extra(cfg, "controller", _TAYLOR_CONTROLLER_KEYS, ctype,
-                  "; the Taylor design has no Laguerre network (its tuning is options.order/Np/tau)")
-    _reject_extra(cfg, "constraints", _TAYLOR_CONSTRAINTS, ctype)
-    _reject_extra(cfg, "qp", _QP_KEYS, ctype)
-    opts = _options(cfg, TAYLOR_OPTIONS, ctype)
+    c = cfg["controller"]
+    opts = c["options"]  # checked and defaulted by auvsim.schema.TaylorOptions
     model = _symbolic(cfg, plant, {})
     dt = float(cfg["simulation"]["dt"])
-    order = _int(cfg, opts, "order", 6, 1)
-    Np = _int(cfg, opts, "Np", 6, 1)
-    relin = _int(cfg, opts, "relinearize", 2, 0)
-    tau = _float(cfg, opts, "tau", dt, lo=0.0, strict=True)
+    order, Np, relin = opts["order"], opts["Np"], opts["relinearize"]
+    tau = float(opts.get("tau", dt))
     n_th = len(getattr(model, "theta", ()))
     theta = _theta_values(cfg, opts["theta"], n_th) if "theta" in opts else None
     if theta is None and n_th and hasattr(plant, "theta"):
@@ -271,4 +186,4 @@ def make_nmpctaylor(cfg: dict, plant, spec) -> TaylorNMPC:
     return TaylorNMPC(model, dt=dt, order=order, Np=Np, tau=tau, Q=_weights(c, "Q", None),
                       R=_weights(c, "R", None), u_min=_limit(spec, "u_min"), u_max=_limit(spec, "u_max"),
                       y_min=_limit(spec, "y_min"), y_max=_limit(spec, "y_max"),
-                      qp_method=cfg.get("qp", {}).get("method", "daqp"), relinearize=relin, theta=theta)
+                      qp_method=cfg["qp"].get("method", "daqp"), relinearize=relin, theta=theta)

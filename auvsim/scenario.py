@@ -3,31 +3,33 @@
 A scenario file has the sections ``[plant]``, ``[controller]``, ``[constraints]``,
 ``[qp]``, ``[simulation]`` and ``[output]`` (plus top-level ``description``,
 ``extends`` and ``[sweep]``). Unknown keys are rejected with the list of valid ones;
-every error names the file and the key. Numbers may be written as fractions
+every error names the file and the key, what was expected and what came. Numbers may be written as fractions
 (``p = "1/15"``) and angles with a unit (``u_max = "15 deg"``); inside the code
 everything is SI and radians.
 
-``extends = "name"`` starts from another shipped scenario (deep merge), so a case
-study's variants say only what differs.
+``extends = "name"`` starts from another scenario (deep merge), so a case study's variants say only
+what differs: a name is looked up beside the extending file first, then among the shipped
+scenarios; a path (``"../base.toml"``) is relative to the extending file's folder.
+
+The types, ranges and defaults are in :mod:`auvsim.schema` (pydantic models).
 """
 
 from __future__ import annotations
 
 import copy
-import json
-import math
-import re
+import errno
 import tomllib
 from collections.abc import Iterable
-from fractions import Fraction
 from pathlib import Path
 from typing import Any
 
 from auvsim.errors import ScenarioError
+from auvsim.schema import CONSTRAINT_KEYS_READ, QP_KEYS_READ, section_keys, validate_model
 
 __all__ = [
     "SCENARIO_DIR",
     "SCHEMA",
+    "TOP_LEVEL",
     "apply_overrides",
     "dump_scenario",
     "list_scenarios",
@@ -39,104 +41,24 @@ __all__ = [
 
 SCENARIO_DIR = Path(__file__).resolve().parents[1] / "scenarios"
 
-# kinds: float, int, str, bool, floats (scalar or list), matrix (scalar, list or list of lists),
-# table (free dict checked later by its consumer), tables (list of dicts), any
-SCHEMA: dict[str, dict[str, str]] = {
-    "plant": {"name": "str", "levels0": "floats", "u0": "floats", "design_level": "float",
-              "linearization": "str", "targets": "floats", "params": "table", "outputs": "any",
-              "physics_dt": "float", "x0": "floats", "model": "str"},
-    "controller": {"type": "str", "p": "floats", "N": "floats", "Tp": "float", "Q": "matrix", "R": "matrix",
-                   "alpha": "float", "rbar": "str", "observer": "str", "observer_poles": "floats",
-                   "kalman_process_noise": "matrix", "kalman_measurement_noise": "matrix",
-                   "open_loop_interval": "float", "predicted_steps": "int", "options": "table"},
-    "constraints": {"udot_min": "floats", "udot_max": "floats", "u_min": "floats", "u_max": "floats",
-                    "y_min": "floats", "y_max": "floats", "instants": "floats", "output_instants": "floats",
-                    "shrink_rate": "float", "shrink_amplitude": "float", "shrink_relative": "bool",
-                    "policy": "str", "amplitude": "str"},
-    "qp": {"method": "str", "options": "table", "shortcut": "bool"},
-    "simulation": {"duration": "float", "dt": "float", "setpoint": "tables", "r": "floats",
-                   "disturbances": "tables", "noise_std": "floats", "seed": "int"},
-    "output": {"dir": "str", "save": "bool", "record": "str", "plot": "str"},
-}
-TOP_LEVEL = {"description": "str", "extends": "str", "sweep": "table", "name": "str"}
-SETPOINT_KEYS = {"t": "float", "r": "floats"}
-DISTURBANCE_KEYS = {"kind": "str", "magnitude": "floats", "start": "float", "stop": "float",
-                    "channel": "int"}
-
-_NUM = re.compile(r"^\s*([-+]?[\d.eE+-]+(?:\s*/\s*[-+]?[\d.eE+-]+)?)\s*(deg|rad)?\s*$")
-
-
-def _number(value: Any, where: str, source: str | None) -> float:
-    if isinstance(value, bool):
-        raise ScenarioError(f"expected a number, got the boolean {value!r}", source=source, key=where)
-    if isinstance(value, int):
-        return value  # integers stay integers (N = 3), everything else is float
-    if isinstance(value, float):
-        return value
-    if isinstance(value, str):
-        m = _NUM.match(value)
-        if m:
-            try:
-                num = float(Fraction(m.group(1).replace(" ", ""))) if "/" in m.group(1) else float(m.group(1))
-            except (ValueError, ZeroDivisionError):
-                num = None
-            if num is not None:
-                return math.radians(num) if m.group(2) == "deg" else num
-    raise ScenarioError(f"expected a number (or a fraction like \"1/15\", or \"15 deg\"), got {value!r}",
-                        source=source, key=where)
-
-
-def _check(kind: str, value: Any, where: str, source: str | None) -> Any:
-    if kind == "any":
-        return value
-    if kind == "str":
-        if not isinstance(value, str):
-            raise ScenarioError(f"expected a string, got {value!r}", source=source, key=where)
-        return value
-    if kind == "bool":
-        if not isinstance(value, bool):
-            raise ScenarioError(f"expected true or false, got {value!r}", source=source, key=where)
-        return value
-    if kind == "int":
-        if isinstance(value, bool) or not isinstance(value, int):
-            if isinstance(value, float) and value.is_integer():
-                return int(value)
-            raise ScenarioError(f"expected an integer, got {value!r}", source=source, key=where)
-        return value
-    if kind == "float":
-        return _number(value, where, source)
-    if kind == "floats":
-        if isinstance(value, list):
-            return [_number(v, f"{where}[{i}]", source) for i, v in enumerate(value)]
-        return _number(value, where, source)
-    if kind == "matrix":
-        if isinstance(value, list):
-            return [_check("floats", v, f"{where}[{i}]", source) for i, v in enumerate(value)]
-        return _number(value, where, source)
-    if kind == "table":
-        if not isinstance(value, dict):
-            raise ScenarioError(f"expected a table, got {value!r}", source=source, key=where)
-        return value
-    if kind == "tables":
-        if not isinstance(value, list) or not all(isinstance(v, dict) for v in value):
-            raise ScenarioError(f"expected a list of tables (e.g. [{{t = 0, r = [1]}}]), got {value!r}",
-                                source=source, key=where)
-        return value
-    raise AssertionError(kind)  # pragma: no cover - schema is internal
-
-
-def _check_table(table: dict, keys: dict[str, str], where: str, source: str | None) -> dict:
-    out = {}
-    for k, v in table.items():
-        if k not in keys:
-            raise ScenarioError(f"unknown key {k!r}; valid keys: {', '.join(sorted(keys))}",
-                                source=source, key=f"{where}.{k}" if where else k)
-        out[k] = _check(keys[k], v, f"{where}.{k}" if where else k, source)
-    return out
+#: section -> the keys it accepts (over every plant and controller variant; :mod:`auvsim.schema` has the types)
+SCHEMA: dict[str, dict[str, str]] = section_keys()
+#: top-level keys of a scenario file
+TOP_LEVEL = {"description": "str", "extends": "str", "sweep": "table"}
+#: keys that exclude each other: an override of one while the file gives the other is an error
+CONFLICTS = {("simulation", "r"): ("simulation", "setpoint"), ("simulation", "setpoint"): ("simulation", "r")}
+#: keys the loader sets (not part of a file)
+_LOADER_KEYS = ("name", "source")
 
 
 def validate(raw: dict, source: str | None = None) -> dict:
-    """Check a scenario dict against :data:`SCHEMA`; returns it with numbers normalised.
+    """Check a scenario mapping against the typed schema (:mod:`auvsim.schema`).
+
+    Returns
+    -------
+    dict
+        The resolved configuration with every schema default filled in (keys whose default is
+        "the design's own" are left out), numbers normalised (fractions and angle units converted).
 
     Raises
     ------
@@ -145,41 +67,25 @@ def validate(raw: dict, source: str | None = None) -> dict:
     """
     if not isinstance(raw, dict):
         raise ScenarioError(f"a scenario must be a table, got {type(raw).__name__}", source=source)
-    out: dict[str, Any] = {}
-    for k, v in raw.items():
-        if k in SCHEMA:
-            if not isinstance(v, dict):
-                raise ScenarioError(f"[{k}] must be a table, got {v!r}", source=source, key=k)
-            out[k] = _check_table(v, SCHEMA[k], k, source)
-        elif k in TOP_LEVEL:
-            out[k] = _check(TOP_LEVEL[k], v, k, source)
-        else:
-            raise ScenarioError(f"unknown section or key {k!r}; valid: {', '.join(sorted([*SCHEMA, *TOP_LEVEL]))}",
-                                source=source, key=k)
-    sim = out.get("simulation", {})
-    for i, sp in enumerate(sim.get("setpoint", [])):
-        sim["setpoint"][i] = _check_table(sp, SETPOINT_KEYS, f"simulation.setpoint[{i}]", source)
-    for i, d in enumerate(sim.get("disturbances", [])):
-        d = _check_table(d, DISTURBANCE_KEYS, f"simulation.disturbances[{i}]", source)
-        if d.get("kind") not in ("input", "output"):
-            raise ScenarioError(f'kind must be "input" or "output", got {d.get("kind")!r}', source=source,
-                                key=f"simulation.disturbances[{i}].kind")
-        for req in ("magnitude", "start"):
-            if req not in d:
-                raise ScenarioError(f"missing {req!r}", source=source, key=f"simulation.disturbances[{i}]")
-        sim["disturbances"][i] = d
-    if "plant" not in out or "name" not in out["plant"]:
-        raise ScenarioError("missing [plant] name", source=source, key="plant.name")
-    for req in ("duration", "dt"):
-        if req not in sim:
-            raise ScenarioError(f"missing [simulation] {req}", source=source, key=f"simulation.{req}")
-    for key in ("duration", "dt"):
-        if not sim[key] > 0:
-            raise ScenarioError(f"must be positive, got {sim[key]}", source=source, key=f"simulation.{key}")
-    if "setpoint" not in sim and "r" not in sim:
-        raise ScenarioError("give a set-point: r = [...] or setpoint = [{t = 0, r = [...]}]", source=source,
-                            key="simulation")
-    return out
+    body = {k: v for k, v in raw.items() if k not in _LOADER_KEYS}
+    if "extends" in body:
+        raise ScenarioError("extends must be resolved before validation (load_scenario does it)", source=source,
+                            key="extends")
+    model = validate_model(body, source)
+    cfg = model.model_dump(exclude_none=True)
+    ctype = cfg["controller"]["type"]
+    # a design that does not read a section's keys gets only the keys it reads (so that the dump round-trips)
+    for section, table in (("constraints", CONSTRAINT_KEYS_READ), ("qp", QP_KEYS_READ)):
+        allowed = table.get(ctype)
+        if allowed is not None:
+            cfg[section] = {k: v for k, v in cfg[section].items() if k in allowed and k in
+                            getattr(model, section).model_fields_set}
+    if not cfg.get("description"):
+        cfg.pop("description", None)
+    for k in _LOADER_KEYS:
+        if k in raw:
+            cfg[k] = raw[k]
+    return cfg
 
 
 def list_scenarios(directory: Path = SCENARIO_DIR) -> list[str]:
@@ -187,20 +93,37 @@ def list_scenarios(directory: Path = SCENARIO_DIR) -> list[str]:
     return sorted(p.stem for p in directory.glob("*.toml"))
 
 
+def _exists(p: Path) -> bool:
+    try:
+        return p.exists()
+    except OSError as exc:  # e.g. a name longer than the file system allows
+        raise ScenarioError(f"cannot use the path {str(p)[:120]!r}: {exc.strerror or exc}") from None
+
+
 def resolve_path(name_or_path: str, directory: Path = SCENARIO_DIR) -> Path:
-    """A scenario's file from a path or a shipped name."""
+    """A scenario's file from a path or a shipped name.
+
+    Raises
+    ------
+    ScenarioError
+        No such file or shipped scenario (with close names), or a path the system refuses.
+    """
+    if not isinstance(name_or_path, str | Path) or not str(name_or_path).strip():
+        raise ScenarioError(f"expected a scenario name or a .toml path, got {name_or_path!r}")
     p = Path(name_or_path)
-    if p.suffix == ".toml" or p.exists():
-        if not p.exists():
+    if p.suffix == ".toml" or _exists(p):
+        if not _exists(p):
             raise ScenarioError(f"scenario file {p} does not exist")
+        if p.is_dir():
+            raise ScenarioError(f"{p} is a directory, not a scenario file")
         return p
     cand = directory / f"{name_or_path}.toml"
-    if cand.exists():
+    if _exists(cand):
         return cand
     names = list_scenarios(directory)
-    close = [n for n in names if name_or_path in n][:8]
+    close = [n for n in names if str(name_or_path) in n][:8]
     hint = f"; did you mean {', '.join(close)}?" if close else "; `auvsim list` shows them"
-    raise ScenarioError(f"unknown scenario {name_or_path!r}{hint}")
+    raise ScenarioError(f"unknown scenario {str(name_or_path)[:120]!r}{hint}")
 
 
 def _merge(base: dict, over: dict) -> dict:
@@ -213,23 +136,70 @@ def _merge(base: dict, over: dict) -> dict:
     return out
 
 
+def _parent_path(parent: str, child: Path) -> Path:
+    """``extends = parent`` of ``child``: a path relative to the child's folder, or a scenario name
+    looked up beside the child first, then among the shipped scenarios."""
+    folder = child.parent
+    if parent.endswith(".toml") or "/" in parent or "\\" in parent:
+        p = Path(parent)
+        p = p if p.is_absolute() else folder / p
+        if not _exists(p):
+            raise ScenarioError(f"extends {parent!r}: no file {p}", source=str(child), key="extends")
+        return p
+    for d in (folder, SCENARIO_DIR):
+        cand = d / f"{parent}.toml"
+        if _exists(cand):
+            return cand
+    close = [n for n in list_scenarios() if parent in n][:8]
+    hint = f"; did you mean {', '.join(close)}?" if close else ""
+    raise ScenarioError(f"extends {parent!r}: no scenario of that name beside this file ({folder}) or among the "
+                        f"shipped ones{hint}", source=str(child), key="extends")
+
+
+def _drop_foreign(base: dict, child: dict) -> None:
+    """A child that changes ``controller.type`` (or ``plant.name``) inherits only the parent's keys that the
+    new design (plant) accepts: the others belonged to the parent's design and nothing would read them."""
+    from auvsim.schema import CONTROLLER_MODELS, PLANT_BY_NAME
+
+    for sec, tag, models, default in (("controller", "type", CONTROLLER_MODELS, "cmpc"),
+                                      ("plant", "name", PLANT_BY_NAME, None)):
+        b, c = base.get(sec), child.get(sec)
+        if not isinstance(b, dict) or not isinstance(c, dict) or tag not in c:
+            continue
+        new = models.get(c[tag]) if isinstance(c[tag], str) else None
+        if new is None or b.get(tag, default) == c[tag]:
+            continue
+        base[sec] = {k: v for k, v in b.items() if k in new.model_fields}
+
+
 def _read(path: Path, seen: tuple[str, ...] = ()) -> dict:
     try:
-        raw = tomllib.loads(path.read_text())
+        raw = tomllib.loads(path.read_bytes().decode("utf-8"))
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(f"not a UTF-8 text file (byte {exc.start}: {exc.object[exc.start:exc.start + 1]!r}); "
+                            "TOML files must be UTF-8", source=str(path)) from None
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"not valid TOML: {exc}", source=str(path)) from None
     except OSError as exc:
-        raise ScenarioError(f"cannot read: {exc}", source=str(path)) from None
+        if exc.errno == errno.EISDIR:
+            raise ScenarioError("is a directory, not a scenario file", source=str(path)) from None
+        raise ScenarioError(f"cannot read: {exc.strerror or exc}", source=str(path)) from None
+    for k in _LOADER_KEYS:
+        if k in raw:
+            raise ScenarioError(f"{k!r} is set by the loader (the file's stem and path), not by the file",
+                                source=str(path), key=k)
     parent = raw.pop("extends", None)
     if parent is not None:
-        if not isinstance(parent, str):
-            raise ScenarioError(f"extends must be a scenario name, got {parent!r}", source=str(path), key="extends")
-        if parent in seen:
-            raise ScenarioError(f"circular extends: {' -> '.join((*seen, parent))}", source=str(path))
-        base = _read(resolve_path(parent, path.parent if (path.parent / f"{parent}.toml").exists()
-                                  else SCENARIO_DIR), (*seen, parent))
+        if not isinstance(parent, str) or not parent.strip():
+            raise ScenarioError(f"expected a scenario name, got {parent!r}", source=str(path), key="extends")
+        ppath = _parent_path(parent, path)
+        key = str(ppath.resolve())
+        if key in seen:
+            raise ScenarioError(f"circular extends: {' -> '.join((*seen, key))}", source=str(path), key="extends")
+        base = _read(ppath, (*seen, str(path.resolve()), key) if not seen else (*seen, key))
         base.pop("description", None)
         base.pop("sweep", None)
+        _drop_foreign(base, raw)
         raw = _merge(base, raw)
     return raw
 
@@ -243,19 +213,34 @@ def parse_value(text: str) -> Any:
 
 
 def apply_overrides(raw: dict, overrides: Iterable[str], source: str | None = None) -> dict:
-    """Apply ``section.key=value`` overrides (``--set``), checking the key exists in the schema."""
+    """Apply ``section.key=value`` overrides (``--set``) to a scenario mapping.
+
+    Raises
+    ------
+    ScenarioError
+        Not ``KEY=VALUE``; an unknown section or key; ``extends`` (which names the file to start
+        from, so it cannot be changed after the file is read); an override of a key that conflicts
+        with another key of the scenario (``simulation.r`` while the file has ``simulation.setpoint``
+        and vice versa), naming both.
+    """
     out = copy.deepcopy(raw)
+    given: set[tuple[str, str]] = set()
     for item in overrides:
-        if "=" not in item:
+        if not isinstance(item, str) or "=" not in item:
             raise ScenarioError(f"--set expects KEY=VALUE (e.g. controller.p=0.1), got {item!r}", source=source)
         key, text = item.split("=", 1)
-        parts = key.strip().split(".")
+        key = key.strip()
+        parts = key.split(".")
         value = parse_value(text.strip())
         if len(parts) == 1:
-            if parts[0] not in TOP_LEVEL:
+            if key == "extends":
+                raise ScenarioError("extends cannot be overridden: it names the scenario this file starts from "
+                                    "and is resolved when the file is read; write a scenario file with "
+                                    f"extends = {format_toml(value)} instead", source=source, key="extends")
+            if key not in TOP_LEVEL:
                 raise ScenarioError(f"unknown key {key!r}; use section.key with a section of "
                                     f"{', '.join(SCHEMA)}", source=source, key=key)
-            out[parts[0]] = value
+            out[key] = value
             continue
         sec = parts[0]
         if sec not in SCHEMA:
@@ -263,7 +248,16 @@ def apply_overrides(raw: dict, overrides: Iterable[str], source: str | None = No
         if parts[1] not in SCHEMA[sec]:
             raise ScenarioError(f"unknown key {parts[1]!r} in [{sec}]; valid: {', '.join(sorted(SCHEMA[sec]))}",
                                 source=source, key=key)
+        other = CONFLICTS.get((sec, parts[1]))
+        if other is not None and other[1] in (raw.get(other[0]) or {}) and other not in given:
+            raise ScenarioError(f"--set {key} conflicts with {'.'.join(other)}, which the scenario gives (a "
+                                f"constant set-point r and a schedule cannot both apply); set "
+                                f"{'.'.join(other)} instead, or both in a scenario file of your own",
+                                source=source, key=f"{key} / {'.'.join(other)}")
+        given.add((sec, parts[1]))
         node = out.setdefault(sec, {})
+        if not isinstance(node, dict):
+            raise ScenarioError(f"[{sec}] is not a table", source=source, key=key)
         for p in parts[1:-1]:
             node = node.setdefault(p, {})
             if not isinstance(node, dict):
@@ -278,7 +272,8 @@ def load_scenario(name_or_path: str, overrides: Iterable[str] = ()) -> dict:
     Returns
     -------
     dict
-        The resolved configuration, with ``name`` set to the file's stem and ``source`` to its path.
+        The resolved configuration (:func:`validate`), with ``name`` set to the file's stem and
+        ``source`` to its path.
     """
     path = resolve_path(name_or_path)
     raw = _read(path)
@@ -289,47 +284,29 @@ def load_scenario(name_or_path: str, overrides: Iterable[str] = ()) -> dict:
     return cfg
 
 
-def _toml_value(v: Any) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int):
-        return str(v)
+def format_toml(value: Any) -> str:
+    """One value as TOML text."""
+    import tomli_w
+
+    return tomli_w.dumps({"v": value}).strip().removeprefix("v = ")
+
+
+def _plain(v: Any) -> Any:
     if isinstance(v, float):
-        if math.isnan(v):
-            return "nan"
-        if math.isinf(v):
-            return "inf" if v > 0 else "-inf"
-        return repr(v)
-    if isinstance(v, str):
-        # JSON's string escapes are TOML's (\\uXXXX for control characters); TOML also forbids a raw DEL
-        return json.dumps(v, ensure_ascii=False).replace("\x7f", "\\u007f")
+        return float(v)
     if isinstance(v, list | tuple):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+        return [_plain(x) for x in v]
     if isinstance(v, dict):
-        return "{ " + ", ".join(f"{_toml_key(k)} = {_toml_value(x)}" for k, x in v.items()) + " }"
-    raise ScenarioError(f"cannot write {type(v).__name__} {v!r} to TOML")
-
-
-def _toml_key(k: str) -> str:
-    return k if re.fullmatch(r"[A-Za-z0-9_-]+", k) else _toml_value(k)
+        return {k: _plain(x) for k, x in v.items()}
+    return v
 
 
 def dump_scenario(cfg: dict) -> str:
-    """A resolved scenario as TOML that :func:`load_scenario` reads back to the same configuration.
+    """A resolved scenario as TOML (tomli-w) that :func:`load_scenario` reads back to the same configuration.
 
-    ``name`` and ``source`` are left out (a file's name is its stem).
+    ``name`` and ``source`` are left out (a file's name is its stem). Angles are written in radians.
     """
-    lines = []
-    for k in ("description",):
-        if k in cfg:
-            lines.append(f"{k} = {_toml_value(cfg[k])}")
-    for sec, body in cfg.items():
-        if sec in ("name", "source", "description", "extends"):
-            continue
-        if not isinstance(body, dict):
-            lines.append(f"{_toml_key(sec)} = {_toml_value(body)}")
-            continue
-        lines.append(f"\n[{sec}]")
-        for k, v in body.items():
-            lines.append(f"{_toml_key(k)} = {_toml_value(v)}")
-    return "\n".join(lines) + "\n"
+    import tomli_w
+
+    body = {k: _plain(v) for k, v in cfg.items() if k not in (*_LOADER_KEYS, "extends")}
+    return tomli_w.dumps(body, multiline_strings=False)

@@ -41,7 +41,8 @@ from pathlib import Path
 from typing import Any
 
 from auvsim.errors import AuvsimError, ScenarioError, SimulationError
-from auvsim.scenario import SCHEMA, TOP_LEVEL, apply_overrides, load_scenario, parse_value, validate
+from auvsim.scenario import SCHEMA, TOP_LEVEL, load_scenario, parse_value
+from auvsim.schema import check_key_value
 from auvsim.trajectory import Trajectory
 
 __all__ = ["STATUSES", "format_value", "grid", "labels", "parse_vary", "run_sweep", "scenario_sweep",
@@ -49,9 +50,6 @@ __all__ = ["STATUSES", "format_value", "grid", "labels", "parse_vary", "run_swee
 
 #: a sweep row's ``status``: finished, stopped early (partial run), or could not run
 STATUSES = ("ok", "stopped", "error")
-
-#: a minimal valid scenario, to type-check a --vary value without a scenario file
-_SKELETON = {"plant": {"name": "skeleton"}, "simulation": {"duration": 1.0, "dt": 1.0, "r": 0.0}}
 
 
 def _split_top(text: str) -> list[str]:
@@ -125,14 +123,11 @@ def _check_key(key: str) -> None:
 
 
 def _check_value(key: str, value: Any) -> None:
-    """Type-check one value against the schema on a minimal scenario (no file needed)."""
-    raw = apply_overrides(_SKELETON, [f"{key}={format_value(value)}"], source="--vary")
+    """Type-check one value against the schema's field for ``key`` (no scenario file needed)."""
     try:
-        validate(raw, source="--vary")
+        check_key_value(key, value)
     except ScenarioError as exc:
-        raise ScenarioError(
-            f"--vary value {format_value(value)!r}: {str(exc).removeprefix('--vary: ')}"
-        ) from None
+        raise ScenarioError(f"--vary value {format_value(value)!r}: {exc}") from None
 
 
 def parse_vary(items: Iterable[str] | Mapping[str, Sequence[Any]]) -> dict[str, list[Any]]:

@@ -173,10 +173,12 @@ def test_parallel_sweep_equals_serial(serial_rows) -> None:
 
 
 def test_a_failing_point_gives_an_error_row_and_the_others_run() -> None:
-    rows = run_sweep(SCENARIO, ["plant.name=nope,extruder"], base=SHORT)
-    assert [r["label"] for r in rows] == ["name=nope", "name=extruder"]
+    # a point that passes the schema but cannot be built (three N for two inputs; an unknown plant name is
+    # now rejected before any run, test_bad_vary_is_a_clear_error_before_any_run)
+    rows = run_sweep(SCENARIO, ["controller.N=[3, 3, 3],3"], base=SHORT)
+    assert [r["label"] for r in rows] == ["N=[3, 3, 3]", "N=3"]
     assert rows[0]["trajectory"] is None and rows[0]["metrics"] is None
-    assert "nope" in rows[0]["error"]
+    assert "one value per input" in rows[0]["error"]
     assert rows[1]["error"] is None and rows[1]["trajectory"].n_samples == 81
     assert [r["status"] for r in rows] == ["error", "ok"]
     assert rows[0]["stop_reason"] is None and rows[0]["samples"] == 0 and rows[0]["partial_metrics"] is None

@@ -93,9 +93,9 @@ def test_unknown_key_and_bad_values(tmp_path):
     cfg = load_scenario("extruder_cmpc_case1", ["simulation.r=[1, 1, 1]"])
     with pytest.raises(ScenarioError, match="needs 2 values"):
         build(cfg)
-    cfg = load_scenario("extruder_cmpc_case1", ["controller.p=-1"])
-    with pytest.raises(ScenarioError, match="positive"):
-        build(cfg)
+    # caught when the scenario is loaded now, before anything is built
+    with pytest.raises(ScenarioError, match=r"extruder_cmpc_case1.toml: \[controller.p\] expected a number > 0, got -1"):
+        load_scenario("extruder_cmpc_case1", ["controller.p=-1"])
 
 
 def test_fraction_and_degree_values():
@@ -186,4 +186,5 @@ def test_diverging_vehicle_saves_partial_trajectory(tmp_path):
     err = exc.value
     assert err.quantity == "speed" and np.isfinite(err.time)
     assert err.trajectory is not None and err.partial_path is not None
-    assert (tmp_path / "partial.npz").exists()
+    # no scenario name in meta: the runner's partial is run.partial.npz (never a complete <name>.npz)
+    assert (tmp_path / "run.partial.npz").exists() and err.partial_path == str(tmp_path / "run.partial.npz")

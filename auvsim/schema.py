@@ -1,0 +1,912 @@
+"""The typed scenario schema: one pydantic model per section, every default in one place.
+
+A scenario file is validated as a whole by :func:`validate_model` before anything is built:
+unknown keys are forbidden (the message lists the valid ones), ``[plant]`` is a discriminated
+union on ``name`` (each plant declares its own options), ``[controller]`` one on ``type``
+(each design declares the keys it reads, ``[controller.options]`` included), and the
+cross-section rules (``r`` or ``setpoint``, never both; the constraint and QP keys a design
+reads; the bounded number of samples) are checked at the top.
+
+Numbers
+-------
+- ``Real``: an integer, a float or a fraction string (``"1/15"``); finite; never a boolean.
+- ``Int``: an integer (``2.5`` and ``"3"`` are errors).
+- Angles: on the keys whose values are per-channel signals (limits, set-points, disturbance
+  magnitudes, initial states and inputs), a string may carry a unit: ``"15 deg"``, ``"0.2 rad"``
+  for angles, ``"20 deg/s"``, ``"0.3 rad/s"`` for rates. The value is converted to radians
+  (per second) and remembers its unit (:class:`Quantity`), so that the build step can check
+  that the channel it lands on really is an angle (``[rad]``) or an angular rate (``[rad/s]``).
+  Anywhere else a unit is an error (``N = "100 deg"``, ``duration = "30 deg"``).
+"""
+
+from __future__ import annotations
+
+import functools
+import itertools
+import math
+import re
+from collections.abc import Callable
+from fractions import Fraction
+from typing import Annotated, Any, Literal
+
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Discriminator,
+    Field,
+    PlainValidator,
+    Tag,
+    TypeAdapter,
+    ValidationError,
+    model_validator,
+)
+from pydantic_core import PydanticCustomError
+
+from auvsim.errors import ScenarioError
+
+__all__ = [
+    "MAX_SAMPLES",
+    "Quantity",
+    "Scenario",
+    "check_key_value",
+    "section_keys",
+    "to_scenario_error",
+    "validate_model",
+]
+
+#: the most samples a run may have (duration/dt + 1): the runner allocates (q + r + n + …)·K floats,
+#: and 2e6 samples of the largest shipped plant (REMUS, ≈ 50 rows with the observer) are ≈ 0.8 GB
+MAX_SAMPLES = 2_000_000
+
+ANGLE_UNITS = {"deg": math.pi / 180.0, "rad": 1.0}
+RATE_UNITS = {"deg/s": math.pi / 180.0, "rad/s": 1.0}
+
+_NUM = re.compile(r"^\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*(?:/\s*([-+]?(?:\d+\.?\d*|\.\d+)"
+                  r"(?:[eE][-+]?\d+)?))?\s*(?:\s([A-Za-z/]+))?\s*$")
+_INF = {"inf": math.inf, "+inf": math.inf, "-inf": -math.inf}
+
+
+class Quantity(float):
+    """A float that came from a string with a unit (``"15 deg"`` → 0.2618, ``unit == "deg"``)."""
+
+    __slots__ = ("unit",)
+
+    def __new__(cls, value: float, unit: str) -> Quantity:
+        obj = super().__new__(cls, value)
+        obj.unit = unit
+        return obj
+
+    def __reduce__(self):  # keep the unit through copy.deepcopy and pickling
+        return (Quantity, (float(self), self.unit))
+
+    @property
+    def is_rate(self) -> bool:
+        """True for ``deg/s`` and ``rad/s``."""
+        return self.unit in RATE_UNITS
+
+
+def _err(kind: str, msg: str) -> PydanticCustomError:
+    return PydanticCustomError(kind, msg.replace("{", "{{").replace("}", "}}"))
+
+
+def _got(v: Any) -> str:
+    text = repr(v)
+    return text if len(text) <= 80 else text[:77] + "..."
+
+
+def _parse_number(v: Any, *, units: dict[str, float] | None = None, allow_inf: bool = False) -> float:
+    """One scalar: int, float or a fraction/unit string. Raises PydanticCustomError."""
+    unit_hint = (f", or with a unit ({', '.join(repr('15 ' + u) for u in units)})" if units else "")
+    expected = f'expected a number (or a fraction like "1/15"{unit_hint})'
+    if isinstance(v, bool):
+        raise _err("number", f"{expected}, got the boolean {v!r}")
+    if isinstance(v, int):
+        out: float = v
+    elif isinstance(v, float):
+        out = v
+    elif isinstance(v, str):
+        if allow_inf and v.strip().lower() in _INF:
+            return _INF[v.strip().lower()]
+        m = _NUM.match(v)
+        if not m:
+            raise _err("number", f"{expected}, got {_got(v)}")
+        num, den, unit = m.groups()
+        try:
+            value = float(Fraction(num) / Fraction(den)) if den is not None else float(num)
+        except (ValueError, ZeroDivisionError, OverflowError):
+            raise _err("number", f"{expected}, got {_got(v)}") from None
+        if unit is not None:
+            if not units:
+                raise _err("unit", f"expected a plain number (this quantity takes no unit), got {_got(v)}")
+            if unit not in units:
+                raise _err("unit", f"expected a unit of {', '.join(units)}, got {unit!r} in {_got(v)}")
+            value = value * units[unit]
+            if not math.isfinite(value):
+                raise _err("number", f"expected a finite number, got {_got(v)}")
+            return Quantity(value, unit)
+        out = value
+    else:
+        raise _err("number", f"{expected}, got {type(v).__name__} {_got(v)}")
+    if isinstance(out, float) and math.isnan(out):
+        raise _err("finite", f"expected a number, got {_got(v)} (NaN)")
+    if not allow_inf and isinstance(out, float) and math.isinf(out):
+        raise _err("finite", f"expected a finite number, got {_got(v)}")
+    return out
+
+
+def _real(*, lo: float | None = None, hi: float | None = None, lo_strict: bool = False,
+          units: dict[str, float] | None = None, allow_inf: bool = False) -> Callable[[Any], float]:
+    def check(v: Any) -> float:
+        x = _parse_number(v, units=units, allow_inf=allow_inf)
+        if lo is not None and (x <= lo if lo_strict else x < lo):
+            raise _err("range", f"expected a number {'>' if lo_strict else '≥'} {lo:g}, got {_got(v)}")
+        if hi is not None and x > hi:
+            raise _err("range", f"expected a number ≤ {hi:g}, got {_got(v)}")
+        return x
+    return check
+
+
+def _int(lo: int | None = None) -> Callable[[Any], int]:
+    def check(v: Any) -> int:
+        if isinstance(v, bool) or not isinstance(v, int):
+            raise _err("int", f"expected an integer{f' ≥ {lo}' if lo is not None else ''}, got {_got(v)}")
+        if lo is not None and v < lo:
+            raise _err("range", f"expected an integer ≥ {lo}, got {v}")
+        return v
+    return check
+
+
+def _vec(item: Callable[[Any], Any], *, allow_scalar: bool = True) -> Callable[[Any], Any]:
+    """A scalar (when allowed) or a non-empty list of ``item``s."""
+    def check(v: Any) -> Any:
+        if isinstance(v, list | tuple):
+            if not v:
+                raise _err("list", "expected a non-empty list, got []")
+            out = []
+            for i, x in enumerate(v):
+                try:
+                    out.append(item(x))
+                except PydanticCustomError as exc:
+                    raise _err(exc.type, f"[{i}] {exc.message()}") from None
+            return out
+        if not allow_scalar:
+            raise _err("list", f"expected a list, got {_got(v)}")
+        return item(v)
+    return check
+
+
+def _matrix(item: Callable[[Any], Any]) -> Callable[[Any], Any]:
+    """A scalar, a list (the diagonal) or a list of lists (the matrix)."""
+    row = _vec(item, allow_scalar=False)
+
+    def check(v: Any) -> Any:
+        if isinstance(v, list | tuple) and v and isinstance(v[0], list | tuple):
+            out = []
+            for i, r in enumerate(v):
+                try:
+                    out.append(row(r))
+                except PydanticCustomError as exc:
+                    raise _err(exc.type, f"[{i}]{exc.message()}") from None
+            if len({len(r) for r in out}) != 1:
+                raise _err("shape", f"expected rows of equal length, got lengths {[len(r) for r in out]}")
+            return out
+        return _vec(item)(v)
+    return check
+
+
+#: symmetry and definiteness tolerance of a weight matrix, relative to its largest entry
+WEIGHT_TOL = 1e-9
+
+
+def _weight(*, definite: bool) -> Callable[[Any], Any]:
+    """A weight: scalar or diagonal entries ≥ 0 (> 0 when ``definite``), or a symmetric positive
+    semidefinite (definite) matrix."""
+    entry = _real(lo=0.0, lo_strict=definite)
+    mat = _matrix(_real())
+
+    def check(v: Any) -> Any:
+        if isinstance(v, list | tuple) and v and isinstance(v[0], list | tuple):
+            out = mat(v)
+            import numpy as np
+
+            W = np.asarray(out, dtype=float)
+            if W.shape[0] != W.shape[1]:
+                raise _err("shape", f"expected a square matrix, got {W.shape[0]}×{W.shape[1]}")
+            scale = max(1.0, float(np.abs(W).max()))
+            if np.abs(W - W.T).max() > WEIGHT_TOL * scale:
+                raise _err("symmetric", f"expected a symmetric matrix, got {_got(v)}")
+            lam = float(np.linalg.eigvalsh(0.5 * (W + W.T)).min())
+            if (lam <= WEIGHT_TOL * scale) if definite else (lam < -WEIGHT_TOL * scale):
+                raise _err("definite", f"expected a positive {'definite' if definite else 'semidefinite'} matrix "
+                                       f"(smallest eigenvalue {lam:.3g}), got {_got(v)}")
+            return out
+        return _vec(entry)(v)
+    return check
+
+
+def _T(fn: Callable[[Any], Any]) -> Any:
+    return Annotated[Any, PlainValidator(fn)]
+
+
+# ------------------------------------------------------------------ the number types of the schema
+Real = _T(_real())
+PosReal = _T(_real(lo=0.0, lo_strict=True))
+NonNegReal = _T(_real(lo=0.0))
+Int = _T(_int())
+PosInt = _T(_int(1))
+NonNegInt = _T(_int(0))
+#: per-channel signal values: angles allowed, checked against the channel by the build step
+Signal = _T(_vec(_real(units={**ANGLE_UNITS, **RATE_UNITS})))
+#: limits may be ±inf (no limit on that channel)
+Limit = _T(_vec(_real(units=ANGLE_UNITS, allow_inf=True)))
+RateLimit = _T(_vec(_real(units=RATE_UNITS, allow_inf=True)))
+PosReals = _T(_vec(_real(lo=0.0, lo_strict=True)))
+NonNegReals = _T(_vec(_real(lo=0.0)))
+PosInts = _T(_vec(_int(1)))
+Reals = _T(_vec(_real()))
+#: output weights Q ≥ 0 and input-rate weights R > 0
+QWeight = _T(_weight(definite=False))
+RWeight = _T(_weight(definite=True))
+
+
+def _strings(v: Any) -> list[str]:
+    if isinstance(v, str):
+        v = [v]
+    if not isinstance(v, list | tuple) or not v or not all(isinstance(s, str) for s in v):
+        raise _err("strings", f"expected a list of names, got {_got(v)}")
+    if len(set(v)) != len(v):
+        raise _err("strings", f"expected distinct names, got {_got(v)}")
+    return list(v)
+
+
+Names = _T(_strings)
+
+
+def _choices(*allowed: str) -> Any:
+    def check(v: Any) -> str:
+        if not isinstance(v, str) or v not in allowed:
+            raise _err("choice", f"expected one of {', '.join(repr(a) for a in allowed)}, got {_got(v)}")
+        return v
+    return _T(check)
+
+
+class Section(BaseModel):
+    """Forbids unknown keys, naming the valid ones."""
+
+    model_config = ConfigDict(extra="forbid", arbitrary_types_allowed=True, validate_default=False)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _known_keys(cls, data: Any) -> Any:
+        if not isinstance(data, dict):
+            raise _err("table", f"expected a table, got {type(data).__name__} {_got(data)}")
+        valid = [f for f in cls.model_fields if f not in ("name", "type")] or ["(none)"]
+        for k in data:
+            if k not in cls.model_fields:
+                raise PydanticCustomError("unknown_key", "unknown key {key!r}; valid keys: {valid}",
+                                          {"key": k, "valid": ", ".join(sorted(valid))})
+        return data
+
+
+def _param_table(dataclass_path: str, what: str) -> Any:
+    """A table of named numeric parameters (e.g. RemusParams overrides); the names are those of the
+    dataclass's fields (looked up when first needed, so importing the schema stays light)."""
+    def check(v: Any) -> dict:
+        fields = _dataclass_fields(dataclass_path)
+        if not isinstance(v, dict):
+            raise _err("table", f"expected a table of {what} parameters, got {_got(v)}")
+        out = {}
+        for k, x in v.items():
+            if k not in fields:
+                raise _err("unknown_key", f"unknown {what} parameter {k!r}; valid: {', '.join(fields)}")
+            try:
+                out[k] = _vec(_real())(x)
+            except PydanticCustomError as exc:
+                raise _err(exc.type, f"{k}: {exc.message()}") from None
+        return out
+    return _T(check)
+
+
+@functools.cache
+def _dataclass_fields(path: str) -> tuple[str, ...]:
+    import dataclasses
+    import importlib
+
+    mod, attr = path.split(":")
+    return tuple(f.name for f in dataclasses.fields(getattr(importlib.import_module(mod), attr)))
+
+
+_REMUS_PARAMS = _param_table("auvsim.remus.params:RemusParams", "RemusParams")
+_TANK_PARAMS = _param_table("auvsim.plants.tanks:TankParams", "TankParams")
+_THESIS_COEFFS = _param_table("auvsim.remus.linear:ThesisCoefficients", "ThesisCoefficients")
+
+VEHICLE_OUTPUTS = ("x", "y", "z", "phi", "theta", "psi", "u", "v", "w", "p", "q", "r")
+LINEAR_REMUS_OUTPUTS = ("q", "r", "y", "z", "psi", "theta")
+
+
+def _outputs(allowed: tuple[str, ...]) -> Any:
+    def check(v: Any) -> list[str]:
+        names = _strings(v)
+        bad = [n for n in names if n not in allowed]
+        if bad:
+            raise _err("choice", f"expected outputs among {', '.join(allowed)}, got {bad}")
+        return names
+    return _T(check)
+
+
+# ------------------------------------------------------------------------------------ [plant]
+class _Plant(Section):
+    name: str
+
+
+class NoOptions(_Plant):
+    """extruder, extruder_siso, copolymer: no options."""
+
+    name: Literal["extruder", "extruder_siso", "copolymer"]
+
+
+class TanksPlant(_Plant):
+    """The nonlinear coupled tanks (levels in % of 50 cm, inflows in L/s)."""
+
+    name: Literal["tanks"]
+    levels0: Annotated[Any, PlainValidator(_vec(_real(lo=0.0, hi=100.0), allow_scalar=False))] = None
+    u0: Annotated[Any, PlainValidator(_vec(_real(lo=0.0), allow_scalar=False))] = None
+    design_level: Annotated[Any, PlainValidator(_real(lo=0.0, hi=100.0, lo_strict=True))] = None
+    linearization: _choices("thesis", "operating_point") = None
+    targets: Annotated[Any, PlainValidator(_vec(_real(lo=0.0, hi=100.0), allow_scalar=False))] = None
+    params: _TANK_PARAMS = None
+    max_substep: PosReal = None
+
+
+class TanksLinearPlant(_Plant):
+    name: Literal["tanks_linear"]
+    design_level: Annotated[Any, PlainValidator(_real(lo=0.0, hi=100.0, lo_strict=True))] = None
+    linearization: _choices("thesis", "operating_point") = None
+    targets: Annotated[Any, PlainValidator(_vec(_real(lo=0.0, hi=100.0), allow_scalar=False))] = None
+
+
+class SymbolicPlantOptions(_Plant):
+    name: Literal["mimo515", "mimo517", "ballbeam_thesis"]
+    x0: Signal = None
+
+
+class BallBeamPlant(_Plant):
+    name: Literal["ballbeam"]
+    x0: Signal = None
+    B: PosReal = None
+    g: PosReal = None
+
+
+class CSTRPlant(_Plant):
+    name: Literal["cstr"]
+    x0: Signal = None
+    Cb1: PosReal = None
+    Cb2: PosReal = None
+    k1: PosReal = None
+    k2: PosReal = None
+
+
+class DiveTurnNonlinearPlant(_Plant):
+    name: Literal["remus_diveturn_nonlinear"]
+    x0: Signal = None
+    U: PosReal = None
+
+
+class RemusLinearPlant(_Plant):
+    name: Literal["remus_linear"]
+    coeffs: _THESIS_COEFFS = None
+    outputs: _outputs(LINEAR_REMUS_OUTPUTS) = None
+    x0: Signal = None
+
+
+class RemusPlant(_Plant):
+    """The MuJoCo vehicle, fins neutral at the start."""
+
+    name: Literal["remus"]
+    params: _REMUS_PARAMS = None
+    physics_dt: PosReal = None
+    control_dt: PosReal = None
+    outputs: _outputs(VEHICLE_OUTPUTS) = None
+    x0: Signal = None
+    rate_limit: bool = None
+    speed_bound: PosReal = None
+    rate_bound: PosReal = None
+    xml: str = None
+
+
+class RemusMissionPlant(_Plant):
+    """The MuJoCo vehicle started in trim, designed on its own linearisation."""
+
+    name: Literal["remus_mission"]
+    params: _REMUS_PARAMS = None
+    outputs: _outputs(VEHICLE_OUTPUTS) = None
+    physics_dt: PosReal = None
+    x0: Signal = None
+    u0: Signal = None
+    model: _choices("trim", "trim_full") = None
+
+
+class RemusDiveTurnPlant(_Plant):
+    name: Literal["remus_vehicle_diveturn"]
+    params: _REMUS_PARAMS = None
+    physics_dt: PosReal = None
+    x0: Signal = None
+    U: PosReal = None
+    model: _choices("body", "velocity") = None
+
+
+PLANT_MODELS: tuple[type[_Plant], ...] = (NoOptions, TanksPlant, TanksLinearPlant, SymbolicPlantOptions,
+                                         BallBeamPlant, CSTRPlant, DiveTurnNonlinearPlant, RemusLinearPlant,
+                                         RemusPlant, RemusMissionPlant, RemusDiveTurnPlant)
+
+
+def _plant_tag(v: Any) -> str | None:
+    return v.get("name") if isinstance(v, dict) else getattr(v, "name", None)
+
+
+def _plant_names() -> dict[str, type[_Plant]]:
+    out = {}
+    for m in PLANT_MODELS:
+        for n in m.model_fields["name"].annotation.__args__:
+            out[n] = m
+    return out
+
+
+PLANT_BY_NAME = _plant_names()
+#: the union's tag of each plant model (one tag per model; a plant name maps to its model's tag)
+_TAGS: dict[str, type[_Plant]] = {m.model_fields["name"].annotation.__args__[0]: m for m in PLANT_MODELS}
+_NAME_TO_TAG = {n: next(t for t, mm in _TAGS.items() if mm is m) for n, m in PLANT_BY_NAME.items()}
+
+
+def _plant_discriminator(v: Any) -> str | None:
+    name = _plant_tag(v)
+    if not isinstance(name, str):
+        return None
+    return _NAME_TO_TAG.get(name, name)  # an unknown name is an invalid tag (reported with the list)
+
+
+PlantSection = Annotated[
+    Annotated[NoOptions, Tag("extruder")] | Annotated[TanksPlant, Tag("tanks")]
+    | Annotated[TanksLinearPlant, Tag("tanks_linear")] | Annotated[SymbolicPlantOptions, Tag("mimo515")]
+    | Annotated[BallBeamPlant, Tag("ballbeam")] | Annotated[CSTRPlant, Tag("cstr")]
+    | Annotated[DiveTurnNonlinearPlant, Tag("remus_diveturn_nonlinear")]
+    | Annotated[RemusLinearPlant, Tag("remus_linear")] | Annotated[RemusPlant, Tag("remus")]
+    | Annotated[RemusMissionPlant, Tag("remus_mission")]
+    | Annotated[RemusDiveTurnPlant, Tag("remus_vehicle_diveturn")],
+    Discriminator(_plant_discriminator),
+]
+
+
+# ------------------------------------------------------------------------------- [controller]
+class _Laguerre(Section):
+    """The Laguerre CMPC design keys (chapter 2)."""
+
+    p: PosReals
+    N: PosInts
+    Tp: PosReal
+    Q: QWeight = None
+    R: RWeight = None
+    alpha: NonNegReal = 0.0
+    rbar: _choices("thesis", "horizon") = "thesis"
+    observer: _choices("poles", "kalman") = "poles"
+    observer_poles: Reals = None
+    kalman_process_noise: Annotated[Any, PlainValidator(_matrix(_real(lo=0.0)))] = 1.0
+    kalman_measurement_noise: Annotated[Any, PlainValidator(_matrix(_real(lo=0.0)))] = 1.0
+
+
+class CMPCController(_Laguerre):
+    """``type = "cmpc"`` (the default type)."""
+
+    type: Literal["cmpc"] = "cmpc"
+
+
+class IMPCController(_Laguerre):
+    """``type = "impc"``: ``open_loop_interval`` defaults to ``simulation.dt`` (then IMPC is CMPC)."""
+
+    type: Literal["impc"]
+    open_loop_interval: PosReal = None
+    predicted_steps: PosInt = None
+
+
+FL_CONSTRAINT_METHODS = ("linear_qp", "nonlinear_slsqp", "nonlinear_shor")
+FL_POLICIES = ("hold", "saturate", "raise")
+
+
+def _theta(allowed: tuple[str, ...]) -> Any:
+    def check(v: Any) -> Any:
+        if isinstance(v, str) and not _NUM.match(v):
+            if v not in allowed:
+                raise _err("choice", f"expected {' or '.join(repr(a) for a in allowed)} or nominal value(s), "
+                                     f"got {_got(v)}")
+            return v
+        return _vec(_real())(v)
+    return _T(check)
+
+
+def _table(v: Any) -> dict:
+    if not isinstance(v, dict):
+        raise _err("table", f"expected a table (e.g. {{maxiter = 50}}), got {_got(v)}")
+    return dict(v)
+
+
+class FLOptions(Section):
+    """``[controller.options]`` of ``nmpcfl``."""
+
+    constraint_method: _choices(*FL_CONSTRAINT_METHODS) = "linear_qp"
+    solve_every: PosInt = 1
+    policy: _choices(*FL_POLICIES) = "saturate"
+    clip: bool = False
+    zdot: _choices("difference", "model") = "difference"
+    theta: _theta(("plant", "zero")) = "plant"
+    design_model: _choices("exact", "approximate") = "exact"
+    cond_max: Annotated[Any, PlainValidator(_real(lo=1.0, lo_strict=True))] = None
+    sigma_min: NonNegReal = None
+    damping: PosReal = None
+    optimizer: _T(_table) = Field(default_factory=dict)
+
+
+class TaylorOptions(Section):
+    """``[controller.options]`` of ``nmpctaylor``; ``tau`` defaults to ``simulation.dt``."""
+
+    order: PosInt = 6
+    Np: PosInt = 6
+    tau: PosReal = None
+    relinearize: NonNegInt = 2
+    theta: _theta(("zero",)) = None
+
+
+class FLController(Section):
+    """``type = "nmpcfl"``: feedback linearisation + Laguerre CMPC on the Brunovsky model (§5.2)."""
+
+    type: Literal["nmpcfl"]
+    p: PosReals
+    N: PosInts
+    Tp: PosReal
+    Q: QWeight = None
+    R: RWeight = 1e-4
+    alpha: NonNegReal = 0.0
+    options: FLOptions = Field(default_factory=FLOptions)
+
+
+class TaylorController(Section):
+    """``type = "nmpctaylor"``: Taylor-series prediction NMPC (§5.4)."""
+
+    type: Literal["nmpctaylor"]
+    Q: QWeight = None
+    R: RWeight = None
+    options: TaylorOptions = Field(default_factory=TaylorOptions)
+
+
+def _controller_tag(v: Any) -> str | None:
+    if isinstance(v, dict):
+        return v.get("type", "cmpc") if isinstance(v.get("type", "cmpc"), str) else None
+    return getattr(v, "type", None)
+
+
+CONTROLLER_MODELS = {"cmpc": CMPCController, "impc": IMPCController, "nmpcfl": FLController,
+                     "nmpctaylor": TaylorController}
+ControllerSection = Annotated[
+    Annotated[CMPCController, Tag("cmpc")] | Annotated[IMPCController, Tag("impc")]
+    | Annotated[FLController, Tag("nmpcfl")] | Annotated[TaylorController, Tag("nmpctaylor")],
+    Discriminator(_controller_tag),
+]
+
+#: the [constraints] and [qp] keys each design reads (everything else is an error for it)
+CONSTRAINT_KEYS_READ = {
+    "nmpcfl": {"u_min", "u_max"},
+    "nmpctaylor": {"u_min", "u_max", "y_min", "y_max"},
+}
+QP_KEYS_READ = {"nmpcfl": {"method"}, "nmpctaylor": {"method"}}
+
+
+# ------------------------------------------------------------------------------ [constraints]
+class Constraints(Section):
+    """Limits (2.21–2.24) and their instants; ``instants`` defaults to the design's own
+    (τ = 0 for CMPC, every fast sample of the interval for IMPC)."""
+
+    udot_min: RateLimit = None
+    udot_max: RateLimit = None
+    u_min: Limit = None
+    u_max: Limit = None
+    y_min: Limit = None
+    y_max: Limit = None
+    instants: NonNegReals = None
+    output_instants: NonNegReals = None
+    shrink_rate: NonNegReal = 0.0
+    shrink_amplitude: NonNegReal = 0.0
+    shrink_relative: bool = False
+    amplitude: _choices("continuous", "sampled") = "continuous"
+    policy: _choices("hold", "soft", "raise") = "hold"
+
+    @model_validator(mode="after")
+    def _ordered(self) -> Constraints:
+        for lo_key, hi_key in (("udot_min", "udot_max"), ("u_min", "u_max"), ("y_min", "y_max")):
+            lo, hi = getattr(self, lo_key), getattr(self, hi_key)
+            if lo is None or hi is None:
+                continue
+            lo_l = lo if isinstance(lo, list) else [lo]
+            hi_l = hi if isinstance(hi, list) else [hi]
+            if len(lo_l) != len(hi_l) and 1 not in (len(lo_l), len(hi_l)):
+                raise _err("shape", f"{lo_key} has {len(lo_l)} values but {hi_key} has {len(hi_l)}")
+            n = max(len(lo_l), len(hi_l))
+            lo_l, hi_l = lo_l * (n if len(lo_l) == 1 else 1), hi_l * (n if len(hi_l) == 1 else 1)
+            for i, (a, b) in enumerate(zip(lo_l, hi_l, strict=True)):
+                if a > b:
+                    raise _err("order", f"{lo_key}[{i}] = {a:g} is above {hi_key}[{i}] = {b:g}")
+        return self
+
+
+# --------------------------------------------------------------------------------------- [qp]
+def _method(v: Any) -> str:
+    from controllers.qp import available_methods
+
+    if not isinstance(v, str):
+        raise _err("choice", f"expected a string naming a QP method ({', '.join(available_methods())}), "
+                             f"got {_got(v)}")
+    methods = available_methods()
+    if v not in methods and v != "daqp_qpsolvers":
+        from controllers.qp.backends import BACKENDS
+
+        missing = [f"{b} (pip install {pkg})" for b, pkg in BACKENDS.items() if b not in methods]
+        hint = f"; not installed: {', '.join(missing)}" if missing else ""
+        raise _err("choice", f"expected one of {', '.join(methods)}{hint}, got {v!r}")
+    return v
+
+
+class QPSection(Section):
+    """``method`` defaults to each design's own (``daqp``); ``shortcut = false`` solves the QP even when the
+    unconstrained optimum is feasible."""
+
+    method: _T(_method) = None
+    options: _T(_table) = Field(default_factory=dict)
+    shortcut: bool = True
+
+
+# ------------------------------------------------------------------------------- [simulation]
+class SetpointEntry(Section):
+    t: NonNegReal = 0.0
+    r: Signal
+
+
+class DisturbanceEntry(Section):
+    kind: _choices("input", "output")
+    magnitude: Signal
+    start: NonNegReal
+    stop: Annotated[Any, PlainValidator(_real(allow_inf=True))] = math.inf
+    channel: NonNegInt = None
+
+    @model_validator(mode="after")
+    def _interval(self) -> DisturbanceEntry:
+        if not self.stop > self.start:
+            raise _err("order", f"stop = {self.stop:g} must be after start = {self.start:g}")
+        if self.channel is not None and isinstance(self.magnitude, list) and len(self.magnitude) != 1:
+            raise _err("shape", f"with channel = {self.channel}, magnitude must be one value, "
+                                f"got {len(self.magnitude)}")
+        return self
+
+
+class Simulation(Section):
+    """Exactly one of ``r`` (constant set-point) and ``setpoint`` (a schedule)."""
+
+    duration: PosReal
+    dt: PosReal
+    r: Signal = None
+    setpoint: list[SetpointEntry] = None
+    disturbances: list[DisturbanceEntry] = Field(default_factory=list)
+    noise_std: NonNegReals = None
+    seed: NonNegInt = 0
+
+    @model_validator(mode="after")
+    def _consistent(self) -> Simulation:
+        if self.r is not None and self.setpoint is not None:
+            raise _err("conflict", "give r or setpoint, not both: r = [...] is a constant set-point, "
+                                   "setpoint = [{t, r}, …] a schedule (remove one)")
+        if self.r is None and self.setpoint is None:
+            raise _err("missing", "give a set-point: r = [...] or setpoint = [{t = 0, r = [...]}]")
+        if self.setpoint is not None:
+            if not self.setpoint:
+                raise _err("list", "setpoint must have at least one entry")
+            times = [e.t for e in self.setpoint]
+            if any(b < a for a, b in itertools.pairwise(times)):
+                raise _err("order", f"setpoint times must not decrease, got {times}")
+        if self.dt > self.duration:
+            raise _err("range", f"dt = {self.dt:g} s is longer than duration = {self.duration:g} s")
+        k = self.duration / self.dt
+        if not k < MAX_SAMPLES:
+            raise _err("range", f"duration/dt = {k:.4g} samples; at most {MAX_SAMPLES:,} are allowed "
+                                f"(raise dt or shorten the run)")
+        return self
+
+
+class Output(Section):
+    dir: str = "out"
+    save: bool = False
+    record: str = None
+    plot: str = None
+
+
+def _sweep(v: Any) -> dict:
+    if not isinstance(v, dict):
+        raise _err("table", f"expected a table of KEY = [values] (e.g. \"controller.p\" = [0.1, 0.2]), got {_got(v)}")
+    return dict(v)
+
+
+class Scenario(Section):
+    """A whole scenario (after ``extends`` is resolved)."""
+
+    description: str = ""
+    plant: PlantSection
+    controller: ControllerSection
+    constraints: Constraints = Field(default_factory=Constraints)
+    qp: QPSection = Field(default_factory=QPSection)
+    simulation: Simulation
+    output: Output = Field(default_factory=Output)
+    sweep: _T(_sweep) = None
+
+    @model_validator(mode="after")
+    def _keys_read(self) -> Scenario:
+        ctype = self.controller.type
+        for section, table in (("constraints", CONSTRAINT_KEYS_READ), ("qp", QP_KEYS_READ)):
+            allowed = table.get(ctype)
+            if allowed is None:
+                continue
+            given = getattr(self, section).model_fields_set
+            extra = sorted(given - allowed)
+            if extra:
+                hint = ("; the singular-β policy is controller.options.policy"
+                        if section == "constraints" and "policy" in extra and ctype == "nmpcfl" else "")
+                raise PydanticCustomError(
+                    "not_read", "{key!r} is not used by controller type {ctype!r}; in [{section}] it takes: "
+                    "{valid}{hint}",
+                    {"key": f"{section}.{extra[0]}", "ctype": ctype, "section": section,
+                     "valid": ", ".join(sorted(allowed)), "hint": hint})
+        return self
+
+
+# ------------------------------------------------------------------------------ errors, helpers
+def _loc(loc: tuple) -> str:
+    parts: list[str] = []
+    for i, p in enumerate(loc):
+        if i == 1 and loc[0] in ("plant", "controller") and isinstance(p, str) and (p in _TAGS
+                                                                                   or p in CONTROLLER_MODELS):
+            continue  # the union's tag
+        if isinstance(p, int):
+            parts[-1:] = [f"{parts[-1]}[{p}]"] if parts else [f"[{p}]"]
+        else:
+            parts.append(str(p))
+    return ".".join(parts)
+
+
+def to_scenario_error(exc: ValidationError, source: str | None) -> ScenarioError:
+    """The first error of a pydantic ValidationError as a ScenarioError (file, key, expected, got)."""
+    e = exc.errors(include_url=False)[0]
+    key = _loc(tuple(e["loc"]))
+    typ = e["type"]
+    ctx = e.get("ctx") or {}
+    if typ == "unknown_key":
+        key = f"{key}.{ctx['key']}" if key else ctx["key"]
+        msg = f"unknown key {ctx['key']!r}; valid keys: {ctx['valid']}"
+    elif typ == "not_read":
+        key = ctx["key"]
+        msg = e["msg"]
+    elif typ == "missing":
+        msg = "missing required key"
+    elif typ in ("union_tag_invalid", "union_tag_not_found"):
+        inp = e["input"]
+        tag = "name" if key == "plant" else "type"
+        if not isinstance(inp, dict):
+            msg = f"expected a table, got {_got(inp)}"
+        elif key == "plant":
+            key = "plant.name"
+            msg = (f"unknown plant {_got(inp.get('name'))}" if "name" in inp else "missing") + \
+                f"; available: {', '.join(sorted(PLANT_BY_NAME))}"
+        else:
+            key = "controller.type"
+            msg = f"expected one of {', '.join(CONTROLLER_MODELS)}, got {_got(inp.get(tag))}"
+            if isinstance(inp.get(tag), str):
+                msg = f"unknown controller type {inp.get(tag)!r}; available: {', '.join(CONTROLLER_MODELS)}"
+    elif typ in ("bool_type", "bool_parsing"):
+        msg = f"expected true or false, got {_got(e['input'])}"
+    elif typ in ("string_type",):
+        msg = f"expected a string, got {_got(e['input'])}"
+    elif typ in ("list_type",):
+        msg = f"expected a list of tables, got {_got(e['input'])}"
+    elif typ in ("model_type", "dict_type", "model_attributes_type"):
+        msg = f"expected a table, got {_got(e['input'])}"
+    elif typ == "literal_error":
+        msg = f"expected {ctx.get('expected')}, got {_got(e['input'])}"
+    else:
+        msg = e["msg"]
+    return ScenarioError(msg, source=source, key=key or None)
+
+
+_ADAPTER = TypeAdapter(Scenario)
+
+
+def validate_model(raw: Any, source: str | None = None) -> Scenario:
+    """Validate a resolved scenario mapping (``extends`` merged, overrides applied).
+
+    Raises
+    ------
+    ScenarioError
+        Naming ``source``, the key path, what was expected and what came.
+    """
+    if not isinstance(raw, dict):
+        raise ScenarioError(f"a scenario must be a table, got {type(raw).__name__}", source=source)
+    try:
+        return _ADAPTER.validate_python(raw)
+    except ValidationError as exc:
+        raise to_scenario_error(exc, source) from None
+
+
+def section_keys() -> dict[str, dict[str, str]]:
+    """Every key each section accepts (over all plant and controller variants), with a short description.
+
+    The ``--set``/``--vary`` front ends use it to reject an unknown key early; whether a design
+    reads it is checked when the whole scenario is validated.
+    """
+    def doc(model: type[BaseModel], name: str) -> str:
+        return model.__name__
+
+    out: dict[str, dict[str, str]] = {"plant": {}, "controller": {}}
+    for m in PLANT_MODELS:
+        for k in m.model_fields:
+            out["plant"].setdefault(k, doc(m, k))
+    for m in CONTROLLER_MODELS.values():
+        for k in m.model_fields:
+            out["controller"].setdefault(k, doc(m, k))
+    for sec, m in (("constraints", Constraints), ("qp", QPSection), ("simulation", Simulation),
+                   ("output", Output)):
+        out[sec] = {k: doc(m, k) for k in m.model_fields}
+    return out
+
+
+def _field_models(section: str) -> list[type[BaseModel]]:
+    if section == "plant":
+        return list(PLANT_MODELS)
+    if section == "controller":
+        return list(CONTROLLER_MODELS.values())
+    return [{"constraints": Constraints, "qp": QPSection, "simulation": Simulation, "output": Output}[section]]
+
+
+def check_key_value(key: str, value: Any, source: str | None = None) -> None:
+    """Type-check one ``section.key`` value against its field (any variant that has the key accepts it).
+
+    Raises
+    ------
+    ScenarioError
+        An unknown key, or a value that no variant's field accepts.
+    """
+    parts = key.split(".")
+    if len(parts) < 2 or parts[0] not in section_keys():
+        raise ScenarioError(f"unknown key {key!r}; use section.key with a section of "
+                            f"{', '.join(section_keys())} (e.g. controller.p)", source=source, key=key)
+    sec, name = parts[0], parts[1]
+    tags = {("plant", "name"): PLANT_BY_NAME, ("controller", "type"): CONTROLLER_MODELS}.get((sec, name))
+    if tags is not None:
+        if value not in tags:
+            what = "plant" if sec == "plant" else "controller type"
+            raise ScenarioError(f"unknown {what} {value!r}; available: {', '.join(sorted(tags))}", source=source,
+                                key=key)
+        return
+    last: ScenarioError | None = None
+    found = False
+    for m in _field_models(sec):
+        if name not in m.model_fields:
+            continue
+        found = True
+        ann = m.model_fields[name]
+        if len(parts) > 2:
+            return  # a key inside a table (e.g. controller.options.order): checked with the whole scenario
+        try:
+            typ = Annotated[ann.annotation, *ann.metadata] if ann.metadata else ann.annotation
+            TypeAdapter(typ).validate_python(value)
+            return
+        except ValidationError as exc:
+            last = to_scenario_error(exc, source)
+            last = ScenarioError(str(last).removeprefix(f"{source}: " if source else ""), source=source, key=key)
+    if not found:
+        raise ScenarioError(f"unknown key {name!r} in [{sec}]; valid: {', '.join(sorted(section_keys()[sec]))}",
+                            source=source, key=key)
+    if last is not None:
+        raise last
