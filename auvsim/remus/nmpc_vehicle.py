@@ -189,6 +189,12 @@ class RemusVehicleDiveTurn(PlantBase):
         return ((-fm - float(t[0]), fm - float(t[0])), (-fm - float(t[1]), fm - float(t[1])))
 
     @property
+    def output_range(self) -> tuple[tuple[float, float], tuple[float, float]]:
+        """Set-point ranges of (y, z), m: z is the depth relative to the start, so it may not rise above the
+        surface (z ≥ −z0); y is unbounded."""
+        return ((-math.inf, math.inf), (0.0 - float(self.vehicle.x0[2]), math.inf))
+
+    @property
     def applied_input(self) -> np.ndarray:
         """The deflections about trim held over the last step after the vehicle's clip, (2,) rad.
 

@@ -465,6 +465,12 @@ class RemusVehicle(PlantBase):
         fm = float(self.params.fin_max)
         return ((-fm, fm), (-fm, fm))
 
+    @property
+    def output_range(self) -> tuple[tuple[float, float], ...]:
+        """The physical range of each output's set-point, (lo, hi): depth z ≥ 0 (NED: 0 is the surface; a
+        set-point above the water is refused before a run), every other output unbounded."""
+        return tuple((0.0, math.inf) if o == "z" else (-math.inf, math.inf) for o in self.outputs)
+
     def _warnings(self) -> int:
         return int(self.mj_data.warning.number.sum())
 
