@@ -341,20 +341,22 @@ def cmd_sweep(args) -> int:
     reason", no numbers; in JSON ``partial_metrics`` instead of the metrics) or ``error`` (could not be
     built). Exit 0 when every run finished, 3 when any stopped or errored.
     """
+    from auvsim.outputs import check_output, figure_format, interrupt_signals
+    from auvsim.scenario import resolve_path
     from auvsim.sweep import parse_vary, run_sweep
 
     if args.plot:
-        from auvsim.recording import check_writable
-
-        check_writable(args.plot)
+        # before any run: a figure path that is the scenario itself, of another kind or unwritable
+        check_output(args.plot, figure_format(args.plot), inputs=[resolve_path(args.scenario)])
     if args.vary:
         vary = parse_vary(args.vary)
     else:
         from auvsim.sweep import scenario_sweep
 
         vary = scenario_sweep(args.scenario)
-    rows = run_sweep(args.scenario, vary, workers=args.workers, record_dir=args.record_dir,
-                     base=args.set or [])
+    with interrupt_signals():  # SIGTERM stops the sweep exactly like Ctrl-C
+        rows = run_sweep(args.scenario, vary, workers=args.workers, record_dir=args.record_dir,
+                         base=args.set or [])
     rows_ok = [r for r in rows if r["status"] == "ok"]
     rc = 0 if len(rows_ok) == len(rows) else 3
     if args.plot:
@@ -410,7 +412,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one JSON object with the metrics")
     p.add_argument("--out", metavar="DIR", help="save the trajectory as DIR/<scenario>.npz")
     p.add_argument("--record", metavar="PATH.rrd", help="write a headless Rerun recording")
-    p.add_argument("--plot", metavar="PATH.png", help="write the thesis-style figure")
+    p.add_argument("--plot", metavar="PATH.png|.pdf|.svg", help="the thesis-style figure (format from the suffix)")
     p.set_defaults(fn=cmd_run)
 
     p = sub.add_parser("list", help="list the shipped scenarios")
@@ -436,7 +438,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--set", action="append", metavar="KEY=VALUE")
     p.add_argument("--workers", type=int, default=1)
     p.add_argument("--json", action="store_true")
-    p.add_argument("--plot", metavar="PATH.png")
+    p.add_argument("--plot", metavar="PATH.png|.pdf|.svg", help="the runs overlaid (format from the suffix)")
     p.add_argument("--record-dir", metavar="DIR", help="one recording per run")
     p.set_defaults(fn=cmd_sweep)
 
@@ -468,9 +470,22 @@ def main(argv: list[str] | None = None) -> int:
     except (AuvsimError, ControllersError) as exc:
         print(f"auvsim {args.command}: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:
+        # the reader went away (`auvsim show X | head`): nothing left to say, and no traceback
+        _silence_stdout()
+        return 0
     except KeyboardInterrupt:
         print(f"auvsim {args.command}: interrupted", file=sys.stderr)
         return 130
+
+
+def _silence_stdout() -> None:
+    """Point stdout at /dev/null so the interpreter's final flush does not fail again on the closed pipe."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):  # not a real file descriptor (e.g. captured by a test)
+        pass
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -94,7 +94,8 @@ def test_unknown_key_and_bad_values(tmp_path):
     with pytest.raises(ScenarioError, match="needs 2 values"):
         build(cfg)
     # caught when the scenario is loaded now, before anything is built
-    with pytest.raises(ScenarioError, match=r"extruder_cmpc_case1.toml: \[controller.p\] expected a number > 0, got -1"):
+    with pytest.raises(ScenarioError,
+                       match=r"extruder_cmpc_case1.toml: \[controller.p\] expected a number > 0, got -1"):
         load_scenario("extruder_cmpc_case1", ["controller.p=-1"])
 
 
