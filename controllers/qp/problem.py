@@ -17,8 +17,7 @@ from dataclasses import dataclass, field
 from enum import StrEnum
 
 import numpy as np
-from scipy.linalg import solve_triangular
-from scipy.linalg.lapack import dpotrf, dpotrs
+from scipy.linalg.lapack import dpotrf, dpotrs, dtrtrs
 
 from controllers.errors import ProblemError
 
@@ -339,31 +338,37 @@ def _independent(U: np.ndarray, order: list[int], dim: int) -> list[int]:
     return keep
 
 
+def _tri(T: np.ndarray, b: np.ndarray, trans: int = 0, lower: int = 1) -> np.ndarray:
+    """T⁻¹b (trans=0) or T⁻ᵀb (trans=1) for triangular T (LAPACK dtrtrs: scipy's wrapper costs ~30 µs)."""
+    return dtrtrs(T, b, lower=lower, trans=trans)[0]
+
+
 def _eqp(qp: QP, G: np.ndarray, h: np.ndarray, A: list[int]) -> tuple[np.ndarray, np.ndarray] | None:
     """x, λ_A of the equality QP on rows A: Ex + F + G_Aᵀλ_A = 0, G_A x = h_A (None if not solvable)."""
     L = qp._info.chol
     n = qp.n
     if L is not None:
         # z = Lᵀx: min ½‖z‖² + fᵀz s.t. B z = h_A with B = G_A L⁻ᵀ; Bᵀ = QR gives λ without squaring cond(B)
-        f = solve_triangular(L, qp.F, lower=True)
+        f = _tri(L, qp.F)
         if not A:
-            return -solve_triangular(L.T, f, lower=False), np.zeros(0)
+            return -_tri(L, f, trans=1), np.zeros(0)
         GA = G[A]
-        Bt = solve_triangular(L, GA.T, lower=True)
+        Bt = _tri(L, np.ascontiguousarray(GA.T))
         Q, R = np.linalg.qr(Bt)
-        if float(np.abs(np.diag(R)).min()) <= 1e-12 * float(np.abs(np.diag(R)).max()):
+        d = np.abs(np.diag(R))
+        if float(d.min()) <= 1e-12 * float(d.max()):
             return None
 
         def eqp(fz: np.ndarray, hA: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-            lamA = solve_triangular(R, -(Q.T @ fz) - solve_triangular(R.T, hA, lower=True), lower=False)
-            return solve_triangular(L.T, -fz - Bt @ lamA, lower=False), lamA
+            lamA = _tri(R, -(Q.T @ fz) - _tri(R, hA, trans=1, lower=0), lower=0)
+            return _tri(L, -fz - Bt @ lamA, trans=1), lamA
 
         x, lamA = eqp(f, h[A])
         for _ in range(_REFINE_STEPS):
             # iterative refinement: with a large F (penalty terms) the cancellation in z = −f − Bᵀλ leaves
             # the active rows off by eps·|F|; one correction EQP on the residuals restores them
             r1 = qp.E @ x + qp.F + GA.T @ lamA
-            dx, dlam = eqp(solve_triangular(L, r1, lower=True), h[A] - GA @ x)
+            dx, dlam = eqp(_tri(L, r1), h[A] - GA @ x)
             x, lamA = x + dx, lamA + dlam
     else:
         # E only semidefinite (backends may solve such a QP): the full KKT system, least squares
@@ -439,11 +444,13 @@ def certify(qp: QP, x: np.ndarray, lam: np.ndarray) -> tuple[np.ndarray, np.ndar
         near = ~strong & (s >= -stol * pscale)
         order = [int(i) for i in np.flatnonzero(strong)[np.argsort(-lam_r[strong], kind="stable")]]
         order += [int(i) for i in np.flatnonzero(near)[np.argsort(-s[near], kind="stable")]]
-        A = _independent(G, order, qp.n)
+        # the common case (an exact solver, LICQ holds) needs no Gram–Schmidt: R of the QR in _eqp shows it
+        first = _eqp(qp, G, h, order) if len(order) <= qp.n else None
+        A = order if first is not None else _independent(G, order, qp.n)
         if tuple(A) in tried:
             continue
         tried.add(tuple(A))
-        out = _polish_on(qp, G, h, A, pscale)
+        out = _polish_on(qp, G, h, A, pscale, first)
         if out is not None:
             xs, lamA, A = out
             lam_full = np.zeros(m)
@@ -454,8 +461,8 @@ def certify(qp: QP, x: np.ndarray, lam: np.ndarray) -> tuple[np.ndarray, np.ndar
     return None
 
 
-def _polish_on(qp: QP, G: np.ndarray, h: np.ndarray, A: list[int], pscale: float
-               ) -> tuple[np.ndarray, np.ndarray, list[int]] | None:
+def _polish_on(qp: QP, G: np.ndarray, h: np.ndarray, A: list[int], pscale: float,
+               first: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray, list[int]] | None:
     """EQP on A, repaired at most n + |A| + 2 times; (x, λ_C, C) or None.
 
     A violated row is added to A. When λ_A has a negative entry, the multipliers are first sought by NNLS
@@ -467,7 +474,7 @@ def _polish_on(qp: QP, G: np.ndarray, h: np.ndarray, A: list[int], pscale: float
 
     A = list(A)
     for _ in range(qp.n + len(A) + 2):
-        out = _eqp(qp, G, h, A)
+        out, first = (first if first is not None else _eqp(qp, G, h, A)), None
         if out is None:
             return None
         xs, lamA = out
