@@ -18,6 +18,7 @@ outflow then vanishes (documented physical clamp); a level above 100 % raises
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -141,11 +142,18 @@ class CoupledTanks(PlantBase):
 
     def __init__(self, levels0: tuple[float, float] = (10.0, 10.0), u0: tuple[float, float] | None = None,
                  design_level: float = 50.0, linearization: str = "thesis",
-                 targets: tuple[float, float] = (45.0, 40.0), params: TankParams = TankParams(),
+                 targets: tuple[float, float] = (45.0, 40.0), params: TankParams | Mapping = TankParams(),
                  max_substep: float = 0.005) -> None:
         lv = np.asarray(levels0, dtype=float).reshape(-1)
         if lv.shape != (2,) or np.any(lv < 0) or np.any(lv > 100):
             raise PlantError(f"tanks: initial levels must be two values in 0–100 %, got {levels0!r}")
+        if isinstance(params, Mapping):  # a scenario's [plant.params] table: overrides of the defaults
+            try:
+                params = TankParams(**dict(params))
+            except TypeError as exc:
+                raise PlantError(f"tanks: params: {exc}") from None
+        if not all(math.isfinite(v) and v > 0 for v in (params.area, params.valve_area, params.h0)):
+            raise PlantError(f"tanks: params must be positive and finite, got {params}")
         self.params = params
         self.levels0 = lv
         self.u0 = np.maximum(steady_inflows(*lv, params), 0.0) if u0 is None else np.asarray(u0, float).reshape(2)
