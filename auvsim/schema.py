@@ -86,7 +86,7 @@ class Quantity(float):
 
 
 def _err(kind: str, msg: str) -> PydanticCustomError:
-    return PydanticCustomError(kind, msg.replace("{", "{{").replace("}", "}}"))
+    return PydanticCustomError(kind, msg)  # no context: the message is not formatted
 
 
 def _got(v: Any) -> str:
@@ -283,7 +283,7 @@ class Section(BaseModel):
         valid = [f for f in cls.model_fields if f not in ("name", "type")] or ["(none)"]
         for k in data:
             if k not in cls.model_fields:
-                raise PydanticCustomError("unknown_key", "unknown key {key!r}; valid keys: {valid}",
+                raise PydanticCustomError("unknown_key", "unknown key {key}; valid keys: {valid}",
                                           {"key": k, "valid": ", ".join(sorted(valid))})
         return data
 
@@ -298,7 +298,7 @@ def _param_table(dataclass_path: str, what: str) -> Any:
         out = {}
         for k, x in v.items():
             if k not in fields:
-                raise _err("unknown_key", f"unknown {what} parameter {k!r}; valid: {', '.join(fields)}")
+                raise _err("unknown_param", f"unknown {what} parameter {k!r}; valid: {', '.join(fields)}")
             try:
                 out[k] = _vec(_real())(x)
             except PydanticCustomError as exc:
@@ -400,12 +400,12 @@ class RemusLinearPlant(_Plant):
 
 
 class RemusPlant(_Plant):
-    """The MuJoCo vehicle, fins neutral at the start."""
+    """The MuJoCo vehicle, fins neutral at the start. (``RemusVehicle``'s ``control_dt`` is not a scenario key:
+    a scenario's control step is ``simulation.dt``.)"""
 
     name: Literal["remus"]
     params: _REMUS_PARAMS = None
     physics_dt: PosReal = None
-    control_dt: PosReal = None
     outputs: _outputs(VEHICLE_OUTPUTS) = None
     x0: Signal = None
     rate_limit: bool = None
@@ -661,6 +661,30 @@ class QPSection(Section):
     options: _T(_table) = Field(default_factory=dict)
     shortcut: bool = True
 
+    @model_validator(mode="after")
+    def _options_known(self) -> QPSection:
+        """Every option is one the method takes, with a value it accepts (a probe solve of a 1×1 QP with one
+        row), so a bad option stops the scenario here instead of at the run's first QP."""
+        if not self.options:
+            return self
+        import numpy as np
+
+        from controllers.errors import ControllersError
+        from controllers.qp import DEFAULT_METHOD, QP, method_options, solve
+
+        method = self.method or DEFAULT_METHOD
+        valid = method_options(method)
+        for k in self.options:
+            if k not in valid:
+                raise PydanticCustomError(
+                    "unknown_option", "unknown option {key} of QP method {method}; it takes: {valid}",
+                    {"key": k, "method": method, "valid": ", ".join(sorted(valid)) or "(none)"})
+        try:
+            solve(QP(np.eye(1), np.ones(1), np.ones((1, 1)), np.ones(1)), method=method, **self.options)
+        except (ControllersError, TypeError, ValueError) as exc:
+            raise _err("option", f"QP method {method!r} rejects options {self.options}: {exc}") from None
+        return self
+
 
 # ------------------------------------------------------------------------------- [simulation]
 class SetpointEntry(Section):
@@ -756,7 +780,7 @@ class Scenario(Section):
                 hint = ("; the singular-β policy is controller.options.policy"
                         if section == "constraints" and "policy" in extra and ctype == "nmpcfl" else "")
                 raise PydanticCustomError(
-                    "not_read", "{key!r} is not used by controller type {ctype!r}; in [{section}] it takes: "
+                    "not_read", "'{key}' is not used by controller type '{ctype}'; in [{section}] it takes: "
                     "{valid}{hint}",
                     {"key": f"{section}.{extra[0]}", "ctype": ctype, "section": section,
                      "valid": ", ".join(sorted(allowed)), "hint": hint})
@@ -786,6 +810,9 @@ def to_scenario_error(exc: ValidationError, source: str | None) -> ScenarioError
     if typ == "unknown_key":
         key = f"{key}.{ctx['key']}" if key else ctx["key"]
         msg = f"unknown key {ctx['key']!r}; valid keys: {ctx['valid']}"
+    elif typ == "unknown_option":
+        key = f"{key}.options.{ctx['key']}" if key else f"options.{ctx['key']}"
+        msg = f"unknown option {ctx['key']!r} of QP method {ctx['method']!r}; it takes: {ctx['valid']}"
     elif typ == "not_read":
         key = ctx["key"]
         msg = e["msg"]
