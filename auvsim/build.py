@@ -42,19 +42,6 @@ def _as_list(v):
     return v if v is None or isinstance(v, list) else [v]
 
 
-def _impc_shortcut(qp: dict) -> dict:
-    """``qp.shortcut`` for IMPC (the keyword exists once the controller supports it)."""
-    import inspect
-
-    from controllers.impc import IMPCController
-
-    if "shortcut" in inspect.signature(IMPCController).parameters:
-        return {"shortcut": qp["shortcut"]}
-    if not qp["shortcut"]:
-        raise ScenarioError("qp.shortcut = false is not supported by controller type 'impc'", key="qp.shortcut")
-    return {}
-
-
 @dataclass
 class RunSpec:
     """Everything a run needs, built from a scenario."""
@@ -188,7 +175,7 @@ def _make_impc(cfg: dict, plant, spec: RunSpec):
                           policy=cons["policy"], qp_options=qp["options"],
                           shrink_rate=cons["shrink_rate"], shrink_amplitude=cons["shrink_amplitude"],
                           shrink_relative=cons["shrink_relative"],
-                          output_instants=_as_list(cons.get("output_instants")), **_impc_shortcut(qp))
+                          output_instants=_as_list(cons.get("output_instants")), shortcut=qp["shortcut"])
 
 
 _UNIT = re.compile(r"\[([^\]]+)\]\s*$")

@@ -27,7 +27,7 @@ import math
 import re
 from collections.abc import Callable
 from fractions import Fraction
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, ClassVar, Literal
 
 from pydantic import (
     BaseModel,
@@ -35,6 +35,8 @@ from pydantic import (
     Discriminator,
     Field,
     PlainValidator,
+    StrictBool,
+    StrictStr,
     Tag,
     TypeAdapter,
     ValidationError,
@@ -139,9 +141,9 @@ def _real(*, lo: float | None = None, hi: float | None = None, lo_strict: bool =
     def check(v: Any) -> float:
         x = _parse_number(v, units=units, allow_inf=allow_inf)
         if lo is not None and (x <= lo if lo_strict else x < lo):
-            raise _err("range", f"expected a number {'>' if lo_strict else '≥'} {lo:g}, got {_got(v)}")
+            raise _err("range", f"expected a finite number {'>' if lo_strict else '≥'} {lo:g}, got {_got(v)}")
         if hi is not None and x > hi:
-            raise _err("range", f"expected a number ≤ {hi:g}, got {_got(v)}")
+            raise _err("range", f"expected a finite number ≤ {hi:g}, got {_got(v)}")
         return x
     return check
 
@@ -280,12 +282,27 @@ class Section(BaseModel):
     def _known_keys(cls, data: Any) -> Any:
         if not isinstance(data, dict):
             raise _err("table", f"expected a table, got {type(data).__name__} {_got(data)}")
-        valid = [f for f in cls.model_fields if f not in ("name", "type")] or ["(none)"]
         for k in data:
             if k not in cls.model_fields:
-                raise PydanticCustomError("unknown_key", "unknown key {key}; valid keys: {valid}",
-                                          {"key": k, "valid": ", ".join(sorted(valid))})
+                raise PydanticCustomError("unknown_key", "{msg}", {"key": k, "msg": cls._unknown(k, data)})
         return data
+
+    @classmethod
+    def _unknown(cls, key: str, data: dict) -> str:
+        """The message for an unknown key (sections say which design or plant they belong to)."""
+        valid = [f for f in cls.model_fields if f not in ("name", "type")] or ["(none)"]
+        return f"unknown key {key!r}; valid keys: {', '.join(sorted(valid))}"
+
+
+class _Options(Section):
+    """A ``[controller.options]`` table: the message lists the options in their order."""
+
+    _design: ClassVar[str] = ""
+
+    @classmethod
+    def _unknown(cls, key: str, data: dict) -> str:
+        return (f"unknown option {key!r} for controller type {cls._design!r}; valid options: "
+                f"{', '.join(cls.model_fields)}")
 
 
 def _param_table(dataclass_path: str, what: str) -> Any:
@@ -337,6 +354,19 @@ def _outputs(allowed: tuple[str, ...]) -> Any:
 # ------------------------------------------------------------------------------------ [plant]
 class _Plant(Section):
     name: str
+
+    @classmethod
+    def _unknown(cls, key: str, data: dict) -> str:
+        valid = [f for f in cls.model_fields if f != "name"]
+        return f"plant {data.get('name')!r} takes no option {key!r}; it takes: {', '.join(valid) or 'none'}"
+
+
+class _Controller(Section):
+    @classmethod
+    def _unknown(cls, key: str, data: dict) -> str:
+        valid = [f for f in cls.model_fields if f != "type"]
+        return (f"{key!r} is not used by controller type {data.get('type', 'cmpc')!r} (unknown key); valid keys: "
+                f"{', '.join(valid)}")
 
 
 class NoOptions(_Plant):
@@ -408,10 +438,10 @@ class RemusPlant(_Plant):
     physics_dt: PosReal = None
     outputs: _outputs(VEHICLE_OUTPUTS) = None
     x0: Signal = None
-    rate_limit: bool = None
+    rate_limit: StrictBool = None
     speed_bound: PosReal = None
     rate_bound: PosReal = None
-    xml: str = None
+    xml: StrictStr = None
 
 
 class RemusMissionPlant(_Plant):
@@ -478,7 +508,7 @@ PlantSection = Annotated[
 
 
 # ------------------------------------------------------------------------------- [controller]
-class _Laguerre(Section):
+class _Laguerre(_Controller):
     """The Laguerre CMPC design keys (chapter 2)."""
 
     p: PosReals
@@ -529,13 +559,14 @@ def _table(v: Any) -> dict:
     return dict(v)
 
 
-class FLOptions(Section):
+class FLOptions(_Options):
     """``[controller.options]`` of ``nmpcfl``."""
 
+    _design: ClassVar[str] = "nmpcfl"
     constraint_method: _choices(*FL_CONSTRAINT_METHODS) = "linear_qp"
     solve_every: PosInt = 1
     policy: _choices(*FL_POLICIES) = "saturate"
-    clip: bool = False
+    clip: StrictBool = False
     zdot: _choices("difference", "model") = "difference"
     theta: _theta(("plant", "zero")) = "plant"
     design_model: _choices("exact", "approximate") = "exact"
@@ -545,9 +576,10 @@ class FLOptions(Section):
     optimizer: _T(_table) = Field(default_factory=dict)
 
 
-class TaylorOptions(Section):
+class TaylorOptions(_Options):
     """``[controller.options]`` of ``nmpctaylor``; ``tau`` defaults to ``simulation.dt``."""
 
+    _design: ClassVar[str] = "nmpctaylor"
     order: PosInt = 6
     Np: PosInt = 6
     tau: PosReal = None
@@ -555,7 +587,7 @@ class TaylorOptions(Section):
     theta: _theta(("zero",)) = None
 
 
-class FLController(Section):
+class FLController(_Controller):
     """``type = "nmpcfl"``: feedback linearisation + Laguerre CMPC on the Brunovsky model (§5.2)."""
 
     type: Literal["nmpcfl"]
@@ -568,7 +600,7 @@ class FLController(Section):
     options: FLOptions = Field(default_factory=FLOptions)
 
 
-class TaylorController(Section):
+class TaylorController(_Controller):
     """``type = "nmpctaylor"``: Taylor-series prediction NMPC (§5.4)."""
 
     type: Literal["nmpctaylor"]
@@ -614,7 +646,7 @@ class Constraints(Section):
     output_instants: NonNegReals = None
     shrink_rate: NonNegReal = 0.0
     shrink_amplitude: NonNegReal = 0.0
-    shrink_relative: bool = False
+    shrink_relative: StrictBool = False
     amplitude: _choices("continuous", "sampled") = "continuous"
     policy: _choices("hold", "soft", "raise") = "hold"
 
@@ -659,7 +691,7 @@ class QPSection(Section):
 
     method: _T(_method) = None
     options: _T(_table) = Field(default_factory=dict)
-    shortcut: bool = True
+    shortcut: StrictBool = True
 
     @model_validator(mode="after")
     def _options_known(self) -> QPSection:
@@ -743,10 +775,10 @@ class Simulation(Section):
 
 
 class Output(Section):
-    dir: str = "out"
-    save: bool = False
-    record: str = None
-    plot: str = None
+    dir: StrictStr = "out"
+    save: StrictBool = False
+    record: StrictStr = None
+    plot: StrictStr = None
 
 
 def _sweep(v: Any) -> dict:
@@ -758,7 +790,7 @@ def _sweep(v: Any) -> dict:
 class Scenario(Section):
     """A whole scenario (after ``extends`` is resolved)."""
 
-    description: str = ""
+    description: StrictStr = ""
     plant: PlantSection
     controller: ControllerSection
     constraints: Constraints = Field(default_factory=Constraints)
@@ -782,7 +814,7 @@ class Scenario(Section):
                 raise PydanticCustomError(
                     "not_read", "'{key}' is not used by controller type '{ctype}'; in [{section}] it takes: "
                     "{valid}{hint}",
-                    {"key": f"{section}.{extra[0]}", "ctype": ctype, "section": section,
+                    {"key": extra[0], "path": f"{section}.{extra[0]}", "ctype": ctype, "section": section,
                      "valid": ", ".join(sorted(allowed)), "hint": hint})
         return self
 
@@ -809,12 +841,12 @@ def to_scenario_error(exc: ValidationError, source: str | None) -> ScenarioError
     ctx = e.get("ctx") or {}
     if typ == "unknown_key":
         key = f"{key}.{ctx['key']}" if key else ctx["key"]
-        msg = f"unknown key {ctx['key']!r}; valid keys: {ctx['valid']}"
+        msg = ctx["msg"]
     elif typ == "unknown_option":
         key = f"{key}.options.{ctx['key']}" if key else f"options.{ctx['key']}"
         msg = f"unknown option {ctx['key']!r} of QP method {ctx['method']!r}; it takes: {ctx['valid']}"
     elif typ == "not_read":
-        key = ctx["key"]
+        key = ctx["path"]
         msg = e["msg"]
     elif typ == "missing":
         msg = "missing required key"

@@ -81,9 +81,11 @@ def test_levels_settle_under_step_input_disturbance(name):
     last = tr.t >= 180.0
     err = np.abs(tr.y[:, last] - TARGET[:, None])
     assert err.max() < 0.02, f"offset {err.max():.4f} %"
-    # the disturbance of 0.15 L/s on both inflows is absorbed by the controller: u drops by ~0.15
+    # the disturbance of 0.15 L/s on both inflows is absorbed by the controller: its command drops by ~0.15,
+    # and the inflow the tanks receive (u: command + disturbance) is the undisturbed one
     tr0 = _run(name, "simulation.duration=200", "simulation.disturbances=[]")
-    np.testing.assert_allclose(tr0.u[:, -1] - tr.u[:, -1], [0.15, 0.15], atol=2e-3)
+    np.testing.assert_allclose(tr0.command[:, -1] - tr.command[:, -1], [0.15, 0.15], atol=2e-3)
+    np.testing.assert_allclose(tr.u[:, -1], tr0.u[:, -1], atol=2e-3)
 
 
 def test_faster_observer_reduces_disturbance_effect():
@@ -189,11 +191,13 @@ def test_instants_outside_interval():
 
 
 def test_levels_outside_0_100_percent():
-    # initial levels: rejected when the plant is built
+    # initial levels: rejected when the scenario is loaded (the schema), and by the plant itself
+    with pytest.raises(ScenarioError, match=r"\[plant.levels0\] \[0\] expected a finite number ≥ 0"):
+        load_scenario("tanks_impc_case7", ["plant.levels0=[-5.0, 10.0]"])
+    with pytest.raises(ScenarioError, match=r"\[plant.levels0\] \[1\] expected a finite number ≤ 100"):
+        load_scenario("tanks_impc_case7", ["plant.levels0=[50.0, 120.0]"])
     with pytest.raises(PlantError, match="0–100 %"):
-        build(load_scenario("tanks_impc_case7", ["plant.levels0=[-5.0, 10.0]"]))
-    with pytest.raises(PlantError, match="0–100 %"):
-        build(load_scenario("tanks_impc_case7", ["plant.levels0=[50.0, 120.0]"]))
+        CoupledTanks(levels0=(50.0, 120.0))
     # a set-point outside 0–100 %: rejected before the run
     for r in ("[120.0, 40.0]", "[-5.0, 40.0]"):
         with pytest.raises(ScenarioError, match=r"must lie in \[0, 100\]"):

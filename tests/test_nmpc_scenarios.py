@@ -172,9 +172,9 @@ def test_factories_build_the_designs_with_the_scenario_values():
     ("mimo515_nmpcfl_constrained", 'controller.observer="kalman"', r"\[controller\.observer\] 'observer' is not"),
 ])
 def test_bad_options_are_scenario_errors(name, override, match):
-    cfg = load_scenario(name, [override])
+    # most are found when the scenario is loaded (the typed schema), the rest when the design is built
     with pytest.raises(ScenarioError, match=match) as exc:
-        build(cfg)
+        build(load_scenario(name, [override]))
     assert exc.value.source and exc.value.source.endswith(f"{name}.toml")
 
 

@@ -95,7 +95,7 @@ def test_unknown_key_and_bad_values(tmp_path):
         build(cfg)
     # caught when the scenario is loaded now, before anything is built
     with pytest.raises(ScenarioError,
-                       match=r"extruder_cmpc_case1.toml: \[controller.p\] expected a number > 0, got -1"):
+                       match=r"extruder_cmpc_case1.toml: \[controller.p\] expected a finite number > 0, got -1"):
         load_scenario("extruder_cmpc_case1", ["controller.p=-1"])
 
 

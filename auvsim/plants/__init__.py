@@ -7,7 +7,6 @@ the keys its ``[plant]`` section accepts.
 from __future__ import annotations
 
 import importlib
-import inspect
 from typing import Any
 
 from auvsim.errors import ScenarioError
@@ -46,15 +45,12 @@ def _factory(name: str):
 
 
 def make_plant(name: str, **options: Any):
-    """Build plant ``name`` with its ``[plant]`` options (unknown options are a ScenarioError)."""
+    """Build plant ``name`` with its ``[plant]`` options.
+
+    The options of a scenario are checked by the typed schema (:mod:`auvsim.schema`) before this is
+    called; a library caller's unknown option is a ScenarioError too.
+    """
     fn = _factory(name)
-    sig = inspect.signature(fn)
-    accepts_kw = any(p.kind is p.VAR_KEYWORD for p in sig.parameters.values())
-    valid = [p for p in sig.parameters if p != "self"]
-    for k in options:
-        if k not in sig.parameters and not accepts_kw:
-            raise ScenarioError(f"plant {name!r} takes no option {k!r}; it takes: {', '.join(valid) or 'none'}",
-                                key=f"plant.{k}")
     try:
         return fn(**options)
     except TypeError as exc:
