@@ -97,10 +97,14 @@ class PeerCase:
 
 
 #: the three constrained cases. The tanks run is CMPC at every 0.02 s sample with the §4.6 case-8
-#: limits (tanks_impc_case8 with controller.type = cmpc, i.e. tanks_cmpc_baseline plus those limits).
+#: limits: tanks_cmpc_baseline (CMPC, p = 1/15) plus tanks_impc_case8's limits, policy and QP options
+#: (``--set controller.type=cmpc`` on the IMPC file is refused: its open_loop_interval is an IMPC key)
+_TANKS_CASE8 = ("constraints.udot_min=[-0.009, -0.01]", "constraints.udot_max=[0.016, 0.02]",
+                "constraints.u_min=[0.0, 0.0]", "constraints.u_max=[0.58, 1.532]", 'constraints.policy="soft"',
+                'qp.method="daqp"', "qp.options={primal_tol = 1e-10}")
 CASES: dict[str, PeerCase] = {
     "extruder": PeerCase("extruder_cmpc_case6", (), 2.0),
-    "tanks": PeerCase("tanks_impc_case8", ("controller.type=cmpc",), 2.0),
+    "tanks": PeerCase("tanks_cmpc_baseline", _TANKS_CASE8, 2.0),
     "copolymer": PeerCase("copolymer_cmpc_case4a", (), 1.0),
 }
 
