@@ -37,6 +37,7 @@ from controllers.laguerre import Laguerre
 from controllers.models import LinearModel, augment
 from controllers.observer import Observer
 from controllers.qp import DEFAULT_METHOD, QP, Status, solve
+from controllers.qp.problem import GapCertifier
 
 __all__ = ["CMPCDesign", "design", "gramian"]
 
@@ -371,6 +372,9 @@ class CMPCController:
                     self._sense = np.zeros(m, dtype=np.intc)
                     self._Ec = np.ascontiguousarray(self._E)
                     self._Mc = np.ascontiguousarray(self.constraints.M)
+                    # DAQP's "optimal" is accepted only with the QP module's fast certificate (E and M fixed:
+                    # its constants are computed once); the general path polishes or refuses the rest
+                    self._cert = GapCertifier(self._Ec, self._Mc)
 
     def reset(self, y0: np.ndarray, u0: np.ndarray) -> None:
         """Start from rest at the measured output y0: X̂ = [0; y0]."""
@@ -407,7 +411,7 @@ class CMPCController:
             self._zeta = eta
             return eta, {"status": "optimal", "iterations": 0, "solve_time": 0.0, "active": 0, "solved": True}
         if self._daqp is not None:
-            fast = self._daqp_step(F, gamma)
+            fast = self._daqp_step(F, gamma, out[nL + m:])
             if fast is not None:
                 return fast
         qp = QP(self._E, F, c.M, gamma)
@@ -446,18 +450,35 @@ class CMPCController:
             return np.zeros(d.n_eta), stats
         return self._zeta, stats
 
-    def _daqp_step(self, F: np.ndarray, gamma: np.ndarray):
+    def _daqp_step(self, F: np.ndarray, gamma: np.ndarray, gamma_F: np.ndarray):
         """The default method's hot path: DAQP's own API on the fixed E and M, warm-started from the
-        last working set; None when DAQP does not report optimal (the general path then decides)."""
+        last working set, its optimum certified by :class:`~controllers.qp.problem.GapCertifier` (the
+        same fast certificate as :func:`controllers.qp.problem.certify`).
+
+        Parameters
+        ----------
+        F : ndarray, shape (ΣN,)
+        gamma : ndarray, shape (m,)
+        gamma_F : ndarray, shape (m + ΣN,)
+            [γ; F] (a view of the controller's product).
+
+        Returns
+        -------
+        (eta, stats) or None
+            None when DAQP does not report optimal or its answer is not certified: the general path
+            then solves the QP again, polishes or refuses the answer, and applies the policy.
+        """
         t0 = time.perf_counter()
         x, _f, flag, info = self._daqp.solve(self._Ec, F, self._Mc, gamma, self._blower, self._sense)
-        dt = time.perf_counter() - t0
-        # DAQP's "optimal" (flag 1) is primal feasible to its tolerance by construction (dual active set);
-        # anything else goes to the general path, which classifies it and applies the policy
         if flag != 1:
             self._sense[:] = 0
             return None
         lam = info["lam"]
+        _, certified = self._cert.check(x, np.maximum(lam, 0.0), gamma_F)
+        dt = time.perf_counter() - t0
+        if not certified:
+            self._sense[:] = 0
+            return None
         np.not_equal(lam, 0.0, out=self._sense, casting="unsafe")  # warm start: this sample's working set
         self._zeta = x
         return x, {"status": "optimal", "iterations": info["iterations"], "solve_time": dt,

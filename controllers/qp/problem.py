@@ -8,6 +8,12 @@ The problem is (3.6) of the thesis::
 with E symmetric positive definite (E = 2Ω, Ω ⊇ R̄ > 0). :class:`QP` checks its data
 once (shapes, finite entries, E symmetric and positive semidefinite); :func:`certify`
 is the one test every method's "optimal" has to pass (:func:`finish` applies it).
+
+The certificate has two stages. The fast one (:func:`gap_bound`) bounds the distance of the method's
+own answer to the minimiser by weak duality and strong convexity, at the cost of a few products with
+E and M; an answer it places within :data:`X_CERT` of the minimiser, with small KKT residuals, is
+accepted as it is. Only an answer it cannot place (an interior-point x off by 1e-5, rough
+multipliers, a singular E) is polished on its active set (the second stage).
 """
 
 from __future__ import annotations
@@ -15,6 +21,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 from enum import StrEnum
+from typing import NamedTuple
 
 import numpy as np
 from scipy.linalg.lapack import dpotrf, dpotrs, dtrtrs
@@ -22,17 +29,23 @@ from scipy.linalg.lapack import dpotrf, dpotrs, dtrtrs
 from controllers.errors import ProblemError
 
 __all__ = [
+    "CERT_SHIFT_TOL",
     "CERT_TOL",
     "PD_TOL",
     "PSD_TOL",
     "QP",
     "SYM_TOL",
+    "X_CERT",
+    "GapBound",
+    "GapCertifier",
     "QPResult",
     "Status",
     "certify",
     "check_options",
     "check_warm_start",
+    "duality_gap",
     "finish",
+    "gap_bound",
     "kkt_residuals",
 ]
 
@@ -61,6 +74,21 @@ CERT_LAM_TOL = 1e-7
 _REFINE_STEPS = 1
 #: a row whose largest entry is below this (relative to the largest row) is treated as 0ᵀx ≤ γ
 ZERO_ROW_TOL = 1e-14
+#: fast certificate: an answer is accepted unpolished when the rigorous bound of :func:`gap_bound` gives
+#: ‖x − x*‖₂ ≤ X_CERT·max(1, ‖x‖₂). The method contract (tests/test_qp_methods.py) is ‖x − x_ref‖₂ ≤
+#: 1e-6·max(1, ‖x_ref‖₂) against a reference that is itself certified to this bound (or polished to
+#: ~1e-14): two answers within 1e-7 of x* are within 2e-7·(1 + 1e-7) of each other, a factor 5 inside
+#: the contract. Exact solvers (daqp, active_set, pdip) land at 1e-12..1e-9, far below it; the interior-
+#: point backends' 1e-5 does not, and goes to the polish.
+X_CERT = 1e-7
+#: fast certificate: rows whose slack γᵢ − Mᵢx is ≤ τ = CERT_SHIFT_TOL·(‖γ‖₂ + maxᵢ‖Mᵢ‖₂·‖x‖₂) (tight
+#: or violated) are taken as Mᵢx = γ''ᵢ exactly (see :func:`gap_bound`): a backward perturbation of γ at
+#: ~4500 ulps of the terms of Mx − γ, the level of the rounding in γ itself (a controller assembles it
+#: as a matrix-vector product); large enough for an exact solver's active rows (|s| ~ 1e-16..1e-14 of
+#: them on the thesis QPs), and 1e4·u above the rounding of s, so unshifted slacks are known to 1e-3
+CERT_SHIFT_TOL = 1e-12
+#: unit roundoff of IEEE double precision (the rounding-error terms of :func:`gap_bound` are in it)
+_U = float(np.finfo(float).eps) / 2.0
 
 #: validation results of recently seen Hessians, keyed by their bytes (a controller builds a QP
 #: every sample with the same E; re-checking it would cost an eigendecomposition each time)
@@ -83,13 +111,21 @@ class _EInfo:
     Nothing here refers to the caller's array, so a cache hit stays right if that array is later changed.
     """
 
-    __slots__ = ("chol", "eig_max", "eig_min", "symmetric")
+    __slots__ = ("a_E", "chol", "eig_max", "eig_min", "mu", "symmetric")
 
     def __init__(self, symmetric: bool, eig_min: float, eig_max: float, chol: np.ndarray | None) -> None:
         self.symmetric = symmetric
         self.eig_min = eig_min
         self.eig_max = eig_max
         self.chol = chol
+        n = 0 if chol is None else chol.shape[0]
+        #: a safe lower bound of λ_min(E) for :func:`gap_bound` (0: no fast certificate). eigvalsh is
+        #: backward stable: each computed eigenvalue is within p(n)·u·‖E‖₂ of an exact one; p(n) = 16n
+        #: is a generous reading of LAPACK's bound
+        self.mu = max(eig_min - 16.0 * n * _U * eig_max, 0.0) if n else 0.0
+        #: ‖ |E| ‖₂ ≤ ‖E‖_F ≤ √n·‖E‖₂ (eig_max inflated by its backward error): bounds ‖ |E|·|x| ‖₂ in
+        #: the rounding error of Ex
+        self.a_E = float(np.sqrt(n)) * eig_max * (1.0 + 16.0 * n * _U)
 
 
 def _check_E(E: np.ndarray) -> _EInfo:
@@ -321,6 +357,328 @@ def _scale(qp: QP, x: np.ndarray) -> float:
                      float(np.abs(qp.E @ x).max(initial=0.0)))
 
 
+def _gamma_k(k: int) -> float:
+    """γ_k = k·u/(1 − k·u), the classical bound on the relative rounding error of a k-term sum or dot."""
+    return k * _U / (1.0 - k * _U)
+
+
+def _shift_tol(gg: float, xx: float, rho_M: float) -> float:
+    """τ = :data:`CERT_SHIFT_TOL`·(‖γ‖₂ + max_i‖M_i‖₂·‖x‖₂), an upper bound of every |γ_i| + |M_i||x|."""
+    return CERT_SHIFT_TOL * (gg**0.5 + rho_M * xx**0.5) * (1.0 + _gamma_k(8))
+
+
+def _gap_core(n: int, m: int, mu: float, a_E: float, norm_M: float, rr: float, xx: float, ll: float,
+              comp: float, smin: float, tau: float, cc: float) -> tuple[float, bool]:
+    """The scalar part of the fast certificate, from inner products of the residuals.
+
+    Parameters
+    ----------
+    n, m : int
+        Variables and (finite) rows.
+    mu : float
+        Safe lower bound of λ_min(E).
+    a_E, norm_M : float
+        Upper bounds of ‖ |E| ‖₂ and ‖M‖₂ (finite rows).
+    rr : float
+        fl(r̃ᵀr̃), r̃ = fl(Ex + F + Mᵀλ), λ ≥ 0 on the finite rows.
+    xx, ll : float
+        fl(xᵀx), fl(λᵀλ).
+    comp : float
+        fl(Σ λᵢs̃ᵢ over the rows with s̃ᵢ > τ), s̃ = fl(γ − Mx) (all terms ≥ 0).
+    smin : float
+        min s̃ (+inf when m = 0).
+    tau : float
+        The shift tolerance of :func:`_shift_tol`.
+    cc : float
+        fl(FᵀF + γᵀγ).
+
+    Returns
+    -------
+    bound : float
+        B of :func:`gap_bound` (inf when μ ≤ 0; NaN propagates from non-finite input).
+    accepted : bool
+        min s̃ ≥ −τ (every shift within τ), B ≤ :data:`X_CERT`·max(1, ‖x‖₂), and upper bounds of the
+        KKT residuals — primal (−min s̃)₊, dual ‖r̃‖₂ ≥ ‖r̃‖∞, complementarity max(comp, max(τ, −min s̃)
+        ·‖λ‖₂) ≥ max|λᵢs̃ᵢ| — are ≤ :data:`CERT_TOL`·(1 + ‖[F; γ]‖₂/√(n+m)), a lower estimate of
+        :func:`certify`'s scale 1 + max(|F|, |γ|, |Ex|): passing implies passing that test.
+    """
+    if not mu > 0.0:
+        return float("inf"), False
+    nx, nl = xx**0.5, ll**0.5
+    nc = cc**0.5
+    k = n + m + 16
+    g = k * _U / (1.0 - k * _U)  # γ_k ≥ every γ used below (γ_{n+1}, γ_{m+1}, γ_{n+m+2}, γ₁₆)
+    nr = rr**0.5 * (1.0 + g)                             # ≥ ‖r̃‖₂ (rounding of the dot)
+    e_r = g * (a_E * nx + nc + norm_M * nl)              # ≥ ‖r − r̃‖₂
+    # unshifted rows have s̃ᵢ > τ ≥ (CERT_SHIFT_TOL/γ_{n+1})·|sᵢ − s̃ᵢ|: their rounding is relative
+    comp_hi = comp * (1.0 + g) * (1.0 + 2.0 * g / CERT_SHIFT_TOL)
+    q = nr + e_r
+    bound = ((q * q / mu + 2.0 * comp_hi) / mu) ** 0.5 * (1.0 + g)
+    viol = -smin if smin < 0.0 else 0.0
+    co = max(comp_hi, max(tau, viol) * nl)
+    accepted = (viol <= tau and bound <= X_CERT * max(1.0, nx)
+                and max(viol, nr, co) <= CERT_TOL * (1.0 + nc / max(n + m, 1) ** 0.5))
+    return bound, bool(accepted)
+
+
+class GapBound(NamedTuple):
+    """What :func:`gap_bound` found.
+
+    Attributes
+    ----------
+    bound : float
+        B ≥ ‖x − x''‖₂, x'' the minimiser of the QP with right-hand side ``gamma``.
+    accepted : bool
+        The fast certificate accepts (x, λ₊) as the optimum (see :func:`certify`).
+    gamma : ndarray, shape (m,)
+        γ'': Mx on the rows with slack ≤ τ, γ elsewhere; |γ'' − γ| ≤ τ·(1 + 1e-3) when ``accepted``.
+    """
+
+    bound: float
+    accepted: bool
+    gamma: np.ndarray
+
+
+def gap_bound(qp: QP, x: np.ndarray, lam: np.ndarray) -> GapBound:
+    """Rigorous bound on ‖x − x*‖₂ by weak duality and strong convexity, without a solve.
+
+    For the strictly convex QP min f(x) = ½xᵀEx + Fᵀx s.t. Mx ≤ γ with μ = λ_min(E) > 0, every λ ≥ 0
+    gives the dual value g(λ) = −½(F + Mᵀλ)ᵀE⁻¹(F + Mᵀλ) − λᵀγ ≤ f(x*), and for a feasible x the
+    optimality of x* and strong convexity give ½‖x − x*‖²_E ≤ f(x) − f(x*) ≤ f(x) − g(λ) =: Δ, so
+    ‖x − x*‖₂ ≤ √(2Δ/μ). Δ is evaluated without cancellation (|f| may be 1e9 and Δ 1e-20) from
+
+        Δ = ½ rᵀE⁻¹r + λᵀs,   r = Ex + F + Mᵀλ (dual residual),   s = γ − Mx (slack),
+
+    and ½ rᵀE⁻¹r ≤ ½‖r‖₂²/μ (no solve; :func:`duality_gap` evaluates Δ itself).
+
+    *The shifted problem.* Taken literally, the bound is useless for an exact answer: its active rows
+    have slacks ±1e-16 from rounding, so λᵀs ~ 1e-14 and √(2λᵀs/μ) ~ 1e-6, and a violation of 1e-16
+    breaks feasibility, for which no forward bound exists at all (the QP may be empty). The bound is
+    therefore taken for γ'' = γ with every row of slack s̃ᵢ ≤ τ replaced by Mᵢx exactly, τ =
+    :data:`CERT_SHIFT_TOL`·(‖γ‖₂ + maxᵢ‖Mᵢ‖₂‖x‖₂): x is feasible for it, those rows contribute
+    λᵢ(γ''ᵢ − Mᵢx) = 0, and
+
+        ‖x − x''‖₂ ≤ B = √((‖r‖₂²/μ + 2 Σ_{s̃ᵢ>τ} λᵢsᵢ)/μ),   x'' the minimiser for γ''.
+
+    The certificate is thus mixed forward–backward: x is within B of the exact minimiser of a QP whose
+    γ differs from the given one by at most τ (1e-12 relative to the terms of Mx − γ, the data's own
+    rounding level; a violation beyond τ is not accepted). For a strictly feasible x (every s̃ᵢ > τ)
+    γ'' = γ and B is a plain forward bound.
+
+    *Rounding.* Negative multipliers count as 0 and rows with γ = +inf are dropped. The rounding of
+    r̃ = fl(r) is bounded by γ_k(‖ |E| ‖₂‖x‖ + ‖F‖ + ‖M‖‖λ‖) (γ_k = ku/(1 − ku)), that of s̃ᵢ on an
+    unshifted row by γ_{n+1}(|γᵢ| + |Mᵢ||x|) ≤ (γ_{n+1}/CERT_SHIFT_TOL)·s̃ᵢ, μ is λ_min(E) −
+    16n·u·λ_max(E) (eigvalsh's backward error), and a factor 1 + γ₁₆ covers the scalar operations.
+
+    *Second try.* When (x, λ₊) is not accepted and some unshifted row has λᵢs̃ᵢ > 0 (interior-point
+    answers: λᵢsᵢ ~ 1e-12 costs √(2λᵀs/μ) ~ 1e-5), the bound is retried with λᵢ = 0 on those rows
+    (a different, equally valid dual point); the accepted multipliers are then those.
+
+    Parameters
+    ----------
+    qp : QP
+    x : ndarray, shape (n,)
+        Candidate minimiser.
+    lam : ndarray, shape (m,)
+        Candidate multipliers (negative entries count as 0).
+
+    Returns
+    -------
+    GapBound
+        ``bound`` is inf (and ``accepted`` False) when E is not safely positive definite, a row has
+        γ = −inf, or x, λ are not finite or of the wrong shape.
+    """
+    x = np.asarray(x, dtype=float)
+    lam = np.asarray(lam, dtype=float)
+    out = _fast_parts(qp, x, lam)
+    if out is None:
+        return GapBound(float("inf"), False, qp.gamma.copy())
+    b, ok, _, s, tau, _ = out
+    g2 = qp.gamma.copy()
+    if s is not None:
+        fin = np.flatnonzero(np.isfinite(qp.gamma))
+        near = fin[s <= tau]
+        g2[near] = qp.M[near] @ x
+    return GapBound(b, ok, g2)
+
+
+def _fast_parts(qp: QP, x: np.ndarray, lam: np.ndarray
+                ) -> tuple[float, bool, np.ndarray, np.ndarray | None, float, tuple | None] | None:
+    """(bound, accepted, λ₊ with zeros on absent rows, s̃ on the finite rows, τ, KKT residuals), None when
+    the fast certificate cannot apply; the residuals (as :func:`kkt_residuals`) only when accepted."""
+    info = qp._info
+    m = qp.m
+    if not (info.mu > 0.0 and x.shape == (qp.n,) and lam.shape == (m,)):
+        return None
+    lamc = np.maximum(lam, 0.0)
+    gamma = qp.gamma
+    xx = float(x @ x)
+    if m == 0:
+        r = qp.E @ x + qp.F
+        b, ok = _gap_core(qp.n, 0, info.mu, info.a_E, 0.0, float(r @ r), xx, 0.0, 0.0, float("inf"), 0.0,
+                          float(qp.F @ qp.F))
+        res = (0.0, float(np.abs(r).max(initial=0.0)), 0.0) if ok else None
+        return (b, ok, lamc, None, 0.0, res) if np.isfinite(b) else None
+    if np.isfinite(float(gamma.sum())):  # every row finite (an overflowing sum only takes the long way)
+        G, h, lr = qp.M, gamma, lamc
+    else:
+        if gamma.min() == -np.inf:
+            return None
+        fin = np.isfinite(gamma)
+        lamc[~fin] = 0.0
+        G, h, lr = qp.M[fin], gamma[fin], lamc[fin]
+    y = qp.E @ x
+    y += qp.F
+    r = y + G.T @ lr
+    s = h - G @ x
+    sq = np.einsum("ij,ij->i", G, G)
+    gg = float(h @ h)
+    tau = _shift_tol(gg, xx, float(sq.max()) ** 0.5 if sq.size else 0.0)
+    loose = s > tau
+    comp = float(lr @ np.where(loose, s, 0.0))
+    args = (qp.n, G.shape[0], info.mu, info.a_E, float(sq.sum()) ** 0.5)
+    smin = float(s.min()) if s.size else float("inf")
+    tail = (smin, tau, float(qp.F @ qp.F) + gg)
+    b, ok = _gap_core(*args, float(r @ r), xx, float(lr @ lr), comp, *tail)
+    if not np.isfinite(b):  # NaN/inf in x or λ
+        return None
+    if ok:
+        return b, ok, lamc, s, tau, _residuals(r, s, lr, smin)
+    if comp > 0.0:
+        # second try: λ = 0 on the unshifted rows (an interior-point answer's λᵢsᵢ ~ 1e-12 there would
+        # cost √(2λᵀs/μ) ~ 1e-5; dropping λᵢ adds only ‖Mᵢ‖λᵢ ~ 1e-13 to the dual residual)
+        lr2 = np.where(loose, 0.0, lr)
+        r2 = y + G.T @ lr2
+        b2, ok2 = _gap_core(*args, float(r2 @ r2), xx, float(lr2 @ lr2), 0.0, *tail)
+        if ok2:
+            if lr is lamc:
+                lamc = lr2
+            else:
+                lamc[np.flatnonzero(np.isfinite(gamma))] = lr2
+            return b2, ok2, lamc, s, tau, _residuals(r2, s, lr2, smin)
+    return b, ok, lamc, s, tau, None
+
+
+def _residuals(r: np.ndarray, s: np.ndarray, lam: np.ndarray, smin: float) -> tuple[float, float, float]:
+    """:func:`kkt_residuals` from r = Ex + F + Mᵀλ, s = γ − Mx and λ ≥ 0 on the finite rows."""
+    return (max(-smin, 0.0) if s.size else 0.0, float(np.abs(r).max(initial=0.0)),
+            float(np.abs(lam * s).max(initial=0.0)))
+
+
+def duality_gap(qp: QP, x: np.ndarray, lam: np.ndarray) -> float:
+    """Δ = f(x) − g(λ) in the cancellation-free form ½ dᵀE d + λᵀs.
+
+    d = E⁻¹r = x − x(λ) with r = Ex + F + Mᵀλ and x(λ) = −E⁻¹(F + Mᵀλ) the Lagrangian minimiser, s =
+    γ − Mx; negative multipliers count as 0 and rows with γ = +inf are dropped. For a feasible x,
+    Δ ≥ ½‖x − x*‖²_E (see :func:`gap_bound`, which bounds it rigorously without the solve here).
+
+    Parameters
+    ----------
+    qp : QP
+        With E positive definite.
+    x : ndarray, shape (n,)
+    lam : ndarray, shape (m,)
+
+    Returns
+    -------
+    float
+    """
+    L = qp.cholesky("duality_gap")
+    x = np.asarray(x, dtype=float)
+    lamc = np.maximum(np.asarray(lam, dtype=float), 0.0)
+    fin = np.isfinite(qp.gamma)
+    G, lr = qp.M[fin], lamc[fin]
+    r = qp.E @ x + qp.F + G.T @ lr
+    w = _tri(L, r)  # ½ dᵀE d = ½ rᵀE⁻¹r = ½‖L⁻¹r‖²
+    return float(0.5 * (w @ w) + lr @ (qp.gamma[fin] - G @ x))
+
+
+class GapCertifier:
+    """The fast certificate of :func:`certify` for a fixed E and M (a controller's hot path).
+
+    With the stacked K = [[−M, 0, I, 0], [E, Mᵀ, 0, I], [I, 0, 0, 0], ..., [0, 0, 0, I]],
+    w = K[x; λ; γ; F] = [s; r; x; λ; γ; F] in one product (the identity rows are exact, and s, r are
+    the same sums as γ − Mx and Ex + Mᵀλ + F), and one more with a 0/1 matrix gives the squared norms
+    of its six blocks; the constants of the bound
+    (μ, ‖ |E| ‖₂, ‖M‖_F, maxᵢ‖Mᵢ‖₂) are computed once. :meth:`check` accepts exactly what
+    :func:`gap_bound` accepts.
+
+    Parameters
+    ----------
+    E : ndarray, shape (n, n)
+        Symmetric positive definite (checked as :class:`QP` checks it, through the same cache).
+    M : ndarray, shape (m, n)
+        Finite constraint matrix; every row is present (γ finite) in :meth:`check`.
+    """
+
+    __slots__ = ("K", "S", "a_E", "m", "mu", "n", "norm_M", "rho_M")
+
+    def __init__(self, E: np.ndarray, M: np.ndarray) -> None:
+        qp = QP(E, np.zeros(E.shape[0]), M, np.zeros(M.shape[0]))
+        n, m = qp.n, qp.m
+        self.n, self.m = n, m
+        self.mu = qp._info.mu
+        self.a_E = qp._info.a_E
+        # Frobenius, as gap_bound uses (an upper bound of ‖M‖₂ in exact and in floating-point arithmetic)
+        self.norm_M = float(np.sqrt(np.einsum("ij,ij->", qp.M, qp.M)))
+        self.rho_M = float(np.sqrt(np.einsum("ij,ij->i", qp.M, qp.M).max(initial=0.0)))
+        N = n + m
+        K = np.zeros((m + n + 2 * N, 2 * N))
+        K[:m, :n] = -qp.M
+        K[:m, N:N + m] = np.eye(m)
+        K[m:N, :n] = qp.E
+        K[m:N, n:N] = qp.M.T
+        K[m:N, N + m:] = np.eye(n)
+        K[N:, :] = np.eye(2 * N)
+        self.K = K
+        # block sums of squares of w = [s; r; x; λ; γ; F]
+        bounds = np.cumsum([0, m, n, n, m, m, n])
+        S = np.zeros((6, K.shape[0]))
+        for k in range(6):
+            S[k, bounds[k]:bounds[k + 1]] = 1.0
+        self.S = S
+
+    def check(self, x: np.ndarray, lam: np.ndarray, gamma_F: np.ndarray) -> tuple[float, bool]:
+        """Bound and verdict for (x, λ) on the QP with right-hand side γ and linear term F.
+
+        Parameters
+        ----------
+        x : ndarray, shape (n,)
+        lam : ndarray, shape (m,)
+            Multipliers, already ≥ 0; overwritten with the certified ones when the second try (λ = 0
+            on the unshifted rows, see :func:`gap_bound`) is the one that accepts.
+        gamma_F : ndarray, shape (m + n,)
+            [γ; F], γ finite.
+
+        Returns
+        -------
+        bound : float
+            :func:`gap_bound`'s B (NaN for non-finite input).
+        accepted : bool
+            As ``gap_bound(...).accepted``.
+        """
+        m, n = self.m, self.n
+        v = np.concatenate((x, lam, gamma_F))
+        w = self.K @ v
+        _, rr, xx, ll, gg, ff = (self.S @ (w * w)).tolist()
+        s = w[:m]
+        tau = _shift_tol(gg, xx, self.rho_M)
+        loose = s > tau
+        comp = float(lam @ (s * loose))
+        args = (n, m, self.mu, self.a_E, self.norm_M)
+        tail = (float(s.min()), tau, gg + ff)
+        b, ok = _gap_core(*args, rr, xx, ll, comp, *tail)
+        if not ok and comp > 0.0:  # gap_bound's second try: λ = 0 on the unshifted rows
+            lam2 = np.where(loose, 0.0, lam)
+            v[n:n + m] = lam2
+            r = self.K[m:m + n] @ v
+            b2, ok2 = _gap_core(*args, float(r @ r), xx, float(lam2 @ lam2), 0.0, *tail)
+            if ok2:
+                lam[:] = lam2
+                return b2, ok2
+        return b, ok
+
+
 def _independent(U: np.ndarray, order: list[int], dim: int) -> list[int]:
     """The entries of ``order`` whose (normalised) row of U is not in the span of the earlier ones."""
     keep: list[int] = []
@@ -388,15 +746,21 @@ def _eqp(qp: QP, G: np.ndarray, h: np.ndarray, A: list[int]) -> tuple[np.ndarray
 
 
 def certify(qp: QP, x: np.ndarray, lam: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-    """Polish a claimed optimum on its active set and check it; ``None`` when it cannot be certified.
+    """Certify a claimed optimum, polishing it on its active set if need be; ``None`` when it cannot be.
 
-    The active set is read off the answer (rows with multiplier > :data:`CERT_LAM_TOL` or slack ≥
-    −tol for each tol of :data:`CERT_SLACK_TOLS` in turn), reduced to linearly independent rows
-    (largest multipliers first, then the rows nearest to active), and the equality QP on it is solved
-    exactly: Ex + F + M_Aᵀλ_A = 0, M_A x = γ_A. A negative λ_A removes its row, a violated row is
-    added, and the EQP is solved again (a few times). The polished point is accepted only when it is
-    primal feasible, λ ≥ 0 and every KKT residual is ≤ :data:`CERT_TOL`·(1 + max(|F|, |γ|, |Ex|));
-    it is then the minimiser up to rounding (KKT conditions are sufficient for a convex QP).
+    Fast path: when E is positive definite and :func:`gap_bound` places x within :data:`X_CERT`·max(1,
+    ‖x‖₂) of the minimiser (of the QP with γ relaxed by x's primal residual, see there) and the KKT
+    residuals of (x, λ₊) pass the test below, x is accepted as it is, with λ clipped to ≥ 0 (zero on
+    absent rows) and the rows with λ > 0 as active set.
+
+    Otherwise the answer is polished. The active set is read off the answer (rows with multiplier >
+    :data:`CERT_LAM_TOL` or slack ≥ −tol for each tol of :data:`CERT_SLACK_TOLS` in turn), reduced to
+    linearly independent rows (largest multipliers first, then the rows nearest to active), and the
+    equality QP on it is solved exactly: Ex + F + M_Aᵀλ_A = 0, M_A x = γ_A. A negative λ_A removes its
+    row, a violated row is added, and the EQP is solved again (a few times). The polished point is
+    accepted only when it is primal feasible, λ ≥ 0 and every KKT residual is ≤ :data:`CERT_TOL`·(1 +
+    max(|F|, |γ|, |Ex|)); it is then the minimiser up to rounding (KKT conditions are sufficient for a
+    convex QP).
 
     Parameters
     ----------
@@ -409,12 +773,34 @@ def certify(qp: QP, x: np.ndarray, lam: np.ndarray) -> tuple[np.ndarray, np.ndar
     Returns
     -------
     (x, lam, active) or None
-        The polished x (n,), multipliers (m,) with zeros off the active set, and the active rows.
+        The accepted or polished x (n,), multipliers (m,) with zeros off the active set, and the active
+        rows.
     """
-    x = np.asarray(x, dtype=float)
-    lam = np.asarray(lam, dtype=float)
-    if not (np.all(np.isfinite(x)) and x.shape == (qp.n,)):
-        return None
+    out = _certify(qp, x, lam)
+    return None if out is None else out[:3]
+
+
+def _certify(qp: QP, x: np.ndarray, lam: np.ndarray, checked: bool = False
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple | None] | None:
+    """:func:`certify`, plus the KKT residuals when the fast path accepted (x, λ₊ as given), else None.
+
+    ``checked``: x is already a finite float array of shape (n,) (:func:`finish`).
+    """
+    if not checked:
+        x = np.asarray(x, dtype=float)
+        lam = np.asarray(lam, dtype=float)
+        if not (x.shape == (qp.n,) and np.all(np.isfinite(x))):
+            return None
+    fast = _fast_parts(qp, x, lam)
+    if fast is not None and fast[1]:
+        lamc = fast[2]
+        return x, lamc, np.flatnonzero(lamc > 0.0), fast[5]
+    out = _polish(qp, x, lam)
+    return None if out is None else (*out, None)
+
+
+def _polish(qp: QP, x: np.ndarray, lam: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """The second stage of :func:`certify`: EQP on the detected active set, repaired, then checked."""
     m = qp.m
     gamma = qp.gamma
     if m == 0:
@@ -513,7 +899,8 @@ def finish(qp: QP, x: np.ndarray, lam: np.ndarray, status: Status, iterations: i
         status ``numerical_error`` (unless the method found the problem infeasible).
     status : Status
         What the method claims. ``"optimal"`` is kept only when :func:`certify` accepts the answer
-        (x and λ are then the polished ones); otherwise, as for any other non-infeasible status, a
+        (x and λ are then the method's own, λ clipped to ≥ 0, when the fast certificate accepts them,
+        the polished ones otherwise); otherwise, as for any other non-infeasible status, a
         phase-1 LP decides between ``"infeasible"`` and the failure (``"numerical_error"`` for a
         refused optimum, the method's own status otherwise).
     iterations : int
@@ -535,15 +922,18 @@ def finish(qp: QP, x: np.ndarray, lam: np.ndarray, status: Status, iterations: i
         if status != Status.INFEASIBLE:
             status = Status.NUMERICAL_ERROR
     lam = np.where(np.isfinite(lam), lam, 0.0) if lam.shape == (qp.m,) else np.zeros(qp.m)
+    res = None
     if status == Status.OPTIMAL:
-        cert = certify(qp, x, lam)
-        if cert is not None:
-            x, lam, active = cert
-        else:
+        cert = _certify(qp, x, lam, checked=True)
+        if cert is None:
             status = Status.NUMERICAL_ERROR
+        elif cert[3] is not None and active is not None:
+            x, lam, res = cert[0], cert[1], cert[3]  # accepted unpolished: the method's working set stays
+        else:
+            x, lam, active, res = cert
     if status not in (Status.OPTIMAL, Status.INFEASIBLE) and _proved_infeasible(qp):
         status = Status.INFEASIBLE
-    pr, du, co = kkt_residuals(qp, x, lam)
+    pr, du, co = res if res is not None else kkt_residuals(qp, x, lam)
     if active is None:
         active = np.flatnonzero(lam > 0.0)
     return QPResult(x, lam, status, iterations, time.perf_counter() - t0, method, pr, du, co,
