@@ -176,6 +176,10 @@ def run(plant, controller, *, duration: float, dt: float, setpoint: Schedule,
         raise AuvsimError(f"run: dt must be positive, got {dt!r}")
     if not (duration > 0 and np.isfinite(duration)):
         raise AuvsimError(f"run: duration must be positive, got {duration!r}")
+    from auvsim.schema import MAX_SAMPLES
+
+    if not duration / dt < MAX_SAMPLES:  # refuse before allocating (q + r + n + …) × K floats
+        raise AuvsimError(f"run: duration/dt = {duration / dt:.4g} samples; at most {MAX_SAMPLES:,} are allowed")
     from threadpoolctl import threadpool_limits
 
     from auvsim import blas_threads
