@@ -270,6 +270,11 @@ def build(cfg: dict) -> RunSpec:
         plant = make_plant(name, **pl)
     except PlantError as exc:
         raise ScenarioError(f"plant {name!r}: {exc}", source=_src(cfg), key="plant") from None
+    except ScenarioError as exc:
+        raise ScenarioError(exc.detail, source=_src(cfg), key=exc.key) from None
+    except (TypeError, ValueError, IndexError) as exc:  # a plant option the plant's own checks missed
+        raise ScenarioError(f"plant {name!r} cannot be built from these options ({type(exc).__name__}: {exc})",
+                            source=_src(cfg), key="plant") from None
     q = len(plant.output_names)
     r = len(plant.input_names)
     ctype = cfg["controller"]["type"]

@@ -34,6 +34,8 @@ class ScenarioError(AuvsimError, ValueError):
         super().__init__(where + message)
         self.source = source
         self.key = key
+        #: the message without the file and key
+        self.detail = message
 
 
 class PlantError(AuvsimError, ValueError):

@@ -158,12 +158,14 @@ def _int(lo: int | None = None) -> Callable[[Any], int]:
     return check
 
 
-def _vec(item: Callable[[Any], Any], *, allow_scalar: bool = True) -> Callable[[Any], Any]:
-    """A scalar (when allowed) or a non-empty list of ``item``s."""
+def _vec(item: Callable[[Any], Any], *, allow_scalar: bool = True, length: int | None = None) -> Callable[[Any], Any]:
+    """A scalar (when allowed) or a non-empty list of ``item``s (of ``length`` items, when given)."""
     def check(v: Any) -> Any:
         if isinstance(v, list | tuple):
             if not v:
                 raise _err("list", "expected a non-empty list, got []")
+            if length is not None and len(v) != length:
+                raise _err("list", f"expected {length} values, got {len(v)}: {_got(v)}")
             out = []
             for i, x in enumerate(v):
                 try:
@@ -379,11 +381,11 @@ class TanksPlant(_Plant):
     """The nonlinear coupled tanks (levels in % of 50 cm, inflows in L/s)."""
 
     name: Literal["tanks"]
-    levels0: Annotated[Any, PlainValidator(_vec(_real(lo=0.0, hi=100.0), allow_scalar=False))] = None
-    u0: Annotated[Any, PlainValidator(_vec(_real(lo=0.0), allow_scalar=False))] = None
+    levels0: Annotated[Any, PlainValidator(_vec(_real(lo=0.0, hi=100.0), allow_scalar=False, length=2))] = None
+    u0: Annotated[Any, PlainValidator(_vec(_real(lo=0.0), allow_scalar=False, length=2))] = None
     design_level: Annotated[Any, PlainValidator(_real(lo=0.0, hi=100.0, lo_strict=True))] = None
     linearization: _choices("thesis", "operating_point") = None
-    targets: Annotated[Any, PlainValidator(_vec(_real(lo=0.0, hi=100.0), allow_scalar=False))] = None
+    targets: Annotated[Any, PlainValidator(_vec(_real(lo=0.0, hi=100.0), allow_scalar=False, length=2))] = None
     params: _TANK_PARAMS = None
     max_substep: PosReal = None
 
@@ -392,7 +394,7 @@ class TanksLinearPlant(_Plant):
     name: Literal["tanks_linear"]
     design_level: Annotated[Any, PlainValidator(_real(lo=0.0, hi=100.0, lo_strict=True))] = None
     linearization: _choices("thesis", "operating_point") = None
-    targets: Annotated[Any, PlainValidator(_vec(_real(lo=0.0, hi=100.0), allow_scalar=False))] = None
+    targets: Annotated[Any, PlainValidator(_vec(_real(lo=0.0, hi=100.0), allow_scalar=False, length=2))] = None
 
 
 class SymbolicPlantOptions(_Plant):

@@ -131,6 +131,19 @@ class SymbolicPlant(PlantBase):
         self._guard(x)
         return np.asarray(self._h(x, self.theta(self._t)), dtype=float).reshape(-1)
 
+    def _initial_state(self, x0, default: np.ndarray) -> np.ndarray:
+        """``x0`` (or ``default``) as a finite array of one value per state; PlantError otherwise."""
+        if x0 is None:
+            return np.asarray(default, dtype=float)
+        try:
+            x = np.asarray(x0, dtype=float).reshape(-1)
+        except (TypeError, ValueError):
+            raise PlantError(f"{self.name}: x0 must be {len(self.state_names)} numbers, got {x0!r}") from None
+        if x.shape != (len(self.state_names),) or not np.all(np.isfinite(x)):
+            raise PlantError(f"{self.name}: x0 must be {len(self.state_names)} finite numbers "
+                             f"({', '.join(self.state_names)}), got {x0!r}")
+        return x
+
     def reset(self, x0: np.ndarray | None = None) -> np.ndarray:
         """Back to ``x0`` (default: the plant's own) at t = 0; returns y(0), shape (q,)."""
         x = np.array(self.x0 if x0 is None else x0, dtype=float).reshape(-1)
@@ -201,7 +214,7 @@ class Mimo515(SymbolicPlant):
         G = sp.Matrix([[0, 0], [1 + x1**2, 0], [0, 1]])
         h = sp.Matrix([x1, x3])
         self._model = SymbolicModel((x1, x2, x3), f, G, h)
-        self.x0 = np.zeros(3) if x0 is None else np.asarray(x0, dtype=float)
+        self.x0 = self._initial_state(x0, np.zeros(3))
         self.u0 = np.zeros(2)
         self.max_step = 5e-4
         self._compile()
@@ -226,7 +239,7 @@ class Mimo517(SymbolicPlant):
         G = sp.Matrix([[1 + x1**2, 0], [0, 1]])
         h = sp.Matrix([sp.sqrt(x1**2 + x2**2), sp.atan2(x1, x2)])
         self._model = SymbolicModel((x1, x2), f, G, h)
-        self.x0 = np.array([0.5, 1.0]) if x0 is None else np.asarray(x0, dtype=float)
+        self.x0 = self._initial_state(x0, np.array([0.5, 1.0]))
         self.u0 = np.array([-self.x0[0] ** 2 / (1 + self.x0[0] ** 2), -self.x0[1] ** 2])
         self.max_step = 2e-4
         self._compile()
@@ -257,7 +270,7 @@ class BallBeamThesis(SymbolicPlant):
         G = sp.Matrix([0, 0, 0, 1])
         h = sp.Matrix([x1])
         self._model = SymbolicModel((x1, x2, x3, x4), f, G, h, (th,), lambda t: np.array([theta(t)]))
-        self.x0 = np.zeros(4) if x0 is None else np.asarray(x0, dtype=float)
+        self.x0 = self._initial_state(x0, np.zeros(4))
         self.u0 = np.zeros(1)
         self._compile()
 
@@ -286,7 +299,7 @@ class BallBeam(SymbolicPlant):
         f = sp.Matrix([x2, self.B * (x1 * x4**2 - self.g * sp.sin(x3)), x4, 0])
         G = sp.Matrix([0, 0, 0, 1])
         self._model = SymbolicModel(self._syms, f, G, sp.Matrix([x1]))
-        self.x0 = np.zeros(4) if x0 is None else np.asarray(x0, dtype=float)
+        self.x0 = self._initial_state(x0, np.zeros(4))
         self.u0 = np.zeros(1)
         self._compile()
 
@@ -318,7 +331,7 @@ class CSTR(SymbolicPlant):
         f = sp.Matrix([-0.2 * sp.sqrt(h), -k1 * cb / (1 + k2 * cb) ** 2])
         G = sp.Matrix([[1, 1], [(Cb1 - cb) / h, (Cb2 - cb) / h]])
         self._model = SymbolicModel((h, cb), f, G, sp.Matrix([h, cb]))
-        self.x0 = np.array([0.4, 0.4]) if x0 is None else np.asarray(x0, dtype=float)
+        self.x0 = self._initial_state(x0, np.array([0.4, 0.4]))
         self.u0 = np.array([0.1, 0.1])
         self.max_step = 5e-3
         self._compile()
@@ -373,7 +386,7 @@ class RemusDiveTurnNonlinear(SymbolicPlant):
                        [Ndr * U**2 / (Iz - Nrd), 0], [0, Mds * U**2 / (Iy - Mqd)]])
         self._model = SymbolicModel((y, z, th, psi, r, q), f, G, sp.Matrix([y, z]))
         self.U = float(U)
-        self.x0 = np.zeros(6) if x0 is None else np.asarray(x0, dtype=float)
+        self.x0 = self._initial_state(x0, np.zeros(6))
         self.u0 = np.zeros(2)
         self.max_step = 5e-3
         self._compile()
