@@ -27,6 +27,7 @@ runner's interrupt path saves the partial trajectory. Inside :func:`deferred_int
 from __future__ import annotations
 
 import contextlib
+import functools
 import os
 import secrets
 import signal
@@ -256,6 +257,22 @@ def _probe_dir(d: Path, what: str) -> None:
     discard_temp(probe)
 
 
+def _refuse_os_errors(fn):
+    """An OS error while inspecting an output path (a name too long, a permission, a loop of links) is an
+    OutputError naming the path, never a traceback."""
+    @functools.wraps(fn)
+    def wrapper(path, *args, **kwargs):
+        try:
+            return fn(path, *args, **kwargs)
+        except OutputError:
+            raise
+        except OSError as exc:
+            shown = str(path) if len(str(path)) <= 160 else str(path)[:157] + "..."
+            raise OutputError(f"cannot use the output path {shown}: {exc.strerror or exc}") from None
+    return wrapper
+
+
+@_refuse_os_errors
 def check_output_dir(directory: str | Path) -> Path:
     """Create ``directory`` (with parents) and check that files can be created in it.
 
@@ -281,6 +298,7 @@ def check_output_dir(directory: str | Path) -> Path:
     return d
 
 
+@_refuse_os_errors
 def check_output(path: str | Path, kind: str | None = None, *, inputs: Iterable[str | Path] = ()) -> Path:
     """Check before a run that ``path`` can receive an output of ``kind``.
 

@@ -19,6 +19,7 @@ from auvsim.scenario import SCENARIO_DIR, _read, load_scenario
 
 #: a bad scenario must be refused long before a run could start (the 1e9 s run would take hours)
 REFUSE_WITHIN_S = 5.0
+SHORT_RUN = "extrudersiso_cmpc_qpcase1"
 
 
 def _file(tmp_path: Path, name: str, doc: dict, filename: str = "s.toml") -> Path:
@@ -101,6 +102,13 @@ def test_file_level_problems(tmp_path, capsys) -> None:
     long = tmp_path / ("x" * 300 + ".toml")
     _exit2(["run", str(long)], capsys, "cannot use the path")
     _exit2(["run", str(tmp_path)], capsys, "directory")
+    # output paths the file system refuses: exit 2 before the run, no traceback
+    too_long = tmp_path / ("y" * 300)
+    _exit2(["run", SHORT_RUN, "--out", str(too_long)], capsys, "File name too long")
+    _exit2(["run", SHORT_RUN, "--record", f"{too_long}.rrd"], capsys, "File name too long")
+    _exit2(["run", SHORT_RUN, "--plot", f"{too_long}.png"], capsys, "File name too long")
+    _exit2(["sweep", SHORT_RUN, "--vary", "simulation.seed=1,2", "--record-dir", str(too_long)], capsys,
+           "File name too long")
 
 
 def test_extends_is_resolved_beside_the_file_and_a_missing_parent_is_named(tmp_path, capsys, monkeypatch) -> None:
