@@ -67,6 +67,17 @@ class Progress:
             sys.stderr.flush()
 
 
+def _positive_int(text: str) -> int:
+    """An argparse type: an integer ≥ 1 (argparse turns the error into a usage message and exit 2)."""
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer ≥ 1, got {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer ≥ 1, got {v}")
+    return v
+
+
 def _fmt(v, digits: int = 4) -> str:
     if v is None:
         return "-"
@@ -445,7 +456,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("bench", help="benchmarks (medians; ratios against a baseline of the same run)")
     p.add_argument("what", choices=["design", "loop", "qp", "envs", "peers"])
     p.add_argument("--json", action="store_true")
-    p.add_argument("--repeats", type=int)
+    p.add_argument("--repeats", type=_positive_int)
     p.add_argument("--plant", choices=["extruder", "tanks", "copolymer"])
     p.set_defaults(fn=cmd_bench)
 
