@@ -71,27 +71,34 @@ def constrained_run() -> Trajectory:
 
 
 def expected_series(traj: Trajectory) -> dict[str, np.ndarray]:
-    """What the recording must hold, written out from the Trajectory's own arrays."""
+    """What the recording must hold (series named by quantity), written out from the Trajectory's arrays."""
     exp = {}
-    for i in range(traj.y.shape[0]):
-        exp[f"outputs/{i}/y"] = traj.y[i]
-        exp[f"outputs/{i}/r"] = traj.r[i]
-    for i in range(traj.u.shape[0]):
-        exp[f"inputs/{i}/u"] = traj.u[i]
-        exp[f"inputs/{i}/udot"] = traj.udot[i]
-    for k in range(traj.xhat.shape[0]):
-        exp[f"observer/xhat/{k}"] = traj.xhat[k]
+    for i, ch in enumerate(("SME", "torque")):
+        exp[f"outputs/{ch}/y"] = traj.y[i]
+        exp[f"outputs/{ch}/r"] = traj.r[i]
+    for i, ch in enumerate(("screw_speed", "pump_speed")):
+        exp[f"inputs/{ch}/u"] = traj.u[i]
+        exp[f"inputs/{ch}/udot"] = traj.udot[i]
+    assert traj.xhat.shape[0] == 11  # the augmented state: the 9 model-state rates, then the 2 outputs
+    for k in range(9):
+        exp[f"observer/xhat/dxdt/x{k + 1}"] = traj.xhat[k]
+    exp["observer/xhat/y/SME"] = traj.xhat[9]
+    exp["observer/xhat/y/torque"] = traj.xhat[10]
     for k in range(traj.x.shape[0]):
-        exp[f"plant/x/{k}"] = traj.x[k]
-    K = traj.n_samples
-    for name in ("udot_min", "udot_max", "u_max"):
-        for i, v in enumerate(traj.limits[name]):
-            exp[f"limits/{name}/{i}"] = np.full(K, v)
+        exp[f"plant/x/x{k + 1}"] = traj.x[k]
     exp["qp/iterations"] = traj.qp_iterations.astype(float)
     exp["qp/solve_time_us"] = traj.qp_time * 1e6
     exp["qp/active"] = traj.qp_active.astype(float)
     exp["qp/solved"] = traj.qp_solved.astype(float)
     return exp
+
+
+def expected_limits(traj: Trajectory) -> dict[str, float]:
+    out = {}
+    for name in ("udot_min", "udot_max", "u_max"):
+        for ch, v in zip(("screw_speed", "pump_speed"), traj.limits[name], strict=True):
+            out[f"limits/{name}/{ch}"] = v
+    return out
 
 
 def test_recording_holds_every_documented_series(constrained_run: Trajectory, tmp_path: Path) -> None:
@@ -100,7 +107,8 @@ def test_recording_holds_every_documented_series(constrained_run: Trajectory, tm
     assert path.exists() and path.stat().st_size > 0
     data = read_rrd(path)
     exp = expected_series(traj)
-    assert sorted(exp) == entity_paths(traj)
+    lims = expected_limits(traj)
+    assert sorted([*exp, *lims]) == entity_paths(traj)
     K = traj.n_samples
     assert K == 31
     assert traj.qp_solved.any() and traj.qp_active.any()  # the limits bind: QP statistics are not all zero
@@ -111,8 +119,13 @@ def test_recording_holds_every_documented_series(constrained_run: Trajectory, tm
         np.testing.assert_allclose(t, traj.t, atol=1e-9, err_msg=p)
         np.testing.assert_array_equal(v, values, err_msg=p)
         np.testing.assert_array_equal(np.sort(data[p]["sample"]), np.arange(K), err_msg=p)
+    # a limit is a line over the run: two rows (first and last sample), not one per sample
+    for p, v in lims.items():
+        t, vals = scalar_series(data, p)
+        np.testing.assert_allclose(t, [traj.t[0], traj.t[-1]], atol=1e-9, err_msg=p)
+        np.testing.assert_array_equal(vals, [v, v], err_msg=p)
     # series styling and the run's metadata are static
-    assert data["outputs/0/y#static"]["SeriesLines:names"] == [["SME"]]
+    assert data["outputs/SME/y#static"]["SeriesLines:names"] == [["SME"]]
     info = data["run/info#static"]["TextDocument:text"][0][0]
     assert "extruder_cmpc_case1" in info
     assert not any(p.startswith("world") for p in data)  # no 3D scene for the extruder
@@ -127,7 +140,7 @@ def test_recording_has_the_blueprint(constrained_run: Trajectory, tmp_path: Path
     text = " ".join(
         str(v) for cols in bp.values() for k, vals in cols.items() if "name" in k.lower() for v in vals
     )
-    for title in ("output SME", "input screw speed", "rate d/dt pump speed", "QP iterations"):
+    for title in ("output SME", "input screw speed", "rate of pump speed [1/s]", "QP iterations"):
         assert title in text
 
 
@@ -216,8 +229,11 @@ def test_remus_recording_has_the_vehicle_in_3d(tmp_path: Path) -> None:
     assert len(strips) >= 2
     last = np.array(strips[-1][0])
     np.testing.assert_allclose(last[-1], traj.x[:3, -1], rtol=1e-6)
-    for p in entity_paths(traj):
-        assert scalar_series(data, p)[1].size == K
+    for p in entity_paths(traj, degrees=True):
+        assert scalar_series(data, p)[1].size == (2 if p.startswith("limits/") else K), p
+    # angles: SI in the data, degrees in the ``_deg`` siblings the views plot
+    np.testing.assert_allclose(scalar_series(data, "outputs/theta/y_deg")[1], np.degrees(traj.y[1]))
+    np.testing.assert_allclose(scalar_series(data, "limits/u_max/delta_r_deg")[1], [np.degrees(0.26)] * 2)
 
 
 def test_unwritable_path_is_a_clear_error_before_anything_runs(tmp_path: Path) -> None:
@@ -282,9 +298,9 @@ def test_interrupted_run_leaves_a_readable_recording(tmp_path: Path) -> None:
     data = read_rrd(path)
     traj = err.trajectory
     for p, values in (
-        ("outputs/1/y", traj.y[1]),
-        ("inputs/0/u", traj.u[0]),
-        ("observer/xhat/2", traj.xhat[2]),
+        ("outputs/torque/y", traj.y[1]),
+        ("inputs/screw_speed/u", traj.u[0]),
+        ("observer/xhat/y/torque", traj.xhat[2]),  # [dx/dt[x1], y[SME], y[torque]]
         ("qp/iterations", np.arange(1, 8.0)),
     ):
         t, v = scalar_series(data, p)
@@ -314,11 +330,15 @@ def test_streaming_recorder_survives_an_exception(tmp_path: Path) -> None:
             )
         raise RuntimeError("boom")
     data = read_rrd(path)
-    t, v = scalar_series(data, "outputs/1/y")
+    t, v = scalar_series(data, "outputs/y2/y")
     np.testing.assert_allclose(t, 0.25 * np.arange(11))
     np.testing.assert_array_equal(v, -np.arange(11.0))
-    np.testing.assert_array_equal(scalar_series(data, "limits/u_max/0")[1], np.ones(11))
-    np.testing.assert_array_equal(scalar_series(data, "plant/x/2")[1], 3.0 * np.arange(11))
+    # the limit: a row at the first sample and at the end of each of the 3 batches, not 11
+    t_lim, v_lim = scalar_series(data, "limits/u_max/u1")
+    np.testing.assert_allclose(t_lim, [0.0, 0.75, 1.75, 2.5])
+    np.testing.assert_array_equal(v_lim, np.ones(4))
+    # states without names are numbered x1, x2, ...
+    np.testing.assert_array_equal(scalar_series(data, "plant/x/x3")[1], 3.0 * np.arange(11))
     with pytest.raises(RecordingError, match="needs 2 values"):
         Recorder(tmp_path / "bad.rrd", names=names).log_sample(0, 0.0, y=[1.0], r=[1, 2], u=[0], udot=[0])
 
