@@ -14,6 +14,32 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 
 __version__ = "0.1.0"
 
+#: the public API (imported lazily, so that ``import auvsim`` stays light and sets the BLAS threads first)
+_API = {
+    "Scenario": "auvsim.api", "load_scenario": "auvsim.api", "list_scenarios": "auvsim.api",
+    "load_trajectory": "auvsim.api", "run": "auvsim.api",
+    "Trajectory": "auvsim.trajectory", "LinearPlant": "auvsim.plants.linear", "Plant": "auvsim.plants.base",
+    "Controller": "controllers.base", "Measurement": "controllers.base", "Move": "controllers.base",
+    "AuvsimError": "auvsim.errors", "ScenarioError": "auvsim.errors", "SimulationError": "auvsim.errors",
+    "PlantError": "auvsim.errors", "OutputError": "auvsim.errors", "ControllerError": "auvsim.plugins",
+}
+__all__ = sorted([*_API, "blas_threads"])
+
+
+def __getattr__(name: str):
+    mod = _API.get(name)
+    if mod is None:
+        raise AttributeError(f"module 'auvsim' has no attribute {name!r}")
+    import importlib
+
+    value = getattr(importlib.import_module(mod), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *_API})
+
 
 def blas_threads() -> int:
     """The BLAS thread limit auvsim applies (``AUVSIM_BLAS_THREADS``, default 1)."""

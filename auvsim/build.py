@@ -31,6 +31,7 @@ CONTROLLERS: dict[str, str] = {
     "impc": "auvsim.build:_make_impc",
     "nmpcfl": "auvsim.nmpc_factories:make_nmpcfl",
     "nmpctaylor": "auvsim.nmpc_factories:make_nmpctaylor",
+    "python": "auvsim.plugins:make_python_controller",
 }
 
 LIMIT_KEYS = ("udot_min", "udot_max", "u_min", "u_max", "y_min", "y_max")
@@ -252,11 +253,30 @@ def _check_ranges(cfg: dict, plant, spec: RunSpec) -> None:
                                     f"{vals.tolist()}", source=_src(cfg), key=key)
 
 
-def build(cfg: dict) -> RunSpec:
+def _make_plant(cfg: dict, name: str, pl: dict):
+    if name == "python":  # user code: the factory is imported and called (auvsim.plugins)
+        from auvsim.plugins import python_plant
+
+        return python_plant(pl["factory"], pl.get("options"), source=_src(cfg))
+    return make_plant(name, **pl)
+
+
+def build(cfg: dict, *, plant=None, controller=None) -> RunSpec:
     """Plant, controller, set-point schedule, disturbances and limits of a scenario.
 
     ``cfg`` is validated (again) against the typed schema first, so a hand-made mapping gets the same
     checks and defaults as a file.
+
+    Parameters
+    ----------
+    cfg : dict
+        A scenario mapping (:func:`auvsim.scenario.load_scenario`).
+    plant : Plant, optional
+        Use this object instead of the scenario's ``[plant]`` (checked: :func:`auvsim.plugins.check_plant`);
+        the scenario's controller is then designed on ``plant.model()``.
+    controller : Controller, optional
+        Use this object instead of the scenario's ``[controller]`` (checked at every step:
+        :class:`auvsim.plugins.CheckedController`).
 
     Raises
     ------
@@ -267,7 +287,12 @@ def build(cfg: dict) -> RunSpec:
     pl = dict(cfg["plant"])
     name = pl.pop("name")
     try:
-        plant = make_plant(name, **pl)
+        if plant is not None:
+            from auvsim.plugins import check_plant
+
+            plant = check_plant(plant, f"the plant object {type(plant).__name__}", "plant")
+        else:
+            plant = _make_plant(cfg, name, pl)
     except PlantError as exc:
         raise ScenarioError(f"plant {name!r}: {exc}", source=_src(cfg), key="plant") from None
     except ScenarioError as exc:
@@ -293,24 +318,34 @@ def build(cfg: dict) -> RunSpec:
             limits[k] = arr.tolist()
     spec = RunSpec(cfg, plant, None, _setpoint(cfg, q), _disturbances(cfg, r, q), limits)
     _check_ranges(cfg, plant, spec)
+    if controller is not None:
+        from auvsim.plugins import check_controller
+
+        spec.controller = check_controller(controller, f"the controller object {type(controller).__name__}",
+                                           "controller")
+        spec.state_feedback = bool(getattr(controller, "state_feedback", False))
+        return spec
     mod, attr = CONTROLLERS[ctype].split(":")
     factory = getattr(importlib.import_module(mod), attr)
     try:
         spec.controller = factory(cfg, plant, spec)
+    except PlantError as exc:  # e.g. a user plant without model() under a model-based design
+        raise ScenarioError(f"plant {name!r}: {exc}", source=_src(cfg), key="plant") from None
     except ControllersError as exc:
         raise ScenarioError(f"{type(exc).__name__}: {exc}", source=_src(cfg), key="controller") from None
     return spec
 
 
-def run_config(cfg: dict, *, progress=None, partial_dir=None) -> Trajectory:
-    """Build and run a scenario; returns its trajectory."""
-    spec = build(cfg)
+def run_config(cfg: dict, *, progress=None, partial_dir=None, plant=None, controller=None) -> Trajectory:
+    """Build and run a scenario; returns its trajectory (``plant``/``controller``: as :func:`build`)."""
+    spec = build(cfg, plant=plant, controller=controller)
     cfg = spec.cfg
     sim = cfg["simulation"]
     plant = spec.plant
     names = {"outputs": list(plant.output_names), "inputs": list(plant.input_names),
              "states": list(plant.state_names)}
-    meta = {"scenario": cfg.get("name"), "controller": cfg["controller"]["type"],
+    ctype = cfg["controller"]["type"] if controller is None else type(controller).__name__
+    meta = {"scenario": cfg.get("name"), "controller": ctype,
             "dt": sim["dt"], "duration": sim["duration"]}
     return run(plant, spec.controller, duration=sim["duration"], dt=sim["dt"], setpoint=spec.setpoint,
                disturbances=spec.disturbances, noise_std=sim.get("noise_std"), seed=sim["seed"],

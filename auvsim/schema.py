@@ -467,9 +467,34 @@ class RemusDiveTurnPlant(_Plant):
     model: _choices("body", "velocity") = None
 
 
+_FACTORY = re.compile(r"^[A-Za-z_][\w]*(\.[A-Za-z_][\w]*)*:[A-Za-z_][\w]*(\.[A-Za-z_][\w]*)*$")
+
+
+def _factory_name(v: Any) -> str:
+    """``"package.module:function"``: the syntax only (importing it is the build's job)."""
+    if not isinstance(v, str) or not _FACTORY.match(v.strip()):
+        raise _err("factory", f'expected "package.module:function" (a module path, a colon, a callable\'s name), '
+                              f"got {_got(v)}")
+    return v.strip()
+
+
+def _free_table(v: Any) -> dict:
+    if not isinstance(v, dict):
+        raise _err("table", f"expected a table of keyword arguments for the factory, got {_got(v)}")
+    return dict(v)
+
+
+class PythonPlant(_Plant):
+    """``name = "python"``: a plant built by user code, ``factory(**options)`` (the scenario executes it)."""
+
+    name: Literal["python"]
+    factory: _T(_factory_name)
+    options: _T(_free_table) = Field(default_factory=dict)
+
+
 PLANT_MODELS: tuple[type[_Plant], ...] = (NoOptions, TanksPlant, TanksLinearPlant, SymbolicPlantOptions,
                                          BallBeamPlant, CSTRPlant, DiveTurnNonlinearPlant, RemusLinearPlant,
-                                         RemusPlant, RemusMissionPlant, RemusDiveTurnPlant)
+                                         RemusPlant, RemusMissionPlant, RemusDiveTurnPlant, PythonPlant)
 
 
 def _plant_tag(v: Any) -> str | None:
@@ -504,7 +529,7 @@ PlantSection = Annotated[
     | Annotated[DiveTurnNonlinearPlant, Tag("remus_diveturn_nonlinear")]
     | Annotated[RemusLinearPlant, Tag("remus_linear")] | Annotated[RemusPlant, Tag("remus")]
     | Annotated[RemusMissionPlant, Tag("remus_mission")]
-    | Annotated[RemusDiveTurnPlant, Tag("remus_vehicle_diveturn")],
+    | Annotated[RemusDiveTurnPlant, Tag("remus_vehicle_diveturn")] | Annotated[PythonPlant, Tag("python")],
     Discriminator(_plant_discriminator),
 ]
 
@@ -611,6 +636,21 @@ class TaylorController(_Controller):
     options: TaylorOptions = Field(default_factory=TaylorOptions)
 
 
+class PythonController(_Controller):
+    """``type = "python"``: a controller built by user code (the scenario executes it).
+
+    ``factory(model, **options)`` is called with the plant's design model (``plant.model()``, None
+    when the plant has none) and the ``[controller.options]`` table, plus ``dt`` (s), ``limits`` (the
+    ``[constraints]`` limits, one list per key) and ``plant`` when its signature names them.
+    ``state_feedback = true`` passes the plant state to ``step`` (``Measurement.x``).
+    """
+
+    type: Literal["python"]
+    factory: _T(_factory_name)
+    options: _T(_free_table) = Field(default_factory=dict)
+    state_feedback: StrictBool = False
+
+
 def _controller_tag(v: Any) -> str | None:
     if isinstance(v, dict):
         return v.get("type", "cmpc") if isinstance(v.get("type", "cmpc"), str) else None
@@ -618,10 +658,11 @@ def _controller_tag(v: Any) -> str | None:
 
 
 CONTROLLER_MODELS = {"cmpc": CMPCController, "impc": IMPCController, "nmpcfl": FLController,
-                     "nmpctaylor": TaylorController}
+                     "nmpctaylor": TaylorController, "python": PythonController}
 ControllerSection = Annotated[
     Annotated[CMPCController, Tag("cmpc")] | Annotated[IMPCController, Tag("impc")]
-    | Annotated[FLController, Tag("nmpcfl")] | Annotated[TaylorController, Tag("nmpctaylor")],
+    | Annotated[FLController, Tag("nmpcfl")] | Annotated[TaylorController, Tag("nmpctaylor")]
+    | Annotated[PythonController, Tag("python")],
     Discriminator(_controller_tag),
 ]
 
@@ -629,8 +670,10 @@ ControllerSection = Annotated[
 CONSTRAINT_KEYS_READ = {
     "nmpcfl": {"u_min", "u_max"},
     "nmpctaylor": {"u_min", "u_max", "y_min", "y_max"},
+    # a user controller gets the limits (its factory's ``limits``) and is checked against them; no QP keys
+    "python": {"udot_min", "udot_max", "u_min", "u_max", "y_min", "y_max"},
 }
-QP_KEYS_READ = {"nmpcfl": {"method"}, "nmpctaylor": {"method"}}
+QP_KEYS_READ = {"nmpcfl": {"method"}, "nmpctaylor": {"method"}, "python": set()}
 
 
 # ------------------------------------------------------------------------------ [constraints]

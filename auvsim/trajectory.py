@@ -27,6 +27,29 @@ SETTLING_BAND = 0.02
 STEP_THRESHOLD = 1e-3
 
 
+def _names(names: dict, key: str, n: int, prefix: str) -> list[str]:
+    got = list(names.get(key) or [])
+    return got if len(got) == n else [f"{prefix}{i + 1}" for i in range(n)]
+
+
+def _unit(name: str) -> str | None:
+    s = name.strip()
+    if s.endswith("]") and "[" in s:
+        return s[s.rindex("[") + 1:-1].strip() or None
+    return None
+
+
+def _optional(module: str):
+    """Import an optional dependency of the data-frame methods, or say which extra installs it."""
+    import importlib
+
+    try:
+        return importlib.import_module(module)
+    except ImportError:
+        raise AuvsimError(f"{module} is not installed; it is an optional dependency of auvsim: "
+                          f'pip install "auvsim[api]" (or: pip install {module})') from None
+
+
 def _nan_to_none(v: float) -> float | None:
     return None if v is None or not np.isfinite(v) else float(v)
 
@@ -231,6 +254,100 @@ class Trajectory:
         with atomic_file(path) as fh:
             np.savez_compressed(fh, header=np.array(header), **{a: getattr(self, a) for a in _ARRAYS})
         return path
+
+    # ------------------------------------------------------------ data frames
+    def _channels(self) -> list[tuple[str, list[str], np.ndarray]]:
+        """(signal, channel names, array (c, K)) for every per-channel signal."""
+        q, r = self.y.shape[0], self.u.shape[0]
+        outs = _names(self.names, "outputs", q, "y")
+        ins = _names(self.names, "inputs", r, "u")
+        states = _names(self.names, "states", self.x.shape[0], "x")
+        rows = [("y", outs, self.y), ("r", outs, self.r), ("u", ins, self.u), ("udot", ins, self.udot)]
+        if self.u_cmd.shape[0]:
+            rows.append(("u_cmd", ins, self.u_cmd))
+        rows.append(("x", states, self.x))
+        if self.xhat.shape[0]:
+            rows.append(("xhat", [f"xhat{i + 1}" for i in range(self.xhat.shape[0])], self.xhat))
+        return rows
+
+    def units(self) -> dict[tuple[str, str], str | None]:
+        """The unit of each (signal, channel): from the channel name's brackets (``"h1 [%]"`` → ``"%"``);
+        ``udot`` is that unit per second; None where the name carries none."""
+        out: dict[tuple[str, str], str | None] = {}
+        for sig, names, _ in self._channels():
+            for n in names:
+                u = _unit(n)
+                out[(sig, n)] = (f"{u}/s" if u else "1/s") if sig == "udot" else u
+        return out
+
+    def to_pandas(self):
+        """The run as a :class:`pandas.DataFrame`: one row per sample, indexed by ``t`` (s).
+
+        Columns are a two-level MultiIndex (signal, channel): ``y``, ``r`` (per output), ``u``, ``udot``
+        (and ``u_cmd`` when the command differs) per input, ``x`` per state, ``xhat`` per estimate, and
+        ``qp`` with ``solved``, ``ok``, ``iterations``, ``active``, ``time`` (s) and ``status``. Units are
+        in ``df.attrs["units"]`` ({(signal, channel): unit or None}); ``df.attrs`` also holds ``meta``,
+        ``limits`` and ``names``. Needs pandas (``pip install "auvsim[api]"``).
+        """
+        pd = _optional("pandas")
+        cols: dict[tuple[str, str], np.ndarray] = {}
+        for sig, names, arr in self._channels():
+            for i, n in enumerate(names):
+                cols[(sig, n)] = arr[i]
+        for k in ("solved", "ok", "iterations", "active", "time"):
+            cols[("qp", k)] = getattr(self, f"qp_{k}")
+        cols[("qp", "status")] = np.asarray(self.qp_status + [""] * (self.n_samples - len(self.qp_status)),
+                                            dtype=object)
+        df = pd.DataFrame(cols, index=pd.Index(self.t, name="t"))
+        df.columns = pd.MultiIndex.from_tuples(list(cols), names=["signal", "channel"])
+        units = self.units()
+        units.update({("qp", "time"): "s"})
+        df.attrs.update(units=units, meta=dict(self.meta), limits=dict(self.limits), names=dict(self.names))
+        return df
+
+    def to_xarray(self):
+        """The run as an :class:`xarray.Dataset` with coordinate ``t`` (s).
+
+        Variables ``y``, ``r`` (dims ``t``, ``output``), ``u``, ``udot``, ``u_cmd`` (``t``, ``input``),
+        ``x`` (``t``, ``state``), ``xhat`` (``t``, ``estimate``) and ``qp_solved``, ``qp_ok``,
+        ``qp_iterations``, ``qp_active``, ``qp_time``, ``qp_status`` (``t``); the channel coordinates
+        carry the names. Each variable's ``attrs["units"]`` lists the unit of each channel ("" when none);
+        the dataset's attrs hold ``scenario``, ``controller``, ``dt``, ``duration`` where known and the
+        limits as JSON. Needs xarray (``pip install "auvsim[api]"``).
+        """
+        xr = _optional("xarray")
+        dims = {"y": "output", "r": "output", "u": "input", "udot": "input", "u_cmd": "input", "x": "state",
+                "xhat": "estimate"}
+        units = self.units()
+        data, coords = {}, {"t": ("t", self.t, {"units": "s"})}
+        for sig, names, arr in self._channels():
+            d = dims[sig]
+            coords.setdefault(d, (d, list(names)))
+            data[sig] = (("t", d), arr.T, {"units": [units[(sig, n)] or "" for n in names]})
+        for k in ("solved", "ok", "iterations", "active", "time"):
+            data[f"qp_{k}"] = ("t", getattr(self, f"qp_{k}"), {"units": "s"} if k == "time" else {})
+        data["qp_status"] = ("t", np.asarray(self.qp_status, dtype=str) if self.qp_status
+                             else np.full(self.n_samples, "", dtype=str))
+        attrs = {k: v for k, v in self.meta.items() if isinstance(v, str | int | float | bool)}
+        attrs["limits"] = json.dumps(self.limits)
+        return xr.Dataset(data, coords=coords, attrs=attrs)
+
+    def plot(self, path: str | Path | None = None, *, title: str | None = None):
+        """The thesis's three panels (y with set-point, u, u̇) as a matplotlib Figure.
+
+        Parameters
+        ----------
+        path : str or Path, optional
+            Also write the figure there (.png, .pdf, .svg; atomically).
+        title : str, optional
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+        """
+        from auvsim.plotting import plot_trajectory
+
+        return plot_trajectory(self, path, title=title)
 
     @classmethod
     def load(cls, path: str | Path) -> Trajectory:
