@@ -6,12 +6,18 @@ anything is drawn), and files are written atomically (:mod:`auvsim.outputs`).
 The thesis shows every closed-loop response in three panels: the process output with its
 set-point, the control signal u and its derivative u̇. :func:`plot_trajectory` draws these
 three rows with one column per channel (set-points dashed, limits as red dotted horizontal
-lines, u and u̇ as the piecewise-constant signals they are); :func:`plot_sweep` overlays
-several runs on the same grid with a legend of the varied value, like Figures 2.4–2.6.
+lines drawn once with one "limits" legend entry, u and u̇ as the piecewise-constant signals
+they are); :func:`plot_sweep` overlays several runs on the same grid with a legend of the
+varied value, like Figures 2.4–2.6. Every y axis carries its channel's unit (from names like
+``"z [m]"``; rates per second), angles are drawn in degrees (the data stay SI), legends name
+the channels, and the title is the scenario's description. ``tmax`` zooms on the transient.
 """
 
 from __future__ import annotations
 
+import math
+import re
+import textwrap
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -33,9 +39,48 @@ _ROWS = (
 _LIMIT_STYLE = {"color": "tab:red", "linestyle": ":", "linewidth": 1.2}
 
 
+_UNIT = re.compile(r"\[([^\]]+)\]\s*$")
+#: SI angle units drawn in degrees
+_DEGREES = {"rad": "deg", "rad/s": "deg/s"}
+
+
 def _names(traj: Trajectory, key: str, n: int, prefix: str) -> list[str]:
     given = list(traj.names.get(key, []))
     return [given[i] if i < len(given) else f"{prefix}{i + 1}" for i in range(n)]
+
+
+def _split(name: str) -> tuple[str, str | None]:
+    """``"z [m]"`` -> ``("z", "m")``; ``"SME"`` -> ``("SME", None)``."""
+    m = _UNIT.search(name)
+    return (name[: m.start()].strip(), m.group(1).strip()) if m else (name.strip(), None)
+
+
+def _scale(unit: str | None, degrees: bool) -> tuple[float, str | None]:
+    """The factor and the unit a channel is drawn in (angles in degrees)."""
+    if degrees and unit in _DEGREES:
+        return 180.0 / math.pi, _DEGREES[unit]
+    return 1.0, unit
+
+
+def _rate(unit: str | None) -> str:
+    return f"{unit}/s" if unit else "1/s"
+
+
+def _ylabel(quantity: str, unit: str | None) -> str:
+    return f"{quantity} [{unit}]" if unit else f"{quantity} [–]"
+
+
+def _title(traj: Trajectory) -> str:
+    desc = str(traj.meta.get("description") or "").strip()
+    name = str(traj.meta.get("scenario") or "").strip()
+    title = f"{name}: {desc}" if name and desc else (desc or name)
+    if traj.meta.get("stopped"):
+        title += f" (stopped: {traj.meta['stopped']})"
+    return title
+
+
+def _wrap(title: str | None, ncols: int) -> str | None:
+    return "\n".join(textwrap.wrap(title, width=60 * max(1, ncols))) if title else None
 
 
 def _limit(traj: Trajectory, name: str, i: int) -> float | None:
@@ -60,26 +105,37 @@ def _grid(trajs: Sequence[Trajectory], title: str | None):
         for c in range(n, ncols):
             axes[row][c].set_visible(False)
     if title:
-        fig.suptitle(title)
+        fig.suptitle(_wrap(title, ncols))
     return fig, axes, q, r
 
 
-def _label_axes(axes, traj: Trajectory, q: int, r: int) -> None:
-    outs = _names(traj, "outputs", q, "y")
-    ins = _names(traj, "inputs", r, "u")
+def _scales(traj: Trajectory, q: int, r: int, degrees: bool) -> list[list[tuple[float, str | None]]]:
+    """Per row (y, u, u̇) and channel: the drawing factor and unit."""
+    outs = [_split(n)[1] for n in _names(traj, "outputs", q, "y")]
+    ins = [_split(n)[1] for n in _names(traj, "inputs", r, "u")]
+    return [
+        [_scale(u, degrees) for u in outs],
+        [_scale(u, degrees) for u in ins],
+        [_scale(_rate(u) if u else None, degrees) if u else (1.0, "1/s") for u in ins],
+    ]
+
+
+def _label_axes(axes, traj: Trajectory, q: int, r: int, scales) -> None:
+    outs = [_split(n)[0] for n in _names(traj, "outputs", q, "y")]
+    ins = [_split(n)[0] for n in _names(traj, "inputs", r, "u")]
     for i in range(q):
         axes[0][i].set_title(f"output {outs[i]}")
-        axes[0][i].set_ylabel(outs[i])
+        axes[0][i].set_ylabel(_ylabel(outs[i], scales[0][i][1]))
     for i in range(r):
         axes[1][i].set_title(f"control signal {ins[i]}")
-        axes[1][i].set_ylabel(ins[i])
+        axes[1][i].set_ylabel(_ylabel(ins[i], scales[1][i][1]))
         axes[2][i].set_title(f"derivative of {ins[i]}")
-        axes[2][i].set_ylabel(f"d/dt {ins[i]}")
+        axes[2][i].set_ylabel(_ylabel(f"d/dt {ins[i]}", scales[2][i][1]))
     ncols = len(axes[0])
     for c in range(ncols):
         bottom = 2 if c < r else (0 if c < q else None)
         if bottom is not None:
-            axes[bottom][c].set_xlabel("Time (s)")
+            axes[bottom][c].set_xlabel("time [s]")
             axes[bottom][c].xaxis.set_tick_params(labelbottom=True)
     for row in axes:
         for ax in row:
@@ -87,25 +143,46 @@ def _label_axes(axes, traj: Trajectory, q: int, r: int) -> None:
                 ax.grid(True, alpha=0.3)
 
 
-def _draw_limits(axes, traj: Trajectory, q: int, r: int) -> None:
+def _draw_limits(axes, traj: Trajectory, q: int, r: int, scales) -> None:
+    """Limits as red dotted lines; one legend entry ("limits") per panel, however many lines."""
     for row, (_, _, names) in enumerate(_ROWS):
         n = q if row == 0 else r
         for i in range(n):
+            first = True
             for name in names:
                 v = _limit(traj, name, i)
                 if v is not None:
-                    axes[row][i].axhline(v, **_LIMIT_STYLE, label=name)
+                    label = "limits" if first else "_nolegend_"
+                    axes[row][i].axhline(v * scales[row][i][0], **_LIMIT_STYLE, label=label)
+                    first = False
 
 
-def _save(fig: Figure, path: str | Path) -> Path:
+def _zoom(axes, trajs: Sequence[Trajectory], tmax: float | None) -> None:
+    if tmax is None:
+        return
+    tmax = float(tmax)
+    if not math.isfinite(tmax) or tmax <= 0:
+        raise AuvsimError(f"tmax must be a positive number of seconds, got {tmax}")
+    t0 = min(float(tr.t[0]) for tr in trajs)
+    for row in axes:
+        for ax in row:
+            if ax.get_visible():
+                ax.set_xlim(t0, max(tmax, t0 + 1e-9))
+                ax.relim(visible_only=True)
+                ax.autoscale_view(scalex=False)
+
+
+def _save(fig: Figure, path: str | Path, dpi: float | None = None) -> Path:
     """Write ``fig`` atomically in the format its suffix names (.png, .pdf, .svg)."""
     from auvsim.outputs import atomic_path, figure_format
 
     fmt = figure_format(path)
+    if dpi is not None and not (isinstance(dpi, int | float) and math.isfinite(dpi) and 10 <= dpi <= 2400):
+        raise AuvsimError(f"dpi must be a number between 10 and 2400, got {dpi!r}")
     p = check_writable(path, fmt)
     try:
         with atomic_path(p) as tmp:
-            fig.savefig(tmp, format=fmt)
+            fig.savefig(tmp, format=fmt, dpi=dpi if dpi is not None else "figure")
     except OSError as exc:
         raise RecordingError(f"cannot write the figure {p}: {exc.strerror or exc}") from None
     except Exception as exc:  # matplotlib raises anything: a figure that fails is a RecordingError
@@ -121,54 +198,83 @@ def _check_traj(traj: object, what: str) -> Trajectory:
     return traj
 
 
-def plot_trajectory(traj: Trajectory, path: str | Path, *, title: str | None = None) -> Path:
-    """Draw the three thesis panels of one run to a PNG, PDF or SVG file.
+def plot_trajectory(
+    traj: Trajectory,
+    path: str | Path | None = None,
+    *,
+    title: str | None = None,
+    tmax: float | None = None,
+    dpi: float | None = None,
+    degrees: bool = True,
+) -> Figure:
+    """Draw the three thesis panels of one run; write them to a PNG, PDF or SVG file.
 
     Parameters
     ----------
     traj : Trajectory
-    path : str or Path
-        The figure (.png, .pdf or .svg; parents created).
+    path : str or Path, optional
+        The figure (.png, .pdf or .svg; parents created; another suffix is refused before
+        anything is drawn). None: draw only, write nothing.
     title : str, optional
-        Default: the scenario name and the stop reason when the run stopped early.
+        Default: the scenario name and description (``meta["description"]``), and the stop
+        reason when the run stopped early.
+    tmax : float, optional
+        Show only t ≤ tmax (s): zoom on the transient.
+    dpi : float, optional
+        Resolution of a PNG (default: the figure's, 110).
+    degrees : bool
+        Draw angle channels (``[rad]``, ``[rad/s]``) in degrees.
 
     Returns
     -------
-    Path
+    matplotlib.figure.Figure
+        The figure (on an Agg canvas; no pyplot).
 
     Raises
     ------
+    AuvsimError
+        No samples, a bad ``tmax`` or ``dpi``, an unknown suffix.
     RecordingError
         The file cannot be written.
     """
     traj = _check_traj(traj, "plot_trajectory")
+    if path is not None:
+        from auvsim.outputs import figure_format
+
+        figure_format(path)  # an unknown suffix fails before anything is drawn
     if title is None:
-        title = str(traj.meta.get("scenario") or "")
-        if traj.meta.get("stopped"):
-            title += f" (stopped: {traj.meta['stopped']})"
+        title = _title(traj)
     fig, axes, q, r = _grid([traj], title or None)
+    sc = _scales(traj, q, r, degrees)
+    outs = [_split(n)[0] for n in _names(traj, "outputs", q, "y")]
+    ins = [_split(n)[0] for n in _names(traj, "inputs", r, "u")]
     t = traj.t
     for i in range(q):
         ax = axes[0][i]
-        ax.plot(t, traj.y[i], color="tab:blue", linewidth=1.5, label="y")
-        ax.plot(t, traj.r[i], color="black", linestyle="--", linewidth=1.0, label="set-point")
+        f = sc[0][i][0]
+        ax.plot(t, traj.y[i] * f, color="tab:blue", linewidth=1.5, label=outs[i])
+        ax.plot(t, traj.r[i] * f, color="black", linestyle="--", linewidth=1.0, label=f"{outs[i]} set-point")
     for i in range(r):
-        axes[1][i].plot(t, traj.u[i], color="tab:blue", linewidth=1.5, drawstyle="steps-post", label="u")
-        axes[2][i].plot(
-            t, traj.udot[i], color="tab:blue", linewidth=1.5, drawstyle="steps-post", label="du/dt"
-        )
-    _draw_limits(axes, traj, q, r)
-    _label_axes(axes, traj, q, r)
+        axes[1][i].plot(t, traj.u[i] * sc[1][i][0], color="tab:blue", linewidth=1.5, drawstyle="steps-post",
+                        label=ins[i])
+        axes[2][i].plot(t, traj.udot[i] * sc[2][i][0], color="tab:blue", linewidth=1.5, drawstyle="steps-post",
+                        label=f"d/dt {ins[i]}")
+    _draw_limits(axes, traj, q, r, sc)
+    _label_axes(axes, traj, q, r, sc)
+    _zoom(axes, [traj], tmax)
     for row in axes:
         for ax in row:
             if ax.get_visible() and ax.get_legend_handles_labels()[0]:
                 ax.legend(loc="best", fontsize="small")
-    return _save(fig, path)
+    if path is not None:
+        _save(fig, path, dpi)
+    return fig
 
 
 def plot_sweep(
     trajs: Sequence[Trajectory], labels: Sequence[str], path: str | Path, *, title: str | None = None,
-    stopped: Sequence[float | None] | None = None,
+    stopped: Sequence[float | None] | None = None, tmax: float | None = None, dpi: float | None = None,
+    degrees: bool = True,
 ) -> Path:
     """Overlay several runs on the three thesis panels with a legend of the varied value.
 
@@ -184,6 +290,12 @@ def plot_sweep(
     stopped : sequence of (float or None), optional
         Per run: None for a finished run, else the time (s) it stopped at. A stopped run is drawn dashed
         and thin, labelled ``"<label> (stopped at t = … s)"``, so it does not read as a finished one.
+    tmax : float, optional
+        Show only t ≤ tmax (s).
+    dpi : float, optional
+        Resolution of a PNG.
+    degrees : bool
+        Draw angle channels in degrees.
 
     Returns
     -------
@@ -210,21 +322,27 @@ def plot_sweep(
     shapes = {(tr.y.shape[0], tr.u.shape[0]) for tr in trajs}
     if len(shapes) != 1:
         raise AuvsimError(f"plot_sweep: the runs have different channel counts (q, r): {sorted(shapes)}")
+    from auvsim.outputs import figure_format
+
+    figure_format(path)  # an unknown suffix fails before anything is drawn
     if title is None:
-        title = str(trajs[0].meta.get("scenario") or "") or None
+        title = _title(trajs[0]).split(" (stopped:")[0] or None
     fig, axes, q, r = _grid(trajs, title)
     colors = [f"C{j % 10}" for j in range(len(trajs))]
     ref = max(trajs, key=lambda tr: tr.n_samples)
+    sc = _scales(ref, q, r, degrees)
     for i in range(q):
-        axes[0][i].plot(ref.t, ref.r[i], color="black", linestyle="--", linewidth=1.0, label="set-point")
+        axes[0][i].plot(ref.t, ref.r[i] * sc[0][i][0], color="black", linestyle="--", linewidth=1.0,
+                        label="set-point")
     for tr, lab, c, ts in zip(trajs, labels, colors, stops, strict=True):
         st = {"linewidth": 1.4} if ts is None else {"linewidth": 1.0, "linestyle": "--"}
         for i in range(q):
-            axes[0][i].plot(tr.t, tr.y[i], color=c, label=lab, **st)
+            axes[0][i].plot(tr.t, tr.y[i] * sc[0][i][0], color=c, label=lab, **st)
         for i in range(r):
-            axes[1][i].plot(tr.t, tr.u[i], color=c, drawstyle="steps-post", label=lab, **st)
-            axes[2][i].plot(tr.t, tr.udot[i], color=c, drawstyle="steps-post", label=lab, **st)
-    _draw_limits(axes, ref, q, r)
-    _label_axes(axes, ref, q, r)
+            axes[1][i].plot(tr.t, tr.u[i] * sc[1][i][0], color=c, drawstyle="steps-post", label=lab, **st)
+            axes[2][i].plot(tr.t, tr.udot[i] * sc[2][i][0], color=c, drawstyle="steps-post", label=lab, **st)
+    _draw_limits(axes, ref, q, r, sc)
+    _label_axes(axes, ref, q, r, sc)
+    _zoom(axes, trajs, tmax)
     axes[0][0].legend(loc="best", fontsize="small")
-    return _save(fig, path)
+    return _save(fig, path, dpi)

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from matplotlib.figure import Figure
 
 import auvsim.sweep as sweep_mod
 from auvsim.build import run_config
@@ -40,9 +41,57 @@ def serial_rows(tmp_path_factory) -> tuple[list[dict], Path]:
 def test_plot_trajectory_writes_a_png(tmp_path: Path) -> None:
     cfg = load_scenario(SCENARIO, [*SHORT, "constraints.udot_max=[0.05, 0.05]", "constraints.u_min=[-1, -1]"])
     traj = run_config(cfg)
-    path = plot_trajectory(traj, tmp_path / "figs" / "run.png")
-    assert path == tmp_path / "figs" / "run.png"
+    path = tmp_path / "figs" / "run.png"
+    fig = plot_trajectory(traj, path)
     assert_png(path)
+    # units on every y axis, channel names in the legends, the limits once, time in seconds
+    axes = [ax for ax in fig.axes if ax.get_visible()]
+    assert [ax.get_ylabel() for ax in axes[:2]] == ["SME [–]", "torque [–]"]
+    assert all(ax.get_ylabel().endswith("]") for ax in axes)
+    assert any(ax.get_ylabel() == "d/dt screw speed [1/s]" for ax in axes)
+    for ax in axes:
+        labels = ax.get_legend_handles_labels()[1]
+        assert "y" not in labels and "u" not in labels
+        assert labels.count("limits") <= 1
+    assert "SME" in axes[0].get_legend_handles_labels()[1]
+    assert fig.get_suptitle() == SCENARIO
+    # no path: the Figure only, no file (what Trajectory.plot() builds on); tmax zooms on the transient
+    zoom = plot_trajectory(traj, None, tmax=3.0, title="zoomed")
+    assert isinstance(zoom, Figure) and zoom.get_suptitle() == "zoomed"
+    assert zoom.axes[0].get_xlim() == (0.0, 3.0)
+    assert sorted(p.name for p in tmp_path.rglob("*")) == ["figs", "run.png"]
+
+
+@pytest.mark.parametrize(("suffix", "magic"), [(".pdf", b"%PDF-"), (".svg", b"<svg")])
+def test_plot_writes_vector_formats_by_suffix(suffix, magic, serial_rows, tmp_path: Path) -> None:
+    rows, _ = serial_rows
+    traj = rows[0]["trajectory"]
+    path = tmp_path / f"run{suffix}"
+    plot_trajectory(traj, path)
+    data = path.read_bytes()
+    assert magic in data[:400] and PNG_SIGNATURE not in data[:16]
+    sweep = plot_sweep([r["trajectory"] for r in rows], [r["label"] for r in rows], tmp_path / f"sweep{suffix}")
+    assert magic in sweep.read_bytes()[:400]
+
+
+def test_plot_refuses_an_unknown_suffix_and_bad_options(serial_rows, tmp_path: Path) -> None:
+    traj = serial_rows[0][0]["trajectory"]
+    with pytest.raises(AuvsimError, match=r"\.jpg"):
+        plot_trajectory(traj, tmp_path / "run.jpg")
+    with pytest.raises(AuvsimError, match="tmax"):
+        plot_trajectory(traj, None, tmax=-1)
+    with pytest.raises(AuvsimError, match="dpi"):
+        plot_trajectory(traj, tmp_path / "run.png", dpi=0)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_dpi_sets_the_png_resolution(serial_rows, tmp_path: Path) -> None:
+    traj = serial_rows[0][0]["trajectory"]
+    lo, hi = tmp_path / "lo.png", tmp_path / "hi.png"
+    plot_trajectory(traj, lo, dpi=50)
+    plot_trajectory(traj, hi, dpi=150)
+    width = [int.from_bytes(p.read_bytes()[16:20], "big") for p in (lo, hi)]
+    assert width[1] == pytest.approx(3 * width[0], rel=0.02)
 
 
 def test_plot_sweep_writes_a_png(serial_rows, tmp_path: Path) -> None:
