@@ -122,7 +122,30 @@ READY_ENV = "AUVSIM_TEST_READY"
 READY_MARKER = "auvsim run: loop started"
 
 
+def _run_info(cfg: dict) -> dict:
+    """What a recording's ``run/info`` shows beyond the trajectory: the description and the resolved scenario."""
+    return {"description": cfg.get("description", ""), "parameters": cfg}
+
+
+def _title(cfg: dict) -> str:
+    desc = str(cfg.get("description") or "").strip()
+    return f"{cfg['name']}: {desc}" if desc else str(cfg["name"])
+
+
 def cmd_run(args) -> int:
+    """``auvsim run [NAME ...]``: one scenario (the default with none) or several side by side.
+
+    With several, ``--record`` holds every run under ``runs/<scenario>/`` and ``--plot`` overlays
+    them; ``--json`` prints a list with one object per scenario.
+    """
+    names = list(args.scenario or [None])
+    if len(names) == 1:
+        args.scenario = names[0]
+        return _cmd_run_one(args)
+    return _cmd_run_many(args, names)
+
+
+def _cmd_run_one(args) -> int:
     """``auvsim run``: check every output location, run, then save npz, recording, figure (in that order).
 
     Exit codes: 0 done; 2 bad input or an unusable output location (before anything runs);
@@ -143,6 +166,9 @@ def cmd_run(args) -> int:
     plot = args.plot or out_cfg.get("plot")
     save = bool(args.out or out_cfg.get("save", False))
     out_dir = Path(args.out or out_cfg.get("dir", "out")).expanduser()
+    view = bool(getattr(args, "view", False))
+    if view and not record:  # --view alone: the file it falls back to (and keeps) is <out>/<scenario>.rrd
+        record = out_dir / f"{name}.rrd"
     npz = out_dir / f"{name}.npz"
     partial = partial_path(out_dir, {"scenario": name})
     # every output location is created and checked before anything runs (an OutputError: exit 2)
@@ -211,16 +237,18 @@ def cmd_run(args) -> int:
 
                     try:
                         if err is not None:
-                            record_partial(err, record)
+                            record_partial(err, record, info=_run_info(cfg), view=view)
                         else:
-                            record_trajectory(traj, record)
+                            record_trajectory(traj, record, info=_run_info(cfg), view=view)
                     except Exception as exc:
                         failures.append(f"the recording {record} was not written: {exc}")
                 if plot:
                     from auvsim.plotting import plot_trajectory
 
                     try:
-                        plot_trajectory(traj, plot)
+                        title = _title(cfg) + (f" (stopped: {err})" if err is not None else "")
+                        plot_trajectory(traj, plot, title=title, tmax=getattr(args, "tmax", None),
+                                        dpi=getattr(args, "dpi", None))
                     except Exception as exc:
                         failures.append(f"the figure {plot} was not written: {exc}")
         late = sig.pending
@@ -244,6 +272,99 @@ def cmd_run(args) -> int:
 
         print(f"auvsim run: {signal.Signals(late).name} received after the run completed; "
               "every output was written before stopping", file=sys.stderr)
+        return 3
+    return EXIT_OUTPUT_FAILED if failures else 0
+
+
+def _cmd_run_many(args, names: list[str]) -> int:
+    """Several scenarios side by side: each run's npz as for one; one recording, one overlaid figure.
+
+    Exit codes as for one run: 2 before anything runs, 3 when any run stopped early (the
+    remaining ones are not started after SIGINT/SIGTERM), 4 when an output was not written.
+    """
+    from auvsim.build import run_config
+    from auvsim.errors import OutputError
+    from auvsim.outputs import check_output, check_output_dir, deferred_interrupts, figure_format, interrupt_signals
+    from auvsim.runner import partial_path
+
+    cfgs = [_load(n, args.set or []) for n in names]
+    out_dir = Path(args.out or "out").expanduser()
+    inputs = [c["source"] for c in cfgs if c.get("source")]
+    record = args.record
+    view = bool(getattr(args, "view", False))
+    if view and not record:
+        record = out_dir / "runs.rrd"
+    if args.out:
+        check_output_dir(out_dir)
+        for c in cfgs:
+            check_output(out_dir / f"{c['name']}.npz", "npz", inputs=inputs)
+    if record:
+        record = check_output(record, "rrd", inputs=inputs)
+    if args.plot:
+        args.plot = check_output(args.plot, figure_format(args.plot), inputs=inputs)
+    if record and args.plot and os.path.realpath(record) == os.path.realpath(args.plot):
+        raise OutputError(f"--plot {args.plot} is also the --record output: give each output its own file")
+    results: list[tuple[dict, object, SimulationError | None]] = []
+    failures: list[str] = []
+    with interrupt_signals() as sig:
+        for cfg in cfgs:
+            prog = Progress(cfg["name"], enabled=not args.json)
+            try:
+                traj, err = run_config(cfg, progress=prog, partial_dir=out_dir if args.out else None), None
+            except SimulationError as exc:
+                traj, err = exc.trajectory, exc
+            finally:
+                prog.close()
+            results.append((cfg, traj, err))
+            if args.out and traj is not None and err is None:
+                try:
+                    traj.save(out_dir / f"{cfg['name']}.npz")
+                except Exception as exc:
+                    failures.append(f"cannot save the trajectory to {out_dir / (cfg['name'] + '.npz')}: {exc}")
+            elif args.out and traj is not None and err is not None and err.partial_path is None:
+                try:
+                    traj.save(partial_path(out_dir, {"scenario": cfg["name"]}))
+                except Exception as exc:
+                    failures.append(f"cannot save the partial trajectory of {cfg['name']}: {exc}")
+            if sig.pending is not None:
+                break
+        with deferred_interrupts(raise_pending=False):
+            drawn = [(c, t, e) for c, t, e in results if t is not None and t.n_samples]
+            if record and drawn:
+                from auvsim.recording import record_runs
+
+                try:
+                    record_runs([e if e is not None else t for _, t, e in drawn], record,
+                                labels=[c["name"] for c, _, _ in drawn], infos=[_run_info(c) for c, _, _ in drawn],
+                                view=view)
+                except Exception as exc:
+                    failures.append(f"the recording {record} was not written: {exc}")
+            if args.plot and drawn:
+                from auvsim.plotting import plot_sweep
+
+                try:
+                    plot_sweep([t for _, t, _ in drawn], [c["name"] for c, _, _ in drawn], args.plot,
+                               title="side by side: " + ", ".join(c["name"] for c, _, _ in drawn),
+                               stopped=[None if e is None else float(t.t[-1]) for _, t, e in drawn],
+                               tmax=getattr(args, "tmax", None), dpi=getattr(args, "dpi", None))
+                except Exception as exc:
+                    failures.append(f"the figure {args.plot} was not written: {exc}")
+    for msg in failures:
+        print(f"auvsim run: {msg}", file=sys.stderr)
+    out = []
+    for cfg, traj, err in results:
+        if err is not None:
+            print(f"auvsim run: {cfg['name']}: {err}", file=sys.stderr)
+        row = {"scenario": cfg["name"], "status": "ok" if err is None else "stopped",
+               "stop_reason": None if err is None else str(err)}
+        if err is None:
+            row.update(traj.metrics())
+        out.append(row)
+    if args.json:
+        _print_json(out)
+    else:
+        print("\n\n".join(_metrics_table(r["scenario"], r) for r in out if r["status"] == "ok"))
+    if any(e is not None for _, _, e in results) or len(results) < len(cfgs):
         return 3
     return EXIT_OUTPUT_FAILED if failures else 0
 
@@ -359,6 +480,8 @@ def cmd_sweep(args) -> int:
     if args.plot:
         # before any run: a figure path that is the scenario itself, of another kind or unwritable
         check_output(args.plot, figure_format(args.plot), inputs=[resolve_path(args.scenario)])
+    if args.record:
+        check_output(args.record, "rrd", inputs=[resolve_path(args.scenario)])
     if args.vary:
         vary = parse_vary(args.vary)
     else:
@@ -370,16 +493,29 @@ def cmd_sweep(args) -> int:
                          base=args.set or [])
     rows_ok = [r for r in rows if r["status"] == "ok"]
     rc = 0 if len(rows_ok) == len(rows) else 3
+    drawn = [r for r in rows if r["status"] != "error" and r["samples"] > 0]
+    if args.plot or args.record:
+        from auvsim.scenario import load_scenario
+
+        cfg = load_scenario(args.scenario, args.set or [])
     if args.plot:
-        drawn = [r for r in rows if r["status"] != "error" and r["samples"] > 0]
         if drawn:
             from auvsim.plotting import plot_sweep
 
             plot_sweep([r["trajectory"] for r in drawn], [r["label"] for r in drawn], args.plot,
-                       title=args.scenario,
-                       stopped=[None if r["status"] == "ok" else (r["stopped_at"] or 0.0) for r in drawn])
+                       title=_title(cfg),
+                       stopped=[None if r["status"] == "ok" else (r["stopped_at"] or 0.0) for r in drawn],
+                       tmax=getattr(args, "tmax", None), dpi=getattr(args, "dpi", None))
         else:
             print(f"auvsim sweep: no run to draw, {args.plot} not written", file=sys.stderr)
+    if args.record:
+        if drawn:
+            from auvsim.recording import record_runs
+
+            record_runs([r["trajectory"] for r in drawn], args.record, labels=[r["label"] for r in drawn],
+                        infos=[_run_info(cfg)] * len(drawn))
+        else:
+            print(f"auvsim sweep: no run to record, {args.record} not written", file=sys.stderr)
     if args.json:
         runs = []
         for r in rows:
@@ -413,17 +549,37 @@ def cmd_sweep(args) -> int:
     return rc
 
 
+def _positive_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not np.isfinite(v) or v <= 0:
+        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
+    return v
+
+
+def _figure_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--tmax", type=_positive_float, metavar="SECONDS", help="figure: show only t <= SECONDS")
+    p.add_argument("--dpi", type=_positive_float, metavar="N", help="figure: PNG resolution (default 110)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="auvsim", description=__doc__.splitlines()[0])
     sub = ap.add_subparsers(dest="command", required=True)
 
-    p = sub.add_parser("run", help="run a scenario (default: the REMUS 10 m dive)")
-    p.add_argument("scenario", nargs="?", help="a shipped name (auvsim list) or a .toml path")
+    p = sub.add_parser("run", help="run a scenario (default: the REMUS 10 m dive), or several side by side")
+    p.add_argument("scenario", nargs="*",
+                   help="shipped names (auvsim list) or .toml paths; several: one recording/figure of them all")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a key, e.g. controller.p=0.1")
     p.add_argument("--json", action="store_true", help="print one JSON object with the metrics")
     p.add_argument("--out", metavar="DIR", help="save the trajectory as DIR/<scenario>.npz")
     p.add_argument("--record", metavar="PATH.rrd", help="write a headless Rerun recording")
     p.add_argument("--plot", metavar="PATH.png|.pdf|.svg", help="the thesis-style figure (format from the suffix)")
+    _figure_options(p)
+    p.add_argument("--view", action="store_true",
+                   help="also stream the recording to a local Rerun viewer (spawned or already running on "
+                        "127.0.0.1:9876); without a display or viewer: a message, and the file only")
     p.set_defaults(fn=cmd_run)
 
     p = sub.add_parser("list", help="list the shipped scenarios")
@@ -451,6 +607,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true")
     p.add_argument("--plot", metavar="PATH.png|.pdf|.svg", help="the runs overlaid (format from the suffix)")
     p.add_argument("--record-dir", metavar="DIR", help="one recording per run")
+    p.add_argument("--record", metavar="PATH.rrd", help="one recording with every run side by side")
+    _figure_options(p)
     p.set_defaults(fn=cmd_sweep)
 
     p = sub.add_parser("bench", help="benchmarks (medians; ratios against a baseline of the same run)")

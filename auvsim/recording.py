@@ -39,7 +39,7 @@ entity path                        content
 =================================  ======================================================
 
 Several runs in one recording (:func:`record_runs`; ``auvsim run A B``, ``auvsim sweep
---record``) put each run's tree under ``runs/<label>/`` (``runs/p=1_20/outputs/SME/y``); every
+--record``) put each run's tree under ``runs/<label>/`` (``runs/p_1_20/outputs/SME/y`` for ``p=1/20``); every
 series is labelled ``"<label>: <channel>"`` and the views overlay the runs.
 
 Before 0.4 of this layout channels and states were numbered (``outputs/0/y``,
@@ -178,8 +178,8 @@ def _rate_unit(unit: str | None) -> str:
 
 
 def run_slug(label: str) -> str:
-    """The entity-path part of a run's label (``"p=1/20"`` -> ``"p=1_20"``)."""
-    s = re.sub(r"[^A-Za-z0-9_.=+,-]+", "_", str(label)).strip("_")
+    """The entity-path part of a run's label (``"p=1/20"`` -> ``"p_1_20"``)."""
+    s = re.sub(r"[^A-Za-z0-9_.-]+", "_", str(label)).strip("_")
     return s or "run"
 # --------------------------------------------------------------------------------------- paths
 def check_writable(path: str | Path, kind: str | None = None, *, inputs: Sequence[str | Path] = ()) -> Path:
