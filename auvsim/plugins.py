@@ -87,13 +87,18 @@ def _call(fn: Callable[..., Any], spec: str, key: str, source: str | None, args:
                             key=key) from exc
 
 
+def _what(obj: Any, where: str) -> str:
+    """"controller factory 'm:f' returned a int, which is" or "the controller object C is"."""
+    return f"{where} returned a {type(obj).__name__}, which is" if "factory" in where else f"{where} is"
+
+
 def check_controller(obj: Any, where: str, key: str | None = None, source: str | None = None) -> CheckedController:
     """``obj`` wrapped in the runner's checks, or a ScenarioError saying what a controller needs."""
     if isinstance(obj, CheckedController):
         return obj
     missing = [m for m in ("reset", "step") if not callable(getattr(obj, m, None))]
     if missing:
-        raise ScenarioError(f"{where} returned a {type(obj).__name__}, which is not a controller: it has no "
+        raise ScenarioError(f"{_what(obj, where)} not a controller: it has no "
                             f"{' and no '.join(missing)} method (expected reset(y0, u0) and "
                             f"step(meas, r) -> controllers.base.Move)", source=source, key=key)
     return CheckedController(obj, where)
@@ -103,9 +108,10 @@ def check_plant(obj: Any, where: str, key: str | None = None, source: str | None
     """``obj`` wrapped in shape checks, or a ScenarioError saying what a plant needs."""
     if isinstance(obj, CheckedPlant):
         return obj
-    missing = [a for a in PLANT_ATTRS if not hasattr(obj, a)]
+    # on the class too: a ``state`` property may fail before reset()
+    missing = [a for a in PLANT_ATTRS if not (hasattr(type(obj), a) or hasattr(obj, a))]
     if missing:
-        raise ScenarioError(f"{where} returned a {type(obj).__name__}, which is not a plant: it lacks "
+        raise ScenarioError(f"{_what(obj, where)} not a plant: it lacks "
                             f"{', '.join(missing)} (expected the auvsim.plants.base.Plant attributes: "
                             f"{', '.join(PLANT_ATTRS)}, and model() for model-based controllers)",
                             source=source, key=key)
