@@ -40,6 +40,10 @@ CUSTOM = {
               "simulation": {"duration": 0.6, "dt": 0.05, "r": [0.0, 0.1]}},
     "setpoint": {"plant": {"name": "extruder_siso"}, "controller": dict(_CMPC, R=0.01),
                  "simulation": {"duration": 3.0, "dt": 0.1, "setpoint": [{"t": 0.0, "r": 1.0}, {"t": 1.0, "r": 2.0}]}},
+    "pyplant": {"plant": {"name": "python", "factory": "auvsim.examples.ode:pendulum", "options": {}},
+                "controller": {"type": "python", "factory": "auvsim.examples.pid:make",
+                               "options": {"Kp": 5.0, "Ki": 2.0}},
+                "simulation": {"duration": 2.0, "dt": 0.05, "r": 0.3}},
     "dist": {"plant": {"name": "extruder"}, "controller": dict(_CMPC, R=0.01, observer_poles=[-1, -1.1, -1.2, -1.3,
                                                                                           -1.4, -1.5, -1.6, -1.7,
                                                                                           -1.8, -1.9, -2.0]),
@@ -133,6 +137,10 @@ CASES: dict[tuple[str, str], tuple] = {
     ("TaylorOptions", "tau"): (TAYLOR, ["controller.options.tau=0.1"]),
     ("TaylorOptions", "relinearize"): (TAYLOR, ["controller.options.relinearize=0"]),
     ("TaylorOptions", "theta"): (TAYLOR, ["controller.options.theta=0.5"]),  # no θ in the CSTR: refused
+    ("PythonController", "factory"): ("pyplant", ['controller.factory="auvsim.examples.lqr:make"',
+                                                  "controller.options={}"]),
+    ("PythonController", "options"): ("pyplant", ["controller.options={Kp = 1.0, Ki = 2.0}"]),
+    ("PythonPlant", "options"): ("pyplant", ["plant.options={damping = 1.0}"]),
     # ------------------------------------------------------------ constraints
     ("Constraints", "udot_min"): (SISO, ["simulation.r=-1.0"], ["constraints.udot_min=-0.0001"]),
     ("Constraints", "udot_max"): (SISO, ["constraints.udot_max=0.0001"]),
@@ -190,6 +198,8 @@ ELSEWHERE = {
     ("Scenario", "simulation"): "the section", ("Scenario", "output"): "the section",
     ("Scenario", "sweep"): "test_sweep_table_is_what_auvsim_sweep_runs",
     ("FLController", "options"): "the table", ("TaylorController", "options"): "the table",
+    ("PythonPlant", "factory"): "tests/test_api.py::test_plant_factory_from_a_temporary_module_runs_through_the_cli",
+    ("PythonController", "state_feedback"): "tests/test_api.py::test_state_feedback_passes_the_plant_state",
     **{("Output", k): "test_output_keys_take_effect" for k in ("dir", "save", "record", "plot")},
 }
 #: how long each short loop runs, s (a few dozen samples)
