@@ -344,6 +344,9 @@ def run_config(cfg: dict, *, progress=None, partial_dir=None, plant=None, contro
     plant = spec.plant
     names = {"outputs": list(plant.output_names), "inputs": list(plant.input_names),
              "states": list(plant.state_names)}
+    model_states = getattr(plant, "design_state_names", None)  # the design model's states, when it is reduced
+    if model_states is not None:
+        names["model_states"] = list(model_states)
     ctype = cfg["controller"]["type"] if controller is None else type(controller).__name__
     meta = {"scenario": cfg.get("name"), "controller": ctype,
             "dt": sim["dt"], "duration": sim["duration"]}
