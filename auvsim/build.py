@@ -336,8 +336,10 @@ def build(cfg: dict, *, plant=None, controller=None) -> RunSpec:
     return spec
 
 
-def run_config(cfg: dict, *, progress=None, partial_dir=None, plant=None, controller=None) -> Trajectory:
-    """Build and run a scenario; returns its trajectory (``plant``/``controller``: as :func:`build`)."""
+def run_config(cfg: dict, *, progress=None, partial_dir=None, plant=None, controller=None,
+               on_sample=None) -> Trajectory:
+    """Build and run a scenario; returns its trajectory (``plant``/``controller``: as :func:`build`;
+    ``on_sample``: as :func:`auvsim.runner.run`)."""
     spec = build(cfg, plant=plant, controller=controller)
     cfg = spec.cfg
     sim = cfg["simulation"]
@@ -353,7 +355,7 @@ def run_config(cfg: dict, *, progress=None, partial_dir=None, plant=None, contro
     return run(plant, spec.controller, duration=sim["duration"], dt=sim["dt"], setpoint=spec.setpoint,
                disturbances=spec.disturbances, noise_std=sim.get("noise_std"), seed=sim["seed"],
                limits=spec.limits, names=names, meta=meta, progress=progress, partial_dir=partial_dir,
-               state_feedback=spec.state_feedback)
+               state_feedback=spec.state_feedback, on_sample=on_sample)
 
 
 def controller_summary(spec: RunSpec) -> dict:

@@ -208,15 +208,29 @@ def _cmd_run_one(args) -> int:
     traj = None
     failures: list[str] = []
     saved: str | None = None
+    live = None
+    if view:  # stream to a viewer as the run goes; without one, say so and keep to the file
+        from auvsim.recording import LiveView
+
+        live = LiveView(info=_run_info(cfg), t_range=(0.0, float(cfg["simulation"]["duration"])))
+        print(f"auvsim run: --view: {live.message}" + ("" if live.active else f"; falls back to the file {record}"),
+              file=sys.stderr)
     # SIGTERM (kill, timeout, schedulers) behaves like Ctrl-C: the runner saves the partial trajectory
     with interrupt_signals() as sig:
         try:
-            traj = run_config(cfg, progress=progress, partial_dir=out_dir)
+            traj = run_config(cfg, progress=progress, partial_dir=out_dir,
+                              on_sample=live if live is not None and live.active else None)
         except SimulationError as exc:
             err = exc
             traj = exc.trajectory
         finally:
             prog.close()
+            if live is not None:
+                try:
+                    live.close()
+                except Exception as exc:  # the viewer went away: the file is still written below
+                    print(f"auvsim run: --view: the live stream ended with {exc}", file=sys.stderr)
+        view = False  # the live stream (or its fallback message) is done: the file is written alone
         # from here on a signal only takes effect once every output is written
         with deferred_interrupts(raise_pending=False):
             if traj is not None and err is None and save:

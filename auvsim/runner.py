@@ -140,7 +140,7 @@ def run(plant, controller, *, duration: float, dt: float, setpoint: Schedule,
         disturbances: Sequence[Disturbance] = (), noise_std: np.ndarray | float | None = None, seed: int = 0,
         limits: dict | None = None, names: dict | None = None, meta: dict | None = None,
         progress: Callable[[int, int], None] | None = None, partial_dir: str | Path | None = None,
-        state_feedback: bool = False) -> Trajectory:
+        state_feedback: bool = False, on_sample: Callable[[int, dict], None] | None = None) -> Trajectory:
     """Run the closed loop for ``duration`` seconds at sampling interval ``dt``.
 
     Parameters
@@ -159,6 +159,11 @@ def run(plant, controller, *, duration: float, dt: float, setpoint: Schedule,
         The limits (lists, None where absent), stored for metrics.
     state_feedback : bool
         Pass the plant state to the controller (the chapter 5 NMPC assumes it measured).
+    on_sample : callable(k, sample), optional
+        Called once per sample as soon as it is final (after the plant has reported what it applied):
+        ``sample`` holds ``t``, ``y``, ``r``, ``u``, ``udot``, ``xhat`` (None without an observer),
+        ``x``, ``qp_solved``, ``qp_iterations``, ``qp_time``, ``qp_active`` (the live ``--view``). An
+        ``on_sample`` with a ``begin(names, limits, meta)`` method is told the channels before the first sample.
     partial_dir : str or Path, optional
         A run that stops early (also Ctrl-C/SIGTERM) saves what it computed to
         ``partial_dir/<meta["scenario"]>.partial.npz`` (:func:`partial_path`), atomically.
@@ -188,11 +193,11 @@ def run(plant, controller, *, duration: float, dt: float, setpoint: Schedule,
     with threadpool_limits(limits=blas_threads(), user_api="blas"):
         return _run(plant, controller, duration=duration, dt=dt, setpoint=setpoint, disturbances=disturbances,
                     noise_std=noise_std, seed=seed, limits=limits, names=names, meta=meta, progress=progress,
-                    partial_dir=partial_dir, state_feedback=state_feedback)
+                    partial_dir=partial_dir, state_feedback=state_feedback, on_sample=on_sample)
 
 
 def _run(plant, controller, *, duration, dt, setpoint, disturbances, noise_std, seed, limits, names, meta,
-         progress, partial_dir, state_feedback) -> Trajectory:
+         progress, partial_dir, state_feedback, on_sample=None) -> Trajectory:
     K = round(duration / dt) + 1
     rng = np.random.default_rng(seed)
     y0 = np.asarray(plant.reset(), dtype=float)
@@ -247,6 +252,12 @@ def _run(plant, controller, *, duration, dt, setpoint, disturbances, noise_std, 
         UD[:, kk] = udot_cmd if (same and before[1]) else (u_app - before[0]) / dt
         inp[0], inp[1], inp[2] = u_app, same, before[2] or not same
 
+    def sample(kk: int) -> dict:
+        """Sample kk as recorded (views into the arrays: read, do not keep)."""
+        return {"t": T[kk], "y": Y[:, kk], "r": R[:, kk], "u": U[:, kk], "udot": UD[:, kk],
+                "xhat": XH[:, kk] if XH is not None else None, "x": X[:, kk], "qp_solved": bool(solved[kk]),
+                "qp_iterations": int(iters[kk]), "qp_time": float(qtime[kk]), "qp_active": int(active[kk])}
+
     def fail(msg: str, t: float, quantity: str, cause: BaseException | None = None) -> SimulationError:
         traj = make(k)
         traj.meta["stopped"] = msg
@@ -266,6 +277,8 @@ def _run(plant, controller, *, duration, dt, setpoint, disturbances, noise_std, 
             err.__cause__ = cause
         return err
 
+    if on_sample is not None and hasattr(on_sample, "begin"):
+        on_sample.begin(dict(names or {}), dict(limits or {}), dict(meta or {}))
     try:
         for k in range(K):
             t = T[k]
@@ -318,6 +331,8 @@ def _run(plant, controller, *, duration, dt, setpoint, disturbances, noise_std, 
             # the next integration base: the command as the actuator saturates it (no disturbance)
             u_prev = u if bounds is None else np.minimum(np.maximum(u, bounds[0]), bounds[1])
             if k == K - 1:
+                if on_sample is not None:
+                    on_sample(k, sample(k))
                 break
             y_true = np.asarray(plant.step(u_applied, dt), dtype=float)
             held = getattr(plant, "applied_input", None)
@@ -331,6 +346,8 @@ def _run(plant, controller, *, duration, dt, setpoint, disturbances, noise_std, 
                 k += 1
                 raise fail(f"the simulation diverged at t = {t + dt:.4g} s: {name} = {y_true[i]!r}",
                            t + dt, f"y[{i}]")
+            if on_sample is not None:
+                on_sample(k, sample(k))
             if progress is not None:
                 progress(k + 1, K)
     except SimulationError as exc:

@@ -148,3 +148,49 @@ def test_view_without_a_display_falls_back_to_the_file(tmp_path: Path, monkeypat
     err = capsys.readouterr().err
     assert re.search(r"--view: no display .* falls back to the file", err)
     assert rec.stat().st_size > 0 and RrdReader(rec).recordings()
+
+
+def test_view_streams_sample_by_sample_to_a_listening_viewer(tmp_path: Path, monkeypatch, capsys) -> None:
+    """A gRPC server on loopback stands in for the viewer: every sample goes to it during the run."""
+    import socket
+    import subprocess
+    import sys
+    import time
+
+    import auvsim.recording as recording
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    server = subprocess.Popen([sys.executable, "-c",
+                               "import time, rerun as rr; rr.init('viewer-stand-in'); "
+                               f"rr.serve_grpc(grpc_port={port}); time.sleep(60)"])
+    try:
+        deadline = time.monotonic() + 30
+        while True:  # wait (bounded) for the stand-in to listen
+            try:
+                with socket.create_connection(("127.0.0.1", port), timeout=0.2):
+                    break
+            except OSError:
+                if time.monotonic() > deadline or server.poll() is not None:
+                    pytest.fail("the rerun gRPC stand-in did not start")
+                time.sleep(0.1)
+        monkeypatch.setattr(recording, "VIEWER_PORT", port)
+        seen: list[int] = []
+        original = recording.LiveView.__call__
+
+        def spy(self, k, sample):
+            seen.append(k)
+            return original(self, k, sample)
+
+        monkeypatch.setattr(recording.LiveView, "__call__", spy)
+        rec = tmp_path / "v.rrd"
+        rc = main(["run", "extruder_cmpc_case1", "--set", "simulation.duration=3", "--record", str(rec), "--view"])
+        assert rc == 0
+        err = capsys.readouterr().err
+        assert f"streaming to the Rerun viewer at 127.0.0.1:{port}" in err
+        assert seen == list(range(31))  # every sample, in order, while the run computed
+        assert RrdReader(rec).recordings()  # and the file as without --view
+    finally:
+        server.kill()
+        server.wait(timeout=10)
