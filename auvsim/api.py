@@ -187,7 +187,8 @@ def run(scenario: Scenario | Mapping[str, Any] | str | Path, *, controller: Any 
         An unusable ``out`` or ``record`` location, before anything runs.
     SimulationError
         The run stopped early (divergence, a plant's error, a user controller's bad move); ``.trajectory``
-        holds what was computed.
+        holds what was computed, also saved to ``<out>/<name>.partial.npz`` and recorded to ``record`` when
+        given.
     """
     from auvsim.build import run_config
     from auvsim.outputs import check_output, check_output_dir
@@ -204,12 +205,20 @@ def run(scenario: Scenario | Mapping[str, Any] | str | Path, *, controller: Any 
         check_output(partial_path(out, {"scenario": name}), "npz", inputs=inputs)
     if record is not None:
         record = check_output(record, "rrd", inputs=inputs)
-    traj = run_config(cfg, progress=progress, partial_dir=out, plant=plant, controller=controller)
+    from auvsim.errors import SimulationError
+    from auvsim.recording import record_partial, record_trajectory
+
+    try:
+        traj = run_config(cfg, progress=progress, partial_dir=out, plant=plant, controller=controller)
+    except SimulationError as exc:
+        # what was computed is kept as the CLI keeps it: the partial .npz (written by the runner when ``out``
+        # is given) and a partial recording, then the error goes to the caller with the trajectory
+        if record is not None and exc.trajectory is not None and exc.trajectory.n_samples:
+            record_partial(exc, record)
+        raise
     if npz is not None:
         traj.save(npz)
     if record is not None:
-        from auvsim.recording import record_trajectory
-
         record_trajectory(traj, record)
     return traj
 

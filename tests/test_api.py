@@ -346,3 +346,22 @@ def test_shipped_python_scenarios_say_they_execute_code() -> None:
         raw = _read(SCENARIO_DIR / f"{name}.toml")
         assert raw["controller"]["type"] == "python"
         assert "executes Python code" in raw["description"]
+
+
+def test_a_run_that_stops_early_keeps_its_partial_npz_and_recording(tmp_path) -> None:
+    """As `auvsim run`: 5 L/s into tank 1 overflows it; the partial trajectory is saved and recorded."""
+    from rerun.chunk import RrdReader
+
+    from auvsim.errors import SimulationError
+
+    sc = auvsim.load_scenario("tanks_impc_case1", [
+        'simulation.disturbances=[{kind = "input", magnitude = [5.0, 0.0], start = 5.0}]'])
+    rec = tmp_path / "p.rrd"
+    with pytest.raises(SimulationError) as exc:
+        auvsim.run(sc, out=tmp_path, record=rec)
+    n = exc.value.trajectory.n_samples
+    assert 0 < n < 15001
+    saved = auvsim.load_trajectory(tmp_path / "tanks_impc_case1.partial.npz")
+    np.testing.assert_array_equal(saved.y, exc.value.trajectory.y)
+    assert not (tmp_path / "tanks_impc_case1.npz").exists()
+    assert RrdReader(rec).recordings()
