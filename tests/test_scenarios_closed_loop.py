@@ -29,7 +29,8 @@ LIMIT_TOL = 1e-7
 def test_every_shipped_scenario_validates(name):
     cfg = load_scenario(name)
     assert cfg["name"] == name
-    assert "_" in name and name.split("_")[1] in {"cmpc", "impc", "nmpcfl", "nmpctaylor", "linear", "diveturn"}
+    assert "_" in name and name.split("_")[1] in {"cmpc", "impc", "nmpcfl", "nmpctaylor", "linear", "diveturn",
+                                                  "python"}
 
 
 @pytest.mark.parametrize("name", [n for n in CH2_ALL if n not in CH2])

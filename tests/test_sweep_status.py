@@ -72,7 +72,7 @@ def test_sweep_json_marks_the_stopped_run_and_exits_3(capsys) -> None:
 def test_sweep_figure_draws_the_stopped_run_dashed_and_labelled(rows, monkeypatch, tmp_path) -> None:
     seen = {}
 
-    def capture(fig, path):
+    def capture(fig, path, dpi=None):
         seen["fig"] = fig
         return path
 
