@@ -128,8 +128,9 @@ def _run_info(cfg: dict) -> dict:
 
 
 def _title(cfg: dict) -> str:
-    desc = str(cfg.get("description") or "").strip()
-    return f"{cfg['name']}: {desc}" if desc else str(cfg["name"])
+    from auvsim.plotting import figure_title
+
+    return figure_title(cfg["name"], cfg.get("description"))
 
 
 def cmd_run(args) -> int:

@@ -70,13 +70,26 @@ def _ylabel(quantity: str, unit: str | None) -> str:
     return f"{quantity} [{unit}]" if unit else f"{quantity} [–]"
 
 
-def _title(traj: Trajectory) -> str:
-    desc = str(traj.meta.get("description") or "").strip()
-    name = str(traj.meta.get("scenario") or "").strip()
-    title = f"{name}: {desc}" if name and desc else (desc or name)
-    if traj.meta.get("stopped"):
-        title += f" (stopped: {traj.meta['stopped']})"
+#: a figure title holds the scenario's name and the start of its description, at most this many characters
+TITLE_CHARS = 150
+
+
+def figure_title(name: str | None, description: str | None = None, stopped: str | None = None) -> str:
+    """``"name: first sentence of the description"``, cut at a word boundary to :data:`TITLE_CHARS`
+    (scenario descriptions run to a page; the title is a line or two), plus the stop reason."""
+    name = str(name or "").strip()
+    desc = " ".join(str(description or "").split())
+    first = re.split(r"(?<=[.;])\s(?=[A-Z])", desc, maxsplit=1)[0] if desc else ""  # not at "ch. 4"
+    title = f"{name}: {first}" if name and first else (first or name)
+    if len(title) > TITLE_CHARS:
+        title = title[:TITLE_CHARS].rsplit(" ", 1)[0].rstrip(",;:") + " …"
+    if stopped:
+        title += f" (stopped: {stopped})"
     return title
+
+
+def _title(traj: Trajectory) -> str:
+    return figure_title(traj.meta.get("scenario"), traj.meta.get("description"), traj.meta.get("stopped"))
 
 
 def _wrap(title: str | None, ncols: int) -> str | None:
