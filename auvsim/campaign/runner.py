@@ -1,0 +1,230 @@
+"""Run a campaign: plan, skip what is finished, batch, execute, stream rows to Parquet parts."""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from auvsim.campaign.execute import Executor, make_executor
+from auvsim.campaign.spec import Plan, load_campaign, make_plan
+from auvsim.campaign.store import (
+    FINISHED,
+    manifest_for,
+    nonce,
+    prepare_out,
+    read_rows,
+    write_manifest,
+    write_part,
+)
+from auvsim.campaign.worker import run_batch
+from auvsim.errors import ScenarioError
+
+__all__ = ["Progress", "batch_size", "make_tasks", "parse_keep", "run_campaign"]
+
+
+class Progress:
+    """done / failed / running and an ETA on one stderr line; only on a terminal, never under ``CI``."""
+
+    def __init__(self, total: int, enabled: bool | None = None) -> None:
+        if enabled is None:
+            enabled = (sys.stderr.isatty() and not os.environ.get("CI")) or os.environ.get("AUVSIM_PROGRESS") == "1"
+        self.enabled, self.total, self.t0, self.shown = enabled, total, time.perf_counter(), False
+
+    def update(self, done: int, failed: int, running: int) -> None:
+        """Redraw the line."""
+        if not self.enabled or self.total == 0:
+            return
+        el = time.perf_counter() - self.t0
+        frac = (done + failed) / self.total
+        eta = el * (1 - frac) / frac if frac > 0 else float("nan")
+        bar = "#" * int(30 * frac)
+        sys.stderr.write(f"\rcampaign [{bar:<30}] {done} done, {failed} failed, {running} running "
+                         f"of {self.total}  eta {eta:6.1f} s ")
+        sys.stderr.flush()
+        self.shown = True
+
+    def close(self) -> None:
+        """End the line."""
+        if self.shown:
+            sys.stderr.write("\n")
+            sys.stderr.flush()
+
+
+def batch_size(n_runs: int, workers: int, requested: int | None = None) -> int:
+    """Runs per task: about four tasks per worker, at most 32 runs (a run lost in flight is rerun on resume)."""
+    if requested:
+        return requested
+    return max(1, min(32, math.ceil(n_runs / (4 * max(1, workers)))))
+
+
+def make_tasks(plan: Plan, runs: list, size: int) -> list[dict]:
+    """Batches of consecutive runs (runs of one grid point share a task where they can)."""
+    tasks = []
+    for i in range(0, len(runs), size):
+        chunk = runs[i:i + size]
+        tasks.append({"campaign_id": plan.campaign_id, "raw": plan.raw, "scenario_path": plan.scenario_path,
+                      "base": list(plan.base), "value_types": plan.value_types,
+                      "runs": [[r.index, r.grid, r.sample, list(r.overrides), r.values, r.hash] for r in chunk]})
+    return tasks
+
+
+def parse_keep(text: str | None) -> list[tuple[str, int]]:
+    """``worst:5,best:5,17`` -> ``[("worst", 5), ("best", 5), ("run", 17)]``."""
+    out: list[tuple[str, int]] = []
+    for item in (text or "").split(","):
+        item = item.strip()
+        if not item:
+            continue
+        kind, _, n = item.partition(":") if ":" in item else ("run", "", item)
+        if kind not in ("worst", "best", "run") or not n.isdigit():
+            raise ScenarioError(f"--keep {item!r}: expected worst:N, best:N or a run index", key="--keep")
+        out.append((kind, int(n)))
+    return out
+
+
+def _keep_runs(plan: Plan, out: Path, keep: list[tuple[str, int]], by: str, record: bool) -> list[str]:
+    """Run the chosen runs again here (runs are deterministic) and save ``runs/run-<k>.npz`` (+ ``.rrd``)."""
+    from auvsim.campaign.worker import run_one
+
+    table = read_rows(out, {r.hash for r in plan.runs})
+    rows = table.to_pylist()
+    ok = [r for r in rows if r["status"] == "ok"]
+    cols = [c for c in table.column_names if c == by or c.startswith(by + ".")]
+    if not cols and any(k != "run" for k, _ in keep):
+        raise ScenarioError(f"--keep-by {by!r}: no such metric column (e.g. iae, overshoot, violation.max)",
+                            key="--keep-by")
+
+    def score(r: dict) -> float:
+        return sum(float(r[c]) for c in cols if r.get(c) is not None)
+
+    chosen: list[int] = []
+    ranked = sorted(ok, key=score)
+    for kind, n in keep:
+        if kind == "run":
+            if not 0 <= n < len(plan.runs):
+                raise ScenarioError(f"--keep {n}: no such run (0 … {len(plan.runs) - 1})", key="--keep")
+            chosen.append(n)
+        elif kind == "best":
+            chosen += [r["run"] for r in ranked[:n]]
+        else:
+            chosen += [r["run"] for r in ranked[::-1][:n]]
+    saved = []
+    d = out / "runs"
+    d.mkdir(exist_ok=True)
+    for k in dict.fromkeys(chosen):
+        r = plan.runs[k]
+        _, traj, _, _ = run_one(plan.raw, plan.scenario_path, [*plan.base, *r.overrides])
+        if traj is None:
+            continue
+        traj.meta["campaign_run"] = k
+        saved.append(str(traj.save(d / f"run-{k:06d}.npz")))
+        if record:
+            from auvsim.recording import record_trajectory
+
+            saved.append(str(record_trajectory(traj, d / f"run-{k:06d}.rrd")))
+    return saved
+
+
+def run_campaign(name_or_path: str | Path, out: str | Path, *, workers: int = 1, scheduler: str | None = None,
+                 samples: int | None = None, keep: str | None = None, keep_by: str = "iae",
+                 keep_record: bool = True, progress: bool | None = None, executor: Executor | None = None,
+                 task_fn: Callable[[dict], dict] | None = None) -> dict[str, Any]:
+    """Run (or resume) a campaign into ``out``.
+
+    Parameters
+    ----------
+    name_or_path : str or Path
+        A shipped campaign (``scenarios/campaigns/NAME.toml``) or a file.
+    out : str or Path
+        The results directory: new, empty, or holding this same campaign (then only the runs that are
+        missing or ended in ``error`` run).
+    workers : int
+        1: serial in this process; > 1: a local process pool.
+    scheduler : str, optional
+        ``local:N`` (a Dask ``LocalCluster`` on 127.0.0.1) or ``tcp://HOST:PORT``.
+    samples : int, optional
+        Overrides the file's ``samples`` (the same campaign: sample s does not depend on the total).
+    keep : str, optional
+        ``worst:5,best:5,17``: save these runs' ``.npz`` (and ``.rrd``) in ``out/runs/`` afterwards.
+    keep_by : str
+        The metric that ranks ``worst``/``best`` (columns ``KEEP_BY`` or ``KEEP_BY.*`` summed).
+    executor : Executor, optional
+        Use this one instead of making one (it is not closed).
+    task_fn : callable, optional
+        Replaces :func:`auvsim.campaign.worker.run_batch` (tests inject faults with it).
+
+    Returns
+    -------
+    dict
+        ``campaign_id``, ``out``, ``runs`` (planned), ``skipped`` (finished before), ``ran``, ``ok``,
+        ``stopped``, ``error`` (of this invocation), ``interrupted``, ``executor``, ``wall_s``, ``kept``.
+
+    Raises
+    ------
+    ScenarioError, OutputError
+        Bad input or an ``out`` of another campaign, before anything runs.
+    """
+    from auvsim.outputs import interrupt_signals
+
+    campaign, path = load_campaign(name_or_path, samples=samples)
+    plan = make_plan(campaign, path)
+    keep_items = parse_keep(keep)
+    d = prepare_out(out, plan.campaign_id, path.stem)
+    write_manifest(d, manifest_for(plan))
+    done_before = {r["run_hash"] for r in read_rows(d).to_pylist() if r["status"] in FINISHED}
+    todo = [r for r in plan.runs if r.hash not in done_before]
+    summary: dict[str, Any] = {"campaign_id": plan.campaign_id, "out": str(d), "runs": len(plan.runs),
+                               "skipped": len(plan.runs) - len(todo), "ran": 0, "ok": 0, "stopped": 0, "error": 0,
+                               "interrupted": False, "kept": []}
+    t0 = time.perf_counter()
+    own = executor is None
+    ex = executor or make_executor(workers, scheduler)
+    summary["executor"] = ex.name
+    size = batch_size(len(todo), ex.workers, campaign.batch_size)
+    tasks = make_tasks(plan, todo, size)
+    bar = Progress(len(todo), progress)
+    tag = nonce()
+    serial = ex.name == "serial" and task_fn is None
+    fn = task_fn or run_batch
+    try:
+        with interrupt_signals():
+            try:
+                if serial:
+                    for task in tasks:
+                        res = run_batch(task, partial_on_interrupt=True)
+                        _take(d, task, res, tag, summary)
+                        bar.update(summary["ok"] + summary["stopped"], summary["error"], 1)
+                        if res["interrupted"]:
+                            raise KeyboardInterrupt
+                else:
+                    for i, res in ex.imap(fn, tasks):
+                        _take(d, tasks[i], res, tag, summary)
+                        left = len(todo) - summary["ran"]
+                        bar.update(summary["ok"] + summary["stopped"], summary["error"],
+                                   min(left, ex.workers * size))
+            except KeyboardInterrupt:
+                summary["interrupted"] = True
+    finally:
+        bar.close()
+        if own:
+            ex.close()
+    if keep_items and not summary["interrupted"]:
+        summary["kept"] = _keep_runs(plan, d, keep_items, keep_by, keep_record)
+    summary["wall_s"] = time.perf_counter() - t0
+    return summary
+
+
+def _take(d: Path, task: dict, res: dict, tag: str, summary: dict) -> None:
+    from auvsim.outputs import deferred_interrupts
+
+    if res["n"]:
+        with deferred_interrupts():  # a part being written is finished first
+            write_part(d, task["runs"][0][0], res["parquet"], tag)
+    summary["ran"] += res["n"]
+    for k in ("ok", "stopped", "error"):
+        summary[k] += res[k]
