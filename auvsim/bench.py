@@ -10,7 +10,7 @@ import time
 
 import numpy as np
 
-__all__ = ["bench_design", "bench_loop", "bench_qp", "format_result"]
+__all__ = ["bench_campaign", "bench_design", "bench_loop", "bench_qp", "format_result"]
 
 
 def _median_time(fn, repeats: int) -> tuple[float, list[float]]:
@@ -144,3 +144,55 @@ def format_result(what: str, result: dict) -> str:
         else:
             parts.append(f"[{what}: {key}] {rows}")
     return "\n\n".join(parts)
+
+
+def _bench_campaign_file(d, name: str, scenario: str, set_: list[str], samples: int) -> str:
+    import json
+    from pathlib import Path
+
+    p = Path(d) / f"{name}.toml"
+    p.write_text(f"scenario = {json.dumps(scenario)}\nset = {json.dumps(set_)}\nsamples = {samples}\nseed = 1\n"
+                 "[[draw]]\nkey = \"simulation.seed\"\ndist = \"integers\"\nlow = 0\nhigh = 1000000\n"
+                 "[[draw]]\nkey = \"simulation.noise_std\"\ndist = \"uniform\"\nlow = 0.0\nhigh = 0.001\n")
+    return str(p)
+
+
+def bench_campaign(repeats: int = 1, runs: int = 200, workers: int = 2) -> dict:
+    """Campaign execution: serial against a Dask ``LocalCluster`` of ``workers`` processes on ``runs`` runs of
+    about 1 s (the REMUS 10 m dive with sensor noise; goal ≥ 1.8× on 2 cores), and the Dask path's overhead
+    per run on runs of a few ms (``local:1`` against serial, same parallelism; goal ≤ 20 ms).
+
+    Cluster start-up is timed separately (``cluster_start_s``), not in the ratios.
+    """
+    import tempfile
+
+    from auvsim.campaign import run_campaign
+    from auvsim.campaign.execute import DaskExecutor, SerialExecutor
+
+    rows = []
+    with tempfile.TemporaryDirectory() as d:
+        heavy = _bench_campaign_file(d, "heavy", "remus_impc_dive10", [], runs)
+        light = _bench_campaign_file(d, "light", "extrudersiso_cmpc_qpcase1", ["simulation.duration=2"], runs)
+        t0 = time.perf_counter()
+        dask = DaskExecutor(workers=workers)
+        start = time.perf_counter() - t0
+        try:
+            for r in range(repeats):
+                s = run_campaign(heavy, f"{d}/s{r}", executor=SerialExecutor(), progress=False)
+                k = run_campaign(heavy, f"{d}/k{r}", executor=dask, progress=False)
+                rows.append({"case": "speed-up", "runs": runs, "serial_s": s["wall_s"],
+                             f"local{workers}_s": k["wall_s"], "speedup": s["wall_s"] / k["wall_s"],
+                             "s_per_run": s["wall_s"] / runs, "cluster_start_s": start})
+        finally:
+            dask.close()
+        one = DaskExecutor(workers=1)
+        try:
+            for r in range(repeats):
+                s = run_campaign(light, f"{d}/ls{r}", executor=SerialExecutor(), progress=False)
+                k = run_campaign(light, f"{d}/lk{r}", executor=one, progress=False)
+                rows.append({"case": "overhead", "runs": runs, "serial_s": s["wall_s"], "local1_s": k["wall_s"],
+                             "overhead_ms_per_run": (k["wall_s"] - s["wall_s"]) / runs * 1e3,
+                             "s_per_run": s["wall_s"] / runs})
+        finally:
+            one.close()
+    return {"campaign": rows}

@@ -1,4 +1,4 @@
-"""The ``auvsim`` command line: run | list | show | design | sweep | bench | validate.
+"""The ``auvsim`` command line: run | list | show | design | sweep | campaign | bench | validate.
 
 Every command that prints a table takes ``--json`` for one machine-readable object.
 """
@@ -452,12 +452,15 @@ def cmd_bench(args) -> int:
     from auvsim import bench
 
     fn = {"design": bench.bench_design, "loop": bench.bench_loop, "qp": bench.bench_qp,
-          "envs": bench.bench_envs, "peers": bench.bench_peers}[args.what]
+          "envs": bench.bench_envs, "peers": bench.bench_peers,
+          "campaign": bench.bench_campaign}[args.what]
     kwargs = {}
     if args.what == "peers" and args.plant:
         kwargs["plant"] = args.plant
     if args.repeats:
         kwargs["repeats"] = args.repeats
+    if args.what == "campaign" and args.runs:
+        kwargs["runs"] = args.runs
     result = fn(**kwargs)
     if args.json:
         _print_json(result)
@@ -564,6 +567,60 @@ def cmd_sweep(args) -> int:
     return rc
 
 
+def cmd_campaign(args) -> int:
+    """``auvsim campaign run|status|report``: Monte-Carlo draws and grids, serial, pool or Dask (README "Campaigns").
+
+    ``run`` exits 0 when every run finished ``ok``, 3 when any stopped, errored or the campaign was
+    interrupted (every finished run is kept: the same command resumes), 2 on bad input before anything ran.
+    """
+    from auvsim import campaign as cp
+
+    if args.action == "run":
+        if args.workers is not None and args.scheduler:
+            from auvsim.errors import ScenarioError
+
+            raise ScenarioError("give --workers N or --scheduler, not both", key="--workers / --scheduler")
+        if args.scheduler:
+            cp.parse_scheduler(args.scheduler)  # a malformed address is bad input before anything else
+        out = args.out or str(Path("out") / "campaigns" / Path(args.campaign).stem)
+        s = cp.run_campaign(args.campaign, out, workers=args.workers or 1, scheduler=args.scheduler,
+                            samples=args.samples, keep=args.keep, keep_by=args.keep_by)
+        st = cp.campaign_status(s["out"])
+        s["status"] = st
+        if args.json:
+            _print_json(s)
+        else:
+            print(f"campaign {st['name']} -> {s['out']}: ran {s['ran']} ({s['ok']} ok, {s['stopped']} stopped, "
+                  f"{s['error']} error) on {s['executor']} in {s['wall_s']:.1f} s; skipped {s['skipped']} "
+                  f"finished before; {st['ok'] + st['stopped']}/{st['runs']} finished, {st['missing']} missing")
+            for k in s["kept"]:
+                print(f"kept {k}")
+        if s["interrupted"]:
+            print(f"auvsim campaign: interrupted; {st['ok'] + st['stopped']} of {st['runs']} runs are saved, "
+                  "the same command resumes (exit 3)", file=sys.stderr)
+            return 3
+        return 0 if st["complete"] and st["stopped"] == 0 else 3
+    if args.action == "status":
+        st = cp.campaign_status(args.campaign)
+        if args.json:
+            _print_json(st)
+        else:
+            print(f"campaign {st['name']} ({st['campaign_id']}): {st['runs']} runs, {st['ok']} ok, "
+                  f"{st['stopped']} stopped, {st['error']} error, {st['missing']} missing")
+        return 0
+    rep = cp.campaign_report(args.campaign)
+    if args.plot:
+        from auvsim.outputs import check_output, figure_format
+
+        check_output(args.plot, figure_format(args.plot))
+        cp.plot_report(args.campaign, args.plot, dpi=args.dpi)
+    if args.json:
+        _print_json(rep)
+    else:
+        print(cp.format_report(rep))
+    return 0
+
+
 def _positive_float(text: str) -> float:
     try:
         v = float(text)
@@ -626,11 +683,36 @@ def build_parser() -> argparse.ArgumentParser:
     _figure_options(p)
     p.set_defaults(fn=cmd_sweep)
 
+    p = sub.add_parser("campaign", help="Monte-Carlo and grid campaigns: serial, process pool or Dask; resumable")
+    csub = p.add_subparsers(dest="action", required=True)
+    c = csub.add_parser("run", help="run (or resume) a campaign into --out")
+    c.add_argument("campaign", help="a shipped campaign (scenarios/campaigns/NAME.toml) or a .toml path")
+    c.add_argument("--workers", type=_positive_int, help="local worker processes (default 1: serial)")
+    c.add_argument("--scheduler", metavar="local:N|tcp://HOST:8786",
+                   help="Dask: a LocalCluster of N processes on 127.0.0.1, or a running scheduler")
+    c.add_argument("--samples", type=_positive_int, help="samples per grid point (default: the file's)")
+    c.add_argument("--out", metavar="DIR", help="results directory (default out/campaigns/NAME)")
+    c.add_argument("--keep", metavar="worst:N,best:N,K", help="save these runs' .npz and .rrd in DIR/runs/")
+    c.add_argument("--keep-by", default="iae", metavar="METRIC", help="metric ranking worst/best (default iae)")
+    c.add_argument("--json", action="store_true")
+    c.set_defaults(fn=cmd_campaign)
+    c = csub.add_parser("status", help="what a campaign directory holds")
+    c.add_argument("campaign", metavar="DIR")
+    c.add_argument("--json", action="store_true")
+    c.set_defaults(fn=cmd_campaign)
+    c = csub.add_parser("report", help="quantiles per grid point, failure counts, box plots")
+    c.add_argument("campaign", metavar="DIR")
+    c.add_argument("--plot", metavar="PATH.png|.pdf|.svg")
+    c.add_argument("--dpi", type=_positive_float, metavar="N")
+    c.add_argument("--json", action="store_true")
+    c.set_defaults(fn=cmd_campaign)
+
     p = sub.add_parser("bench", help="benchmarks (medians; ratios against a baseline of the same run)")
-    p.add_argument("what", choices=["design", "loop", "qp", "envs", "peers"])
+    p.add_argument("what", choices=["design", "loop", "qp", "envs", "peers", "campaign"])
     p.add_argument("--json", action="store_true")
     p.add_argument("--repeats", type=_positive_int)
     p.add_argument("--plant", choices=["extruder", "tanks", "copolymer"])
+    p.add_argument("--runs", type=_positive_int, help="bench campaign: runs per executor (default 200)")
     p.set_defaults(fn=cmd_bench)
 
     p = sub.add_parser("validate", help="the MuJoCo REMUS against the independent reference ODE")

@@ -7,7 +7,8 @@ loader understands); :func:`grid` turns it into one override list per run (the c
 product, the first key varying slowest); :func:`run_sweep` validates every grid point by
 loading the scenario with its overrides *before* any run starts, then runs them in
 worker processes (``spawn`` context, so results do not depend on inherited state) and
-returns one row per run in grid order::
+returns one row per run in grid order (the points run on the campaign executors of
+:mod:`auvsim.campaign.execute`, the machinery of ``auvsim campaign``)::
 
     {"overrides": ["controller.p=1/20"], "label": "p=1/20", "status": "ok", "stop_reason": None,
      "metrics": {...}, "partial_metrics": None, "stopped_at": None, "samples": 301,
@@ -32,11 +33,9 @@ from __future__ import annotations
 import contextlib
 import itertools
 import json
-import multiprocessing
 import os
 import re
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
 
@@ -355,21 +354,19 @@ def run_sweep(
         if on_result is not None:
             on_result(i, row)
 
-    full = [[*base, *ov] for ov in points]
-    if workers == 1 or len(points) == 1:
-        for i, ov in enumerate(full):
-            finish(i, _run_point(name, ov))
-    else:
-        ctx = multiprocessing.get_context("spawn")
-        with (
-            _one_blas_thread(),
-            ProcessPoolExecutor(max_workers=min(workers, len(points)), mp_context=ctx) as pool,
-        ):
-            futures = {pool.submit(_run_point, name, ov): i for i, ov in enumerate(full)}
-            try:
-                for fut in as_completed(futures):
-                    finish(futures[fut], fut.result())
-            except BaseException:
-                pool.shutdown(wait=False, cancel_futures=True)
-                raise
+    full = [(name, [*base, *ov]) for ov in points]
+    # the campaign executors (auvsim.campaign.execute): serial, or a spawn pool with one BLAS thread per worker
+    from auvsim.campaign.execute import make_executor
+
+    ex = make_executor(min(workers, len(points)))
+    try:
+        for i, result in ex.imap(_run_task, full):
+            finish(i, result)
+    finally:
+        ex.close()
     return [r for r in rows if r is not None]
+
+
+def _run_task(task: tuple[str, list[str]]) -> tuple[str, Any, str | None, float | None]:
+    """One grid point ``(scenario, overrides)`` for an executor."""
+    return _run_point(*task)
