@@ -133,9 +133,12 @@ class DaskExecutor:
         self.cluster = None
         if address is None:
             n = int(workers or 1)
-            # loopback only, no dashboard, one thread per worker process; the nannies set OMP_NUM_THREADS=1
+            # loopback only (scheduler, workers, status page); one thread per worker; nannies set OMP_NUM_THREADS=1
+            import logging
+
             self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                        dashboard_address=None, scheduler_port=0)
+                                        dashboard_address="127.0.0.1:0", scheduler_port=0,
+                                        silence_logs=logging.WARNING)
             self.client = Client(self.cluster)
         else:
             try:
