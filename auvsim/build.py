@@ -8,6 +8,7 @@ symbolic model) and the scenario's limits.
 from __future__ import annotations
 
 import importlib
+import json
 import re
 from dataclasses import dataclass, field
 from typing import Any
@@ -139,11 +140,31 @@ def _design(cfg: dict, plant):
                   rbar=c["rbar"])
 
 
+#: designs and observer gains kept per process (a campaign or sweep worker builds many runs that differ only in
+#: their simulation keys); key: the plant and controller sections and dt, as JSON. Designs are never mutated.
+_DESIGN_CACHE: dict[str, tuple] = {}
+_DESIGN_CACHE_SIZE = 8
+
+
+def _design_and_gain(cfg: dict, plant, spec: RunSpec):
+    """The Laguerre design and the observer gain, computed once per process for a plant and controller built
+    from the same scenario sections (a user's plant object is never cached)."""
+    key = spec.extra.get("design_key")
+    if key is not None and key in _DESIGN_CACHE:
+        return _DESIGN_CACHE[key]
+    d = _design(cfg, plant)
+    out = (d, _observer_gain(cfg, d))
+    if key is not None:
+        if len(_DESIGN_CACHE) >= _DESIGN_CACHE_SIZE:
+            _DESIGN_CACHE.pop(next(iter(_DESIGN_CACHE)))
+        _DESIGN_CACHE[key] = out
+    return out
+
+
 def _make_cmpc(cfg: dict, plant, spec: RunSpec):
     from controllers.cmpc import CMPCController
 
-    d = _design(cfg, plant)
-    K = _observer_gain(cfg, d)
+    d, K = _design_and_gain(cfg, plant, spec)
     dt = cfg["simulation"]["dt"]
     cons = cfg["constraints"]
     lim = _limits(cfg)
@@ -163,8 +184,7 @@ def _make_cmpc(cfg: dict, plant, spec: RunSpec):
 def _make_impc(cfg: dict, plant, spec: RunSpec):
     from controllers.impc import IMPCController
 
-    d = _design(cfg, plant)
-    K = _observer_gain(cfg, d)
+    d, K = _design_and_gain(cfg, plant, spec)
     c = cfg["controller"]
     cons = cfg["constraints"]
     qp = cfg["qp"]
@@ -286,6 +306,7 @@ def build(cfg: dict, *, plant=None, controller=None) -> RunSpec:
     cfg = validate(cfg, source=_src(cfg))
     pl = dict(cfg["plant"])
     name = pl.pop("name")
+    cacheable = plant is None and name != "python"  # user plants may not be pure functions of their options
     try:
         if plant is not None:
             from auvsim.plugins import check_plant
@@ -317,6 +338,9 @@ def build(cfg: dict, *, plant=None, controller=None) -> RunSpec:
                                     key=f"constraints.{k}")
             limits[k] = arr.tolist()
     spec = RunSpec(cfg, plant, None, _setpoint(cfg, q), _disturbances(cfg, r, q), limits)
+    if cacheable:
+        spec.extra["design_key"] = json.dumps([cfg["plant"], cfg["controller"], cfg["simulation"]["dt"]],
+                                              sort_keys=True, default=repr)
     _check_ranges(cfg, plant, spec)
     if controller is not None:
         from auvsim.plugins import check_controller

@@ -190,3 +190,20 @@ def test_diverging_vehicle_saves_partial_trajectory(tmp_path):
     assert err.trajectory is not None and err.partial_path is not None
     # no scenario name in meta: the runner's partial is run.partial.npz (never a complete <name>.npz)
     assert (tmp_path / "run.partial.npz").exists() and err.partial_path == str(tmp_path / "run.partial.npz")
+
+
+@pytest.mark.parametrize("name", ["extruder_cmpc_case6", "tanks_impc_case8"])
+def test_a_cached_design_gives_the_same_run_as_a_fresh_one(name):
+    """Runs that differ only in simulation keys reuse the design and observer gain (build._DESIGN_CACHE):
+    the trajectory is the one a fresh design gives, bit for bit, and a changed tuning is not served stale."""
+    import auvsim.build as b
+
+    over = ["simulation.duration=20", "simulation.noise_std=0.001"]
+    b._DESIGN_CACHE.clear()
+    fresh = run_config(load_scenario(name, over))
+    assert len(b._DESIGN_CACHE) == 1
+    cached = run_config(load_scenario(name, over))
+    for a in ("y", "u", "udot", "xhat", "qp_iterations", "qp_active"):
+        np.testing.assert_array_equal(getattr(cached, a), getattr(fresh, a))
+    other = run_config(load_scenario(name, [*over, "controller.Tp=60"]))
+    assert len(b._DESIGN_CACHE) == 2 and not np.array_equal(other.y, fresh.y)
