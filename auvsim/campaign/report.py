@@ -103,7 +103,8 @@ def format_report(rep: dict[str, Any], columns: list[str] | None = None) -> str:
 
 def plot_report(out: str | Path, path: str | Path, dpi: float | None = None) -> Path:
     """Box plots per grid point of IAE (each output), overshoot (each output) and the largest
-    constraint violation; written atomically in the format of the suffix."""
+    constraint violation (a point per grid point when each has one run; one wide panel per metric
+    when there are more than 8 grid points); written atomically in the format of the suffix."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -122,19 +123,28 @@ def plot_report(out: str | Path, path: str | Path, dpi: float | None = None) -> 
         r0 = next(r for r in rows if r["grid"] == g)
         labels.append(_label({k: r0.get(f"value.{k}") for k in man["grid_keys"]}))
     n = max(1, len(cols))
-    ncol = min(3, n)
+    many = len(groups) > 8  # a grid of many points: one wide panel per metric, labels upright
+    ncol = 1 if many else min(3, n)
     nrow = (n + ncol - 1) // ncol
-    fig, axes = plt.subplots(nrow, ncol, figsize=(4.2 * ncol, 3.2 * nrow + 0.6 * (len(groups) > 4)), squeeze=False)
+    width = max(8.0, 0.32 * len(groups) + 1.5) if many else 4.2 * ncol
+    height = (2.4 * nrow + 1.6) if many else (3.2 * nrow + 0.6 * (len(groups) > 4))
+    fig, axes = plt.subplots(nrow, ncol, figsize=(width, height), squeeze=False, sharex=many)
     for ax, c in zip(axes.flat, cols, strict=False):
         data = [[r[c] for r in rows if r["grid"] == g and r.get(c) is not None] for g in groups]
-        ax.boxplot(data, whis=(5, 95), showfliers=True)
-        ax.set_xticks(range(1, len(groups) + 1), labels, rotation=30 if len(groups) > 3 else 0, ha="right",
-                      fontsize=7)
+        pos = range(1, len(groups) + 1)
+        if all(len(d) <= 1 for d in data):  # one run per grid point (no draws): its value, not a box
+            ax.plot([p for p, d in zip(pos, data, strict=True) if d], [d[0] for d in data if d], "o", ms=4)
+        else:
+            ax.boxplot(data, whis=(5, 95), showfliers=True)
+        ax.set_xticks(pos, labels, rotation=90 if many else (30 if len(groups) > 3 else 0),
+                      ha="center" if many else "right", fontsize=6 if many else 7)
         ax.set_title(c, fontsize=9)
         ax.grid(alpha=0.3)
     for ax in list(axes.flat)[len(cols):]:
         ax.set_visible(False)
-    fig.suptitle(f"{man['name']}: {len(rows)} ok runs (boxes: quartiles, whiskers 5–95 %)", fontsize=10)
+    single = all(sum(1 for r in rows if r["grid"] == g) <= 1 for g in groups)
+    what = "one run per grid point" if single else "boxes: quartiles, whiskers 5–95 %"
+    fig.suptitle(f"{man['name']}: {len(rows)} ok runs ({what})", fontsize=10)
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
