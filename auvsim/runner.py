@@ -16,7 +16,7 @@ command goes to ``u_cmd`` when it differs anywhere. ``Measurement.u_prev`` — t
 u = u_prev + Δt·u̇ — is the command after the actuator's saturation (clipped to ``input_range``), without
 the input disturbance (unmeasured): a clipped command does not wind up beyond the actuator.
 
-A run that stops early (divergence, plant error, a raised QP policy, Ctrl-C) raises
+A run that stops early (divergence, plant error, a raised QP policy, a numerical failure, Ctrl-C) raises
 :class:`~auvsim.errors.SimulationError` carrying the trajectory up to that point
 (and writes it to ``partial_dir/<scenario>.partial.npz`` when given, see :func:`partial_path`).
 """
@@ -362,6 +362,11 @@ def _run(plant, controller, *, duration, dt, setpoint, disturbances, noise_std, 
         raise fail(f"{how} at t = {T[k]:.4g} s", T[k], "interrupt", exc) from exc
     except (ControllersError, AuvsimError) as exc:
         raise fail(f"{type(exc).__name__} at t = {T[k]:.4g} s: {exc}", T[k], type(exc).__name__, exc) from exc
+    except (ArithmeticError, np.linalg.LinAlgError) as exc:
+        # a numerical failure inside a controller or plant (an overflow of an extreme tuning, a singular solve):
+        # the run stops like any other, with what was computed, instead of a traceback
+        raise fail(f"numerical failure ({type(exc).__name__}) at t = {T[k]:.4g} s: {exc}", T[k],
+                   type(exc).__name__, exc) from exc
     traj = make(K)
     traj.meta["wall_time_s"] = time.perf_counter() - t_wall
     traj.meta["controller_time_s"] = ctrl_time

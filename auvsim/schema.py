@@ -148,12 +148,14 @@ def _real(*, lo: float | None = None, hi: float | None = None, lo_strict: bool =
     return check
 
 
-def _int(lo: int | None = None) -> Callable[[Any], int]:
+def _int(lo: int | None = None, hi: int | None = None) -> Callable[[Any], int]:
     def check(v: Any) -> int:
         if isinstance(v, bool) or not isinstance(v, int):
             raise _err("int", f"expected an integer{f' ≥ {lo}' if lo is not None else ''}, got {_got(v)}")
         if lo is not None and v < lo:
             raise _err("range", f"expected an integer ≥ {lo}, got {v}")
+        if hi is not None and v > hi:
+            raise _err("range", f"expected an integer ≤ {hi:,}, got {_got(v)}")
         return v
     return check
 
@@ -246,7 +248,17 @@ Limit = _T(_vec(_real(units=ANGLE_UNITS, allow_inf=True)))
 RateLimit = _T(_vec(_real(units=RATE_UNITS, allow_inf=True)))
 PosReals = _T(_vec(_real(lo=0.0, lo_strict=True)))
 NonNegReals = _T(_vec(_real(lo=0.0)))
-PosInts = _T(_vec(_int(1)))
+#: the most Laguerre functions per input: far above any useful network (the thesis uses N ≤ 12), and it keeps
+#: the design's matrices (ΣN × ΣN) and the IMPC play matrices small
+MAX_LAGUERRE_N = 50
+#: the most fast samples in one IMPC open-loop interval (the shipped cases play at most 200): the controller
+#: precomputes a matrix and, with limits, constraint rows for every one of them
+MAX_INTERVAL_SAMPLES = 10_000
+#: the largest Taylor order of the chapter 5 NMPC (its factorials and powers overflow far beyond the useful 2–8)
+MAX_TAYLOR_ORDER = 20
+#: the most prediction instants of the Taylor NMPC (each adds a block of rows to its QP)
+MAX_TAYLOR_INSTANTS = 1_000
+LaguerreN = _T(_vec(_int(1, MAX_LAGUERRE_N)))
 Reals = _T(_vec(_real()))
 #: output weights Q ≥ 0 and input-rate weights R > 0
 QWeight = _T(_weight(definite=False))
@@ -539,7 +551,7 @@ class _Laguerre(_Controller):
     """The Laguerre CMPC design keys (chapter 2)."""
 
     p: PosReals
-    N: PosInts
+    N: LaguerreN
     Tp: PosReal
     Q: QWeight = None
     R: RWeight = None
@@ -562,7 +574,7 @@ class IMPCController(_Laguerre):
 
     type: Literal["impc"]
     open_loop_interval: PosReal = None
-    predicted_steps: PosInt = None
+    predicted_steps: _T(_int(1, MAX_INTERVAL_SAMPLES)) = None
 
 
 FL_CONSTRAINT_METHODS = ("linear_qp", "nonlinear_slsqp", "nonlinear_shor")
@@ -591,7 +603,7 @@ class FLOptions(_Options):
 
     _design: ClassVar[str] = "nmpcfl"
     constraint_method: _choices(*FL_CONSTRAINT_METHODS) = "linear_qp"
-    solve_every: PosInt = 1
+    solve_every: _T(_int(1, MAX_SAMPLES)) = 1
     policy: _choices(*FL_POLICIES) = "saturate"
     clip: StrictBool = False
     zdot: _choices("difference", "model") = "difference"
@@ -607,10 +619,10 @@ class TaylorOptions(_Options):
     """``[controller.options]`` of ``nmpctaylor``; ``tau`` defaults to ``simulation.dt``."""
 
     _design: ClassVar[str] = "nmpctaylor"
-    order: PosInt = 6
-    Np: PosInt = 6
+    order: _T(_int(1, MAX_TAYLOR_ORDER)) = 6
+    Np: _T(_int(1, MAX_TAYLOR_INSTANTS)) = 6
     tau: PosReal = None
-    relinearize: NonNegInt = 2
+    relinearize: _T(_int(0, MAX_SAMPLES)) = 2
     theta: _theta(("zero",)) = None
 
 
@@ -619,7 +631,7 @@ class FLController(_Controller):
 
     type: Literal["nmpcfl"]
     p: PosReals
-    N: PosInts
+    N: LaguerreN
     Tp: PosReal
     Q: QWeight = None
     R: RWeight = 1e-4
@@ -847,6 +859,13 @@ class Scenario(Section):
     @model_validator(mode="after")
     def _keys_read(self) -> Scenario:
         ctype = self.controller.type
+        ol = getattr(self.controller, "open_loop_interval", None)
+        if ol is not None and not ol / self.simulation.dt <= MAX_INTERVAL_SAMPLES:
+            raise PydanticCustomError(
+                "not_read", "{msg}",
+                {"key": "open_loop_interval", "path": "controller.open_loop_interval", "msg":
+                 f"open_loop_interval / dt = {ol / self.simulation.dt:.4g} fast samples; at most "
+                 f"{MAX_INTERVAL_SAMPLES:,} are allowed (IMPC precomputes every one of them)"})
         for section, table in (("constraints", CONSTRAINT_KEYS_READ), ("qp", QP_KEYS_READ)):
             allowed = table.get(ctype)
             if allowed is None:

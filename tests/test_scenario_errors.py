@@ -159,3 +159,13 @@ def test_the_resolved_scenario_round_trips_through_toml(capsys) -> None:
         again = validate(tomllib.loads(text))
         cfg = load_scenario(name)
         assert again == {k: v for k, v in cfg.items() if k not in ("name", "source")}
+
+
+def test_a_numerical_failure_inside_the_loop_stops_the_run_with_its_partial(tmp_path, capsys) -> None:
+    """An extreme tuning that overflows inside the controller (found by the fuzz test: p = 1e300 on the
+    r-algorithm NMPC) is a stopped run (exit 3, partial saved), never a traceback."""
+    assert main(["run", "mimo515_nmpcfl_constrainedshor", "--set", "controller.p=1e300", "--out", str(tmp_path),
+                 "--set", "simulation.duration=0.05"]) == 3
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and "numerical failure" in err
+    assert (tmp_path / "mimo515_nmpcfl_constrainedshor.partial.npz").exists()
