@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import importlib
 import json
-import re
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -20,7 +19,7 @@ from auvsim.plants import make_plant
 from auvsim.runner import Disturbance, Schedule, run
 from auvsim.scenario import validate
 from auvsim.schema import Quantity
-from auvsim.trajectory import Trajectory
+from auvsim.trajectory import Trajectory, channel_unit
 from controllers.constraints import Limits, build_constraints
 from controllers.errors import ControllersError
 
@@ -199,15 +198,6 @@ def _make_impc(cfg: dict, plant, spec: RunSpec):
                           output_instants=_as_list(cons.get("output_instants")), shortcut=qp["shortcut"])
 
 
-_UNIT = re.compile(r"\[([^\]]+)\]\s*$")
-
-
-def _channel_unit(name: str) -> str | None:
-    """The unit of a channel name ``"delta_r [rad]"`` (None when the name carries none)."""
-    m = _UNIT.search(name)
-    return m.group(1) if m else None
-
-
 def _check_units(cfg: dict, plant) -> None:
     """A value written with an angle unit (``"15 deg"``) must land on an angle channel (``[rad]``), an angular
     rate (``"20 deg/s"``) on a ``[rad/s]`` channel or on the rate of an angle input (u̇ limits)."""
@@ -232,7 +222,7 @@ def _check_units(cfg: dict, plant) -> None:
         for i, (v, ch) in enumerate(zip(vl, names, strict=False)):
             if not isinstance(v, Quantity):
                 continue
-            unit = _channel_unit(ch)
+            unit = channel_unit(ch)
             want = "rad" if rate_of else ("rad/s" if v.is_rate else "rad")
             if unit != want:
                 what = "angular rate" if v.is_rate else "angle"

@@ -27,7 +27,7 @@ from matplotlib.figure import Figure
 
 from auvsim.errors import AuvsimError, RecordingError
 from auvsim.recording import check_writable
-from auvsim.trajectory import Trajectory
+from auvsim.trajectory import Trajectory, split_channel
 
 __all__ = ["plot_sweep", "plot_trajectory"]
 
@@ -39,7 +39,6 @@ _ROWS = (
 _LIMIT_STYLE = {"color": "tab:red", "linestyle": ":", "linewidth": 1.2}
 
 
-_UNIT = re.compile(r"\[([^\]]+)\]\s*$")
 #: SI angle units drawn in degrees
 _DEGREES = {"rad": "deg", "rad/s": "deg/s"}
 
@@ -51,8 +50,7 @@ def _names(traj: Trajectory, key: str, n: int, prefix: str) -> list[str]:
 
 def _split(name: str) -> tuple[str, str | None]:
     """``"z [m]"`` -> ``("z", "m")``; ``"SME"`` -> ``("SME", None)``."""
-    m = _UNIT.search(name)
-    return (name[: m.start()].strip(), m.group(1).strip()) if m else (name.strip(), None)
+    return split_channel(name)
 
 
 def _scale(unit: str | None, degrees: bool) -> tuple[float, str | None]:

@@ -81,7 +81,7 @@ from typing import Any
 import numpy as np
 
 from auvsim.errors import RecordingError, SimulationError
-from auvsim.trajectory import Trajectory
+from auvsim.trajectory import Trajectory, split_channel
 
 __all__ = [
     "APPLICATION_ID",
@@ -133,7 +133,6 @@ _PALETTE = [
     (23, 190, 207),
 ]
 _LIMIT_COLOR = (214, 39, 40)
-_UNIT = re.compile(r"\[([^\]]+)\]\s*$")
 
 
 def _rr():
@@ -148,13 +147,12 @@ def _rr():
 
 def _bare(name: str) -> str:
     """``"z [m]"`` -> ``"z"``."""
-    return name.split(" [", 1)[0].strip()
+    return split_channel(name)[0]
 
 
 def _unit(name: str) -> str | None:
     """``"z [m]"`` -> ``"m"``; None when the name carries no unit."""
-    m = _UNIT.search(name)
-    return m.group(1).strip() if m else None
+    return split_channel(name)[1]
 
 
 def _slug(name: str) -> str:

@@ -7,6 +7,7 @@ Shapes (K samples): ``t`` (K,), ``y`` and ``r`` (q, K), ``u`` and ``udot`` (r, K
 from __future__ import annotations
 
 import json
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -14,7 +15,7 @@ import numpy as np
 
 from auvsim.errors import AuvsimError
 
-__all__ = ["Trajectory", "step_metrics"]
+__all__ = ["Trajectory", "channel_unit", "split_channel", "step_metrics"]
 
 _ARRAYS = ("t", "y", "r", "u", "udot", "xhat", "x", "qp_solved", "qp_iterations", "qp_time", "qp_active",
            "qp_ok", "u_cmd")
@@ -32,11 +33,24 @@ def _names(names: dict, key: str, n: int, prefix: str) -> list[str]:
     return got if len(got) == n else [f"{prefix}{i + 1}" for i in range(n)]
 
 
-def _unit(name: str) -> str | None:
-    s = name.strip()
-    if s.endswith("]") and "[" in s:
-        return s[s.rindex("[") + 1:-1].strip() or None
-    return None
+_UNIT = re.compile(r"\[([^\]]+)\]\s*$")
+
+
+def split_channel(name: str) -> tuple[str, str | None]:
+    """A channel name's quantity and unit: ``"z [m]"`` -> ``("z", "m")``, ``"SME"`` -> ``("SME", None)``.
+
+    The one reading of the ``"quantity [unit]"`` convention of plant channel names (build's unit checks,
+    the recordings, the figures and the data frames all use it).
+    """
+    m = _UNIT.search(name)
+    if m is None:
+        return name.strip(), None
+    return name[: m.start()].strip(), m.group(1).strip() or None
+
+
+def channel_unit(name: str) -> str | None:
+    """The unit of a channel name (``"delta_r [rad]"`` -> ``"rad"``), None when it carries none."""
+    return split_channel(name)[1]
 
 
 def _optional(module: str):
@@ -276,7 +290,7 @@ class Trajectory:
         out: dict[tuple[str, str], str | None] = {}
         for sig, names, _ in self._channels():
             for n in names:
-                u = _unit(n)
+                u = channel_unit(n)
                 out[(sig, n)] = (f"{u}/s" if u else "1/s") if sig == "udot" else u
         return out
 
