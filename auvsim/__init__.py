@@ -16,12 +16,23 @@ __version__ = "0.1.0"
 
 #: the public API (imported lazily, so that ``import auvsim`` stays light and sets the BLAS threads first)
 _API = {
-    "Scenario": "auvsim.api", "load_scenario": "auvsim.api", "list_scenarios": "auvsim.api",
-    "load_trajectory": "auvsim.api", "run": "auvsim.api",
-    "Trajectory": "auvsim.trajectory", "LinearPlant": "auvsim.plants.linear", "Plant": "auvsim.plants.base",
-    "Controller": "controllers.base", "Measurement": "controllers.base", "Move": "controllers.base",
-    "AuvsimError": "auvsim.errors", "ScenarioError": "auvsim.errors", "SimulationError": "auvsim.errors",
-    "PlantError": "auvsim.errors", "OutputError": "auvsim.errors", "ControllerError": "auvsim.plugins",
+    "Scenario": "auvsim.api",
+    "load_scenario": "auvsim.api",
+    "list_scenarios": "auvsim.api",
+    "load_trajectory": "auvsim.api",
+    "run": "auvsim.api",
+    "Trajectory": "auvsim.trajectory",
+    "LinearPlant": "auvsim.plants.linear",
+    "Plant": "auvsim.plants.base",
+    "Controller": "controllers.base",
+    "Measurement": "controllers.base",
+    "Move": "controllers.base",
+    "AuvsimError": "auvsim.errors",
+    "ScenarioError": "auvsim.errors",
+    "SimulationError": "auvsim.errors",
+    "PlantError": "auvsim.errors",
+    "OutputError": "auvsim.errors",
+    "ControllerError": "auvsim.plugins",
 }
 __all__ = sorted([*_API, "blas_threads"])
 

@@ -147,13 +147,20 @@ def _as_config(scenario: Scenario | Mapping[str, Any] | str | Path) -> dict:
         return load_scenario(scenario).as_dict()
     if isinstance(scenario, Mapping):
         return Scenario.from_dict(scenario).as_dict()
-    raise ScenarioError(f"auvsim.run needs a Scenario, a scenario name or path, or a mapping; got "
-                        f"{type(scenario).__name__}")
+    raise ScenarioError(
+        f"auvsim.run needs a Scenario, a scenario name or path, or a mapping; got {type(scenario).__name__}"
+    )
 
 
-def run(scenario: Scenario | Mapping[str, Any] | str | Path, *, controller: Any = None, plant: Any = None,
-        record: str | Path | None = None, out: str | Path | None = None,
-        progress: Callable[[int, int], None] | None = None) -> Trajectory:
+def run(
+    scenario: Scenario | Mapping[str, Any] | str | Path,
+    *,
+    controller: Any = None,
+    plant: Any = None,
+    record: str | Path | None = None,
+    out: str | Path | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> Trajectory:
     """Run a scenario's closed loop: the same run, trajectory and metrics as ``auvsim run``.
 
     Parameters
@@ -221,4 +228,3 @@ def run(scenario: Scenario | Mapping[str, Any] | str | Path, *, controller: Any 
     if record is not None:
         record_trajectory(traj, record)
     return traj
-

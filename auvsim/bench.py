@@ -33,16 +33,26 @@ def bench_design(repeats: int = 5) -> dict:
     from controllers.cmpc_riemann import riemann_design
 
     rows = []
-    for name, model, p, N, Tp in (("copolymer", copolymer_model(), 0.1, 3, 100.0),
-                                  ("extruder", extruder_model(), 1 / 15, 3, 150.0)):
+    for name, model, p, N, Tp in (
+        ("copolymer", copolymer_model(), 0.1, 3, 100.0),
+        ("extruder", extruder_model(), 1 / 15, 3, 150.0),
+    ):
         exact, _ = _median_time(lambda m=model, p=p, N=N, Tp=Tp: design(m, p, N, Tp), max(repeats, 5) * 4)
         riem, _ = _median_time(lambda m=model, p=p, N=N, Tp=Tp: riemann_design(m, p, N, Tp), max(1, repeats // 3))
         d = design(model, p, N, Tp)
         om, ps = riemann_design(model, p, N, Tp)
-        rows.append({"plant": name, "n_states": model.n, "eta": int(d.n_eta), "exact_ms": exact * 1e3,
-                     "riemann_ms": riem * 1e3, "speedup": riem / exact,
-                     "omega_rel_diff": float(np.max(np.abs(om - d.omega)) / np.max(np.abs(d.omega))),
-                     "psi_rel_diff": float(np.max(np.abs(ps - d.psi)) / np.max(np.abs(d.psi)))})
+        rows.append(
+            {
+                "plant": name,
+                "n_states": model.n,
+                "eta": int(d.n_eta),
+                "exact_ms": exact * 1e3,
+                "riemann_ms": riem * 1e3,
+                "speedup": riem / exact,
+                "omega_rel_diff": float(np.max(np.abs(om - d.omega)) / np.max(np.abs(d.omega))),
+                "psi_rel_diff": float(np.max(np.abs(ps - d.psi)) / np.max(np.abs(d.psi))),
+            }
+        )
     return {"design": rows}
 
 
@@ -58,10 +68,16 @@ def _loop_case(name: str, overrides: list[str], repeats: int) -> dict:
         walls.append(traj.meta["wall_time_s"] / traj.n_samples)
         ctrls.append(traj.meta["controller_time_s"] / traj.n_samples)
     m = traj.metrics()
-    return {"scenario": name, "samples": traj.n_samples, "step_us": float(np.median(walls) * 1e6),
-            "controller_us": float(np.median(ctrls) * 1e6), "qp_median_us": m["qp"]["median_us"],
-            "qp_calls": m["qp"]["qp_calls"], "sim_seconds": float(traj.t[-1]),
-            "controller_us_per_sim_s": float(np.median(ctrls) * traj.n_samples / max(traj.t[-1], 1e-9) * 1e6)}
+    return {
+        "scenario": name,
+        "samples": traj.n_samples,
+        "step_us": float(np.median(walls) * 1e6),
+        "controller_us": float(np.median(ctrls) * 1e6),
+        "qp_median_us": m["qp"]["median_us"],
+        "qp_calls": m["qp"]["qp_calls"],
+        "sim_seconds": float(traj.t[-1]),
+        "controller_us_per_sim_s": float(np.median(ctrls) * traj.n_samples / max(traj.t[-1], 1e-9) * 1e6),
+    }
 
 
 def bench_loop(repeats: int = 3) -> dict:
@@ -128,8 +144,7 @@ def _table(rows: list[dict], cols: list[str]) -> str:
         return str(v)
 
     widths = [max(len(c), *(len(f(r.get(c, ""))) for r in rows)) for c in cols]
-    lines = ["  ".join(c.rjust(w) for c, w in zip(cols, widths, strict=True)),
-             "  ".join("-" * w for w in widths)]
+    lines = ["  ".join(c.rjust(w) for c, w in zip(cols, widths, strict=True)), "  ".join("-" * w for w in widths)]
     lines += ["  ".join(f(r.get(c, "")).rjust(w) for c, w in zip(cols, widths, strict=True)) for r in rows]
     return "\n".join(lines)
 
@@ -151,9 +166,11 @@ def _bench_campaign_file(d, name: str, scenario: str, set_: list[str], samples: 
     from pathlib import Path
 
     p = Path(d) / f"{name}.toml"
-    p.write_text(f"scenario = {json.dumps(scenario)}\nset = {json.dumps(set_)}\nsamples = {samples}\nseed = 1\n"
-                 "[[draw]]\nkey = \"simulation.seed\"\ndist = \"integers\"\nlow = 0\nhigh = 1000000\n"
-                 "[[draw]]\nkey = \"simulation.noise_std\"\ndist = \"uniform\"\nlow = 0.0\nhigh = 0.001\n")
+    p.write_text(
+        f"scenario = {json.dumps(scenario)}\nset = {json.dumps(set_)}\nsamples = {samples}\nseed = 1\n"
+        '[[draw]]\nkey = "simulation.seed"\ndist = "integers"\nlow = 0\nhigh = 1000000\n'
+        '[[draw]]\nkey = "simulation.noise_std"\ndist = "uniform"\nlow = 0.0\nhigh = 0.001\n'
+    )
     return str(p)
 
 
@@ -175,9 +192,15 @@ def bench_campaign(repeats: int = 1, runs: int = 200, workers: int = 2) -> dict:
     with tempfile.TemporaryDirectory() as d:
         heavy = _bench_campaign_file(d, "heavy", "remus_impc_dive10", [], runs)
         light = _bench_campaign_file(d, "light", "extrudersiso_cmpc_qpcase1", ["simulation.duration=2"], runs)
-        warm = [_bench_campaign_file(d, f"warm{i}", sc, st, 2 * workers)
-                for i, (sc, st) in enumerate((("remus_impc_dive10", ["simulation.duration=1"]),
-                                              ("extrudersiso_cmpc_qpcase1", ["simulation.duration=2"])))]
+        warm = [
+            _bench_campaign_file(d, f"warm{i}", sc, st, 2 * workers)
+            for i, (sc, st) in enumerate(
+                (
+                    ("remus_impc_dive10", ["simulation.duration=1"]),
+                    ("extrudersiso_cmpc_qpcase1", ["simulation.duration=2"]),
+                )
+            )
+        ]
 
         def warm_up(executor, tag: str) -> float:
             t = time.perf_counter()
@@ -194,9 +217,17 @@ def bench_campaign(repeats: int = 1, runs: int = 200, workers: int = 2) -> dict:
             for r in range(repeats):
                 s = run_campaign(heavy, f"{d}/s{r}", executor=SerialExecutor(), progress=False)
                 k = run_campaign(heavy, f"{d}/k{r}", executor=dask, progress=False)
-                rows.append({"case": "speed-up", "runs": runs, "serial_s": s["wall_s"],
-                             f"local{workers}_s": k["wall_s"], "speedup": s["wall_s"] / k["wall_s"],
-                             "s_per_run": s["wall_s"] / runs, "cluster_start_s": start})
+                rows.append(
+                    {
+                        "case": "speed-up",
+                        "runs": runs,
+                        "serial_s": s["wall_s"],
+                        f"local{workers}_s": k["wall_s"],
+                        "speedup": s["wall_s"] / k["wall_s"],
+                        "s_per_run": s["wall_s"] / runs,
+                        "cluster_start_s": start,
+                    }
+                )
         finally:
             dask.close()
         one = DaskExecutor(workers=1)
@@ -205,9 +236,16 @@ def bench_campaign(repeats: int = 1, runs: int = 200, workers: int = 2) -> dict:
             for r in range(repeats):
                 s = run_campaign(light, f"{d}/ls{r}", executor=SerialExecutor(), progress=False)
                 k = run_campaign(light, f"{d}/lk{r}", executor=one, progress=False)
-                rows.append({"case": "overhead", "runs": runs, "serial_s": s["wall_s"], "local1_s": k["wall_s"],
-                             "overhead_ms_per_run": (k["wall_s"] - s["wall_s"]) / runs * 1e3,
-                             "s_per_run": s["wall_s"] / runs})
+                rows.append(
+                    {
+                        "case": "overhead",
+                        "runs": runs,
+                        "serial_s": s["wall_s"],
+                        "local1_s": k["wall_s"],
+                        "overhead_ms_per_run": (k["wall_s"] - s["wall_s"]) / runs * 1e3,
+                        "s_per_run": s["wall_s"] / runs,
+                    }
+                )
         finally:
             one.close()
     return {"campaign": rows}

@@ -55,8 +55,15 @@ def _vehicle_case(name: str, repeats: int, micro_repeats: int) -> dict:
         t0 = time.perf_counter()
         spec = build(cfg)
         builds.append(time.perf_counter() - t0)
-        traj = run(spec.plant, spec.controller, duration=sim["duration"], dt=sim["dt"], setpoint=spec.setpoint,
-                   disturbances=spec.disturbances, limits=spec.limits)
+        traj = run(
+            spec.plant,
+            spec.controller,
+            duration=sim["duration"],
+            dt=sim["dt"],
+            setpoint=spec.setpoint,
+            disturbances=spec.disturbances,
+            limits=spec.limits,
+        )
         walls.append(traj.meta["wall_time_s"])
         ctrls.append(traj.meta["controller_time_s"])
     plant = spec.plant

@@ -14,8 +14,12 @@ from collections.abc import Sequence
 __all__ = ["bench_impc"]
 
 #: the case-8 limits of §4.6 (L/s² and L/s)
-CASE8_LIMITS = {"udot_min": "[-0.009, -0.01]", "udot_max": "[0.016, 0.02]", "u_min": "[0.0, 0.0]",
-                "u_max": "[0.58, 1.532]"}
+CASE8_LIMITS = {
+    "udot_min": "[-0.009, -0.01]",
+    "udot_max": "[0.016, 0.02]",
+    "u_min": "[0.0, 0.0]",
+    "u_max": "[0.58, 1.532]",
+}
 
 
 def _time(name: str, overrides: list[str], repeats: int) -> tuple[float, float, int]:
@@ -32,8 +36,14 @@ def _time(name: str, overrides: list[str], repeats: int) -> tuple[float, float, 
     return best, float(cfg["simulation"]["duration"]), solves
 
 
-def bench_impc(intervals: Sequence[float] = (0.5, 2.0, 4.0), repeats: int = 3, *, duration: float = 60.0,
-               dt: float = 0.02, constrained: Sequence[bool] = (False, True)) -> list[dict]:
+def bench_impc(
+    intervals: Sequence[float] = (0.5, 2.0, 4.0),
+    repeats: int = 3,
+    *,
+    duration: float = 60.0,
+    dt: float = 0.02,
+    constrained: Sequence[bool] = (False, True),
+) -> list[dict]:
     """Controller time per simulated second, IMPC at each Δ_ol vs CMPC at Δt, on the nonlinear tanks.
 
     Parameters
@@ -67,20 +77,42 @@ def bench_impc(intervals: Sequence[float] = (0.5, 2.0, 4.0), repeats: int = 3, *
             lim.append("qp.options={primal_tol = 1e-10}")  # as tanks_impc_case8: limits to 1e-10
         ct, dur, n = _time("tanks_cmpc_baseline", base + lim, repeats)
         ref = ct / dur * 1e6
-        rows.append({"mode": mode, "controller": "cmpc", "open_loop_interval": float(dt), "dt": float(dt),
-                     "optimisations": n, "controller_time_s": ct, "us_per_sim_s": ref, "ratio": 1.0,
-                     "ideal_ratio": 1.0})
+        rows.append(
+            {
+                "mode": mode,
+                "controller": "cmpc",
+                "open_loop_interval": float(dt),
+                "dt": float(dt),
+                "optimisations": n,
+                "controller_time_s": ct,
+                "us_per_sim_s": ref,
+                "ratio": 1.0,
+                "ideal_ratio": 1.0,
+            }
+        )
         for ol in intervals:
             ov = [*base, *lim, f"controller.open_loop_interval={float(ol)}"]
             ct, dur, n = _time("tanks_impc_case1", ov, repeats)
             us = ct / dur * 1e6
-            rows.append({"mode": mode, "controller": "impc", "open_loop_interval": float(ol), "dt": float(dt),
-                         "optimisations": n, "controller_time_s": ct, "us_per_sim_s": us, "ratio": us / ref,
-                         "ideal_ratio": float(dt) / float(ol)})
+            rows.append(
+                {
+                    "mode": mode,
+                    "controller": "impc",
+                    "open_loop_interval": float(ol),
+                    "dt": float(dt),
+                    "optimisations": n,
+                    "controller_time_s": ct,
+                    "us_per_sim_s": us,
+                    "ratio": us / ref,
+                    "ideal_ratio": float(dt) / float(ol),
+                }
+            )
     return rows
 
 
 if __name__ == "__main__":  # pragma: no cover
     for row in bench_impc():
-        print(f"{row['mode']:>13} {row['controller']:>4} Δ_ol={row['open_loop_interval']:<5g} "
-              f"{row['us_per_sim_s']:>10.0f} µs/s  ratio {row['ratio']:.3f} (ideal {row['ideal_ratio']:.3f})")
+        print(
+            f"{row['mode']:>13} {row['controller']:>4} Δ_ol={row['open_loop_interval']:<5g} "
+            f"{row['us_per_sim_s']:>10.0f} µs/s  ratio {row['ratio']:.3f} (ideal {row['ideal_ratio']:.3f})"
+        )

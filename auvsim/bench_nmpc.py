@@ -62,11 +62,18 @@ def bench_nmpc(repeats: int = 1, scenarios: Sequence[str] | None = None) -> list
             per_solve.append(ct / max(1, int(tr.qp_solved.sum())) * 1e6)
         assert tr is not None
         viol = tr.violations()
-        rows.append({"scenario": name, "variant": DEFAULT_SCENARIOS.get(name, cfg["controller"].get("type", "?")),
-                     "samples": tr.n_samples, "solves": int(tr.qp_solved.sum()),
-                     "us_per_step": float(median(per_step)), "us_per_step_runs": per_step,
-                     "us_per_solve": float(median(per_solve)),
-                     "max_violation": float(max(viol.values(), default=0.0))})
+        rows.append(
+            {
+                "scenario": name,
+                "variant": DEFAULT_SCENARIOS.get(name, cfg["controller"].get("type", "?")),
+                "samples": tr.n_samples,
+                "solves": int(tr.qp_solved.sum()),
+                "us_per_step": float(median(per_step)),
+                "us_per_step_runs": per_step,
+                "us_per_solve": float(median(per_solve)),
+                "max_violation": float(max(viol.values(), default=0.0)),
+            }
+        )
     ref = rows[0]["us_per_step"] if rows else 1.0
     for row in rows:
         row["ratio"] = row["us_per_step"] / ref if ref > 0 else float("nan")
@@ -75,5 +82,7 @@ def bench_nmpc(repeats: int = 1, scenarios: Sequence[str] | None = None) -> list
 
 if __name__ == "__main__":  # pragma: no cover
     for row in bench_nmpc():
-        print(f"{row['scenario']:<38} {row['variant']:<20} {row['us_per_step']:>9.1f} µs/step "
-              f"{row['us_per_solve']:>10.1f} µs/solve  ×{row['ratio']:.2f}  max violation {row['max_violation']:.3g}")
+        print(
+            f"{row['scenario']:<38} {row['variant']:<20} {row['us_per_step']:>9.1f} µs/step "
+            f"{row['us_per_solve']:>10.1f} µs/solve  ×{row['ratio']:.2f}  max violation {row['max_violation']:.3g}"
+        )

@@ -72,8 +72,11 @@ def _setpoint(cfg: dict, q: int) -> Schedule:
             if r.size == 1:
                 r = np.full(q, float(r[0]))
             if r.shape != (q,):
-                raise ScenarioError(f"set-point needs {q} values (one per output), got {r.size}", source=_src(cfg),
-                                    key=f"simulation.setpoint[{i}].r")
+                raise ScenarioError(
+                    f"set-point needs {q} values (one per output), got {r.size}",
+                    source=_src(cfg),
+                    key=f"simulation.setpoint[{i}].r",
+                )
             times.append(float(sp.get("t", 0.0)))
             values.append(r)
         return Schedule(times, np.array(values))
@@ -81,8 +84,9 @@ def _setpoint(cfg: dict, q: int) -> Schedule:
     if r.size == 1:
         r = np.full(q, float(r[0]))
     if r.shape != (q,):
-        raise ScenarioError(f"set-point needs {q} values (one per output), got {r.size}", source=_src(cfg),
-                            key="simulation.r")
+        raise ScenarioError(
+            f"set-point needs {q} values (one per output), got {r.size}", source=_src(cfg), key="simulation.r"
+        )
     return Schedule([0.0], r[None, :])
 
 
@@ -94,16 +98,22 @@ def _disturbances(cfg: dict, r: int, q: int) -> list[Disturbance]:
         if "channel" in d:
             ch = d["channel"]
             if not 0 <= ch < size:
-                raise ScenarioError(f"channel must be in 0…{size - 1}, got {ch}", source=_src(cfg),
-                                    key=f"simulation.disturbances[{i}].channel")
+                raise ScenarioError(
+                    f"channel must be in 0…{size - 1}, got {ch}",
+                    source=_src(cfg),
+                    key=f"simulation.disturbances[{i}].channel",
+                )
             v = np.zeros(size)
             v[ch] = float(mag[0])
             mag = v
         elif mag.size == 1:
             mag = np.full(size, float(mag[0]))
         if mag.shape != (size,):
-            raise ScenarioError(f"magnitude needs 1 or {size} values, got {mag.size}", source=_src(cfg),
-                                key=f"simulation.disturbances[{i}].magnitude")
+            raise ScenarioError(
+                f"magnitude needs 1 or {size} values, got {mag.size}",
+                source=_src(cfg),
+                key=f"simulation.disturbances[{i}].magnitude",
+            )
         out.append(Disturbance(d["kind"], mag, float(d["start"]), float(d["stop"])))
     return out
 
@@ -125,18 +135,19 @@ def _observer_gain(cfg: dict, design) -> np.ndarray:
         poles = default_poles(design.laguerre.p, aug.n) if poles is None else np.atleast_1d(poles)
         return discrete_gain(aug, dt, poles, plant_model=design.model)
     if kind == "kalman":
-        return discrete_kalman_gain(aug, dt, c["kalman_process_noise"], c["kalman_measurement_noise"],
-                                    plant_model=design.model)
-    raise ScenarioError(f'observer must be "poles" or "kalman", got {kind!r}', source=_src(cfg),
-                        key="controller.observer")
+        return discrete_kalman_gain(
+            aug, dt, c["kalman_process_noise"], c["kalman_measurement_noise"], plant_model=design.model
+        )
+    raise ScenarioError(
+        f'observer must be "poles" or "kalman", got {kind!r}', source=_src(cfg), key="controller.observer"
+    )
 
 
 def _design(cfg: dict, plant):
     from controllers.cmpc import design
 
     c = cfg["controller"]  # p, N (integers), Tp required and checked by the schema
-    return design(plant.model(), c["p"], c["N"], c["Tp"], c.get("Q"), c.get("R"), alpha=c["alpha"],
-                  rbar=c["rbar"])
+    return design(plant.model(), c["p"], c["N"], c["Tp"], c.get("Q"), c.get("R"), alpha=c["alpha"], rbar=c["rbar"])
 
 
 #: designs and observer gains kept per process (a campaign or sweep worker builds many runs that differ only in
@@ -170,14 +181,22 @@ def _make_cmpc(cfg: dict, plant, spec: RunSpec):
     cm = None
     if lim.any():
         instants = cons.get("instants", CMPC_INSTANTS)  # the schema leaves the default to the design
-        cm = build_constraints(d, lim, dt, instants if isinstance(instants, list) else [instants],
-                               shrink_rate=cons["shrink_rate"], shrink_amplitude=cons["shrink_amplitude"],
-                               shrink_relative=cons["shrink_relative"], amplitude=cons["amplitude"],
-                               output_instants=_as_list(cons.get("output_instants")))
+        cm = build_constraints(
+            d,
+            lim,
+            dt,
+            instants if isinstance(instants, list) else [instants],
+            shrink_rate=cons["shrink_rate"],
+            shrink_amplitude=cons["shrink_amplitude"],
+            shrink_relative=cons["shrink_relative"],
+            amplitude=cons["amplitude"],
+            output_instants=_as_list(cons.get("output_instants")),
+        )
     qp = cfg["qp"]
     spec.design, spec.observer_gain = d, K
-    return CMPCController(d, dt, K, cm, method=qp.get("method"), policy=cons["policy"],
-                          qp_options=qp["options"], shortcut=qp["shortcut"])
+    return CMPCController(
+        d, dt, K, cm, method=qp.get("method"), policy=cons["policy"], qp_options=qp["options"], shortcut=qp["shortcut"]
+    )
 
 
 def _make_impc(cfg: dict, plant, spec: RunSpec):
@@ -189,13 +208,23 @@ def _make_impc(cfg: dict, plant, spec: RunSpec):
     qp = cfg["qp"]
     dt = cfg["simulation"]["dt"]
     spec.design, spec.observer_gain = d, K
-    return IMPCController(d, dt, K, open_loop_interval=c.get("open_loop_interval", dt),
-                          predicted_steps=c.get("predicted_steps"), limits=_limits(cfg),
-                          instants=_as_list(cons.get("instants")), method=qp.get("method"),
-                          policy=cons["policy"], qp_options=qp["options"],
-                          shrink_rate=cons["shrink_rate"], shrink_amplitude=cons["shrink_amplitude"],
-                          shrink_relative=cons["shrink_relative"],
-                          output_instants=_as_list(cons.get("output_instants")), shortcut=qp["shortcut"])
+    return IMPCController(
+        d,
+        dt,
+        K,
+        open_loop_interval=c.get("open_loop_interval", dt),
+        predicted_steps=c.get("predicted_steps"),
+        limits=_limits(cfg),
+        instants=_as_list(cons.get("instants")),
+        method=qp.get("method"),
+        policy=cons["policy"],
+        qp_options=qp["options"],
+        shrink_rate=cons["shrink_rate"],
+        shrink_amplitude=cons["shrink_amplitude"],
+        shrink_relative=cons["shrink_relative"],
+        output_instants=_as_list(cons.get("output_instants")),
+        shortcut=qp["shortcut"],
+    )
 
 
 def _check_units(cfg: dict, plant) -> None:
@@ -227,11 +256,14 @@ def _check_units(cfg: dict, plant) -> None:
             if unit != want:
                 what = "angular rate" if v.is_rate else "angle"
                 on = f"the rate of {ch!r}" if rate_of else repr(ch)
-                raise ScenarioError(f"{what} unit {v.unit!r} given for {on}, whose unit is "
-                                    f"{'[' + unit + ']' if unit else 'not given'} (an {what} needs "
-                                    f"[{want}]{' inputs' if rate_of else ''}); write a plain number in the "
-                                    f"channel's unit", source=_src(cfg),
-                                    key=f"{key}[{i}]" if isinstance(vals, list) else key)
+                raise ScenarioError(
+                    f"{what} unit {v.unit!r} given for {on}, whose unit is "
+                    f"{'[' + unit + ']' if unit else 'not given'} (an {what} needs "
+                    f"[{want}]{' inputs' if rate_of else ''}); write a plain number in the "
+                    f"channel's unit",
+                    source=_src(cfg),
+                    key=f"{key}[{i}]" if isinstance(vals, list) else key,
+                )
 
 
 def _check_ranges(cfg: dict, plant, spec: RunSpec) -> None:
@@ -251,7 +283,10 @@ def _check_ranges(cfg: dict, plant, spec: RunSpec) -> None:
                     raise ScenarioError(
                         f"{v:.6g} for {plant.input_names[i]!r} is outside the actuator's range [{lo:.6g}, "
                         f"{hi:.6g}] (the plant clips there, so the limit could never be tested against what "
-                        f"it applies); use a limit inside the range", source=_src(cfg), key=f"constraints.{k}[{i}]")
+                        f"it applies); use a limit inside the range",
+                        source=_src(cfg),
+                        key=f"constraints.{k}[{i}]",
+                    )
     rng = getattr(plant, "output_range", None)
     if rng is not None:
         sim = cfg["simulation"]
@@ -259,8 +294,11 @@ def _check_ranges(cfg: dict, plant, spec: RunSpec) -> None:
         for i, (lo, hi) in enumerate(rng):
             vals = spec.setpoint.values[:, i]
             if np.any(vals < lo) or np.any(vals > hi):
-                raise ScenarioError(f"set-point for {plant.output_names[i]} must lie in [{lo:g}, {hi:g}], got "
-                                    f"{vals.tolist()}", source=_src(cfg), key=key)
+                raise ScenarioError(
+                    f"set-point for {plant.output_names[i]} must lie in [{lo:g}, {hi:g}], got {vals.tolist()}",
+                    source=_src(cfg),
+                    key=key,
+                )
 
 
 def _make_plant(cfg: dict, name: str, pl: dict):
@@ -309,8 +347,11 @@ def build(cfg: dict, *, plant=None, controller=None) -> RunSpec:
     except ScenarioError as exc:
         raise ScenarioError(exc.detail, source=_src(cfg), key=exc.key) from None
     except (TypeError, ValueError, IndexError) as exc:  # a plant option the plant's own checks missed
-        raise ScenarioError(f"plant {name!r} cannot be built from these options ({type(exc).__name__}: {exc})",
-                            source=_src(cfg), key="plant") from None
+        raise ScenarioError(
+            f"plant {name!r} cannot be built from these options ({type(exc).__name__}: {exc})",
+            source=_src(cfg),
+            key="plant",
+        ) from None
     q = len(plant.output_names)
     r = len(plant.input_names)
     ctype = cfg["controller"]["type"]
@@ -324,19 +365,22 @@ def build(cfg: dict, *, plant=None, controller=None) -> RunSpec:
             if arr.size == 1:
                 arr = np.full(size, arr[0])
             if arr.size != size:
-                raise ScenarioError(f"needs {size} values (one per channel), got {arr.size}", source=_src(cfg),
-                                    key=f"constraints.{k}")
+                raise ScenarioError(
+                    f"needs {size} values (one per channel), got {arr.size}", source=_src(cfg), key=f"constraints.{k}"
+                )
             limits[k] = arr.tolist()
     spec = RunSpec(cfg, plant, None, _setpoint(cfg, q), _disturbances(cfg, r, q), limits)
     if cacheable:
-        spec.extra["design_key"] = json.dumps([cfg["plant"], cfg["controller"], cfg["simulation"]["dt"]],
-                                              sort_keys=True, default=repr)
+        spec.extra["design_key"] = json.dumps(
+            [cfg["plant"], cfg["controller"], cfg["simulation"]["dt"]], sort_keys=True, default=repr
+        )
     _check_ranges(cfg, plant, spec)
     if controller is not None:
         from auvsim.plugins import check_controller
 
-        spec.controller = check_controller(controller, f"the controller object {type(controller).__name__}",
-                                           "controller")
+        spec.controller = check_controller(
+            controller, f"the controller object {type(controller).__name__}", "controller"
+        )
         spec.state_feedback = bool(getattr(controller, "state_feedback", False))
         return spec
     mod, attr = CONTROLLERS[ctype].split(":")
@@ -350,26 +394,38 @@ def build(cfg: dict, *, plant=None, controller=None) -> RunSpec:
     return spec
 
 
-def run_config(cfg: dict, *, progress=None, partial_dir=None, plant=None, controller=None,
-               on_sample=None) -> Trajectory:
+def run_config(
+    cfg: dict, *, progress=None, partial_dir=None, plant=None, controller=None, on_sample=None
+) -> Trajectory:
     """Build and run a scenario; returns its trajectory (``plant``/``controller``: as :func:`build`;
     ``on_sample``: as :func:`auvsim.runner.run`)."""
     spec = build(cfg, plant=plant, controller=controller)
     cfg = spec.cfg
     sim = cfg["simulation"]
     plant = spec.plant
-    names = {"outputs": list(plant.output_names), "inputs": list(plant.input_names),
-             "states": list(plant.state_names)}
+    names = {"outputs": list(plant.output_names), "inputs": list(plant.input_names), "states": list(plant.state_names)}
     model_states = getattr(plant, "design_state_names", None)  # the design model's states, when it is reduced
     if model_states is not None:
         names["model_states"] = list(model_states)
     ctype = cfg["controller"]["type"] if controller is None else type(controller).__name__
-    meta = {"scenario": cfg.get("name"), "controller": ctype,
-            "dt": sim["dt"], "duration": sim["duration"]}
-    return run(plant, spec.controller, duration=sim["duration"], dt=sim["dt"], setpoint=spec.setpoint,
-               disturbances=spec.disturbances, noise_std=sim.get("noise_std"), seed=sim["seed"],
-               limits=spec.limits, names=names, meta=meta, progress=progress, partial_dir=partial_dir,
-               state_feedback=spec.state_feedback, on_sample=on_sample)
+    meta = {"scenario": cfg.get("name"), "controller": ctype, "dt": sim["dt"], "duration": sim["duration"]}
+    return run(
+        plant,
+        spec.controller,
+        duration=sim["duration"],
+        dt=sim["dt"],
+        setpoint=spec.setpoint,
+        disturbances=spec.disturbances,
+        noise_std=sim.get("noise_std"),
+        seed=sim["seed"],
+        limits=spec.limits,
+        names=names,
+        meta=meta,
+        progress=progress,
+        partial_dir=partial_dir,
+        state_feedback=spec.state_feedback,
+        on_sample=on_sample,
+    )
 
 
 def controller_summary(spec: RunSpec) -> dict:
@@ -405,6 +461,8 @@ def controller_summary(spec: RunSpec) -> dict:
     cons = getattr(ctrl, "constraints", None)
     if cons is not None and not hasattr(cons, "labels"):
         cons = None
-    out["constraints"] = {"rows": int(cons.m) if cons is not None else 0,
-                          "labels": list(cons.labels) if cons is not None else []}
+    out["constraints"] = {
+        "rows": int(cons.m) if cons is not None else 0,
+        "labels": list(cons.labels) if cons is not None else [],
+    }
     return out

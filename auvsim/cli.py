@@ -91,15 +91,20 @@ def _metrics_table(name: str, metrics: dict) -> str:
     head = f"{'output':<22}{'rise [s]':>10}{'settle [s]':>12}{'overshoot %':>13}{'IAE':>12}{'final err':>12}"
     lines += [head, "-" * len(head)]
     for o in metrics["outputs"]:
-        lines.append(f"{o['name'][:21]:<22}{_fmt(o['rise_time']):>10}{_fmt(o['settling_time']):>12}"
-                     f"{_fmt(o['overshoot']):>13}{_fmt(o['iae']):>12}{_fmt(o['final_error']):>12}")
+        lines.append(
+            f"{o['name'][:21]:<22}{_fmt(o['rise_time']):>10}{_fmt(o['settling_time']):>12}"
+            f"{_fmt(o['overshoot']):>13}{_fmt(o['iae']):>12}{_fmt(o['final_error']):>12}"
+        )
     if metrics["constraints"]:
         worst = ", ".join(f"{k} {v:.3g}" for k, v in metrics["constraints"].items())
         lines += ["", "largest limit violation: " + worst]
     qp = metrics["qp"]
     if qp["solves"]:
-        lines += ["", f"QP: {qp['solves']} solves ({qp['qp_calls']} needed the solver), "
-                      f"median {qp['median_us']:.1f} µs, p99 {qp['p99_us']:.1f} µs, {qp['failures']} failures"]
+        lines += [
+            "",
+            f"QP: {qp['solves']} solves ({qp['qp_calls']} needed the solver), "
+            f"median {qp['median_us']:.1f} µs, p99 {qp['p99_us']:.1f} µs, {qp['failures']} failures",
+        ]
     return "\n".join(lines)
 
 
@@ -183,8 +188,12 @@ def _cmd_run_one(args) -> int:
     if plot:
         plot = check_output(plot, figure_format(plot), inputs=inputs)
     seen: dict[str, str] = {}
-    for what, p in (("--out", npz if save else None), ("--out", partial if save else None),
-                    ("--record", record), ("--plot", plot)):
+    for what, p in (
+        ("--out", npz if save else None),
+        ("--out", partial if save else None),
+        ("--record", record),
+        ("--plot", plot),
+    ):
         if p is None:
             continue
         key = os.path.realpath(p)
@@ -214,13 +223,19 @@ def _cmd_run_one(args) -> int:
         from auvsim.recording import LiveView
 
         live = LiveView(info=_run_info(cfg), t_range=(0.0, float(cfg["simulation"]["duration"])))
-        print(f"auvsim run: --view: {live.message}" + ("" if live.active else f"; falls back to the file {record}"),
-              file=sys.stderr)
+        print(
+            f"auvsim run: --view: {live.message}" + ("" if live.active else f"; falls back to the file {record}"),
+            file=sys.stderr,
+        )
     # SIGTERM (kill, timeout, schedulers) behaves like Ctrl-C: the runner saves the partial trajectory
     with interrupt_signals() as sig:
         try:
-            traj = run_config(cfg, progress=progress, partial_dir=out_dir,
-                              on_sample=live if live is not None and live.active else None)
+            traj = run_config(
+                cfg,
+                progress=progress,
+                partial_dir=out_dir,
+                on_sample=live if live is not None and live.active else None,
+            )
         except SimulationError as exc:
             err = exc
             traj = exc.trajectory
@@ -262,8 +277,9 @@ def _cmd_run_one(args) -> int:
 
                     try:
                         title = _title(cfg) + (f" (stopped: {err})" if err is not None else "")
-                        plot_trajectory(traj, plot, title=title, tmax=getattr(args, "tmax", None),
-                                        dpi=getattr(args, "dpi", None))
+                        plot_trajectory(
+                            traj, plot, title=title, tmax=getattr(args, "tmax", None), dpi=getattr(args, "dpi", None)
+                        )
                     except Exception as exc:
                         failures.append(f"the figure {plot} was not written: {exc}")
         late = sig.pending
@@ -275,8 +291,11 @@ def _cmd_run_one(args) -> int:
         print(f"auvsim run: {err}", file=sys.stderr)
         return 3
     if save and saved and partial.exists():
-        print(f"auvsim run: note: {partial} is from an earlier run that stopped early; "
-              f"this run's complete result is {npz}", file=sys.stderr)
+        print(
+            f"auvsim run: note: {partial} is from an earlier run that stopped early; "
+            f"this run's complete result is {npz}",
+            file=sys.stderr,
+        )
     metrics = traj.metrics()
     if args.json:
         _print_json({"scenario": name, **metrics})
@@ -285,8 +304,11 @@ def _cmd_run_one(args) -> int:
     if late is not None:
         import signal
 
-        print(f"auvsim run: {signal.Signals(late).name} received after the run completed; "
-              "every output was written before stopping", file=sys.stderr)
+        print(
+            f"auvsim run: {signal.Signals(late).name} received after the run completed; "
+            "every output was written before stopping",
+            file=sys.stderr,
+        )
         return 3
     return EXIT_OUTPUT_FAILED if failures else 0
 
@@ -349,19 +371,28 @@ def _cmd_run_many(args, names: list[str]) -> int:
                 from auvsim.recording import record_runs
 
                 try:
-                    record_runs([e if e is not None else t for _, t, e in drawn], record,
-                                labels=[c["name"] for c, _, _ in drawn], infos=[_run_info(c) for c, _, _ in drawn],
-                                view=view)
+                    record_runs(
+                        [e if e is not None else t for _, t, e in drawn],
+                        record,
+                        labels=[c["name"] for c, _, _ in drawn],
+                        infos=[_run_info(c) for c, _, _ in drawn],
+                        view=view,
+                    )
                 except Exception as exc:
                     failures.append(f"the recording {record} was not written: {exc}")
             if args.plot and drawn:
                 from auvsim.plotting import plot_sweep
 
                 try:
-                    plot_sweep([t for _, t, _ in drawn], [c["name"] for c, _, _ in drawn], args.plot,
-                               title="side by side: " + ", ".join(c["name"] for c, _, _ in drawn),
-                               stopped=[None if e is None else float(t.t[-1]) for _, t, e in drawn],
-                               tmax=getattr(args, "tmax", None), dpi=getattr(args, "dpi", None))
+                    plot_sweep(
+                        [t for _, t, _ in drawn],
+                        [c["name"] for c, _, _ in drawn],
+                        args.plot,
+                        title="side by side: " + ", ".join(c["name"] for c, _, _ in drawn),
+                        stopped=[None if e is None else float(t.t[-1]) for _, t, e in drawn],
+                        tmax=getattr(args, "tmax", None),
+                        dpi=getattr(args, "dpi", None),
+                    )
                 except Exception as exc:
                     failures.append(f"the figure {args.plot} was not written: {exc}")
     for msg in failures:
@@ -370,8 +401,11 @@ def _cmd_run_many(args, names: list[str]) -> int:
     for cfg, traj, err in results:
         if err is not None:
             print(f"auvsim run: {cfg['name']}: {err}", file=sys.stderr)
-        row = {"scenario": cfg["name"], "status": "ok" if err is None else "stopped",
-               "stop_reason": None if err is None else str(err)}
+        row = {
+            "scenario": cfg["name"],
+            "status": "ok" if err is None else "stopped",
+            "stop_reason": None if err is None else str(err),
+        }
         if err is None:
             row.update(traj.metrics())
         out.append(row)
@@ -428,8 +462,7 @@ def cmd_design(args) -> int:
         _print_json(summary)
         return 0
     m, lg = summary["model"], summary["laguerre"]
-    print(f"model: n = {m['n']} states, r = {m['r']} inputs, q = {m['q']} outputs; "
-          f"augmented n + q = {m['n'] + m['q']}")
+    print(f"model: n = {m['n']} states, r = {m['r']} inputs, q = {m['q']} outputs; augmented n + q = {m['n'] + m['q']}")
     print(f"Laguerre: p = {lg['p']}, N = {lg['N']}, Tp = {lg['Tp']}, alpha = {lg['alpha']}")
     if "relative_degrees" in summary:
         print(f"designed on the {summary['design_model']} model; relative degrees {summary['relative_degrees']}")
@@ -451,9 +484,14 @@ def cmd_design(args) -> int:
 def cmd_bench(args) -> int:
     from auvsim import bench
 
-    fn = {"design": bench.bench_design, "loop": bench.bench_loop, "qp": bench.bench_qp,
-          "envs": bench.bench_envs, "peers": bench.bench_peers,
-          "campaign": bench.bench_campaign}[args.what]
+    fn = {
+        "design": bench.bench_design,
+        "loop": bench.bench_loop,
+        "qp": bench.bench_qp,
+        "envs": bench.bench_envs,
+        "peers": bench.bench_peers,
+        "campaign": bench.bench_campaign,
+    }[args.what]
     kwargs = {}
     if args.what == "peers" and args.plant:
         kwargs["plant"] = args.plant
@@ -507,8 +545,7 @@ def cmd_sweep(args) -> int:
 
         vary = scenario_sweep(args.scenario)
     with interrupt_signals():  # SIGTERM stops the sweep exactly like Ctrl-C
-        rows = run_sweep(args.scenario, vary, workers=args.workers, record_dir=args.record_dir,
-                         base=args.set or [])
+        rows = run_sweep(args.scenario, vary, workers=args.workers, record_dir=args.record_dir, base=args.set or [])
     rows_ok = [r for r in rows if r["status"] == "ok"]
     rc = 0 if len(rows_ok) == len(rows) else 3
     drawn = [r for r in rows if r["status"] != "error" and r["samples"] > 0]
@@ -520,26 +557,41 @@ def cmd_sweep(args) -> int:
         if drawn:
             from auvsim.plotting import plot_sweep
 
-            plot_sweep([r["trajectory"] for r in drawn], [r["label"] for r in drawn], args.plot,
-                       title=_title(cfg),
-                       stopped=[None if r["status"] == "ok" else (r["stopped_at"] or 0.0) for r in drawn],
-                       tmax=getattr(args, "tmax", None), dpi=getattr(args, "dpi", None))
+            plot_sweep(
+                [r["trajectory"] for r in drawn],
+                [r["label"] for r in drawn],
+                args.plot,
+                title=_title(cfg),
+                stopped=[None if r["status"] == "ok" else (r["stopped_at"] or 0.0) for r in drawn],
+                tmax=getattr(args, "tmax", None),
+                dpi=getattr(args, "dpi", None),
+            )
         else:
             print(f"auvsim sweep: no run to draw, {args.plot} not written", file=sys.stderr)
     if args.record:
         if drawn:
             from auvsim.recording import record_runs
 
-            record_runs([r["trajectory"] for r in drawn], args.record, labels=[r["label"] for r in drawn],
-                        infos=[_run_info(cfg)] * len(drawn))
+            record_runs(
+                [r["trajectory"] for r in drawn],
+                args.record,
+                labels=[r["label"] for r in drawn],
+                infos=[_run_info(cfg)] * len(drawn),
+            )
         else:
             print(f"auvsim sweep: no run to record, {args.record} not written", file=sys.stderr)
     if args.json:
         runs = []
         for r in rows:
-            run = {"overrides": r["overrides"], "label": r["label"], "status": r["status"],
-                   "stop_reason": r["stop_reason"], "error": r.get("error"), "stopped_at": r["stopped_at"],
-                   "samples": r["samples"]}
+            run = {
+                "overrides": r["overrides"],
+                "label": r["label"],
+                "status": r["status"],
+                "stop_reason": r["stop_reason"],
+                "error": r.get("error"),
+                "stopped_at": r["stopped_at"],
+                "samples": r["samples"],
+            }
             if r["status"] == "ok":
                 run.update(r["metrics"])  # outputs, constraints, qp, ... at the top level, as before
             else:
@@ -583,21 +635,33 @@ def cmd_campaign(args) -> int:
         if args.scheduler:
             cp.parse_scheduler(args.scheduler)  # a malformed address is bad input before anything else
         out = args.out or str(Path("out") / "campaigns" / Path(args.campaign).stem)
-        s = cp.run_campaign(args.campaign, out, workers=args.workers or 1, scheduler=args.scheduler,
-                            samples=args.samples, keep=args.keep, keep_by=args.keep_by)
+        s = cp.run_campaign(
+            args.campaign,
+            out,
+            workers=args.workers or 1,
+            scheduler=args.scheduler,
+            samples=args.samples,
+            keep=args.keep,
+            keep_by=args.keep_by,
+        )
         st = cp.campaign_status(s["out"])
         s["status"] = st
         if args.json:
             _print_json(s)
         else:
-            print(f"campaign {st['name']} -> {s['out']}: ran {s['ran']} ({s['ok']} ok, {s['stopped']} stopped, "
-                  f"{s['error']} error) on {s['executor']} in {s['wall_s']:.1f} s; skipped {s['skipped']} "
-                  f"finished before; {st['ok'] + st['stopped']}/{st['runs']} finished, {st['missing']} missing")
+            print(
+                f"campaign {st['name']} -> {s['out']}: ran {s['ran']} ({s['ok']} ok, {s['stopped']} stopped, "
+                f"{s['error']} error) on {s['executor']} in {s['wall_s']:.1f} s; skipped {s['skipped']} "
+                f"finished before; {st['ok'] + st['stopped']}/{st['runs']} finished, {st['missing']} missing"
+            )
             for k in s["kept"]:
                 print(f"kept {k}")
         if s["interrupted"]:
-            print(f"auvsim campaign: interrupted; {st['ok'] + st['stopped']} of {st['runs']} runs are saved, "
-                  "the same command resumes (exit 3)", file=sys.stderr)
+            print(
+                f"auvsim campaign: interrupted; {st['ok'] + st['stopped']} of {st['runs']} runs are saved, "
+                "the same command resumes (exit 3)",
+                file=sys.stderr,
+            )
             return 3
         return 0 if st["complete"] and st["stopped"] == 0 else 3
     if args.action == "status":
@@ -605,8 +669,10 @@ def cmd_campaign(args) -> int:
         if args.json:
             _print_json(st)
         else:
-            print(f"campaign {st['name']} ({st['campaign_id']}): {st['runs']} runs, {st['ok']} ok, "
-                  f"{st['stopped']} stopped, {st['error']} error, {st['missing']} missing")
+            print(
+                f"campaign {st['name']} ({st['campaign_id']}): {st['runs']} runs, {st['ok']} ok, "
+                f"{st['stopped']} stopped, {st['error']} error, {st['missing']} missing"
+            )
         return 0
     rep = cp.campaign_report(args.campaign)
     if args.plot:
@@ -641,17 +707,23 @@ def build_parser() -> argparse.ArgumentParser:
     sub = ap.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("run", help="run a scenario (default: the REMUS 10 m dive), or several side by side")
-    p.add_argument("scenario", nargs="*",
-                   help="shipped names (auvsim list) or .toml paths; several: one recording/figure of them all")
+    p.add_argument(
+        "scenario",
+        nargs="*",
+        help="shipped names (auvsim list) or .toml paths; several: one recording/figure of them all",
+    )
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a key, e.g. controller.p=0.1")
     p.add_argument("--json", action="store_true", help="print one JSON object with the metrics")
     p.add_argument("--out", metavar="DIR", help="save the trajectory as DIR/<scenario>.npz")
     p.add_argument("--record", metavar="PATH.rrd", help="write a headless Rerun recording")
     p.add_argument("--plot", metavar="PATH.png|.pdf|.svg", help="the thesis-style figure (format from the suffix)")
     _figure_options(p)
-    p.add_argument("--view", action="store_true",
-                   help="also stream the recording to a local Rerun viewer (spawned or already running on "
-                        "127.0.0.1:9876); without a display or viewer: a message, and the file only")
+    p.add_argument(
+        "--view",
+        action="store_true",
+        help="also stream the recording to a local Rerun viewer (spawned or already running on "
+        "127.0.0.1:9876); without a display or viewer: a message, and the file only",
+    )
     p.set_defaults(fn=cmd_run)
 
     p = sub.add_parser("list", help="list the shipped scenarios")
@@ -672,8 +744,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("sweep", help="run a scenario over a grid of values in parallel")
     p.add_argument("scenario")
-    p.add_argument("--vary", action="append", metavar="KEY=V1,V2,...",
-                   help="values to vary (default: the scenario's [sweep] table)")
+    p.add_argument(
+        "--vary",
+        action="append",
+        metavar="KEY=V1,V2,...",
+        help="values to vary (default: the scenario's [sweep] table)",
+    )
     p.add_argument("--set", action="append", metavar="KEY=VALUE")
     p.add_argument("--workers", type=int, default=1)
     p.add_argument("--json", action="store_true")
@@ -688,8 +764,11 @@ def build_parser() -> argparse.ArgumentParser:
     c = csub.add_parser("run", help="run (or resume) a campaign into --out")
     c.add_argument("campaign", help="a shipped campaign (scenarios/campaigns/NAME.toml) or a .toml path")
     c.add_argument("--workers", type=_positive_int, help="local worker processes (default 1: serial)")
-    c.add_argument("--scheduler", metavar="local:N|tcp://HOST:8786",
-                   help="Dask: a LocalCluster of N processes on 127.0.0.1, or a running scheduler")
+    c.add_argument(
+        "--scheduler",
+        metavar="local:N|tcp://HOST:8786",
+        help="Dask: a LocalCluster of N processes on 127.0.0.1, or a running scheduler",
+    )
     c.add_argument("--samples", type=_positive_int, help="samples per grid point (default: the file's)")
     c.add_argument("--out", metavar="DIR", help="results directory (default out/campaigns/NAME)")
     c.add_argument("--keep", metavar="worst:N,best:N,K", help="save these runs' .npz and .rrd in DIR/runs/")

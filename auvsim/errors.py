@@ -57,8 +57,15 @@ class SimulationError(AuvsimError, RuntimeError):
         Where the partial trajectory was written, if anywhere.
     """
 
-    def __init__(self, message: str, *, time: float = float("nan"), quantity: str = "",
-                 trajectory: Any = None, partial_path: str | None = None) -> None:
+    def __init__(
+        self,
+        message: str,
+        *,
+        time: float = float("nan"),
+        quantity: str = "",
+        trajectory: Any = None,
+        partial_path: str | None = None,
+    ) -> None:
         super().__init__(message)
         self.time = time
         self.quantity = quantity

@@ -62,7 +62,7 @@ FL_OPTIONS: dict[str, str] = {
     "policy": f"singular-β policy, one of {', '.join(POLICIES)}",
     "clip": "true/false",
     "zdot": "difference or model",
-    "theta": 'plant, zero, or nominal value(s)',
+    "theta": "plant, zero, or nominal value(s)",
     "design_model": "exact or approximate",
     "cond_max": "number > 1",
     "sigma_min": "number ≥ 0",
@@ -110,12 +110,17 @@ def _theta_values(cfg: dict, v: Any, n: int) -> np.ndarray:
 
 def _symbolic(cfg: dict, plant, opts: dict):
     if not hasattr(plant, "symbolic"):
-        raise ScenarioError(f"plant {getattr(plant, 'name', '?')!r} has no symbolic model; the NMPC designs need "
-                            "one of the auvsim.plants.nonlinear plants", source=_src(cfg), key="plant.name")
+        raise ScenarioError(
+            f"plant {getattr(plant, 'name', '?')!r} has no symbolic model; the NMPC designs need "
+            "one of the auvsim.plants.nonlinear plants",
+            source=_src(cfg),
+            key="plant.name",
+        )
     if opts.get("design_model", "exact") == "approximate":
         if "approximate" not in inspect.signature(plant.symbolic).parameters:
-            raise _bad(cfg, "design_model", f"plant {plant.name!r} has only its exact model; "
-                                            "'approximate' exists for ballbeam")
+            raise _bad(
+                cfg, "design_model", f"plant {plant.name!r} has only its exact model; 'approximate' exists for ballbeam"
+            )
         return plant.symbolic(approximate=True)
     return plant.symbolic()
 
@@ -153,14 +158,33 @@ def make_nmpcfl(cfg: dict, plant, spec) -> FeedbackLinearizationNMPC:
     N = c["N"]
     lin = linearize_model(model)
     spec.state_feedback = True
-    spec.extra["nmpc"] = {"relative_degrees": list(lin.relative_degrees), "constraint_method": method,
-                          "solve_every": solve_every, "policy": policy}
-    return ScenarioFLNMPC(lin, c["p"], N, c["Tp"], _weights(c, "Q", None), _weights(c, "R", None),
-                          dt=float(cfg["simulation"]["dt"]), alpha=float(c["alpha"]),
-                          u_min=_limit(spec, "u_min"), u_max=_limit(spec, "u_max"), constraint_method=method,
-                          qp_method=cfg["qp"].get("method", "daqp"), solve_every=solve_every,
-                          singular_policy=policy, clip=clip, theta=theta, zdot=zdot,
-                          optimizer_options=dict(optimizer), **kw)
+    spec.extra["nmpc"] = {
+        "relative_degrees": list(lin.relative_degrees),
+        "constraint_method": method,
+        "solve_every": solve_every,
+        "policy": policy,
+    }
+    return ScenarioFLNMPC(
+        lin,
+        c["p"],
+        N,
+        c["Tp"],
+        _weights(c, "Q", None),
+        _weights(c, "R", None),
+        dt=float(cfg["simulation"]["dt"]),
+        alpha=float(c["alpha"]),
+        u_min=_limit(spec, "u_min"),
+        u_max=_limit(spec, "u_max"),
+        constraint_method=method,
+        qp_method=cfg["qp"].get("method", "daqp"),
+        solve_every=solve_every,
+        singular_policy=policy,
+        clip=clip,
+        theta=theta,
+        zdot=zdot,
+        optimizer_options=dict(optimizer),
+        **kw,
+    )
 
 
 def make_nmpctaylor(cfg: dict, plant, spec) -> TaylorNMPC:
@@ -183,7 +207,19 @@ def make_nmpctaylor(cfg: dict, plant, spec) -> TaylorNMPC:
         theta = plant.theta(0.0)  # the Taylor design holds θ constant
     spec.state_feedback = True
     spec.extra["nmpc"] = {"order": order, "Np": Np, "tau": tau, "relinearize": relin}
-    return TaylorNMPC(model, dt=dt, order=order, Np=Np, tau=tau, Q=_weights(c, "Q", None),
-                      R=_weights(c, "R", None), u_min=_limit(spec, "u_min"), u_max=_limit(spec, "u_max"),
-                      y_min=_limit(spec, "y_min"), y_max=_limit(spec, "y_max"),
-                      qp_method=cfg["qp"].get("method", "daqp"), relinearize=relin, theta=theta)
+    return TaylorNMPC(
+        model,
+        dt=dt,
+        order=order,
+        Np=Np,
+        tau=tau,
+        Q=_weights(c, "Q", None),
+        R=_weights(c, "R", None),
+        u_min=_limit(spec, "u_min"),
+        u_max=_limit(spec, "u_max"),
+        y_min=_limit(spec, "y_min"),
+        y_max=_limit(spec, "y_max"),
+        qp_method=cfg["qp"].get("method", "daqp"),
+        relinearize=relin,
+        theta=theta,
+    )

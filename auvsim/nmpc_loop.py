@@ -18,8 +18,14 @@ __all__ = ["simulate"]
 Disturbance = Callable[[float], tuple[np.ndarray | float | None, np.ndarray | float | None]]
 
 
-def simulate(plant, controller, r_of_t: Callable[[float], np.ndarray] | np.ndarray, duration: float,
-             dt: float, disturbance: Disturbance | None = None) -> dict[str, np.ndarray]:
+def simulate(
+    plant,
+    controller,
+    r_of_t: Callable[[float], np.ndarray] | np.ndarray,
+    duration: float,
+    dt: float,
+    disturbance: Disturbance | None = None,
+) -> dict[str, np.ndarray]:
     """Run ``controller`` on ``plant`` for ``duration`` s at a sampling interval ``dt`` s.
 
     Parameters
@@ -63,8 +69,16 @@ def simulate(plant, controller, r_of_t: Callable[[float], np.ndarray] | np.ndarr
         r = np.asarray(rfun(t), dtype=float).reshape(-1)
         mv = controller.step(Measurement(t, ym, u.copy(), plant.state), r)
         u = np.asarray(mv.u, dtype=float).reshape(-1) if mv.u is not None else u + dt * np.asarray(mv.udot)
-        for k, v in (("t", t), ("y", y), ("y_meas", ym), ("u", u), ("x", plant.state), ("r", r),
-                     ("solve_time", mv.solve_time), ("violation", mv.info.get("violation", 0.0))):
+        for k, v in (
+            ("t", t),
+            ("y", y),
+            ("y_meas", ym),
+            ("u", u),
+            ("x", plant.state),
+            ("r", r),
+            ("solve_time", mv.solve_time),
+            ("violation", mv.info.get("violation", 0.0)),
+        ):
             out[k].append(v)
         moves.append(mv)
         y = np.asarray(plant.step(u + (0.0 if du is None else np.asarray(du, dtype=float)), dt), dtype=float)

@@ -225,8 +225,10 @@ def kind_of_file(path: str | Path) -> str:
 
 
 def _describe(kind: str) -> str:
-    return KINDS.get(kind, {"empty": "an empty file", "text": "a text file", "binary": "a binary file of unknown kind"}
-                     .get(kind, kind))
+    return KINDS.get(
+        kind,
+        {"empty": "an empty file", "text": "a text file", "binary": "a binary file of unknown kind"}.get(kind, kind),
+    )
 
 
 def _first_file_component(d: Path) -> Path | None:
@@ -260,6 +262,7 @@ def _probe_dir(d: Path, what: str) -> None:
 def _refuse_os_errors(fn):
     """An OS error while inspecting an output path (a name too long, a permission, a loop of links) is an
     OutputError naming the path, never a traceback."""
+
     @functools.wraps(fn)
     def wrapper(path, *args, **kwargs):
         try:
@@ -269,6 +272,7 @@ def _refuse_os_errors(fn):
         except OSError as exc:
             shown = str(path) if len(str(path)) <= 160 else str(path)[:157] + "..."
             raise OutputError(f"cannot use the output path {shown}: {exc.strerror or exc}") from None
+
     return wrapper
 
 
@@ -342,8 +346,9 @@ def check_output(path: str | Path, kind: str | None = None, *, inputs: Iterable[
             except OSError as exc:
                 raise OutputError(f"cannot write {p}: {exc.strerror or exc}") from None
             if found not in (kind, "empty"):
-                raise OutputError(f"refusing to overwrite {p}: expected {_describe(kind)} there, "
-                                  f"found {_describe(found)}")
+                raise OutputError(
+                    f"refusing to overwrite {p}: expected {_describe(kind)} there, found {_describe(found)}"
+                )
         if not os.access(p, os.W_OK):
             raise OutputError(f"cannot write {p}: the existing file is read-only")
     _make_dir(p.parent, "the directory")
@@ -362,8 +367,10 @@ def figure_format(path: str | Path) -> str:
     suffix = Path(path).suffix.lower()
     fmt = FIGURE_FORMATS.get(suffix)
     if fmt is None:
-        raise OutputError(f"cannot write the figure {path}: unsupported suffix {suffix or '(none)'!r}; "
-                          f"use one of {', '.join(FIGURE_FORMATS)}")
+        raise OutputError(
+            f"cannot write the figure {path}: unsupported suffix {suffix or '(none)'!r}; "
+            f"use one of {', '.join(FIGURE_FORMATS)}"
+        )
     return fmt
 
 

@@ -59,8 +59,7 @@ from controllers.constraints import Limits
 from controllers.models import sampled_augmented
 from controllers.observer import Observer
 
-__all__ = ["CASES", "NC_GRID", "DiscreteMPC", "PeerCase", "format_peers", "run_peer_bench",
-           "smallest_matching_nc"]
+__all__ = ["CASES", "NC_GRID", "DiscreteMPC", "PeerCase", "format_peers", "run_peer_bench", "smallest_matching_nc"]
 
 #: the N_c values tried, smallest first
 NC_GRID = (1, 2, 3, 4, 5, 6, 8, 10, 12, 16, 20, 25, 30)
@@ -99,9 +98,15 @@ class PeerCase:
 #: the three constrained cases. The tanks run is CMPC at every 0.02 s sample with the §4.6 case-8
 #: limits: tanks_cmpc_baseline (CMPC, p = 1/15) plus tanks_impc_case8's limits, policy and QP options
 #: (``--set controller.type=cmpc`` on the IMPC file is refused: its open_loop_interval is an IMPC key)
-_TANKS_CASE8 = ("constraints.udot_min=[-0.009, -0.01]", "constraints.udot_max=[0.016, 0.02]",
-                "constraints.u_min=[0.0, 0.0]", "constraints.u_max=[0.58, 1.532]", 'constraints.policy="soft"',
-                'qp.method="daqp"', "qp.options={primal_tol = 1e-10}")
+_TANKS_CASE8 = (
+    "constraints.udot_min=[-0.009, -0.01]",
+    "constraints.udot_max=[0.016, 0.02]",
+    "constraints.u_min=[0.0, 0.0]",
+    "constraints.u_max=[0.58, 1.532]",
+    'constraints.policy="soft"',
+    'qp.method="daqp"',
+    "qp.options={primal_tol = 1e-10}",
+)
 CASES: dict[str, PeerCase] = {
     "extruder": PeerCase("extruder_cmpc_case6", (), 2.0),
     "tanks": PeerCase("tanks_cmpc_baseline", _TANKS_CASE8, 2.0),
@@ -156,9 +161,20 @@ class DiscreteMPC:
     osqp_settings : dict, optional
     """
 
-    def __init__(self, model, dt: float, observer_gain: np.ndarray, limits: Limits, Tp: float, h: float,
-                 n_c: int, Q: np.ndarray, R: np.ndarray, solver: str = "daqp",
-                 osqp_settings: dict | None = None) -> None:
+    def __init__(
+        self,
+        model,
+        dt: float,
+        observer_gain: np.ndarray,
+        limits: Limits,
+        Tp: float,
+        h: float,
+        n_c: int,
+        Q: np.ndarray,
+        R: np.ndarray,
+        solver: str = "daqp",
+        osqp_settings: dict | None = None,
+    ) -> None:
         from controllers.models import augment
 
         if solver not in ("daqp", "osqp"):
@@ -194,8 +210,15 @@ class DiscreteMPC:
         self._amp_ch = np.array([j for _k in range(Nc) for j in amp_ch], dtype=int)
         self._alo = np.where(np.isfinite(lim.u_min), lim.u_min, -_BIG)[self._amp_ch]
         self._ahi = np.where(np.isfinite(lim.u_max), lim.u_max, _BIG)[self._amp_ch]
-        self.constraints_per_step = int(Nc * (np.isfinite(lim.udot_min).sum() + np.isfinite(lim.udot_max).sum()
-                                             + np.isfinite(lim.u_min).sum() + np.isfinite(lim.u_max).sum()))
+        self.constraints_per_step = int(
+            Nc
+            * (
+                np.isfinite(lim.udot_min).sum()
+                + np.isfinite(lim.udot_max).sum()
+                + np.isfinite(lim.u_min).sum()
+                + np.isfinite(lim.u_max).sum()
+            )
+        )
         self.decision_variables = nz if solver == "daqp" else nz + Np * na
         self._udot = np.zeros(r)
         self._r_cached = None
@@ -209,7 +232,7 @@ class DiscreteMPC:
             Su = np.zeros((Np * q, nz))
             for k in range(1, Np + 1):
                 for j in range(min(k, Nc)):
-                    Su[(k - 1) * q:k * q, j * r:(j + 1) * r] = CPG[k - 1 - j]
+                    Su[(k - 1) * q : k * q, j * r : (j + 1) * r] = CPG[k - 1 - j]
             # Q̄ = I_Np ⊗ hQ applied block by block (never formed: Np = Tp/Δt is thousands at h = Δt)
             QSu = np.einsum("ij,kjl->kil", self.h * Q, Su.reshape(Np, q, nz)).reshape(Np * q, nz)
             Rb = np.kron(np.eye(Nc), w * R)
@@ -254,8 +277,17 @@ class DiscreteMPC:
         # eps 1e-5 gives the DAQP closed loop to 0.1 % of IAE; OSQP's default infeasibility tolerance
         # (1e-4) calls about 40 % of the tanks QPs "primal infeasible" (badly scaled: levels in %, rates
         # ~0.01), so detection is made strict
-        opts = {"verbose": False, "warm_starting": True, "polishing": False, "eps_abs": 1e-5, "eps_rel": 1e-5,
-                "eps_prim_inf": 1e-12, "eps_dual_inf": 1e-12, "max_iter": 20000, "check_termination": 10}
+        opts = {
+            "verbose": False,
+            "warm_starting": True,
+            "polishing": False,
+            "eps_abs": 1e-5,
+            "eps_rel": 1e-5,
+            "eps_prim_inf": 1e-12,
+            "eps_dual_inf": 1e-12,
+            "max_iter": 20000,
+            "check_termination": 10,
+        }
         opts.update(settings or {})
         self._osqp = osqp.OSQP()
         self._osqp.setup(P=sp.triu(P, format="csc"), q=self._q, A=A, l=l, u=u, **opts)
@@ -307,7 +339,7 @@ class DiscreteMPC:
                     status = f"daqp_exit_{flag}"
                     self._sense[:] = 0
                     z = np.zeros(self.nz)
-            z0 = z[:self.r]
+            z0 = z[: self.r]
         else:
             s = self._osqp
             nx = self._neq
@@ -318,8 +350,8 @@ class DiscreteMPC:
             else:
                 qvec = None
             b = self._Phi @ X
-            self._l[:self.na] = b
-            self._u[:self.na] = b
+            self._l[: self.na] = b
+            self._u[: self.na] = b
             na_amp = self._alo.size
             if na_amp:
                 self._l[-na_amp:] = alo
@@ -334,7 +366,7 @@ class DiscreteMPC:
             solved = True
             it = int(res.info.iter)
             sv = res.info.status_val
-            z0 = np.asarray(res.x[nx:nx + self.r], dtype=float)
+            z0 = np.asarray(res.x[nx : nx + self.r], dtype=float)
             if sv not in (1, 2):  # solved / solved inaccurate; else the last iterate, clipped below
                 status = f"osqp_{res.info.status}"
             if not np.all(np.isfinite(z0)):
@@ -374,8 +406,18 @@ def _import_control():
 class DoMPCController:
     """do-mpc on the continuous velocity-form model, stepped every Δt (module docstring)."""
 
-    def __init__(self, model, dt: float, observer_gain: np.ndarray, limits: Limits, Tp: float, h: float,
-                 Q: np.ndarray, R: np.ndarray, collocation_deg: int = 2) -> None:
+    def __init__(
+        self,
+        model,
+        dt: float,
+        observer_gain: np.ndarray,
+        limits: Limits,
+        Tp: float,
+        h: float,
+        Q: np.ndarray,
+        R: np.ndarray,
+        collocation_deg: int = 2,
+    ) -> None:
         import warnings
 
         with warnings.catch_warnings():  # do-mpc's optional-feature and CasADi's numpy-mode notices
@@ -471,15 +513,30 @@ class DoMPCController:
         hi = np.minimum(lim.udot_max, (lim.u_max - meas.u_prev) / self.dt)
         udot = np.minimum(np.maximum(v, lo), hi)
         self._udot = udot
-        return Move(udot=udot, xhat=X, solved=True, status="optimal" if ok else str(stats.get("return_status")),
-                    iterations=int(stats.get("iter_count", 0)), solve_time=st)
+        return Move(
+            udot=udot,
+            xhat=X,
+            solved=True,
+            status="optimal" if ok else str(stats.get("return_status")),
+            iterations=int(stats.get("iter_count", 0)),
+            solve_time=st,
+        )
 
 
 class PythonControlMPC:
     """python-control's ``create_mpc_iosystem`` on the discrete model [X; u] at step h."""
 
-    def __init__(self, model, dt: float, observer_gain: np.ndarray, limits: Limits, Tp: float, h: float,
-                 Q: np.ndarray, R: np.ndarray) -> None:
+    def __init__(
+        self,
+        model,
+        dt: float,
+        observer_gain: np.ndarray,
+        limits: Limits,
+        Tp: float,
+        h: float,
+        Q: np.ndarray,
+        R: np.ndarray,
+    ) -> None:
         import control as ct
         import control.optimal as opt
         from scipy.optimize import LinearConstraint
@@ -523,10 +580,15 @@ class PythonControlMPC:
         self._ctrl = None
         self._ref = None
         self.decision_variables = r * self.timepts.size
-        self.constraints_per_step = int(self.timepts.size * (np.isfinite(lim.udot_min).sum()
-                                                             + np.isfinite(lim.udot_max).sum()
-                                                             + np.isfinite(lim.u_min).sum()
-                                                             + np.isfinite(lim.u_max).sum()))
+        self.constraints_per_step = int(
+            self.timepts.size
+            * (
+                np.isfinite(lim.udot_min).sum()
+                + np.isfinite(lim.udot_max).sum()
+                + np.isfinite(lim.u_min).sum()
+                + np.isfinite(lim.u_max).sum()
+            )
+        )
         self._udot = np.zeros(r)
 
     def _build(self, ref: np.ndarray) -> None:
@@ -535,7 +597,7 @@ class PythonControlMPC:
         q, na, r = self.q, self.na, self.r
         # x0 of the quadratic cost: y part = ref; the other states carry no weight
         xr = np.zeros(na + r)
-        xr[na - q:na] = ref
+        xr[na - q : na] = ref
         cost = opt.quadratic_cost(self.sys, self._Qx, self._Ru, x0=xr, u0=np.zeros(r))
         self._ctrl = opt.create_mpc_iosystem(self.sys, self.timepts, cost, self._cons)
         self._ref = np.array(ref, copy=True)
@@ -598,9 +660,17 @@ def _closed_loop(cfg: dict, spec, ctrl, duration: float | None = None):
 
     sim = cfg["simulation"]
     timed = _Timed(ctrl)
-    traj = run(spec.plant, timed, duration=float(duration or sim["duration"]), dt=sim["dt"],
-               setpoint=spec.setpoint, disturbances=spec.disturbances, noise_std=sim.get("noise_std"),
-               seed=sim.get("seed", 0), limits=spec.limits)
+    traj = run(
+        spec.plant,
+        timed,
+        duration=float(duration or sim["duration"]),
+        dt=sim["dt"],
+        setpoint=spec.setpoint,
+        disturbances=spec.disturbances,
+        noise_std=sim.get("noise_std"),
+        seed=sim.get("seed", 0),
+        limits=spec.limits,
+    )
     return traj, np.asarray(timed.times)
 
 
@@ -608,7 +678,7 @@ def _iae(traj, k: int | None = None) -> list[float]:
     from auvsim.trajectory import step_metrics
 
     t = traj.t if k is None else traj.t[:k]
-    return [float(step_metrics(t, traj.y[i, :t.size], traj.r[i, :t.size])["iae"]) for i in range(traj.y.shape[0])]
+    return [float(step_metrics(t, traj.y[i, : t.size], traj.r[i, : t.size])["iae"]) for i in range(traj.y.shape[0])]
 
 
 def _max_violation(traj) -> float:
@@ -618,9 +688,18 @@ def _max_violation(traj) -> float:
 
 def _row(controller: str, n_c, times_list, traj, dv, ncons, **extra) -> dict:
     times = np.concatenate(times_list) * 1e6
-    row = {"controller": controller, "n_c": n_c, "median_us": float(np.median(times)),
-           "p99_us": float(np.percentile(times, 99)), "iae": _iae(traj), "max_violation": _max_violation(traj),
-           "skipped": None, "decision_variables": dv, "constraints_per_step": ncons, "ratio_to_cmpc": None}
+    row = {
+        "controller": controller,
+        "n_c": n_c,
+        "median_us": float(np.median(times)),
+        "p99_us": float(np.percentile(times, 99)),
+        "iae": _iae(traj),
+        "max_violation": _max_violation(traj),
+        "skipped": None,
+        "decision_variables": dv,
+        "constraints_per_step": ncons,
+        "ratio_to_cmpc": None,
+    }
     row["iae_total"] = float(sum(row["iae"]))
     qt = traj.qp_time[traj.qp_solved & (traj.qp_time > 0)] * 1e6
     row["qp_calls"] = int(qt.size)  # steps on which an optimiser ran (not the unconstrained shortcut)
@@ -632,9 +711,18 @@ def _row(controller: str, n_c, times_list, traj, dv, ncons, **extra) -> dict:
 
 
 def _skipped(controller: str, reason: str, **extra) -> dict:
-    row = {"controller": controller, "n_c": None, "median_us": None, "p99_us": None, "iae": [],
-           "max_violation": None, "skipped": reason, "decision_variables": None, "constraints_per_step": None,
-           "ratio_to_cmpc": None}
+    row = {
+        "controller": controller,
+        "n_c": None,
+        "median_us": None,
+        "p99_us": None,
+        "iae": [],
+        "max_violation": None,
+        "skipped": reason,
+        "decision_variables": None,
+        "constraints_per_step": None,
+        "ratio_to_cmpc": None,
+    }
     row.update(extra)
     return row
 
@@ -661,16 +749,23 @@ def _run_slow(make, cfg, spec, cmpc_traj, budget_s: float, duration: float | Non
     extra = {}
     if dur < full:
         extra["cmpc_iae_same_window"] = _iae(cmpc_traj, traj.n_samples)
-        extra["note"] = (f"prefix of {dur:g} s of the {full:g} s run (≈{per_step * 1e3:.0f} ms/step would need "
-                         f"{per_step * (full / dt):.0f} s); iae over that window")
+        extra["note"] = (
+            f"prefix of {dur:g} s of the {full:g} s run (≈{per_step * 1e3:.0f} ms/step would need "
+            f"{per_step * (full / dt):.0f} s); iae over that window"
+        )
     return ctrl, traj, times, extra
 
 
-
-def run_peer_bench(plant: str | None = None, repeats: int = 1, *, duration: float | None = None,
-                   nc_grid: tuple[int, ...] = NC_GRID, dt_grid: tuple[int, ...] = DT_GRID,
-                   slow_budget_s: float = 60.0,
-                   peers: tuple[str, ...] = ("discrete", "do_mpc", "python_control")) -> dict:
+def run_peer_bench(
+    plant: str | None = None,
+    repeats: int = 1,
+    *,
+    duration: float | None = None,
+    nc_grid: tuple[int, ...] = NC_GRID,
+    dt_grid: tuple[int, ...] = DT_GRID,
+    slow_budget_s: float = 60.0,
+    peers: tuple[str, ...] = ("discrete", "do_mpc", "python_control"),
+) -> dict:
     """CMPC against the discrete MPC (DAQP dense, OSQP sparse), do-mpc and python-control.
 
     Parameters
@@ -718,8 +813,19 @@ def run_peer_bench(plant: str | None = None, repeats: int = 1, *, duration: floa
             traj_c, t = _closed_loop(cfg, spec, spec.controller, duration)
             times.append(t)
         cons = spec.controller.constraints
-        rows.append(_row("cmpc", None, times, traj_c, int(d.n_eta), int(cons.m) if cons is not None else 0,
-                         N=[int(v) for v in d.laguerre.N], p=[float(v) for v in d.laguerre.p], Tp_s=Tp))
+        rows.append(
+            _row(
+                "cmpc",
+                None,
+                times,
+                traj_c,
+                int(d.n_eta),
+                int(cons.m) if cons is not None else 0,
+                N=[int(v) for v in d.laguerre.N],
+                p=[float(v) for v in d.laguerre.p],
+                Tp_s=Tp,
+            )
+        )
         ref_iae = rows[0]["iae_total"]
         if "discrete" in peers:
             sweep, iae_by, chosen = [], {}, None
@@ -729,8 +835,14 @@ def run_peer_bench(plant: str | None = None, repeats: int = 1, *, duration: floa
                     break
                 tr, t = _closed_loop(cfg, spec, ctrl, duration)
                 iae_by[nc] = float(sum(_iae(tr)))
-                sweep.append({"n_c": nc, "iae_total": iae_by[nc], "median_us": float(np.median(t) * 1e6),
-                              "max_violation": _max_violation(tr)})
+                sweep.append(
+                    {
+                        "n_c": nc,
+                        "iae_total": iae_by[nc],
+                        "median_us": float(np.median(t) * 1e6),
+                        "max_violation": _max_violation(tr),
+                    }
+                )
                 if smallest_matching_nc(iae_by, ref_iae) is not None:
                     chosen = nc
                     break
@@ -743,8 +855,14 @@ def run_peer_bench(plant: str | None = None, repeats: int = 1, *, duration: floa
                 ctrl = DiscreteMPC(model, dt, K, lim, Tp, dt, nc, Q, R, solver="daqp")
                 tr, t = _closed_loop(cfg, spec, ctrl, duration)
                 tot = float(sum(_iae(tr)))
-                sweep_dt.append({"n_c": nc, "iae_total": tot, "median_us": float(np.median(t) * 1e6),
-                                 "max_violation": _max_violation(tr)})
+                sweep_dt.append(
+                    {
+                        "n_c": nc,
+                        "iae_total": tot,
+                        "median_us": float(np.median(t) * 1e6),
+                        "max_violation": _max_violation(tr),
+                    }
+                )
                 if tot <= (1.0 + IAE_TOL) * ref_iae:
                     break
             for solver in ("daqp", "osqp"):
@@ -757,8 +875,17 @@ def run_peer_bench(plant: str | None = None, repeats: int = 1, *, duration: floa
                 if solver == "daqp":
                     extra["nc_sweep"] = sweep
                     extra["nc_sweep_h_dt"] = sweep_dt
-                rows.append(_row(f"discrete_{solver}", int(chosen), times, tr, ctrl.decision_variables,
-                                 ctrl.constraints_per_step, **extra))
+                rows.append(
+                    _row(
+                        f"discrete_{solver}",
+                        int(chosen),
+                        times,
+                        tr,
+                        ctrl.decision_variables,
+                        ctrl.constraints_per_step,
+                        **extra,
+                    )
+                )
         if "do_mpc" in peers:
             why = _import_do_mpc()
             if why:
@@ -766,10 +893,26 @@ def run_peer_bench(plant: str | None = None, repeats: int = 1, *, duration: floa
             else:
                 try:
                     ctrl, tr, t, extra = _run_slow(
-                        partial(DoMPCController, model, dt, K, lim, Tp, case.h, Q, R), cfg, spec, traj_c,
-                        slow_budget_s, duration)
-                    rows.append(_row("do_mpc", None, [t], tr, ctrl.decision_variables, ctrl.constraints_per_step,
-                                     h_s=ctrl.h, Np=ctrl.Np, **extra))
+                        partial(DoMPCController, model, dt, K, lim, Tp, case.h, Q, R),
+                        cfg,
+                        spec,
+                        traj_c,
+                        slow_budget_s,
+                        duration,
+                    )
+                    rows.append(
+                        _row(
+                            "do_mpc",
+                            None,
+                            [t],
+                            tr,
+                            ctrl.decision_variables,
+                            ctrl.constraints_per_step,
+                            h_s=ctrl.h,
+                            Np=ctrl.Np,
+                            **extra,
+                        )
+                    )
                 except Exception as exc:  # a peer that cannot run is reported, not fatal
                     rows.append(_skipped("do_mpc", f"failed: {type(exc).__name__}: {exc}"))
         if "python_control" in peers:
@@ -782,10 +925,26 @@ def run_peer_bench(plant: str | None = None, repeats: int = 1, *, duration: floa
                     # values: python-control gets at most PC_STEPS prediction steps over the same Tp
                     h_pc = max(case.h, dt * math.ceil(Tp / PC_STEPS / dt - 1e-9))
                     ctrl, tr, t, extra = _run_slow(
-                        partial(PythonControlMPC, model, dt, K, lim, Tp, h_pc, Q, R), cfg, spec, traj_c,
-                        slow_budget_s, duration)
-                    rows.append(_row("python_control", None, [t], tr, ctrl.decision_variables,
-                                     ctrl.constraints_per_step, h_s=ctrl.h, Np=ctrl.Np, **extra))
+                        partial(PythonControlMPC, model, dt, K, lim, Tp, h_pc, Q, R),
+                        cfg,
+                        spec,
+                        traj_c,
+                        slow_budget_s,
+                        duration,
+                    )
+                    rows.append(
+                        _row(
+                            "python_control",
+                            None,
+                            [t],
+                            tr,
+                            ctrl.decision_variables,
+                            ctrl.constraints_per_step,
+                            h_s=ctrl.h,
+                            Np=ctrl.Np,
+                            **extra,
+                        )
+                    )
                 except Exception as exc:
                     rows.append(_skipped("python_control", f"failed: {type(exc).__name__}: {exc}"))
         base = rows[0]["median_us"]
@@ -808,30 +967,49 @@ def format_peers(result: dict) -> str:
                 continue
             note = []
             if r.get("controller", "").startswith("discrete"):
-                note.append(f"h={r.get('h_s'):g}s Np={r.get('Np')}" + ("" if r.get("iae_matched", True)
-                                                                       else " IAE NOT matched"))
+                note.append(
+                    f"h={r.get('h_s'):g}s Np={r.get('Np')}" + ("" if r.get("iae_matched", True) else " IAE NOT matched")
+                )
             if r.get("note"):
                 note.append(r["note"])
                 if r.get("cmpc_iae_same_window"):
                     note.append("cmpc iae same window " + "/".join(f"{v:.3g}" for v in r["cmpc_iae_same_window"]))
-            lines.append([r["controller"], "-" if r["n_c"] is None else str(r["n_c"]),
-                          str(r["decision_variables"]), str(r["constraints_per_step"]), f"{r['median_us']:.1f}",
-                          f"{r['p99_us']:.1f}", f"{r['ratio_to_cmpc']:.1f}x",
-                          "/".join(f"{v:.4g}" for v in r["iae"]), f"{r['max_violation']:.2g}", "; ".join(note)])
+            lines.append(
+                [
+                    r["controller"],
+                    "-" if r["n_c"] is None else str(r["n_c"]),
+                    str(r["decision_variables"]),
+                    str(r["constraints_per_step"]),
+                    f"{r['median_us']:.1f}",
+                    f"{r['p99_us']:.1f}",
+                    f"{r['ratio_to_cmpc']:.1f}x",
+                    "/".join(f"{v:.4g}" for v in r["iae"]),
+                    f"{r['max_violation']:.2g}",
+                    "; ".join(note),
+                ]
+            )
         widths = [max(len(c), *(len(ln[i]) for ln in lines)) for i, c in enumerate(cols)]
-        txt = [f"[peers: {pl['plant']}]",
-               "  ".join(c.ljust(w) for c, w in zip(cols, widths, strict=True)).rstrip(),
-               "  ".join("-" * w for w in widths)]
+        txt = [
+            f"[peers: {pl['plant']}]",
+            "  ".join(c.ljust(w) for c, w in zip(cols, widths, strict=True)).rstrip(),
+            "  ".join("-" * w for w in widths),
+        ]
         txt += ["  ".join(v.ljust(w) for v, w in zip(ln, widths, strict=True)).rstrip() for ln in lines]
         for r in pl["rows"]:
-            for key, what in (("nc_sweep", "N_c sweep (discrete_daqp, h as above)"),
-                              ("nc_sweep_h_dt", "N_c sweep at h = dt (textbook)")):
+            for key, what in (
+                ("nc_sweep", "N_c sweep (discrete_daqp, h as above)"),
+                ("nc_sweep_h_dt", "N_c sweep at h = dt (textbook)"),
+            ):
                 if r.get(key):
-                    txt.append(f"{what}: " + ", ".join(
-                        f"{s['n_c']}: IAE {s['iae_total']:.4g}, {s['median_us']:.0f} us" for s in r[key]))
+                    txt.append(
+                        f"{what}: "
+                        + ", ".join(f"{s['n_c']}: IAE {s['iae_total']:.4g}, {s['median_us']:.0f} us" for s in r[key])
+                    )
         cm = pl["rows"][0] if pl["rows"] else {}
         if cm.get("controller") == "cmpc" and cm.get("iae_total") is not None:
-            txt.append(f"CMPC total IAE {cm['iae_total']:.4g}; QP on {cm.get('qp_calls')} of {cm.get('samples')} "
-                       f"steps, QP median {cm.get('qp_median_us', 0):.1f} us")
+            txt.append(
+                f"CMPC total IAE {cm['iae_total']:.4g}; QP on {cm.get('qp_calls')} of {cm.get('samples')} "
+                f"steps, QP median {cm.get('qp_median_us', 0):.1f} us"
+            )
         parts.append("\n".join(txt))
     return "\n\n".join(parts)

@@ -266,10 +266,17 @@ def plot_trajectory(
         ax.plot(t, traj.y[i] * f, color="tab:blue", linewidth=1.5, label=outs[i])
         ax.plot(t, traj.r[i] * f, color="black", linestyle="--", linewidth=1.0, label=f"{outs[i]} set-point")
     for i in range(r):
-        axes[1][i].plot(t, traj.u[i] * sc[1][i][0], color="tab:blue", linewidth=1.5, drawstyle="steps-post",
-                        label=ins[i])
-        axes[2][i].plot(t, traj.udot[i] * sc[2][i][0], color="tab:blue", linewidth=1.5, drawstyle="steps-post",
-                        label=f"d/dt {ins[i]}")
+        axes[1][i].plot(
+            t, traj.u[i] * sc[1][i][0], color="tab:blue", linewidth=1.5, drawstyle="steps-post", label=ins[i]
+        )
+        axes[2][i].plot(
+            t,
+            traj.udot[i] * sc[2][i][0],
+            color="tab:blue",
+            linewidth=1.5,
+            drawstyle="steps-post",
+            label=f"d/dt {ins[i]}",
+        )
     _draw_limits(axes, traj, q, r, sc)
     _label_axes(axes, traj, q, r, sc)
     _zoom(axes, [traj], tmax)
@@ -283,8 +290,14 @@ def plot_trajectory(
 
 
 def plot_sweep(
-    trajs: Sequence[Trajectory], labels: Sequence[str], path: str | Path, *, title: str | None = None,
-    stopped: Sequence[float | None] | None = None, tmax: float | None = None, dpi: float | None = None,
+    trajs: Sequence[Trajectory],
+    labels: Sequence[str],
+    path: str | Path,
+    *,
+    title: str | None = None,
+    stopped: Sequence[float | None] | None = None,
+    tmax: float | None = None,
+    dpi: float | None = None,
     degrees: bool = True,
 ) -> Path:
     """Overlay several runs on the three thesis panels with a legend of the varied value.
@@ -328,8 +341,9 @@ def plot_sweep(
     stops = [None] * len(trajs) if stopped is None else list(stopped)
     if len(stops) != len(trajs):
         raise AuvsimError(f"plot_sweep: {len(trajs)} trajectories but {len(stops)} stopped entries")
-    labels = [lab if ts is None else f"{lab} (stopped at t = {ts:.4g} s)" for lab, ts in zip(labels, stops,
-                                                                                            strict=True)]
+    labels = [
+        lab if ts is None else f"{lab} (stopped at t = {ts:.4g} s)" for lab, ts in zip(labels, stops, strict=True)
+    ]
     shapes = {(tr.y.shape[0], tr.u.shape[0]) for tr in trajs}
     if len(shapes) != 1:
         raise AuvsimError(f"plot_sweep: the runs have different channel counts (q, r): {sorted(shapes)}")
@@ -343,8 +357,7 @@ def plot_sweep(
     ref = max(trajs, key=lambda tr: tr.n_samples)
     sc = _scales(ref, q, r, degrees)
     for i in range(q):
-        axes[0][i].plot(ref.t, ref.r[i] * sc[0][i][0], color="black", linestyle="--", linewidth=1.0,
-                        label="set-point")
+        axes[0][i].plot(ref.t, ref.r[i] * sc[0][i][0], color="black", linestyle="--", linewidth=1.0, label="set-point")
     for tr, lab, c, ts in zip(trajs, labels, colors, stops, strict=True):
         st = {"linewidth": 1.4} if ts is None else {"linewidth": 1.0, "linestyle": "--"}
         for i in range(q):

@@ -27,8 +27,16 @@ import numpy as np
 from auvsim.errors import AuvsimError, PlantError, ScenarioError
 from controllers.base import Measurement, Move
 
-__all__ = ["CheckedController", "CheckedPlant", "ControllerError", "check_controller", "check_plant",
-           "load_factory", "make_python_controller", "python_plant"]
+__all__ = [
+    "CheckedController",
+    "CheckedPlant",
+    "ControllerError",
+    "check_controller",
+    "check_plant",
+    "load_factory",
+    "make_python_controller",
+    "python_plant",
+]
 
 #: what a plant object must have (the Plant protocol; ``model()`` only when a design needs it)
 PLANT_ATTRS = ("input_names", "output_names", "u0", "reset", "step", "state")
@@ -53,20 +61,23 @@ def load_factory(spec: str, key: str, source: str | None = None) -> Callable[...
     try:
         obj: Any = importlib.import_module(mod_name)
     except Exception as exc:  # ImportError, or anything the module raises when imported
-        raise ScenarioError(f"factory {spec!r}: cannot import module {mod_name!r} ({type(exc).__name__}: {exc})",
-                            source=source, key=key) from None
+        raise ScenarioError(
+            f"factory {spec!r}: cannot import module {mod_name!r} ({type(exc).__name__}: {exc})", source=source, key=key
+        ) from None
     for part in attr.split("."):
         if not hasattr(obj, part):
-            raise ScenarioError(f"factory {spec!r}: module {mod_name!r} has no attribute {attr!r}",
-                                source=source, key=key)
+            raise ScenarioError(
+                f"factory {spec!r}: module {mod_name!r} has no attribute {attr!r}", source=source, key=key
+            )
         obj = getattr(obj, part)
     if not callable(obj):
         raise ScenarioError(f"factory {spec!r} is a {type(obj).__name__}, not a callable", source=source, key=key)
     return obj
 
 
-def _call(fn: Callable[..., Any], spec: str, key: str, source: str | None, args: tuple,
-          kwargs: dict, extra: Mapping[str, Any]) -> Any:
+def _call(
+    fn: Callable[..., Any], spec: str, key: str, source: str | None, args: tuple, kwargs: dict, extra: Mapping[str, Any]
+) -> Any:
     """Call a factory with ``args``, ``kwargs`` (the scenario's options) and whichever of ``extra``
     its signature names (or all of them when it takes ``**kwargs``)."""
     try:
@@ -83,12 +94,11 @@ def _call(fn: Callable[..., Any], spec: str, key: str, source: str | None, args:
     except AuvsimError as exc:
         raise ScenarioError(f"factory {spec!r}: {type(exc).__name__}: {exc}", source=source, key=key) from None
     except Exception as exc:  # user code: any exception is a build error naming the factory
-        raise ScenarioError(f"factory {spec!r} raised {type(exc).__name__}: {exc}", source=source,
-                            key=key) from exc
+        raise ScenarioError(f"factory {spec!r} raised {type(exc).__name__}: {exc}", source=source, key=key) from exc
 
 
 def _what(obj: Any, where: str) -> str:
-    """"controller factory 'm:f' returned a int, which is" or "the controller object C is"."""
+    """ "controller factory 'm:f' returned a int, which is" or "the controller object C is"."""
     return f"{where} returned a {type(obj).__name__}, which is" if "factory" in where else f"{where} is"
 
 
@@ -98,9 +108,13 @@ def check_controller(obj: Any, where: str, key: str | None = None, source: str |
         return obj
     missing = [m for m in ("reset", "step") if not callable(getattr(obj, m, None))]
     if missing:
-        raise ScenarioError(f"{_what(obj, where)} not a controller: it has no "
-                            f"{' and no '.join(missing)} method (expected reset(y0, u0) and "
-                            f"step(meas, r) -> controllers.base.Move)", source=source, key=key)
+        raise ScenarioError(
+            f"{_what(obj, where)} not a controller: it has no "
+            f"{' and no '.join(missing)} method (expected reset(y0, u0) and "
+            f"step(meas, r) -> controllers.base.Move)",
+            source=source,
+            key=key,
+        )
     return CheckedController(obj, where)
 
 
@@ -111,22 +125,30 @@ def check_plant(obj: Any, where: str, key: str | None = None, source: str | None
     # on the class too: a ``state`` property may fail before reset()
     missing = [a for a in PLANT_ATTRS if not (hasattr(type(obj), a) or hasattr(obj, a))]
     if missing:
-        raise ScenarioError(f"{_what(obj, where)} not a plant: it lacks "
-                            f"{', '.join(missing)} (expected the auvsim.plants.base.Plant attributes: "
-                            f"{', '.join(PLANT_ATTRS)}, and model() for model-based controllers)",
-                            source=source, key=key)
+        raise ScenarioError(
+            f"{_what(obj, where)} not a plant: it lacks "
+            f"{', '.join(missing)} (expected the auvsim.plants.base.Plant attributes: "
+            f"{', '.join(PLANT_ATTRS)}, and model() for model-based controllers)",
+            source=source,
+            key=key,
+        )
     try:
         u0 = np.asarray(obj.u0, dtype=float).reshape(-1)
         r, q = len(obj.input_names), len(obj.output_names)
     except (TypeError, ValueError) as exc:
-        raise ScenarioError(f"{where}: u0, input_names and output_names must be a vector and two sequences of "
-                            f"names ({exc})", source=source, key=key) from None
+        raise ScenarioError(
+            f"{where}: u0, input_names and output_names must be a vector and two sequences of names ({exc})",
+            source=source,
+            key=key,
+        ) from None
     if u0.shape != (r,) or not np.all(np.isfinite(u0)):
-        raise ScenarioError(f"{where}: u0 must hold {r} finite values (one per input), got {u0.tolist()}",
-                            source=source, key=key)
+        raise ScenarioError(
+            f"{where}: u0 must hold {r} finite values (one per input), got {u0.tolist()}", source=source, key=key
+        )
     if q < 1 or r < 1:
-        raise ScenarioError(f"{where}: a plant needs at least one input and one output (got r = {r}, q = {q})",
-                            source=source, key=key)
+        raise ScenarioError(
+            f"{where}: a plant needs at least one input and one output (got r = {r}, q = {q})", source=source, key=key
+        )
     return CheckedPlant(obj, where)
 
 
@@ -156,31 +178,41 @@ class CheckedController:
         move = self.inner.step(meas, r)
         t = f"t = {meas.t:.4g} s"
         if not isinstance(move, Move):
-            raise ControllerError(f"{self.where}: step() at {t} returned a {type(move).__name__}; expected a "
-                                  f"controllers.base.Move (Move(udot=...) or Move(u=...), shape ({self._r},))")
+            raise ControllerError(
+                f"{self.where}: step() at {t} returned a {type(move).__name__}; expected a "
+                f"controllers.base.Move (Move(udot=...) or Move(u=...), shape ({self._r},))"
+            )
         which = "u" if move.u is not None else "udot"
         val = move.u if move.u is not None else move.udot
         if val is None:
-            raise ControllerError(f"{self.where}: step() at {t} returned a Move with neither udot nor u; "
-                                  f"expected one of them, shape ({self._r},)")
+            raise ControllerError(
+                f"{self.where}: step() at {t} returned a Move with neither udot nor u; "
+                f"expected one of them, shape ({self._r},)"
+            )
         try:
             arr = np.asarray(val, dtype=float)
         except (TypeError, ValueError):
             raise ControllerError(f"{self.where}: step() at {t}: Move.{which} is not numeric: {val!r}") from None
         if arr.shape != (self._r,):
-            raise ControllerError(f"{self.where}: step() at {t}: Move.{which} has shape {arr.shape}; expected "
-                                  f"({self._r},), one value per plant input")
+            raise ControllerError(
+                f"{self.where}: step() at {t}: Move.{which} has shape {arr.shape}; expected "
+                f"({self._r},), one value per plant input"
+            )
         if not np.all(np.isfinite(arr)):
-            raise ControllerError(f"{self.where}: step() at {t}: Move.{which} = {arr.tolist()} is not finite; "
-                                  f"nothing was applied to the plant")
+            raise ControllerError(
+                f"{self.where}: step() at {t}: Move.{which} = {arr.tolist()} is not finite; "
+                f"nothing was applied to the plant"
+            )
         out = Move(**{**move.__dict__, which: arr})
         if move.xhat is not None:
             xh = np.asarray(move.xhat, dtype=float).reshape(-1)
             if self._nx is None:
                 self._nx = xh.size
             if xh.size != self._nx:
-                raise ControllerError(f"{self.where}: step() at {t}: Move.xhat has {xh.size} entries, earlier "
-                                      f"{self._nx}; an estimate must keep its size")
+                raise ControllerError(
+                    f"{self.where}: step() at {t}: Move.xhat has {xh.size} entries, earlier "
+                    f"{self._nx}; an estimate must keep its size"
+                )
             out.xhat = xh
         if not isinstance(out.status, str):
             out.status = str(out.status)
@@ -212,8 +244,10 @@ class CheckedPlant:
             raise PlantError(f"{self.where}: {what} returned {type(y).__name__}, not a numeric vector") from None
         q = len(self.output_names)
         if arr.shape != (q,):
-            raise PlantError(f"{self.where}: {what} returned {arr.size} values; expected {q} (one per output "
-                             f"{', '.join(self.output_names)})")
+            raise PlantError(
+                f"{self.where}: {what} returned {arr.size} values; expected {q} (one per output "
+                f"{', '.join(self.output_names)})"
+            )
         return arr
 
     def reset(self) -> np.ndarray:
@@ -232,8 +266,9 @@ class CheckedPlant:
     def model(self):
         fn = getattr(self.inner, "model", None)
         if fn is None:
-            raise PlantError(f"{self.where}: the plant has no model() (a linear design model is needed by this "
-                             f"controller)")
+            raise PlantError(
+                f"{self.where}: the plant has no model() (a linear design model is needed by this controller)"
+            )
         return fn()
 
 

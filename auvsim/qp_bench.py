@@ -23,12 +23,18 @@ from controllers.qp.bench import bench_methods
 
 __all__ = ["THESIS_RATIOS", "capture_qps", "run_qp_bench"]
 
-THESIS_RATIOS = {"SISO": {"hildreth": 1.68, "active_set": 1.61, "pdip": 2.54, "shor": 10.5},
-                 "MIMO": {"hildreth": 7.16 / 4.98, "active_set": 7.05 / 4.98, "pdip": 21.75 / 4.98,
-                          "shor": 113.69 / 4.98}}
+THESIS_RATIOS = {
+    "SISO": {"hildreth": 1.68, "active_set": 1.61, "pdip": 2.54, "shor": 10.5},
+    "MIMO": {"hildreth": 7.16 / 4.98, "active_set": 7.05 / 4.98, "pdip": 21.75 / 4.98, "shor": 113.69 / 4.98},
+}
 LOOP_CASES = {"SISO": "extrudersiso_cmpc_qpcase1", "MIMO": "extruder_cmpc_qpcase1"}
-QP_SOURCES = ("extruder_cmpc_qpcase1", "extruder_cmpc_qpcase3", "copolymer_cmpc_case4a",
-              "copolymer_cmpc_case5a", "tanks_impc_case8")
+QP_SOURCES = (
+    "extruder_cmpc_qpcase1",
+    "extruder_cmpc_qpcase3",
+    "copolymer_cmpc_case4a",
+    "copolymer_cmpc_case5a",
+    "tanks_impc_case8",
+)
 
 
 def capture_qps(name: str, limit: int = 60, overrides: list[str] | None = None) -> list[QP]:
@@ -47,8 +53,15 @@ def capture_qps(name: str, limit: int = 60, overrides: list[str] | None = None) 
     ctrl._daqp = None  # the controller's DAQP hot path would bypass the capture
     ctrl.shortcut = False
     sim = cfg["simulation"]
-    run(spec.plant, ctrl, duration=sim["duration"], dt=sim["dt"], setpoint=spec.setpoint,
-        disturbances=spec.disturbances, limits=spec.limits)
+    run(
+        spec.plant,
+        ctrl,
+        duration=sim["duration"],
+        dt=sim["dt"],
+        setpoint=spec.setpoint,
+        disturbances=spec.disturbances,
+        limits=spec.limits,
+    )
     if len(captured) > limit:
         idx = np.unique(np.linspace(0, len(captured) - 1, limit).round().astype(int))
         captured = [captured[i] for i in idx]
@@ -74,9 +87,18 @@ def run_qp_bench(repeats: int = 3, methods: list[str] | None = None, qps_per_sou
         base, _ = _loop_time(name, [], repeats, unconstrained=True)
         for m in methods:
             t, met = _loop_time(name, [f"qp.method={m}", "qp.shortcut=false"], repeats)
-            loop_rows.append({"plant": kind, "method": m, "run_s": t, "unconstrained_s": base, "ratio": t / base,
-                              "thesis_ratio": THESIS_RATIOS[kind].get(m), "failures": met["qp"]["failures"],
-                              "qp_median_us": met["qp"]["median_us"]})
+            loop_rows.append(
+                {
+                    "plant": kind,
+                    "method": m,
+                    "run_s": t,
+                    "unconstrained_s": base,
+                    "ratio": t / base,
+                    "thesis_ratio": THESIS_RATIOS[kind].get(m),
+                    "failures": met["qp"]["failures"],
+                    "qp_median_us": met["qp"]["median_us"],
+                }
+            )
     qps: list[QP] = []
     sources = []
     for src in QP_SOURCES:
@@ -89,4 +111,3 @@ def run_qp_bench(repeats: int = 3, methods: list[str] | None = None, qps_per_sou
         qps.extend(got)
     per_qp = bench_methods(qps, methods, repeats=max(1, repeats)) if qps else []
     return {"closed_loop": loop_rows, "per_qp": per_qp, "sources": sources}
-

@@ -139,9 +139,7 @@ def _rr():
     try:
         import rerun as rr
     except ImportError as exc:  # pragma: no cover - rerun-sdk is a dependency
-        raise RecordingError(
-            f"recording needs rerun-sdk 0.41 (pip install 'rerun-sdk>=0.41,<0.42'): {exc}"
-        ) from None
+        raise RecordingError(f"recording needs rerun-sdk 0.41 (pip install 'rerun-sdk>=0.41,<0.42'): {exc}") from None
     return rr
 
 
@@ -180,6 +178,8 @@ def run_slug(label: str) -> str:
     """The entity-path part of a run's label (``"p=1/20"`` -> ``"p_1_20"``)."""
     s = re.sub(r"[^A-Za-z0-9_.-]+", "_", str(label)).strip("_")
     return s or "run"
+
+
 # --------------------------------------------------------------------------------------- paths
 def check_writable(path: str | Path, kind: str | None = None, *, inputs: Sequence[str | Path] = ()) -> Path:
     """Fail early when a file cannot be written at ``path``.
@@ -298,8 +298,10 @@ class _Layout:
         outs = list(names["outputs"])
         ins = list(names["inputs"])
         states = list(names.get("states", []))
-        o_slug, i_slug, s_slug = _unique([_slug(n) for n in outs]), _unique([_slug(n) for n in ins]), _unique(
-            [_slug(n) for n in states]
+        o_slug, i_slug, s_slug = (
+            _unique([_slug(n) for n in outs]),
+            _unique([_slug(n) for n in ins]),
+            _unique([_slug(n) for n in states]),
         )
         self.y = [_Ch(f"outputs/{s}/y", _bare(n), _unit(n)) for s, n in zip(o_slug, outs, strict=True)]
         self.r = [_Ch(f"outputs/{s}/r", f"{_bare(n)} set-point", _unit(n)) for s, n in zip(o_slug, outs, strict=True)]
@@ -434,9 +436,7 @@ def _blueprint(runs: Sequence[tuple[_Layout, Mapping]], *, qp: bool, remus: bool
 
     outputs = rrb.Horizontal(*row("y", lambda c: f"output {c.view_label}"), name="outputs")
     inputs = rrb.Horizontal(*row("u", lambda c: f"input {c.view_label}"), name="inputs")
-    rates = rrb.Horizontal(
-        *row("udot", lambda c: f"rate of {c.label[5:]} [{c.view_unit}]"), name="input rates"
-    )
+    rates = rrb.Horizontal(*row("udot", lambda c: f"rate of {c.label[5:]} [{c.view_unit}]"), name="input rates")
     rows, shares = [outputs, inputs, rates], [3, 3, 3]
     if qp:
         stats = [("iterations", "QP iterations"), ("solve_time_us", "QP time [µs]"), ("active", "active constraints")]
@@ -577,6 +577,8 @@ def viewer_sink() -> tuple[Any | None, str]:
     except Exception as exc:
         return None, f"could not start a Rerun viewer: {exc}"
     return rr.GrpcSink(url), f"streaming to a new Rerun viewer at 127.0.0.1:{VIEWER_PORT}"
+
+
 class LiveView:
     """``auvsim run --view``: stream a run to a local Rerun viewer sample by sample, as it computes.
 
@@ -609,17 +611,28 @@ class LiveView:
         if not self.active or self._rec is not None:
             return
         self._dir = tempfile.mkdtemp(prefix="auvsim-view-")
-        self._rec = Recorder(Path(self._dir) / "live.rrd", names=names, limits=limits, meta=meta, view=True,
-                             **self._opts)
+        self._rec = Recorder(
+            Path(self._dir) / "live.rrd", names=names, limits=limits, meta=meta, view=True, **self._opts
+        )
 
     def __call__(self, k: int, sample: Mapping) -> None:
         """Send sample ``k`` (batched)."""
         if self._rec is None:
             return
-        self._rec.log_sample(k, sample["t"], y=sample["y"], r=sample["r"], u=sample["u"], udot=sample["udot"],
-                             xhat=sample["xhat"], x=sample["x"], qp_iterations=sample["qp_iterations"],
-                             qp_time=sample["qp_time"], qp_active=sample["qp_active"],
-                             qp_solved=sample["qp_solved"])
+        self._rec.log_sample(
+            k,
+            sample["t"],
+            y=sample["y"],
+            r=sample["r"],
+            u=sample["u"],
+            udot=sample["udot"],
+            xhat=sample["xhat"],
+            x=sample["x"],
+            qp_iterations=sample["qp_iterations"],
+            qp_time=sample["qp_time"],
+            qp_active=sample["qp_active"],
+            qp_solved=sample["qp_solved"],
+        )
 
     def close(self) -> None:
         """Send what is buffered and drop the stream's scratch file."""
@@ -689,8 +702,9 @@ class _Run:
     def _style(self, c: _Ch, color, width: float) -> None:
         rr = _rr()
         for path, label in ((c.path, c.label + (f" [{c.unit}]" if c.unit else "")), (c.view_path, c.view_label)):
-            self.rec.log(self.lay.p(path), rr.SeriesLines(names=self._name(label), colors=[color], widths=width),
-                         static=True)
+            self.rec.log(
+                self.lay.p(path), rr.SeriesLines(names=self._name(label), colors=[color], widths=width), static=True
+            )
             if not c.deg:
                 break
 
@@ -741,14 +755,22 @@ class _Run:
             hx, ht, hs = FIN_HALF
             rec.log(
                 lay.p("world/vehicle/rudder"),
-                rr.Boxes3D(centers=[[-hx, 0, off], [-hx, 0, -off]], half_sizes=[[hx, ht, hs]] * 2,
-                           colors=[(80, 80, 80)], fill_mode="solid"),
+                rr.Boxes3D(
+                    centers=[[-hx, 0, off], [-hx, 0, -off]],
+                    half_sizes=[[hx, ht, hs]] * 2,
+                    colors=[(80, 80, 80)],
+                    fill_mode="solid",
+                ),
                 static=True,
             )
             rec.log(
                 lay.p("world/vehicle/sternplane"),
-                rr.Boxes3D(centers=[[-hx, off, 0], [-hx, -off, 0]], half_sizes=[[hx, hs, ht]] * 2,
-                           colors=[(80, 80, 80)], fill_mode="solid"),
+                rr.Boxes3D(
+                    centers=[[-hx, off, 0], [-hx, -off, 0]],
+                    half_sizes=[[hx, hs, ht]] * 2,
+                    colors=[(80, 80, 80)],
+                    fill_mode="solid",
+                ),
                 static=True,
             )
 
@@ -791,8 +813,12 @@ class _Run:
                 for i, v in enumerate(vals):
                     if v is not None:
                         scalars(lay.limit(name, i), np.full(len(sel), v), lim_idx)
-            for s, key in (("iterations", "qp_iterations"), ("solve_time_us", "qp_time_us"),
-                           ("active", "qp_active"), ("solved", "qp_solved")):
+            for s, key in (
+                ("iterations", "qp_iterations"),
+                ("solve_time_us", "qp_time_us"),
+                ("active", "qp_active"),
+                ("solved", "qp_solved"),
+            ):
                 scalars(_Ch(f"qp/{s}", s, None), qp[key])
             if self.remus and X.shape[0]:
                 self._send_vehicle(ks, t, index, R, U, X)
@@ -865,7 +891,8 @@ class _Run:
             lay.p("world/trail"),
             indexes=index(np.asarray(rows)),
             columns=rr.LineStrips3D.columns(
-                strips=strips, colors=np.tile([*color, 255], (len(rows), 1)).astype(np.uint8),
+                strips=strips,
+                colors=np.tile([*color, 255], (len(rows), 1)).astype(np.uint8),
                 radii=np.full(len(rows), 0.01, dtype=np.float32),
             ),
         )
@@ -885,6 +912,8 @@ def _open_stream(path: Path, tmp: Path, recording_id: str | None, bp, view: bool
         message += f"; --view falls back to the file {path}"
     rec.save(str(tmp), default_blueprint=bp)
     return rec, message
+
+
 # --------------------------------------------------------------------------------------- recorder
 class Recorder:
     """A Rerun recording written to ``path`` while (or after) a run computes.
@@ -961,9 +990,11 @@ class Recorder:
         self._closed = False
         self._buf: list[dict[str, Any]] = []
         self.view_message: str | None = None
-        specs = list(_runs) if _runs is not None else [
-            {"names": names, "limits": limits, "meta": meta, "info": info, "metrics": metrics, "label": None}
-        ]
+        specs = (
+            list(_runs)
+            if _runs is not None
+            else [{"names": names, "limits": limits, "meta": meta, "info": info, "metrics": metrics, "label": None}]
+        )
         for spec in specs:
             nm = spec["names"]
             if "outputs" not in nm or "inputs" not in nm:
@@ -996,14 +1027,27 @@ class Recorder:
             remus = any(is_remus(nm, spec.get("meta") or {}) for _, _, nm, spec in layouts)
             bp = None
             if self._bp_opts["blueprint"]:
-                bp = _blueprint([(lay, lim) for lay, lim, _, _ in layouts], qp=self._bp_opts["qp"], remus=remus,
-                                t_range=self._bp_opts["t_range"])
+                bp = _blueprint(
+                    [(lay, lim) for lay, lim, _, _ in layouts],
+                    qp=self._bp_opts["qp"],
+                    remus=remus,
+                    t_range=self._bp_opts["t_range"],
+                )
             self._rec, self.view_message = _open_stream(self.path, self._tmp, self._recording_id, bp, self._view)
             if multi and remus:
                 self._rec.log("runs", _rr().ViewCoordinates.RIGHT_HAND_Z_DOWN, static=True)
             for j, (lay, lim, nm, spec) in enumerate(layouts):
-                run = _Run(self._rec, lay, lim, spec.get("meta") or {}, nm, info=spec.get("info"),
-                           metrics=spec.get("metrics"), color=j if multi else None, path=self.path)
+                run = _Run(
+                    self._rec,
+                    lay,
+                    lim,
+                    spec.get("meta") or {},
+                    nm,
+                    info=spec.get("info"),
+                    metrics=spec.get("metrics"),
+                    color=j if multi else None,
+                    path=self.path,
+                )
                 run.log_static()
                 self._runs.append(run)
         except BaseException as exc:
@@ -1122,9 +1166,7 @@ class Recorder:
                 raise RecordingError(f"log_sample: {key} changed size between samples ({sorted(sizes)})")
             return np.stack([row[key] for row in rows], axis=1)
 
-        qp = {
-            k: np.array([row[k] for row in rows]) for k in ("qp_iterations", "qp_time_us", "qp_active", "qp_solved")
-        }
+        qp = {k: np.array([row[k] for row in rows]) for k in ("qp_iterations", "qp_time_us", "qp_active", "qp_solved")}
         w = self._runs[0]
         w.trail_every = max(1, self.flush_every // 10)
         w.send(
@@ -1254,8 +1296,7 @@ def record_trajectory(
     RecordingError
         Unwritable path, or rerun failed.
     """
-    return record_runs([traj], path, blueprint=blueprint, recording_id=recording_id,
-                       infos=[info], view=view)
+    return record_runs([traj], path, blueprint=blueprint, recording_id=recording_id, infos=[info], view=view)
 
 
 def record_runs(
@@ -1351,8 +1392,12 @@ def record_runs(
 
 
 def record_partial(
-    err_or_traj: SimulationError | Trajectory, path: str | Path, *, blueprint: bool = True,
-    info: Mapping | None = None, view: bool = False,
+    err_or_traj: SimulationError | Trajectory,
+    path: str | Path,
+    *,
+    blueprint: bool = True,
+    info: Mapping | None = None,
+    view: bool = False,
 ) -> Path:
     """Record what a run computed before it stopped.
 
@@ -1377,7 +1422,5 @@ def record_partial(
     """
     traj = _with_stop(err_or_traj)
     if not isinstance(traj, Trajectory):
-        raise RecordingError(
-            f"record_partial needs a SimulationError or a Trajectory, got {type(traj).__name__}"
-        )
+        raise RecordingError(f"record_partial needs a SimulationError or a Trajectory, got {type(traj).__name__}")
     return record_trajectory(traj, path, blueprint=blueprint, info=info, view=view)

@@ -103,8 +103,7 @@ def _input_bounds(plant, r_dim: int) -> tuple[np.ndarray, np.ndarray] | None:
         return None
     pairs = list(rng)
     if len(pairs) != r_dim:
-        raise AuvsimError(f"{getattr(plant, 'name', 'plant')}.input_range has {len(pairs)} entries for "
-                          f"{r_dim} inputs")
+        raise AuvsimError(f"{getattr(plant, 'name', 'plant')}.input_range has {len(pairs)} entries for {r_dim} inputs")
     lo, hi = np.full(r_dim, -np.inf), np.full(r_dim, np.inf)
     for i, pair in enumerate(pairs):
         if pair is None:
@@ -136,11 +135,24 @@ def partial_path(partial_dir: str | Path, meta: dict | None = None) -> Path:
     return Path(partial_dir) / f"{name}.partial.npz"
 
 
-def run(plant, controller, *, duration: float, dt: float, setpoint: Schedule,
-        disturbances: Sequence[Disturbance] = (), noise_std: np.ndarray | float | None = None, seed: int = 0,
-        limits: dict | None = None, names: dict | None = None, meta: dict | None = None,
-        progress: Callable[[int, int], None] | None = None, partial_dir: str | Path | None = None,
-        state_feedback: bool = False, on_sample: Callable[[int, dict], None] | None = None) -> Trajectory:
+def run(
+    plant,
+    controller,
+    *,
+    duration: float,
+    dt: float,
+    setpoint: Schedule,
+    disturbances: Sequence[Disturbance] = (),
+    noise_std: np.ndarray | float | None = None,
+    seed: int = 0,
+    limits: dict | None = None,
+    names: dict | None = None,
+    meta: dict | None = None,
+    progress: Callable[[int, int], None] | None = None,
+    partial_dir: str | Path | None = None,
+    state_feedback: bool = False,
+    on_sample: Callable[[int, dict], None] | None = None,
+) -> Trajectory:
     """Run the closed loop for ``duration`` seconds at sampling interval ``dt``.
 
     Parameters
@@ -191,13 +203,43 @@ def run(plant, controller, *, duration: float, dt: float, setpoint: Schedule,
 
     # every matrix of a closed loop is small: BLAS threads only add synchronisation (auvsim/__init__.py)
     with threadpool_limits(limits=blas_threads(), user_api="blas"):
-        return _run(plant, controller, duration=duration, dt=dt, setpoint=setpoint, disturbances=disturbances,
-                    noise_std=noise_std, seed=seed, limits=limits, names=names, meta=meta, progress=progress,
-                    partial_dir=partial_dir, state_feedback=state_feedback, on_sample=on_sample)
+        return _run(
+            plant,
+            controller,
+            duration=duration,
+            dt=dt,
+            setpoint=setpoint,
+            disturbances=disturbances,
+            noise_std=noise_std,
+            seed=seed,
+            limits=limits,
+            names=names,
+            meta=meta,
+            progress=progress,
+            partial_dir=partial_dir,
+            state_feedback=state_feedback,
+            on_sample=on_sample,
+        )
 
 
-def _run(plant, controller, *, duration, dt, setpoint, disturbances, noise_std, seed, limits, names, meta,
-         progress, partial_dir, state_feedback, on_sample=None) -> Trajectory:
+def _run(
+    plant,
+    controller,
+    *,
+    duration,
+    dt,
+    setpoint,
+    disturbances,
+    noise_std,
+    seed,
+    limits,
+    names,
+    meta,
+    progress,
+    partial_dir,
+    state_feedback,
+    on_sample=None,
+) -> Trajectory:
     K = round(duration / dt) + 1
     rng = np.random.default_rng(seed)
     y0 = np.asarray(plant.reset(), dtype=float)
@@ -236,13 +278,27 @@ def _run(plant, controller, *, duration, dt, setpoint, disturbances, noise_std, 
 
     def make(kk: int) -> Trajectory:
         xh = XH[:, :kk] if XH is not None else np.zeros((0, kk))
-        return Trajectory(T[:kk], Y[:, :kk], R[:, :kk], U[:, :kk], UD[:, :kk], xh, X[:, :kk], solved[:kk],
-                          iters[:kk], qtime[:kk], active[:kk], ok[:kk], status[:kk], names=dict(names or {}),
-                          limits=dict(limits or {}), meta=dict(meta or {}),
-                          u_cmd=UC[:, :kk] if inp[2] else np.zeros((0, kk)))
+        return Trajectory(
+            T[:kk],
+            Y[:, :kk],
+            R[:, :kk],
+            U[:, :kk],
+            UD[:, :kk],
+            xh,
+            X[:, :kk],
+            solved[:kk],
+            iters[:kk],
+            qtime[:kk],
+            active[:kk],
+            ok[:kk],
+            status[:kk],
+            names=dict(names or {}),
+            limits=dict(limits or {}),
+            meta=dict(meta or {}),
+            u_cmd=UC[:, :kk] if inp[2] else np.zeros((0, kk)),
+        )
 
-    def record_input(kk: int, u_cmd: np.ndarray, udot_cmd: np.ndarray, u_app: np.ndarray,
-                     before: tuple) -> None:
+    def record_input(kk: int, u_cmd: np.ndarray, udot_cmd: np.ndarray, u_app: np.ndarray, before: tuple) -> None:
         """U, UD, UC at sample kk: the applied input, its rate, the command (``before``: inp at kk − 1)."""
         same = u_app is u_cmd or bool(np.array_equal(u_app, u_cmd))
         U[:, kk] = u_app
@@ -254,9 +310,19 @@ def _run(plant, controller, *, duration, dt, setpoint, disturbances, noise_std, 
 
     def sample(kk: int) -> dict:
         """Sample kk as recorded (views into the arrays: read, do not keep)."""
-        return {"t": T[kk], "y": Y[:, kk], "r": R[:, kk], "u": U[:, kk], "udot": UD[:, kk],
-                "xhat": XH[:, kk] if XH is not None else None, "x": X[:, kk], "qp_solved": bool(solved[kk]),
-                "qp_iterations": int(iters[kk]), "qp_time": float(qtime[kk]), "qp_active": int(active[kk])}
+        return {
+            "t": T[kk],
+            "y": Y[:, kk],
+            "r": R[:, kk],
+            "u": U[:, kk],
+            "udot": UD[:, kk],
+            "xhat": XH[:, kk] if XH is not None else None,
+            "x": X[:, kk],
+            "qp_solved": bool(solved[kk]),
+            "qp_iterations": int(iters[kk]),
+            "qp_time": float(qtime[kk]),
+            "qp_active": int(active[kk]),
+        }
 
     def fail(msg: str, t: float, quantity: str, cause: BaseException | None = None) -> SimulationError:
         traj = make(k)
@@ -344,8 +410,7 @@ def _run(plant, controller, *, duration, dt, setpoint, disturbances, noise_std, 
                 i = int(np.argmax(~np.isfinite(y_true) | (np.abs(y_true) > DIVERGENCE_BOUND)))
                 name = (names or {}).get("outputs", [f"y{j + 1}" for j in range(q)])[i]
                 k += 1
-                raise fail(f"the simulation diverged at t = {t + dt:.4g} s: {name} = {y_true[i]!r}",
-                           t + dt, f"y[{i}]")
+                raise fail(f"the simulation diverged at t = {t + dt:.4g} s: {name} = {y_true[i]!r}", t + dt, f"y[{i}]")
             if on_sample is not None:
                 on_sample(k, sample(k))
             if progress is not None:
@@ -365,8 +430,9 @@ def _run(plant, controller, *, duration, dt, setpoint, disturbances, noise_std, 
     except (ArithmeticError, np.linalg.LinAlgError) as exc:
         # a numerical failure inside a controller or plant (an overflow of an extreme tuning, a singular solve):
         # the run stops like any other, with what was computed, instead of a traceback
-        raise fail(f"numerical failure ({type(exc).__name__}) at t = {T[k]:.4g} s: {exc}", T[k],
-                   type(exc).__name__, exc) from exc
+        raise fail(
+            f"numerical failure ({type(exc).__name__}) at t = {T[k]:.4g} s: {exc}", T[k], type(exc).__name__, exc
+        ) from exc
     traj = make(K)
     traj.meta["wall_time_s"] = time.perf_counter() - t_wall
     traj.meta["controller_time_s"] = ctrl_time

@@ -69,8 +69,9 @@ def validate(raw: dict, source: str | None = None) -> dict:
         raise ScenarioError(f"a scenario must be a table, got {type(raw).__name__}", source=source)
     body = {k: v for k, v in raw.items() if k not in _LOADER_KEYS}
     if "extends" in body:
-        raise ScenarioError("extends must be resolved before validation (load_scenario does it)", source=source,
-                            key="extends")
+        raise ScenarioError(
+            "extends must be resolved before validation (load_scenario does it)", source=source, key="extends"
+        )
     model = validate_model(body, source)
     cfg = model.model_dump(exclude_none=True)
     ctype = cfg["controller"]["type"]
@@ -78,8 +79,9 @@ def validate(raw: dict, source: str | None = None) -> dict:
     for section, table in (("constraints", CONSTRAINT_KEYS_READ), ("qp", QP_KEYS_READ)):
         allowed = table.get(ctype)
         if allowed is not None:
-            cfg[section] = {k: v for k, v in cfg[section].items() if k in allowed and k in
-                            getattr(model, section).model_fields_set}
+            cfg[section] = {
+                k: v for k, v in cfg[section].items() if k in allowed and k in getattr(model, section).model_fields_set
+            }
     if not cfg.get("description"):
         cfg.pop("description", None)
     for k in _LOADER_KEYS:
@@ -152,8 +154,11 @@ def _parent_path(parent: str, child: Path) -> Path:
             return cand
     close = [n for n in list_scenarios() if parent in n][:8]
     hint = f"; did you mean {', '.join(close)}?" if close else ""
-    raise ScenarioError(f"extends {parent!r}: no scenario of that name beside this file ({folder}) or among the "
-                        f"shipped ones{hint}", source=str(child), key="extends")
+    raise ScenarioError(
+        f"extends {parent!r}: no scenario of that name beside this file ({folder}) or among the shipped ones{hint}",
+        source=str(child),
+        key="extends",
+    )
 
 
 def _drop_foreign(base: dict, child: dict) -> None:
@@ -161,8 +166,10 @@ def _drop_foreign(base: dict, child: dict) -> None:
     new design (plant) accepts: the others belonged to the parent's design and nothing would read them."""
     from auvsim.schema import CONTROLLER_MODELS, PLANT_BY_NAME
 
-    for sec, tag, models, default in (("controller", "type", CONTROLLER_MODELS, "cmpc"),
-                                      ("plant", "name", PLANT_BY_NAME, None)):
+    for sec, tag, models, default in (
+        ("controller", "type", CONTROLLER_MODELS, "cmpc"),
+        ("plant", "name", PLANT_BY_NAME, None),
+    ):
         b, c = base.get(sec), child.get(sec)
         if not isinstance(b, dict) or not isinstance(c, dict) or tag not in c:
             continue
@@ -176,8 +183,11 @@ def _read(path: Path, seen: tuple[str, ...] = ()) -> dict:
     try:
         raw = tomllib.loads(path.read_bytes().decode("utf-8"))
     except UnicodeDecodeError as exc:
-        raise ScenarioError(f"not a UTF-8 text file (byte {exc.start}: {exc.object[exc.start:exc.start + 1]!r}); "
-                            "TOML files must be UTF-8", source=str(path)) from None
+        raise ScenarioError(
+            f"not a UTF-8 text file (byte {exc.start}: {exc.object[exc.start : exc.start + 1]!r}); "
+            "TOML files must be UTF-8",
+            source=str(path),
+        ) from None
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"not valid TOML: {exc}", source=str(path)) from None
     except OSError as exc:
@@ -186,8 +196,9 @@ def _read(path: Path, seen: tuple[str, ...] = ()) -> dict:
         raise ScenarioError(f"cannot read: {exc.strerror or exc}", source=str(path)) from None
     for k in _LOADER_KEYS:
         if k in raw:
-            raise ScenarioError(f"{k!r} is set by the loader (the file's stem and path), not by the file",
-                                source=str(path), key=k)
+            raise ScenarioError(
+                f"{k!r} is set by the loader (the file's stem and path), not by the file", source=str(path), key=k
+            )
     parent = raw.pop("extends", None)
     if parent is not None:
         if not isinstance(parent, str) or not parent.strip():
@@ -234,26 +245,37 @@ def apply_overrides(raw: dict, overrides: Iterable[str], source: str | None = No
         value = parse_value(text.strip())
         if len(parts) == 1:
             if key == "extends":
-                raise ScenarioError("extends cannot be overridden: it names the scenario this file starts from "
-                                    "and is resolved when the file is read; write a scenario file with "
-                                    f"extends = {format_toml(value)} instead", source=source, key="extends")
+                raise ScenarioError(
+                    "extends cannot be overridden: it names the scenario this file starts from "
+                    "and is resolved when the file is read; write a scenario file with "
+                    f"extends = {format_toml(value)} instead",
+                    source=source,
+                    key="extends",
+                )
             if key not in TOP_LEVEL:
-                raise ScenarioError(f"unknown key {key!r}; use section.key with a section of "
-                                    f"{', '.join(SCHEMA)}", source=source, key=key)
+                raise ScenarioError(
+                    f"unknown key {key!r}; use section.key with a section of {', '.join(SCHEMA)}",
+                    source=source,
+                    key=key,
+                )
             out[key] = value
             continue
         sec = parts[0]
         if sec not in SCHEMA:
             raise ScenarioError(f"unknown section {sec!r}; valid: {', '.join(SCHEMA)}", source=source, key=key)
         if parts[1] not in SCHEMA[sec]:
-            raise ScenarioError(f"unknown key {parts[1]!r} in [{sec}]; valid: {', '.join(sorted(SCHEMA[sec]))}",
-                                source=source, key=key)
+            raise ScenarioError(
+                f"unknown key {parts[1]!r} in [{sec}]; valid: {', '.join(sorted(SCHEMA[sec]))}", source=source, key=key
+            )
         other = CONFLICTS.get((sec, parts[1]))
         if other is not None and other[1] in (raw.get(other[0]) or {}) and other not in given:
-            raise ScenarioError(f"--set {key} conflicts with {'.'.join(other)}, which the scenario gives (a "
-                                f"constant set-point r and a schedule cannot both apply); set "
-                                f"{'.'.join(other)} instead, or both in a scenario file of your own",
-                                source=source, key=f"{key} / {'.'.join(other)}")
+            raise ScenarioError(
+                f"--set {key} conflicts with {'.'.join(other)}, which the scenario gives (a "
+                f"constant set-point r and a schedule cannot both apply); set "
+                f"{'.'.join(other)} instead, or both in a scenario file of your own",
+                source=source,
+                key=f"{key} / {'.'.join(other)}",
+            )
         given.add((sec, parts[1]))
         node = out.setdefault(sec, {})
         if not isinstance(node, dict):

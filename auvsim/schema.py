@@ -63,8 +63,10 @@ MAX_SAMPLES = 2_000_000
 ANGLE_UNITS = {"deg": math.pi / 180.0, "rad": 1.0}
 RATE_UNITS = {"deg/s": math.pi / 180.0, "rad/s": 1.0}
 
-_NUM = re.compile(r"^\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*(?:/\s*([-+]?(?:\d+\.?\d*|\.\d+)"
-                  r"(?:[eE][-+]?\d+)?))?\s*(?:\s([A-Za-z/]+))?\s*$")
+_NUM = re.compile(
+    r"^\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*(?:/\s*([-+]?(?:\d+\.?\d*|\.\d+)"
+    r"(?:[eE][-+]?\d+)?))?\s*(?:\s([A-Za-z/]+))?\s*$"
+)
 _INF = {"inf": math.inf, "+inf": math.inf, "-inf": -math.inf}
 
 
@@ -98,7 +100,7 @@ def _got(v: Any) -> str:
 
 def _parse_number(v: Any, *, units: dict[str, float] | None = None, allow_inf: bool = False) -> float:
     """One scalar: int, float or a fraction/unit string. Raises PydanticCustomError."""
-    unit_hint = (f", or with a unit ({', '.join(repr('15 ' + u) for u in units)})" if units else "")
+    unit_hint = f", or with a unit ({', '.join(repr('15 ' + u) for u in units)})" if units else ""
     expected = f'expected a number (or a fraction like "1/15"{unit_hint})'
     if isinstance(v, bool):
         raise _err("number", f"{expected}, got the boolean {v!r}")
@@ -136,8 +138,14 @@ def _parse_number(v: Any, *, units: dict[str, float] | None = None, allow_inf: b
     return out
 
 
-def _real(*, lo: float | None = None, hi: float | None = None, lo_strict: bool = False,
-          units: dict[str, float] | None = None, allow_inf: bool = False) -> Callable[[Any], float]:
+def _real(
+    *,
+    lo: float | None = None,
+    hi: float | None = None,
+    lo_strict: bool = False,
+    units: dict[str, float] | None = None,
+    allow_inf: bool = False,
+) -> Callable[[Any], float]:
     def check(v: Any) -> float:
         x = _parse_number(v, units=units, allow_inf=allow_inf)
         if lo is not None and (x <= lo if lo_strict else x < lo):
@@ -145,6 +153,7 @@ def _real(*, lo: float | None = None, hi: float | None = None, lo_strict: bool =
         if hi is not None and x > hi:
             raise _err("range", f"expected a finite number ≤ {hi:g}, got {_got(v)}")
         return x
+
     return check
 
 
@@ -157,11 +166,13 @@ def _int(lo: int | None = None, hi: int | None = None) -> Callable[[Any], int]:
         if hi is not None and v > hi:
             raise _err("range", f"expected an integer ≤ {hi:,}, got {_got(v)}")
         return v
+
     return check
 
 
 def _vec(item: Callable[[Any], Any], *, allow_scalar: bool = True, length: int | None = None) -> Callable[[Any], Any]:
     """A scalar (when allowed) or a non-empty list of ``item``s (of ``length`` items, when given)."""
+
     def check(v: Any) -> Any:
         if isinstance(v, list | tuple):
             if not v:
@@ -178,6 +189,7 @@ def _vec(item: Callable[[Any], Any], *, allow_scalar: bool = True, length: int |
         if not allow_scalar:
             raise _err("list", f"expected a list, got {_got(v)}")
         return item(v)
+
     return check
 
 
@@ -197,6 +209,7 @@ def _matrix(item: Callable[[Any], Any]) -> Callable[[Any], Any]:
                 raise _err("shape", f"expected rows of equal length, got lengths {[len(r) for r in out]}")
             return out
         return _vec(item)(v)
+
     return check
 
 
@@ -223,10 +236,14 @@ def _weight(*, definite: bool) -> Callable[[Any], Any]:
                 raise _err("symmetric", f"expected a symmetric matrix, got {_got(v)}")
             lam = float(np.linalg.eigvalsh(0.5 * (W + W.T)).min())
             if (lam <= WEIGHT_TOL * scale) if definite else (lam < -WEIGHT_TOL * scale):
-                raise _err("definite", f"expected a positive {'definite' if definite else 'semidefinite'} matrix "
-                                       f"(smallest eigenvalue {lam:.3g}), got {_got(v)}")
+                raise _err(
+                    "definite",
+                    f"expected a positive {'definite' if definite else 'semidefinite'} matrix "
+                    f"(smallest eigenvalue {lam:.3g}), got {_got(v)}",
+                )
             return out
         return _vec(entry)(v)
+
     return check
 
 
@@ -283,6 +300,7 @@ def _choices(*allowed: str) -> Any:
         if not isinstance(v, str) or v not in allowed:
             raise _err("choice", f"expected one of {', '.join(repr(a) for a in allowed)}, got {_got(v)}")
         return v
+
     return _T(check)
 
 
@@ -315,13 +333,15 @@ class _Options(Section):
 
     @classmethod
     def _unknown(cls, key: str, data: dict) -> str:
-        return (f"unknown option {key!r} for controller type {cls._design!r}; valid options: "
-                f"{', '.join(cls.model_fields)}")
+        return (
+            f"unknown option {key!r} for controller type {cls._design!r}; valid options: {', '.join(cls.model_fields)}"
+        )
 
 
 def _param_table(dataclass_path: str, what: str) -> Any:
     """A table of named numeric parameters (e.g. RemusParams overrides); the names are those of the
     dataclass's fields (looked up when first needed, so importing the schema stays light)."""
+
     def check(v: Any) -> dict:
         fields = _dataclass_fields(dataclass_path)
         if not isinstance(v, dict):
@@ -335,6 +355,7 @@ def _param_table(dataclass_path: str, what: str) -> Any:
             except PydanticCustomError as exc:
                 raise _err(exc.type, f"{k}: {exc.message()}") from None
         return out
+
     return _T(check)
 
 
@@ -362,6 +383,7 @@ def _outputs(allowed: tuple[str, ...]) -> Any:
         if bad:
             raise _err("choice", f"expected outputs among {', '.join(allowed)}, got {bad}")
         return names
+
     return _T(check)
 
 
@@ -379,8 +401,10 @@ class _Controller(Section):
     @classmethod
     def _unknown(cls, key: str, data: dict) -> str:
         valid = [f for f in cls.model_fields if f != "type"]
-        return (f"{key!r} is not used by controller type {data.get('type', 'cmpc')!r} (unknown key); valid keys: "
-                f"{', '.join(valid)}")
+        return (
+            f"{key!r} is not used by controller type {data.get('type', 'cmpc')!r} (unknown key); valid keys: "
+            f"{', '.join(valid)}"
+        )
 
 
 class NoOptions(_Plant):
@@ -485,8 +509,9 @@ _FACTORY = re.compile(r"^[A-Za-z_][\w]*(\.[A-Za-z_][\w]*)*:[A-Za-z_][\w]*(\.[A-Z
 def _factory_name(v: Any) -> str:
     """``"package.module:function"``: the syntax only (importing it is the build's job)."""
     if not isinstance(v, str) or not _FACTORY.match(v.strip()):
-        raise _err("factory", f'expected "package.module:function" (a module path, a colon, a callable\'s name), '
-                              f"got {_got(v)}")
+        raise _err(
+            "factory", f'expected "package.module:function" (a module path, a colon, a callable\'s name), got {_got(v)}'
+        )
     return v.strip()
 
 
@@ -504,9 +529,20 @@ class PythonPlant(_Plant):
     options: _T(_free_table) = Field(default_factory=dict)
 
 
-PLANT_MODELS: tuple[type[_Plant], ...] = (NoOptions, TanksPlant, TanksLinearPlant, SymbolicPlantOptions,
-                                         BallBeamPlant, CSTRPlant, DiveTurnNonlinearPlant, RemusLinearPlant,
-                                         RemusPlant, RemusMissionPlant, RemusDiveTurnPlant, PythonPlant)
+PLANT_MODELS: tuple[type[_Plant], ...] = (
+    NoOptions,
+    TanksPlant,
+    TanksLinearPlant,
+    SymbolicPlantOptions,
+    BallBeamPlant,
+    CSTRPlant,
+    DiveTurnNonlinearPlant,
+    RemusLinearPlant,
+    RemusPlant,
+    RemusMissionPlant,
+    RemusDiveTurnPlant,
+    PythonPlant,
+)
 
 
 def _plant_tag(v: Any) -> str | None:
@@ -535,13 +571,18 @@ def _plant_discriminator(v: Any) -> str | None:
 
 
 PlantSection = Annotated[
-    Annotated[NoOptions, Tag("extruder")] | Annotated[TanksPlant, Tag("tanks")]
-    | Annotated[TanksLinearPlant, Tag("tanks_linear")] | Annotated[SymbolicPlantOptions, Tag("mimo515")]
-    | Annotated[BallBeamPlant, Tag("ballbeam")] | Annotated[CSTRPlant, Tag("cstr")]
+    Annotated[NoOptions, Tag("extruder")]
+    | Annotated[TanksPlant, Tag("tanks")]
+    | Annotated[TanksLinearPlant, Tag("tanks_linear")]
+    | Annotated[SymbolicPlantOptions, Tag("mimo515")]
+    | Annotated[BallBeamPlant, Tag("ballbeam")]
+    | Annotated[CSTRPlant, Tag("cstr")]
     | Annotated[DiveTurnNonlinearPlant, Tag("remus_diveturn_nonlinear")]
-    | Annotated[RemusLinearPlant, Tag("remus_linear")] | Annotated[RemusPlant, Tag("remus")]
+    | Annotated[RemusLinearPlant, Tag("remus_linear")]
+    | Annotated[RemusPlant, Tag("remus")]
     | Annotated[RemusMissionPlant, Tag("remus_mission")]
-    | Annotated[RemusDiveTurnPlant, Tag("remus_vehicle_diveturn")] | Annotated[PythonPlant, Tag("python")],
+    | Annotated[RemusDiveTurnPlant, Tag("remus_vehicle_diveturn")]
+    | Annotated[PythonPlant, Tag("python")],
     Discriminator(_plant_discriminator),
 ]
 
@@ -585,10 +626,12 @@ def _theta(allowed: tuple[str, ...]) -> Any:
     def check(v: Any) -> Any:
         if isinstance(v, str) and not _NUM.match(v):
             if v not in allowed:
-                raise _err("choice", f"expected {' or '.join(repr(a) for a in allowed)} or nominal value(s), "
-                                     f"got {_got(v)}")
+                raise _err(
+                    "choice", f"expected {' or '.join(repr(a) for a in allowed)} or nominal value(s), got {_got(v)}"
+                )
             return v
         return _vec(_real())(v)
+
     return _T(check)
 
 
@@ -669,11 +712,18 @@ def _controller_tag(v: Any) -> str | None:
     return getattr(v, "type", None)
 
 
-CONTROLLER_MODELS = {"cmpc": CMPCController, "impc": IMPCController, "nmpcfl": FLController,
-                     "nmpctaylor": TaylorController, "python": PythonController}
+CONTROLLER_MODELS = {
+    "cmpc": CMPCController,
+    "impc": IMPCController,
+    "nmpcfl": FLController,
+    "nmpctaylor": TaylorController,
+    "python": PythonController,
+}
 ControllerSection = Annotated[
-    Annotated[CMPCController, Tag("cmpc")] | Annotated[IMPCController, Tag("impc")]
-    | Annotated[FLController, Tag("nmpcfl")] | Annotated[TaylorController, Tag("nmpctaylor")]
+    Annotated[CMPCController, Tag("cmpc")]
+    | Annotated[IMPCController, Tag("impc")]
+    | Annotated[FLController, Tag("nmpcfl")]
+    | Annotated[TaylorController, Tag("nmpctaylor")]
     | Annotated[PythonController, Tag("python")],
     Discriminator(_controller_tag),
 ]
@@ -730,8 +780,7 @@ def _method(v: Any) -> str:
     from controllers.qp import available_methods
 
     if not isinstance(v, str):
-        raise _err("choice", f"expected a string naming a QP method ({', '.join(available_methods())}), "
-                             f"got {_got(v)}")
+        raise _err("choice", f"expected a string naming a QP method ({', '.join(available_methods())}), got {_got(v)}")
     methods = available_methods()
     if v not in methods and v != "daqp_qpsolvers":
         from controllers.qp.backends import BACKENDS
@@ -766,8 +815,10 @@ class QPSection(Section):
         for k in self.options:
             if k not in valid:
                 raise PydanticCustomError(
-                    "unknown_option", "unknown option {key} of QP method {method}; it takes: {valid}",
-                    {"key": k, "method": method, "valid": ", ".join(sorted(valid)) or "(none)"})
+                    "unknown_option",
+                    "unknown option {key} of QP method {method}; it takes: {valid}",
+                    {"key": k, "method": method, "valid": ", ".join(sorted(valid)) or "(none)"},
+                )
         try:
             solve(QP(np.eye(1), np.ones(1), np.ones((1, 1)), np.ones(1)), method=method, **self.options)
         except (ControllersError, TypeError, ValueError) as exc:
@@ -793,8 +844,9 @@ class DisturbanceEntry(Section):
         if not self.stop > self.start:
             raise _err("order", f"stop = {self.stop:g} must be after start = {self.start:g}")
         if self.channel is not None and isinstance(self.magnitude, list) and len(self.magnitude) != 1:
-            raise _err("shape", f"with channel = {self.channel}, magnitude must be one value, "
-                                f"got {len(self.magnitude)}")
+            raise _err(
+                "shape", f"with channel = {self.channel}, magnitude must be one value, got {len(self.magnitude)}"
+            )
         return self
 
 
@@ -812,8 +864,11 @@ class Simulation(Section):
     @model_validator(mode="after")
     def _consistent(self) -> Simulation:
         if self.r is not None and self.setpoint is not None:
-            raise _err("conflict", "give r or setpoint, not both: r = [...] is a constant set-point, "
-                                   "setpoint = [{t, r}, …] a schedule (remove one)")
+            raise _err(
+                "conflict",
+                "give r or setpoint, not both: r = [...] is a constant set-point, "
+                "setpoint = [{t, r}, …] a schedule (remove one)",
+            )
         if self.r is None and self.setpoint is None:
             raise _err("missing", "give a set-point: r = [...] or setpoint = [{t = 0, r = [...]}]")
         if self.setpoint is not None:
@@ -826,8 +881,10 @@ class Simulation(Section):
             raise _err("range", f"dt = {self.dt:g} s is longer than duration = {self.duration:g} s")
         k = self.duration / self.dt
         if not k < MAX_SAMPLES:
-            raise _err("range", f"duration/dt = {k:.4g} samples; at most {MAX_SAMPLES:,} are allowed "
-                                f"(raise dt or shorten the run)")
+            raise _err(
+                "range",
+                f"duration/dt = {k:.4g} samples; at most {MAX_SAMPLES:,} are allowed (raise dt or shorten the run)",
+            )
         return self
 
 
@@ -840,7 +897,7 @@ class Output(Section):
 
 def _sweep(v: Any) -> dict:
     if not isinstance(v, dict):
-        raise _err("table", f"expected a table of KEY = [values] (e.g. \"controller.p\" = [0.1, 0.2]), got {_got(v)}")
+        raise _err("table", f'expected a table of KEY = [values] (e.g. "controller.p" = [0.1, 0.2]), got {_got(v)}')
     return dict(v)
 
 
@@ -862,10 +919,15 @@ class Scenario(Section):
         ol = getattr(self.controller, "open_loop_interval", None)
         if ol is not None and not ol / self.simulation.dt <= MAX_INTERVAL_SAMPLES:
             raise PydanticCustomError(
-                "not_read", "{msg}",
-                {"key": "open_loop_interval", "path": "controller.open_loop_interval", "msg":
-                 f"open_loop_interval / dt = {ol / self.simulation.dt:.4g} fast samples; at most "
-                 f"{MAX_INTERVAL_SAMPLES:,} are allowed (IMPC precomputes every one of them)"})
+                "not_read",
+                "{msg}",
+                {
+                    "key": "open_loop_interval",
+                    "path": "controller.open_loop_interval",
+                    "msg": f"open_loop_interval / dt = {ol / self.simulation.dt:.4g} fast samples; at most "
+                    f"{MAX_INTERVAL_SAMPLES:,} are allowed (IMPC precomputes every one of them)",
+                },
+            )
         for section, table in (("constraints", CONSTRAINT_KEYS_READ), ("qp", QP_KEYS_READ)):
             allowed = table.get(ctype)
             if allowed is None:
@@ -873,13 +935,23 @@ class Scenario(Section):
             given = getattr(self, section).model_fields_set
             extra = sorted(given - allowed)
             if extra:
-                hint = ("; the singular-β policy is controller.options.policy"
-                        if section == "constraints" and "policy" in extra and ctype == "nmpcfl" else "")
+                hint = (
+                    "; the singular-β policy is controller.options.policy"
+                    if section == "constraints" and "policy" in extra and ctype == "nmpcfl"
+                    else ""
+                )
                 raise PydanticCustomError(
-                    "not_read", "'{key}' is not used by controller type '{ctype}'; in [{section}] it takes: "
-                    "{valid}{hint}",
-                    {"key": extra[0], "path": f"{section}.{extra[0]}", "ctype": ctype, "section": section,
-                     "valid": ", ".join(sorted(allowed)), "hint": hint})
+                    "not_read",
+                    "'{key}' is not used by controller type '{ctype}'; in [{section}] it takes: {valid}{hint}",
+                    {
+                        "key": extra[0],
+                        "path": f"{section}.{extra[0]}",
+                        "ctype": ctype,
+                        "section": section,
+                        "valid": ", ".join(sorted(allowed)),
+                        "hint": hint,
+                    },
+                )
         return self
 
 
@@ -887,8 +959,12 @@ class Scenario(Section):
 def _loc(loc: tuple) -> str:
     parts: list[str] = []
     for i, p in enumerate(loc):
-        if i == 1 and loc[0] in ("plant", "controller") and isinstance(p, str) and (p in _TAGS
-                                                                                   or p in CONTROLLER_MODELS):
+        if (
+            i == 1
+            and loc[0] in ("plant", "controller")
+            and isinstance(p, str)
+            and (p in _TAGS or p in CONTROLLER_MODELS)
+        ):
             continue  # the union's tag
         if isinstance(p, int):
             parts[-1:] = [f"{parts[-1]}[{p}]"] if parts else [f"[{p}]"]
@@ -921,8 +997,9 @@ def to_scenario_error(exc: ValidationError, source: str | None) -> ScenarioError
             msg = f"expected a table, got {_got(inp)}"
         elif key == "plant":
             key = "plant.name"
-            msg = (f"unknown plant {_got(inp.get('name'))}" if "name" in inp else "missing") + \
-                f"; available: {', '.join(sorted(PLANT_BY_NAME))}"
+            msg = (
+                f"unknown plant {_got(inp.get('name'))}" if "name" in inp else "missing"
+            ) + f"; available: {', '.join(sorted(PLANT_BY_NAME))}"
         else:
             key = "controller.type"
             msg = f"expected one of {', '.join(CONTROLLER_MODELS)}, got {_got(inp.get(tag))}"
@@ -968,6 +1045,7 @@ def section_keys() -> dict[str, dict[str, str]]:
     The ``--set``/``--vary`` front ends use it to reject an unknown key early; whether a design
     reads it is checked when the whole scenario is validated.
     """
+
     def doc(model: type[BaseModel], name: str) -> str:
         return model.__name__
 
@@ -978,8 +1056,7 @@ def section_keys() -> dict[str, dict[str, str]]:
     for m in CONTROLLER_MODELS.values():
         for k in m.model_fields:
             out["controller"].setdefault(k, doc(m, k))
-    for sec, m in (("constraints", Constraints), ("qp", QPSection), ("simulation", Simulation),
-                   ("output", Output)):
+    for sec, m in (("constraints", Constraints), ("qp", QPSection), ("simulation", Simulation), ("output", Output)):
         out[sec] = {k: doc(m, k) for k in m.model_fields}
     return out
 
@@ -1002,15 +1079,19 @@ def check_key_value(key: str, value: Any, source: str | None = None) -> None:
     """
     parts = key.split(".")
     if len(parts) < 2 or parts[0] not in section_keys():
-        raise ScenarioError(f"unknown key {key!r}; use section.key with a section of "
-                            f"{', '.join(section_keys())} (e.g. controller.p)", source=source, key=key)
+        raise ScenarioError(
+            f"unknown key {key!r}; use section.key with a section of {', '.join(section_keys())} (e.g. controller.p)",
+            source=source,
+            key=key,
+        )
     sec, name = parts[0], parts[1]
     tags = {("plant", "name"): PLANT_BY_NAME, ("controller", "type"): CONTROLLER_MODELS}.get((sec, name))
     if tags is not None:
         if value not in tags:
             what = "plant" if sec == "plant" else "controller type"
-            raise ScenarioError(f"unknown {what} {value!r}; available: {', '.join(sorted(tags))}", source=source,
-                                key=key)
+            raise ScenarioError(
+                f"unknown {what} {value!r}; available: {', '.join(sorted(tags))}", source=source, key=key
+            )
         return
     last: ScenarioError | None = None
     found = False
@@ -1029,7 +1110,8 @@ def check_key_value(key: str, value: Any, source: str | None = None) -> None:
             last = to_scenario_error(exc, source)
             last = ScenarioError(str(last).removeprefix(f"{source}: " if source else ""), source=source, key=key)
     if not found:
-        raise ScenarioError(f"unknown key {name!r} in [{sec}]; valid: {', '.join(sorted(section_keys()[sec]))}",
-                            source=source, key=key)
+        raise ScenarioError(
+            f"unknown key {name!r} in [{sec}]; valid: {', '.join(sorted(section_keys()[sec]))}", source=source, key=key
+        )
     if last is not None:
         raise last

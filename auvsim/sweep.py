@@ -44,8 +44,7 @@ from auvsim.scenario import SCHEMA, TOP_LEVEL, load_scenario, parse_value
 from auvsim.schema import check_key_value
 from auvsim.trajectory import Trajectory
 
-__all__ = ["STATUSES", "format_value", "grid", "labels", "parse_vary", "run_sweep", "scenario_sweep",
-           "validate_grid"]
+__all__ = ["STATUSES", "format_value", "grid", "labels", "parse_vary", "run_sweep", "scenario_sweep", "validate_grid"]
 
 #: a sweep row's ``status``: finished, stopped early (partial run), or could not run
 STATUSES = ("ok", "stopped", "error")
@@ -88,9 +87,7 @@ def format_value(value: Any) -> str:
     if isinstance(value, dict):
         return (
             "{"
-            + ", ".join(
-                f"{k} = {json.dumps(v) if isinstance(v, str) else format_value(v)}" for k, v in value.items()
-            )
+            + ", ".join(f"{k} = {json.dumps(v) if isinstance(v, str) else format_value(v)}" for k, v in value.items())
             + "}"
         )
     return str(value)
@@ -106,15 +103,12 @@ def _check_key(key: str) -> None:
                 key=key,
             )
         raise ScenarioError(
-            f"--vary: unknown key {key!r}; use section.key with a section of "
-            f"{', '.join(SCHEMA)} (e.g. controller.p)",
+            f"--vary: unknown key {key!r}; use section.key with a section of {', '.join(SCHEMA)} (e.g. controller.p)",
             key=key,
         )
     sec, name = parts[0], parts[1]
     if sec not in SCHEMA:
-        raise ScenarioError(
-            f"--vary: unknown section {sec!r} in {key!r}; valid: {', '.join(SCHEMA)}", key=key
-        )
+        raise ScenarioError(f"--vary: unknown section {sec!r} in {key!r}; valid: {', '.join(SCHEMA)}", key=key)
     if name not in SCHEMA[sec]:
         raise ScenarioError(
             f"--vary: unknown key {name!r} in [{sec}]; valid: {', '.join(sorted(SCHEMA[sec]))}", key=key
@@ -159,9 +153,7 @@ def parse_vary(items: Iterable[str] | Mapping[str, Sequence[Any]]) -> dict[str, 
             items = [items]
         for item in items:
             if "=" not in item:
-                raise ScenarioError(
-                    f"--vary expects KEY=V1,V2,... (e.g. controller.p=1/20,1/15,1/10), got {item!r}"
-                )
+                raise ScenarioError(f"--vary expects KEY=V1,V2,... (e.g. controller.p=1/20,1/15,1/10), got {item!r}")
             key, text = item.split("=", 1)
             texts = _split_top(text.strip())
             if any(t == "" for t in texts):

@@ -17,8 +17,21 @@ from auvsim.errors import AuvsimError
 
 __all__ = ["Trajectory", "channel_unit", "split_channel", "step_metrics"]
 
-_ARRAYS = ("t", "y", "r", "u", "udot", "xhat", "x", "qp_solved", "qp_iterations", "qp_time", "qp_active",
-           "qp_ok", "u_cmd")
+_ARRAYS = (
+    "t",
+    "y",
+    "r",
+    "u",
+    "udot",
+    "xhat",
+    "x",
+    "qp_solved",
+    "qp_iterations",
+    "qp_time",
+    "qp_active",
+    "qp_ok",
+    "u_cmd",
+)
 #: arrays that files written before they existed lack (load gives the field's default)
 _OPTIONAL = ("u_cmd",)
 
@@ -60,8 +73,10 @@ def _optional(module: str):
     try:
         return importlib.import_module(module)
     except ImportError:
-        raise AuvsimError(f"{module} is not installed; it is an optional dependency of auvsim: "
-                          f'pip install "auvsim[api]" (or: pip install {module})') from None
+        raise AuvsimError(
+            f"{module} is not installed; it is an optional dependency of auvsim: "
+            f'pip install "auvsim[api]" (or: pip install {module})'
+        ) from None
 
 
 def _nan_to_none(v: float) -> float | None:
@@ -87,8 +102,7 @@ def step_metrics(t: np.ndarray, y: np.ndarray, r: np.ndarray) -> dict:
         ``overshoot`` (%), ``iae``, ``final_error``.
     """
     iae = float(np.sum(np.abs(r - y)[:-1] * np.diff(t))) if t.size > 1 else 0.0
-    out = {"rise_time": None, "settling_time": None, "overshoot": None, "iae": iae,
-           "final_error": float(r[-1] - y[-1])}
+    out = {"rise_time": None, "settling_time": None, "overshoot": None, "iae": iae, "final_error": float(r[-1] - y[-1])}
     changes = np.flatnonzero(np.abs(np.diff(r)) > 0)
     k0 = int(changes[-1] + 1) if changes.size else 0
     target = float(r[-1])
@@ -187,8 +201,9 @@ class Trajectory:
     def truncated(self, k: int) -> Trajectory:
         """The first ``k`` samples."""
         kw = {a: getattr(self, a)[..., :k] for a in _ARRAYS}
-        return Trajectory(**kw, qp_status=self.qp_status[:k], names=self.names, limits=self.limits,
-                          meta=dict(self.meta))
+        return Trajectory(
+            **kw, qp_status=self.qp_status[:k], names=self.names, limits=self.limits, meta=dict(self.meta)
+        )
 
     # ----------------------------------------------------------------- metrics
     def violations(self) -> dict:
@@ -197,9 +212,14 @@ class Trajectory:
         On what the plant received: ``u`` and ``udot`` (not the command ``u_cmd``) and the measured ``y``.
         """
         out = {}
-        for key, series, sign in (("udot_min", self.udot, -1), ("udot_max", self.udot, 1),
-                                  ("u_min", self.u, -1), ("u_max", self.u, 1),
-                                  ("y_min", self.y, -1), ("y_max", self.y, 1)):
+        for key, series, sign in (
+            ("udot_min", self.udot, -1),
+            ("udot_max", self.udot, 1),
+            ("u_min", self.u, -1),
+            ("u_max", self.u, 1),
+            ("y_min", self.y, -1),
+            ("y_max", self.y, 1),
+        ):
             lim = self.limits.get(key)
             if lim is None:
                 continue
@@ -236,8 +256,10 @@ class Trajectory:
             "singular": sum(1 for s in self.qp_status if s == "singular_beta"),
         }
         gap = np.abs(self.u_cmd - self.u) if self.u_cmd.shape[0] else np.zeros((0, self.n_samples))
-        applied = {"samples_differing": int(np.count_nonzero(np.any(gap > 0, axis=0))) if gap.size else 0,
-                   "max_difference": float(np.max(gap)) if gap.size else 0.0}
+        applied = {
+            "samples_differing": int(np.count_nonzero(np.any(gap > 0, axis=0))) if gap.size else 0,
+            "max_difference": float(np.max(gap)) if gap.size else 0.0,
+        }
         return {"outputs": outputs, "constraints": self.violations(), "qp": qp, "input_applied": applied}
 
     # -------------------------------------------------------------- save/load
@@ -263,8 +285,9 @@ class Trajectory:
         if path.suffix != ".npz":
             path = path.with_suffix(".npz")
         path.parent.mkdir(parents=True, exist_ok=True)
-        header = json.dumps({"qp_status": self.qp_status, "names": self.names, "limits": self.limits,
-                             "meta": self.meta}, default=str)
+        header = json.dumps(
+            {"qp_status": self.qp_status, "names": self.names, "limits": self.limits, "meta": self.meta}, default=str
+        )
         with atomic_file(path) as fh:
             np.savez_compressed(fh, header=np.array(header), **{a: getattr(self, a) for a in _ARRAYS})
         return path
@@ -310,8 +333,9 @@ class Trajectory:
                 cols[(sig, n)] = arr[i]
         for k in ("solved", "ok", "iterations", "active", "time"):
             cols[("qp", k)] = getattr(self, f"qp_{k}")
-        cols[("qp", "status")] = np.asarray(self.qp_status + [""] * (self.n_samples - len(self.qp_status)),
-                                            dtype=object)
+        cols[("qp", "status")] = np.asarray(
+            self.qp_status + [""] * (self.n_samples - len(self.qp_status)), dtype=object
+        )
         df = pd.DataFrame(cols, index=pd.Index(self.t, name="t"))
         df.columns = pd.MultiIndex.from_tuples(list(cols), names=["signal", "channel"])
         units = self.units()
@@ -330,8 +354,15 @@ class Trajectory:
         limits as JSON. Needs xarray (``pip install "auvsim[api]"``).
         """
         xr = _optional("xarray")
-        dims = {"y": "output", "r": "output", "u": "input", "udot": "input", "u_cmd": "input", "x": "state",
-                "xhat": "estimate"}
+        dims = {
+            "y": "output",
+            "r": "output",
+            "u": "input",
+            "udot": "input",
+            "u_cmd": "input",
+            "x": "state",
+            "xhat": "estimate",
+        }
         units = self.units()
         data, coords = {}, {"t": ("t", self.t, {"units": "s"})}
         for sig, names, arr in self._channels():
@@ -340,8 +371,10 @@ class Trajectory:
             data[sig] = (("t", d), arr.T, {"units": [units[(sig, n)] or "" for n in names]})
         for k in ("solved", "ok", "iterations", "active", "time"):
             data[f"qp_{k}"] = ("t", getattr(self, f"qp_{k}"), {"units": "s"} if k == "time" else {})
-        data["qp_status"] = ("t", np.asarray(self.qp_status, dtype=str) if self.qp_status
-                             else np.full(self.n_samples, "", dtype=str))
+        data["qp_status"] = (
+            "t",
+            np.asarray(self.qp_status, dtype=str) if self.qp_status else np.full(self.n_samples, "", dtype=str),
+        )
         attrs = {k: v for k, v in self.meta.items() if isinstance(v, str | int | float | bool)}
         attrs["limits"] = json.dumps(self.limits)
         return xr.Dataset(data, coords=coords, attrs=attrs)

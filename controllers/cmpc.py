@@ -90,8 +90,9 @@ def _weight(name: str, value: object, size: int) -> np.ndarray:
         elif w.size == size:
             w = np.diag(w)
         else:
-            raise DesignError(f"{name} must be a scalar, {size} diagonal values or a {size}×{size} matrix, "
-                              f"got {w.size} values")
+            raise DesignError(
+                f"{name} must be a scalar, {size} diagonal values or a {size}×{size} matrix, got {w.size} values"
+            )
     if w.shape != (size, size):
         raise DesignError(f"{name} must be {size}×{size}, got shape {w.shape}")
     if not np.all(np.isfinite(w)):
@@ -215,9 +216,17 @@ def _positive(name: str, value: object) -> float:
     return v
 
 
-def design(model: LinearModel, p: float | Sequence[float], N: int | Sequence[int], Tp: float,
-           Q: np.ndarray | float | None = None, R: np.ndarray | float | None = None, *,
-           alpha: float = 0.0, rbar: str = "thesis") -> CMPCDesign:
+def design(
+    model: LinearModel,
+    p: float | Sequence[float],
+    N: int | Sequence[int],
+    Tp: float,
+    Q: np.ndarray | float | None = None,
+    R: np.ndarray | float | None = None,
+    *,
+    alpha: float = 0.0,
+    rbar: str = "thesis",
+) -> CMPCDesign:
     """Design a Laguerre CMPC for ``model``.
 
     Parameters
@@ -287,7 +296,7 @@ def design(model: LinearModel, p: float | Sequence[float], N: int | Sequence[int
     omega = W[na:, na:] + Rbar
     omega = 0.5 * (omega + omega.T)
     psi = W[na:, :na].copy()
-    psi1 = psi[:, model.n:].copy()
+    psi1 = psi[:, model.n :].copy()
     if not (np.all(np.isfinite(omega)) and np.all(np.isfinite(psi))):
         raise DesignError(f"design overflowed for Tp={Tp}; use exponential weighting alpha > 0")
     return CMPCDesign(model, aug, lag, Tp, Qm, Rm, alpha, omega, psi, psi1, Rbar)
@@ -331,9 +340,17 @@ class CMPCController:
         methods, as the thesis timed them).
     """
 
-    def __init__(self, design: CMPCDesign, dt: float, observer_gain: np.ndarray, constraints=None,
-                 method: str | None = None, policy: str = "hold", qp_options: dict | None = None,
-                 shortcut: bool = True) -> None:
+    def __init__(
+        self,
+        design: CMPCDesign,
+        dt: float,
+        observer_gain: np.ndarray,
+        constraints=None,
+        method: str | None = None,
+        policy: str = "hold",
+        qp_options: dict | None = None,
+        shortcut: bool = True,
+    ) -> None:
         if policy not in POLICIES:
             raise DesignError(f"QP failure policy must be one of {POLICIES}, got {policy!r}")
         self.design = design
@@ -395,29 +412,33 @@ class CMPCController:
         d = self.design
         if self.constraints is None:
             eta = d.Hr @ r - d.Hx @ X
-            return eta, {"status": "unconstrained", "iterations": 0, "solve_time": 0.0, "active": 0,
-                         "solved": False}
+            return eta, {"status": "unconstrained", "iterations": 0, "solve_time": 0.0, "active": 0, "solved": False}
         c = self.constraints
         # η_unc, the slack γ − Mη_unc, γ and F are all linear in v = [X; r; u_prev; 1]: one product
         v = np.concatenate((X, r, u_prev, self._one))
         out = self._W @ v
         nL, m = d.n_eta, c.m
         eta = out[:nL]
-        slack = out[nL:nL + m]
-        gamma = out[nL + m:nL + 2 * m]
-        F = out[nL + 2 * m:]
+        slack = out[nL : nL + m]
+        gamma = out[nL + m : nL + 2 * m]
+        F = out[nL + 2 * m :]
         if self.shortcut and slack.min() >= 0.0:
             # the unconstrained optimum is feasible, hence the constrained one
             self._zeta = eta
             return eta, {"status": "optimal", "iterations": 0, "solve_time": 0.0, "active": 0, "solved": True}
         if self._daqp is not None:
-            fast = self._daqp_step(F, gamma, out[nL + m:])
+            fast = self._daqp_step(F, gamma, out[nL + m :])
             if fast is not None:
                 return fast
         qp = QP(self._E, F, c.M, gamma)
         res = self._solve(qp, method=self.method, warm_start=self._warm, **self.qp_options)
-        stats = {"status": str(res.status), "iterations": int(res.iterations), "solve_time": res.solve_time,
-                 "active": int(np.count_nonzero(res.lam > 0)), "solved": True}
+        stats = {
+            "status": str(res.status),
+            "iterations": int(res.iterations),
+            "solve_time": res.solve_time,
+            "active": int(np.count_nonzero(res.lam > 0)),
+            "solved": True,
+        }
         if res.status == Status.OPTIMAL and np.all(np.isfinite(res.x)):
             self._warm = res
             self._zeta = res.x
@@ -425,15 +446,18 @@ class CMPCController:
         # the QP failed
         if self.policy == "raise":
             worst = int(np.argmax(qp.M @ res.x - qp.gamma)) if qp.m else -1
-            raise QPFailure(f"QP {res.status} with method {self.method!r} "
-                            f"(most violated row {c.labels[worst] if worst >= 0 else '-'})", res)
+            raise QPFailure(
+                f"QP {res.status} with method {self.method!r} "
+                f"(most violated row {c.labels[worst] if worst >= 0 else '-'})",
+                res,
+            )
         self._warm = None
         if self.policy == "soft":
             m = c.m
             scale = float(np.max(np.diag(self._E)))
             E = np.zeros((d.n_eta + m, d.n_eta + m))
-            E[:d.n_eta, :d.n_eta] = self._E
-            E[d.n_eta:, d.n_eta:] = _SOFT_QUAD * scale * np.eye(m)
+            E[: d.n_eta, : d.n_eta] = self._E
+            E[d.n_eta :, d.n_eta :] = _SOFT_QUAD * scale * np.eye(m)
             F = np.concatenate([qp.F, np.full(m, _SOFT_LINEAR * scale)])
             M = np.block([[c.M, -np.eye(m)], [np.zeros((m, d.n_eta)), -np.eye(m)]])
             g = np.concatenate([gamma, np.zeros(m)])
@@ -442,8 +466,8 @@ class CMPCController:
             stats["solve_time"] += soft.solve_time
             if soft.status == Status.OPTIMAL and np.all(np.isfinite(soft.x)):
                 stats["status"] = f"soft({res.status})"
-                self._zeta = soft.x[:d.n_eta]
-                return soft.x[:d.n_eta], stats
+                self._zeta = soft.x[: d.n_eta]
+                return soft.x[: d.n_eta], stats
         # hold: keep playing the last feasible Laguerre trajectory (or nothing)
         stats["status"] = f"hold({res.status})"
         if self._zeta is None:
@@ -481,8 +505,13 @@ class CMPCController:
             return None
         np.not_equal(lam, 0.0, out=self._sense, casting="unsafe")  # warm start: this sample's working set
         self._zeta = x
-        return x, {"status": "optimal", "iterations": info["iterations"], "solve_time": dt,
-                   "active": int(np.count_nonzero(lam)), "solved": True}
+        return x, {
+            "status": "optimal",
+            "iterations": info["iterations"],
+            "solve_time": dt,
+            "active": int(np.count_nonzero(lam)),
+            "solved": True,
+        }
 
     def step(self, meas, r: np.ndarray):
         """One sample: observer update with y(t_i), then u̇(t_i) = Λ(0)η."""
@@ -497,5 +526,12 @@ class CMPCController:
         eta, stats = self.optimise(X, r, meas.u_prev)
         udot = self.design.laguerre.Lambda0 @ eta
         self._udot = udot
-        return Move(udot=udot, xhat=X, solved=stats["solved"], status=stats["status"],
-                    iterations=stats["iterations"], solve_time=stats["solve_time"], active=stats["active"])
+        return Move(
+            udot=udot,
+            xhat=X,
+            solved=stats["solved"],
+            status=stats["status"],
+            iterations=stats["iterations"],
+            solve_time=stats["solve_time"],
+            active=stats["active"],
+        )

@@ -20,8 +20,9 @@ from controllers.models import LinearModel, augment
 __all__ = ["riemann_design"]
 
 
-def riemann_design(model: LinearModel, p, N, Tp: float, Q=None, R=None, step: float | None = None
-                   ) -> tuple[np.ndarray, np.ndarray]:
+def riemann_design(
+    model: LinearModel, p, N, Tp: float, Q=None, R=None, step: float | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """(Ω, Ψ) by Wang's Riemann sum.
 
     Parameters

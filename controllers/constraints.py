@@ -73,9 +73,12 @@ class Limits:
     def normalized(self, r: int, q: int) -> Limits:
         """Arrays of the right sizes with ±inf for absent limits; checks lower ≤ upper."""
         out = Limits(
-            limit_vector("udot_min", self.udot_min, r, -np.inf), limit_vector("udot_max", self.udot_max, r, np.inf),
-            limit_vector("u_min", self.u_min, r, -np.inf), limit_vector("u_max", self.u_max, r, np.inf),
-            limit_vector("y_min", self.y_min, q, -np.inf), limit_vector("y_max", self.y_max, q, np.inf),
+            limit_vector("udot_min", self.udot_min, r, -np.inf),
+            limit_vector("udot_max", self.udot_max, r, np.inf),
+            limit_vector("u_min", self.u_min, r, -np.inf),
+            limit_vector("u_max", self.u_max, r, np.inf),
+            limit_vector("y_min", self.y_min, q, -np.inf),
+            limit_vector("y_max", self.y_max, q, np.inf),
         )
         for lo, hi in (("udot_min", "udot_max"), ("u_min", "u_max"), ("y_min", "y_max")):
             a, b = getattr(out, lo), getattr(out, hi)
@@ -87,8 +90,10 @@ class Limits:
 
     def any(self) -> bool:
         """True when at least one limit is finite."""
-        return any(v is not None and np.any(np.isfinite(np.asarray(v, dtype=float))) for v in
-                   (getattr(self, f) for f in _FIELDS))
+        return any(
+            v is not None and np.any(np.isfinite(np.asarray(v, dtype=float)))
+            for v in (getattr(self, f) for f in _FIELDS)
+        )
 
 
 @dataclass
@@ -136,10 +141,19 @@ def output_prediction(design, tau: float) -> tuple[np.ndarray, np.ndarray]:
     return aug.C @ E[:na, :na], aug.C @ E[:na, na:]
 
 
-def build_constraints(design, limits: Limits, dt: float, instants: Sequence[float] = (0.0,), *,
-                      shrink_rate: float = 0.0, shrink_amplitude: float = 0.0, shrink_relative: bool = False,
-                      amplitude: str = "continuous", rate_matrices: Sequence[np.ndarray] | None = None,
-                      output_instants: Sequence[float] | None = None) -> ConstraintMatrices:
+def build_constraints(
+    design,
+    limits: Limits,
+    dt: float,
+    instants: Sequence[float] = (0.0,),
+    *,
+    shrink_rate: float = 0.0,
+    shrink_amplitude: float = 0.0,
+    shrink_relative: bool = False,
+    amplitude: str = "continuous",
+    rate_matrices: Sequence[np.ndarray] | None = None,
+    output_instants: Sequence[float] | None = None,
+) -> ConstraintMatrices:
     """Assemble the constraint rows for a CMPC/IMPC design.
 
     Parameters
@@ -204,7 +218,7 @@ def build_constraints(design, limits: Limits, dt: float, instants: Sequence[floa
             P = [np.asarray(Pk, dtype=float) for Pk in rate_matrices]
             if len(P) < kmax + 1:
                 raise DesignError(f"constraints: {len(P)} rate matrices for instants up to k = {kmax}")
-        cum = np.cumsum(np.stack(P[:kmax + 1]), axis=0) * dt
+        cum = np.cumsum(np.stack(P[: kmax + 1]), axis=0) * dt
     for i, tau in enumerate(taus):
         if amplitude == "sampled":
             k = ks[i]
@@ -222,8 +236,7 @@ def build_constraints(design, limits: Limits, dt: float, instants: Sequence[floa
             if np.isfinite(lim.udot_max[j]):
                 add(R_rate[j], lim.udot_max[j] - tight(lim.udot_max[j], d1), zero_u, zero_x, "udot_max", j, tau)
             if np.isfinite(lim.udot_min[j]):
-                add(-R_rate[j], -(lim.udot_min[j] + tight(lim.udot_min[j], d1)), zero_u, zero_x, "udot_min", j,
-                    tau)
+                add(-R_rate[j], -(lim.udot_min[j] + tight(lim.udot_min[j], d1)), zero_u, zero_x, "udot_min", j, tau)
         for j in range(r):
             e = np.zeros(r)
             e[j] = 1.0

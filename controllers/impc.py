@@ -67,16 +67,19 @@ def samples_per_interval(open_loop_interval: float, dt: float) -> int:
     try:
         ol, h = float(open_loop_interval), float(dt)
     except (TypeError, ValueError):
-        raise DesignError(f"IMPC: open_loop_interval and dt must be numbers, got {open_loop_interval!r} "
-                          f"and {dt!r}") from None
+        raise DesignError(
+            f"IMPC: open_loop_interval and dt must be numbers, got {open_loop_interval!r} and {dt!r}"
+        ) from None
     if not (h > 0 and np.isfinite(h)):
         raise DesignError(f"IMPC: the sampling interval dt must be positive and finite, got {dt!r}")
     if not (ol > 0 and np.isfinite(ol)):
         raise DesignError(f"IMPC: open_loop_interval must be positive and finite, got {open_loop_interval!r}")
     n = integer_ratio(ol, h, _MULTIPLE_TOL * max(1.0, ol))
     if n is None:
-        raise DesignError(f"IMPC: open_loop_interval = {ol:g} s must be an integer multiple of the sampling "
-                          f"interval dt = {h:g} s (ratio {ol / h:.6g})")
+        raise DesignError(
+            f"IMPC: open_loop_interval = {ol:g} s must be an integer multiple of the sampling "
+            f"interval dt = {h:g} s (ratio {ol / h:.6g})"
+        )
     return n
 
 
@@ -112,14 +115,15 @@ def _predicted_steps(value: object, n_ol: int, ol: float, dt: float) -> int | No
     if value is None:
         return None
     if isinstance(value, bool) or not isinstance(value, int | np.integer | float) or int(value) != value:
-        raise DesignError(f"IMPC: predicted_steps must be an integer ≥ 0 or None (full trajectory), "
-                          f"got {value!r}")
+        raise DesignError(f"IMPC: predicted_steps must be an integer ≥ 0 or None (full trajectory), got {value!r}")
     num = int(value)
     if num < 0:
         raise DesignError(f"IMPC: predicted_steps must be ≥ 0, got {num}")
     if num > n_ol:
-        raise DesignError(f"IMPC: predicted_steps = {num} exceeds the {n_ol} fast samples per open-loop "
-                          f"interval (open_loop_interval = {ol:g} s, dt = {dt:g} s)")
+        raise DesignError(
+            f"IMPC: predicted_steps = {num} exceeds the {n_ol} fast samples per open-loop "
+            f"interval (open_loop_interval = {ol:g} s, dt = {dt:g} s)"
+        )
     return num
 
 
@@ -185,12 +189,25 @@ class IMPCController(CMPCController):
     optimisations takes effect at the next optimisation instant.
     """
 
-    def __init__(self, design: CMPCDesign, dt: float, observer_gain: np.ndarray, *,
-                 open_loop_interval: float, predicted_steps: int | None = None, limits: Limits | None = None,
-                 instants: Sequence[float] | None = None, method: str | None = None, policy: str = "hold",
-                 qp_options: dict | None = None, shortcut: bool = True, shrink_rate: float = 0.0,
-                 shrink_amplitude: float = 0.0, shrink_relative: bool = False,
-                 output_instants: Sequence[float] | None = None) -> None:
+    def __init__(
+        self,
+        design: CMPCDesign,
+        dt: float,
+        observer_gain: np.ndarray,
+        *,
+        open_loop_interval: float,
+        predicted_steps: int | None = None,
+        limits: Limits | None = None,
+        instants: Sequence[float] | None = None,
+        method: str | None = None,
+        policy: str = "hold",
+        qp_options: dict | None = None,
+        shortcut: bool = True,
+        shrink_rate: float = 0.0,
+        shrink_amplitude: float = 0.0,
+        shrink_relative: bool = False,
+        output_instants: Sequence[float] | None = None,
+    ) -> None:
         n_ol = samples_per_interval(open_loop_interval, dt)
         self.open_loop_interval = float(open_loop_interval)
         self.samples_per_interval = n_ol
@@ -199,8 +216,7 @@ class IMPCController(CMPCController):
         self.play = play_matrices(lag, float(dt), n_ol, self.predicted_steps)
         cm: ConstraintMatrices | None = None
         if limits is not None and not isinstance(limits, Limits):
-            raise DesignError(f"IMPC: limits must be a controllers.constraints.Limits, "
-                              f"got {type(limits).__name__}")
+            raise DesignError(f"IMPC: limits must be a controllers.constraints.Limits, got {type(limits).__name__}")
         if limits is not None and limits.any():
             if instants is None:
                 taus = [k * float(dt) for k in range(n_ol)]
@@ -208,15 +224,26 @@ class IMPCController(CMPCController):
                 taus = [float(t) for t in np.atleast_1d(np.asarray(instants, dtype=float))]
                 bad = [t for t in taus if not (-1e-12 <= t < self.open_loop_interval - 0.5 * float(dt))]
                 if not taus or bad:
-                    raise DesignError(f"IMPC: constraint instants must lie in the open-loop interval "
-                                      f"[0, {self.open_loop_interval:g}) s (as offsets from the optimisation "
-                                      f"instant), got {taus}")
-            cm = build_constraints(design, limits, float(dt), taus, amplitude="sampled",
-                                   rate_matrices=list(self.play), shrink_rate=shrink_rate,
-                                   shrink_amplitude=shrink_amplitude, shrink_relative=shrink_relative,
-                                   output_instants=output_instants)
-        super().__init__(design, dt, observer_gain, cm, method=method, policy=policy, qp_options=qp_options,
-                         shortcut=shortcut)
+                    raise DesignError(
+                        f"IMPC: constraint instants must lie in the open-loop interval "
+                        f"[0, {self.open_loop_interval:g}) s (as offsets from the optimisation "
+                        f"instant), got {taus}"
+                    )
+            cm = build_constraints(
+                design,
+                limits,
+                float(dt),
+                taus,
+                amplitude="sampled",
+                rate_matrices=list(self.play),
+                shrink_rate=shrink_rate,
+                shrink_amplitude=shrink_amplitude,
+                shrink_relative=shrink_relative,
+                output_instants=output_instants,
+            )
+        super().__init__(
+            design, dt, observer_gain, cm, method=method, policy=policy, qp_options=qp_options, shortcut=shortcut
+        )
         self._T_ol = lag.transition(self.open_loop_interval)
         self._k = 0
         self._eta = np.zeros(lag.size)
@@ -256,8 +283,13 @@ class IMPCController(CMPCController):
             eta, stats = self.optimise(X_, r_, np.asarray(meas.u_prev, dtype=float).reshape(-1))
             self._eta = np.asarray(eta, dtype=float)
             status = "optimal" if stats["status"] == "unconstrained" else stats["status"]
-            move = dict(solved=True, status=status, iterations=stats["iterations"],
-                        solve_time=stats["solve_time"], active=stats["active"])
+            move = dict(
+                solved=True,
+                status=status,
+                iterations=stats["iterations"],
+                solve_time=stats["solve_time"],
+                active=stats["active"],
+            )
         else:
             move = dict(solved=False, status="open_loop", iterations=0, solve_time=0.0, active=0)
         udot = self.play[k] @ self._eta

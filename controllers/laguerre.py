@@ -57,8 +57,11 @@ def laguerre_integral(p: float, N: int, tau: float | np.ndarray) -> np.ndarray:
     """∫₀^τ L(γ) dγ = A_p⁻¹ (e^{A_p τ} − I) L(0); shape (N, len(tau)), (N,) for scalar τ."""
     Ap, L0 = a_p(p, N), l0(p, N)
     taus = np.atleast_1d(np.asarray(tau, dtype=float))
-    out = np.column_stack([np.linalg.solve(Ap, (sla.expm(Ap * tk) - np.eye(N)) @ L0) for tk in taus]) \
-        if taus.size else np.zeros((N, 0))
+    out = (
+        np.column_stack([np.linalg.solve(Ap, (sla.expm(Ap * tk) - np.eye(N)) @ L0) for tk in taus])
+        if taus.size
+        else np.zeros((N, 0))
+    )
     return out[:, 0] if np.ndim(tau) == 0 else out
 
 
@@ -104,7 +107,7 @@ class Laguerre:
         self.Ap_bar = sla.block_diag(*[a_p(pi, Ni) for pi, Ni in zip(self.p, self.N, strict=True)])
         self.Lambda0 = np.zeros((r, self.size))
         for i in range(r):
-            self.Lambda0[i, self.offsets[i]:self.offsets[i + 1]] = l0(self.p[i], self.N[i])
+            self.Lambda0[i, self.offsets[i] : self.offsets[i + 1]] = l0(self.p[i], self.N[i])
 
     def block(self, i: int) -> slice:
         """The slice of η that belongs to input ``i``."""

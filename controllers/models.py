@@ -177,7 +177,7 @@ def _poly(name: str, p: Sequence[float]) -> np.ndarray:
     if a.ndim != 1 or a.size == 0 or not np.all(np.isfinite(a)):
         raise ModelError(f"{name}: polynomial coefficients must be a non-empty list of finite numbers, got {p!r}")
     nz = np.flatnonzero(a)
-    return a[nz[0]:] if nz.size else np.zeros(1)
+    return a[nz[0] :] if nz.size else np.zeros(1)
 
 
 def element_response(element: Element, s: np.ndarray) -> np.ndarray:

@@ -108,8 +108,9 @@ def _noise_weights(model: LinearModel, process_noise, measurement_noise) -> tupl
     return W, V
 
 
-def kalman_gain(model: LinearModel, process_noise: np.ndarray | float = 1.0,
-                measurement_noise: np.ndarray | float = 1.0) -> np.ndarray:
+def kalman_gain(
+    model: LinearModel, process_noise: np.ndarray | float = 1.0, measurement_noise: np.ndarray | float = 1.0
+) -> np.ndarray:
     """Steady-state Kalman gain K = P Cᵀ V⁻¹ from the continuous ARE.
 
     Parameters
@@ -133,14 +134,16 @@ def _sampled(model: LinearModel, dt: float, plant_model: LinearModel | None):
         from controllers.models import sampled_augmented
 
         if plant_model.n + plant_model.q != model.n:
-            raise ObserverError(f"plant model has n + q = {plant_model.n + plant_model.q}, the observed model "
-                                f"{model.n} states")
+            raise ObserverError(
+                f"plant model has n + q = {plant_model.n + plant_model.q}, the observed model {model.n} states"
+            )
         return sampled_augmented(plant_model, dt)
     return model.discretize(dt)
 
 
-def discrete_gain(model: LinearModel, dt: float, poles: Sequence[float],
-                  plant_model: LinearModel | None = None) -> np.ndarray:
+def discrete_gain(
+    model: LinearModel, dt: float, poles: Sequence[float], plant_model: LinearModel | None = None
+) -> np.ndarray:
     """Current-estimator gain L (n × q) whose error dynamics (I − LC)Φ have the eigenvalues e^{λΔt}.
 
     This is the exact sampled counterpart of a continuous observer with poles λ: the
@@ -171,9 +174,13 @@ def discrete_gain(model: LinearModel, dt: float, poles: Sequence[float],
     return L
 
 
-def discrete_kalman_gain(model: LinearModel, dt: float, process_noise: np.ndarray | float = 1.0,
-                         measurement_noise: np.ndarray | float = 1.0,
-                         plant_model: LinearModel | None = None) -> np.ndarray:
+def discrete_kalman_gain(
+    model: LinearModel,
+    dt: float,
+    process_noise: np.ndarray | float = 1.0,
+    measurement_noise: np.ndarray | float = 1.0,
+    plant_model: LinearModel | None = None,
+) -> np.ndarray:
     """Steady-state current-estimator Kalman gain for the sampled model.
 
     The continuous intensities W (state) and V (measurement) are sampled exactly:
@@ -227,8 +234,7 @@ class Observer:
         would assume u ramps over the interval).
     """
 
-    def __init__(self, model: LinearModel, L: np.ndarray, dt: float,
-                 plant_model: LinearModel | None = None) -> None:
+    def __init__(self, model: LinearModel, L: np.ndarray, dt: float, plant_model: LinearModel | None = None) -> None:
         L = np.asarray(L, dtype=float)
         if L.shape != (model.n, model.q):
             raise ObserverError(f"observer gain must be {model.n}×{model.q}, got {L.shape}")
@@ -258,7 +264,7 @@ class Observer:
     def reset_at_rest(self, y0: np.ndarray) -> None:
         """Start an augmented-model estimate at rest at the measured output: X̂ = [0; y0] (y0 shape (q,))."""
         x0 = np.zeros(self.model.n)
-        x0[self.model.n - self.model.q:] = np.asarray(y0, dtype=float).reshape(-1)
+        x0[self.model.n - self.model.q :] = np.asarray(y0, dtype=float).reshape(-1)
         self.xhat = x0
 
     def update(self, udot_prev: np.ndarray, y: np.ndarray) -> np.ndarray:

@@ -63,8 +63,9 @@ def random_qp(rng: np.random.Generator, n: int, m: int, active: bool) -> BankQP:
         gamma[0] = g0
     else:
         gamma = M @ x_unc + rng.uniform(0.1, 2.0, m)
-    return BankQP(QP(E, F, M, gamma), "random_active" if active else "random_inactive",
-                  x_star=None if active else x_unc)
+    return BankQP(
+        QP(E, F, M, gamma), "random_active" if active else "random_inactive", x_star=None if active else x_unc
+    )
 
 
 def kkt_built(rng: np.random.Generator, n: int, m_active: int, m_weak: int, m_inactive: int) -> BankQP:
@@ -77,7 +78,7 @@ def kkt_built(rng: np.random.Generator, n: int, m_active: int, m_weak: int, m_in
     lam = np.zeros(m)
     lam[:m_active] = rng.uniform(0.2, 3.0, m_active)
     gamma = M @ x_star
-    gamma[m_active + m_weak:] += rng.uniform(0.2, 2.0, m_inactive)
+    gamma[m_active + m_weak :] += rng.uniform(0.2, 2.0, m_inactive)
     F = -(E @ x_star) - M.T @ lam
     perm = rng.permutation(m)
     kind = "degenerate" if m_active + m_weak > n else "kkt_built"

@@ -44,8 +44,19 @@ def _without_timing(m: dict) -> dict:
 
 
 def test_public_names() -> None:
-    for name in ("load_scenario", "run", "list_scenarios", "load_trajectory", "Trajectory", "LinearPlant",
-                 "Scenario", "Controller", "Move", "Measurement", "Plant"):
+    for name in (
+        "load_scenario",
+        "run",
+        "list_scenarios",
+        "load_trajectory",
+        "Trajectory",
+        "LinearPlant",
+        "Scenario",
+        "Controller",
+        "Move",
+        "Measurement",
+        "Plant",
+    ):
         assert name in auvsim.__all__ and getattr(auvsim, name) is not None
     assert set(controllers.__all__) >= {"Controller", "Measurement", "Move"}
     assert "extruder_python_pid" in auvsim.list_scenarios()
@@ -81,8 +92,7 @@ def test_load_scenario_is_typed_and_frozen() -> None:
 
 
 def test_pandas_and_xarray_round_trip_the_saved_npz(tmp_path: Path) -> None:
-    traj = auvsim.run(auvsim.load_scenario("remus_linear_impc_case2", ["simulation.duration=1.0"]),
-                      out=tmp_path)
+    traj = auvsim.run(auvsim.load_scenario("remus_linear_impc_case2", ["simulation.duration=1.0"]), out=tmp_path)
     path = tmp_path / "remus_linear_impc_case2.npz"
     back = auvsim.load_trajectory(path)
     for t in (traj, back):
@@ -105,7 +115,7 @@ def test_pandas_and_xarray_round_trip_the_saved_npz(tmp_path: Path) -> None:
     df = back.to_pandas()
     units = df.attrs["units"]
     ch = traj.names["outputs"][0]
-    assert units[("y", ch)] == ch[ch.rindex("[") + 1:-1]
+    assert units[("y", ch)] == ch[ch.rindex("[") + 1 : -1]
     assert traj.to_pandas().equals(df)
     assert traj.to_xarray()["y"].attrs["units"] == back.to_xarray()["y"].attrs["units"]
 
@@ -113,7 +123,7 @@ def test_pandas_and_xarray_round_trip_the_saved_npz(tmp_path: Path) -> None:
 def test_missing_optional_dependency_names_the_extra(monkeypatch) -> None:
     traj = auvsim.run(auvsim.load_scenario("extrudersiso_cmpc_qpcase1", ["simulation.duration=0.5"]))
     monkeypatch.setitem(sys.modules, "xarray", None)
-    with pytest.raises(auvsim.AuvsimError, match=r'auvsim\[api\]'):
+    with pytest.raises(auvsim.AuvsimError, match=r"auvsim\[api\]"):
         traj.to_xarray()
 
 
@@ -144,12 +154,15 @@ class _Hold:
         return Move(udot=np.zeros_like(self.u0))
 
 
-@pytest.mark.parametrize(("bad", "match"), [
-    (Move(udot=np.zeros(3)), r"shape \(3,\); expected \(2,\)"),
-    (np.zeros(2), r"returned a ndarray; expected a controllers.base.Move"),
-    (Move(), r"neither udot nor u"),
-    (Move(u=np.array([np.nan, 0.0])), r"not finite; nothing was applied"),
-])
+@pytest.mark.parametrize(
+    ("bad", "match"),
+    [
+        (Move(udot=np.zeros(3)), r"shape \(3,\); expected \(2,\)"),
+        (np.zeros(2), r"returned a ndarray; expected a controllers.base.Move"),
+        (Move(), r"neither udot nor u"),
+        (Move(u=np.array([np.nan, 0.0])), r"not finite; nothing was applied"),
+    ],
+)
 def test_bad_moves_stop_the_run_with_the_package_error(bad, match) -> None:
     sc = auvsim.load_scenario("extruder_cmpc_case2", ["simulation.duration=2.0"])
     for at in (0, 5):
@@ -178,9 +191,12 @@ def _scenario_file(tmp_path: Path, raw: dict, name: str = "mine") -> Path:
     return p
 
 
-def test_user_controller_from_a_temporary_module_runs_through_the_cli(tmp_path: Path, monkeypatch,
-                                                                       capsys) -> None:
-    _module(tmp_path, monkeypatch, "my_ctrl", """
+def test_user_controller_from_a_temporary_module_runs_through_the_cli(tmp_path: Path, monkeypatch, capsys) -> None:
+    _module(
+        tmp_path,
+        monkeypatch,
+        "my_ctrl",
+        """
         import numpy as np
         from controllers.base import Move
 
@@ -194,10 +210,13 @@ def test_user_controller_from_a_temporary_module_runs_through_the_cli(tmp_path: 
 
         def make(model, *, k=1.0):
             return Gain(k, model.r)
-        """)
-    raw = {"plant": {"name": "extruder_siso"},
-           "controller": {"type": "python", "factory": "my_ctrl:make", "options": {"k": 0.5}},
-           "simulation": {"duration": 5.0, "dt": 0.1, "r": 1.0}}
+        """,
+    )
+    raw = {
+        "plant": {"name": "extruder_siso"},
+        "controller": {"type": "python", "factory": "my_ctrl:make", "options": {"k": 0.5}},
+        "simulation": {"duration": 5.0, "dt": 0.1, "r": 1.0},
+    }
     path = _scenario_file(tmp_path, raw)
     monkeypatch.chdir(tmp_path)
     assert main(["run", str(path), "--json", "--out", "o", "--plot", "o/f.png"]) == 0
@@ -211,15 +230,22 @@ def test_user_controller_from_a_temporary_module_runs_through_the_cli(tmp_path: 
 
 
 def test_plant_factory_from_a_temporary_module_runs_through_the_cli(tmp_path: Path, monkeypatch, capsys) -> None:
-    _module(tmp_path, monkeypatch, "my_plant", """
+    _module(
+        tmp_path,
+        monkeypatch,
+        "my_plant",
+        """
         from auvsim.examples.ode import Pendulum
 
         def make(**kw):
             return Pendulum(**kw)
-        """)
-    raw = {"plant": {"name": "python", "factory": "my_plant:make", "options": {"damping": 0.5}},
-           "controller": {"type": "cmpc", "p": 2.0, "N": 3, "Tp": 5.0, "R": 0.01},
-           "simulation": {"duration": 3.0, "dt": 0.05, "r": 0.5}}
+        """,
+    )
+    raw = {
+        "plant": {"name": "python", "factory": "my_plant:make", "options": {"damping": 0.5}},
+        "controller": {"type": "cmpc", "p": 2.0, "N": 3, "Tp": 5.0, "R": 0.01},
+        "simulation": {"duration": 3.0, "dt": 0.05, "r": 0.5},
+    }
     path = _scenario_file(tmp_path, raw)
     assert main(["run", str(path), "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
@@ -232,22 +258,33 @@ def test_plant_factory_from_a_temporary_module_runs_through_the_cli(tmp_path: Pa
     assert traj.metrics()["outputs"] == out["outputs"]
 
 
-@pytest.mark.parametrize(("section", "factory", "body", "match"), [
-    ("controller", "no_such_module_xyz:make", None, r"cannot import module 'no_such_module_xyz'"),
-    ("controller", "bad_f1:missing", "def make(model):\n    return None\n", r"has no attribute 'missing'"),
-    ("controller", "bad_f2:make", "def make(model):\n    return 3\n", r"returned a int, which is not a controller"),
-    ("controller", "bad_f3:make", "def make(model):\n    raise RuntimeError('boom')\n", r"raised RuntimeError: boom"),
-    ("controller", "bad_f4:X", "X = 3\n", r"is a int, not a callable"),
-    ("plant", "bad_p1:make", "def make():\n    return object()\n", r"which is not a plant: it lacks input_names"),
-    ("plant", "no_such_module_xyz:make", None, r"cannot import module"),
-])
-def test_factory_errors_name_the_factory_before_the_run(tmp_path: Path, monkeypatch, capsys, section, factory,
-                                                        body, match) -> None:
+@pytest.mark.parametrize(
+    ("section", "factory", "body", "match"),
+    [
+        ("controller", "no_such_module_xyz:make", None, r"cannot import module 'no_such_module_xyz'"),
+        ("controller", "bad_f1:missing", "def make(model):\n    return None\n", r"has no attribute 'missing'"),
+        ("controller", "bad_f2:make", "def make(model):\n    return 3\n", r"returned a int, which is not a controller"),
+        (
+            "controller",
+            "bad_f3:make",
+            "def make(model):\n    raise RuntimeError('boom')\n",
+            r"raised RuntimeError: boom",
+        ),
+        ("controller", "bad_f4:X", "X = 3\n", r"is a int, not a callable"),
+        ("plant", "bad_p1:make", "def make():\n    return object()\n", r"which is not a plant: it lacks input_names"),
+        ("plant", "no_such_module_xyz:make", None, r"cannot import module"),
+    ],
+)
+def test_factory_errors_name_the_factory_before_the_run(
+    tmp_path: Path, monkeypatch, capsys, section, factory, body, match
+) -> None:
     if body is not None:
         _module(tmp_path, monkeypatch, factory.split(":")[0], body)
-    raw = {"plant": {"name": "extruder_siso"},
-           "controller": {"type": "cmpc", "p": 0.5, "N": 3, "Tp": 20.0},
-           "simulation": {"duration": 1.0, "dt": 0.1, "r": 1.0}}
+    raw = {
+        "plant": {"name": "extruder_siso"},
+        "controller": {"type": "cmpc", "p": 0.5, "N": 3, "Tp": 20.0},
+        "simulation": {"duration": 1.0, "dt": 0.1, "r": 1.0},
+    }
     if section == "controller":
         raw["controller"] = {"type": "python", "factory": factory}
     else:
@@ -264,19 +301,26 @@ def test_factory_errors_name_the_factory_before_the_run(tmp_path: Path, monkeypa
 
 def test_python_scenario_keys_are_checked() -> None:
     base = {"plant": {"name": "extruder_siso"}, "simulation": {"duration": 1.0, "dt": 0.1, "r": 1.0}}
-    for ctrl, match in (({"type": "python"}, r"\[controller.factory\] missing"),
-                        ({"type": "python", "factory": "nocolon"}, r'expected "package.module:function"'),
-                        ({"type": "python", "factory": "a:b", "p": 1.0}, r"'p' is not used by controller type"),
-                        ({"type": "python", "factory": "a:b", "options": 3}, r"expected a table")):
+    for ctrl, match in (
+        ({"type": "python"}, r"\[controller.factory\] missing"),
+        ({"type": "python", "factory": "nocolon"}, r'expected "package.module:function"'),
+        ({"type": "python", "factory": "a:b", "p": 1.0}, r"'p' is not used by controller type"),
+        ({"type": "python", "factory": "a:b", "options": 3}, r"expected a table"),
+    ):
         with pytest.raises(ScenarioError, match=match):
             auvsim.run(dict(base, controller=ctrl))
     with pytest.raises(ScenarioError, match=r"\[qp.method\]"):
-        auvsim.run(dict(base, controller={"type": "python", "factory": "auvsim.examples.pid:make"},
-                        qp={"method": "daqp"}))
+        auvsim.run(
+            dict(base, controller={"type": "python", "factory": "auvsim.examples.pid:make"}, qp={"method": "daqp"})
+        )
 
 
 def test_state_feedback_passes_the_plant_state(tmp_path: Path, monkeypatch) -> None:
-    _module(tmp_path, monkeypatch, "sf_ctrl", """
+    _module(
+        tmp_path,
+        monkeypatch,
+        "sf_ctrl",
+        """
         import numpy as np
         from controllers.base import Move
 
@@ -291,12 +335,16 @@ def test_state_feedback_passes_the_plant_state(tmp_path: Path, monkeypatch) -> N
         def make(model):
             LAST.append(C())
             return LAST[-1]
-        """)
+        """,
+    )
     import importlib
 
     mod = importlib.import_module("sf_ctrl")
-    raw = {"plant": {"name": "extruder_siso"}, "controller": {"type": "python", "factory": "sf_ctrl:make"},
-           "simulation": {"duration": 0.3, "dt": 0.1, "r": 1.0}}
+    raw = {
+        "plant": {"name": "extruder_siso"},
+        "controller": {"type": "python", "factory": "sf_ctrl:make"},
+        "simulation": {"duration": 0.3, "dt": 0.1, "r": 1.0},
+    }
     auvsim.run(raw)
     assert all(x is None for x in mod.LAST[-1].seen)
     raw["controller"]["state_feedback"] = True
@@ -309,10 +357,12 @@ def test_from_lti_gives_the_shipped_extruder_closed_loop() -> None:
 
     from auvsim.plants.extruder import EXTRUDER_TF
 
-    G = control.tf([[np.array(n) for n, _ in row] for row in EXTRUDER_TF],
-                   [[np.array(d) for _, d in row] for row in EXTRUDER_TF])
-    plant = auvsim.LinearPlant.from_lti(G, name="extruder", input_names=("screw speed", "pump speed"),
-                                        output_names=("SME", "torque"))
+    G = control.tf(
+        [[np.array(n) for n, _ in row] for row in EXTRUDER_TF], [[np.array(d) for _, d in row] for row in EXTRUDER_TF]
+    )
+    plant = auvsim.LinearPlant.from_lti(
+        G, name="extruder", input_names=("screw speed", "pump speed"), output_names=("SME", "torque")
+    )
     sc = auvsim.load_scenario("extruder_cmpc_case6", ["simulation.duration=60.0"])
     mine, shipped = auvsim.run(sc, plant=plant), auvsim.run(sc)
     for a in ("y", "u", "udot"):
@@ -326,17 +376,24 @@ def test_from_lti_scipy_and_errors() -> None:
     from auvsim.errors import PlantError
 
     ref = auvsim.LinearPlant.from_lti(control.tf([2.0], [1.0, 3.0, 2.0]))
-    for sys_ in (sig.lti([2.0], [1.0, 3.0, 2.0]), sig.TransferFunction([2.0], [1.0, 3.0, 2.0]),
-                 control.ss(control.tf([2.0], [1.0, 3.0, 2.0])), sig.lti([2.0], [1.0, 3.0, 2.0]).to_ss()):
+    for sys_ in (
+        sig.lti([2.0], [1.0, 3.0, 2.0]),
+        sig.TransferFunction([2.0], [1.0, 3.0, 2.0]),
+        control.ss(control.tf([2.0], [1.0, 3.0, 2.0])),
+        sig.lti([2.0], [1.0, 3.0, 2.0]).to_ss(),
+    ):
         p = auvsim.LinearPlant.from_lti(sys_)
         p.reset(), ref.reset()
         ys = [p.step(np.ones(1), 0.1) for _ in range(30)]
         yr = [ref.step(np.ones(1), 0.1) for _ in range(30)]
         np.testing.assert_allclose(ys, yr, atol=1e-12)
-    for bad, match in ((control.tf([1.0], [1.0, 1.0], 0.1), "discrete-time"), (sig.dlti([1.0], [1.0, 0.5]),
-                       "discrete-time"), (control.tf([1.0, 0.0], [1.0, 1.0]), "strictly proper"),
-                       (sig.StateSpace([[-1.0]], [[1.0]], [[1.0]], [[1.0]]), "direct feedthrough"),
-                       ("G(s)", "expected a python-control")):
+    for bad, match in (
+        (control.tf([1.0], [1.0, 1.0], 0.1), "discrete-time"),
+        (sig.dlti([1.0], [1.0, 0.5]), "discrete-time"),
+        (control.tf([1.0, 0.0], [1.0, 1.0]), "strictly proper"),
+        (sig.StateSpace([[-1.0]], [[1.0]], [[1.0]], [[1.0]]), "direct feedthrough"),
+        ("G(s)", "expected a python-control"),
+    ):
         with pytest.raises(PlantError, match=match):
             auvsim.LinearPlant.from_lti(bad)
 
@@ -354,8 +411,9 @@ def test_a_run_that_stops_early_keeps_its_partial_npz_and_recording(tmp_path) ->
 
     from auvsim.errors import SimulationError
 
-    sc = auvsim.load_scenario("tanks_impc_case1", [
-        'simulation.disturbances=[{kind = "input", magnitude = [5.0, 0.0], start = 5.0}]'])
+    sc = auvsim.load_scenario(
+        "tanks_impc_case1", ['simulation.disturbances=[{kind = "input", magnitude = [5.0, 0.0], start = 5.0}]']
+    )
     rec = tmp_path / "p.rrd"
     with pytest.raises(SimulationError) as exc:
         auvsim.run(sc, out=tmp_path, record=rec)

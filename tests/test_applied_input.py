@@ -44,8 +44,15 @@ def mission() -> RemusMission:
 
 def _run(plant, ctrl, duration=1.0, limits=None, disturbances=()) -> Trajectory:
     q = plant.reset().size
-    return run(plant, ctrl, duration=duration, dt=DT, setpoint=Schedule([0.0], np.zeros((1, q))),
-               limits=limits, disturbances=disturbances)
+    return run(
+        plant,
+        ctrl,
+        duration=duration,
+        dt=DT,
+        setpoint=Schedule([0.0], np.zeros((1, q))),
+        limits=limits,
+        disturbances=disturbances,
+    )
 
 
 def test_vehicle_protocol(mission: RemusMission) -> None:
@@ -164,6 +171,23 @@ def test_u_cmd_of_the_wrong_shape_is_refused() -> None:
 
     tr = _run(_linear_plant(), Fixed(udot=[0.0]))
     with pytest.raises(AuvsimError, match="u_cmd"):
-        Trajectory(**{a: getattr(tr, a) for a in ("t", "y", "r", "u", "udot", "xhat", "x", "qp_solved",
-                                                     "qp_iterations", "qp_time", "qp_active", "qp_ok")},
-                   u_cmd=np.zeros((2, 3)))
+        Trajectory(
+            **{
+                a: getattr(tr, a)
+                for a in (
+                    "t",
+                    "y",
+                    "r",
+                    "u",
+                    "udot",
+                    "xhat",
+                    "x",
+                    "qp_solved",
+                    "qp_iterations",
+                    "qp_time",
+                    "qp_active",
+                    "qp_ok",
+                )
+            },
+            u_cmd=np.zeros((2, 3)),
+        )

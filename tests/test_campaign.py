@@ -45,8 +45,15 @@ high = 0.02
 """
 
 
-def _write(tmp_path: Path, name: str = "small", *, duration: float = 20, samples: int = 4, batch: int = 2,
-           text: str | None = None) -> Path:
+def _write(
+    tmp_path: Path,
+    name: str = "small",
+    *,
+    duration: float = 20,
+    samples: int = 4,
+    batch: int = 2,
+    text: str | None = None,
+) -> Path:
     p = tmp_path / f"{name}.toml"
     p.write_text(text if text is not None else SMALL.format(duration=duration, samples=samples, batch=batch))
     return p
@@ -54,8 +61,11 @@ def _write(tmp_path: Path, name: str = "small", *, duration: float = 20, samples
 
 def _metrics(out: Path) -> dict:
     t = read_rows(out)
-    return {c: t.column(c).to_pylist() for c in t.column_names
-            if c not in TIMING_COLUMNS and not c.startswith("timing.") and c != "worker"}
+    return {
+        c: t.column(c).to_pylist()
+        for c in t.column_names
+        if c not in TIMING_COLUMNS and not c.startswith("timing.") and c != "worker"
+    }
 
 
 @pytest.fixture(scope="module")
@@ -85,15 +95,18 @@ def test_draws_reproducible_by_seed(tmp_path):
     assert [r.values for r in make_plan(c2, path2).runs] != [r.values for r in a.runs]
 
 
-@pytest.mark.parametrize(("edit", "needle"), [
-    (('key = "simulation.noise_std"', 'key = "simulation.noise_stdd"'), "noise_stdd"),
-    (('"controller.N" = [2, 3]', '"controller.NN" = [2, 3]'), "NN"),
-    (("std = 0.002", "std = -0.1"), "std"),
-    (("low = 0.0\nhigh = 0.01", "low = 0.02\nhigh = 0.01"), "low"),
-    (("samples = 4", "samples = 0"), "samples"),
-    (('dist = "uniform"', 'dist = "gamma"'), "dist"),
-    (('seed = 7', 'seed = 7\nsamplez = 3'), "samplez"),
-])
+@pytest.mark.parametrize(
+    ("edit", "needle"),
+    [
+        (('key = "simulation.noise_std"', 'key = "simulation.noise_stdd"'), "noise_stdd"),
+        (('"controller.N" = [2, 3]', '"controller.NN" = [2, 3]'), "NN"),
+        (("std = 0.002", "std = -0.1"), "std"),
+        (("low = 0.0\nhigh = 0.01", "low = 0.02\nhigh = 0.01"), "low"),
+        (("samples = 4", "samples = 0"), "samples"),
+        (('dist = "uniform"', 'dist = "gamma"'), "dist"),
+        (("seed = 7", "seed = 7\nsamplez = 3"), "samplez"),
+    ],
+)
 def test_bad_input_exit_2_naming_the_key(tmp_path, capsys, edit, needle):
     p = _write(tmp_path)
     p.write_text(p.read_text().replace(*edit, 1))
@@ -152,8 +165,9 @@ def test_worker_killed_mid_campaign_loses_nothing(tmp_path, dask2):
 
     p = _write(tmp_path)
     marker = tmp_path / "marker"
-    s = run_campaign(p, tmp_path / "k", executor=dask2, task_fn=functools.partial(_kill_once, marker=str(marker)),
-                     progress=False)
+    s = run_campaign(
+        p, tmp_path / "k", executor=dask2, task_fn=functools.partial(_kill_once, marker=str(marker)), progress=False
+    )
     assert marker.exists()
     assert s["ok"] == 8
     rows = read_rows(tmp_path / "k").to_pylist()
@@ -166,8 +180,13 @@ def test_resume_after_interrupt_runs_only_what_is_missing(tmp_path):
     p = _write(tmp_path, duration=800, samples=4, batch=1)  # 8 runs of ~0.4 s
     out = tmp_path / "out"
     env = {**os.environ, "MUJOCO_GL": "disable"}
-    proc = subprocess.Popen([sys.executable, "-m", "auvsim.cli", "campaign", "run", str(p), "--out", str(out)],
-                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "auvsim.cli", "campaign", "run", str(p), "--out", str(out)],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     t0 = time.time()
     while time.time() - t0 < 60 and len(list((out / "parts").glob("part-*.parquet"))) < 2:
         time.sleep(0.05)

@@ -38,8 +38,20 @@ def test_default_run_is_the_remus_dive(capsys):
 
 
 def test_run_writes_npz_recording_and_figure(tmp_path, capsys):
-    rc = main(["run", "extruder_cmpc_case6", "--set", "simulation.duration=20", "--out", str(tmp_path),
-               "--record", str(tmp_path / "r.rrd"), "--plot", str(tmp_path / "f.png")])
+    rc = main(
+        [
+            "run",
+            "extruder_cmpc_case6",
+            "--set",
+            "simulation.duration=20",
+            "--out",
+            str(tmp_path),
+            "--record",
+            str(tmp_path / "r.rrd"),
+            "--plot",
+            str(tmp_path / "f.png"),
+        ]
+    )
     assert rc == 0
     assert "scenario extruder_cmpc_case6" in capsys.readouterr().out
     from auvsim.trajectory import Trajectory
@@ -52,8 +64,18 @@ def test_run_writes_npz_recording_and_figure(tmp_path, capsys):
 
 def test_run_that_stops_early_exits_3_and_keeps_the_partial_run(tmp_path, capsys):
     # 5 L/s poured into tank 1 from t = 5 s overflows it within seconds: the plant stops the run
-    rc = main(["run", "tanks_impc_case1", "--out", str(tmp_path), "--record", str(tmp_path / "p.rrd"),
-               "--set", 'simulation.disturbances=[{kind = "input", magnitude = [5.0, 0.0], start = 5.0}]'])
+    rc = main(
+        [
+            "run",
+            "tanks_impc_case1",
+            "--out",
+            str(tmp_path),
+            "--record",
+            str(tmp_path / "p.rrd"),
+            "--set",
+            'simulation.disturbances=[{kind = "input", magnitude = [5.0, 0.0], start = 5.0}]',
+        ]
+    )
     err = capsys.readouterr().err
     assert rc == 3
     assert "overflowed" in err and "partial trajectory" in err
@@ -75,10 +97,12 @@ def test_sweep_json_from_the_scenario_table(capsys):
 
 
 def test_bad_input_exit_2_with_a_message(capsys):
-    for argv, msg in ((["run", "no_such_scenario"], "unknown scenario"),
-                      (["run", "extruder_cmpc_case1", "--set", "controller.p"], "KEY=VALUE"),
-                      (["sweep", "extruder_cmpc_case1", "--vary", "controller.nope=1,2"], "nope"),
-                      (["run", "extruder_cmpc_case1", "--record", "/proc/x.rrd"], "cannot write")):
+    for argv, msg in (
+        (["run", "no_such_scenario"], "unknown scenario"),
+        (["run", "extruder_cmpc_case1", "--set", "controller.p"], "KEY=VALUE"),
+        (["sweep", "extruder_cmpc_case1", "--vary", "controller.nope=1,2"], "nope"),
+        (["run", "extruder_cmpc_case1", "--record", "/proc/x.rrd"], "cannot write"),
+    ):
         assert main(argv) == 2, argv
         assert msg in capsys.readouterr().err, argv
 

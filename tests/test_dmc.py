@@ -200,8 +200,7 @@ def test_initial_depth_above_the_surface_is_refused(depth):
 
 
 def test_initial_depth_at_the_surface_is_allowed():
-    env = load("remus", "depth", task_kwargs={"initial_depth": (0.0, 0.0)}, environment_kwargs=SHORT,
-               random=0)
+    env = load("remus", "depth", task_kwargs={"initial_depth": (0.0, 0.0)}, environment_kwargs=SHORT, random=0)
     assert env.reset().observation["depth"][0] == pytest.approx(0.0)
 
 

@@ -29,15 +29,50 @@ from auvsim.scenario import SCENARIO_DIR, _read, list_scenarios
 
 SCENARIOS = list_scenarios()
 #: scenarios whose build takes well under a second (so `run` and `design` fit the default budget)
-CHEAP = [n for n in SCENARIOS if n.startswith(("extrudersiso", "mimo515", "mimo517", "ballbeamthesis",
-                                               "remus_linear", "tanks"))]
+CHEAP = [
+    n
+    for n in SCENARIOS
+    if n.startswith(("extrudersiso", "mimo515", "mimo517", "ballbeamthesis", "remus_linear", "tanks"))
+]
 
 BAD_VALUES = st.one_of(
-    st.sampled_from([math.nan, math.inf, -math.inf, -1, -1.0, 0, 0.0, 2.5, -1e300, 1e300, 1e-300, 10**30,
-                     True, False, "", "fast", "3 deg", "20 deg/s", "1 m", "1/0", "nan", "inf", [], [1.0],
-                     [1.0] * 7, [[1.0, 2.0], [3.0]], [[1.0, 0.0], [0.0, -1.0]], {"x": 1}, [{"t": 0}],
-                     ["a", "b"], "\x00", "é" * 3]),
-    st.integers(min_value=-10**6, max_value=10**6),
+    st.sampled_from(
+        [
+            math.nan,
+            math.inf,
+            -math.inf,
+            -1,
+            -1.0,
+            0,
+            0.0,
+            2.5,
+            -1e300,
+            1e300,
+            1e-300,
+            10**30,
+            True,
+            False,
+            "",
+            "fast",
+            "3 deg",
+            "20 deg/s",
+            "1 m",
+            "1/0",
+            "nan",
+            "inf",
+            [],
+            [1.0],
+            [1.0] * 7,
+            [[1.0, 2.0], [3.0]],
+            [[1.0, 0.0], [0.0, -1.0]],
+            {"x": 1},
+            [{"t": 0}],
+            ["a", "b"],
+            "\x00",
+            "é" * 3,
+        ]
+    ),
+    st.integers(min_value=-(10**6), max_value=10**6),
     st.floats(allow_nan=True, allow_infinity=True),
     st.text(max_size=6),
     st.lists(st.floats(allow_nan=True, allow_infinity=True), max_size=4),
@@ -86,12 +121,12 @@ def mutated(draw, names):
     try:
         data = tomli_w.dumps(doc).encode()
     except (TypeError, ValueError):  # a value TOML cannot hold (e.g. a NUL in a key) : write it raw instead
-        data = b'[plant]\nname = "extruder"\nbad = "\\u0000' + b'\n'
+        data = b'[plant]\nname = "extruder"\nbad = "\\u0000' + b"\n"
     if kind == "bytes":
         at = draw(st.integers(0, len(data)))
         data = data[:at] + draw(st.sampled_from([b"\xff\xfe", b"\x80", b"\xc3\x28", b"\x00"])) + data[at:]
     elif kind == "truncate":
-        data = data[:draw(st.integers(0, max(0, len(data) - 1)))]
+        data = data[: draw(st.integers(0, max(0, len(data) - 1)))]
     command = draw(st.sampled_from(["run", "design", "show"])) if name in CHEAP else "show"
     return name, kind, path, data, command
 
@@ -102,8 +137,7 @@ def _check(example) -> None:
         file = Path(d) / f"{name}_fuzz.toml"
         file.write_bytes(data)
         argv = [command, str(file)]
-        if command == "run" and not (len(path) >= 2 and path[:2] in (("simulation", "duration"),
-                                                                       ("simulation", "dt"))):
+        if command == "run" and not (len(path) >= 2 and path[:2] in (("simulation", "duration"), ("simulation", "dt"))):
             argv += ["--set", "simulation.duration=0.2"]
         err, out = io.StringIO(), io.StringIO()
         cwd = os.getcwd()
@@ -123,9 +157,13 @@ def _check(example) -> None:
                 assert re.search(r"\[[A-Za-z_][\w.\[\]/ ]*\]", msg), (example[:3], msg)
 
 
-FUZZ = settings(max_examples=200, deadline=None, derandomize=True, database=None,
-                suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much,
-                                       HealthCheck.data_too_large])
+FUZZ = settings(
+    max_examples=200,
+    deadline=None,
+    derandomize=True,
+    database=None,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much, HealthCheck.data_too_large],
+)
 
 
 @FUZZ

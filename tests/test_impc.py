@@ -19,8 +19,7 @@ from controllers.observer import discrete_gain
 
 POLES = [-0.13, -0.63, -1.13, -1.63]
 TARGET = np.array([45.0, 40.0])
-CASE8_LIMITS = {"udot_min": [-0.009, -0.01], "udot_max": [0.016, 0.02], "u_min": [0.0, 0.0],
-                "u_max": [0.58, 1.532]}
+CASE8_LIMITS = {"udot_min": [-0.009, -0.01], "udot_max": [0.016, 0.02], "u_min": [0.0, 0.0], "u_max": [0.58, 1.532]}
 
 
 def _run(name: str, *overrides: str):
@@ -51,8 +50,13 @@ def test_impc_with_open_loop_interval_dt_equals_cmpc():
 
 def test_constrained_impc_with_open_loop_interval_dt_equals_cmpc():
     lim = [f"constraints.{k}={v}" for k, v in CASE8_LIMITS.items()]
-    common = ["simulation.duration=30", 'controller.p="1/15"', "constraints.instants=[0.0]", *lim,
-              "qp.options={primal_tol = 1e-10}"]
+    common = [
+        "simulation.duration=30",
+        'controller.p="1/15"',
+        "constraints.instants=[0.0]",
+        *lim,
+        "qp.options={primal_tol = 1e-10}",
+    ]
     cmpc = _run("tanks_cmpc_baseline", *common, 'constraints.amplitude="sampled"')
     impc = _run("tanks_impc_case1", *common, "controller.open_loop_interval=0.02")
     assert np.any(np.isclose(cmpc.udot[0], 0.016))  # the limits are active
@@ -139,8 +143,10 @@ def test_controller_plays_the_sequence_between_optimisations():
     ctrl = IMPCController(d, 0.02, L, open_loop_interval=0.2, predicted_steps=3)
     ctrl.reset(np.array([10.0, 10.0]), np.zeros(2))
     r = TARGET
-    moves = [ctrl.step(Measurement(t=0.02 * k, y=np.array([10.0, 10.0]) + 0.01 * k, u_prev=np.zeros(2)), r)
-             for k in range(10)]
+    moves = [
+        ctrl.step(Measurement(t=0.02 * k, y=np.array([10.0, 10.0]) + 0.01 * k, u_prev=np.zeros(2)), r)
+        for k in range(10)
+    ]
     eta = ctrl.eta
     ks = [0, 1, 2, 3, 4, 4, 4, 4, 4, 4]
     for m, kk in zip(moves, ks, strict=True):

@@ -121,8 +121,21 @@ def _trial(i: int, seed: int, root: Path, prev: dict[str, bytes]) -> Outcome:
     env = {k: v for k, v in os.environ.items() if k != "AUVSIM_PROGRESS"}
     env.update(MUJOCO_GL="disable", AUVSIM_TEST_READY="1", PYTHONUNBUFFERED="1")
     duration = DURATION_KILL if sig == signal.SIGKILL else DURATION_SIGNAL
-    cmd = [sys.executable, "-m", "auvsim.cli", "run", SCENARIO, "--set", f"simulation.duration={duration}",
-           "--out", str(d), "--record", str(d / "x.rrd"), "--plot", str(d / "x.png")]
+    cmd = [
+        sys.executable,
+        "-m",
+        "auvsim.cli",
+        "run",
+        SCENARIO,
+        "--set",
+        f"simulation.duration={duration}",
+        "--out",
+        str(d),
+        "--record",
+        str(d / "x.rrd"),
+        "--plot",
+        str(d / "x.png"),
+    ]
     p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=env)
     ready = threading.Event()
     err_lines: list[str] = []

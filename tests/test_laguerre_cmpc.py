@@ -84,8 +84,13 @@ def test_linear_model_shapes():
 
 def test_design_bad_input():
     m = extruder_model()
-    for kw, msg in (({"p": 0.0}, "positive"), ({"p": -1}, "positive"), ({"N": 0}, "integer"),
-                    ({"Tp": 0.0}, "Tp"), ({"Tp": -5}, "Tp")):
+    for kw, msg in (
+        ({"p": 0.0}, "positive"),
+        ({"p": -1}, "positive"),
+        ({"N": 0}, "integer"),
+        ({"Tp": 0.0}, "Tp"),
+        ({"Tp": -5}, "Tp"),
+    ):
         args = {"p": 0.1, "N": 3, "Tp": 100.0, **kw}
         with pytest.raises(DesignError, match=msg):
             design(m, args["p"], args["N"], args["Tp"])
@@ -101,15 +106,29 @@ def test_design_bad_input():
 
 def test_published_tank_matrices():
     """The thesis appendix's In, Cinf, Setwei (cmpc_trm, TwoIO(50), p = 1/15, N = 3, Tp = 100)."""
-    In = 1e9 * np.array([
-        [2.6684, -1.7067, 0.6543, 0.9653, -0.6141, 0.2324], [-1.7067, 1.2582, -0.5709, -0.6141, 0.4484, -0.2004],
-        [0.6543, -0.5709, 0.3433, 0.2324, -0.2004, 0.1176], [0.9653, -0.6141, 0.2324, 0.5099, -0.3335, 0.1346],
-        [-0.6141, 0.4484, -0.2004, -0.3335, 0.2556, -0.1227], [0.2324, -0.2004, 0.1176, 0.1346, -0.1227, 0.0803]])
-    Cinf = 1e6 * np.array([
-        [9.8461, 3.5697, 0.4426, 0.1261], [-5.9236, -2.1403, -0.2456, -0.0667], [2.1481, 0.7648, 0.0865, 0.0205],
-        [3.5697, 1.8640, 0.1261, 0.1605], [-2.1403, -1.1378, -0.0667, -0.0965], [0.7648, 0.4379, 0.0205, 0.0406]])
-    Setwei = 1e5 * np.array([[4.4256, 1.2612], [-2.4565, -0.6669], [0.8653, 0.2055], [1.2612, 1.6054],
-                             [-0.6669, -0.9653], [0.2055, 0.4058]])
+    In = 1e9 * np.array(
+        [
+            [2.6684, -1.7067, 0.6543, 0.9653, -0.6141, 0.2324],
+            [-1.7067, 1.2582, -0.5709, -0.6141, 0.4484, -0.2004],
+            [0.6543, -0.5709, 0.3433, 0.2324, -0.2004, 0.1176],
+            [0.9653, -0.6141, 0.2324, 0.5099, -0.3335, 0.1346],
+            [-0.6141, 0.4484, -0.2004, -0.3335, 0.2556, -0.1227],
+            [0.2324, -0.2004, 0.1176, 0.1346, -0.1227, 0.0803],
+        ]
+    )
+    Cinf = 1e6 * np.array(
+        [
+            [9.8461, 3.5697, 0.4426, 0.1261],
+            [-5.9236, -2.1403, -0.2456, -0.0667],
+            [2.1481, 0.7648, 0.0865, 0.0205],
+            [3.5697, 1.8640, 0.1261, 0.1605],
+            [-2.1403, -1.1378, -0.0667, -0.0965],
+            [0.7648, 0.4379, 0.0205, 0.0406],
+        ]
+    )
+    Setwei = 1e5 * np.array(
+        [[4.4256, 1.2612], [-2.4565, -0.6669], [0.8653, 0.2055], [1.2612, 1.6054], [-0.6669, -0.9653], [0.2055, 0.4058]]
+    )
     d = design(two_io(50.0), 1 / 15, 3, 100.0, R=1e-3)  # R is negligible against 1e9
     for got, ref in ((d.omega, In), (d.psi, Cinf), (d.psi1, Setwei)):
         assert np.max(np.abs(got - ref)) / np.max(np.abs(ref)) < PUBLISHED_TOL
@@ -132,10 +151,11 @@ def _ode_design(model, p, N, Tp, R):
     aug = augment(model)
     lag = Laguerre(p, N, model.r)
     na, nL = aug.n, lag.size
+
     # state: S (na×nL), E = e^{Aτ} (na×na), Ω (nL×nL), Ψ (nL×na)
     def rhs(t, z):
-        S = z[:na * nL].reshape(na, nL)
-        E = z[na * nL:na * nL + na * na].reshape(na, na)
+        S = z[: na * nL].reshape(na, nL)
+        E = z[na * nL : na * nL + na * na].reshape(na, na)
         Lam = lag.Lambda0 @ sla.expm(lag.Ap_bar.T * t)
         dS = aug.A @ S + aug.B @ Lam
         dE = aug.A @ E
@@ -143,11 +163,12 @@ def _ode_design(model, p, N, Tp, R):
         dOm = CS.T @ CS
         dPs = CS.T @ aug.C @ E
         return np.concatenate([dS.ravel(), dE.ravel(), dOm.ravel(), dPs.ravel()])
+
     z0 = np.concatenate([np.zeros(na * nL), np.eye(na).ravel(), np.zeros(nL * nL), np.zeros(nL * na)])
     sol = solve_ivp(rhs, (0, Tp), z0, rtol=1e-10, atol=1e-12, method="DOP853")
     z = sol.y[:, -1]
     o = na * nL + na * na
-    return z[o:o + nL * nL].reshape(nL, nL) + R * np.eye(nL), z[o + nL * nL:].reshape(nL, na)
+    return z[o : o + nL * nL].reshape(nL, nL) + R * np.eye(nL), z[o + nL * nL :].reshape(nL, na)
 
 
 def test_exact_design_with_plant_pole_at_minus_p():

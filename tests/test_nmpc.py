@@ -68,12 +68,14 @@ def test_lie_derivatives_517_by_hand():
 
 
 def test_linearize_callables_and_bad_models():
-    lin = linearize_callables(lambda x, th: [x[1], -sp.sin(x[0])], lambda x, th: [0, 1 + x[0] ** 2],
-                              lambda x, th: [x[0]], n=2)
+    lin = linearize_callables(
+        lambda x, th: [x[1], -sp.sin(x[0])], lambda x, th: [0, 1 + x[0] ** 2], lambda x, th: [x[0]], n=2
+    )
     assert lin.relative_degrees == (2,)
     with pytest.raises(ModelError, match="traced"):
-        linearize_callables(lambda x, th: np.sin(np.asarray(x, dtype=float)), lambda x, th: [0, 1],
-                            lambda x, th: [x[0]], n=2)
+        linearize_callables(
+            lambda x, th: np.sin(np.asarray(x, dtype=float)), lambda x, th: [0, 1], lambda x, th: [x[0]], n=2
+        )
     x1, x2 = sp.symbols("x1 x2")
     with pytest.raises(DesignError, match="no relative degree"):
         linearize((x1, x2), [x2, 0], [[0], [1]], [x1 * 0 + 3])
@@ -83,10 +85,13 @@ def test_linearize_callables_and_bad_models():
 
 def test_numeric_callables_path_matches_sympy():
     """f, G, h, ∂h/∂x as numpy callables: L_f h, L_g h exact, higher orders by central differences."""
-    num = NumericLinearization(lambda x: np.array([x[1] + x[2] ** 2, x[0] ** 2, x[1] ** 2]),
-                               lambda x: np.array([[0, 0], [1 + x[0] ** 2, 0], [0, 1.0]]),
-                               lambda x: np.array([x[0], x[2]]),
-                               lambda x: np.array([[1.0, 0, 0], [0, 0, 1]]), 3)
+    num = NumericLinearization(
+        lambda x: np.array([x[1] + x[2] ** 2, x[0] ** 2, x[1] ** 2]),
+        lambda x: np.array([[0, 0], [1 + x[0] ** 2, 0], [0, 1.0]]),
+        lambda x: np.array([x[0], x[2]]),
+        lambda x: np.array([[1.0, 0, 0], [0, 0, 1]]),
+        3,
+    )
     sym = linearize_model(Mimo515().symbolic())
     assert num.relative_degrees == sym.relative_degrees == (2, 1)
     rng = np.random.default_rng(3)
@@ -95,8 +100,10 @@ def test_numeric_callables_path_matches_sympy():
         np.testing.assert_allclose(num.z(x), sym.z(x), atol=1e-12)
         for a, b in zip(num.alpha_beta(x), sym.alpha_beta(x), strict=True):
             np.testing.assert_allclose(a, b, atol=1e-8)
-    runs = [simulate(Mimo515(), FeedbackLinearizationNMPC(lin, 5, 3, 150, None, 1e-4, dt=1e-3), [1, 1],
-                     0.3, 1e-3) for lin in (num, sym)]
+    runs = [
+        simulate(Mimo515(), FeedbackLinearizationNMPC(lin, 5, 3, 150, None, 1e-4, dt=1e-3), [1, 1], 0.3, 1e-3)
+        for lin in (num, sym)
+    ]
     np.testing.assert_allclose(runs[0]["y"], runs[1]["y"], atol=1e-7)
 
 
@@ -137,13 +144,15 @@ def test_exact_linearisation_equals_linear_cmpc(inner):
         zs_nl.append(_T515(x))
         mv = ctrl.step(Measurement(i * dt, np.array([x[0], x[2]]), np.zeros(2), x.copy()), r)
         v = mv.info["v"]
-        if inner == "continuous":   # the law evaluated continuously with v held
+        if inner == "continuous":  # the law evaluated continuously with v held
+
             def law(xx, v=v):
                 beta = np.array([[1 + xx[0] ** 2, 2 * xx[2]], [0.0, 1.0]])
                 alpha = np.array([xx[0] ** 2 + 2 * xx[2] * xx[1] ** 2, xx[1] ** 2])
                 return np.linalg.solve(beta, v - alpha)
+
             x = _rk4(lambda xx: _f515(xx, law(xx)), x, dt)
-        else:                        # u held over the sample, as a sampled controller applies it
+        else:  # u held over the sample, as a sampled controller applies it
             x = _rk4(lambda xx, u=mv.u: _f515(xx, u), x, dt)
     # the linear loop: ż = Az + Bv, exact discretisation, CMPC designed on hand-written (A, B, C)
     A = np.array([[0.0, 1, 0], [0, 0, 0], [0, 0, 0]])
@@ -169,8 +178,9 @@ def test_exact_linearisation_equals_linear_cmpc(inner):
 def _run515_constrained(method):
     pl = Mimo515()
     lin = linearize_model(pl.symbolic())
-    c = FeedbackLinearizationNMPC(lin, 5, 3, 150, None, 1e-4, dt=1e-3, solve_every=10, u_min=[-7, -8],
-                                  u_max=[50, 10], constraint_method=method)
+    c = FeedbackLinearizationNMPC(
+        lin, 5, 3, 150, None, 1e-4, dt=1e-3, solve_every=10, u_min=[-7, -8], u_max=[50, 10], constraint_method=method
+    )
     return simulate(pl, c, [4.0, 1.5], 2.0, 1e-3)
 
 
@@ -182,10 +192,13 @@ def _has_shor() -> bool:
     return hasattr(shor, "r_algorithm")
 
 
-@pytest.mark.parametrize("method", [
-    "nonlinear_slsqp",
-    pytest.param("nonlinear_shor", marks=pytest.mark.skipif(not _has_shor(), reason="no r-algorithm yet")),
-])
+@pytest.mark.parametrize(
+    "method",
+    [
+        "nonlinear_slsqp",
+        pytest.param("nonlinear_shor", marks=pytest.mark.skipif(not _has_shor(), reason="no r-algorithm yet")),
+    ],
+)
 def test_nonlinear_constraints_keep_u_inside_where_linear_qp_lets_peaks_through(method):
     lin_run = _run515_constrained("linear_qp")
     nl_run = _run515_constrained(method)
@@ -195,9 +208,9 @@ def test_nonlinear_constraints_keep_u_inside_where_linear_qp_lets_peaks_through(
         return float(np.max(np.maximum(res["u"] - hi, lo - res["u"])))
 
     p_lin, p_nl = peak(lin_run), peak(nl_run)
-    assert p_lin > 0.1, p_lin            # the thesis's observation: peaks exceed the limits
+    assert p_lin > 0.1, p_lin  # the thesis's observation: peaks exceed the limits
     assert p_nl < 0.02 and p_nl < p_lin / 10, (p_lin, p_nl)
-    for res in (lin_run, nl_run):        # and both still track
+    for res in (lin_run, nl_run):  # and both still track
         np.testing.assert_allclose(res["y"][:, -1], [4.0, 1.5], atol=0.1)
 
 
@@ -223,8 +236,14 @@ def test_shor_path_is_lazy():
 def test_input_disturbance_rejected_offset_free():
     pl = Mimo515()
     lin = linearize_model(pl.symbolic())
-    res = simulate(pl, FeedbackLinearizationNMPC(lin, 15, 3, 150, None, 1e-4, dt=1e-3), [1, 1], 2.0, 1e-3,
-                   disturbance=lambda t: (np.full(2, 15.0) if 0.1 <= t < 0.6 else None, None))
+    res = simulate(
+        pl,
+        FeedbackLinearizationNMPC(lin, 15, 3, 150, None, 1e-4, dt=1e-3),
+        [1, 1],
+        2.0,
+        1e-3,
+        disturbance=lambda t: (np.full(2, 15.0) if 0.1 <= t < 0.6 else None, None),
+    )
     np.testing.assert_allclose(res["y"][:, -1], [1, 1], atol=0.02)
 
 
@@ -235,11 +254,12 @@ def test_singular_beta_is_reported_not_nan():
     lin = linearize_model(BallBeamThesis().symbolic())
     assert lin.relative_degrees == (4,)
     x3, th = sp.Symbol("x3", real=True), sp.Symbol("theta", real=True)
-    assert sp.simplify(lin.beta[0, 0] + 2 * th * x3) == 0       # β = −2θx3 (plants.md)
-    meas = Measurement(1.0, np.zeros(1), np.zeros(1), np.zeros(4))   # x3 = 0, θ = sin 1 ≠ 0
+    assert sp.simplify(lin.beta[0, 0] + 2 * th * x3) == 0  # β = −2θx3 (plants.md)
+    meas = Measurement(1.0, np.zeros(1), np.zeros(1), np.zeros(4))  # x3 = 0, θ = sin 1 ≠ 0
     for policy in ("saturate", "hold"):
-        c = FeedbackLinearizationNMPC(lin, 5, 3, 150, None, 1e-4, dt=0.01, u_min=-3, u_max=5, theta=np.sin,
-                                      alpha=0.5, singular_policy=policy)
+        c = FeedbackLinearizationNMPC(
+            lin, 5, 3, 150, None, 1e-4, dt=0.01, u_min=-3, u_max=5, theta=np.sin, alpha=0.5, singular_policy=policy
+        )
         c.reset(np.zeros(1), np.array([0.25]))
         mv = c.step(meas, np.array([0.5]))
         assert np.all(np.isfinite(mv.u))
@@ -250,16 +270,16 @@ def test_singular_beta_is_reported_not_nan():
             np.testing.assert_array_equal(mv.u, [0.25])
         else:
             assert -3 <= mv.u[0] <= 5
-    c = FeedbackLinearizationNMPC(lin, 5, 3, 150, None, 1e-4, dt=0.01, theta=np.sin, alpha=0.5,
-                                  singular_policy="raise")
+    c = FeedbackLinearizationNMPC(lin, 5, 3, 150, None, 1e-4, dt=0.01, theta=np.sin, alpha=0.5, singular_policy="raise")
     with pytest.raises(SingularDecouplingError, match="x3"):
         c.step(meas, np.array([0.5]))
 
 
 def test_ballbeam_as_printed_closed_loop_stays_finite():
     pl = BallBeamThesis()
-    c = FeedbackLinearizationNMPC(linearize_model(pl.symbolic()), 5, 3, 150, None, 1e-4, dt=0.01, u_min=-3,
-                                  u_max=5, theta=np.sin, alpha=0.5)
+    c = FeedbackLinearizationNMPC(
+        linearize_model(pl.symbolic()), 5, 3, 150, None, 1e-4, dt=0.01, u_min=-3, u_max=5, theta=np.sin, alpha=0.5
+    )
     res = simulate(pl, c, [0.5], 2.0, 0.01)
     assert np.all(np.isfinite(res["u"])) and len(c.events) > 0  # stuck at x3 = 0: reported every sample
 
@@ -267,7 +287,7 @@ def test_ballbeam_as_printed_closed_loop_stays_finite():
 def test_standard_ballbeam_tracks_with_hsk_design_model():
     pl = BallBeam()
     exact = linearize_model(pl.symbolic())
-    assert exact.relative_degrees == (3,)          # β = 2B r φ̇: undefined at rest
+    assert exact.relative_degrees == (3,)  # β = 2B r φ̇: undefined at rest
     lin = linearize_model(pl.symbolic(approximate=True))
     assert lin.relative_degrees == (4,)
     c = FeedbackLinearizationNMPC(lin, 2, 3, 150, None, 1e-4, dt=0.01, alpha=0.5)
@@ -288,11 +308,10 @@ def test_cstr_taylor_stays_inside_output_limits():
     c = TaylorNMPC(pl.symbolic(), dt=0.02, order=6, Np=6, u_min=[0, 0], u_max=[0.2, 5], y_max=[1, 1])
     res = simulate(pl, c, [1.2, 1.2], 20.0, 0.02)
     assert res["y"].max() <= 1.0 + 1e-6, res["y"].max()
-    np.testing.assert_allclose(res["y"][:, -1], [1.0, 1.0], atol=1e-2)       # pushed onto the limits
+    np.testing.assert_allclose(res["y"][:, -1], [1.0, 1.0], atol=1e-2)  # pushed onto the limits
     assert res["u"].min() >= -1e-9 and np.all(res["u"] <= np.array([[0.2], [5.0]]) + 1e-9)
-    free = simulate(pl, TaylorNMPC(pl.symbolic(), dt=0.02, u_min=[0, 0], u_max=[0.2, 5]), [1.2, 1.2], 5.0,
-                    0.02)
-    assert free["y"].max() > 1.1                                              # the limits do bind
+    free = simulate(pl, TaylorNMPC(pl.symbolic(), dt=0.02, u_min=[0, 0], u_max=[0.2, 5]), [1.2, 1.2], 5.0, 0.02)
+    assert free["y"].max() > 1.1  # the limits do bind
 
 
 def test_taylor_prediction_matches_ode():

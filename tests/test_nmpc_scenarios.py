@@ -70,7 +70,7 @@ def test_names_follow_the_contract_and_are_shipped():
     shipped = set(list_scenarios())
     for name in NAMES:
         assert name in shipped, name
-        plant, ctype, case = name.split("_")      # the plant part has no underscore of its own
+        plant, ctype, case = name.split("_")  # the plant part has no underscore of its own
         assert ctype in {"nmpcfl", "nmpctaylor"} and plant and case
         cfg = load_scenario(name)
         assert cfg["controller"]["type"] == ctype
@@ -85,7 +85,7 @@ def test_scenario_runs_without_nan(name):
     for arr in (tr.y, tr.u, tr.x):
         assert np.all(np.isfinite(arr)), name
     m = tr.metrics()
-    json.dumps(m)                                   # the --json body is serialisable
+    json.dumps(m)  # the --json body is serialisable
     if name in TRACK:
         err = np.abs(tr.r[:, -1] - tr.y[:, -1]).max()
         assert err < TRACK[name], (name, err)
@@ -94,7 +94,7 @@ def test_scenario_runs_without_nan(name):
 @pytest.mark.parametrize("variant", ["mimo515_nmpcfl_constrainednonlinear", "mimo515_nmpcfl_constrainedshor"])
 def test_linear_qp_lets_u_exceed_limits_where_nonlinear_constraints_hold(variant):
     p_lin, p_nl = _peak(_run("mimo515_nmpcfl_constrained")), _peak(_run(variant))
-    assert p_lin > 0.1, p_lin                      # peaks through the limits between solves
+    assert p_lin > 0.1, p_lin  # peaks through the limits between solves
     assert p_nl < 0.02 and p_nl < p_lin / 10, (p_lin, p_nl)
 
 
@@ -102,8 +102,8 @@ def test_cstr_output_limits_hold_and_bind():
     lim, free = _run("cstr_nmpctaylor_outputlimits"), _run("cstr_nmpctaylor_inputlimits")
     assert lim.y.max() <= 1.0 + Y_TOL, lim.y.max()
     assert lim.violations()["y_max"] <= Y_TOL
-    np.testing.assert_allclose(lim.y[:, -1], [1.0, 1.0], atol=1e-2)    # pushed onto the limits
-    assert free.y.max() > 1.1                                           # without them y goes past 1
+    np.testing.assert_allclose(lim.y[:, -1], [1.0, 1.0], atol=1e-2)  # pushed onto the limits
+    assert free.y.max() > 1.1  # without them y goes past 1
     for tr in (lim, free):
         assert tr.violations()["u_min"] <= 1e-9 and tr.violations()["u_max"] <= 1e-9
 
@@ -112,7 +112,7 @@ def test_ballbeam_thesis_reports_singular_beta_without_nan():
     tr = _run("ballbeamthesis_nmpcfl_constrained")
     assert tr.qp_status.count("singular_beta") > 0.9 * tr.n_samples
     assert np.all(np.isfinite(tr.u)) and np.all((tr.u >= -3) & (tr.u <= 5))
-    np.testing.assert_array_equal(tr.u, 0.0)        # policy "hold" keeps u0
+    np.testing.assert_array_equal(tr.u, 0.0)  # policy "hold" keeps u0
     spec = build(load_scenario("ballbeamthesis_nmpcfl_constrained"))
     c = spec.controller
     assert spec.state_feedback and c.policy == "hold"
@@ -120,7 +120,7 @@ def test_ballbeam_thesis_reports_singular_beta_without_nan():
     mv = c.step(Measurement(1.0, np.zeros(1), np.zeros(1), np.zeros(4)), np.array([0.5]))
     rep = mv.info["singular"]
     assert mv.status == "singular_beta" and rep.outputs == [0] and rep.states["x3"] == 0.0
-    assert rep.states["theta"] == pytest.approx(np.sin(1.0))     # the plant's θ(t) reached the controller
+    assert rep.states["theta"] == pytest.approx(np.sin(1.0))  # the plant's θ(t) reached the controller
     assert len(c.events) == 1
 
 
@@ -133,7 +133,7 @@ def test_factories_build_the_designs_with_the_scenario_values():
     np.testing.assert_array_equal(c.u_max, [50, 10])
     assert c.lin.relative_degrees == (2, 1)
     spec = build(load_scenario("ballbeam_nmpcfl_constrained"))
-    assert spec.controller.lin.relative_degrees == (4,)           # HSK's approximate design model
+    assert spec.controller.lin.relative_degrees == (4,)  # HSK's approximate design model
     spec = build(load_scenario("cstr_nmpctaylor_outputlimits"))
     t = spec.controller
     assert isinstance(t, TaylorNMPC) and spec.state_feedback
@@ -144,33 +144,63 @@ def test_factories_build_the_designs_with_the_scenario_values():
     assert spec.controller.lin.relative_degrees == (3, 3)
 
 
-@pytest.mark.parametrize(("name", "override", "match"), [
-    ("mimo515_nmpcfl_constrained", "controller.options.foo=1",
-     r"\[controller\.options\.foo\] unknown option 'foo'.*valid options: constraint_method"),
-    ("cstr_nmpctaylor_outputlimits", "controller.options.solve_every=2",
-     r"\[controller\.options\.solve_every\] unknown option.*valid options: order.*Np.*tau"),
-    ("mimo515_nmpcfl_constrained", 'controller.options.constraint_method="qp"',
-     r"\[controller\.options\.constraint_method\] expected one of 'linear_qp'"),
-    ("mimo515_nmpcfl_constrained", "controller.options.solve_every=0",
-     r"\[controller\.options\.solve_every\] expected an integer ≥ 1"),
-    ("mimo515_nmpcfl_constrained", "controller.options.solve_every=2.5",
-     r"\[controller\.options\.solve_every\] expected an integer"),
-    ("mimo515_nmpcfl_constrained", 'controller.options.policy="ignore"',
-     r"\[controller\.options\.policy\] expected one of 'hold', 'saturate', 'raise'"),
-    ("mimo515_nmpcfl_constrained", 'controller.options.clip="yes"', r"options\.clip\] expected true or false"),
-    ("mimo515_nmpcfl_constrained", 'controller.options.design_model="approximate"',
-     r"options\.design_model\] .*only its exact model"),
-    ("mimo515_nmpcfl_constrained", "controller.options.optimizer=3", r"options\.optimizer\] expected a table"),
-    ("ballbeamthesis_nmpcfl_constrained", "controller.options.theta=[1, 2]",
-     r"options\.theta\] the model has 1 θ symbol"),
-    ("cstr_nmpctaylor_outputlimits", "controller.options.order=0", r"options\.order\] expected an integer ≥ 1"),
-    ("cstr_nmpctaylor_outputlimits", "controller.options.tau=-0.1", r"options\.tau\] expected a finite number >"),
-    ("mimo515_nmpcfl_constrained", "constraints.y_max=[1, 1]",
-     r"\[constraints\.y_max\] 'y_max' is not used by controller type 'nmpcfl'.*u_max, u_min"),
-    ("mimo515_nmpcfl_constrained", 'constraints.policy="hold"', r"controller\.options\.policy"),
-    ("cstr_nmpctaylor_outputlimits", "controller.p=1", r"\[controller\.p\] 'p' is not used.*'nmpctaylor'"),
-    ("mimo515_nmpcfl_constrained", 'controller.observer="kalman"', r"\[controller\.observer\] 'observer' is not"),
-])
+@pytest.mark.parametrize(
+    ("name", "override", "match"),
+    [
+        (
+            "mimo515_nmpcfl_constrained",
+            "controller.options.foo=1",
+            r"\[controller\.options\.foo\] unknown option 'foo'.*valid options: constraint_method",
+        ),
+        (
+            "cstr_nmpctaylor_outputlimits",
+            "controller.options.solve_every=2",
+            r"\[controller\.options\.solve_every\] unknown option.*valid options: order.*Np.*tau",
+        ),
+        (
+            "mimo515_nmpcfl_constrained",
+            'controller.options.constraint_method="qp"',
+            r"\[controller\.options\.constraint_method\] expected one of 'linear_qp'",
+        ),
+        (
+            "mimo515_nmpcfl_constrained",
+            "controller.options.solve_every=0",
+            r"\[controller\.options\.solve_every\] expected an integer ≥ 1",
+        ),
+        (
+            "mimo515_nmpcfl_constrained",
+            "controller.options.solve_every=2.5",
+            r"\[controller\.options\.solve_every\] expected an integer",
+        ),
+        (
+            "mimo515_nmpcfl_constrained",
+            'controller.options.policy="ignore"',
+            r"\[controller\.options\.policy\] expected one of 'hold', 'saturate', 'raise'",
+        ),
+        ("mimo515_nmpcfl_constrained", 'controller.options.clip="yes"', r"options\.clip\] expected true or false"),
+        (
+            "mimo515_nmpcfl_constrained",
+            'controller.options.design_model="approximate"',
+            r"options\.design_model\] .*only its exact model",
+        ),
+        ("mimo515_nmpcfl_constrained", "controller.options.optimizer=3", r"options\.optimizer\] expected a table"),
+        (
+            "ballbeamthesis_nmpcfl_constrained",
+            "controller.options.theta=[1, 2]",
+            r"options\.theta\] the model has 1 θ symbol",
+        ),
+        ("cstr_nmpctaylor_outputlimits", "controller.options.order=0", r"options\.order\] expected an integer ≥ 1"),
+        ("cstr_nmpctaylor_outputlimits", "controller.options.tau=-0.1", r"options\.tau\] expected a finite number >"),
+        (
+            "mimo515_nmpcfl_constrained",
+            "constraints.y_max=[1, 1]",
+            r"\[constraints\.y_max\] 'y_max' is not used by controller type 'nmpcfl'.*u_max, u_min",
+        ),
+        ("mimo515_nmpcfl_constrained", 'constraints.policy="hold"', r"controller\.options\.policy"),
+        ("cstr_nmpctaylor_outputlimits", "controller.p=1", r"\[controller\.p\] 'p' is not used.*'nmpctaylor'"),
+        ("mimo515_nmpcfl_constrained", 'controller.observer="kalman"', r"\[controller\.observer\] 'observer' is not"),
+    ],
+)
 def test_bad_options_are_scenario_errors(name, override, match):
     # most are found when the scenario is loaded (the typed schema), the rest when the design is built
     with pytest.raises(ScenarioError, match=match) as exc:
@@ -180,8 +210,10 @@ def test_bad_options_are_scenario_errors(name, override, match):
 
 def test_missing_laguerre_tuning_is_a_scenario_error(tmp_path):
     bad = tmp_path / "bad.toml"
-    bad.write_text('[plant]\nname = "mimo515"\n[controller]\ntype = "nmpcfl"\np = 5\nN = 3\n'
-                   '[simulation]\nduration = 0.01\ndt = 1e-3\nr = [1, 1]\n')
+    bad.write_text(
+        '[plant]\nname = "mimo515"\n[controller]\ntype = "nmpcfl"\np = 5\nN = 3\n'
+        "[simulation]\nduration = 0.01\ndt = 1e-3\nr = [1, 1]\n"
+    )
     with pytest.raises(ScenarioError, match=r"bad\.toml.*\[controller\.Tp\] missing"):
         build(load_scenario(str(bad)))
 

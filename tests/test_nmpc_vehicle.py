@@ -48,8 +48,16 @@ def _run(name: str, overrides=()):
     cfg = load_scenario(name, list(overrides))
     spec = build(cfg)
     sim = cfg["simulation"]
-    tr = run(spec.plant, spec.controller, duration=sim["duration"], dt=sim["dt"], setpoint=spec.setpoint,
-             disturbances=spec.disturbances, limits=spec.limits, state_feedback=spec.state_feedback)
+    tr = run(
+        spec.plant,
+        spec.controller,
+        duration=sim["duration"],
+        dt=sim["dt"],
+        setpoint=spec.setpoint,
+        disturbances=spec.disturbances,
+        limits=spec.limits,
+        state_feedback=spec.state_feedback,
+    )
     e = tr.r - tr.y
     stats = {"iae": np.sum(np.abs(e), axis=1) * sim["dt"], "final": e[:, -1], "u_peak": np.abs(tr.u).max(axis=1)}
     return spec.plant, tr, stats
@@ -63,7 +71,7 @@ def test_trim_maps_to_the_616_equilibrium(angles):
     xm = p.state
     np.testing.assert_allclose(xm, 0.0, atol=1e-12)
     np.testing.assert_allclose(p.output(), 0.0, atol=1e-12)
-    np.testing.assert_allclose(p.model_rhs(xm, np.zeros(2)), 0.0, atol=1e-12)   # (6.16) equilibrium
+    np.testing.assert_allclose(p.model_rhs(xm, np.zeros(2)), 0.0, atol=1e-12)  # (6.16) equilibrium
     np.testing.assert_allclose(p.mapped_derivative(x0, np.zeros(2)), 0.0, atol=1e-7)  # MuJoCo's too
     # u = 0 is the trim fins
     p.step(np.zeros(2), 0.05)
@@ -114,8 +122,9 @@ def test_mapped_derivatives_match_616_within_model_difference(plant, pert, u):
     assert abs(mj[0] - md[0]) <= tol_pos
     assert abs(mj[1] - md[1]) <= tol_pos
     np.testing.assert_allclose(mj[2:4], md[2:4], atol=1e-6)
-    tol_rate = 0.25 * np.abs(u).sum() * 1.75 + 0.6 * (abs(xm[4]) + abs(xm[5])) + 5.0 * (dv + dw) \
-        + 0.1 * abs(xm[2]) + 2e-3
+    tol_rate = (
+        0.25 * np.abs(u).sum() * 1.75 + 0.6 * (abs(xm[4]) + abs(xm[5])) + 5.0 * (dv + dw) + 0.1 * abs(xm[2]) + 2e-3
+    )
     assert np.all(np.abs(mj[4:] - md[4:]) <= tol_rate), (mj, md, tol_rate)
     # and the fin effectiveness has the same sign (u is "about trim", no sign flip)
     if np.any(u):
@@ -126,6 +135,7 @@ def test_mapped_derivatives_match_616_within_model_difference(plant, pert, u):
 
 def test_symbolic_is_616(plant):
     from controllers.nmpc.feedback_linearization import linearize_model
+
     lin = linearize_model(plant.symbolic())
     assert list(lin.relative_degrees) == [3, 3]
     assert plant.model().A.shape == (6, 6)
@@ -155,8 +165,8 @@ def test_case1_thesis_tuning_is_unstable_on_the_vehicle(case1, case1_616):
     assert np.all(np.abs(s6["final"]) < 0.02) and np.all(s6["iae"] < [240, 100])
     _, tr, st = case1
     assert np.all(st["iae"] > 3 * s6["iae"])
-    assert np.max(np.abs(tr.x[3])) > 1.0          # heading departs by more than 57°
-    assert abs(st["final"][1]) > 5.0               # and the depth is lost
+    assert np.max(np.abs(tr.x[3])) > 1.0  # heading departs by more than 57°
+    assert abs(st["final"][1]) > 5.0  # and the depth is lost
 
 
 def test_faster_outer_loop_heads_to_setpoints_like_616():

@@ -91,8 +91,16 @@ def test_partial_names_never_replace_a_complete_run(tmp_path: Path, capsys) -> N
     good = tmp_path / "tanks_impc_case1.npz"
     assert main(["run", "tanks_impc_case1", "--set", "simulation.duration=5", "--out", str(tmp_path)]) == 0
     before = good.read_bytes()
-    rc = main(["run", "tanks_impc_case1", "--out", str(tmp_path),
-               "--set", 'simulation.disturbances=[{kind = "input", magnitude = [5.0, 0.0], start = 5.0}]'])
+    rc = main(
+        [
+            "run",
+            "tanks_impc_case1",
+            "--out",
+            str(tmp_path),
+            "--set",
+            'simulation.disturbances=[{kind = "input", magnitude = [5.0, 0.0], start = 5.0}]',
+        ]
+    )
     assert rc == 3 and good.read_bytes() == before
     part = Trajectory.load(tmp_path / "tanks_impc_case1.partial.npz")
     assert part.meta["stopped"] and part.n_samples > 10
@@ -106,8 +114,19 @@ def test_a_figure_that_fails_after_the_run_keeps_the_npz(tmp_path: Path, monkeyp
         raise RuntimeError("the figure failed")
 
     monkeypatch.setattr(auvsim.plotting, "plot_trajectory", boom)
-    rc = main(["run", "extruder_cmpc_case2", *SHORT, "--out", str(tmp_path),
-               "--record", str(tmp_path / "r.rrd"), "--plot", str(tmp_path / "f.png")])
+    rc = main(
+        [
+            "run",
+            "extruder_cmpc_case2",
+            *SHORT,
+            "--out",
+            str(tmp_path),
+            "--record",
+            str(tmp_path / "r.rrd"),
+            "--plot",
+            str(tmp_path / "f.png"),
+        ]
+    )
     err = capsys.readouterr().err
     assert rc == 4 and "the figure failed" in err and "saved in" in err
     assert Trajectory.load(tmp_path / "extruder_cmpc_case2.npz").n_samples == 51
@@ -131,9 +150,21 @@ def test_sigterm_is_handled_like_sigint() -> None:
 def test_save_is_atomic_and_never_leaves_a_temp(tmp_path: Path, monkeypatch) -> None:
     f = tmp_path / "t.npz"
     f.write_bytes(b"PK\x03\x04previous")
-    tr = Trajectory(np.arange(3.0), np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, 3)),
-                    np.zeros((0, 3)), np.zeros((1, 3)), np.zeros(3, bool), np.zeros(3, int), np.zeros(3),
-                    np.zeros(3, int), np.ones(3, bool), ["x"] * 3)
+    tr = Trajectory(
+        np.arange(3.0),
+        np.zeros((1, 3)),
+        np.zeros((1, 3)),
+        np.zeros((1, 3)),
+        np.zeros((1, 3)),
+        np.zeros((0, 3)),
+        np.zeros((1, 3)),
+        np.zeros(3, bool),
+        np.zeros(3, int),
+        np.zeros(3),
+        np.zeros(3, int),
+        np.ones(3, bool),
+        ["x"] * 3,
+    )
 
     def boom(*a, **k):
         raise KeyboardInterrupt

@@ -45,8 +45,7 @@ def _small_loop(make, duration=14.0):
     K = discrete_gain(aug, _DT, default_poles(1.0, aug.n), plant_model=_MODEL)
     ctrl = make(K)
     plant = LinearPlant(_MODEL)
-    return run(plant, ctrl, duration=duration, dt=_DT, setpoint=Schedule([0.0], np.array([[1.0, 1.0]])),
-               limits=_LIMD)
+    return run(plant, ctrl, duration=duration, dt=_DT, setpoint=Schedule([0.0], np.array([[1.0, 1.0]])), limits=_LIMD)
 
 
 def _check_tracks_and_holds(traj, tol=0.02):
@@ -85,8 +84,7 @@ def test_discrete_mpc_on_the_tanks_case_heads_for_the_setpoint_within_limits(sol
     d = spec.design
     lim = Limits(**{k: spec.limits.get(k) for k in ("udot_min", "udot_max", "u_min", "u_max")})
     Q, R = _weights(cfg, d.model)
-    ctrl = DiscreteMPC(d.model, cfg["simulation"]["dt"], spec.observer_gain, lim, d.Tp, case.h, 4, Q, R,
-                       solver=solver)
+    ctrl = DiscreteMPC(d.model, cfg["simulation"]["dt"], spec.observer_gain, lim, d.Tp, case.h, 4, Q, R, solver=solver)
     traj, times = _closed_loop(cfg, spec, ctrl, duration=100.0)
     e0 = np.abs(traj.r[:, 0] - traj.y[:, 0])
     e1 = np.abs(traj.r[:, -1] - traj.y[:, -1])
@@ -121,8 +119,7 @@ def test_smallest_matching_nc():
 
 @pytest.fixture(scope="module")
 def short_bench():
-    return run_peer_bench(plant="extruder", duration=20.0, nc_grid=(1, 2, 3), dt_grid=(2,),
-                         peers=("discrete",))
+    return run_peer_bench(plant="extruder", duration=20.0, nc_grid=(1, 2, 3), dt_grid=(2,), peers=("discrete",))
 
 
 def test_sweep_stops_at_the_first_match(short_bench):
@@ -144,8 +141,18 @@ def test_json_shape(short_bench):
     names = [r["controller"] for r in pl["rows"]]
     assert names == ["cmpc", "discrete_daqp", "discrete_osqp"]
     for r in pl["rows"]:
-        for key in ("controller", "n_c", "median_us", "p99_us", "iae", "max_violation", "skipped",
-                    "decision_variables", "constraints_per_step", "ratio_to_cmpc"):
+        for key in (
+            "controller",
+            "n_c",
+            "median_us",
+            "p99_us",
+            "iae",
+            "max_violation",
+            "skipped",
+            "decision_variables",
+            "constraints_per_step",
+            "ratio_to_cmpc",
+        ):
             assert key in r, key
         assert r["skipped"] is None
         assert isinstance(r["median_us"], float) and isinstance(r["p99_us"], float)

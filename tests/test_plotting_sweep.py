@@ -252,8 +252,7 @@ def test_ctrl_c_stops_the_whole_sweep(monkeypatch) -> None:
 def test_figure_title_is_the_name_and_the_first_sentence_of_the_description() -> None:
     from auvsim.plotting import TITLE_CHARS, figure_title
 
-    assert figure_title("s", "First part, thesis ch. 4 and 6. Second sentence.") == \
-        "s: First part, thesis ch. 4 and 6."
+    assert figure_title("s", "First part, thesis ch. 4 and 6. Second sentence.") == "s: First part, thesis ch. 4 and 6."
     long = figure_title("remus_impc_dive10", load_scenario("remus_impc_dive10")["description"])
     assert long.startswith("remus_impc_dive10: REMUS 100 mission") and len(long) <= TITLE_CHARS + 2
     assert figure_title("s", "", "diverged") == "s (stopped: diverged)"

@@ -22,9 +22,14 @@ from auvsim.scenario import load_scenario
 from controllers.qp import QP, solve
 from controllers.qp import problem as P
 
-SETTINGS = settings(max_examples=40, deadline=None, derandomize=True, database=None,
-                    phases=[Phase.explicit, Phase.generate, Phase.shrink],
-                    suppress_health_check=[HealthCheck.too_slow])
+SETTINGS = settings(
+    max_examples=40,
+    deadline=None,
+    derandomize=True,
+    database=None,
+    phases=[Phase.explicit, Phase.generate, Phase.shrink],
+    suppress_health_check=[HealthCheck.too_slow],
+)
 #: the identity against a direct evaluation of f(x) − g(λ): the direct form cancels terms of size
 #: |f| + |g| (≤ ~1e3 here), so it is good to ~1e-13 of that; 1e-10 leaves room for κ(E) ≤ 50
 IDENTITY_TOL = 1e-10
@@ -80,8 +85,14 @@ def test_gap_identity(seed: int, n: int, m: int) -> None:
 
 
 @SETTINGS
-@given(seed=st.integers(0, 2**32 - 1), n=st.integers(1, 8), m_act=st.integers(0, 4), m_in=st.integers(0, 6),
-       dx=st.sampled_from([0.0, 1e-12, 1e-9, 1e-6, 1e-3, 1e-1]), dl=st.sampled_from([0.0, 1e-9, 1e-4, 1e-1]))
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    n=st.integers(1, 8),
+    m_act=st.integers(0, 4),
+    m_in=st.integers(0, 6),
+    dx=st.sampled_from([0.0, 1e-12, 1e-9, 1e-6, 1e-3, 1e-1]),
+    dl=st.sampled_from([0.0, 1e-9, 1e-4, 1e-1]),
+)
 def test_bound_is_rigorous(seed: int, n: int, m_act: int, m_in: int, dx: float, dl: float) -> None:
     """‖x̂ − x''‖ ≤ bound for perturbed x̂, λ̂ (x'' the minimiser for the γ'' gap_bound names); for a
     feasible x̂ away from every row γ'' = γ and the bound is a forward bound on ‖x̂ − x*‖."""

@@ -42,9 +42,16 @@ def test_in_house_methods_converge_on_case1_mimo():
 
 def _infeasible_cfg(policy):
     # amplitude limits that exclude the current input: every QP is infeasible
-    return load_scenario("extruder_cmpc_qpcase1", ["simulation.duration=5", "qp.shortcut=false",
-                                                   "constraints.u_min=[0.5, 0.5]", "constraints.u_max=[0.6, 0.6]",
-                                                   f'constraints.policy="{policy}"'])
+    return load_scenario(
+        "extruder_cmpc_qpcase1",
+        [
+            "simulation.duration=5",
+            "qp.shortcut=false",
+            "constraints.u_min=[0.5, 0.5]",
+            "constraints.u_max=[0.6, 0.6]",
+            f'constraints.policy="{policy}"',
+        ],
+    )
 
 
 def test_policy_hold_never_feeds_nan():

@@ -18,10 +18,19 @@ from controllers.qp.problem import certify
 
 METHODS = [*available_methods(), "daqp_native"]
 #: one valid option per method, with a harmless value, to show valid names pass
-VALID = {"hildreth": {"max_sweeps": 200}, "active_set": {"max_iter": 500}, "pdip": {"tol": 1e-9},
-         "shor": {"alpha": 2.5}, "daqp": {"iter_limit": 1000}, "daqp_native": {"iter_limit": 1000},
-         "piqp": {"max_iter": 300}, "osqp": {"max_iter": 200000}, "proxqp": {"max_iter": 20000},
-         "quadprog": {"verbose": False}, "clarabel": {"max_iter": 300}}
+VALID = {
+    "hildreth": {"max_sweeps": 200},
+    "active_set": {"max_iter": 500},
+    "pdip": {"tol": 1e-9},
+    "shor": {"alpha": 2.5},
+    "daqp": {"iter_limit": 1000},
+    "daqp_native": {"iter_limit": 1000},
+    "piqp": {"max_iter": 300},
+    "osqp": {"max_iter": 200000},
+    "proxqp": {"max_iter": 20000},
+    "quadprog": {"verbose": False},
+    "clarabel": {"max_iter": 300},
+}
 
 
 def _qp():

@@ -13,8 +13,9 @@ from controllers.qp import QP, Status, available_methods, daqp_native, kkt_resid
 from controllers.qp.problem import PSD_TOL, SYM_TOL
 
 #: derandomised and without an example database, so runs are repeatable and leave no files
-SETTINGS = settings(max_examples=40, deadline=None, derandomize=True, database=None,
-                    suppress_health_check=[HealthCheck.too_slow])
+SETTINGS = settings(
+    max_examples=40, deadline=None, derandomize=True, database=None, suppress_health_check=[HealthCheck.too_slow]
+)
 METHODS = [*available_methods(), "daqp_native"]
 IN_HOUSE = ["hildreth", "active_set", "pdip", "shor"]
 
@@ -75,8 +76,9 @@ def test_psd_tolerance_admits_rounding() -> None:
 
 
 @SETTINGS
-@given(seed=seeds, n=sizes, which=st.sampled_from(["E", "F", "M", "gamma"]),
-       bad=st.sampled_from([np.nan, np.inf, -np.inf]))
+@given(
+    seed=seeds, n=sizes, which=st.sampled_from(["E", "F", "M", "gamma"]), bad=st.sampled_from([np.nan, np.inf, -np.inf])
+)
 def test_non_finite_entries(seed: int, n: int, which: str, bad: float) -> None:
     rng = np.random.default_rng(seed)
     data = dict(zip(("E", "F", "M", "gamma"), _valid(rng, n, 3), strict=True))
@@ -95,8 +97,12 @@ def test_non_finite_entries(seed: int, n: int, which: str, bad: float) -> None:
 
 
 @SETTINGS
-@given(seed=seeds, n=sizes, m=st.integers(1, 5),
-       which=st.sampled_from(["E_rect", "E_1d", "E_3d", "F", "M_cols", "M_1d", "gamma"]))
+@given(
+    seed=seeds,
+    n=sizes,
+    m=st.integers(1, 5),
+    which=st.sampled_from(["E_rect", "E_1d", "E_3d", "F", "M_cols", "M_1d", "gamma"]),
+)
 def test_mis_shaped(seed: int, n: int, m: int, which: str) -> None:
     rng = np.random.default_rng(seed)
     E, F, M, g = _valid(rng, n, m)

@@ -48,9 +48,14 @@ METHODS = [*available_methods(), "daqp_native"]
 REFERENCES = [name for name in ("quadprog", "daqp") if name in available_methods()]
 
 #: derandomised and without an example database or patch files, so runs are repeatable and leave no files
-SETTINGS = settings(max_examples=12, deadline=None, derandomize=True, database=None,
-                    phases=[Phase.explicit, Phase.generate, Phase.shrink],
-                    suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
+SETTINGS = settings(
+    max_examples=12,
+    deadline=None,
+    derandomize=True,
+    database=None,
+    phases=[Phase.explicit, Phase.generate, Phase.shrink],
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much],
+)
 
 
 def run(method: str, qp: QP, warm_start: QPResult | None = None, **options) -> QPResult:
@@ -91,6 +96,7 @@ def reference(qp: QP) -> QPResult:
             return ref
     raise AssertionError(f"no reference backend ({REFERENCES}) solved the problem")
 
+
 seeds = st.integers(0, 2**32 - 1)
 sizes_n = st.integers(1, 8)
 sizes_m = st.integers(1, 14)
@@ -106,10 +112,8 @@ def test_random(method: str, seed: int, n: int, m: int, active: bool) -> None:
 
 @pytest.mark.parametrize("method", METHODS)
 @SETTINGS
-@given(seed=seeds, n=st.integers(2, 6), extra=st.integers(0, 4), weak=st.integers(0, 3),
-       inactive=st.integers(0, 6))
-def test_known_solution_and_degenerate(method: str, seed: int, n: int, extra: int, weak: int,
-                                       inactive: int) -> None:
+@given(seed=seeds, n=st.integers(2, 6), extra=st.integers(0, 4), weak=st.integers(0, 3), inactive=st.integers(0, 6))
+def test_known_solution_and_degenerate(method: str, seed: int, n: int, extra: int, weak: int, inactive: int) -> None:
     """x* built first; up to n + 4 strictly active and 3 weakly active rows (LICQ fails)."""
     rng = np.random.default_rng(seed)
     m_active = int(rng.integers(1, n + 1)) if extra == 0 else n + extra
@@ -183,8 +187,11 @@ def test_backends_mostly_certified(method: str) -> None:
     items = []
     for seed in range(8):
         rng = np.random.default_rng(seed)
-        items += [qp_bank.random_qp(rng, 5, 8, True), qp_bank.kkt_built(rng, 4, 2, 1, 3),
-                  qp_bank.with_infinite_rows(rng, 4, 6)]
+        items += [
+            qp_bank.random_qp(rng, 5, 8, True),
+            qp_bank.kkt_built(rng, 4, 2, 1, 3),
+            qp_bank.with_infinite_rows(rng, 4, 6),
+        ]
     ok = sum(run(method, it.qp).status == Status.OPTIMAL for it in items)
     assert ok >= MIN_CERTIFIED * len(items), f"{method}: {ok}/{len(items)} certified optima"
 
@@ -233,6 +240,7 @@ def test_result_fields_in_house() -> None:
 
 
 # --- warm starts -------------------------------------------------------------------------------------------
+
 
 def test_active_set_warm_start_same_qp() -> None:
     for seed in range(20):
@@ -284,8 +292,10 @@ def test_warm_start_array_shape_is_checked() -> None:
 
 # --- the generic r-algorithm ---------------------------------------------------------------------------
 
+
 def test_r_algorithm_nonsmooth() -> None:
     """min |x₀| + 2|x₁ − 1| + ½‖x‖² + max(x₂, −x₂/2): minimiser (0, 1, 0)."""
+
     def fg(x: np.ndarray) -> tuple[float, np.ndarray]:
         g = x.copy()
         g[0] += np.sign(x[0])
@@ -304,6 +314,7 @@ def test_r_algorithm_rejects_bad_alpha() -> None:
 
 
 # --- bench -----------------------------------------------------------------------------------------------
+
 
 def test_bench_methods_shape() -> None:
     qps = [qp_bank.random_qp(np.random.default_rng(s), 6, 8, active=True).qp for s in range(3)]

@@ -137,9 +137,7 @@ def test_recording_has_the_blueprint(constrained_run: Trajectory, tmp_path: Path
     assert len(RrdReader(with_bp).blueprints()) == 1
     assert RrdReader(without).blueprints() == []
     bp = read_rrd(with_bp, store=RrdReader(with_bp).blueprints()[0])
-    text = " ".join(
-        str(v) for cols in bp.values() for k, vals in cols.items() if "name" in k.lower() for v in vals
-    )
+    text = " ".join(str(v) for cols in bp.values() for k, vals in cols.items() if "name" in k.lower() for v in vals)
     for title in ("output SME", "input screw speed", "rate of pump speed [1/s]", "QP iterations"):
         assert title in text
 
@@ -204,9 +202,7 @@ def test_remus_recording_has_the_vehicle_in_3d(tmp_path: Path) -> None:
     traj = _remus_trajectory()
     K = traj.n_samples
     data = read_rrd(record_trajectory(traj, tmp_path / "remus.rrd"))
-    assert (
-        "world/vehicle/hull#static" in data and "Ellipsoids3D:half_sizes" in data["world/vehicle/hull#static"]
-    )
+    assert "world/vehicle/hull#static" in data and "Ellipsoids3D:half_sizes" in data["world/vehicle/hull#static"]
     assert "ViewCoordinates:xyz" in data["world#static"]
     pose = data["world/vehicle"]
     assert len(pose["sim_time"]) == K
@@ -360,9 +356,7 @@ def test_mujoco_remus_run_is_recognised_and_drawn(tmp_path: Path) -> None:
         "inputs": list(plant.input_names),
         "states": list(plant.state_names),
     }
-    traj = run(
-        plant, _FinRamp(), duration=3.0, dt=0.1, setpoint=Schedule([0.0], [[2.0, 0.0, 0.5]]), names=names
-    )
+    traj = run(plant, _FinRamp(), duration=3.0, dt=0.1, setpoint=Schedule([0.0], [[2.0, 0.0, 0.5]]), names=names)
     data = read_rrd(record_trajectory(traj, tmp_path / "remus.rrd"))
     pose = _rows(data["world/vehicle"], "Transform3D:translation")
     np.testing.assert_allclose(pose, traj.x[:3].T, rtol=1e-6, atol=1e-6)

@@ -48,9 +48,7 @@ THESIS_MTHETA_TOL_REL = 0.06
 def _uwq_block(p: RemusParams) -> np.ndarray:
     """The (u, w, q) block of M_RB + M_A, by hand from the table (CG at (0, 0, z_g))."""
     m, zg = p.m, p.r_g[2]
-    return np.array([[m - p.X_udot, 0, m * zg],
-                     [0, m - p.Z_wdot, -p.Z_qdot],
-                     [m * zg, -p.M_wdot, p.Iyy - p.M_qdot]])
+    return np.array([[m - p.X_udot, 0, m * zg], [0, m - p.Z_wdot, -p.Z_qdot], [m * zg, -p.M_wdot, p.Iyy - p.M_qdot]])
 
 
 def _warnings(d: mujoco.MjData) -> int:
@@ -220,11 +218,14 @@ def test_static_attitude_from_cg_offset() -> None:
     assert veh.state[2] < -3.0  # it rose
 
 
-@pytest.mark.parametrize("B, x0, which", [
-    (299.0, [0, 0, 0, 0, 0, 0, 1.5, 0.1, 0.1, 0.2, 0.1, 0.1], "kinetic"),
-    (299.0, [0, 0, 0, 0.3, 0.2, 0, 0, 0.3, -0.3, 0.5, 0.3, -0.2], "mechanical"),
-    (306.0, [0, 0, 0, 0.3, 0.2, 0, 1.5, 0, 0, 0, 0, 0], "mechanical"),
-])
+@pytest.mark.parametrize(
+    "B, x0, which",
+    [
+        (299.0, [0, 0, 0, 0, 0, 0, 1.5, 0.1, 0.1, 0.2, 0.1, 0.1], "kinetic"),
+        (299.0, [0, 0, 0, 0.3, 0.2, 0, 0, 0.3, -0.3, 0.5, 0.3, -0.2], "mechanical"),
+        (306.0, [0, 0, 0, 0.3, 0.2, 0, 1.5, 0, 0, 0, 0, 0], "mechanical"),
+    ],
+)
 def test_added_mass_scheme_creates_no_energy(B: float, x0: list, which: str) -> None:
     """Coasting (propeller off): K = ½νᵀ(M_RB+M_A)ν (or K + hydrostatic potential) never increases."""
     p = RemusParams(X_prop=0.0, K_prop=0.0, B=B)
@@ -411,5 +412,6 @@ def test_full_validation_60s() -> None:
         assert e["speed_error_rel"] <= SPEED_TOL_REL, e["name"]
     st = res["steady"]
     assert st["turn10"]["turning_diameter_m"]["mujoco"] == pytest.approx(
-        st["turn10"]["turning_diameter_m"]["reference"], rel=0.01)
+        st["turn10"]["turning_diameter_m"]["reference"], rel=0.01
+    )
     assert st["dive5"]["pitch_deg"]["mujoco"] == pytest.approx(st["dive5"]["pitch_deg"]["reference"], abs=0.5)

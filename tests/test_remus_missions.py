@@ -33,8 +33,15 @@ def _run(name: str, overrides=()):
     cfg = load_scenario(name, list(overrides))
     spec = build(cfg)
     sim = cfg["simulation"]
-    traj = run(spec.plant, spec.controller, duration=sim["duration"], dt=sim["dt"], setpoint=spec.setpoint,
-               disturbances=spec.disturbances, limits=spec.limits)
+    traj = run(
+        spec.plant,
+        spec.controller,
+        duration=sim["duration"],
+        dt=sim["dt"],
+        setpoint=spec.setpoint,
+        disturbances=spec.disturbances,
+        limits=spec.limits,
+    )
     return cfg, spec, traj
 
 

@@ -49,27 +49,36 @@ def _exit2(argv: list[str], capsys, *needles: str) -> str:
     return err
 
 
-@pytest.mark.parametrize(("doc", "key", "expected"), [
-    ({"simulation.seed": -1}, "[simulation.seed]", "integer ≥ 0"),
-    ({"simulation.duration": 1e9}, "[simulation]", "at most 2,000,000"),
-    ({"simulation.dt": 1e-9}, "[simulation]", "at most 2,000,000"),
-    ({"simulation.noise_std": float("nan")}, "[simulation.noise_std]", "NaN"),
-    ({"simulation.noise_std": -0.1}, "[simulation.noise_std]", "≥ 0"),
-    ({"simulation.r": [float("nan"), 1.0]}, "[simulation.r]", "NaN"),
-    ({"simulation.disturbances": [{"kind": "input", "magnitude": float("inf"), "start": 1.0}]},
-     "[simulation.disturbances[0].magnitude]", "finite"),
-    ({"simulation.disturbances": [{"kind": "input", "magnitude": float("nan"), "start": 1.0}]},
-     "[simulation.disturbances[0].magnitude]", "NaN"),
-    ({"controller.N": 2.5}, "[controller.N]", "expected an integer"),
-    ({"controller.N": "100 deg"}, "[controller.N]", "expected an integer"),
-    ({"simulation.duration": "30 deg"}, "[simulation.duration]", "takes no unit"),
-    ({"qp.options": {"bogus": 1}}, "[qp.options.bogus]", "unknown option 'bogus'"),
-    ({"qp.method": "nope"}, "[qp.method]", "expected one of"),
-    ({"controller.Tp": True}, "[controller.Tp]", "boolean"),
-    ({"simulation.setpoint": [{"t": 0.0, "r": [1.0, 1.0]}]}, "[simulation]", "not both"),
-    ({"controller.R": 0.0}, "[controller.R]", "> 0"),
-    ({"constraints.u_min": [0.1, 0.1], "constraints.u_max": [0.0, 0.2]}, "[constraints]", "above"),
-])
+@pytest.mark.parametrize(
+    ("doc", "key", "expected"),
+    [
+        ({"simulation.seed": -1}, "[simulation.seed]", "integer ≥ 0"),
+        ({"simulation.duration": 1e9}, "[simulation]", "at most 2,000,000"),
+        ({"simulation.dt": 1e-9}, "[simulation]", "at most 2,000,000"),
+        ({"simulation.noise_std": float("nan")}, "[simulation.noise_std]", "NaN"),
+        ({"simulation.noise_std": -0.1}, "[simulation.noise_std]", "≥ 0"),
+        ({"simulation.r": [float("nan"), 1.0]}, "[simulation.r]", "NaN"),
+        (
+            {"simulation.disturbances": [{"kind": "input", "magnitude": float("inf"), "start": 1.0}]},
+            "[simulation.disturbances[0].magnitude]",
+            "finite",
+        ),
+        (
+            {"simulation.disturbances": [{"kind": "input", "magnitude": float("nan"), "start": 1.0}]},
+            "[simulation.disturbances[0].magnitude]",
+            "NaN",
+        ),
+        ({"controller.N": 2.5}, "[controller.N]", "expected an integer"),
+        ({"controller.N": "100 deg"}, "[controller.N]", "expected an integer"),
+        ({"simulation.duration": "30 deg"}, "[simulation.duration]", "takes no unit"),
+        ({"qp.options": {"bogus": 1}}, "[qp.options.bogus]", "unknown option 'bogus'"),
+        ({"qp.method": "nope"}, "[qp.method]", "expected one of"),
+        ({"controller.Tp": True}, "[controller.Tp]", "boolean"),
+        ({"simulation.setpoint": [{"t": 0.0, "r": [1.0, 1.0]}]}, "[simulation]", "not both"),
+        ({"controller.R": 0.0}, "[controller.R]", "> 0"),
+        ({"constraints.u_min": [0.1, 0.1], "constraints.u_max": [0.0, 0.2]}, "[constraints]", "above"),
+    ],
+)
 def test_bad_values_are_exit_2_before_the_run(doc, key, expected, tmp_path, capsys) -> None:
     path = _file(tmp_path, "extruder_cmpc_case6", doc)
     for cmd in ("run", "show", "design"):
@@ -107,8 +116,11 @@ def test_file_level_problems(tmp_path, capsys) -> None:
     _exit2(["run", SHORT_RUN, "--out", str(too_long)], capsys, "File name too long")
     _exit2(["run", SHORT_RUN, "--record", f"{too_long}.rrd"], capsys, "File name too long")
     _exit2(["run", SHORT_RUN, "--plot", f"{too_long}.png"], capsys, "File name too long")
-    _exit2(["sweep", SHORT_RUN, "--vary", "simulation.seed=1,2", "--record-dir", str(too_long)], capsys,
-           "File name too long")
+    _exit2(
+        ["sweep", SHORT_RUN, "--vary", "simulation.seed=1,2", "--record-dir", str(too_long)],
+        capsys,
+        "File name too long",
+    )
 
 
 def test_extends_is_resolved_beside_the_file_and_a_missing_parent_is_named(tmp_path, capsys, monkeypatch) -> None:
@@ -130,21 +142,44 @@ def test_a_child_of_another_design_does_not_inherit_keys_it_does_not_read() -> N
 
 
 def test_overrides_that_conflict_or_that_nothing_reads(capsys) -> None:
-    _exit2(["run", "remus_impc_dive10", "--set", "simulation.r=[5, 0, 0]"], capsys,
-           "remus_impc_dive10.toml", "simulation.r / simulation.setpoint", "conflicts")
-    _exit2(["run", "extruder_cmpc_case6", "--set", "extends=extruder_cmpc_case2"], capsys, "[extends]",
-           "cannot be overridden")
-    _exit2(["run", "extruder_cmpc_case6", "--set", "controller.open_loop_interval=1"], capsys,
-           "[controller.open_loop_interval]", "unknown key")
-    _exit2(["run", "mimo515_nmpcfl_constrained", "--set", "constraints.udot_max=[1, 1]"], capsys,
-           "[constraints.udot_max]", "not used by controller type 'nmpcfl'")
+    _exit2(
+        ["run", "remus_impc_dive10", "--set", "simulation.r=[5, 0, 0]"],
+        capsys,
+        "remus_impc_dive10.toml",
+        "simulation.r / simulation.setpoint",
+        "conflicts",
+    )
+    _exit2(
+        ["run", "extruder_cmpc_case6", "--set", "extends=extruder_cmpc_case2"],
+        capsys,
+        "[extends]",
+        "cannot be overridden",
+    )
+    _exit2(
+        ["run", "extruder_cmpc_case6", "--set", "controller.open_loop_interval=1"],
+        capsys,
+        "[controller.open_loop_interval]",
+        "unknown key",
+    )
+    _exit2(
+        ["run", "mimo515_nmpcfl_constrained", "--set", "constraints.udot_max=[1, 1]"],
+        capsys,
+        "[constraints.udot_max]",
+        "not used by controller type 'nmpcfl'",
+    )
     _exit2(["run", "mimo515_nmpcfl_constrained", "--set", "qp.shortcut=false"], capsys, "[qp.shortcut]")
 
 
 def test_show_into_a_closed_pipe_is_quiet() -> None:
     env = dict(os.environ, MUJOCO_GL="disable")
-    p = subprocess.run(f"{sys.executable} -m auvsim.cli show remus_impc_dive10 --toml | head -c 10",
-                       shell=True, capture_output=True, env=env, text=True, timeout=120)
+    p = subprocess.run(
+        f"{sys.executable} -m auvsim.cli show remus_impc_dive10 --toml | head -c 10",
+        shell=True,
+        capture_output=True,
+        env=env,
+        text=True,
+        timeout=120,
+    )
     assert "Traceback" not in p.stderr and "BrokenPipe" not in p.stderr, p.stderr
 
 
@@ -164,8 +199,21 @@ def test_the_resolved_scenario_round_trips_through_toml(capsys) -> None:
 def test_a_numerical_failure_inside_the_loop_stops_the_run_with_its_partial(tmp_path, capsys) -> None:
     """An extreme tuning that overflows inside the controller (found by the fuzz test: p = 1e300 on the
     r-algorithm NMPC) is a stopped run (exit 3, partial saved), never a traceback."""
-    assert main(["run", "mimo515_nmpcfl_constrainedshor", "--set", "controller.p=1e300", "--out", str(tmp_path),
-                 "--set", "simulation.duration=0.05"]) == 3
+    assert (
+        main(
+            [
+                "run",
+                "mimo515_nmpcfl_constrainedshor",
+                "--set",
+                "controller.p=1e300",
+                "--out",
+                str(tmp_path),
+                "--set",
+                "simulation.duration=0.05",
+            ]
+        )
+        == 3
+    )
     err = capsys.readouterr().err
     assert "Traceback" not in err and "numerical failure" in err
     assert (tmp_path / "mimo515_nmpcfl_constrainedshor.partial.npz").exists()

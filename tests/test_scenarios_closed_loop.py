@@ -29,14 +29,22 @@ LIMIT_TOL = 1e-7
 def test_every_shipped_scenario_validates(name):
     cfg = load_scenario(name)
     assert cfg["name"] == name
-    assert "_" in name and name.split("_")[1] in {"cmpc", "impc", "nmpcfl", "nmpctaylor", "linear", "diveturn",
-                                                  "python"}
+    assert "_" in name and name.split("_")[1] in {
+        "cmpc",
+        "impc",
+        "nmpcfl",
+        "nmpctaylor",
+        "linear",
+        "diveturn",
+        "python",
+    }
 
 
 @pytest.mark.parametrize("name", [n for n in CH2_ALL if n not in CH2])
 def test_panel_variants_are_the_same_runs(name):
     def strip(c):
         return {k: v for k, v in c.items() if k not in ("name", "source", "description", "sweep")}
+
     assert strip(load_scenario(name)) == strip(load_scenario(name[:-1] + "a"))
 
 
@@ -71,17 +79,22 @@ def test_larger_p_rejects_disturbance_better():
         tr = run_config(load_scenario("extruder_cmpc_case4", [f'controller.p="{p}"']))
         sel = (tr.t > 100) & (tr.t < 250)
         return np.max(np.abs(tr.r - tr.y)[:, sel])
+
     assert peak("1/15") < peak("1/50")
 
 
 def test_unknown_key_and_bad_values(tmp_path):
     bad = tmp_path / "bad.toml"
-    bad.write_text('[plant]\nname = "extruder"\n[controller]\np = 0.1\nN = 3\nTp = 100\nfoo = 1\n'
-                   '[simulation]\nduration = 1\ndt = 0.1\nr = [1, 1]\n')
+    bad.write_text(
+        '[plant]\nname = "extruder"\n[controller]\np = 0.1\nN = 3\nTp = 100\nfoo = 1\n'
+        "[simulation]\nduration = 1\ndt = 0.1\nr = [1, 1]\n"
+    )
     with pytest.raises(ScenarioError, match=r"bad.toml.*controller.foo.*valid keys"):
         load_scenario(str(bad))
-    bad.write_text('[plant]\nname = "extruder"\n[controller]\np = "fast"\nN = 3\nTp = 100\n'
-                   '[simulation]\nduration = 1\ndt = 0.1\nr = [1, 1]\n')
+    bad.write_text(
+        '[plant]\nname = "extruder"\n[controller]\np = "fast"\nN = 3\nTp = 100\n'
+        "[simulation]\nduration = 1\ndt = 0.1\nr = [1, 1]\n"
+    )
     with pytest.raises(ScenarioError, match=r"controller.p.*expected a number.*'fast'"):
         load_scenario(str(bad))
     with pytest.raises(ScenarioError, match="unknown key 'pp' in \\[controller\\]"):
@@ -95,8 +108,9 @@ def test_unknown_key_and_bad_values(tmp_path):
     with pytest.raises(ScenarioError, match="needs 2 values"):
         build(cfg)
     # caught when the scenario is loaded now, before anything is built
-    with pytest.raises(ScenarioError,
-                       match=r"extruder_cmpc_case1.toml: \[controller.p\] expected a finite number > 0, got -1"):
+    with pytest.raises(
+        ScenarioError, match=r"extruder_cmpc_case1.toml: \[controller.p\] expected a finite number > 0, got -1"
+    ):
         load_scenario("extruder_cmpc_case1", ["controller.p=-1"])
 
 
@@ -150,22 +164,35 @@ def test_shipped_scenarios_round_trip_through_toml(name, tmp_path):
 
     def strip(c):
         return {k: v for k, v in c.items() if k not in ("name", "source")}
+
     assert strip(back) == strip(cfg)
 
 
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(p=st.floats(1e-3, 10.0), N=st.integers(1, 9), Tp=st.floats(1.0, 500.0),
-       r=st.lists(st.floats(-1e3, 1e3), min_size=2, max_size=2), desc=st.text(max_size=30),
-       policy=st.sampled_from(["hold", "soft", "raise"]))
+@given(
+    p=st.floats(1e-3, 10.0),
+    N=st.integers(1, 9),
+    Tp=st.floats(1.0, 500.0),
+    r=st.lists(st.floats(-1e3, 1e3), min_size=2, max_size=2),
+    desc=st.text(max_size=30),
+    policy=st.sampled_from(["hold", "soft", "raise"]),
+)
 def test_scenario_round_trip_property(tmp_path, p, N, Tp, r, desc, policy):
     """Any valid set of values survives dump → load unchanged (numbers, strings, lists, booleans)."""
     from auvsim.scenario import dump_scenario, validate
 
-    raw = {"description": desc, "plant": {"name": "extruder"},
-           "controller": {"type": "cmpc", "p": p, "N": N, "Tp": Tp, "R": [0.1, 0.2]},
-           "constraints": {"u_max": [1.0, 2.0], "policy": policy, "shrink_relative": True},
-           "simulation": {"duration": 10.0, "dt": 0.1, "r": r,
-                          "disturbances": [{"kind": "input", "magnitude": 0.5, "start": 1.0, "stop": 2.0}]}}
+    raw = {
+        "description": desc,
+        "plant": {"name": "extruder"},
+        "controller": {"type": "cmpc", "p": p, "N": N, "Tp": Tp, "R": [0.1, 0.2]},
+        "constraints": {"u_max": [1.0, 2.0], "policy": policy, "shrink_relative": True},
+        "simulation": {
+            "duration": 10.0,
+            "dt": 0.1,
+            "r": r,
+            "disturbances": [{"kind": "input", "magnitude": 0.5, "start": 1.0, "stop": 2.0}],
+        },
+    }
     cfg = validate(raw)
     path = tmp_path / "rt.toml"
     path.write_text(dump_scenario(cfg))
@@ -183,8 +210,14 @@ def test_diverging_vehicle_saves_partial_trajectory(tmp_path):
     from auvsim.runner import run
 
     with pytest.raises(SimulationError) as exc:
-        run(spec.plant, spec.controller, duration=20.0, dt=cfg["simulation"]["dt"], setpoint=spec.setpoint,
-            partial_dir=tmp_path)
+        run(
+            spec.plant,
+            spec.controller,
+            duration=20.0,
+            dt=cfg["simulation"]["dt"],
+            setpoint=spec.setpoint,
+            partial_dir=tmp_path,
+        )
     err = exc.value
     assert err.quantity == "speed" and np.isfinite(err.time)
     assert err.trajectory is not None and err.partial_path is not None

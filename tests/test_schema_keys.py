@@ -33,23 +33,38 @@ DIVETURN = "remusvehicle_nmpcfl_case1"  # FL-NMPC on the MuJoCo vehicle, (6.16)'
 # a few self-made scenarios for the plants no shipped file uses with these keys
 _CMPC = {"type": "cmpc", "p": 0.5, "N": 3, "Tp": 20.0, "R": 1.0}
 CUSTOM = {
-    "tanks_linear": {"plant": {"name": "tanks_linear"}, "controller": dict(_CMPC, Tp=100.0, p="1/15"),
-                     "simulation": {"duration": 2.0, "dt": 0.1, "r": [2.0, 1.0]}},
-    "remus": {"plant": {"name": "remus", "outputs": ["theta", "psi"], "physics_dt": 0.01},
-              "controller": {"type": "cmpc", "p": 1.0, "N": 3, "Tp": 10.0, "R": 1.0, "alpha": 1.0},
-              "simulation": {"duration": 0.6, "dt": 0.05, "r": [0.0, 0.1]}},
-    "setpoint": {"plant": {"name": "extruder_siso"}, "controller": dict(_CMPC, R=0.01),
-                 "simulation": {"duration": 3.0, "dt": 0.1, "setpoint": [{"t": 0.0, "r": 1.0}, {"t": 1.0, "r": 2.0}]}},
-    "pyplant": {"plant": {"name": "python", "factory": "auvsim.examples.ode:pendulum", "options": {}},
-                "controller": {"type": "python", "factory": "auvsim.examples.pid:make",
-                               "options": {"Kp": 5.0, "Ki": 2.0}},
-                "simulation": {"duration": 2.0, "dt": 0.05, "r": 0.3}},
-    "dist": {"plant": {"name": "extruder"}, "controller": dict(_CMPC, R=0.01, observer_poles=[-1, -1.1, -1.2, -1.3,
-                                                                                          -1.4, -1.5, -1.6, -1.7,
-                                                                                          -1.8, -1.9, -2.0]),
-             "simulation": {"duration": 3.0, "dt": 0.1, "r": [1.0, 1.0],
-                            "disturbances": [{"kind": "input", "magnitude": [0.01, 0.0], "start": 1.0,
-                                              "stop": 2.0}]}},
+    "tanks_linear": {
+        "plant": {"name": "tanks_linear"},
+        "controller": dict(_CMPC, Tp=100.0, p="1/15"),
+        "simulation": {"duration": 2.0, "dt": 0.1, "r": [2.0, 1.0]},
+    },
+    "remus": {
+        "plant": {"name": "remus", "outputs": ["theta", "psi"], "physics_dt": 0.01},
+        "controller": {"type": "cmpc", "p": 1.0, "N": 3, "Tp": 10.0, "R": 1.0, "alpha": 1.0},
+        "simulation": {"duration": 0.6, "dt": 0.05, "r": [0.0, 0.1]},
+    },
+    "setpoint": {
+        "plant": {"name": "extruder_siso"},
+        "controller": dict(_CMPC, R=0.01),
+        "simulation": {"duration": 3.0, "dt": 0.1, "setpoint": [{"t": 0.0, "r": 1.0}, {"t": 1.0, "r": 2.0}]},
+    },
+    "pyplant": {
+        "plant": {"name": "python", "factory": "auvsim.examples.ode:pendulum", "options": {}},
+        "controller": {"type": "python", "factory": "auvsim.examples.pid:make", "options": {"Kp": 5.0, "Ki": 2.0}},
+        "simulation": {"duration": 2.0, "dt": 0.05, "r": 0.3},
+    },
+    "dist": {
+        "plant": {"name": "extruder"},
+        "controller": dict(
+            _CMPC, R=0.01, observer_poles=[-1, -1.1, -1.2, -1.3, -1.4, -1.5, -1.6, -1.7, -1.8, -1.9, -2.0]
+        ),
+        "simulation": {
+            "duration": 3.0,
+            "dt": 0.1,
+            "r": [1.0, 1.0],
+            "disturbances": [{"kind": "input", "magnitude": [0.01, 0.0], "start": 1.0, "stop": 2.0}],
+        },
+    },
 }
 
 #: (model, field) -> (scenario, overrides that change the key[, design quantity to compare])
@@ -64,8 +79,10 @@ CASES: dict[tuple[str, str], tuple] = {
     ("TanksPlant", "max_substep"): (TANKS, ["plant.max_substep=0.02"]),
     ("TanksLinearPlant", "design_level"): ("tanks_linear", ["plant.design_level=30.0"]),
     ("TanksLinearPlant", "linearization"): ("tanks_linear", ['plant.linearization="operating_point"']),
-    ("TanksLinearPlant", "targets"): ("tanks_linear", ['plant.linearization="operating_point"',
-                                                       "plant.targets=[30.0, 20.0]"]),
+    ("TanksLinearPlant", "targets"): (
+        "tanks_linear",
+        ['plant.linearization="operating_point"', "plant.targets=[30.0, 20.0]"],
+    ),
     ("SymbolicPlantOptions", "x0"): (FL, ["plant.x0=[0.1, 0.2, 0.0]"]),
     ("BallBeamPlant", "x0"): ("ballbeam_nmpcfl_constrained", ["plant.x0=[0.1, 0.0, 0.0, 0.0]"]),
     ("BallBeamPlant", "B"): ("ballbeam_nmpcfl_constrained", ["plant.B=0.5"]),
@@ -100,15 +117,27 @@ CASES: dict[tuple[str, str], tuple] = {
     ("RemusDiveTurnPlant", "U"): (DIVETURN, ["plant.U=1.3"]),
     ("RemusDiveTurnPlant", "model"): (DIVETURN, ['plant.model="velocity"']),
     # ------------------------------------------------------------ controllers
-    **{(m, k): (base, [ov]) for m, base in (("CMPCController", SISO), ("IMPCController", TANKS))
-       for k, ov in (("p", "controller.p=0.3"), ("N", "controller.N=2"), ("Tp", "controller.Tp=40"),
-                     ("Q", "controller.Q=5.0"), ("R", "controller.R=3.0"), ("alpha", "controller.alpha=0.05"),
-                     ("rbar", 'controller.rbar="horizon"'), ("observer", 'controller.observer="kalman"'))},
+    **{
+        (m, k): (base, [ov])
+        for m, base in (("CMPCController", SISO), ("IMPCController", TANKS))
+        for k, ov in (
+            ("p", "controller.p=0.3"),
+            ("N", "controller.N=2"),
+            ("Tp", "controller.Tp=40"),
+            ("Q", "controller.Q=5.0"),
+            ("R", "controller.R=3.0"),
+            ("alpha", "controller.alpha=0.05"),
+            ("rbar", 'controller.rbar="horizon"'),
+            ("observer", 'controller.observer="kalman"'),
+        )
+    },
     ("CMPCController", "observer_poles"): (SISO, ["controller.observer_poles=[-1.0, -1.5, -2.0, -2.5]"]),
     ("IMPCController", "observer_poles"): (TANKS, ["controller.observer_poles=[-0.3, -0.6, -0.9, -1.2]"]),
-    **{(m, k): (base, ['controller.observer="kalman"'], [f"controller.{k}=50.0"])
-       for m, base in (("CMPCController", SISO), ("IMPCController", TANKS))
-       for k in ("kalman_process_noise", "kalman_measurement_noise")},
+    **{
+        (m, k): (base, ['controller.observer="kalman"'], [f"controller.{k}=50.0"])
+        for m, base in (("CMPCController", SISO), ("IMPCController", TANKS))
+        for k in ("kalman_process_noise", "kalman_measurement_noise")
+    },
     ("IMPCController", "open_loop_interval"): (TANKS, ["controller.open_loop_interval=1.0"]),
     ("IMPCController", "predicted_steps"): (TANKS, ["controller.predicted_steps=2"]),
     ("FLController", "p"): (FL, ["controller.p=8.0"]),
@@ -122,14 +151,20 @@ CASES: dict[tuple[str, str], tuple] = {
     ("FLOptions", "policy"): ("ballbeamthesis_nmpcfl_constrained", ['controller.options.policy="raise"']),
     ("FLOptions", "clip"): (FL, ["controller.options.clip=true"]),
     ("FLOptions", "zdot"): (FL, ['controller.options.zdot="model"']),
-    ("FLOptions", "theta"): ("ballbeamthesis_nmpcfl_constrained", ["plant.x0=[0.1, 0.2, 0.3, 0.4]"],
-                             ["controller.options.theta=0.5"]),
+    ("FLOptions", "theta"): (
+        "ballbeamthesis_nmpcfl_constrained",
+        ["plant.x0=[0.1, 0.2, 0.3, 0.4]"],
+        ["controller.options.theta=0.5"],
+    ),
     ("FLOptions", "design_model"): ("ballbeam_nmpcfl_constrained", ['controller.options.design_model="exact"']),
     ("FLOptions", "cond_max"): (FL, ["controller.options.cond_max=1.000001"]),
     ("FLOptions", "sigma_min"): (FL, ["controller.options.sigma_min=1e6"]),
     ("FLOptions", "damping"): (FL, ["controller.options.sigma_min=1e6"], ["controller.options.damping=1.0"]),
-    ("FLOptions", "optimizer"): (FL, ['controller.options.constraint_method="nonlinear_slsqp"'],
-                                 ["controller.options.optimizer={maxiter = 1}"]),
+    ("FLOptions", "optimizer"): (
+        FL,
+        ['controller.options.constraint_method="nonlinear_slsqp"'],
+        ["controller.options.optimizer={maxiter = 1}"],
+    ),
     ("TaylorController", "Q"): (TAYLOR, ["controller.Q=[10.0, 1.0]"]),
     ("TaylorController", "R"): (TAYLOR, ["controller.R=1.0"]),
     ("TaylorOptions", "order"): (TAYLOR, ["controller.options.order=2"]),
@@ -137,8 +172,10 @@ CASES: dict[tuple[str, str], tuple] = {
     ("TaylorOptions", "tau"): (TAYLOR, ["controller.options.tau=0.1"]),
     ("TaylorOptions", "relinearize"): (TAYLOR, ["controller.options.relinearize=0"]),
     ("TaylorOptions", "theta"): (TAYLOR, ["controller.options.theta=0.5"]),  # no θ in the CSTR: refused
-    ("PythonController", "factory"): ("pyplant", ['controller.factory="auvsim.examples.lqr:make"',
-                                                  "controller.options={}"]),
+    ("PythonController", "factory"): (
+        "pyplant",
+        ['controller.factory="auvsim.examples.lqr:make"', "controller.options={}"],
+    ),
     ("PythonController", "options"): ("pyplant", ["controller.options={Kp = 1.0, Ki = 2.0}"]),
     ("PythonPlant", "options"): ("pyplant", ["plant.options={damping = 1.0}"]),
     # ------------------------------------------------------------ constraints
@@ -150,39 +187,66 @@ CASES: dict[tuple[str, str], tuple] = {
     ("Constraints", "y_max"): (SISO, ["constraints.y_max=0.0001"]),
     ("Constraints", "instants"): (SISO, ["constraints.instants=[0.0, 1.0, 2.0]"]),
     ("Constraints", "output_instants"): (SISO, ["constraints.y_max=0.05"], ["constraints.output_instants=[5.0]"]),
-    ("Constraints", "shrink_rate"): (SISO, ["constraints.instants=[0.0, 1.0, 2.0]"],
-                                     ["constraints.shrink_rate=0.5"], "constraints.g0"),
-    ("Constraints", "shrink_amplitude"): (SISO, ["constraints.instants=[0.0, 1.0, 2.0]"],
-                                          ["constraints.shrink_amplitude=0.5"], "constraints.g0"),
-    ("Constraints", "shrink_relative"): (SISO, ["constraints.instants=[0.0, 1.0, 2.0]",
-                                                "constraints.shrink_rate=0.01"],
-                                         ["constraints.shrink_relative=true"], "constraints.g0"),
-    ("Constraints", "amplitude"): (SISO, ["constraints.instants=[0.0, 1.0]"],
-                                   ['constraints.amplitude="sampled"'], "constraints.M"),
-    ("Constraints", "policy"): (SISO, ["constraints.udot_max=0.0001", "qp.method=\"active_set\"",
-                                       "qp.options={max_iter = 1}"], ['constraints.policy="soft"']),
+    ("Constraints", "shrink_rate"): (
+        SISO,
+        ["constraints.instants=[0.0, 1.0, 2.0]"],
+        ["constraints.shrink_rate=0.5"],
+        "constraints.g0",
+    ),
+    ("Constraints", "shrink_amplitude"): (
+        SISO,
+        ["constraints.instants=[0.0, 1.0, 2.0]"],
+        ["constraints.shrink_amplitude=0.5"],
+        "constraints.g0",
+    ),
+    ("Constraints", "shrink_relative"): (
+        SISO,
+        ["constraints.instants=[0.0, 1.0, 2.0]", "constraints.shrink_rate=0.01"],
+        ["constraints.shrink_relative=true"],
+        "constraints.g0",
+    ),
+    ("Constraints", "amplitude"): (
+        SISO,
+        ["constraints.instants=[0.0, 1.0]"],
+        ['constraints.amplitude="sampled"'],
+        "constraints.M",
+    ),
+    ("Constraints", "policy"): (
+        SISO,
+        ["constraints.udot_max=0.0001", 'qp.method="active_set"', "qp.options={max_iter = 1}"],
+        ['constraints.policy="soft"'],
+    ),
     # ------------------------------------------------------------------- qp
     ("QPSection", "method"): (SISO, ['qp.method="active_set"']),
     ("QPSection", "options"): (SISO, ['qp.method="hildreth"'], ["qp.options={max_sweeps = 1}"]),
-    ("QPSection", "shortcut"): (SISO, ["constraints.udot_min=-1.0", "constraints.udot_max=1.0"],
-                                ["qp.shortcut=false"]),  # limits that never bind: the shortcut skips every QP
+    ("QPSection", "shortcut"): (
+        SISO,
+        ["constraints.udot_min=-1.0", "constraints.udot_max=1.0"],
+        ["qp.shortcut=false"],
+    ),  # limits that never bind: the shortcut skips every QP
     # ------------------------------------------------------------ simulation
     ("Simulation", "duration"): (SISO, ["simulation.duration=1.0"]),
     ("Simulation", "dt"): (SISO, ["simulation.dt=0.05"]),
     ("Simulation", "r"): (SISO, ["simulation.r=2.0"]),
     ("Simulation", "setpoint"): ("setpoint", ["simulation.setpoint=[{t = 0.0, r = 1.0}, {t = 2.0, r = 2.0}]"]),
-    ("Simulation", "disturbances"): (SISO, ['simulation.disturbances=[{kind = "output", magnitude = 0.1, '
-                                            'start = 0.5}]']),
+    ("Simulation", "disturbances"): (
+        SISO,
+        ['simulation.disturbances=[{kind = "output", magnitude = 0.1, start = 0.5}]'],
+    ),
     ("Simulation", "noise_std"): (SISO, ["simulation.noise_std=0.01"]),
     ("Simulation", "seed"): (SISO, ["simulation.noise_std=0.01"], ["simulation.seed=7"]),
     ("SetpointEntry", "t"): ("setpoint", ["simulation.setpoint=[{t = 0.0, r = 1.0}, {t = 1.5, r = 2.0}]"]),
     ("SetpointEntry", "r"): ("setpoint", ["simulation.setpoint=[{t = 0.0, r = 1.0}, {t = 1.0, r = 3.0}]"]),
-    **{("DisturbanceEntry", k): ("dist", [f"simulation.disturbances=[{{{d}}}]"]) for k, d in (
-        ("kind", 'kind = "output", magnitude = [0.01, 0.0], start = 1.0, stop = 2.0'),
-        ("magnitude", 'kind = "input", magnitude = [0.02, 0.0], start = 1.0, stop = 2.0'),
-        ("start", 'kind = "input", magnitude = [0.01, 0.0], start = 0.5, stop = 2.0'),
-        ("stop", 'kind = "input", magnitude = [0.01, 0.0], start = 1.0, stop = 1.5'),
-        ("channel", 'kind = "input", magnitude = 0.01, channel = 1, start = 1.0, stop = 2.0'))},
+    **{
+        ("DisturbanceEntry", k): ("dist", [f"simulation.disturbances=[{{{d}}}]"])
+        for k, d in (
+            ("kind", 'kind = "output", magnitude = [0.01, 0.0], start = 1.0, stop = 2.0'),
+            ("magnitude", 'kind = "input", magnitude = [0.02, 0.0], start = 1.0, stop = 2.0'),
+            ("start", 'kind = "input", magnitude = [0.01, 0.0], start = 0.5, stop = 2.0'),
+            ("stop", 'kind = "input", magnitude = [0.01, 0.0], start = 1.0, stop = 1.5'),
+            ("channel", 'kind = "input", magnitude = 0.01, channel = 1, start = 1.0, stop = 2.0'),
+        )
+    },
 }
 
 #: keys that select a model (every other key is checked under it) or carry text only
@@ -193,23 +257,49 @@ INFORMATIONAL = {
 }
 #: keys whose effect is outside one closed loop, with the test that checks it
 ELSEWHERE = {
-    ("Scenario", "plant"): "the section", ("Scenario", "controller"): "the section",
-    ("Scenario", "constraints"): "the section", ("Scenario", "qp"): "the section",
-    ("Scenario", "simulation"): "the section", ("Scenario", "output"): "the section",
+    ("Scenario", "plant"): "the section",
+    ("Scenario", "controller"): "the section",
+    ("Scenario", "constraints"): "the section",
+    ("Scenario", "qp"): "the section",
+    ("Scenario", "simulation"): "the section",
+    ("Scenario", "output"): "the section",
     ("Scenario", "sweep"): "test_sweep_table_is_what_auvsim_sweep_runs",
-    ("FLController", "options"): "the table", ("TaylorController", "options"): "the table",
+    ("FLController", "options"): "the table",
+    ("TaylorController", "options"): "the table",
     ("PythonPlant", "factory"): "tests/test_api.py::test_plant_factory_from_a_temporary_module_runs_through_the_cli",
     ("PythonController", "state_feedback"): "tests/test_api.py::test_state_feedback_passes_the_plant_state",
     **{("Output", k): "test_output_keys_take_effect" for k in ("dir", "save", "record", "plot")},
 }
 #: how long each short loop runs, s (a few dozen samples)
-DURATION = {SISO: 3.0, TANKS: 4.0, FL: 2.0, TAYLOR: 0.4, MISSION: 1.0, DIVETURN: 1.0,
-            "ballbeam_nmpcfl_constrained": 0.3, "ballbeamthesis_nmpcfl_constrained": 0.3,
-            "remusdiveturn_nmpcfl_case1": 1.0, "remus_linear_impc_case2": 1.0}
+DURATION = {
+    SISO: 3.0,
+    TANKS: 4.0,
+    FL: 2.0,
+    TAYLOR: 0.4,
+    MISSION: 1.0,
+    DIVETURN: 1.0,
+    "ballbeam_nmpcfl_constrained": 0.3,
+    "ballbeamthesis_nmpcfl_constrained": 0.3,
+    "remusdiveturn_nmpcfl_case1": 1.0,
+    "remus_linear_impc_case2": 1.0,
+}
 
-MODELS = {m.__name__: m for m in (*schema.PLANT_MODELS, *schema.CONTROLLER_MODELS.values(), schema.FLOptions,
-                                  schema.TaylorOptions, schema.Constraints, schema.QPSection, schema.Simulation,
-                                  schema.SetpointEntry, schema.DisturbanceEntry, schema.Output, schema.Scenario)}
+MODELS = {
+    m.__name__: m
+    for m in (
+        *schema.PLANT_MODELS,
+        *schema.CONTROLLER_MODELS.values(),
+        schema.FLOptions,
+        schema.TaylorOptions,
+        schema.Constraints,
+        schema.QPSection,
+        schema.Simulation,
+        schema.SetpointEntry,
+        schema.DisturbanceEntry,
+        schema.Output,
+        schema.Scenario,
+    )
+}
 
 
 def _xml(tmp: Path) -> str:
@@ -254,8 +344,10 @@ def _outcome(name: str, overrides: list[str], tmp: Path, quantity: str | None) -
         traj, end = exc.trajectory, f"stopped: {exc.quantity}"
     except ScenarioError as exc:
         return ("error", str(exc).split(": ", 1)[-1])
-    arrays = tuple(np.asarray(getattr(traj, a)).tobytes() for a in ("t", "y", "r", "u", "udot", "xhat", "x",
-                                                                      "qp_solved", "qp_iterations", "qp_ok"))
+    arrays = tuple(
+        np.asarray(getattr(traj, a)).tobytes()
+        for a in ("t", "y", "r", "u", "udot", "xhat", "x", "qp_solved", "qp_iterations", "qp_ok")
+    )
     return (end, arrays, tuple(traj.qp_status), (traj.qp_time > 0).tobytes())  # which samples ran the solver
 
 
@@ -278,9 +370,14 @@ def _all_fields() -> list[tuple[str, str]]:
 
 
 def test_every_schema_key_has_an_effect_case_or_a_reason() -> None:
-    missing = [(m, f) for m, f in _all_fields()
-               if (m, f) not in CASES and (m, f) not in ELSEWHERE and ("*", f) not in INFORMATIONAL
-               and (m, f) not in INFORMATIONAL]
+    missing = [
+        (m, f)
+        for m, f in _all_fields()
+        if (m, f) not in CASES
+        and (m, f) not in ELSEWHERE
+        and ("*", f) not in INFORMATIONAL
+        and (m, f) not in INFORMATIONAL
+    ]
     assert not missing, f"schema keys with no effect test and no documented reason: {missing}"
     stale = [k for k in CASES if k not in _all_fields()]
     assert not stale, f"cases for keys the schema no longer has: {stale}"

@@ -14,8 +14,10 @@ from auvsim.sweep import STATUSES, run_sweep
 # tanks_impc_case1 for 40 s; the second point pours 5 L/s into tank 1 from t = 5 s: it overflows at 6.62 s
 SCENARIO = "tanks_impc_case1"
 BASE = ["simulation.duration=40"]
-VARY = ('simulation.disturbances=[{kind = "input", magnitude = [0.0, 0.0], start = 5.0}],'
-        '[{kind = "input", magnitude = [5.0, 0.0], start = 5.0}]')
+VARY = (
+    'simulation.disturbances=[{kind = "input", magnitude = [0.0, 0.0], start = 5.0}],'
+    '[{kind = "input", magnitude = [5.0, 0.0], start = 5.0}]'
+)
 STOP_T = 6.62
 SET = [a for b in BASE for a in ("--set", b)]
 
@@ -77,8 +79,12 @@ def test_sweep_figure_draws_the_stopped_run_dashed_and_labelled(rows, monkeypatc
         return path
 
     monkeypatch.setattr(plotting, "_save", capture)
-    plotting.plot_sweep([r["trajectory"] for r in rows], [r["label"] for r in rows], tmp_path / "s.png",
-                        stopped=[r["stopped_at"] for r in rows])
+    plotting.plot_sweep(
+        [r["trajectory"] for r in rows],
+        [r["label"] for r in rows],
+        tmp_path / "s.png",
+        stopped=[r["stopped_at"] for r in rows],
+    )
     ax = seen["fig"].axes[0]
     styles = {ln.get_label(): ln.get_linestyle() for ln in ax.get_lines()}
     stop_label = f"{rows[1]['label']} (stopped at t = {rows[1]['stopped_at']:.4g} s)"

@@ -61,8 +61,15 @@ def test_entities_are_named_by_quantity_and_views_cover_the_run(dive, tmp_path: 
     assert timelines == {"sim_time", "sample"}  # no stray log_time
     for p in rows:
         assert not any(part.isdigit() for part in p.split("/")), f"an index, not a quantity: {p}"
-    for p in ("outputs/z/y", "outputs/theta/y_deg", "inputs/delta_r/udot_deg", "plant/x/theta", "plant/x/q_deg",
-              "observer/xhat/y/z", "world/trail"):
+    for p in (
+        "outputs/z/y",
+        "outputs/theta/y_deg",
+        "inputs/delta_r/udot_deg",
+        "plant/x/theta",
+        "plant/x/q_deg",
+        "observer/xhat/y/z",
+        "world/trail",
+    ):
         assert p in rows, p
     K = traj.n_samples
     assert rows["outputs/z/y"] == K
@@ -120,8 +127,20 @@ def test_several_runs_in_one_recording_one_labelled_subtree_each(tmp_path: Path)
 
 def test_cli_run_several_and_sweep_record_side_by_side(tmp_path: Path, capsys) -> None:
     rec = tmp_path / "cmp.rrd"
-    rc = main(["run", "extruder_cmpc_case1", "extruder_cmpc_case2", "--set", "simulation.duration=4",
-               "--record", str(rec), "--plot", str(tmp_path / "cmp.svg"), "--json"])
+    rc = main(
+        [
+            "run",
+            "extruder_cmpc_case1",
+            "extruder_cmpc_case2",
+            "--set",
+            "simulation.duration=4",
+            "--record",
+            str(rec),
+            "--plot",
+            str(tmp_path / "cmp.svg"),
+            "--json",
+        ]
+    )
     assert rc == 0
     out = json.loads(capsys.readouterr().out)
     assert [r["scenario"] for r in out] == ["extruder_cmpc_case1", "extruder_cmpc_case2"]
@@ -130,8 +149,19 @@ def test_cli_run_several_and_sweep_record_side_by_side(tmp_path: Path, capsys) -
     assert {p.split("/")[1] for p in rows} == {"extruder_cmpc_case1", "extruder_cmpc_case2"}
     assert b"<svg" in (tmp_path / "cmp.svg").read_bytes()[:400]
     sweep = tmp_path / "sweep.rrd"
-    rc = main(["sweep", "extruder_cmpc_case1", "--set", "simulation.duration=4", "--vary",
-               "controller.p=1/20,1/10", "--record", str(sweep), "--json"])
+    rc = main(
+        [
+            "sweep",
+            "extruder_cmpc_case1",
+            "--set",
+            "simulation.duration=4",
+            "--vary",
+            "controller.p=1/20,1/10",
+            "--record",
+            str(sweep),
+            "--json",
+        ]
+    )
     assert rc == 0
     rows, _ = _entities(sweep)
     assert {p.split("/")[1] for p in rows} == {"p_1_20", "p_1_10"}
@@ -162,9 +192,13 @@ def test_view_streams_sample_by_sample_to_a_listening_viewer(tmp_path: Path, mon
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
-    server = subprocess.Popen([sys.executable, "-c",
-                               "import time, rerun as rr; rr.init('viewer-stand-in'); "
-                               f"rr.serve_grpc(grpc_port={port}); time.sleep(60)"])
+    server = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            f"import time, rerun as rr; rr.init('viewer-stand-in'); rr.serve_grpc(grpc_port={port}); time.sleep(60)",
+        ]
+    )
     try:
         deadline = time.monotonic() + 30
         while True:  # wait (bounded) for the stand-in to listen

@@ -13,6 +13,20 @@ from auvsim.campaign.runner import run_campaign
 from auvsim.campaign.spec import Campaign, Draw, Plan, list_campaigns, load_campaign, make_plan
 from auvsim.campaign.store import read_rows
 
-__all__ = ["CONNECT_TIMEOUT_S", "Campaign", "Draw", "Plan", "campaign_report", "campaign_status", "format_report",
-           "list_campaigns", "load_campaign", "make_executor", "make_plan", "parse_scheduler", "plot_report",
-           "read_rows", "run_campaign"]
+__all__ = [
+    "CONNECT_TIMEOUT_S",
+    "Campaign",
+    "Draw",
+    "Plan",
+    "campaign_report",
+    "campaign_status",
+    "format_report",
+    "list_campaigns",
+    "load_campaign",
+    "make_executor",
+    "make_plan",
+    "parse_scheduler",
+    "plot_report",
+    "read_rows",
+    "run_campaign",
+]

@@ -16,8 +16,15 @@ from typing import Any, Protocol
 
 from auvsim.errors import AuvsimError, ScenarioError
 
-__all__ = ["CONNECT_TIMEOUT_S", "DaskExecutor", "Executor", "PoolExecutor", "SerialExecutor", "make_executor",
-           "parse_scheduler"]
+__all__ = [
+    "CONNECT_TIMEOUT_S",
+    "DaskExecutor",
+    "Executor",
+    "PoolExecutor",
+    "SerialExecutor",
+    "make_executor",
+    "parse_scheduler",
+]
 
 #: seconds a ``tcp://`` scheduler has to answer before the campaign is refused (exit 2)
 CONNECT_TIMEOUT_S = 10.0
@@ -73,8 +80,9 @@ class PoolExecutor:
         for v in added:
             os.environ[v] = "1"
         try:
-            self._pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
-                                             initializer=_worker_init)
+            self._pool = ProcessPoolExecutor(
+                max_workers=workers, mp_context=multiprocessing.get_context("spawn"), initializer=_worker_init
+            )
             # start the processes now, while the variables are set
             for f in [self._pool.submit(os.getpid) for _ in range(workers)]:
                 f.result()
@@ -124,8 +132,9 @@ class DaskExecutor:
 
     name = "dask"
 
-    def __init__(self, address: str | None = None, workers: int | None = None, *,
-                 timeout: float | None = None, retries: int = 2) -> None:
+    def __init__(
+        self, address: str | None = None, workers: int | None = None, *, timeout: float | None = None, retries: int = 2
+    ) -> None:
         from distributed import Client, LocalCluster
 
         timeout = CONNECT_TIMEOUT_S if timeout is None else timeout
@@ -136,16 +145,24 @@ class DaskExecutor:
             # loopback only (scheduler, workers, status page); one thread per worker; nannies set OMP_NUM_THREADS=1
             import logging
 
-            self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                        dashboard_address="127.0.0.1:0", scheduler_port=0,
-                                        silence_logs=logging.WARNING)
+            self.cluster = LocalCluster(
+                n_workers=n,
+                threads_per_worker=1,
+                processes=True,
+                host="127.0.0.1",
+                dashboard_address="127.0.0.1:0",
+                scheduler_port=0,
+                silence_logs=logging.WARNING,
+            )
             self.client = Client(self.cluster)
         else:
             try:
                 self.client = Client(address, timeout=f"{timeout}s")
             except (OSError, TimeoutError) as exc:
-                raise ScenarioError(f"the Dask scheduler {address} did not answer within {timeout:g} s "
-                                    f"({type(exc).__name__})", key="--scheduler") from None
+                raise ScenarioError(
+                    f"the Dask scheduler {address} did not answer within {timeout:g} s ({type(exc).__name__})",
+                    key="--scheduler",
+                ) from None
         info = self.client.scheduler_info()
         self.workers = max(1, sum(int(w.get("nthreads", 1)) for w in info.get("workers", {}).values()))
 
@@ -199,13 +216,13 @@ def parse_scheduler(text: str) -> tuple[str | None, int | None]:
     if text.startswith("local:"):
         n = text[6:]
         if not n.isdigit() or int(n) < 1:
-            raise ScenarioError(f"--scheduler {text!r}: local:N needs a positive number of workers",
-                                key="--scheduler")
+            raise ScenarioError(f"--scheduler {text!r}: local:N needs a positive number of workers", key="--scheduler")
         return None, int(n)
     if text.startswith(("tcp://", "tls://")) and ":" in text.split("://", 1)[1]:
         return text, None
-    raise ScenarioError(f"--scheduler {text!r}: expected local:N or tcp://HOST:PORT (e.g. tcp://10.0.0.5:8786)",
-                        key="--scheduler")
+    raise ScenarioError(
+        f"--scheduler {text!r}: expected local:N or tcp://HOST:PORT (e.g. tcp://10.0.0.5:8786)", key="--scheduler"
+    )
 
 
 def make_executor(workers: int = 1, scheduler: str | None = None) -> Executor:

@@ -15,8 +15,16 @@ from auvsim.errors import OutputError
 __all__ = ["METRIC_PREFIXES", "campaign_report", "campaign_status", "format_report", "plot_report"]
 
 #: the columns that are metrics (quantiles in the report); ``timing.*`` and ``wall_time_s`` are not
-METRIC_PREFIXES = ("iae.", "rise_time.", "settling_time.", "overshoot.", "final_error.", "violation.", "qp.",
-                   "input_applied.")
+METRIC_PREFIXES = (
+    "iae.",
+    "rise_time.",
+    "settling_time.",
+    "overshoot.",
+    "final_error.",
+    "violation.",
+    "qp.",
+    "input_applied.",
+)
 QUANTILES = {"q05": 0.05, "q50": 0.5, "q95": 0.95}
 
 
@@ -33,8 +41,14 @@ def campaign_status(out: str | Path) -> dict[str, Any]:
     st = t.column("status").to_pylist() if t.num_rows else []
     counts = {k: st.count(k) for k in ("ok", "stopped", "error")}
     missing = man["runs"] - len(st)
-    return {"campaign_id": man["campaign_id"], "name": man["name"], "runs": man["runs"], **counts,
-            "missing": missing, "complete": missing == 0 and counts["error"] == 0}
+    return {
+        "campaign_id": man["campaign_id"],
+        "name": man["name"],
+        "runs": man["runs"],
+        **counts,
+        "missing": missing,
+        "complete": missing == 0 and counts["error"] == 0,
+    }
 
 
 def _quantiles(x: list) -> dict[str, float] | None:
@@ -70,10 +84,18 @@ def campaign_report(out: str | Path) -> dict[str, Any]:
         ok = [r for r in rs if r["status"] == "ok"]
         m = {c: q for c in metrics if (q := _quantiles([r.get(c) for r in ok])) is not None}
         tm = {c: q for c in timing if (q := _quantiles([r.get(c) for r in ok])) is not None}
-        out_groups.append({"values": {k: rs[0].get(f"value.{k}") for k in man["grid_keys"]}, "grid": g,
-                           "runs": len(rs), "ok": len(ok),
-                           "stopped": sum(r["status"] == "stopped" for r in rs),
-                           "error": sum(r["status"] == "error" for r in rs), "metrics": m, "timing": tm})
+        out_groups.append(
+            {
+                "values": {k: rs[0].get(f"value.{k}") for k in man["grid_keys"]},
+                "grid": g,
+                "runs": len(rs),
+                "ok": len(ok),
+                "stopped": sum(r["status"] == "stopped" for r in rs),
+                "error": sum(r["status"] == "error" for r in rs),
+                "metrics": m,
+                "timing": tm,
+            }
+        )
     rep.update({"grid_keys": man["grid_keys"], "draw_keys": man["draw_keys"], "groups": out_groups})
     return rep
 
@@ -84,13 +106,15 @@ def _label(values: dict) -> str:
 
 def format_report(rep: dict[str, Any], columns: list[str] | None = None) -> str:
     """A text table: per group, q05 / q50 / q95 of the main metrics."""
-    lines = [f"campaign {rep['name']} ({rep['campaign_id']}): {rep['runs']} runs, {rep['ok']} ok, "
-             f"{rep['stopped']} stopped, {rep['error']} error, {rep['missing']} missing"]
+    lines = [
+        f"campaign {rep['name']} ({rep['campaign_id']}): {rep['runs']} runs, {rep['ok']} ok, "
+        f"{rep['stopped']} stopped, {rep['error']} error, {rep['missing']} missing"
+    ]
     for g in rep["groups"]:
-        lines.append(f"\n[{_label(g['values'])}] {g['ok']}/{g['runs']} ok, {g['stopped']} stopped, "
-                     f"{g['error']} error")
-        names = columns or [c for c in g["metrics"] if c.startswith(("iae.", "overshoot.", "violation.max",
-                                                                    "qp.failures"))]
+        lines.append(f"\n[{_label(g['values'])}] {g['ok']}/{g['runs']} ok, {g['stopped']} stopped, {g['error']} error")
+        names = columns or [
+            c for c in g["metrics"] if c.startswith(("iae.", "overshoot.", "violation.max", "qp.failures"))
+        ]
         w = max((len(c) for c in names), default=10)
         if names:
             lines.append(f"  {'metric':<{w}}  {'q05':>11} {'q50':>11} {'q95':>11}")
@@ -136,11 +160,16 @@ def plot_report(out: str | Path, path: str | Path, dpi: float | None = None) -> 
             ax.plot([p for p, d in zip(pos, data, strict=True) if d], [d[0] for d in data if d], "o", ms=4)
         else:
             ax.boxplot(data, whis=(5, 95), showfliers=True)
-        ax.set_xticks(pos, labels, rotation=90 if many else (30 if len(groups) > 3 else 0),
-                      ha="center" if many else "right", fontsize=6 if many else 7)
+        ax.set_xticks(
+            pos,
+            labels,
+            rotation=90 if many else (30 if len(groups) > 3 else 0),
+            ha="center" if many else "right",
+            fontsize=6 if many else 7,
+        )
         ax.set_title(c, fontsize=9)
         ax.grid(alpha=0.3)
-    for ax in list(axes.flat)[len(cols):]:
+    for ax in list(axes.flat)[len(cols) :]:
         ax.set_visible(False)
     single = all(sum(1 for r in rows if r["grid"] == g) <= 1 for g in groups)
     what = "one run per grid point" if single else "boxes: quartiles, whiskers 5–95 %"

@@ -43,8 +43,9 @@ class Progress:
         frac = (done + failed) / self.total
         eta = el * (1 - frac) / frac if frac > 0 else float("nan")
         bar = "#" * int(30 * frac)
-        sys.stderr.write(f"\rcampaign [{bar:<30}] {done} done, {failed} failed, {running} running "
-                         f"of {self.total}  eta {eta:6.1f} s ")
+        sys.stderr.write(
+            f"\rcampaign [{bar:<30}] {done} done, {failed} failed, {running} running of {self.total}  eta {eta:6.1f} s "
+        )
         sys.stderr.flush()
         self.shown = True
 
@@ -66,10 +67,17 @@ def make_tasks(plan: Plan, runs: list, size: int) -> list[dict]:
     """Batches of consecutive runs (runs of one grid point share a task where they can)."""
     tasks = []
     for i in range(0, len(runs), size):
-        chunk = runs[i:i + size]
-        tasks.append({"campaign_id": plan.campaign_id, "raw": plan.raw, "scenario_path": plan.scenario_path,
-                      "base": list(plan.base), "value_types": plan.value_types,
-                      "runs": [[r.index, r.grid, r.sample, list(r.overrides), r.values, r.hash] for r in chunk]})
+        chunk = runs[i : i + size]
+        tasks.append(
+            {
+                "campaign_id": plan.campaign_id,
+                "raw": plan.raw,
+                "scenario_path": plan.scenario_path,
+                "base": list(plan.base),
+                "value_types": plan.value_types,
+                "runs": [[r.index, r.grid, r.sample, list(r.overrides), r.values, r.hash] for r in chunk],
+            }
+        )
     return tasks
 
 
@@ -96,8 +104,9 @@ def _keep_runs(plan: Plan, out: Path, keep: list[tuple[str, int]], by: str, reco
     ok = [r for r in rows if r["status"] == "ok"]
     cols = [c for c in table.column_names if c == by or c.startswith(by + ".")]
     if not cols and any(k != "run" for k, _ in keep):
-        raise ScenarioError(f"--keep-by {by!r}: no such metric column (e.g. iae, overshoot, violation.max)",
-                            key="--keep-by")
+        raise ScenarioError(
+            f"--keep-by {by!r}: no such metric column (e.g. iae, overshoot, violation.max)", key="--keep-by"
+        )
 
     def score(r: dict) -> float:
         return sum(float(r[c]) for c in cols if r.get(c) is not None)
@@ -130,10 +139,20 @@ def _keep_runs(plan: Plan, out: Path, keep: list[tuple[str, int]], by: str, reco
     return saved
 
 
-def run_campaign(name_or_path: str | Path, out: str | Path, *, workers: int = 1, scheduler: str | None = None,
-                 samples: int | None = None, keep: str | None = None, keep_by: str = "iae",
-                 keep_record: bool = True, progress: bool | None = None, executor: Executor | None = None,
-                 task_fn: Callable[[dict], dict] | None = None) -> dict[str, Any]:
+def run_campaign(
+    name_or_path: str | Path,
+    out: str | Path,
+    *,
+    workers: int = 1,
+    scheduler: str | None = None,
+    samples: int | None = None,
+    keep: str | None = None,
+    keep_by: str = "iae",
+    keep_record: bool = True,
+    progress: bool | None = None,
+    executor: Executor | None = None,
+    task_fn: Callable[[dict], dict] | None = None,
+) -> dict[str, Any]:
     """Run (or resume) a campaign into ``out``.
 
     Parameters
@@ -178,9 +197,18 @@ def run_campaign(name_or_path: str | Path, out: str | Path, *, workers: int = 1,
     write_manifest(d, manifest_for(plan))
     done_before = {r["run_hash"] for r in read_rows(d).to_pylist() if r["status"] in FINISHED}
     todo = [r for r in plan.runs if r.hash not in done_before]
-    summary: dict[str, Any] = {"campaign_id": plan.campaign_id, "out": str(d), "runs": len(plan.runs),
-                               "skipped": len(plan.runs) - len(todo), "ran": 0, "ok": 0, "stopped": 0, "error": 0,
-                               "interrupted": False, "kept": []}
+    summary: dict[str, Any] = {
+        "campaign_id": plan.campaign_id,
+        "out": str(d),
+        "runs": len(plan.runs),
+        "skipped": len(plan.runs) - len(todo),
+        "ran": 0,
+        "ok": 0,
+        "stopped": 0,
+        "error": 0,
+        "interrupted": False,
+        "kept": [],
+    }
     t0 = time.perf_counter()
     own = executor is None
     ex = executor or make_executor(workers, scheduler)
@@ -205,8 +233,7 @@ def run_campaign(name_or_path: str | Path, out: str | Path, *, workers: int = 1,
                     for i, res in ex.imap(fn, tasks):
                         _take(d, tasks[i], res, tag, summary)
                         left = len(todo) - summary["ran"]
-                        bar.update(summary["ok"] + summary["stopped"], summary["error"],
-                                   min(left, ex.workers * size))
+                        bar.update(summary["ok"] + summary["stopped"], summary["error"], min(left, ex.workers * size))
             except KeyboardInterrupt:
                 summary["interrupted"] = True
     finally:

@@ -42,8 +42,18 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from auvsim.errors import ScenarioError
 
-__all__ = ["CAMPAIGN_DIR", "Campaign", "Draw", "Plan", "Run", "list_campaigns", "load_campaign", "make_plan",
-           "resolve_campaign_path", "run_hash"]
+__all__ = [
+    "CAMPAIGN_DIR",
+    "Campaign",
+    "Draw",
+    "Plan",
+    "Run",
+    "list_campaigns",
+    "load_campaign",
+    "make_plan",
+    "resolve_campaign_path",
+    "run_hash",
+]
 
 CAMPAIGN_DIR = Path(__file__).resolve().parents[2] / "scenarios" / "campaigns"
 
@@ -103,8 +113,11 @@ class Draw(_Strict):
             raise ValueError("integers: low and high must be integers")
         if self.dist == "choice" and not self.values:
             raise ValueError("choice needs a non-empty list of values")
-        if self.relative and self.dist == "choice" and not all(
-                isinstance(v, int | float) and not isinstance(v, bool) for v in self.values or []):
+        if (
+            self.relative
+            and self.dist == "choice"
+            and not all(isinstance(v, int | float) and not isinstance(v, bool) for v in self.values or [])
+        ):
             raise ValueError("relative = true multiplies the base value: choice values must be numbers")
         return self
 
@@ -301,8 +314,9 @@ def _check_draw_key(key: str, where: str, source: str) -> None:
     try:
         _check_key(key)
     except ScenarioError as exc:
-        raise ScenarioError(f"{where}: {str(exc).removeprefix('--vary: ').removeprefix('--vary ')}",
-                            source=source, key=key) from None
+        raise ScenarioError(
+            f"{where}: {str(exc).removeprefix('--vary: ').removeprefix('--vary ')}", source=source, key=key
+        ) from None
 
 
 def _type_of(values: list[Any]) -> str:
@@ -352,8 +366,9 @@ def make_plan(campaign: Campaign, source: str | Path) -> Plan:
         for key in d.targets:
             _check_draw_key(key, f"draw[{j}]", source)
             if key in seen:
-                raise ScenarioError(f"draw[{j}]: {key} is set twice (by the grid or another draw)", source=source,
-                                    key=key)
+                raise ScenarioError(
+                    f"draw[{j}]: {key} is set twice (by the grid or another draw)", source=source, key=key
+                )
             seen.add(key)
             if not d.relative and len(key.split(".")) == 2:
                 from auvsim.schema import check_key_value
@@ -369,8 +384,13 @@ def make_plan(campaign: Campaign, source: str | Path) -> Plan:
     points = grid(vary) if vary else [[]]
     combos = list(itertools.product(*vary.values())) if vary else [()]
     samples = campaign.samples
-    draws = [[d.sample(np.random.default_rng(np.random.SeedSequence(campaign.seed, spawn_key=(s, j))))
-              for j, d in enumerate(campaign.draw)] for s in range(samples)]
+    draws = [
+        [
+            d.sample(np.random.default_rng(np.random.SeedSequence(campaign.seed, spawn_key=(s, j))))
+            for j, d in enumerate(campaign.draw)
+        ]
+        for s in range(samples)
+    ]
     runs: list[Run] = []
     for g, (ov, combo) in enumerate(zip(points, combos, strict=True)):
         try:
@@ -385,8 +405,12 @@ def make_plan(campaign: Campaign, source: str | Path) -> Plan:
                     if b is None:
                         b = _param_default(cfg_g, key)
                     if isinstance(b, bool) or not isinstance(b, int | float):
-                        raise ScenarioError(f"draw[{j}]: relative = true multiplies the base value, but the scenario "
-                                            f"has no number at {key} (got {b!r})", source=source, key=key)
+                        raise ScenarioError(
+                            f"draw[{j}]: relative = true multiplies the base value, but the scenario "
+                            f"has no number at {key} (got {b!r})",
+                            source=source,
+                            key=key,
+                        )
                     bases[key] = float(b)
         grid_vals = dict(zip(vary, combo, strict=True))
         for s in range(samples):
@@ -406,12 +430,30 @@ def make_plan(campaign: Campaign, source: str | Path) -> Plan:
                     validate(apply_overrides(raw, [*campaign.set, *full], source=str(path)), source=str(path))
                 except ScenarioError as exc:
                     raise ScenarioError(f"draws applied to {name}: {exc}", source=source, key=exc.key) from None
-            runs.append(Run(index=g * samples + s, grid=g, sample=s, overrides=full, values=vals,
-                            hash=run_hash(scenario_hash, full, s)))
+            runs.append(
+                Run(
+                    index=g * samples + s,
+                    grid=g,
+                    sample=s,
+                    overrides=full,
+                    values=vals,
+                    hash=run_hash(scenario_hash, full, s),
+                )
+            )
     keys = list(dict.fromkeys(k for r in runs[:1] for k in r.values))
     value_types = {k: _type_of([r.values[k] for r in runs]) for k in keys}
     spec = campaign.model_dump(exclude={"samples", "batch_size", "description"})
     campaign_id = _digest({"campaign": spec, "scenario": scenario_hash})[:16]
-    return Plan(campaign=campaign, source=source, scenario_path=str(path), raw=raw, base=tuple(campaign.set),
-                scenario_hash=scenario_hash, campaign_id=campaign_id, runs=runs, value_types=value_types,
-                grid_keys=list(vary), draw_keys=[k for d in campaign.draw for k in d.targets])
+    return Plan(
+        campaign=campaign,
+        source=source,
+        scenario_path=str(path),
+        raw=raw,
+        base=tuple(campaign.set),
+        scenario_hash=scenario_hash,
+        campaign_id=campaign_id,
+        runs=runs,
+        value_types=value_types,
+        grid_keys=list(vary),
+        draw_keys=[k for d in campaign.draw for k in d.targets],
+    )

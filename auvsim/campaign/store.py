@@ -48,8 +48,10 @@ def prepare_out(out: str | Path, campaign_id: str, name: str) -> Path:
     man = read_manifest(d)
     if man is not None:
         if man.get("campaign_id") != campaign_id:
-            raise OutputError(f"{d} holds another campaign ({man.get('name')!r}, id {man.get('campaign_id')}), "
-                              f"not {name!r} (id {campaign_id}); give another --out — results are never mixed")
+            raise OutputError(
+                f"{d} holds another campaign ({man.get('name')!r}, id {man.get('campaign_id')}), "
+                f"not {name!r} (id {campaign_id}); give another --out — results are never mixed"
+            )
     elif (d / "parts").exists() or any(p for p in d.iterdir() if not p.name.startswith(".")):
         raise OutputError(f"{d} is not empty and holds no {MANIFEST}; give an empty or new --out directory")
     (d / "parts").mkdir(exist_ok=True)
@@ -95,8 +97,13 @@ def read_rows(out: str | Path, hashes: set[str] | None = None):
     parts.sort(key=lambda p: p.stat().st_mtime_ns)
     tables = [pq.read_table(p) for p in parts]
     if not tables:
-        return pa.table({"run": pa.array([], pa.int64()), "status": pa.array([], pa.string()),
-                         "run_hash": pa.array([], pa.string())})
+        return pa.table(
+            {
+                "run": pa.array([], pa.int64()),
+                "status": pa.array([], pa.string()),
+                "run_hash": pa.array([], pa.string()),
+            }
+        )
     t = pa.concat_tables(tables, promote_options="permissive")
     rh = t.column("run_hash").to_pylist()
     st = t.column("status").to_pylist()
@@ -118,8 +125,17 @@ def nonce() -> str:
 
 def manifest_for(plan: Any) -> dict:
     """What ``campaign.json`` records of a plan."""
-    return {"format": 1, "campaign_id": plan.campaign_id, "name": Path(plan.source).stem, "source": plan.source,
-            "scenario": plan.scenario_path, "scenario_hash": plan.scenario_hash,
-            "campaign": plan.campaign.model_dump(), "samples": plan.campaign.samples, "runs": len(plan.runs),
-            "grid_keys": plan.grid_keys, "draw_keys": plan.draw_keys,
-            "run_hashes": [r.hash for r in plan.runs]}
+    return {
+        "format": 1,
+        "campaign_id": plan.campaign_id,
+        "name": Path(plan.source).stem,
+        "source": plan.source,
+        "scenario": plan.scenario_path,
+        "scenario_hash": plan.scenario_hash,
+        "campaign": plan.campaign.model_dump(),
+        "samples": plan.campaign.samples,
+        "runs": len(plan.runs),
+        "grid_keys": plan.grid_keys,
+        "draw_keys": plan.draw_keys,
+        "run_hashes": [r.hash for r in plan.runs],
+    }

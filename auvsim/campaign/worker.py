@@ -22,8 +22,19 @@ __all__ = ["TIMING_COLUMNS", "flat_metrics", "rows_to_parquet", "run_batch", "ru
 TIMING_COLUMNS = ("timing.qp_median_us", "timing.qp_p99_us", "wall_time_s")
 
 _OUTPUT_KEYS = ("iae", "rise_time", "settling_time", "overshoot", "final_error")
-_INT_COLUMNS = {"run", "grid", "sample", "samples", "qp.solves", "qp.qp_calls", "qp.failures", "qp.held",
-                "qp.softened", "qp.singular", "input_applied.samples_differing"}
+_INT_COLUMNS = {
+    "run",
+    "grid",
+    "sample",
+    "samples",
+    "qp.solves",
+    "qp.qp_calls",
+    "qp.failures",
+    "qp.held",
+    "qp.softened",
+    "qp.singular",
+    "input_applied.samples_differing",
+}
 _STR_COLUMNS = {"campaign_id", "status", "stop_reason", "worker", "run_hash"}
 
 
@@ -117,8 +128,9 @@ def run_one(raw: dict, scenario_path: str, overrides: list[str]) -> tuple[str, A
         return "error", None, f"{type(exc).__name__}: {exc}", None
 
 
-def run_batch(task: Mapping[str, Any], *, partial_on_interrupt: bool = False,
-              run: Callable[..., tuple] | None = None) -> dict[str, Any]:
+def run_batch(
+    task: Mapping[str, Any], *, partial_on_interrupt: bool = False, run: Callable[..., tuple] | None = None
+) -> dict[str, Any]:
     """Run every run of a batch; returns ``{"parquet": bytes, "n", "ok", "stopped", "error", "interrupted"}``.
 
     Parameters
@@ -154,12 +166,22 @@ def run_batch(task: Mapping[str, Any], *, partial_on_interrupt: bool = False,
                     row[f"factor.{k[7:]}"] = v
                 else:
                     row[f"value.{k}"] = _encode(v)
-            row.update({"status": status, "stop_reason": reason, "stopped_at": t_stop,
-                        "samples": int(traj.n_samples) if traj is not None else 0})
+            row.update(
+                {
+                    "status": status,
+                    "stop_reason": reason,
+                    "stopped_at": t_stop,
+                    "samples": int(traj.n_samples) if traj is not None else 0,
+                }
+            )
             if status == "ok" and traj is not None:
                 row.update(flat_metrics(traj.metrics()))
             row.update({"wall_time_s": wall, "worker": worker, "run_hash": h})
             rows.append(row)
     counts = {st: sum(1 for r in rows if r["status"] == st) for st in ("ok", "stopped", "error")}
-    return {"parquet": rows_to_parquet(rows, task["value_types"]) if rows else b"", "n": len(rows), **counts,
-            "interrupted": interrupted}
+    return {
+        "parquet": rows_to_parquet(rows, task["value_types"]) if rows else b"",
+        "n": len(rows),
+        **counts,
+        "interrupted": interrupted,
+    }

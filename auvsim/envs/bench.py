@@ -128,8 +128,9 @@ class IMPCAgent:
 
     name = "impc"
 
-    def __init__(self, task: str, params: RemusParams | None = None,
-                 control_timestep: float = DEFAULT_CONTROL_TIMESTEP) -> None:
+    def __init__(
+        self, task: str, params: RemusParams | None = None, control_timestep: float = DEFAULT_CONTROL_TIMESTEP
+    ) -> None:
         from controllers.constraints import Limits
         from controllers.impc import IMPCController
 
@@ -140,8 +141,15 @@ class IMPCAgent:
         d, K = _impc_design(self.params, self.dt)
         fm, fr = self.params.fin_max, self.params.fin_rate_max
         lim = Limits(udot_min=[-fr, -fr], udot_max=[fr, fr], u_min=[-fm, -fm], u_max=[fm, fm])
-        self.controller = IMPCController(d, self.dt, K, open_loop_interval=IMPC_TUNING["open_loop_interval"],
-                                         limits=lim, method=IMPC_TUNING["method"], policy="hold")
+        self.controller = IMPCController(
+            d,
+            self.dt,
+            K,
+            open_loop_interval=IMPC_TUNING["open_loop_interval"],
+            limits=lim,
+            method=IMPC_TUNING["method"],
+            policy="hold",
+        )
         self.fin_max = fm
 
     def _y(self, obs) -> np.ndarray:
@@ -174,8 +182,13 @@ class PIDAgent:
 
     name = "pid"
 
-    def __init__(self, task: str, params: RemusParams | None = None,
-                 control_timestep: float = DEFAULT_CONTROL_TIMESTEP, gains: dict | None = None) -> None:
+    def __init__(
+        self,
+        task: str,
+        params: RemusParams | None = None,
+        control_timestep: float = DEFAULT_CONTROL_TIMESTEP,
+        gains: dict | None = None,
+    ) -> None:
         self.task = task
         self.params = RemusParams() if params is None else params
         self.dt = float(control_timestep)
@@ -233,14 +246,17 @@ def run_episode(env, agent) -> dict:
         ret += float(ts.reward)
         errs.append(abs(env.task.tracking_error(env.physics)))
         pitch = max(pitch, abs(float(ts.observation["pitch"][0])))
-    return {"return": ret, "errors": np.array(errs), "max_abs_pitch": pitch,
-            "wall_s": time.perf_counter() - t0}
+    return {"return": ret, "errors": np.array(errs), "max_abs_pitch": pitch, "wall_s": time.perf_counter() - t0}
 
 
-def run_env_bench(repeats: int = 1, seeds: Sequence[int] = (0, 1, 2), episode_seconds: float = 60.0,
-                  control_timestep: float = DEFAULT_CONTROL_TIMESTEP,
-                  agents: Sequence[str] = ("impc", "pid", "random"),
-                  tasks: Sequence[str] = ("depth", "heading")) -> dict:
+def run_env_bench(
+    repeats: int = 1,
+    seeds: Sequence[int] = (0, 1, 2),
+    episode_seconds: float = 60.0,
+    control_timestep: float = DEFAULT_CONTROL_TIMESTEP,
+    agents: Sequence[str] = ("impc", "pid", "random"),
+    tasks: Sequence[str] = ("depth", "heading"),
+) -> dict:
     """Every agent on every task and seed (module docstring).
 
     Parameters
@@ -291,19 +307,21 @@ def run_env_bench(repeats: int = 1, seeds: Sequence[int] = (0, 1, 2), episode_se
                 finals.append(float(res["errors"][-1]))
                 pitch.append(res["max_abs_pitch"])
                 walls.append(statistics.median(r["wall_s"] for r in runs))
-            rows.append({
-                "task": task,
-                "agent": name,
-                "seed_mean_return": float(np.mean(rets)),
-                "return_std": float(np.std(rets)),
-                "mean_abs_tracking_error": float(np.mean(errs)),
-                "final_abs_error": float(np.mean(finals)),
-                "error_unit": "m" if task == "depth" else "rad",
-                "max_abs_pitch_deg": float(math.degrees(max(pitch))),
-                "wall_s_per_episode": float(np.mean(walls)),
-                "returns": [float(v) for v in rets],
-                "seeds": [int(s) for s in seeds],
-                "episode_seconds": float(episode_seconds),
-                "control_timestep": float(control_timestep),
-            })
+            rows.append(
+                {
+                    "task": task,
+                    "agent": name,
+                    "seed_mean_return": float(np.mean(rets)),
+                    "return_std": float(np.std(rets)),
+                    "mean_abs_tracking_error": float(np.mean(errs)),
+                    "final_abs_error": float(np.mean(finals)),
+                    "error_unit": "m" if task == "depth" else "rad",
+                    "max_abs_pitch_deg": float(math.degrees(max(pitch))),
+                    "wall_s_per_episode": float(np.mean(walls)),
+                    "returns": [float(v) for v in rets],
+                    "seeds": [int(s) for s in seeds],
+                    "episode_seconds": float(episode_seconds),
+                    "control_timestep": float(control_timestep),
+                }
+            )
     return {"envs": rows}

@@ -175,8 +175,14 @@ class RemusPhysics(mujoco.Physics):
     _applier: HydroApplier | None = None
 
     @classmethod
-    def from_params(cls, params: RemusParams | None = None, *, physics_timestep: float = DEFAULT_PHYSICS_TIMESTEP,
-                    rate_limit: bool = True, xml: str | None = None) -> RemusPhysics:
+    def from_params(
+        cls,
+        params: RemusParams | None = None,
+        *,
+        physics_timestep: float = DEFAULT_PHYSICS_TIMESTEP,
+        rate_limit: bool = True,
+        xml: str | None = None,
+    ) -> RemusPhysics:
         """Load the MJCF (default ``assets/scene.xml``), write ``params`` into it, gravity off."""
         params = RemusParams() if params is None else params
         m = load_model(ASSETS / "scene.xml" if xml is None else xml)
@@ -305,8 +311,9 @@ class _RemusTask(base.Task):
         self.params = params
         self.initial_depth = _range("initial_depth", initial_depth)
         if self.initial_depth[0] < 0:
-            raise PlantError(f"initial_depth must be at or below the surface (NED depth >= 0 m), got "
-                             f"{self.initial_depth}")
+            raise PlantError(
+                f"initial_depth must be at or below the surface (NED depth >= 0 m), got {self.initial_depth}"
+            )
         self.trim = trim_point(params)
         self.target = float("nan")
         self.start_state = self.trim.state.copy()
@@ -339,8 +346,7 @@ class _RemusTask(base.Task):
 
     def observation_spec(self, physics: RemusPhysics) -> collections.OrderedDict:
         shapes = {"depth": 1, "pitch": 1, "heading": 1, "velocity": 6, "fins": 2, "target": 1}
-        return collections.OrderedDict(
-            (k, specs.Array((n,), np.float64, name=k)) for k, n in shapes.items())
+        return collections.OrderedDict((k, specs.Array((n,), np.float64, name=k)) for k, n in shapes.items())
 
     def tracking_error(self, physics: RemusPhysics) -> float:
         """Signed error of the tracked quantity (m or rad, heading wrapped)."""
@@ -355,8 +361,16 @@ class DepthTask(_RemusTask):
 
     target_name = "depth"
 
-    def __init__(self, params: RemusParams, *, target_depth=(5.0, 15.0), initial_depth=(8.0, 12.0),
-                 bounds: float = 0.25, margin: float = 2.0, random=None) -> None:
+    def __init__(
+        self,
+        params: RemusParams,
+        *,
+        target_depth=(5.0, 15.0),
+        initial_depth=(8.0, 12.0),
+        bounds: float = 0.25,
+        margin: float = 2.0,
+        random=None,
+    ) -> None:
         super().__init__(params, initial_depth=initial_depth, random=random)
         self.target_depth = _range("target_depth", target_depth)
         if not (bounds >= 0 and margin > 0):
@@ -370,8 +384,9 @@ class DepthTask(_RemusTask):
         return physics.depth() - self.target
 
     def get_reward(self, physics: RemusPhysics) -> float:
-        return float(rewards.tolerance(self.tracking_error(physics), bounds=(-self.bounds, self.bounds),
-                                       margin=self.margin))
+        return float(
+            rewards.tolerance(self.tracking_error(physics), bounds=(-self.bounds, self.bounds), margin=self.margin)
+        )
 
 
 class HeadingTask(_RemusTask):
@@ -379,9 +394,16 @@ class HeadingTask(_RemusTask):
 
     target_name = "heading"
 
-    def __init__(self, params: RemusParams, *, target_heading=(-math.pi / 2, math.pi / 2),
-                 initial_depth=(8.0, 12.0), bounds: float = math.radians(2.0), margin: float = math.radians(30.0),
-                 random=None) -> None:
+    def __init__(
+        self,
+        params: RemusParams,
+        *,
+        target_heading=(-math.pi / 2, math.pi / 2),
+        initial_depth=(8.0, 12.0),
+        bounds: float = math.radians(2.0),
+        margin: float = math.radians(30.0),
+        random=None,
+    ) -> None:
         super().__init__(params, initial_depth=initial_depth, random=random)
         self.target_heading = _range("target_heading", target_heading)
         if not (bounds >= 0 and margin > 0):
@@ -395,8 +417,9 @@ class HeadingTask(_RemusTask):
         return _wrap(physics.ned_state()[5] - self.target)
 
     def get_reward(self, physics: RemusPhysics) -> float:
-        return float(rewards.tolerance(self.tracking_error(physics), bounds=(-self.bounds, self.bounds),
-                                       margin=self.margin))
+        return float(
+            rewards.tolerance(self.tracking_error(physics), bounds=(-self.bounds, self.bounds), margin=self.margin)
+        )
 
 
 TASKS: dict[str, type[_RemusTask]] = {"depth": DepthTask, "heading": HeadingTask}
@@ -409,21 +432,30 @@ def _n_sub_steps(control_timestep: float, physics_timestep: float) -> int:
     try:
         c, p = float(control_timestep), float(physics_timestep)
     except (TypeError, ValueError):
-        raise ValueError(f"control_timestep and physics_timestep must be numbers, got {control_timestep!r} "
-                         f"and {physics_timestep!r}") from None
+        raise ValueError(
+            f"control_timestep and physics_timestep must be numbers, got {control_timestep!r} and {physics_timestep!r}"
+        ) from None
     if not (p > 0 and math.isfinite(p)):
         raise ValueError(f"physics_timestep must be positive and finite, got {physics_timestep!r} s")
     if not (c > 0 and math.isfinite(c)):
         raise ValueError(f"control_timestep must be positive and finite, got {control_timestep!r} s")
     n = integer_ratio(c, p, _MULTIPLE_TOL * c)
     if n is None:
-        raise ValueError(f"control_timestep = {c!r} s must be an integer multiple of the physics timestep "
-                         f"{p!r} s (ratio {c / p:.6g})")
+        raise ValueError(
+            f"control_timestep = {c!r} s must be an integer multiple of the physics timestep "
+            f"{p!r} s (ratio {c / p:.6g})"
+        )
     return n
 
 
-def load(domain: str = "remus", task: str = "depth", *, task_kwargs: Mapping[str, Any] | None = None,
-         environment_kwargs: Mapping[str, Any] | None = None, random=None) -> control.Environment:
+def load(
+    domain: str = "remus",
+    task: str = "depth",
+    *,
+    task_kwargs: Mapping[str, Any] | None = None,
+    environment_kwargs: Mapping[str, Any] | None = None,
+    random=None,
+) -> control.Environment:
     """A dm_control Environment of the REMUS 100 (see the module docstring for specs and rewards).
 
     Parameters
@@ -482,8 +514,10 @@ def load(domain: str = "remus", task: str = "depth", *, task_kwargs: Mapping[str
     allowed = {"flat_observation", "legacy_step"}
     extra = set(ek) - allowed
     if extra:
-        raise ValueError(f"unknown environment_kwargs {sorted(extra)}; available: physics_timestep, "
-                         f"control_timestep, time_limit, {', '.join(sorted(allowed))}")
+        raise ValueError(
+            f"unknown environment_kwargs {sorted(extra)}; available: physics_timestep, "
+            f"control_timestep, time_limit, {', '.join(sorted(allowed))}"
+        )
     physics = RemusPhysics.from_params(params, physics_timestep=float(physics_timestep), rate_limit=rate_limit)
     try:
         the_task = TASKS[task](params, random=random, **tk)

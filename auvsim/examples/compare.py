@@ -30,10 +30,18 @@ def comparison(names: tuple[str, ...] | None = None) -> list[dict]:
         if name.startswith("remus"):
             peak = np.degrees(peak)
         ctrl = sc.config["controller"]
-        rows.append({"scenario": name, "controller": ctrl.get("factory", ctrl["type"]),
-                     "iae": [o["iae"] for o in m["outputs"]], "rise": [o["rise_time"] for o in m["outputs"]],
-                     "outputs": [o["name"] for o in m["outputs"]], "peak_u": peak.tolist(), "inputs": units,
-                     "violation": max(m["constraints"].values(), default=0.0)})
+        rows.append(
+            {
+                "scenario": name,
+                "controller": ctrl.get("factory", ctrl["type"]),
+                "iae": [o["iae"] for o in m["outputs"]],
+                "rise": [o["rise_time"] for o in m["outputs"]],
+                "outputs": [o["name"] for o in m["outputs"]],
+                "peak_u": peak.tolist(),
+                "inputs": units,
+                "violation": max(m["constraints"].values(), default=0.0),
+            }
+        )
     return rows
 
 
@@ -43,12 +51,17 @@ def _f(v: float | None) -> str:
 
 def markdown(rows: list[dict]) -> str:
     """The rows as the README's table."""
-    lines = ["| scenario | controller | IAE per output | rise time per output (s) | peak \\|u\\| per input | "
-             "largest limit violation |", "|---|---|---|---|---|---|"]
+    lines = [
+        "| scenario | controller | IAE per output | rise time per output (s) | peak \\|u\\| per input | "
+        "largest limit violation |",
+        "|---|---|---|---|---|---|",
+    ]
     for r in rows:
-        lines.append(f"| `{r['scenario']}` | {r['controller']} | {' / '.join(_f(v) for v in r['iae'])} | "
-                     f"{' / '.join(_f(v) for v in r['rise'])} | {' / '.join(_f(v) for v in r['peak_u'])} | "
-                     f"{_f(r['violation'])} |")
+        lines.append(
+            f"| `{r['scenario']}` | {r['controller']} | {' / '.join(_f(v) for v in r['iae'])} | "
+            f"{' / '.join(_f(v) for v in r['rise'])} | {' / '.join(_f(v) for v in r['peak_u'])} | "
+            f"{_f(r['violation'])} |"
+        )
     return "\n".join(lines)
 
 

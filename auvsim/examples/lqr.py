@@ -82,8 +82,8 @@ class LQR:
         """One sample: observer update with y(t_i), then the clipped u̇(t_i) (shape (r,))."""
         X = self.observer.update(self._udot, meas.y)
         ref = X.copy()
-        ref[:-self.q] = 0.0
-        ref[-self.q:] = r
+        ref[: -self.q] = 0.0
+        ref[-self.q :] = r
         udot = -self.K @ (X - ref)
         lo = np.maximum(self.du_lo, (self.u_lo - meas.u_prev) / self.dt)
         hi = np.minimum(self.du_hi, (self.u_hi - meas.u_prev) / self.dt)
@@ -93,8 +93,9 @@ class LQR:
         return Move(udot=clipped, xhat=X, status=status)
 
 
-def design_gain(model: LinearModel, Q: float | Sequence[float], R: float | Sequence[float],
-                alpha: float = 0.0) -> np.ndarray:
+def design_gain(
+    model: LinearModel, Q: float | Sequence[float], R: float | Sequence[float], alpha: float = 0.0
+) -> np.ndarray:
     """K (r × (n + q)) of the continuous LQR on the velocity-form model of ``model``."""
     aug = augment(model)
     Qy = _diag("Q", Q, model.q)
@@ -104,9 +105,16 @@ def design_gain(model: LinearModel, Q: float | Sequence[float], R: float | Seque
     return np.linalg.solve(Rm, aug.B.T @ P)
 
 
-def make(model: LinearModel, *, dt: float, limits: dict | None = None, Q: float | Sequence[float] = 1.0,
-         R: float | Sequence[float] = 1.0, alpha: float = 0.0,
-         observer_poles: Sequence[float] | None = None) -> LQR:
+def make(
+    model: LinearModel,
+    *,
+    dt: float,
+    limits: dict | None = None,
+    Q: float | Sequence[float] = 1.0,
+    R: float | Sequence[float] = 1.0,
+    alpha: float = 0.0,
+    observer_poles: Sequence[float] | None = None,
+) -> LQR:
     """The factory a scenario names (``factory = "auvsim.examples.lqr:make"``).
 
     Parameters
@@ -130,7 +138,6 @@ def make(model: LinearModel, *, dt: float, limits: dict | None = None, Q: float 
         raise ValueError("the LQR needs a plant with a linear model (plant.model())")
     aug = augment(model)
     K = design_gain(model, Q, R, alpha)
-    poles = (np.asarray(observer_poles, dtype=float) if observer_poles is not None
-             else -1.0 - 0.25 * np.arange(aug.n))
+    poles = np.asarray(observer_poles, dtype=float) if observer_poles is not None else -1.0 - 0.25 * np.arange(aug.n)
     L = discrete_gain(aug, dt, poles, plant_model=model)
     return LQR(K, Observer(aug, L, dt, plant_model=model), dt, limits)

@@ -27,15 +27,16 @@ class Pendulum:
     output_names = ("theta [rad]",)
     state_names = ("theta [rad]", "omega [rad/s]")
 
-    def __init__(self, length: float = 1.0, mass: float = 1.0, damping: float = 0.2, g: float = 9.81,
-                 theta0: float = 0.0) -> None:
+    def __init__(
+        self, length: float = 1.0, mass: float = 1.0, damping: float = 0.2, g: float = 9.81, theta0: float = 0.0
+    ) -> None:
         self.l, self.m, self.c, self.g = float(length), float(mass), float(damping), float(g)
         self.x0 = np.array([float(theta0), 0.0])
         self.u0 = np.zeros(1)
         self._x = self.x0.copy()
 
     def _f(self, x: np.ndarray, u: float) -> np.ndarray:
-        return np.array([x[1], -self.g / self.l * np.sin(x[0]) - self.c * x[1] + u / (self.m * self.l ** 2)])
+        return np.array([x[1], -self.g / self.l * np.sin(x[0]) - self.c * x[1] + u / (self.m * self.l**2)])
 
     def reset(self) -> np.ndarray:
         self._x = self.x0.copy()
@@ -61,7 +62,7 @@ class Pendulum:
     def model(self) -> LinearModel:
         """Linearisation about θ = 0: ẋ = [[0, 1], [−g/l, −c]] x + [0, 1/(m l²)]ᵀ u, y = θ."""
         A = np.array([[0.0, 1.0], [-self.g / self.l, -self.c]])
-        B = np.array([[0.0], [1.0 / (self.m * self.l ** 2)]])
+        B = np.array([[0.0], [1.0 / (self.m * self.l**2)]])
         return LinearModel(A, B, np.array([[1.0, 0.0]]))
 
 

@@ -49,8 +49,17 @@ class PID:
         ``u_min``, ``u_max``, ``udot_min``, ``udot_max`` lists (None entries: no limit).
     """
 
-    def __init__(self, Kp: np.ndarray, Ki: np.ndarray, Kd: np.ndarray, dt: float, pairing: Sequence[int],
-                 r_inputs: int, Tf: float = 1.0, limits: dict | None = None) -> None:
+    def __init__(
+        self,
+        Kp: np.ndarray,
+        Ki: np.ndarray,
+        Kd: np.ndarray,
+        dt: float,
+        pairing: Sequence[int],
+        r_inputs: int,
+        Tf: float = 1.0,
+        limits: dict | None = None,
+    ) -> None:
         self.Kp, self.Ki, self.Kd = Kp, Ki, Kd
         self.dt = float(dt)
         self.pairing = np.asarray(pairing, dtype=int)
@@ -93,9 +102,17 @@ class PID:
         return Move(u=u_sat, status=status, info={"integral": self.integral.copy()})
 
 
-def make(model=None, *, dt: float, limits: dict | None = None, Kp: float | Sequence[float] = 1.0,
-         Ki: float | Sequence[float] = 0.0, Kd: float | Sequence[float] = 0.0,
-         pairing: Sequence[int] | None = None, Tf: float = 1.0) -> PID:
+def make(
+    model=None,
+    *,
+    dt: float,
+    limits: dict | None = None,
+    Kp: float | Sequence[float] = 1.0,
+    Ki: float | Sequence[float] = 0.0,
+    Kd: float | Sequence[float] = 0.0,
+    pairing: Sequence[int] | None = None,
+    Tf: float = 1.0,
+) -> PID:
     """The factory a scenario names (``factory = "auvsim.examples.pid:make"``).
 
     Parameters

@@ -13,11 +13,21 @@ from controllers.models import LinearModel, tf2ss
 __all__ = ["COPOLYMER_TF", "copolymer", "copolymer_model"]
 
 COPOLYMER_TF = [
-    [([0.34], [0.85, 1.0]), ([0.21], [0.42, 1.0]), ([0.5 * 0.5, 0.5], [12.0, 0.4, 1.0]), None,
-     ([6.46 * 0.9, 6.46], [0.007, 0.3, 1.0])],
+    [
+        ([0.34], [0.85, 1.0]),
+        ([0.21], [0.42, 1.0]),
+        ([0.5 * 0.5, 0.5], [12.0, 0.4, 1.0]),
+        None,
+        ([6.46 * 0.9, 6.46], [0.007, 0.3, 1.0]),
+    ],
     [([-0.41], [2.41, 1.0]), ([0.66], [1.51, 1.0]), ([-0.3], [1.45, 1.0]), None, ([-0.372], [0.8, 1.0])],
-    [([0.3], [2.54, 1.0]), ([0.49], [1.54, 1.0]), ([-0.71], [1.35, 1.0]), ([-0.2], [2.71, 1.0]),
-     ([-4.71], [0.008, 0.41, 1.0])],
+    [
+        ([0.3], [2.54, 1.0]),
+        ([0.49], [1.54, 1.0]),
+        ([-0.71], [1.35, 1.0]),
+        ([-0.2], [2.71, 1.0]),
+        ([-4.71], [0.008, 0.41, 1.0]),
+    ],
     [None, None, None, None, ([1.02 * 0.23, 1.02], [0.07, 0.31, 1.0])],
 ]
 
@@ -29,8 +39,9 @@ def copolymer_model() -> LinearModel:
 
 def copolymer() -> LinearPlant:
     """The copolymerisation reactor as a linear plant, at rest."""
-    return LinearPlant(copolymer_model(), name="copolymer",
-                       input_names=("MMA flow", "VA flow", "initiator flow", "transfer agent flow",
-                                    "jacket temperature"),
-                       output_names=("production rate", "MMA mole fraction", "molecular weight",
-                                     "reactor temperature"))
+    return LinearPlant(
+        copolymer_model(),
+        name="copolymer",
+        input_names=("MMA flow", "VA flow", "initiator flow", "transfer agent flow", "jacket temperature"),
+        output_names=("production rate", "MMA mole fraction", "molecular weight", "reactor temperature"),
+    )

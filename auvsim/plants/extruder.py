@@ -25,11 +25,13 @@ def extruder_model() -> LinearModel:
 
 def extruder() -> LinearPlant:
     """The extruder as a linear plant, at rest."""
-    return LinearPlant(extruder_model(), name="extruder", input_names=("screw speed", "pump speed"),
-                       output_names=("SME", "torque"))
+    return LinearPlant(
+        extruder_model(), name="extruder", input_names=("screw speed", "pump speed"), output_names=("SME", "torque")
+    )
 
 
 def extruder_siso() -> LinearPlant:
     """The extruder's first loop alone, G11 (screw speed → SME): the SISO plant of the §3.6 timing table."""
-    return LinearPlant(tf2ss([EXTRUDER_TF[0][:1]]), name="extruder_siso", input_names=("screw speed",),
-                       output_names=("SME",))
+    return LinearPlant(
+        tf2ss([EXTRUDER_TF[0][:1]]), name="extruder_siso", input_names=("screw speed",), output_names=("SME",)
+    )

@@ -122,8 +122,7 @@ class SymbolicPlant(PlantBase):
         """ẋ = f(x, θ(t)) + G(x, θ(t)) u, shape (n,)."""
         self._guard(x)
         th = self.theta(t)
-        return (np.asarray(self._f(x, th), dtype=float).reshape(-1)
-                + np.asarray(self._G(x, th), dtype=float) @ u)
+        return np.asarray(self._f(x, th), dtype=float).reshape(-1) + np.asarray(self._G(x, th), dtype=float) @ u
 
     def output(self, x: np.ndarray | None = None) -> np.ndarray:
         """y = h(x), shape (q,), at ``x`` (default: the current state)."""
@@ -140,8 +139,10 @@ class SymbolicPlant(PlantBase):
         except (TypeError, ValueError):
             raise PlantError(f"{self.name}: x0 must be {len(self.state_names)} numbers, got {x0!r}") from None
         if x.shape != (len(self.state_names),) or not np.all(np.isfinite(x)):
-            raise PlantError(f"{self.name}: x0 must be {len(self.state_names)} finite numbers "
-                             f"({', '.join(self.state_names)}), got {x0!r}")
+            raise PlantError(
+                f"{self.name}: x0 must be {len(self.state_names)} finite numbers "
+                f"({', '.join(self.state_names)}), got {x0!r}"
+            )
         return x
 
     def reset(self, x0: np.ndarray | None = None) -> np.ndarray:
@@ -240,7 +241,7 @@ class Mimo517(SymbolicPlant):
         h = sp.Matrix([sp.sqrt(x1**2 + x2**2), sp.atan2(x1, x2)])
         self._model = SymbolicModel((x1, x2), f, G, h)
         self.x0 = self._initial_state(x0, np.array([0.5, 1.0]))
-        self.u0 = np.array([-self.x0[0] ** 2 / (1 + self.x0[0] ** 2), -self.x0[1] ** 2])
+        self.u0 = np.array([-(self.x0[0] ** 2) / (1 + self.x0[0] ** 2), -(self.x0[1] ** 2)])
         self.max_step = 2e-4
         self._compile()
 
@@ -325,8 +326,9 @@ class CSTR(SymbolicPlant):
     output_names = ("h", "Cb")
     state_names = ("h", "Cb")
 
-    def __init__(self, x0: np.ndarray | None = None, Cb1: float = 24.9, Cb2: float = 0.1,
-                 k1: float = 1.0, k2: float = 1.0) -> None:
+    def __init__(
+        self, x0: np.ndarray | None = None, Cb1: float = 24.9, Cb2: float = 0.1, k1: float = 1.0, k2: float = 1.0
+    ) -> None:
         h, cb = sp.symbols("h Cb", positive=True)
         f = sp.Matrix([-0.2 * sp.sqrt(h), -k1 * cb / (1 + k2 * cb) ** 2])
         G = sp.Matrix([[1, 1], [(Cb1 - cb) / h, (Cb2 - cb) / h]])
@@ -338,8 +340,10 @@ class CSTR(SymbolicPlant):
 
     def _guard(self, x: np.ndarray) -> None:
         if not x[0] > 0.0:
-            raise PlantError(f"cstr: liquid level h = {x[0]:.4g} ≤ 0, where the model (√h, 1/h) is undefined "
-                             "(the tank ran dry; lower the outflow or raise the lower input limits)")
+            raise PlantError(
+                f"cstr: liquid level h = {x[0]:.4g} ≤ 0, where the model (√h, 1/h) is undefined "
+                "(the tank ran dry; lower the outflow or raise the lower input limits)"
+            )
 
 
 class RemusDiveTurnNonlinear(SymbolicPlant):
@@ -374,16 +378,17 @@ class RemusDiveTurnNonlinear(SymbolicPlant):
         Mq, Mth, Nr = -6.87, -5.77, -9.4
         Mds = Ndr = -6.15
         yg, zg = 0.0, 0.00196
-        f = sp.Matrix([
-            U * sp.cos(th) * sp.sin(psi),
-            -U * sp.sin(th),
-            q,
-            r / sp.cos(th),
-            (Nr * r - m * yg * r**2 + m * zg * q * r) / (Iz - Nrd),
-            (Mq * q + Mth * sp.sin(th) - m * zg * q**2 + m * yg * r * q) / (Iy - Mqd),
-        ])
-        G = sp.Matrix([[0, 0], [0, 0], [0, 0], [0, 0],
-                       [Ndr * U**2 / (Iz - Nrd), 0], [0, Mds * U**2 / (Iy - Mqd)]])
+        f = sp.Matrix(
+            [
+                U * sp.cos(th) * sp.sin(psi),
+                -U * sp.sin(th),
+                q,
+                r / sp.cos(th),
+                (Nr * r - m * yg * r**2 + m * zg * q * r) / (Iz - Nrd),
+                (Mq * q + Mth * sp.sin(th) - m * zg * q**2 + m * yg * r * q) / (Iy - Mqd),
+            ]
+        )
+        G = sp.Matrix([[0, 0], [0, 0], [0, 0], [0, 0], [Ndr * U**2 / (Iz - Nrd), 0], [0, Mds * U**2 / (Iy - Mqd)]])
         self._model = SymbolicModel((y, z, th, psi, r, q), f, G, sp.Matrix([y, z]))
         self.U = float(U)
         self.x0 = self._initial_state(x0, np.zeros(6))
@@ -393,5 +398,4 @@ class RemusDiveTurnNonlinear(SymbolicPlant):
 
     def _guard(self, x: np.ndarray) -> None:
         if abs(x[2]) >= 0.5 * math.pi - 1e-6:
-            raise PlantError(f"remus_diveturn_nl: pitch θ = {x[2]:.4g} rad reached ±π/2 "
-                             "(ψ̇ = r/cos θ is singular)")
+            raise PlantError(f"remus_diveturn_nl: pitch θ = {x[2]:.4g} rad reached ±π/2 (ψ̇ = r/cos θ is singular)")

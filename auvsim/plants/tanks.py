@@ -72,13 +72,22 @@ def two_io(H: float, params: TankParams = TankParams()) -> LinearModel:
     h = H / 100 * TANK_HEIGHT
     a = params.valve_area / params.area
     k = math.sqrt(G / 2 / h)
-    A = np.array([[-math.sqrt(G / 2) * a / math.sqrt(h), a * k],
-                  [a * k, -math.sqrt(G / 2) * a * (1 / math.sqrt(params.h0) + 1 / math.sqrt(h))]])
+    A = np.array(
+        [
+            [-math.sqrt(G / 2) * a / math.sqrt(h), a * k],
+            [a * k, -math.sqrt(G / 2) * a * (1 / math.sqrt(params.h0) + 1 / math.sqrt(h))],
+        ]
+    )
     return LinearModel(A, np.eye(2) / params.area, np.eye(2))
 
 
-def tanks_linear_model(H: float = 50.0, *, linearization: str = "thesis",
-                       levels: tuple[float, float] = (45.0, 40.0), params: TankParams = TankParams()) -> LinearModel:
+def tanks_linear_model(
+    H: float = 50.0,
+    *,
+    linearization: str = "thesis",
+    levels: tuple[float, float] = (45.0, 40.0),
+    params: TankParams = TankParams(),
+) -> LinearModel:
     """The linearised tanks (4.10) in scenario units (levels %, flows L/s).
 
     Parameters
@@ -140,10 +149,16 @@ class CoupledTanks(PlantBase):
     output_names = ("h1 [%]", "h2 [%]")
     state_names = ("h1 [%]", "h2 [%]")
 
-    def __init__(self, levels0: tuple[float, float] = (10.0, 10.0), u0: tuple[float, float] | None = None,
-                 design_level: float = 50.0, linearization: str = "thesis",
-                 targets: tuple[float, float] = (45.0, 40.0), params: TankParams | Mapping = TankParams(),
-                 max_substep: float = 0.005) -> None:
+    def __init__(
+        self,
+        levels0: tuple[float, float] = (10.0, 10.0),
+        u0: tuple[float, float] | None = None,
+        design_level: float = 50.0,
+        linearization: str = "thesis",
+        targets: tuple[float, float] = (45.0, 40.0),
+        params: TankParams | Mapping = TankParams(),
+        max_substep: float = 0.005,
+    ) -> None:
         lv = np.asarray(levels0, dtype=float).reshape(-1)
         if lv.shape != (2,) or np.any(lv < 0) or np.any(lv > 100):
             raise PlantError(f"tanks: initial levels must be two values in 0–100 %, got {levels0!r}")
@@ -199,8 +214,7 @@ class CoupledTanks(PlantBase):
         levels = self._h * PCT_PER_M
         if np.any(levels > 100.0):
             i = int(np.argmax(levels))
-            raise PlantError(f"tanks: tank {i + 1} overflowed at t = {self._t:.3f} s "
-                             f"(level {levels[i]:.1f} % > 100 %)")
+            raise PlantError(f"tanks: tank {i + 1} overflowed at t = {self._t:.3f} s (level {levels[i]:.1f} % > 100 %)")
         return levels
 
     @property
@@ -208,15 +222,20 @@ class CoupledTanks(PlantBase):
         return self._h * PCT_PER_M
 
     def model(self) -> LinearModel:
-        return tanks_linear_model(self.design_level, linearization=self.linearization, levels=self.targets,
-                                  params=self.params)
+        return tanks_linear_model(
+            self.design_level, linearization=self.linearization, levels=self.targets, params=self.params
+        )
 
 
-def linear_tanks(design_level: float = 50.0, linearization: str = "thesis",
-                 targets: tuple[float, float] = (45.0, 40.0)):
+def linear_tanks(
+    design_level: float = 50.0, linearization: str = "thesis", targets: tuple[float, float] = (45.0, 40.0)
+):
     """The linearised tanks (4.10) as a linear plant in scenario units (deviation from rest)."""
     from auvsim.plants.linear import LinearPlant
 
-    return LinearPlant(tanks_linear_model(design_level, linearization=linearization, levels=tuple(targets)),
-                       name="tanks_linear", input_names=CoupledTanks.input_names,
-                       output_names=CoupledTanks.output_names)
+    return LinearPlant(
+        tanks_linear_model(design_level, linearization=linearization, levels=tuple(targets)),
+        name="tanks_linear",
+        input_names=CoupledTanks.input_names,
+        output_names=CoupledTanks.output_names,
+    )

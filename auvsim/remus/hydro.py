@@ -69,9 +69,7 @@ def gravity_direction(att: np.ndarray) -> tuple[float, float, float]:
         return (-math.sin(th), cth * math.sin(phi), cth * math.cos(phi))
     if a.shape == (3, 3):
         return (float(a[2, 0]), float(a[2, 1]), float(a[2, 2]))
-    raise PlantError(
-        f"hydro: attitude must be (phi, theta, psi) shape (3,) or a rotation (3, 3), got {a.shape}"
-    )
+    raise PlantError(f"hydro: attitude must be (phi, theta, psi) shape (3,) or a rotation (3, 3), got {a.shape}")
 
 
 class HydroModel:
@@ -92,18 +90,62 @@ class HydroModel:
         xg, yg, zg = p.r_g
         xb, yb, zb = p.r_b
         self._c = (
-            p.X_uu, p.X_wq, p.X_qq, p.X_vr, p.X_rr, p.X_prop,
-            p.Y_vv, p.Y_rr, p.Y_uv, p.Y_ur, p.Y_wp, p.Y_pq, p.Y_uudr,
-            p.Z_ww, p.Z_qq, p.Z_uw, p.Z_uq, p.Z_vp, p.Z_rp, p.Z_uuds,
-            p.K_pp, p.K_prop,
-            p.M_ww, p.M_qq, p.M_uw, p.M_uq, p.M_vp, p.M_rp, p.M_uuds,
-            p.N_vv, p.N_rr, p.N_uv, p.N_ur, p.N_wp, p.N_pq, p.N_uudr,
+            p.X_uu,
+            p.X_wq,
+            p.X_qq,
+            p.X_vr,
+            p.X_rr,
+            p.X_prop,
+            p.Y_vv,
+            p.Y_rr,
+            p.Y_uv,
+            p.Y_ur,
+            p.Y_wp,
+            p.Y_pq,
+            p.Y_uudr,
+            p.Z_ww,
+            p.Z_qq,
+            p.Z_uw,
+            p.Z_uq,
+            p.Z_vp,
+            p.Z_rp,
+            p.Z_uuds,
+            p.K_pp,
+            p.K_prop,
+            p.M_ww,
+            p.M_qq,
+            p.M_uw,
+            p.M_uq,
+            p.M_vp,
+            p.M_rp,
+            p.M_uuds,
+            p.N_vv,
+            p.N_rr,
+            p.N_uv,
+            p.N_ur,
+            p.N_wp,
+            p.N_pq,
+            p.N_uudr,
             p.W - p.B,
-            p.W * xg - p.B * xb, p.W * yg - p.B * yb, p.W * zg - p.B * zb,
+            p.W * xg - p.B * xb,
+            p.W * yg - p.B * yb,
+            p.W * zg - p.B * zb,
         )
 
-    def scalar(self, u: float, v: float, w: float, p: float, q: float, r: float,
-               gx: float, gy: float, gz: float, dr: float, ds: float) -> tuple[float, ...]:
+    def scalar(
+        self,
+        u: float,
+        v: float,
+        w: float,
+        p: float,
+        q: float,
+        r: float,
+        gx: float,
+        gy: float,
+        gz: float,
+        dr: float,
+        ds: float,
+    ) -> tuple[float, ...]:
         """Forces and moments from plain floats (the per-physics-step entry point).
 
         Parameters
@@ -122,26 +164,92 @@ class HydroModel:
         tuple of 6 floats
             (X, Y, Z) in N and (K, M, N) in N·m, body frame, about the CB.
         """
-        (X_uu, X_wq, X_qq, X_vr, X_rr, X_prop,
-         Y_vv, Y_rr, Y_uv, Y_ur, Y_wp, Y_pq, Y_uudr,
-         Z_ww, Z_qq, Z_uw, Z_uq, Z_vp, Z_rp, Z_uuds,
-         K_pp, K_prop,
-         M_ww, M_qq, M_uw, M_uq, M_vp, M_rp, M_uuds,
-         N_vv, N_rr, N_uv, N_ur, N_wp, N_pq, N_uudr,
-         WmB, mx, my, mz) = self._c
+        (
+            X_uu,
+            X_wq,
+            X_qq,
+            X_vr,
+            X_rr,
+            X_prop,
+            Y_vv,
+            Y_rr,
+            Y_uv,
+            Y_ur,
+            Y_wp,
+            Y_pq,
+            Y_uudr,
+            Z_ww,
+            Z_qq,
+            Z_uw,
+            Z_uq,
+            Z_vp,
+            Z_rp,
+            Z_uuds,
+            K_pp,
+            K_prop,
+            M_ww,
+            M_qq,
+            M_uw,
+            M_uq,
+            M_vp,
+            M_rp,
+            M_uuds,
+            N_vv,
+            N_rr,
+            N_uv,
+            N_ur,
+            N_wp,
+            N_pq,
+            N_uudr,
+            WmB,
+            mx,
+            my,
+            mz,
+        ) = self._c
         uu = u * u
-        X = (WmB * gx + X_uu * u * abs(u) + X_wq * w * q + X_qq * q * q + X_vr * v * r + X_rr * r * r
-             + X_prop)
-        Y = (WmB * gy + Y_vv * v * abs(v) + Y_rr * r * abs(r) + Y_uv * u * v + Y_ur * u * r
-             + Y_wp * w * p + Y_pq * p * q + Y_uudr * uu * dr)
-        Z = (WmB * gz + Z_ww * w * abs(w) + Z_qq * q * abs(q) + Z_uw * u * w + Z_uq * u * q
-             + Z_vp * v * p + Z_rp * r * p + Z_uuds * uu * ds)
+        X = WmB * gx + X_uu * u * abs(u) + X_wq * w * q + X_qq * q * q + X_vr * v * r + X_rr * r * r + X_prop
+        Y = (
+            WmB * gy
+            + Y_vv * v * abs(v)
+            + Y_rr * r * abs(r)
+            + Y_uv * u * v
+            + Y_ur * u * r
+            + Y_wp * w * p
+            + Y_pq * p * q
+            + Y_uudr * uu * dr
+        )
+        Z = (
+            WmB * gz
+            + Z_ww * w * abs(w)
+            + Z_qq * q * abs(q)
+            + Z_uw * u * w
+            + Z_uq * u * q
+            + Z_vp * v * p
+            + Z_rp * r * p
+            + Z_uuds * uu * ds
+        )
         # (W r_g − B r_b) × g_b
         K = (my * gz - mz * gy) + K_pp * p * abs(p) + K_prop
-        M = ((mz * gx - mx * gz) + M_ww * w * abs(w) + M_qq * q * abs(q) + M_uw * u * w + M_uq * u * q
-             + M_vp * v * p + M_rp * r * p + M_uuds * uu * ds)
-        N = ((mx * gy - my * gx) + N_vv * v * abs(v) + N_rr * r * abs(r) + N_uv * u * v + N_ur * u * r
-             + N_wp * w * p + N_pq * p * q + N_uudr * uu * dr)
+        M = (
+            (mz * gx - mx * gz)
+            + M_ww * w * abs(w)
+            + M_qq * q * abs(q)
+            + M_uw * u * w
+            + M_uq * u * q
+            + M_vp * v * p
+            + M_rp * r * p
+            + M_uuds * uu * ds
+        )
+        N = (
+            (mx * gy - my * gx)
+            + N_vv * v * abs(v)
+            + N_rr * r * abs(r)
+            + N_uv * u * v
+            + N_ur * u * r
+            + N_wp * w * p
+            + N_pq * p * q
+            + N_uudr * uu * dr
+        )
         return (X, Y, Z, K, M, N)
 
     def __call__(self, nu: np.ndarray, att: np.ndarray, fins: np.ndarray) -> np.ndarray:
@@ -166,8 +274,9 @@ def _model(params: RemusParams) -> HydroModel:
     return _last[1]
 
 
-def hydro_forces(nu: np.ndarray, eta_att: np.ndarray, fins: np.ndarray,
-                 params: RemusParams | None = None) -> np.ndarray:
+def hydro_forces(
+    nu: np.ndarray, eta_att: np.ndarray, fins: np.ndarray, params: RemusParams | None = None
+) -> np.ndarray:
     """Body-frame external forces and moments (everything except the inertia terms).
 
     Parameters
@@ -262,8 +371,10 @@ def rotation_ned(phi: float, theta: float, psi: float) -> np.ndarray:
     cf, sf = math.cos(phi), math.sin(phi)
     ct, st = math.cos(theta), math.sin(theta)
     cp, sp = math.cos(psi), math.sin(psi)
-    return np.array([
-        [cp * ct, -sp * cf + cp * st * sf, sp * sf + cp * st * cf],
-        [sp * ct, cp * cf + sp * st * sf, -cp * sf + sp * st * cf],
-        [-st, ct * sf, ct * cf],
-    ])
+    return np.array(
+        [
+            [cp * ct, -sp * cf + cp * st * sf, sp * sf + cp * st * cf],
+            [sp * ct, cp * cf + sp * st * sf, -cp * sf + sp * st * cf],
+            [-st, ct * sf, ct * cf],
+        ]
+    )

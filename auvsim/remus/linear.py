@@ -75,8 +75,9 @@ class ThesisCoefficients:
         return dataclasses.replace(self, **overrides)
 
 
-def thesis_model(coeffs: ThesisCoefficients | Mapping[str, float] | None = None,
-                 outputs: tuple[str, ...] = ("y", "z")) -> LinearModel:
+def thesis_model(
+    coeffs: ThesisCoefficients | Mapping[str, float] | None = None, outputs: tuple[str, ...] = ("y", "z")
+) -> LinearModel:
     """The continuous model (6.14)-(6.15) as a LinearModel.
 
     Parameters
@@ -98,9 +99,7 @@ def thesis_model(coeffs: ThesisCoefficients | Mapping[str, float] | None = None,
     elif isinstance(coeffs, Mapping):
         c = ThesisCoefficients().replace(**dict(coeffs))
     else:
-        raise PlantError(
-            f"thesis_model: coeffs must be ThesisCoefficients or a mapping, got {type(coeffs).__name__}"
-        )
+        raise PlantError(f"thesis_model: coeffs must be ThesisCoefficients or a mapping, got {type(coeffs).__name__}")
     Mq = c.Iy - c.M_qdot
     Mr = c.Iz - c.N_rdot
     if not (Mq > 0 and Mr > 0):
@@ -121,8 +120,8 @@ def thesis_model(coeffs: ThesisCoefficients | Mapping[str, float] | None = None,
     N[4, 0], N[4, 1] = c.phi, 1.0  # ψ̇ = φ q + r
     N[5, 0], N[5, 1] = 1.0, -c.phi  # θ̇ = q − φ r
     K = np.zeros((6, 2))
-    K[0, 1] = c.M_uuds * c.U ** 2
-    K[1, 0] = c.N_uudr * c.U ** 2
+    K[0, 1] = c.M_uuds * c.U**2
+    K[1, 0] = c.N_uudr * c.U**2
     A = np.linalg.solve(Mmat, N)
     B = np.linalg.solve(Mmat, K)
     bad = [o for o in outputs if o not in STATE_NAMES]
@@ -158,8 +157,12 @@ class RemusLinear(PlantBase):
     input_names = ("delta_r [rad]", "delta_s [rad]")
     state_names = tuple(f"{s} [{_UNITS[s]}]" for s in STATE_NAMES)
 
-    def __init__(self, coeffs: ThesisCoefficients | Mapping[str, float] | None = None,
-                 outputs: tuple[str, ...] = ("y", "z"), x0: np.ndarray | None = None) -> None:
+    def __init__(
+        self,
+        coeffs: ThesisCoefficients | Mapping[str, float] | None = None,
+        outputs: tuple[str, ...] = ("y", "z"),
+        x0: np.ndarray | None = None,
+    ) -> None:
         self._model = thesis_model(coeffs, tuple(outputs))
         self.output_names = tuple(f"{o} [{_UNITS[o]}]" for o in outputs)
         self.u0 = np.zeros(2)

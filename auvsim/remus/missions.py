@@ -66,9 +66,16 @@ class RemusMission(RemusVehicle):
 
     name = "remus_mission"
 
-    def __init__(self, params: RemusParams | Mapping | None = None, *, outputs: Sequence[str] = ("z", "psi"),
-                 physics_dt: float = 0.01, x0: Sequence[float] | None = None, u0: Sequence[float] | None = None,
-                 model: str = "trim") -> None:
+    def __init__(
+        self,
+        params: RemusParams | Mapping | None = None,
+        *,
+        outputs: Sequence[str] = ("z", "psi"),
+        physics_dt: float = 0.01,
+        x0: Sequence[float] | None = None,
+        u0: Sequence[float] | None = None,
+        model: str = "trim",
+    ) -> None:
         if model not in MODEL_KINDS:
             raise PlantError(f"remus_mission: model must be one of {MODEL_KINDS}, got {model!r}")
         super().__init__(params, physics_dt=physics_dt, outputs=tuple(outputs), x0=x0)
@@ -77,8 +84,9 @@ class RemusMission(RemusVehicle):
             self.x0 = self.trim_point.state.copy()
         u0 = self.trim_point.fins.copy() if u0 is None else np.asarray(u0, dtype=float).reshape(-1)
         if u0.shape != (2,) or not np.all(np.isfinite(u0)) or np.any(np.abs(u0) > self.params.fin_max):
-            raise PlantError(f"remus_mission: u0 must be 2 finite fin angles within ±{self.params.fin_max:.4g} "
-                             f"rad, got {u0}")
+            raise PlantError(
+                f"remus_mission: u0 must be 2 finite fin angles within ±{self.params.fin_max:.4g} rad, got {u0}"
+            )
         self.u0 = u0
         self.model_kind = model
         states = STATE_NAMES if model == "trim_full" else design_states(self.outputs)
@@ -127,5 +135,10 @@ class RemusMission(RemusVehicle):
     def trim_degrees(self) -> dict[str, float]:
         """Trim pitch, roll and fins in degrees (for descriptions and reports)."""
         x, f = self.trim_point.state, self.trim_point.fins
-        return {"phi": math.degrees(x[3]), "theta": math.degrees(x[4]), "u": float(x[6]),
-                "delta_r": math.degrees(f[0]), "delta_s": math.degrees(f[1])}
+        return {
+            "phi": math.degrees(x[3]),
+            "theta": math.degrees(x[4]),
+            "u": float(x[6]),
+            "delta_r": math.degrees(f[0]),
+            "delta_s": math.degrees(f[1]),
+        }

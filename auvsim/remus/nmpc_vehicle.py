@@ -66,8 +66,9 @@ __all__ = ["MAPPINGS", "RemusVehicleDiveTurn", "map_state"]
 MAPPINGS = ("body", "velocity")
 
 
-def map_state(x: Sequence[float], origin: Sequence[float] = (0.0, 0.0), angles: str = "body",
-              trim: Sequence[float] | None = None) -> np.ndarray:
+def map_state(
+    x: Sequence[float], origin: Sequence[float] = (0.0, 0.0), angles: str = "body", trim: Sequence[float] | None = None
+) -> np.ndarray:
     """(6.16) state (y, z, θ, ψ, r, q) of an NED state (12,) (ψ continuous); ``origin`` = (y_0, z_0).
 
     ``angles``: ``"body"`` (θ − θ_t, ψ − ψ_t with ``trim`` the NED trim state, default zeros) or
@@ -126,11 +127,19 @@ class RemusVehicleDiveTurn(PlantBase):
     output_names = RemusDiveTurnNonlinear.output_names
     state_names = RemusDiveTurnNonlinear.state_names
 
-    def __init__(self, params: RemusParams | Mapping | None = None, *, physics_dt: float = 0.01,
-                 x0: Sequence[float] | None = None, U: float = 1.54, model: str = "body") -> None:
+    def __init__(
+        self,
+        params: RemusParams | Mapping | None = None,
+        *,
+        physics_dt: float = 0.01,
+        x0: Sequence[float] | None = None,
+        U: float = 1.54,
+        model: str = "body",
+    ) -> None:
         if model not in MAPPINGS:
-            raise PlantError(f"remus_vehicle_diveturn: model (the angle mapping) must be one of {MAPPINGS}, "
-                             f"got {model!r}")
+            raise PlantError(
+                f"remus_vehicle_diveturn: model (the angle mapping) must be one of {MAPPINGS}, got {model!r}"
+            )
         self.angles = model
         self.vehicle = RemusMission(params, outputs=("y", "z"), physics_dt=physics_dt, x0=x0)
         self.params = self.vehicle.params
@@ -231,5 +240,7 @@ class RemusVehicleDiveTurn(PlantBase):
         """
         x_ned = np.asarray(x_ned, dtype=float)
         xd = self.vehicle.xdot(x_ned, self.fins_trim + np.asarray(u, dtype=float))
-        return (map_state(x_ned + h * xd, self.origin, self.angles, self.trim_point.state)
-                - map_state(x_ned - h * xd, self.origin, self.angles, self.trim_point.state)) / (2 * h)
+        return (
+            map_state(x_ned + h * xd, self.origin, self.angles, self.trim_point.state)
+            - map_state(x_ned - h * xd, self.origin, self.angles, self.trim_point.state)
+        ) / (2 * h)

@@ -177,8 +177,7 @@ class RemusParams:
         unknown = [k for k in keys if k not in valid]
         if unknown:
             raise PlantError(
-                f"unknown REMUS parameter(s) {', '.join(map(repr, unknown))}; "
-                f"valid keys are: {', '.join(valid)}"
+                f"unknown REMUS parameter(s) {', '.join(map(repr, unknown))}; valid keys are: {', '.join(valid)}"
             )
 
     def to_dict(self) -> dict[str, Any]:
@@ -202,16 +201,25 @@ class RemusParams:
         for name in ("X_uu", "Y_vv", "Z_ww", "K_pp", "M_qq", "N_rr"):
             v = getattr(self, name)
             if not v < 0:
-                raise PlantError(
-                    f"RemusParams.{name} = {v!r}: drag coefficients must be negative (they oppose motion)"
-                )
+                raise PlantError(f"RemusParams.{name} = {v!r}: drag coefficients must be negative (they oppose motion)")
         for name in ("X_udot", "Y_vdot", "Z_wdot", "K_pdot", "M_qdot", "N_rdot"):
             v = getattr(self, name)
             if not v <= 0:
                 raise PlantError(f"RemusParams.{name} = {v!r}: added-mass diagonal terms must be ≤ 0")
-        for name, unit in (("m", "kg"), ("W", "N"), ("B", "N"), ("Ixx", "kg·m²"), ("Iyy", "kg·m²"),
-                           ("Izz", "kg·m²"), ("rho", "kg/m³"), ("fin_max", "rad"), ("fin_rate_max", "rad/s"),
-                           ("length", "m"), ("diameter", "m"), ("g", "m/s²")):
+        for name, unit in (
+            ("m", "kg"),
+            ("W", "N"),
+            ("B", "N"),
+            ("Ixx", "kg·m²"),
+            ("Iyy", "kg·m²"),
+            ("Izz", "kg·m²"),
+            ("rho", "kg/m³"),
+            ("fin_max", "rad"),
+            ("fin_rate_max", "rad/s"),
+            ("length", "m"),
+            ("diameter", "m"),
+            ("g", "m/s²"),
+        ):
             v = getattr(self, name)
             if not v > 0:
                 raise PlantError(f"RemusParams.{name} = {v!r} {unit}: must be positive")
@@ -248,9 +256,11 @@ class RemusParams:
         """
         xg, yg, zg = self.r_g
         m = self.m
-        return (self.Ixx - m * (yg * yg + zg * zg),
-                self.Iyy - m * (xg * xg + zg * zg),
-                self.Izz - m * (xg * xg + yg * yg))
+        return (
+            self.Ixx - m * (yg * yg + zg * zg),
+            self.Iyy - m * (xg * xg + zg * zg),
+            self.Izz - m * (xg * xg + yg * yg),
+        )
 
     def inertia_com_full(self) -> tuple[tuple[float, float, float], ...]:
         """The full 3×3 inertia about the CG, kg·m²: I_CB − m(|r_g|² I − r_g r_gᵀ)."""
@@ -258,8 +268,7 @@ class RemusParams:
         n2 = sum(c * c for c in r)
         Icb = (self.Ixx, self.Iyy, self.Izz)
         return tuple(
-            tuple((Icb[i] if i == j else 0.0) - self.m * ((n2 if i == j else 0.0) - r[i] * r[j])
-                  for j in range(3))
+            tuple((Icb[i] if i == j else 0.0) - self.m * ((n2 if i == j else 0.0) - r[i] * r[j]) for j in range(3))
             for i in range(3)
         )
 

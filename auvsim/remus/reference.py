@@ -71,10 +71,18 @@ class Dynamics:
         return out
 
 
-def simulate(params: RemusParams, fins_of_t: Callable[[float], Sequence[float]], t_final: float,
-             x0: Sequence[float], *, t_eval: np.ndarray | None = None,
-             breakpoints: Sequence[float] | None = None, rtol: float = 1e-9, atol: float = 1e-10,
-             method: str = "DOP853") -> tuple[np.ndarray, np.ndarray]:
+def simulate(
+    params: RemusParams,
+    fins_of_t: Callable[[float], Sequence[float]],
+    t_final: float,
+    x0: Sequence[float],
+    *,
+    t_eval: np.ndarray | None = None,
+    breakpoints: Sequence[float] | None = None,
+    rtol: float = 1e-9,
+    atol: float = 1e-10,
+    method: str = "DOP853",
+) -> tuple[np.ndarray, np.ndarray]:
     """Integrate the reference ODE.
 
     Parameters
@@ -108,9 +116,7 @@ def simulate(params: RemusParams, fins_of_t: Callable[[float], Sequence[float]],
     """
     x0 = np.asarray(x0, dtype=float).reshape(-1)
     if x0.shape != (12,) or not np.all(np.isfinite(x0)):
-        raise PlantError(
-            f"reference.simulate: x0 must be 12 finite numbers {STATE_NAMES}, got shape {x0.shape}"
-        )
+        raise PlantError(f"reference.simulate: x0 must be 12 finite numbers {STATE_NAMES}, got shape {x0.shape}")
     if not (t_final > 0 and math.isfinite(t_final)):
         raise PlantError(f"reference.simulate: t_final must be positive, got {t_final!r}")
     dyn = Dynamics(params)
@@ -140,17 +146,22 @@ def simulate(params: RemusParams, fins_of_t: Callable[[float], Sequence[float]],
             raise PlantError(f"reference.simulate: fins_of_t failed at t = {mid:.6g} s: {exc}") from exc
 
         if fins_const is not None:
+
             def rhs(t: float, X: np.ndarray, _f: np.ndarray = fins_const) -> np.ndarray:
                 return dyn(X, _f)
         else:
+
             def rhs(t: float, X: np.ndarray) -> np.ndarray:
                 return dyn(X, fins_of_t(t))
 
         t_seg = np.union1d(sel, [b])
         sol = solve_ivp(rhs, (a, b), x, method=method, rtol=rtol, atol=atol, t_eval=t_seg)
         if not sol.success:
-            raise SimulationError(f"reference.simulate: integration failed near t = {sol.t[-1]:.6g} s: "
-                                  f"{sol.message}", time=float(sol.t[-1]), quantity="ode")
+            raise SimulationError(
+                f"reference.simulate: integration failed near t = {sol.t[-1]:.6g} s: {sol.message}",
+                time=float(sol.t[-1]),
+                quantity="ode",
+            )
         keep = np.isin(sol.t, sel)
         if np.any(keep):
             ts.append(sol.t[keep])

@@ -68,6 +68,7 @@ def _n(t_final: float) -> int:
 def _constant(dr: float, ds: float) -> Callable[[RemusParams, np.ndarray, float], np.ndarray]:
     def sched(params: RemusParams, x0: np.ndarray, t_final: float) -> np.ndarray:
         return np.tile([dr, ds], (_n(t_final), 1))
+
     return sched
 
 
@@ -78,6 +79,7 @@ def _random(seed: int, amp: float, hold: float) -> Callable[[RemusParams, np.nda
         per = round(hold / CONTROL_DT)
         vals = rng.uniform(-amp, amp, size=(n // per + 1, 2))
         return np.repeat(vals, per, axis=0)[:n]
+
     return sched
 
 
@@ -95,10 +97,18 @@ def _zigzag(amp: float, psi_sw: float) -> Callable[[RemusParams, np.ndarray, flo
 
             def event(_t: float, X: np.ndarray, _g: float = target) -> float:
                 return X[5] - _g
+
             event.terminal = True  # type: ignore[attr-defined]
 
-            sol = solve_ivp(lambda _t, X, _d=dr: dyn(X, (_d, 0.0)), (t, t_final), x, method="DOP853",
-                            rtol=1e-9, atol=1e-10, events=event)
+            sol = solve_ivp(
+                lambda _t, X, _d=dr: dyn(X, (_d, 0.0)),
+                (t, t_final),
+                x,
+                method="DOP853",
+                rtol=1e-9,
+                atol=1e-10,
+                events=event,
+            )
             t_sw = t_final if sol.t_events[0].size == 0 else float(sol.t_events[0][0])
             k_sw = min(n, math.ceil(t_sw / CONTROL_DT - 1e-9))
             k0 = round(t / CONTROL_DT)
@@ -106,10 +116,12 @@ def _zigzag(amp: float, psi_sw: float) -> Callable[[RemusParams, np.ndarray, flo
             t_new = k_sw * CONTROL_DT
             if k_sw >= n:
                 break
-            x = solve_ivp(lambda _t, X, _d=dr: dyn(X, (_d, 0.0)), (t, t_new), x, method="DOP853",
-                          rtol=1e-9, atol=1e-10).y[:, -1]
+            x = solve_ivp(
+                lambda _t, X, _d=dr: dyn(X, (_d, 0.0)), (t, t_new), x, method="DOP853", rtol=1e-9, atol=1e-10
+            ).y[:, -1]
             t, dr = t_new, -dr
         return fins
+
     return sched
 
 
@@ -146,8 +158,9 @@ def _rot(X: np.ndarray) -> np.ndarray:
     return out
 
 
-def run_pair(man: Manoeuvre, params: RemusParams, physics_dt: float = 0.01,
-             t_final: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def run_pair(
+    man: Manoeuvre, params: RemusParams, physics_dt: float = 0.01, t_final: float | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Run one manoeuvre on MuJoCo and on the reference.
 
     Returns
@@ -206,8 +219,10 @@ def _circle_diameter(x: np.ndarray, y: np.ndarray) -> float:
 def _steady(name: str, t: np.ndarray, X: np.ndarray) -> dict[str, float]:
     if name == "turn10":
         sel = t >= t[-1] - 20.0
-        return {"turning_diameter_m": _circle_diameter(X[0, sel], X[1, sel]),
-                "yaw_rate_deg_s": float(np.degrees(np.mean(X[11, sel])))}
+        return {
+            "turning_diameter_m": _circle_diameter(X[0, sel], X[1, sel]),
+            "yaw_rate_deg_s": float(np.degrees(np.mean(X[11, sel]))),
+        }
     if name == "dive5":
         sel = t >= t[-1] - 10.0
         dz = (X[2, sel][-1] - X[2, sel][0]) / (t[sel][-1] - t[sel][0])
@@ -215,8 +230,12 @@ def _steady(name: str, t: np.ndarray, X: np.ndarray) -> dict[str, float]:
     return {}
 
 
-def validate(names: Sequence[str] | None = None, physics_dt: float = 0.005,
-             params: RemusParams | None = None, t_final: float | None = None) -> dict:
+def validate(
+    names: Sequence[str] | None = None,
+    physics_dt: float = 0.005,
+    params: RemusParams | None = None,
+    t_final: float | None = None,
+) -> dict:
     """Compare the MuJoCo vehicle with the reference ODE.
 
     Parameters
@@ -255,9 +274,12 @@ def validate(names: Sequence[str] | None = None, physics_dt: float = 0.005,
     for name in sel:
         man = MANOEUVRES[name]
         t, Xm, Xr, _ = run_pair(man, p, physics_dt, t_final)
-        entry = {"name": name, **_errors(Xm, Xr),
-                 "final_mujoco": {k: float(v) for k, v in zip(STATE_NAMES, Xm[:, -1], strict=True)},
-                 "final_reference": {k: float(v) for k, v in zip(STATE_NAMES, Xr[:, -1], strict=True)}}
+        entry = {
+            "name": name,
+            **_errors(Xm, Xr),
+            "final_mujoco": {k: float(v) for k, v in zip(STATE_NAMES, Xm[:, -1], strict=True)},
+            "final_reference": {k: float(v) for k, v in zip(STATE_NAMES, Xr[:, -1], strict=True)},
+        }
         out["manoeuvres"].append(entry)
         sm, sr = _steady(name, t, Xm), _steady(name, t, Xr)
         if sm:
@@ -271,8 +293,10 @@ def format_table(result: dict) -> str:
     lines = [head]
     for e in result["manoeuvres"]:
         pct = 100 * e["position_error_m"] / max(e["distance_m"], 1e-9)
-        lines.append(f"{e['name']:<10} {e['distance_m']:8.2f} {e['position_error_m']:10.4f} {pct:7.3f} "
-                     f"{e['attitude_error_deg']:10.4f} {100 * e['speed_error_rel']:8.3f}")
+        lines.append(
+            f"{e['name']:<10} {e['distance_m']:8.2f} {e['position_error_m']:10.4f} {pct:7.3f} "
+            f"{e['attitude_error_deg']:10.4f} {100 * e['speed_error_rel']:8.3f}"
+        )
     for name, vals in result.get("steady", {}).items():
         for k, v in vals.items():
             lines.append(f"{name}: {k} mujoco {v['mujoco']:.4g}, reference {v['reference']:.4g}")

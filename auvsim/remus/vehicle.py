@@ -198,8 +198,7 @@ class HydroApplier:
         Name of the vehicle body (its frame at the CB, the free joint at its origin).
     """
 
-    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, params: RemusParams,
-                 body: str = BODY) -> None:
+    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, params: RemusParams, body: str = BODY) -> None:
         self.model = model
         self.data = data
         self.params = params
@@ -240,9 +239,9 @@ class HydroApplier:
         R = d.xmat[self.body_id].reshape(3, 3)
         qv = d.qvel
         va = self.vadr
-        vw = qv[va:va + 3]
+        vw = qv[va : va + 3]
         vb = R.T @ vw
-        om = qv[va + 3:va + 6]
+        om = qv[va + 3 : va + 6]
         nu = [vb[0], -vb[1], -vb[2], om[0], -om[1], -om[2]]
         g = (-R[2, 0], R[2, 1], R[2, 2])
         return nu, g, R
@@ -260,7 +259,7 @@ class HydroApplier:
         va = self.vadr
         xm = d.xmat[bid]
         R00, R01, R02, R10, R11, R12, R20, R21, R22 = xm.tolist()
-        vx, vy, vz, wx, wy, wz = d.qvel[va:va + 6].tolist()
+        vx, vy, vz, wx, wy, wz = d.qvel[va : va + 6].tolist()
         # body-frame (MJCF axes) linear velocity v = Rᵀ v_world
         bx = R00 * vx + R10 * vy + R20 * vz
         by = R01 * vx + R11 * vy + R21 * vz
@@ -268,22 +267,22 @@ class HydroApplier:
         # FSD: u, v, w, p, q, r and the downward vertical
         f = self.hydro.scalar(bx, -by, -bz, wx, -wy, -wz, -R20, R21, R22, fins[0], fins[1])
         fb = (f[0], -f[1], -f[2], f[3], -f[4], -f[5])  # FSD → MJCF body axes
-        d.qfrc_applied[va:va + 6] = self._kernel(R00, R01, R02, R10, R11, R12, R20, R21, R22,
-                                                 bx, by, bz, wx, wy, wz, fb, d.qfrc_bias[va:va + 6].tolist())
+        d.qfrc_applied[va : va + 6] = self._kernel(
+            R00, R01, R02, R10, R11, R12, R20, R21, R22, bx, by, bz, wx, wy, wz, fb, d.qfrc_bias[va : va + 6].tolist()
+        )
 
     # -------------------------------------------------------------------------------------------
     def get_state(self) -> np.ndarray:
         """NED state [x y z φ θ ψ u v w p q r] (ψ wrapped to (−π, π]), shape (12,)."""
         d = self.data
         qa, va = self.qadr, self.vadr
-        pos = d.qpos[qa:qa + 3]
+        pos = d.qpos[qa : qa + 3]
         R = d.xmat[self.body_id].reshape(3, 3)
         Rn = R * _T6[:3, None] * _T6[None, :3]  # T R T
         phi, theta, psi = _euler_from_R(Rn)
-        vb = R.T @ d.qvel[va:va + 3]
-        om = d.qvel[va + 3:va + 6]
-        return np.array([pos[0], -pos[1], -pos[2], phi, theta, psi,
-                         vb[0], -vb[1], -vb[2], om[0], -om[1], -om[2]])
+        vb = R.T @ d.qvel[va : va + 3]
+        om = d.qvel[va + 3 : va + 6]
+        return np.array([pos[0], -pos[1], -pos[2], phi, theta, psi, vb[0], -vb[1], -vb[2], om[0], -om[1], -om[2]])
 
     def set_state(self, x: np.ndarray) -> None:
         """Write an NED state (12,) into qpos/qvel (MJCF world) and run ``mj_forward``."""
@@ -294,11 +293,11 @@ class HydroApplier:
         R = Rn * _T6[:3, None] * _T6[None, :3]
         quat = np.zeros(4)
         mujoco.mju_mat2Quat(quat, R.reshape(-1))
-        d.qpos[qa:qa + 3] = (x[0], -x[1], -x[2])
-        d.qpos[qa + 3:qa + 7] = quat
+        d.qpos[qa : qa + 3] = (x[0], -x[1], -x[2])
+        d.qpos[qa + 3 : qa + 7] = quat
         vb = np.array([x[6], -x[7], -x[8]])
-        d.qvel[va:va + 3] = R @ vb
-        d.qvel[va + 3:va + 6] = (x[9], -x[10], -x[11])
+        d.qvel[va : va + 3] = R @ vb
+        d.qvel[va + 3 : va + 6] = (x[9], -x[10], -x[11])
         d.qfrc_applied[:] = 0.0
         mujoco.mj_forward(self.model, d)
 
@@ -313,10 +312,10 @@ class HydroApplier:
         d = self.data
         va = self.vadr
         R = d.xmat[self.body_id].reshape(3, 3)
-        vw = d.qvel[va:va + 3]
+        vw = d.qvel[va : va + 3]
         vb = R.T @ vw
-        om = d.qvel[va + 3:va + 6]
-        acc = d.qacc[va:va + 6]
+        om = d.qvel[va + 3 : va + 6]
+        acc = d.qacc[va : va + 6]
         nud = np.concatenate([R.T @ acc[:3] - np.cross(om, vb), acc[3:]])  # J q̈ + J̇ q̇
         phi, theta = x[3], x[4]
         p, q, r = x[9], x[10], x[11]
@@ -381,18 +380,25 @@ class RemusVehicle(PlantBase):
     input_names = ("delta_r [rad]", "delta_s [rad]")
     state_names = tuple(f"{n} [{u}]" for n, u in zip(STATE_NAMES, STATE_UNITS, strict=True))
 
-    def __init__(self, params: RemusParams | Mapping | None = None, *, physics_dt: float = 0.01,
-                 control_dt: float | None = None, outputs: Sequence[str] = ("z", "theta", "psi"),
-                 x0: Sequence[float] | None = None, rate_limit: bool = True, speed_bound: float = 10.0,
-                 rate_bound: float = 20.0, xml: str | Path | None = None) -> None:
+    def __init__(
+        self,
+        params: RemusParams | Mapping | None = None,
+        *,
+        physics_dt: float = 0.01,
+        control_dt: float | None = None,
+        outputs: Sequence[str] = ("z", "theta", "psi"),
+        x0: Sequence[float] | None = None,
+        rate_limit: bool = True,
+        speed_bound: float = 10.0,
+        rate_bound: float = 20.0,
+        xml: str | Path | None = None,
+    ) -> None:
         if params is None:
             params = RemusParams()
         elif isinstance(params, Mapping):
             params = RemusParams.from_dict(params)
         elif not isinstance(params, RemusParams):
-            raise PlantError(
-                f"RemusVehicle: params must be RemusParams or a mapping, got {type(params).__name__}"
-            )
+            raise PlantError(f"RemusVehicle: params must be RemusParams or a mapping, got {type(params).__name__}")
         self.params = params
         if not (physics_dt > 0 and math.isfinite(physics_dt)):
             raise PlantError(f"RemusVehicle: physics_dt must be positive, got {physics_dt!r}")
@@ -520,20 +526,22 @@ class RemusVehicle(PlantBase):
         problem: tuple[str, str] | None = None
         if not (math.isfinite(s2) and math.isfinite(w2)) or not np.all(np.isfinite(d.qpos)):
             problem = ("state", "NaN or inf in the state")
-        elif s2 > self.speed_bound ** 2:
+        elif s2 > self.speed_bound**2:
             problem = ("speed", f"speed |v| = {math.sqrt(s2):.4g} m/s > bound {self.speed_bound:g} m/s")
-        elif w2 > self.rate_bound ** 2:
-            problem = ("angular_rate",
-                       f"angular rate |ω| = {math.sqrt(w2):.4g} rad/s > bound {self.rate_bound:g} rad/s")
+        elif w2 > self.rate_bound**2:
+            problem = (
+                "angular_rate",
+                f"angular rate |ω| = {math.sqrt(w2):.4g} rad/s > bound {self.rate_bound:g} rad/s",
+            )
         elif self._warnings() != self._warn0:
             names = [mujoco.mjtWarning(i).name for i, n in enumerate(d.warning.number) if n]
             problem = ("mujoco_warning", f"MuJoCo warning {names}")
         if problem is not None:
             t = self.time
-            traj = {"t": np.array(self.history_t), "X": np.array(self.history_x).T,
-                    "state_names": STATE_NAMES}
-            raise SimulationError(f"{self.name}: diverged at t = {t:.4f} s: {problem[1]}", time=t,
-                                  quantity=problem[0], trajectory=traj)
+            traj = {"t": np.array(self.history_t), "X": np.array(self.history_x).T, "state_names": STATE_NAMES}
+            raise SimulationError(
+                f"{self.name}: diverged at t = {t:.4f} s: {problem[1]}", time=t, quantity=problem[0], trajectory=traj
+            )
 
     def step(self, u: np.ndarray, dt: float) -> np.ndarray:
         """Hold fin command ``u`` = (δr, δs) rad for ``dt`` s (an integer multiple of ``physics_dt``).
@@ -563,8 +571,9 @@ class RemusVehicle(PlantBase):
         for _ in range(n):
             self.physics_step(cmd)
             vx, vy, vz, wx, wy, wz = d.qvel.tolist()
-            if not (vx * vx + vy * vy + vz * vz < self.speed_bound ** 2
-                    and wx * wx + wy * wy + wz * wz < self.rate_bound ** 2):
+            if not (
+                vx * vx + vy * vy + vz * vz < self.speed_bound**2 and wx * wx + wy * wy + wz * wz < self.rate_bound**2
+            ):
                 self._check()
         self._check()
         self.fins = np.array(self._fins)
@@ -636,17 +645,23 @@ class RemusVehicle(PlantBase):
             xd = self.xdot(state(z), z[6:8])
             return np.concatenate([xd[6:], xd[1:3]])
 
-        sol = least_squares(res, np.array([u0, 0, 0, 0, 0, 0, 0, 0], dtype=float), xtol=1e-14, ftol=1e-14,
-                            gtol=1e-14)
+        sol = least_squares(res, np.array([u0, 0, 0, 0, 0, 0, 0, 0], dtype=float), xtol=1e-14, ftol=1e-14, gtol=1e-14)
         fins = sol.x[6:8]
         if not (np.max(np.abs(sol.fun)) < 1e-8 and np.all(np.abs(fins) <= self.params.fin_max)):
-            raise PlantError(f"RemusVehicle.trim: no straight-level trim found "
-                             f"(residual {np.max(np.abs(sol.fun)):.3g}, "
-                             f"fins {np.degrees(fins)} deg)")
+            raise PlantError(
+                f"RemusVehicle.trim: no straight-level trim found "
+                f"(residual {np.max(np.abs(sol.fun)):.3g}, "
+                f"fins {np.degrees(fins)} deg)"
+            )
         return Trim(state(sol.x), fins)
 
-    def linearize(self, trim: Trim | None = None, outputs: Sequence[str] | None = None,
-                  states: Sequence[str] | None = None, eps: float = 1e-6) -> LinearModel:
+    def linearize(
+        self,
+        trim: Trim | None = None,
+        outputs: Sequence[str] | None = None,
+        states: Sequence[str] | None = None,
+        eps: float = 1e-6,
+    ) -> LinearModel:
         """Continuous LinearModel by central finite differences of MuJoCo's Ẋ about a trim.
 
         Parameters
@@ -723,8 +738,9 @@ class RemusVehicle(PlantBase):
         return self.linearize(self.trim())
 
 
-def bench_vehicle(physics_dt: float = 0.01, sim_seconds: float = 20.0, control_dt: float = 0.1,
-                  repeats: int = 20000) -> dict[str, float]:
+def bench_vehicle(
+    physics_dt: float = 0.01, sim_seconds: float = 20.0, control_dt: float = 0.1, repeats: int = 20000
+) -> dict[str, float]:
     """Speed of the bare vehicle (for ``auvsim bench``).
 
     Returns
@@ -756,6 +772,10 @@ def bench_vehicle(physics_dt: float = 0.01, sim_seconds: float = 20.0, control_d
         mujoco.mj_step1(m, d)
         mujoco.mj_step2(m, d)
     us_mj = (time.perf_counter() - t0) / repeats * 1e6
-    return {"physics_dt": physics_dt, "real_time_factor": sim_seconds / wall,
-            "us_per_physics_step": wall / (sim_seconds / physics_dt) * 1e6,
-            "us_hydro_added_mass": us_apply, "us_mujoco_step": us_mj}
+    return {
+        "physics_dt": physics_dt,
+        "real_time_factor": sim_seconds / wall,
+        "us_per_physics_step": wall / (sim_seconds / physics_dt) * 1e6,
+        "us_hydro_added_mass": us_apply,
+        "us_mujoco_step": us_mj,
+    }

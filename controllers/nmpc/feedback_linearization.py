@@ -139,8 +139,10 @@ class SingularityReport:
 
     def __str__(self) -> str:
         where = ", ".join(f"{k} = {v:.4g}" for k, v in self.states.items())
-        return (f"β singular at t = {self.t:.4g} s (cond = {self.cond:.3g}, σ_min = {self.sigma_min:.3g}); "
-                f"degenerate rows: outputs {self.outputs}; det β = {self.det_expr or '?'} at {where}")
+        return (
+            f"β singular at t = {self.t:.4g} s (cond = {self.cond:.3g}, σ_min = {self.sigma_min:.3g}); "
+            f"degenerate rows: outputs {self.outputs}; det β = {self.det_expr or '?'} at {where}"
+        )
 
 
 def _is_zero(expr: sp.Expr, syms: Sequence[sp.Symbol], rng: np.random.Generator) -> bool:
@@ -211,12 +213,17 @@ class Linearization:
 
     def __post_init__(self) -> None:
         args = (self.x, self.theta)
-        for name, expr in (("T", self.T), ("alpha", self.alpha), ("beta", self.beta), ("f", self.f),
-                           ("G", self.G), ("h", self.h)):
+        for name, expr in (
+            ("T", self.T),
+            ("alpha", self.alpha),
+            ("beta", self.beta),
+            ("f", self.f),
+            ("G", self.G),
+            ("h", self.h),
+        ):
             self._fns[name] = sp.lambdify(args, expr, "numpy", cse=True)
         self._det_syms = sorted(self.det_beta.free_symbols, key=str) if self.det_beta is not None else []
-        self._index = {s: ("x", i) for i, s in enumerate(self.x)} | {s: ("theta", i) for i, s in
-                                                                     enumerate(self.theta)}
+        self._index = {s: ("x", i) for i, s in enumerate(self.x)} | {s: ("theta", i) for i, s in enumerate(self.theta)}
 
     @property
     def n(self) -> int:
@@ -270,8 +277,12 @@ class Linearization:
             self._fns["JG"] = sp.lambdify(args, [self.G.diff(xk) for xk in self.x], "numpy", cse=True)
         th = self._th(theta)
         n, m = self.n, self.m
-        return (self._call("Ja", x, th).reshape(m, n), self._call("Jb", x, th).reshape(n, m, m),
-                self._call("Jf", x, th).reshape(n, n), self._call("JG", x, th).reshape(n, n, m))
+        return (
+            self._call("Ja", x, th).reshape(m, n),
+            self._call("Jb", x, th).reshape(n, m, m),
+            self._call("Jf", x, th).reshape(n, n),
+            self._call("JG", x, th).reshape(n, n, m),
+        )
 
     def _th(self, theta: np.ndarray | None) -> np.ndarray:
         if theta is None:
@@ -304,8 +315,7 @@ def _as_matrix(name: str, e: Any, rows: int | None = None) -> sp.Matrix:
     try:
         M = sp.Matrix(e)
     except (TypeError, ValueError, sp.SympifyError) as exc:
-        raise ModelError(f"{name} must be a sympy matrix/vector expression, got {type(e).__name__}: "
-                         f"{exc}") from None
+        raise ModelError(f"{name} must be a sympy matrix/vector expression, got {type(e).__name__}: {exc}") from None
     if rows is not None and M.shape[0] != rows:
         if M.shape == (1, rows):
             M = M.T
@@ -314,8 +324,9 @@ def _as_matrix(name: str, e: Any, rows: int | None = None) -> sp.Matrix:
     return M
 
 
-def linearize(x: Sequence[sp.Symbol], f: Any, G: Any, h: Any, theta: Sequence[sp.Symbol] = (),
-              *, seed: int = 0) -> Linearization:
+def linearize(
+    x: Sequence[sp.Symbol], f: Any, G: Any, h: Any, theta: Sequence[sp.Symbol] = (), *, seed: int = 0
+) -> Linearization:
     """Relative degrees, Lie derivatives, T(x), α(x), β(x) and the Brunovsky model.
 
     Parameters
@@ -365,8 +376,10 @@ def linearize(x: Sequence[sp.Symbol], f: Any, G: Any, h: Any, theta: Sequence[sp
     for name, M in (("f", fM), ("G", GM), ("h", hM)):
         extra = {s for s in M.free_symbols if s not in known}
         if extra:
-            raise ModelError(f"{name} contains symbols {sorted(map(str, extra))} that are neither states "
-                             f"{[str(s) for s in xs]} nor θ {[str(s) for s in ths]}")
+            raise ModelError(
+                f"{name} contains symbols {sorted(map(str, extra))} that are neither states "
+                f"{[str(s) for s in xs]} nor θ {[str(s) for s in ths]}"
+            )
     rng = np.random.default_rng(seed)
     syms = list(xs) + list(ths)
     rdeg, lie, beta_rows, alpha = [], [], [], []
@@ -385,8 +398,10 @@ def linearize(x: Sequence[sp.Symbol], f: Any, G: Any, h: Any, theta: Sequence[sp
             phi = _lie(phi, fM, X)
             chain.append(phi)
         else:
-            raise DesignError(f"output {i} ({hM[i, 0]}) has no relative degree ≤ n = {n}: "
-                              "L_g L_f^k h is identically zero for every k < n (u never reaches it)")
+            raise DesignError(
+                f"output {i} ({hM[i, 0]}) has no relative degree ≤ n = {n}: "
+                "L_g L_f^k h is identically zero for every k < n (u never reaches it)"
+            )
         lie.append(chain)
     if sum(rdeg) > n:
         raise DesignError(f"relative degrees {rdeg} sum to more than n = {n}; the model is inconsistent")
@@ -395,12 +410,13 @@ def linearize(x: Sequence[sp.Symbol], f: Any, G: Any, h: Any, theta: Sequence[sp
     if m <= 4:
         det = sp.factor(sp.simplify(beta.det())) if m <= 3 else beta.det()
         if _is_zero(det, syms, rng):
-            raise DesignError(f"β(x) is identically singular (det β ≡ 0) for relative degrees {rdeg}: "
-                              "the outputs "
-                              "are not input-decoupled; dynamic extension is not implemented")
+            raise DesignError(
+                f"β(x) is identically singular (det β ≡ 0) for relative degrees {rdeg}: "
+                "the outputs "
+                "are not input-decoupled; dynamic extension is not implemented"
+            )
     T = sp.Matrix([lie[i][k] for i in range(m) for k in range(rdeg[i])])
-    return Linearization(xs, ths, fM, GM, hM, tuple(rdeg), lie, T, sp.Matrix(alpha), beta, det,
-                         brunovsky_model(rdeg))
+    return Linearization(xs, ths, fM, GM, hM, tuple(rdeg), lie, T, sp.Matrix(alpha), beta, det, brunovsky_model(rdeg))
 
 
 def linearize_model(model: Any) -> Linearization:
@@ -428,9 +444,11 @@ def linearize_callables(f: Callable, G: Callable, h: Callable, n: int, n_theta: 
         try:
             out.append(sp.Matrix(fn(sp.Matrix(xs), sp.Matrix(ths) if ths else ())))
         except Exception as exc:  # user code: report what failed, never a bare traceback
-            raise ModelError(f"{name}(x, θ) could not be traced with sympy symbols ({type(exc).__name__}: "
-                             f"{exc}); write it with sympy functions (sympy.sin, sympy.sqrt) or pass sympy "
-                             "expressions") from None
+            raise ModelError(
+                f"{name}(x, θ) could not be traced with sympy symbols ({type(exc).__name__}: "
+                f"{exc}); write it with sympy functions (sympy.sin, sympy.sqrt) or pass sympy "
+                "expressions"
+            ) from None
     return linearize(xs, out[0], out[1], out[2], ths)
 
 
@@ -472,12 +490,23 @@ class NumericLinearization:
         Number of θ parameters.
     """
 
-    def __init__(self, f: Callable, G: Callable, h: Callable, jac_h: Callable, n: int, *,
-                 jac_f: Callable | None = None, x_probe: Any = None, eps: float = 1e-5, tol: float = 1e-7,
-                 n_theta: int = 0) -> None:
+    def __init__(
+        self,
+        f: Callable,
+        G: Callable,
+        h: Callable,
+        jac_h: Callable,
+        n: int,
+        *,
+        jac_f: Callable | None = None,
+        x_probe: Any = None,
+        eps: float = 1e-5,
+        tol: float = 1e-7,
+        n_theta: int = 0,
+    ) -> None:
         self.n = int(n)
         self.theta = tuple(range(n_theta))
-        wrap = (lambda fn: fn) if n_theta else (lambda fn: (lambda x, th: fn(x)))
+        wrap = (lambda fn: fn) if n_theta else (lambda fn: lambda x, th: fn(x))
         self._f = wrap(f)
         self._Gf = wrap(G)
         self._h = wrap(h)
@@ -494,8 +523,11 @@ class NumericLinearization:
         self._m = G0.shape[1]
         if h0.size != self._m:
             raise ModelError(f"h must have as many outputs as G has inputs (m = {self._m}), got {h0.size}")
-        probes = (np.random.default_rng(0).uniform(-1, 1, (5, self.n)) if x_probe is None
-                  else np.atleast_2d(np.asarray(x_probe, dtype=float)))
+        probes = (
+            np.random.default_rng(0).uniform(-1, 1, (5, self.n))
+            if x_probe is None
+            else np.atleast_2d(np.asarray(x_probe, dtype=float))
+        )
         rdeg = []
         for i in range(self._m):
             for k in range(1, self.n + 1):
@@ -541,8 +573,7 @@ class NumericLinearization:
     def z(self, x: np.ndarray, theta: np.ndarray | None = None) -> np.ndarray:
         """z = T(x), shape (Σr,)."""
         th = self._th(theta)
-        return np.array([self._phi(i, k, x, th) for i, r in enumerate(self.relative_degrees)
-                         for k in range(r)])
+        return np.array([self._phi(i, k, x, th) for i, r in enumerate(self.relative_degrees) for k in range(r)])
 
     def alpha_beta(self, x: np.ndarray, theta: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """α (m,), β (m, m)."""
@@ -572,8 +603,11 @@ class NumericLinearization:
         eps = self.eps
         Ja = _central(lambda xx: self.alpha_beta(xx, th)[0], x, eps)
         Jb = np.moveaxis(_central(lambda xx: self.alpha_beta(xx, th)[1], x, eps), -1, 0)
-        Jf = (np.asarray(self._jf(x, th), dtype=float).reshape(self.n, self.n) if self._jf is not None
-              else _central(lambda xx: np.asarray(self._f(xx, th), dtype=float).reshape(-1), x, eps))
+        Jf = (
+            np.asarray(self._jf(x, th), dtype=float).reshape(self.n, self.n)
+            if self._jf is not None
+            else _central(lambda xx: np.asarray(self._f(xx, th), dtype=float).reshape(-1), x, eps)
+        )
         JG = np.moveaxis(_central(lambda xx: self._G(xx, th), x, eps), -1, 0)
         return Ja, Jb, Jf, JG
 
@@ -586,11 +620,14 @@ class NumericLinearization:
             gd = np.abs(_central(lambda xx: np.linalg.det(self.alpha_beta(xx, th)[1]), x, self.eps))
         top = np.flatnonzero(gd >= 0.1 * gd.max()) if gd.max() > 0 else np.arange(self.n)
         cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else float("inf")
-        return SingularityReport(float(t), cond, float(sv[-1]),
-                                 [int(i) for i in np.flatnonzero(w >= 0.3 * w.max())],
-                                 {f"x[{k}]": float(x[k]) for k in top}, "")
-
-
+        return SingularityReport(
+            float(t),
+            cond,
+            float(sv[-1]),
+            [int(i) for i in np.flatnonzero(w >= 0.3 * w.max())],
+            {f"x[{k}]": float(x[k]) for k in top},
+            "",
+        )
 
 
 class FeedbackLinearizationNMPC:
@@ -632,22 +669,38 @@ class FeedbackLinearizationNMPC:
         Passed to SLSQP (``maxiter``, ``ftol``) or the r-algorithm.
     """
 
-    def __init__(self, system: Any, p: float | Sequence[float], N: int | Sequence[int], Tp: float,
-                 Q: Any = None, R: Any = None, *, dt: float, alpha: float = 0.0, u_min: Any = None,
-                 u_max: Any = None, constraint_method: str = "linear_qp", qp_method: str = "daqp",
-                 solve_every: int = 1, singular_policy: str = "saturate", cond_max: float = 1e8,
-                 sigma_min: float = 1e-9, damping: float = 1e-3, clip: bool = False,
-                 theta: Callable[[float], Any] | Any = None, zdot: str = "difference",
-                 optimizer_options: dict | None = None) -> None:
-        self.lin = (system if isinstance(system, Linearization | NumericLinearization)
-                    else linearize_model(system))
+    def __init__(
+        self,
+        system: Any,
+        p: float | Sequence[float],
+        N: int | Sequence[int],
+        Tp: float,
+        Q: Any = None,
+        R: Any = None,
+        *,
+        dt: float,
+        alpha: float = 0.0,
+        u_min: Any = None,
+        u_max: Any = None,
+        constraint_method: str = "linear_qp",
+        qp_method: str = "daqp",
+        solve_every: int = 1,
+        singular_policy: str = "saturate",
+        cond_max: float = 1e8,
+        sigma_min: float = 1e-9,
+        damping: float = 1e-3,
+        clip: bool = False,
+        theta: Callable[[float], Any] | Any = None,
+        zdot: str = "difference",
+        optimizer_options: dict | None = None,
+    ) -> None:
+        self.lin = system if isinstance(system, Linearization | NumericLinearization) else linearize_model(system)
         m = self.lin.m
         if not (isinstance(dt, int | float) and dt > 0 and np.isfinite(dt)):
             raise DesignError(f"dt must be a positive number of seconds, got {dt!r}")
         self.dt = float(dt)
         if constraint_method not in CONSTRAINT_METHODS:
-            raise DesignError(f"constraint_method must be one of {CONSTRAINT_METHODS}, "
-                              f"got {constraint_method!r}")
+            raise DesignError(f"constraint_method must be one of {CONSTRAINT_METHODS}, got {constraint_method!r}")
         if singular_policy not in POLICIES:
             raise DesignError(f"singular_policy must be one of {POLICIES}, got {singular_policy!r}")
         if zdot not in ("model", "difference"):
@@ -687,8 +740,10 @@ class FeedbackLinearizationNMPC:
             try:
                 self._shor = importlib.import_module("controllers.qp.shor").r_algorithm
             except (ImportError, AttributeError):
-                raise DesignError("constraint_method='nonlinear_shor' needs controllers.qp.shor.r_algorithm, "
-                                  "which is not available yet; use 'nonlinear_slsqp'") from None
+                raise DesignError(
+                    "constraint_method='nonlinear_shor' needs controllers.qp.shor.r_algorithm, "
+                    "which is not available yet; use 'nonlinear_slsqp'"
+                ) from None
         if constraint_method != "linear_qp" and isinstance(self.lin, Linearization):
             with np.errstate(all="ignore"):
                 self.lin.jacobians(np.full(self.lin.n, 0.5), self.lin._th(None))  # lambdify now, not mid-run
@@ -773,8 +828,9 @@ class FeedbackLinearizationNMPC:
             dU = np.where(np.isfinite(dU), dU, 0.0)
         return U, dU
 
-    def _solve(self, X: np.ndarray, r: np.ndarray, x: np.ndarray, t: float, a: np.ndarray, b: np.ndarray,
-               b_ok: bool) -> tuple[np.ndarray, dict]:
+    def _solve(
+        self, X: np.ndarray, r: np.ndarray, x: np.ndarray, t: float, a: np.ndarray, b: np.ndarray, b_ok: bool
+    ) -> tuple[np.ndarray, dict]:
         d = self.design
         E, F = d.hessian, d.linear_term(X, r)
         if not self.constrained:
@@ -796,8 +852,11 @@ class FeedbackLinearizationNMPC:
                 Li = self._Linv_T
                 res = solve(QP(np.eye(E.shape[0]), Li.T @ F, M[keep] @ Li, g[keep]), method=self.qp_method)
                 eta_lin = Li @ res.x
-                info = {"status": str(res.status), "iterations": int(res.iterations), "active": int(np.sum(
-                    M[keep] @ eta_lin >= g[keep] - 1e-9))}
+                info = {
+                    "status": str(res.status),
+                    "iterations": int(res.iterations),
+                    "active": int(np.sum(M[keep] @ eta_lin >= g[keep] - 1e-9)),
+                }
         else:
             eta_lin = d.eta(X, r)
             info = {"status": "singular_beta", "iterations": 0}
@@ -815,8 +874,12 @@ class FeedbackLinearizationNMPC:
                 cache.clear()
                 U, dU = self._predict_u(Li @ xi, x, t)
                 g = np.concatenate([(hi - U)[:, fin_hi].ravel(), (U - lo)[:, fin_lo].ravel()])
-                J = np.concatenate([-dU[:, fin_hi, :].reshape(-1, dU.shape[2]),
-                                    dU[:, fin_lo, :].reshape(-1, dU.shape[2])]) @ Li
+                J = (
+                    np.concatenate(
+                        [-dU[:, fin_hi, :].reshape(-1, dU.shape[2]), dU[:, fin_lo, :].reshape(-1, dU.shape[2])]
+                    )
+                    @ Li
+                )
                 cache[key] = (g, J)
             return cache[key]
 
@@ -827,12 +890,16 @@ class FeedbackLinearizationNMPC:
         xi0 = np.linalg.solve(Li, eta_lin)
         if self.constraint_method == "nonlinear_slsqp":
             opts = {"maxiter": 50, "ftol": 1e-12} | self.options
-            sol = so.minimize(lambda e: (0.5 * e @ e + Fw @ e, e + Fw), xi0, jac=True, method="SLSQP",
-                              constraints=[{"type": "ineq", "fun": lambda e: cons_both(e)[0],
-                                            "jac": lambda e: cons_both(e)[1]}], options=opts)
+            sol = so.minimize(
+                lambda e: (0.5 * e @ e + Fw @ e, e + Fw),
+                xi0,
+                jac=True,
+                method="SLSQP",
+                constraints=[{"type": "ineq", "fun": lambda e: cons_both(e)[0], "jac": lambda e: cons_both(e)[1]}],
+                options=opts,
+            )
             eta = Li @ sol.x if np.all(np.isfinite(sol.x)) else eta_lin
-            return eta, {"status": "optimal" if sol.success else f"slsqp: {sol.message}",
-                         "iterations": int(sol.nit)}
+            return eta, {"status": "optimal" if sol.success else f"slsqp: {sol.message}", "iterations": int(sol.nit)}
         # r-algorithm on the exact penalty ½ξᵀξ + F'ᵀξ + μ Σ max(0, −g(ξ))
         mu = float(self.options.get("penalty", 1e3 * max(1.0, float(np.abs(Fw).max()))))
         opts = {k: v for k, v in self.options.items() if k != "penalty"}
@@ -849,15 +916,18 @@ class FeedbackLinearizationNMPC:
         xi = np.asarray(x_opt, dtype=float).reshape(-1)
         eta = Li @ xi if np.all(np.isfinite(xi)) else eta_lin
         ok = bool(getattr(res, "converged", True))
-        return eta, {"status": "optimal" if ok else f"r_algorithm: {getattr(res, 'message', '')}",
-                     "iterations": int(getattr(res, "iterations", 0))}
+        return eta, {
+            "status": "optimal" if ok else f"r_algorithm: {getattr(res, 'message', '')}",
+            "iterations": int(getattr(res, "iterations", 0)),
+        }
 
     def step(self, meas: Measurement, r: np.ndarray) -> Move:
         """One sample: the measured state ``meas.x`` (n,) is required; returns Move(u=(m,))."""
         t0 = time.perf_counter()
         if meas.x is None:
-            raise DesignError("FeedbackLinearizationNMPC needs the plant state (Measurement.x); "
-                              "this plant does not expose it")
+            raise DesignError(
+                "FeedbackLinearizationNMPC needs the plant state (Measurement.x); this plant does not expose it"
+            )
         x = np.asarray(meas.x, dtype=float).reshape(-1)
         if x.shape != (self.lin.n,):
             raise DesignError(f"state must have shape ({self.lin.n},), got {x.shape}")
@@ -881,8 +951,7 @@ class FeedbackLinearizationNMPC:
                 zd = (z - self._z_prev) / self.dt
             else:
                 zd = A @ z + B @ self.v
-            y = (np.asarray(meas.y, dtype=float).reshape(-1) if meas.y is not None
-                 else self.lin.brunovsky.C @ z)
+            y = np.asarray(meas.y, dtype=float).reshape(-1) if meas.y is not None else self.lin.brunovsky.C @ z
             X = np.concatenate([zd, y])
             self.eta, info = self._solve(X, r, x, t, a, b, b_ok)
             self._j = 0
@@ -911,6 +980,12 @@ class FeedbackLinearizationNMPC:
         with np.errstate(all="ignore"):
             v_real = a + b @ u
         self.v = np.where(np.isfinite(v_real), v_real, v_cmd) if b_ok else v_cmd
-        return Move(u=u.copy(), solved=solved, status=str(info.get("status", "law")),
-                    iterations=int(info.get("iterations", 0)), solve_time=time.perf_counter() - t0,
-                    active=int(info.get("active", 0)), info=info)
+        return Move(
+            u=u.copy(),
+            solved=solved,
+            status=str(info.get("status", "law")),
+            iterations=int(info.get("iterations", 0)),
+            solve_time=time.perf_counter() - t0,
+            active=int(info.get("active", 0)),
+            info=info,
+        )

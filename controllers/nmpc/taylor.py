@@ -51,8 +51,9 @@ from controllers.qp import QP, solve
 __all__ = ["TaylorNMPC", "taylor_derivatives"]
 
 
-def taylor_derivatives(x: Sequence[sp.Symbol], f: sp.Matrix, G: sp.Matrix, order: int,
-                       u_lin: Sequence[sp.Symbol]) -> tuple[list[sp.Matrix], list[sp.Matrix]]:
+def taylor_derivatives(
+    x: Sequence[sp.Symbol], f: sp.Matrix, G: sp.Matrix, order: int, u_lin: Sequence[sp.Symbol]
+) -> tuple[list[sp.Matrix], list[sp.Matrix]]:
     """f^{[k]} and g^{[k]}, k = 0 … order − 1, along ẋ = f + G u_lin (u_lin held).
 
     Returns
@@ -67,8 +68,6 @@ def taylor_derivatives(x: Sequence[sp.Symbol], f: sp.Matrix, G: sp.Matrix, order
         fd.append(fd[-1].jacobian(X) * phi)
         gd.append(sp.Matrix.hstack(*[gd[-1][:, j].jacobian(X) * phi for j in range(G.shape[1])]))
     return fd, gd
-
-
 
 
 def _weight(name: str, val: Any, m: int, default: float) -> np.ndarray:
@@ -114,9 +113,24 @@ class TaylorNMPC:
         Values of the model's θ symbols.
     """
 
-    def __init__(self, model: Any, *, dt: float, order: int = 6, Np: int = 6, tau: float | None = None,
-                 Q: Any = None, R: Any = None, u_min: Any = None, u_max: Any = None, y_min: Any = None,
-                 y_max: Any = None, qp_method: str = "daqp", relinearize: int = 2, theta: Any = None) -> None:
+    def __init__(
+        self,
+        model: Any,
+        *,
+        dt: float,
+        order: int = 6,
+        Np: int = 6,
+        tau: float | None = None,
+        Q: Any = None,
+        R: Any = None,
+        u_min: Any = None,
+        u_max: Any = None,
+        y_min: Any = None,
+        y_max: Any = None,
+        qp_method: str = "daqp",
+        relinearize: int = 2,
+        theta: Any = None,
+    ) -> None:
         try:
             xs = tuple(model.x)
             f, G, h = sp.Matrix(model.f), sp.Matrix(model.G), sp.Matrix(model.h)
@@ -183,8 +197,8 @@ class TaylorNMPC:
         a, B = self.predict(x, u_lin)
         hx = np.asarray(self._h(x), dtype=float).reshape(-1)
         C = np.asarray(self._C(x), dtype=float).reshape(self.q, self.n)
-        y0 = hx[None, :] + (a - x[None, :]) @ C.T          # (Np, q): ŷ at U = 0
-        P = np.einsum("qi,jil->jql", C, B)                 # (Np, q, r)
+        y0 = hx[None, :] + (a - x[None, :]) @ C.T  # (Np, q): ŷ at U = 0
+        P = np.einsum("qi,jil->jql", C, B)  # (Np, q, r)
         E = 2.0 * (np.einsum("jqa,qp,jpb->ab", P, self.Q, P) + self.R)
         F = 2.0 * (np.einsum("jqa,qp,jp->a", P, self.Q, y0 - w[None, :]) - self.R @ self.u)
         I = np.eye(self.r)
@@ -225,5 +239,11 @@ class TaylorNMPC:
                 break
             u_lin = U
         self.u = U
-        return Move(u=U.copy(), solved=True, status=status, iterations=iters,
-                    solve_time=time.perf_counter() - t0, info={"violation": 0.0})
+        return Move(
+            u=U.copy(),
+            solved=True,
+            status=status,
+            iterations=iters,
+            solve_time=time.perf_counter() - t0,
+            info={"violation": 0.0},
+        )

@@ -83,8 +83,9 @@ def method_options(method: str) -> frozenset[str]:
     """
     fn = _resolve(method)
     if method in IN_HOUSE:
-        return frozenset(p.name for p in inspect.signature(fn).parameters.values()
-                         if p.kind == inspect.Parameter.KEYWORD_ONLY)
+        return frozenset(
+            p.name for p in inspect.signature(fn).parameters.values() if p.kind == inspect.Parameter.KEYWORD_ONLY
+        )
     return valid_options("daqp" if method == "daqp_qpsolvers" else method)
 
 
@@ -110,15 +111,12 @@ def _resolve(method: str) -> Callable[..., QPResult]:
     else:
         missing = [f"{b} (pip install {pkg})" for b, pkg in BACKENDS.items() if b not in available_backends()]
         hint = f"; not installed: {', '.join(missing)}" if missing else ""
-        raise SolverNotFound(
-            f"unknown QP method {method!r}; available: {available_methods()}{hint}"
-        )
+        raise SolverNotFound(f"unknown QP method {method!r}; available: {available_methods()}{hint}")
     _cache[method] = fn
     return fn
 
 
-def solve(qp: QP, method: str = DEFAULT_METHOD, warm_start: QPResult | np.ndarray | None = None,
-          **options) -> QPResult:
+def solve(qp: QP, method: str = DEFAULT_METHOD, warm_start: QPResult | np.ndarray | None = None, **options) -> QPResult:
     """Solve ``qp`` with ``method``.
 
     Parameters
@@ -158,6 +156,14 @@ def solve(qp: QP, method: str = DEFAULT_METHOD, warm_start: QPResult | np.ndarra
 
         t0 = time.perf_counter()
         x = qp.unconstrained()
-        return QPResult(x, np.zeros(0), Status.OPTIMAL, 0, time.perf_counter() - t0, method, 0.0,
-                        *kkt_residuals(qp, x, np.zeros(0))[1:])
+        return QPResult(
+            x,
+            np.zeros(0),
+            Status.OPTIMAL,
+            0,
+            time.perf_counter() - t0,
+            method,
+            0.0,
+            *kkt_residuals(qp, x, np.zeros(0))[1:],
+        )
     return fn(qp, warm_start=warm_start, **options)

@@ -61,8 +61,7 @@ _EMPTY = np.zeros(0)
 class _Factor:
     """What depends only on (E, M): cached between calls with identical matrices."""
 
-    __slots__ = ("A", "E_bytes", "LT", "Linv", "LinvT", "M_bytes", "P", "all_nonzero", "elastic", "nonzero",
-                 "rnorm")
+    __slots__ = ("A", "E_bytes", "LT", "Linv", "LinvT", "M_bytes", "P", "all_nonzero", "elastic", "nonzero", "rnorm")
 
     def __init__(self, qp: QP) -> None:
         E, M = qp.E, qp.M
@@ -111,8 +110,16 @@ def _factor(qp: QP) -> _Factor:
     return fac
 
 
-def _core(A: np.ndarray, P: np.ndarray, b: np.ndarray, c: np.ndarray, w: np.ndarray, W: list[int],
-          max_iter: int, stop_row: int = -1) -> tuple[np.ndarray, list[int], np.ndarray, str, int]:
+def _core(
+    A: np.ndarray,
+    P: np.ndarray,
+    b: np.ndarray,
+    c: np.ndarray,
+    w: np.ndarray,
+    W: list[int],
+    max_iter: int,
+    stop_row: int = -1,
+) -> tuple[np.ndarray, list[int], np.ndarray, str, int]:
     """Primal active set for ``min ½‖w‖² + cᵀw s.t. Aw ≤ b`` from a feasible ``w``.
 
     Parameters
@@ -212,8 +219,13 @@ def _core(A: np.ndarray, P: np.ndarray, b: np.ndarray, c: np.ndarray, w: np.ndar
     return w, W, lam, "max_iterations", it
 
 
-def _eqp_point(A: np.ndarray, P: np.ndarray, b: np.ndarray, f: np.ndarray, W: list[int],
-               ) -> tuple[np.ndarray, np.ndarray] | None:
+def _eqp_point(
+    A: np.ndarray,
+    P: np.ndarray,
+    b: np.ndarray,
+    f: np.ndarray,
+    W: list[int],
+) -> tuple[np.ndarray, np.ndarray] | None:
     """argmin ½‖z‖² + fᵀz subject to A_W z = b_W and its multipliers (None if P_WW is singular)."""
     Wa = np.array(W)
     AW = A.take(Wa, 0)
@@ -223,8 +235,14 @@ def _eqp_point(A: np.ndarray, P: np.ndarray, b: np.ndarray, f: np.ndarray, W: li
     return -f - AW.T @ lam, lam
 
 
-def _greedy_start(A: np.ndarray, P: np.ndarray, b: np.ndarray, f: np.ndarray, z0: np.ndarray, ftol: float,
-                  ) -> tuple[np.ndarray, list[int], int] | None:
+def _greedy_start(
+    A: np.ndarray,
+    P: np.ndarray,
+    b: np.ndarray,
+    f: np.ndarray,
+    z0: np.ndarray,
+    ftol: float,
+) -> tuple[np.ndarray, list[int], int] | None:
     """A feasible (z, W, steps) from z₀ by adding the most violated row to W, at most d times.
 
     Each z is the EQP point of W, so W is active at the returned z. None when that does
@@ -307,13 +325,13 @@ def is_infeasible(M: np.ndarray, gamma: np.ndarray, scale: float) -> bool:
     return bool(np.isfinite(viol) and viol > 1e-9 * scale)
 
 
-def _result(qp: QP, x: np.ndarray, lam: np.ndarray, status: Status, it: int, t0: float,
-            active: np.ndarray) -> QPResult:
+def _result(qp: QP, x: np.ndarray, lam: np.ndarray, status: Status, it: int, t0: float, active: np.ndarray) -> QPResult:
     return finish(qp, x, lam, status, it, t0, METHOD, active)
 
 
-def solve(qp: QP, warm_start: QPResult | np.ndarray | None = None, *, max_iter: int | None = None,
-          feas_tol: float = 1e-9) -> QPResult:
+def solve(
+    qp: QP, warm_start: QPResult | np.ndarray | None = None, *, max_iter: int | None = None, feas_tol: float = 1e-9
+) -> QPResult:
     """Solve ``qp`` with the primal active-set method.
 
     Parameters
@@ -439,8 +457,17 @@ def solve(qp: QP, warm_start: QPResult | np.ndarray | None = None, *, max_iter: 
     return _finish(qp, fac, rows_idx, w, W, lamW, outcome, it_total + it2, t0)
 
 
-def _finish(qp: QP, fac: _Factor, rows_idx: np.ndarray | None, w: np.ndarray, W: list[int],
-            lamW: np.ndarray, outcome: str, it: int, t0: float) -> QPResult:
+def _finish(
+    qp: QP,
+    fac: _Factor,
+    rows_idx: np.ndarray | None,
+    w: np.ndarray,
+    W: list[int],
+    lamW: np.ndarray,
+    outcome: str,
+    it: int,
+    t0: float,
+) -> QPResult:
     """Map the z-space answer back to x, multipliers to the original rows."""
     x = fac.LinvT @ w
     lam_full = np.zeros(qp.m)
@@ -470,9 +497,16 @@ def _elastic(A: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return A1, P1
 
 
-def _phase1(A: np.ndarray, P: np.ndarray, b: np.ndarray, f: np.ndarray, z0: np.ndarray, ftol: float,
-            max_iter: int, elastic: tuple[np.ndarray, np.ndarray] | None = None,
-            ) -> tuple[np.ndarray | None, list[int], int, bool]:
+def _phase1(
+    A: np.ndarray,
+    P: np.ndarray,
+    b: np.ndarray,
+    f: np.ndarray,
+    z0: np.ndarray,
+    ftol: float,
+    max_iter: int,
+    elastic: tuple[np.ndarray, np.ndarray] | None = None,
+) -> tuple[np.ndarray | None, list[int], int, bool]:
     """Elastic phase 1: a feasible z and working set, or evidence of infeasibility.
 
     Returns

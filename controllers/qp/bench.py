@@ -88,14 +88,16 @@ def bench_methods(qps: list[QP], methods: list[str], repeats: int = 5) -> list[d
                 kkt = max(res.primal_residual, res.dual_residual, res.complementarity)
                 max_kkt = kkt if np.isnan(max_kkt) else max(max_kkt, kkt)
         us = times * 1e6
-        out.append({
-            "method": method,
-            "n_qps": len(qps),
-            "median_us": float(np.median(us)) if us.size else float("nan"),
-            "p99_us": float(np.percentile(us, 99)) if us.size else float("nan"),
-            "mean_iterations": float(np.mean(iters)) if iters else float("nan"),
-            "failures": failures,
-            "statuses": statuses,
-            "max_kkt": max_kkt,
-        })
+        out.append(
+            {
+                "method": method,
+                "n_qps": len(qps),
+                "median_us": float(np.median(us)) if us.size else float("nan"),
+                "p99_us": float(np.percentile(us, 99)) if us.size else float("nan"),
+                "mean_iterations": float(np.mean(iters)) if iters else float("nan"),
+                "failures": failures,
+                "statuses": statuses,
+                "max_kkt": max_kkt,
+            }
+        )
     return out

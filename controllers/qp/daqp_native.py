@@ -105,6 +105,5 @@ def solve(qp: QP, warm_start: QPResult | np.ndarray | None = None, **options) ->
     return _result(qp, x, lam_full, status, it, t0, active)
 
 
-def _result(qp: QP, x: np.ndarray, lam: np.ndarray, status: Status, it: int, t0: float,
-            active: np.ndarray) -> QPResult:
+def _result(qp: QP, x: np.ndarray, lam: np.ndarray, status: Status, it: int, t0: float, active: np.ndarray) -> QPResult:
     return finish(qp, x, lam, status, it, t0, METHOD, active)

@@ -46,8 +46,15 @@ def _scale(qp: QP) -> float:
     return 1.0 + max(float(abs(qp.F).max()), float(abs(fin).max()) if fin.size else 0.0)
 
 
-def solve(qp: QP, warm_start: QPResult | np.ndarray | None = None, *, max_sweeps: int = 38,
-          tol: float = 1e-14, accept_tol: float = ACCEPT_TOL, x_tol: float = 1e-7) -> QPResult:
+def solve(
+    qp: QP,
+    warm_start: QPResult | np.ndarray | None = None,
+    *,
+    max_sweeps: int = 38,
+    tol: float = 1e-14,
+    accept_tol: float = ACCEPT_TOL,
+    x_tol: float = 1e-7,
+) -> QPResult:
     """Solve ``qp`` with Hildreth's procedure.
 
     Parameters

@@ -39,8 +39,7 @@ METHOD = "pdip"
 _REFINE = 1e-4
 
 
-def _result(qp: QP, x: np.ndarray, lam: np.ndarray, status: Status, it: int, t0: float,
-            active: np.ndarray) -> QPResult:
+def _result(qp: QP, x: np.ndarray, lam: np.ndarray, status: Status, it: int, t0: float, active: np.ndarray) -> QPResult:
     return finish(qp, x, lam, status, it, t0, METHOD, active)
 
 
@@ -52,8 +51,15 @@ def _max_step(v: np.ndarray, dv: np.ndarray) -> float:
     return min(1.0, float(np.min(-v[neg] / dv[neg])))
 
 
-def solve(qp: QP, warm_start: QPResult | np.ndarray | None = None, *, tol: float = 1e-8,
-          max_iter: int = 100, step_fraction: float = 0.995, polish: bool = True) -> QPResult:
+def solve(
+    qp: QP,
+    warm_start: QPResult | np.ndarray | None = None,
+    *,
+    tol: float = 1e-8,
+    max_iter: int = 100,
+    step_fraction: float = 0.995,
+    polish: bool = True,
+) -> QPResult:
     """Solve ``qp`` with Mehrotra's predictor-corrector interior point method.
 
     Parameters
@@ -117,8 +123,9 @@ def solve(qp: QP, warm_start: QPResult | np.ndarray | None = None, *, tol: float
     scale_p = 1.0 + float(abs(h).max())
     GT = G.T
 
-    def newton(lam: np.ndarray, t: np.ndarray, rd: np.ndarray, rp: np.ndarray, rc: np.ndarray, Kc: np.ndarray
-               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def newton(
+        lam: np.ndarray, t: np.ndarray, rd: np.ndarray, rp: np.ndarray, rc: np.ndarray, Kc: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(3.17): solve the reduced system for (dx, dλ, dt) given the three right-hand sides."""
         v = (lam * rp - rc) / t
         dx = dpotrs(Kc, -rd - GT @ v, lower=1)[0]
@@ -219,8 +226,13 @@ def solve(qp: QP, warm_start: QPResult | np.ndarray | None = None, *, tol: float
     return _result(qp, x, lam_full, status, it, t0, keep[act])
 
 
-def polish(Lc: np.ndarray, F: np.ndarray, G: np.ndarray, h: np.ndarray, rows: np.ndarray,
-           ) -> tuple[np.ndarray, np.ndarray] | None:
+def polish(
+    Lc: np.ndarray,
+    F: np.ndarray,
+    G: np.ndarray,
+    h: np.ndarray,
+    rows: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray] | None:
     """Solve the equality QP on candidate active rows; None unless primal and dual feasible.
 
     Parameters
@@ -287,8 +299,16 @@ def _independent_rows(G: np.ndarray, rows: np.ndarray) -> np.ndarray:
     return rows[keep]
 
 
-def _polish(E: np.ndarray, F: np.ndarray, G: np.ndarray, h: np.ndarray, Lc: np.ndarray, x: np.ndarray,
-            lam: np.ndarray, act: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _polish(
+    E: np.ndarray,
+    F: np.ndarray,
+    G: np.ndarray,
+    h: np.ndarray,
+    Lc: np.ndarray,
+    x: np.ndarray,
+    lam: np.ndarray,
+    act: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
     """:func:`polish` on the rows with λᵢ > tᵢ (largest λ first); keep it only if its KKT error is smaller.
 
     Returns
@@ -305,7 +325,6 @@ def _polish(E: np.ndarray, F: np.ndarray, G: np.ndarray, h: np.ndarray, Lc: np.n
 
     def err(xx: np.ndarray, ll: np.ndarray) -> float:
         s = G @ xx - h
-        return max(float(abs(E @ xx + F + G.T @ ll).max()), float(np.maximum(s, 0.0).max()),
-                   float(abs(ll * s).max()))
+        return max(float(abs(E @ xx + F + G.T @ ll).max()), float(np.maximum(s, 0.0).max()), float(abs(ll * s).max()))
 
     return (xp, lp) if err(xp, lp) <= err(x, lam) else (x, lam)

@@ -142,8 +142,9 @@ def _check_E(E: np.ndarray) -> _EInfo:
     emax = float(np.abs(E).max(initial=0.0))
     asym = float(np.abs(E - E.T).max(initial=0.0))
     if asym > SYM_TOL * emax:
-        raise ProblemError(f"QP: E must be symmetric; max|E − Eᵀ| = {asym:.3g} exceeds "
-                           f"{SYM_TOL:g}·max|E| = {SYM_TOL * emax:.3g}")
+        raise ProblemError(
+            f"QP: E must be symmetric; max|E − Eᵀ| = {asym:.3g} exceeds {SYM_TOL:g}·max|E| = {SYM_TOL * emax:.3g}"
+        )
     Es = E if asym == 0.0 else 0.5 * (E + E.T)
     if n == 0:
         info = _EInfo(True, 0.0, 0.0, np.zeros((0, 0)))
@@ -151,8 +152,10 @@ def _check_E(E: np.ndarray) -> _EInfo:
         eig = np.linalg.eigvalsh(Es)
         lo, hi = float(eig[0]), float(np.abs(eig).max())
         if lo < -PSD_TOL * hi:
-            raise ProblemError(f"QP: E must be positive semidefinite; its smallest eigenvalue is {lo:.3g} "
-                               f"(largest |eigenvalue| {hi:.3g})")
+            raise ProblemError(
+                f"QP: E must be positive semidefinite; its smallest eigenvalue is {lo:.3g} "
+                f"(largest |eigenvalue| {hi:.3g})"
+            )
         chol = None
         if lo > PD_TOL * hi:
             c, fail = dpotrf(Es, lower=1)
@@ -263,8 +266,10 @@ class QP:
         """
         L = self._info.chol
         if L is None:
-            raise ProblemError(f"{method}: E ({self.n}x{self.n}) is singular (smallest eigenvalue "
-                               f"{self.eig_min:.3g}); {method} needs a positive definite E")
+            raise ProblemError(
+                f"{method}: E ({self.n}x{self.n}) is singular (smallest eigenvalue "
+                f"{self.eig_min:.3g}); {method} needs a positive definite E"
+            )
         return L
 
     def objective(self, x: np.ndarray) -> float:
@@ -353,8 +358,11 @@ def kkt_residuals(qp: QP, x: np.ndarray, lam: np.ndarray) -> tuple[float, float,
 def _scale(qp: QP, x: np.ndarray) -> float:
     """1 + max(|F|, |γ| (finite rows), |Ex|): the size of the terms the KKT residuals compare."""
     fin = qp.gamma[np.isfinite(qp.gamma)]
-    return 1.0 + max(float(np.abs(qp.F).max(initial=0.0)), float(np.abs(fin).max(initial=0.0)),
-                     float(np.abs(qp.E @ x).max(initial=0.0)))
+    return 1.0 + max(
+        float(np.abs(qp.F).max(initial=0.0)),
+        float(np.abs(fin).max(initial=0.0)),
+        float(np.abs(qp.E @ x).max(initial=0.0)),
+    )
 
 
 def _gamma_k(k: int) -> float:
@@ -367,8 +375,20 @@ def _shift_tol(gg: float, xx: float, rho_M: float) -> float:
     return CERT_SHIFT_TOL * (gg**0.5 + rho_M * xx**0.5) * (1.0 + _gamma_k(8))
 
 
-def _gap_core(n: int, m: int, mu: float, a_E: float, norm_M: float, rr: float, xx: float, ll: float,
-              comp: float, smin: float, tau: float, cc: float) -> tuple[float, bool]:
+def _gap_core(
+    n: int,
+    m: int,
+    mu: float,
+    a_E: float,
+    norm_M: float,
+    rr: float,
+    xx: float,
+    ll: float,
+    comp: float,
+    smin: float,
+    tau: float,
+    cc: float,
+) -> tuple[float, bool]:
     """The scalar part of the fast certificate, from inner products of the residuals.
 
     Parameters
@@ -408,16 +428,19 @@ def _gap_core(n: int, m: int, mu: float, a_E: float, norm_M: float, rr: float, x
     nc = cc**0.5
     k = n + m + 16
     g = k * _U / (1.0 - k * _U)  # γ_k ≥ every γ used below (γ_{n+1}, γ_{m+1}, γ_{n+m+2}, γ₁₆)
-    nr = rr**0.5 * (1.0 + g)                             # ≥ ‖r̃‖₂ (rounding of the dot)
-    e_r = g * (a_E * nx + nc + norm_M * nl)              # ≥ ‖r − r̃‖₂
+    nr = rr**0.5 * (1.0 + g)  # ≥ ‖r̃‖₂ (rounding of the dot)
+    e_r = g * (a_E * nx + nc + norm_M * nl)  # ≥ ‖r − r̃‖₂
     # unshifted rows have s̃ᵢ > τ ≥ (CERT_SHIFT_TOL/γ_{n+1})·|sᵢ − s̃ᵢ|: their rounding is relative
     comp_hi = comp * (1.0 + g) * (1.0 + 2.0 * g / CERT_SHIFT_TOL)
     q = nr + e_r
     bound = ((q * q / mu + 2.0 * comp_hi) / mu) ** 0.5 * (1.0 + g)
     viol = -smin if smin < 0.0 else 0.0
     co = max(comp_hi, max(tau, viol) * nl)
-    accepted = (viol <= tau and bound <= X_CERT * max(1.0, nx)
-                and max(viol, nr, co) <= CERT_TOL * (1.0 + nc / max(n + m, 1) ** 0.5))
+    accepted = (
+        viol <= tau
+        and bound <= X_CERT * max(1.0, nx)
+        and max(viol, nr, co) <= CERT_TOL * (1.0 + nc / max(n + m, 1) ** 0.5)
+    )
     return bound, bool(accepted)
 
 
@@ -502,8 +525,9 @@ def gap_bound(qp: QP, x: np.ndarray, lam: np.ndarray) -> GapBound:
     return GapBound(b, ok, g2)
 
 
-def _fast_parts(qp: QP, x: np.ndarray, lam: np.ndarray
-                ) -> tuple[float, bool, np.ndarray, np.ndarray | None, float, tuple | None] | None:
+def _fast_parts(
+    qp: QP, x: np.ndarray, lam: np.ndarray
+) -> tuple[float, bool, np.ndarray, np.ndarray | None, float, tuple | None] | None:
     """(bound, accepted, λ₊ with zeros on absent rows, s̃ on the finite rows, τ, KKT residuals), None when
     the fast certificate cannot apply; the residuals (as :func:`kkt_residuals`) only when accepted."""
     info = qp._info
@@ -515,8 +539,9 @@ def _fast_parts(qp: QP, x: np.ndarray, lam: np.ndarray
     xx = float(x @ x)
     if m == 0:
         r = qp.E @ x + qp.F
-        b, ok = _gap_core(qp.n, 0, info.mu, info.a_E, 0.0, float(r @ r), xx, 0.0, 0.0, float("inf"), 0.0,
-                          float(qp.F @ qp.F))
+        b, ok = _gap_core(
+            qp.n, 0, info.mu, info.a_E, 0.0, float(r @ r), xx, 0.0, 0.0, float("inf"), 0.0, float(qp.F @ qp.F)
+        )
         res = (0.0, float(np.abs(r).max(initial=0.0)), 0.0) if ok else None
         return (b, ok, lamc, None, 0.0, res) if np.isfinite(b) else None
     if np.isfinite(float(gamma.sum())):  # every row finite (an overflowing sum only takes the long way)
@@ -561,8 +586,11 @@ def _fast_parts(qp: QP, x: np.ndarray, lam: np.ndarray
 
 def _residuals(r: np.ndarray, s: np.ndarray, lam: np.ndarray, smin: float) -> tuple[float, float, float]:
     """:func:`kkt_residuals` from r = Ex + F + Mᵀλ, s = γ − Mx and λ ≥ 0 on the finite rows."""
-    return (max(-smin, 0.0) if s.size else 0.0, float(np.abs(r).max(initial=0.0)),
-            float(np.abs(lam * s).max(initial=0.0)))
+    return (
+        max(-smin, 0.0) if s.size else 0.0,
+        float(np.abs(r).max(initial=0.0)),
+        float(np.abs(lam * s).max(initial=0.0)),
+    )
 
 
 def duality_gap(qp: QP, x: np.ndarray, lam: np.ndarray) -> float:
@@ -625,17 +653,17 @@ class GapCertifier:
         N = n + m
         K = np.zeros((m + n + 2 * N, 2 * N))
         K[:m, :n] = -qp.M
-        K[:m, N:N + m] = np.eye(m)
+        K[:m, N : N + m] = np.eye(m)
         K[m:N, :n] = qp.E
         K[m:N, n:N] = qp.M.T
-        K[m:N, N + m:] = np.eye(n)
+        K[m:N, N + m :] = np.eye(n)
         K[N:, :] = np.eye(2 * N)
         self.K = K
         # block sums of squares of w = [s; r; x; λ; γ; F]
         bounds = np.cumsum([0, m, n, n, m, m, n])
         S = np.zeros((6, K.shape[0]))
         for k in range(6):
-            S[k, bounds[k]:bounds[k + 1]] = 1.0
+            S[k, bounds[k] : bounds[k + 1]] = 1.0
         self.S = S
 
     def check(self, x: np.ndarray, lam: np.ndarray, gamma_F: np.ndarray) -> tuple[float, bool]:
@@ -670,8 +698,8 @@ class GapCertifier:
         b, ok = _gap_core(*args, rr, xx, ll, comp, *tail)
         if not ok and comp > 0.0:  # gap_bound's second try: λ = 0 on the unshifted rows
             lam2 = np.where(loose, 0.0, lam)
-            v[n:n + m] = lam2
-            r = self.K[m:m + n] @ v
+            v[n : n + m] = lam2
+            r = self.K[m : m + n] @ v
             b2, ok2 = _gap_core(*args, float(r @ r), xx, float(lam2 @ lam2), 0.0, *tail)
             if ok2:
                 lam[:] = lam2
@@ -780,8 +808,9 @@ def certify(qp: QP, x: np.ndarray, lam: np.ndarray) -> tuple[np.ndarray, np.ndar
     return None if out is None else out[:3]
 
 
-def _certify(qp: QP, x: np.ndarray, lam: np.ndarray, checked: bool = False
-             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple | None] | None:
+def _certify(
+    qp: QP, x: np.ndarray, lam: np.ndarray, checked: bool = False
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple | None] | None:
     """:func:`certify`, plus the KKT residuals when the fast path accepted (x, λ₊ as given), else None.
 
     ``checked``: x is already a finite float array of shape (n,) (:func:`finish`).
@@ -820,8 +849,9 @@ def _polish(qp: QP, x: np.ndarray, lam: np.ndarray) -> tuple[np.ndarray, np.ndar
         return None  # 0ᵀx ≤ γ < 0: nothing is feasible
     rows = np.flatnonzero(finite & ~zero)
     G, h = qp.M[rows], gamma[rows]
-    lam_r = np.where(np.isfinite(lam[rows]), np.maximum(lam[rows], 0.0), 0.0) if lam.shape == (m,) \
-        else np.zeros(rows.size)
+    lam_r = (
+        np.where(np.isfinite(lam[rows]), np.maximum(lam[rows], 0.0), 0.0) if lam.shape == (m,) else np.zeros(rows.size)
+    )
     s = G @ x - h
     lmax = float(lam_r.max(initial=0.0))
     strong = lam_r > CERT_LAM_TOL * (1.0 + lmax)
@@ -847,8 +877,14 @@ def _polish(qp: QP, x: np.ndarray, lam: np.ndarray) -> tuple[np.ndarray, np.ndar
     return None
 
 
-def _polish_on(qp: QP, G: np.ndarray, h: np.ndarray, A: list[int], pscale: float,
-               first: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray, list[int]] | None:
+def _polish_on(
+    qp: QP,
+    G: np.ndarray,
+    h: np.ndarray,
+    A: list[int],
+    pscale: float,
+    first: tuple[np.ndarray, np.ndarray] | None = None,
+) -> tuple[np.ndarray, np.ndarray, list[int]] | None:
     """EQP on A, repaired at most n + |A| + 2 times; (x, λ_C, C) or None.
 
     A violated row is added to A. When λ_A has a negative entry, the multipliers are first sought by NNLS
@@ -888,8 +924,16 @@ def _polish_on(qp: QP, G: np.ndarray, h: np.ndarray, A: list[int], pscale: float
     return None
 
 
-def finish(qp: QP, x: np.ndarray, lam: np.ndarray, status: Status, iterations: int, t0: float, method: str,
-           active: np.ndarray | None = None) -> QPResult:
+def finish(
+    qp: QP,
+    x: np.ndarray,
+    lam: np.ndarray,
+    status: Status,
+    iterations: int,
+    t0: float,
+    method: str,
+    active: np.ndarray | None = None,
+) -> QPResult:
     """The common end of every method: a finite x, a certified "optimal" or an honest failure.
 
     Parameters
@@ -936,8 +980,9 @@ def finish(qp: QP, x: np.ndarray, lam: np.ndarray, status: Status, iterations: i
     pr, du, co = res if res is not None else kkt_residuals(qp, x, lam)
     if active is None:
         active = np.flatnonzero(lam > 0.0)
-    return QPResult(x, lam, status, iterations, time.perf_counter() - t0, method, pr, du, co,
-                    np.asarray(active, dtype=int))
+    return QPResult(
+        x, lam, status, iterations, time.perf_counter() - t0, method, pr, du, co, np.asarray(active, dtype=int)
+    )
 
 
 def _proved_infeasible(qp: QP) -> bool:
@@ -979,8 +1024,10 @@ def check_warm_start(qp: QP, warm_start: object, method: str, size: str = "n") -
         for name, val, shape in (("x", warm_start.x, (n,)), ("lam", warm_start.lam, (m,))):
             arr = np.asarray(val) if val is not None else None
             if arr is None or arr.shape != shape or arr.dtype.kind not in "fiu" or not np.all(np.isfinite(arr)):
-                raise ProblemError(f"{method}: warm_start.{name} must be a finite array of shape {shape}, got "
-                                   f"{'None' if arr is None else f'shape {arr.shape}, dtype {arr.dtype}'}")
+                raise ProblemError(
+                    f"{method}: warm_start.{name} must be a finite array of shape {shape}, got "
+                    f"{'None' if arr is None else f'shape {arr.shape}, dtype {arr.dtype}'}"
+                )
         act = np.asarray(warm_start.active if warm_start.active is not None else np.zeros(0, dtype=int))
         if act.ndim != 1 or (act.size and (act.dtype.kind not in "iu" or act.min() < 0 or act.max() >= m)):
             raise ProblemError(f"{method}: warm_start.active must be integer row indices in [0, {m}), got {act!r}")
@@ -1003,5 +1050,7 @@ def check_options(method: str, options: dict, valid: frozenset[str] | set[str]) 
     """:class:`ProblemError` naming the unknown option(s) of ``method`` and listing the valid ones."""
     bad = sorted(set(options) - set(valid))
     if bad:
-        raise ProblemError(f"{method}: unknown option{'s' if len(bad) > 1 else ''} {', '.join(map(repr, bad))}; "
-                           f"valid options: {', '.join(sorted(valid)) or '(none)'}")
+        raise ProblemError(
+            f"{method}: unknown option{'s' if len(bad) > 1 else ''} {', '.join(map(repr, bad))}; "
+            f"valid options: {', '.join(sorted(valid)) or '(none)'}"
+        )

@@ -80,10 +80,21 @@ class RAlgResult:
     message: str
 
 
-def r_algorithm(f_and_subgrad: Callable[[np.ndarray], tuple[float, np.ndarray]], x0: np.ndarray, *,
-                alpha: float = 3.0, h0: float = 1.0, q1: float = 0.9, q2: float = 1.1, nh: int = 3,
-                max_iter: int = 5000, xtol: float = 1e-8, ftol: float = 1e-8, gtol: float = 1e-14,
-                max_line_steps: int = 500) -> RAlgResult:
+def r_algorithm(
+    f_and_subgrad: Callable[[np.ndarray], tuple[float, np.ndarray]],
+    x0: np.ndarray,
+    *,
+    alpha: float = 3.0,
+    h0: float = 1.0,
+    q1: float = 0.9,
+    q2: float = 1.1,
+    nh: int = 3,
+    max_iter: int = 5000,
+    xtol: float = 1e-8,
+    ftol: float = 1e-8,
+    gtol: float = 1e-14,
+    max_line_steps: int = 500,
+) -> RAlgResult:
     """Minimise a convex (nonsmooth) function with Shor's r-algorithm.
 
     Parameters
@@ -158,8 +169,10 @@ def r_algorithm(f_and_subgrad: Callable[[np.ndarray], tuple[float, np.ndarray]],
         # stopping tests (3.29)
         ax = np.abs(x)
         floor = xtol * float(ax.max())
-        if (np.all(np.abs(x - x_prev) <= xtol * np.maximum(ax, floor) + 1e-300)
-                and abs(f - f_prev) <= ftol * abs(f) + 1e-300):
+        if (
+            np.all(np.abs(x - x_prev) <= xtol * np.maximum(ax, floor) + 1e-300)
+            and abs(f - f_prev) <= ftol * abs(f) + 1e-300
+        ):
             return RAlgResult(xbest, fbest, it, evals, True, "step and function change below tolerance")
         r = B.T @ (g1 - g0)
         nr = float(np.sqrt(r @ r))
@@ -170,8 +183,7 @@ def r_algorithm(f_and_subgrad: Callable[[np.ndarray], tuple[float, np.ndarray]],
     return RAlgResult(xbest, fbest, it, evals, False, "iteration limit")
 
 
-def _result(qp: QP, x: np.ndarray, lam: np.ndarray, status: Status, it: int, t0: float,
-            active: np.ndarray) -> QPResult:
+def _result(qp: QP, x: np.ndarray, lam: np.ndarray, status: Status, it: int, t0: float, active: np.ndarray) -> QPResult:
     return finish(qp, x, lam, status, it, t0, METHOD, active)
 
 
@@ -183,9 +195,18 @@ def _multipliers(E: np.ndarray, F: np.ndarray, G: np.ndarray, x: np.ndarray, act
     return lam
 
 
-def solve(qp: QP, warm_start: QPResult | np.ndarray | None = None, *, alpha: float = 3.0,
-          penalty: float | None = None, max_iter: int = 5000, xtol: float = 1e-8, ftol: float = 1e-8,
-          polish: bool = True, accept_tol: float = ACCEPT_TOL) -> QPResult:
+def solve(
+    qp: QP,
+    warm_start: QPResult | np.ndarray | None = None,
+    *,
+    alpha: float = 3.0,
+    penalty: float | None = None,
+    max_iter: int = 5000,
+    xtol: float = 1e-8,
+    ftol: float = 1e-8,
+    polish: bool = True,
+    accept_tol: float = ACCEPT_TOL,
+) -> QPResult:
     """Solve ``qp`` with Shor's r-algorithm on the exact-penalty function.
 
     Parameters
