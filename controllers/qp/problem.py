@@ -75,7 +75,7 @@ _REFINE_STEPS = 1
 #: a row whose largest entry is below this (relative to the largest row) is treated as 0ᵀx ≤ γ
 ZERO_ROW_TOL = 1e-14
 #: fast certificate: an answer is accepted unpolished when the rigorous bound of :func:`gap_bound` gives
-#: ‖x − x*‖₂ ≤ X_CERT·max(1, ‖x‖₂). The method contract (tests/test_qp_methods.py) is ‖x − x_ref‖₂ ≤
+#: ‖x − x*‖₂ ≤ X_CERT·max(1, ‖x‖₂). The method contract (tests/controllers/test_qp_methods.py) is ‖x − x_ref‖₂ ≤
 #: 1e-6·max(1, ‖x_ref‖₂) against a reference that is itself certified to this bound (or polished to
 #: ~1e-14): two answers within 1e-7 of x* are within 2e-7·(1 + 1e-7) of each other, a factor 5 inside
 #: the contract. Exact solvers (daqp, active_set, pdip) land at 1e-12..1e-9, far below it; the interior-

@@ -9,8 +9,8 @@ from auvsim.errors import PlantError
 from auvsim.plants.copolymer import COPOLYMER_TF
 from auvsim.plants.extruder import EXTRUDER_TF, extruder_model
 from auvsim.plants.tanks import CoupledTanks, steady_inflows, tanks_linear_model
-from controllers.errors import ModelError, ObserverError
-from controllers.models import LinearModel, augment, element_response, sampled_augmented, tf2ss
+from controllers.errors import ObserverError
+from controllers.models import augment, element_response, sampled_augmented, tf2ss
 from controllers.observer import Observer, default_poles, discrete_gain, discrete_kalman_gain
 
 #: relative to the largest |G(jω)| of the matrix: a realisation is exact up to rounding
@@ -25,21 +25,6 @@ def test_tf2ss_matches_frequency_response(tf, n):
     F = m.frequency_response(w)
     ref = np.array([[element_response(el, 1j * w) for el in row] for row in tf])
     assert np.max(np.abs(F - ref)) / np.max(np.abs(ref)) < FREQ_TOL
-
-
-def test_tf2ss_removes_shared_modes():
-    # two outputs seeing the same first-order lag from one input: one state suffices
-    m = tf2ss([[([1.0], [1.0, 1.0])], [([2.0], [1.0, 1.0])]])
-    assert m.n == 1
-
-
-def test_tf2ss_bad_input():
-    with pytest.raises(ModelError, match="strictly proper"):
-        tf2ss([[([1.0, 0.0], [1.0, 1.0])]])
-    with pytest.raises(ModelError, match="row 1"):
-        tf2ss([[([1.0], [1.0, 1.0]), None], [None]])
-    with pytest.raises(ModelError, match="every element is zero"):
-        tf2ss([[None]])
 
 
 def test_observer_poles_and_convergence():
@@ -68,14 +53,6 @@ def test_kalman_observer_is_stable():
     L = discrete_kalman_gain(aug, 0.1, 1e-2, 1e-4, plant_model=m)
     obs = Observer(aug, L, 0.1, plant_model=m)
     assert np.all(obs.poles.real < 0)
-
-
-def test_unobservable_pair_is_reported():
-    # the second state never reaches the output
-    m = LinearModel([[-1.0, 0.0], [0.0, -2.0]], [[1.0], [1.0]], [[1.0, 0.0]])
-    aug = augment(m)
-    with pytest.raises(ObserverError, match=r"not observable.*-2"):
-        discrete_gain(aug, 0.1, [-1, -2, -3])
 
 
 def test_observer_bad_poles():

@@ -12,14 +12,12 @@ from auvsim.nmpc_loop import simulate
 from auvsim.plants.nonlinear import CSTR, BallBeam, BallBeamThesis, Mimo515, Mimo517, RemusDiveTurnNonlinear
 from controllers.base import Measurement
 from controllers.cmpc import design
-from controllers.errors import DesignError, ModelError
+from controllers.errors import DesignError
 from controllers.models import LinearModel
 from controllers.nmpc.feedback_linearization import (
     FeedbackLinearizationNMPC,
     NumericLinearization,
     SingularDecouplingError,
-    linearize,
-    linearize_callables,
     linearize_model,
 )
 from controllers.nmpc.taylor import TaylorNMPC
@@ -67,22 +65,6 @@ def test_lie_derivatives_517_by_hand():
         np.testing.assert_allclose(np.linalg.det(b), det, rtol=1e-10)
 
 
-def test_linearize_callables_and_bad_models():
-    lin = linearize_callables(
-        lambda x, th: [x[1], -sp.sin(x[0])], lambda x, th: [0, 1 + x[0] ** 2], lambda x, th: [x[0]], n=2
-    )
-    assert lin.relative_degrees == (2,)
-    with pytest.raises(ModelError, match="traced"):
-        linearize_callables(
-            lambda x, th: np.sin(np.asarray(x, dtype=float)), lambda x, th: [0, 1], lambda x, th: [x[0]], n=2
-        )
-    x1, x2 = sp.symbols("x1 x2")
-    with pytest.raises(DesignError, match="no relative degree"):
-        linearize((x1, x2), [x2, 0], [[0], [1]], [x1 * 0 + 3])
-    with pytest.raises(ModelError, match="neither states"):
-        linearize((x1, x2), [x2, sp.Symbol("k")], [[0], [1]], [x1])
-
-
 def test_numeric_callables_path_matches_sympy():
     """f, G, h, ∂h/∂x as numpy callables: L_f h, L_g h exact, higher orders by central differences."""
     num = NumericLinearization(
@@ -105,9 +87,6 @@ def test_numeric_callables_path_matches_sympy():
         for lin in (num, sym)
     ]
     np.testing.assert_allclose(runs[0]["y"], runs[1]["y"], atol=1e-7)
-
-
-# ---------------------------------------------------------------- exact linearisation = linear CMPC
 
 
 def _rk4(fun, x, dt, k=20):
@@ -170,9 +149,6 @@ def test_exact_linearisation_equals_linear_cmpc(inner):
     assert np.abs(zs_lin[0]).max() > 0.5  # it moved
     err = np.abs(zs_nl - zs_lin).max()
     assert err < (1e-6 if inner == "continuous" else 2e-2), err
-
-
-# ---------------------------------------------------------------- constraints (5.10) vs (5.11–5.12)
 
 
 def _run515_constrained(method):
@@ -247,9 +223,6 @@ def test_input_disturbance_rejected_offset_free():
     np.testing.assert_allclose(res["y"][:, -1], [1, 1], atol=0.02)
 
 
-# ---------------------------------------------------------------- singular β
-
-
 def test_singular_beta_is_reported_not_nan():
     lin = linearize_model(BallBeamThesis().symbolic())
     assert lin.relative_degrees == (4,)
@@ -298,9 +271,6 @@ def test_standard_ballbeam_tracks_with_hsk_design_model():
 def test_remus_nonlinear_diveturn_relative_degrees():
     lin = linearize_model(RemusDiveTurnNonlinear().symbolic())
     assert lin.relative_degrees == (3, 3) and lin.zero_dynamics == 0
-
-
-# ---------------------------------------------------------------- Taylor NMPC on the CSTR
 
 
 def test_cstr_taylor_stays_inside_output_limits():

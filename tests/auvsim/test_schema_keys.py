@@ -266,8 +266,8 @@ ELSEWHERE = {
     ("Scenario", "sweep"): "test_sweep_table_is_what_auvsim_sweep_runs",
     ("FLController", "options"): "the table",
     ("TaylorController", "options"): "the table",
-    ("PythonPlant", "factory"): "tests/test_api.py::test_plant_factory_from_a_temporary_module_runs_through_the_cli",
-    ("PythonController", "state_feedback"): "tests/test_api.py::test_state_feedback_passes_the_plant_state",
+    ("PythonPlant", "factory"): "tests/auvsim/test_api.py::test_plant_factory_from_a_temporary_module_runs_through_the_cli",
+    ("PythonController", "state_feedback"): "tests/auvsim/test_api.py::test_state_feedback_passes_the_plant_state",
     **{("Output", k): "test_output_keys_take_effect" for k in ("dir", "save", "record", "plot")},
 }
 #: how long each short loop runs, s (a few dozen samples)
@@ -305,7 +305,7 @@ MODELS = {
 def _xml(tmp: Path) -> str:
     """The vehicle MJCF with another integrator (mass and inertia are overwritten from the parameters, so
     a different integrator is a model change the plant must load)."""
-    src = Path(__file__).resolve().parents[1] / "assets" / "remus100.xml"
+    src = Path(__file__).resolve().parents[2] / "assets" / "remus100.xml"
     text = src.read_text()
     assert 'integrator="Euler"' in text
     out = tmp / "remus100_implicit.xml"

@@ -3,7 +3,7 @@
 - an unknown option is a ProblemError naming it and listing the valid ones (never a TypeError from
   deep inside a solver, never silently ignored);
 - a malformed warm start (wrong type, wrong shape, NaN) is a ProblemError naming ``warm_start``;
-- every "optimal" answer is certified: see tests/test_qp_methods.py for the bank.
+- every "optimal" answer is certified: see tests/controllers/test_qp_methods.py for the bank.
 """
 
 from __future__ import annotations
