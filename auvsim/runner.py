@@ -389,11 +389,11 @@ def _run(
             X[:, k] = plant.state
             solved[k] = move.solved
             # a singular decoupling matrix (feedback-linearisation NMPC) is reported, not a QP failure
-            ok[k] = (not move.solved) or move.status in ("optimal", "singular_beta")
+            ok[k] = move.ok
             iters[k] = move.iterations
             qtime[k] = move.solve_time
             active[k] = move.active
-            status.append(move.status)
+            status.append(move.logged_status())
             # the next integration base: the command as the actuator saturates it (no disturbance)
             u_prev = u if bounds is None else np.minimum(np.maximum(u, bounds[0]), bounds[1])
             if k == K - 1:

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from auvsim.errors import AuvsimError
+from controllers.base import MoveStatus, parse_status
 
 __all__ = ["Trajectory", "channel_unit", "split_channel", "step_metrics"]
 
@@ -251,9 +252,9 @@ class Trajectory:
             "p99_us": float(np.percentile(times, 99)) if times.size else 0.0,
             "failures": int(np.count_nonzero(self.qp_solved & ~self.qp_ok)),
             "mean_iterations": float(np.mean(self.qp_iterations[self.qp_solved])) if self.qp_solved.any() else 0.0,
-            "held": sum(1 for s in self.qp_status if s.startswith("hold(")),
-            "softened": sum(1 for s in self.qp_status if s.startswith("soft(")),
-            "singular": sum(1 for s in self.qp_status if s == "singular_beta"),
+            "held": sum(1 for s in self.qp_status if parse_status(s)[0] == MoveStatus.HOLD),
+            "softened": sum(1 for s in self.qp_status if parse_status(s)[0] == MoveStatus.SOFT),
+            "singular": sum(1 for s in self.qp_status if s == MoveStatus.SINGULAR_BETA),
         }
         gap = np.abs(self.u_cmd - self.u) if self.u_cmd.shape[0] else np.zeros((0, self.n_samples))
         applied = {

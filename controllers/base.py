@@ -9,11 +9,66 @@ directly (the feedback-linearisation NMPC, whose control law gives u).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from enum import StrEnum
 from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-__all__ = ["Controller", "Measurement", "Move", "integer_ratio"]
+__all__ = ["OK_STATUSES", "Controller", "Measurement", "Move", "MoveStatus", "integer_ratio", "parse_status"]
+
+
+class MoveStatus(StrEnum):
+    """What a controller did at a sample; compares equal to its string value (what is logged).
+
+    ``HOLD`` and ``SOFT`` are logged with the QP's own status as ``"hold(<qp status>)"`` /
+    ``"soft(<qp status>)"`` (:attr:`Move.qp_status` holds it); :meth:`Move.logged_status` writes that.
+    """
+
+    #: the QP (or the closed form, when no row binds) gave a certified optimum
+    OPTIMAL = "optimal"
+    #: no constraint rows: the closed form (2.20)
+    UNCONSTRAINED = "unconstrained"
+    #: between two optimisations of an intermittent controller: the Laguerre trajectory plays on
+    OPEN_LOOP = "open_loop"
+    #: the QP failed and the last feasible trajectory is held (policy "hold")
+    HOLD = "hold"
+    #: the QP failed and the soft-constrained QP was solved instead (policy "soft")
+    SOFT = "soft"
+    #: the feedback-linearisation NMPC met a singular decoupling matrix β
+    SINGULAR_BETA = "singular_beta"
+    #: the QP failed (its status in :attr:`Move.qp_status`), nothing held or softened
+    INFEASIBLE = "infeasible"
+    MAX_ITERATIONS = "max_iterations"
+    NUMERICAL_ERROR = "numerical_error"
+
+
+#: controller statuses a solved sample may report without counting as a failure
+OK_STATUSES = frozenset({MoveStatus.OPTIMAL, MoveStatus.SINGULAR_BETA})
+
+
+def parse_status(logged: str) -> tuple[str, str | None]:
+    """The inverse of :meth:`Move.logged_status`: ``"hold(infeasible)"`` → (MoveStatus.HOLD, "infeasible").
+
+    Parameters
+    ----------
+    logged : str
+        A status as logged per sample (a :class:`MoveStatus` value, ``"<hold|soft>(<qp status>)"``, or a
+        controller's own string).
+
+    Returns
+    -------
+    status : MoveStatus or str
+        The member when ``logged`` names one, else ``logged`` itself.
+    qp_status : str or None
+        The QP's status of a held or softened move.
+    """
+    for kind in (MoveStatus.HOLD, MoveStatus.SOFT):
+        if logged.startswith(f"{kind}(") and logged.endswith(")"):
+            return kind, logged[len(kind) + 1 : -1]
+    try:
+        return MoveStatus(logged), None
+    except ValueError:
+        return logged, None
 
 
 @dataclass
@@ -53,8 +108,10 @@ class Move:
         The observer's estimate after this update (logged).
     solved : bool
         True when an optimisation (QP) ran at this sample.
-    status : str
-        QP status (``"optimal"``, ``"infeasible"``, …, ``"unconstrained"``, ``"open_loop"``).
+    status : MoveStatus or str
+        What the controller did (a :class:`MoveStatus`; a controller of one's own may give any string).
+    qp_status : str or None
+        For ``MoveStatus.HOLD`` / ``SOFT``: the status of the QP that failed (``"infeasible"``, …).
     iterations : int
         QP iterations.
     solve_time : float
@@ -69,11 +126,24 @@ class Move:
     u: np.ndarray | None = None
     xhat: np.ndarray | None = None
     solved: bool = False
-    status: str = "unconstrained"
+    status: str = MoveStatus.UNCONSTRAINED
     iterations: int = 0
     solve_time: float = 0.0
     active: int = 0
     info: dict = field(default_factory=dict)
+    qp_status: str | None = None
+
+    @property
+    def ok(self) -> bool:
+        """A sample that ran no optimisation, or whose optimisation succeeded (optimal, or NMPC's β report)."""
+        return (not self.solved) or self.status in OK_STATUSES
+
+    def logged_status(self) -> str:
+        """The status as logged per sample (``Trajectory.qp_status``): ``"hold(infeasible)"`` for a held
+        move whose QP was infeasible, ``"soft(...)"`` likewise, else the status itself."""
+        if self.qp_status is not None and self.status in (MoveStatus.HOLD, MoveStatus.SOFT):
+            return f"{self.status}({self.qp_status})"
+        return str(self.status)
 
 
 @runtime_checkable
