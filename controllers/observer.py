@@ -1,16 +1,20 @@
-"""Observers of the augmented state X = [ẋ_m; y] (thesis §2.3, appendix A.1).
+"""The sampled observer (current estimator) of the augmented state X = [ẋ_m; y] (thesis §2.3, appendix A.1).
 
-A continuous observer dX̂/dt = A X̂ + B u̇ + K (y − C X̂) with gain K from pole
-placement (default poles −2·max(p) − 0.5k, k = 0 … n+q−1, as the thesis's case
-studies use) or from the steady-state Kalman filter (continuous ARE), exactly
-discretised at the sampling interval Δt with u̇ and y held over the interval::
+The runner holds the input over each sampling interval Δt, so the estimate is propagated by the exact
+sampled model and corrected with the newest measurement::
 
-    X̂(t_i) = Φ_o X̂(t_{i−1}) + Γ_u u̇(t_{i−1}) + Γ_y y(t_i)
+    X̄(t_i) = Φ X̂(t_{i−1}) + Γ u̇(t_{i−1}),   X̂(t_i) = X̄(t_i) + L (y(t_i) − C X̄(t_i))
 
-where [Φ_o, Γ_u, Γ_y] is the zero-order-hold discretisation of (A − KC, [B, K]).
-The newest measurement y(t_i) is the one held, as the thesis's code does, so the
-controller at t_i sees it. With u̇ = 0 and X = [0; y] the update is stationary,
-so the estimate has no offset.
+(:class:`Observer`), so the controller at t_i sees y(t_i); with u̇ = 0 and X = [0; y] the update is
+stationary, so the estimate has no offset. [Φ, Γ] is the zero-order-hold discretisation of the
+observed model, or with the plant model (A_m, B_m, C_m) the exact sampled velocity form for the
+staircase input (:func:`controllers.models.sampled_augmented`).
+
+The gain L comes from pole placement on the sampled model (:func:`discrete_gain`: the error dynamics
+(I − LC)Φ get the eigenvalues e^{λΔt} of continuous poles λ, by default −2·max(p) − 0.5k,
+k = 0 … n+q−1, :func:`default_poles`, as the thesis's case studies use) or from the steady-state
+Kalman filter of the sampled model (:func:`discrete_kalman_gain`, the continuous noise intensities
+sampled exactly). Both refuse an unobservable (A, C) (:func:`unobservable_modes`, the PBH test).
 """
 
 from __future__ import annotations
@@ -19,8 +23,8 @@ import warnings
 from collections.abc import Sequence
 
 import numpy as np
-import scipy.linalg as sla
-import scipy.signal as sig
+import scipy.linalg as sla  # type: ignore[import-untyped]  # no stubs shipped
+import scipy.signal as sig  # type: ignore[import-untyped]  # no stubs shipped
 
 from controllers.errors import ObserverError
 from controllers.models import LinearModel
@@ -30,9 +34,6 @@ __all__ = [
     "default_poles",
     "discrete_gain",
     "discrete_kalman_gain",
-    "kalman_gain",
-    "observability_rank",
-    "place_gain",
     "unobservable_modes",
 ]
 
@@ -57,11 +58,6 @@ def unobservable_modes(model: LinearModel, tol: float = 1e-9) -> list[complex]:
     return bad
 
 
-def observability_rank(model: LinearModel) -> int:
-    """n minus the number of unobservable modes (PBH test; robust where the Krylov matrix is not)."""
-    return model.n - len(unobservable_modes(model))
-
-
 def _check_observable(model: LinearModel) -> None:
     bad = unobservable_modes(model)
     if bad:
@@ -71,30 +67,9 @@ def _check_observable(model: LinearModel) -> None:
         )
 
 
-def place_gain(model: LinearModel, poles: Sequence[float]) -> np.ndarray:
-    """Observer gain K (n × q) placing eig(A − KC) at ``poles`` (len n, distinct or up to rank C repeated)."""
-    poles = np.asarray(poles, dtype=complex if np.iscomplexobj(poles) else float).reshape(-1)
-    if poles.size != model.n:
-        raise ObserverError(f"observer needs {model.n} poles (n + q), got {poles.size}")
-    if np.any(np.real(poles) >= 0):
-        raise ObserverError(f"observer poles must have negative real parts, got {poles.tolist()}")
-    _check_observable(model)
-    try:
-        with warnings.catch_warnings():
-            # YT's "tolerance not reached" concerns robustness, not placement; checked below
-            warnings.simplefilter("ignore", UserWarning)
-            res = sig.place_poles(model.A.T, model.C.T, poles, method="YT", maxiter=50)
-    except ValueError as exc:
-        raise ObserverError(f"observer pole placement failed: {exc}") from None
-    K = res.gain_matrix.T
-    got = np.sort_complex(np.linalg.eigvals(model.A - K @ model.C))
-    want = np.sort_complex(poles.astype(complex))
-    if np.max(np.abs(got - want)) > 1e-6 * max(1.0, float(np.max(np.abs(want)))):
-        raise ObserverError(f"observer pole placement is inaccurate: asked {want.tolist()}, got {got.tolist()}")
-    return K
-
-
-def _noise_weights(model: LinearModel, process_noise, measurement_noise) -> tuple[np.ndarray, np.ndarray]:
+def _noise_weights(
+    model: LinearModel, process_noise: np.ndarray | float, measurement_noise: np.ndarray | float
+) -> tuple[np.ndarray, np.ndarray]:
     """W (n×n) and V (q×q) from scalars, diagonals or matrices; V must be positive definite."""
     n, q = model.n, model.q
     W = np.asarray(process_noise, dtype=float)
@@ -108,28 +83,7 @@ def _noise_weights(model: LinearModel, process_noise, measurement_noise) -> tupl
     return W, V
 
 
-def kalman_gain(
-    model: LinearModel, process_noise: np.ndarray | float = 1.0, measurement_noise: np.ndarray | float = 1.0
-) -> np.ndarray:
-    """Steady-state Kalman gain K = P Cᵀ V⁻¹ from the continuous ARE.
-
-    Parameters
-    ----------
-    process_noise : (n, n) array or scalar
-        W, the covariance intensity of the state noise.
-    measurement_noise : (q, q) array or scalar
-        V, the covariance intensity of the measurement noise (positive definite).
-    """
-    _check_observable(model)
-    W, V = _noise_weights(model, process_noise, measurement_noise)
-    try:
-        P = sla.solve_continuous_are(model.A.T, model.C.T, W, V)
-    except (np.linalg.LinAlgError, ValueError) as exc:
-        raise ObserverError(f"Kalman Riccati equation has no stabilising solution: {exc}") from None
-    return P @ model.C.T @ np.linalg.inv(V)
-
-
-def _sampled(model: LinearModel, dt: float, plant_model: LinearModel | None):
+def _sampled(model: LinearModel, dt: float, plant_model: LinearModel | None) -> tuple[np.ndarray, np.ndarray]:
     if plant_model is not None:
         from controllers.models import sampled_augmented
 
@@ -151,14 +105,14 @@ def discrete_gain(
     Φ is the sampled velocity form for the runner's staircase input
     (:func:`controllers.models.sampled_augmented`), else the ZOH of ``model``.
     """
-    poles = np.asarray(poles).reshape(-1)
-    if poles.size != model.n:
-        raise ObserverError(f"observer needs {model.n} poles (n + q), got {poles.size}")
-    if np.any(np.real(poles) >= 0):
-        raise ObserverError(f"observer poles must have negative real parts, got {poles.tolist()}")
+    lam = np.asarray(poles).reshape(-1)
+    if lam.size != model.n:
+        raise ObserverError(f"observer needs {model.n} poles (n + q), got {lam.size}")
+    if np.any(np.real(lam) >= 0):
+        raise ObserverError(f"observer poles must have negative real parts, got {lam.tolist()}")
     _check_observable(model)
     Phi, _ = _sampled(model, dt, plant_model)
-    zp = np.exp(poles * dt)
+    zp = np.exp(lam * dt)
     CPhi = model.C @ Phi
     try:
         with warnings.catch_warnings():
@@ -166,7 +120,7 @@ def discrete_gain(
             res = sig.place_poles(Phi.T, CPhi.T, zp, method="YT", maxiter=50)
     except ValueError as exc:
         raise ObserverError(f"observer pole placement failed: {exc}") from None
-    L = res.gain_matrix.T
+    L: np.ndarray = res.gain_matrix.T
     got = np.sort_complex(np.linalg.eigvals(Phi - L @ CPhi))
     want = np.sort_complex(zp.astype(complex))
     if np.max(np.abs(got - want)) > 1e-6:
@@ -201,11 +155,12 @@ def discrete_kalman_gain(
     Qd = 0.5 * (Qd + Qd.T)
     Rd = V / dt
     try:
-        P = sla.solve_discrete_are(Phi.T, model.C.T, Qd, Rd)  # a-priori covariance
+        P: np.ndarray = sla.solve_discrete_are(Phi.T, model.C.T, Qd, Rd)  # a-priori covariance
     except (np.linalg.LinAlgError, ValueError) as exc:
         raise ObserverError(f"Kalman Riccati equation has no stabilising solution: {exc}") from None
     C = model.C
-    return P @ C.T @ np.linalg.inv(C @ P @ C.T + Rd)
+    gain: np.ndarray = P @ C.T @ np.linalg.inv(C @ P @ C.T + Rd)
+    return gain
 
 
 class Observer:
@@ -255,7 +210,8 @@ class Observer:
     def poles(self) -> np.ndarray:
         """Continuous-equivalent poles log(eig((I − LC)Φ))/Δt."""
         z = np.linalg.eigvals(self._A).astype(complex)
-        return np.log(z) / self.dt
+        lam: np.ndarray = np.log(z) / self.dt
+        return lam
 
     def reset(self, xhat0: np.ndarray) -> None:
         """Set the estimate, shape (n,)."""
