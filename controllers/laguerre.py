@@ -14,7 +14,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-import scipy.linalg as sla
+import scipy.linalg as sla  # type: ignore[import-untyped]  # no stubs shipped
 
 from controllers.errors import DesignError
 
@@ -115,7 +115,8 @@ class Laguerre:
 
     def Lambda(self, tau: float) -> np.ndarray:
         """Λ(τ) = Λ0 e^{Ā_pᵀ τ}, shape (r, ΣN): u̇(t_i + τ) = Λ(τ) η."""
-        return self.Lambda0 @ sla.expm(self.Ap_bar.T * float(tau))
+        lam: np.ndarray = self.Lambda0 @ sla.expm(self.Ap_bar.T * float(tau))
+        return lam
 
     def Lambda_integral(self, tau: float) -> np.ndarray:
         """∫₀^τ Λ(γ) dγ, shape (r, ΣN): u(t_i + τ) − u(t_i) = (∫₀^τ Λ) η."""
@@ -127,4 +128,5 @@ class Laguerre:
 
     def transition(self, dt: float) -> np.ndarray:
         """e^{Ā_pᵀ dt}, shape (ΣN, ΣN): Λ((k+1)dt) = Λ(k dt) · transition(dt)."""
-        return sla.expm(self.Ap_bar.T * float(dt))
+        e: np.ndarray = sla.expm(self.Ap_bar.T * float(dt))
+        return e

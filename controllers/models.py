@@ -15,8 +15,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg as sla
-import scipy.signal as sig
+import scipy.linalg as sla  # type: ignore[import-untyped]  # no stubs shipped
+import scipy.signal as sig  # type: ignore[import-untyped]  # no stubs shipped
 
 from controllers.errors import ModelError
 
@@ -81,17 +81,17 @@ class LinearModel:
     @property
     def n(self) -> int:
         """Number of states."""
-        return self.A.shape[0]
+        return int(self.A.shape[0])
 
     @property
     def r(self) -> int:
         """Number of inputs."""
-        return self.B.shape[1]
+        return int(self.B.shape[1])
 
     @property
     def q(self) -> int:
         """Number of outputs."""
-        return self.C.shape[0]
+        return int(self.C.shape[0])
 
     def frequency_response(self, omega: np.ndarray) -> np.ndarray:
         """G(jω) = C (jωI − A)⁻¹ B, shape (q, r, len(omega))."""
@@ -223,11 +223,11 @@ def tf2ss(G: Sequence[Sequence[Element]], tol: float = 1e-9) -> LinearModel:
             if el is None or (np.isscalar(el) and el == 0):
                 continue
             try:
-                num, den = el  # type: ignore[misc]
+                num_c, den_c = el
             except (TypeError, ValueError):
                 raise ModelError(f"tf2ss: element ({i},{j}) must be (num, den) or None, got {el!r}") from None
-            num = _poly(f"G[{i}][{j}] numerator", num)
-            den = _poly(f"G[{i}][{j}] denominator", den)
+            num = _poly(f"G[{i}][{j}] numerator", num_c)
+            den = _poly(f"G[{i}][{j}] denominator", den_c)
             if not np.any(num):
                 continue
             if num.size >= den.size:
@@ -253,10 +253,12 @@ def tf2ss(G: Sequence[Sequence[Element]], tol: float = 1e-9) -> LinearModel:
     return LinearModel(A, B, C)
 
 
-def _controllable_part(A: np.ndarray, B: np.ndarray, C: np.ndarray, tol: float):
+def _controllable_part(
+    A: np.ndarray, B: np.ndarray, C: np.ndarray, tol: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Orthogonal staircase: keep the controllable subspace of (A, B)."""
     n = A.shape[0]
-    scale = max(np.linalg.norm(A), np.linalg.norm(B), 1.0)
+    scale = max(float(np.linalg.norm(A)), float(np.linalg.norm(B)), 1.0)
     # orthonormal basis of the Krylov space span[B, AB, ...] by repeated QR
     basis = np.zeros((n, 0))
     block = B.copy()
@@ -267,7 +269,7 @@ def _controllable_part(A: np.ndarray, B: np.ndarray, C: np.ndarray, tol: float):
         if block.size == 0:
             break
         u, s, _vt = np.linalg.svd(block, full_matrices=False)
-        k = int(np.sum(s > tol * scale * max(1.0, s[0] if s.size else 1.0)))
+        k = int(np.sum(s > tol * scale * max(1.0, float(s[0]) if s.size else 1.0)))
         if k == 0:
             break
         new = u[:, :k]
@@ -279,13 +281,13 @@ def _controllable_part(A: np.ndarray, B: np.ndarray, C: np.ndarray, tol: float):
     return T.T @ A @ T, T.T @ B, C @ T
 
 
-def _minreal(A, B, C, tol):
+def _minreal(A: np.ndarray, B: np.ndarray, C: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     A1, B1, C1 = _controllable_part(A, B, C, tol)
     A2t, C2t, B2t = _controllable_part(A1.T, C1.T, B1.T, tol)
     return A2t.T, B2t.T, C2t.T
 
 
-def _balance(A, B, C):
+def _balance(A: np.ndarray, B: np.ndarray, C: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Diagonal similarity balancing of A (scipy's matrix balancing); keeps the transfer function."""
     _, (perm_scale) = sla.matrix_balance(A, permute=False, separate=True)
     d = perm_scale[0]
