@@ -44,7 +44,7 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
-import scipy.optimize as so
+import scipy.optimize as so  # type: ignore[import-untyped]  # no stubs shipped
 
 from controllers.base import Measurement, Move
 from controllers.cmpc import CMPCDesign, design
@@ -153,7 +153,7 @@ class FeedbackLinearizationNMPC:
         clip: bool = False,
         theta: Callable[[float], Any] | Any = None,
         zdot: str = "difference",
-        optimizer_options: dict | None = None,
+        optimizer_options: dict[str, Any] | None = None,
     ) -> None:
         self.lin = system if isinstance(system, Linearization | NumericLinearization) else linearize_model(system)
         m = self.lin.m
@@ -180,7 +180,7 @@ class FeedbackLinearizationNMPC:
         self.cond_max, self.sigma_min, self.damping = float(cond_max), float(sigma_min), float(damping)
         self.clip = bool(clip)
         self.zdot_mode = zdot
-        self.options = dict(optimizer_options or {})
+        self.options: dict[str, Any] = dict(optimizer_options or {})
         if callable(theta):
             self._theta = theta
         else:
@@ -222,7 +222,8 @@ class FeedbackLinearizationNMPC:
         bb = np.where(np.isfinite(b), b, 0.0)
         lam = self.damping * max(float(np.linalg.norm(bb, 2)), 1.0)
         rhs = np.where(np.isfinite(a), v - a, 0.0)
-        return bb.T @ np.linalg.solve(bb @ bb.T + lam**2 * np.eye(len(v)), rhs)
+        u: np.ndarray = bb.T @ np.linalg.solve(bb @ bb.T + lam**2 * np.eye(len(v)), rhs)
+        return u
 
     def law(self, x: np.ndarray, v: np.ndarray, theta: np.ndarray | None = None) -> np.ndarray:
         """u = β⁻¹(x)(v − α(x)) (5.5) for a regular β; damped pseudo-inverse otherwise, shape (m,)."""
@@ -238,7 +239,8 @@ class FeedbackLinearizationNMPC:
             return np.linalg.inv(b)
         bb = np.where(np.isfinite(b), b, 0.0)
         lam = self.damping * max(float(np.linalg.norm(bb, 2)), 1.0)
-        return bb.T @ np.linalg.inv(bb @ bb.T + lam**2 * np.eye(bb.shape[0]))
+        inv: np.ndarray = bb.T @ np.linalg.inv(bb @ bb.T + lam**2 * np.eye(bb.shape[0]))
+        return inv
 
     def _predict_u(self, eta: np.ndarray, x: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray]:
         """u_j along the Euler-predicted closed loop (5.11) and ∂u_j/∂η, j = 0 … solve_every.
@@ -282,17 +284,17 @@ class FeedbackLinearizationNMPC:
 
     def _solve(
         self, X: np.ndarray, r: np.ndarray, x: np.ndarray, t: float, a: np.ndarray, b: np.ndarray, b_ok: bool
-    ) -> tuple[np.ndarray, dict]:
+    ) -> tuple[np.ndarray, dict[str, Any]]:
         d = self.design
         E, F = d.hessian, d.linear_term(X, r)
         if not self.constrained:
             return d.eta(X, r), {"status": "unconstrained", "iterations": 0}
-        info: dict = {}
-        eta_lin = None
+        info: dict[str, Any] = {}
         if b_ok:
             # (5.10) at τ = 0: u = β⁻¹(v_prev + ΔtΛ(0)η − α)
             W = np.linalg.solve(b, self._steps[0])
-            c = np.linalg.solve(b, self.v - a)  # type: ignore[operator]
+            assert self.v is not None  # set by step() before the first solve
+            c = np.linalg.solve(b, self.v - a)
             M = np.vstack([W, -W])
             g = np.concatenate([self.u_max - c, -self.u_min + c])
             keep = np.isfinite(g)
@@ -318,7 +320,7 @@ class FeedbackLinearizationNMPC:
         fin_lo, fin_hi = np.isfinite(lo), np.isfinite(hi)
         Li = self._Linv_T
         Fw = Li.T @ F
-        cache: dict = {}
+        cache: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
 
         def cons_both(xi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             key = xi.tobytes()
@@ -363,12 +365,12 @@ class FeedbackLinearizationNMPC:
             grad = xi + Fw - mu * J[viol].sum(axis=0)
             return float(val), grad
 
-        res = r_algorithm(f_and_subgrad, xi0, **opts)
-        xi = np.asarray(res.x, dtype=float).reshape(-1)
+        ral = r_algorithm(f_and_subgrad, xi0, **opts)
+        xi = np.asarray(ral.x, dtype=float).reshape(-1)
         eta = Li @ xi if np.all(np.isfinite(xi)) else eta_lin
         return eta, {
-            "status": "optimal" if res.converged else f"r_algorithm: {res.message}",
-            "iterations": int(res.iterations),
+            "status": "optimal" if ral.converged else f"r_algorithm: {ral.message}",
+            "iterations": int(ral.iterations),
         }
 
     def step(self, meas: Measurement, r: np.ndarray) -> Move:
@@ -393,7 +395,7 @@ class FeedbackLinearizationNMPC:
         b_ok = self._beta_ok(b) and bool(np.all(np.isfinite(a)))
         if self.v is None:
             self.v = np.where(np.isfinite(a), a + np.where(np.isfinite(b), b, 0.0) @ self.u, 0.0)
-        info: dict = {}
+        info: dict[str, Any] = {}
         solved = False
         if self._j % self.solve_every == 0:
             A, B = self.lin.brunovsky.A, self.lin.brunovsky.B

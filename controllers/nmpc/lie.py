@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-import sympy as sp
+import sympy as sp  # type: ignore[import-untyped]  # no stubs shipped
 
 from controllers.errors import DesignError, ModelError
 from controllers.models import LinearModel
@@ -77,8 +77,8 @@ class SingularityReport:
     t: float
     cond: float
     sigma_min: float
-    outputs: list
-    states: dict
+    outputs: list[int]
+    states: dict[str, float]
     det_expr: str = ""
 
     def __str__(self) -> str:
@@ -141,19 +141,19 @@ class Linearization:
         ż = Az + Bv, y = Cz.
     """
 
-    x: tuple
-    theta: tuple
+    x: tuple[sp.Symbol, ...]
+    theta: tuple[sp.Symbol, ...]
     f: sp.Matrix
     G: sp.Matrix
     h: sp.Matrix
-    relative_degrees: tuple
-    lie: list
+    relative_degrees: tuple[int, ...]
+    lie: list[list[sp.Expr]]
     T: sp.Matrix
     alpha: sp.Matrix
     beta: sp.Matrix
     det_beta: sp.Expr | None
     brunovsky: LinearModel
-    _fns: dict = field(default_factory=dict, repr=False)
+    _fns: dict[str, Callable[..., Any]] = field(default_factory=dict, repr=False)
 
     def __post_init__(self) -> None:
         args = (self.x, self.theta)
@@ -177,7 +177,7 @@ class Linearization:
     @property
     def m(self) -> int:
         """Number of inputs (= outputs)."""
-        return self.G.shape[1]
+        return int(self.G.shape[1])
 
     @property
     def zero_dynamics(self) -> int:
@@ -198,8 +198,9 @@ class Linearization:
 
     def rhs(self, x: np.ndarray, u: np.ndarray, theta: np.ndarray | None = None) -> np.ndarray:
         """ẋ = f + G u of the design model, shape (n,)."""
-        th = self._th(theta)
-        return self._call("f", x, th).reshape(-1) + self._call("G", x, th).reshape(self.n, self.m) @ u
+        fx, Gx = self.f_G(x, theta)
+        xdot: np.ndarray = fx + Gx @ u
+        return xdot
 
     def output(self, x: np.ndarray, theta: np.ndarray | None = None) -> np.ndarray:
         """y = h(x, θ), shape (m,)."""
@@ -369,7 +370,9 @@ def linearize_model(model: Any) -> Linearization:
     return linearize(model.x, model.f, model.G, model.h, getattr(model, "theta", ()))
 
 
-def linearize_callables(f: Callable, G: Callable, h: Callable, n: int, n_theta: int = 0) -> Linearization:
+def linearize_callables(
+    f: Callable[..., Any], G: Callable[..., Any], h: Callable[..., Any], n: int, n_theta: int = 0
+) -> Linearization:
     """:func:`linearize` for Python callables ``f(x, θ)``, ``G(x, θ)``, ``h(x, θ)``.
 
     The callables are traced once with sympy symbols, so they must use arithmetic and

@@ -41,7 +41,7 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-import sympy as sp
+import sympy as sp  # type: ignore[import-untyped]  # no stubs shipped
 
 from controllers.base import Measurement, Move
 from controllers.constraints import limit_vector
@@ -80,7 +80,8 @@ def _weight(name: str, val: Any, m: int, default: float) -> np.ndarray:
         return np.diag(w)
     if w.shape != (m, m):
         raise DesignError(f"{name} must be a scalar, {m} values or {m}×{m}, got shape {w.shape}")
-    return 0.5 * (w + w.T)
+    sym: np.ndarray = 0.5 * (w + w.T)
+    return sym
 
 
 class TaylorNMPC:
@@ -193,7 +194,7 @@ class TaylorNMPC:
         B = np.einsum("jk,ikl->jil", self._c, Gs)
         return a, B
 
-    def _qp(self, x: np.ndarray, w: np.ndarray, u_lin: np.ndarray, with_outputs: bool):
+    def _qp(self, x: np.ndarray, w: np.ndarray, u_lin: np.ndarray, with_outputs: bool) -> QP:
         a, B = self.predict(x, u_lin)
         hx = np.asarray(self._h(x), dtype=float).reshape(-1)
         C = np.asarray(self._C(x), dtype=float).reshape(self.q, self.n)
