@@ -45,37 +45,11 @@ import numpy as np
 
 from auvsim.errors import ScenarioError
 from controllers.base import Measurement, Move
-from controllers.nmpc.feedback_linearization import (
-    CONSTRAINT_METHODS,
-    POLICIES,
-    FeedbackLinearizationNMPC,
-    linearize_model,
-)
+from controllers.nmpc.feedback_linearization import FeedbackLinearizationNMPC
+from controllers.nmpc.lie import linearize_model
 from controllers.nmpc.taylor import TaylorNMPC
 
-__all__ = ["FL_OPTIONS", "TAYLOR_OPTIONS", "ScenarioFLNMPC", "make_nmpcfl", "make_nmpctaylor"]
-
-#: option -> one-line description (the list shown when a key is unknown)
-FL_OPTIONS: dict[str, str] = {
-    "constraint_method": f"one of {', '.join(CONSTRAINT_METHODS)}",
-    "solve_every": "integer ≥ 1",
-    "policy": f"singular-β policy, one of {', '.join(POLICIES)}",
-    "clip": "true/false",
-    "zdot": "difference or model",
-    "theta": "plant, zero, or nominal value(s)",
-    "design_model": "exact or approximate",
-    "cond_max": "number > 1",
-    "sigma_min": "number ≥ 0",
-    "damping": "number > 0",
-    "optimizer": "table of SLSQP / r-algorithm options",
-}
-TAYLOR_OPTIONS: dict[str, str] = {
-    "order": "integer ≥ 1",
-    "Np": "integer ≥ 1",
-    "tau": "number > 0 (s)",
-    "relinearize": "integer ≥ 0",
-    "theta": "zero or nominal value(s)",
-}
+__all__ = ["ScenarioFLNMPC", "make_nmpcfl", "make_nmpctaylor"]
 
 
 class ScenarioFLNMPC(FeedbackLinearizationNMPC):
@@ -130,8 +104,8 @@ def _limit(spec, key: str):
     return None if v is None else np.asarray(v, dtype=float)
 
 
-def _weights(c: dict, key: str, default: Any) -> Any:
-    v = c.get(key, default)
+def _weight(c: dict, key: str) -> np.ndarray | None:
+    v = c.get(key)
     return None if v is None else np.asarray(v, dtype=float)
 
 
@@ -169,8 +143,8 @@ def make_nmpcfl(cfg: dict, plant, spec) -> FeedbackLinearizationNMPC:
         c["p"],
         N,
         c["Tp"],
-        _weights(c, "Q", None),
-        _weights(c, "R", None),
+        _weight(c, "Q"),
+        _weight(c, "R"),
         dt=float(cfg["simulation"]["dt"]),
         alpha=float(c["alpha"]),
         u_min=_limit(spec, "u_min"),
@@ -213,8 +187,8 @@ def make_nmpctaylor(cfg: dict, plant, spec) -> TaylorNMPC:
         order=order,
         Np=Np,
         tau=tau,
-        Q=_weights(c, "Q", None),
-        R=_weights(c, "R", None),
+        Q=_weight(c, "Q"),
+        R=_weight(c, "R"),
         u_min=_limit(spec, "u_min"),
         u_max=_limit(spec, "u_max"),
         y_min=_limit(spec, "y_min"),
