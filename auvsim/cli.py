@@ -482,16 +482,19 @@ def cmd_design(args) -> int:
 
 
 def cmd_bench(args) -> int:
-    from auvsim import bench
+    import importlib
 
-    fn = {
-        "design": bench.bench_design,
-        "loop": bench.bench_loop,
-        "qp": bench.bench_qp,
-        "envs": bench.bench_envs,
-        "peers": bench.bench_peers,
-        "campaign": bench.bench_campaign,
+    from auvsim.bench.table import format_result
+
+    module, name = {
+        "design": ("auvsim.bench.design", "bench_design"),
+        "loop": ("auvsim.bench.loop", "bench_loop"),
+        "qp": ("auvsim.bench.qp", "bench_qp"),
+        "envs": ("auvsim.bench.envs", "bench_envs"),
+        "peers": ("auvsim.bench.peers", "bench_peers"),
+        "campaign": ("auvsim.bench.campaign", "bench_campaign"),
     }[args.what]
+    mod = importlib.import_module(module)
     kwargs = {}
     if args.what == "peers" and args.plant:
         kwargs["plant"] = args.plant
@@ -499,15 +502,13 @@ def cmd_bench(args) -> int:
         kwargs["repeats"] = args.repeats
     if args.what == "campaign" and args.runs:
         kwargs["runs"] = args.runs
-    result = fn(**kwargs)
+    result = getattr(mod, name)(**kwargs)
     if args.json:
         _print_json(result)
     elif args.what == "peers":
-        from auvsim.peers import format_peers
-
-        print(format_peers(result))
+        print(mod.format_peers(result))
     else:
-        print(bench.format_result(args.what, result))
+        print(format_result(args.what, result))
     return 0
 
 

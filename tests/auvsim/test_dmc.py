@@ -308,9 +308,9 @@ def test_physics_copy_steps_identically():
 
 
 def test_env_bench_smoke():
-    from auvsim.envs.bench import run_env_bench
+    from auvsim.bench.envs import bench_envs
 
-    res = run_env_bench(seeds=(0,), episode_seconds=2.0)
+    res = bench_envs(seeds=(0,), episode_seconds=2.0)
     rows = res["envs"]
     assert [(r["task"], r["agent"]) for r in rows] == [(t, a) for t in TASKS for a in ("impc", "pid", "random")]
     for r in rows:
@@ -318,4 +318,4 @@ def test_env_bench_smoke():
         assert np.isfinite(r["mean_abs_tracking_error"]) and r["mean_abs_tracking_error"] >= 0
         assert r["returns"] == [r["seed_mean_return"]]
     with pytest.raises(ValueError, match="unknown agent"):
-        run_env_bench(agents=("sac",))
+        bench_envs(agents=("sac",))

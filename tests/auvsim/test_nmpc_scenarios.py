@@ -14,7 +14,7 @@ import json
 import numpy as np
 import pytest
 
-from auvsim.bench_nmpc import bench_nmpc
+from auvsim.bench.nmpc import bench_nmpc
 from auvsim.build import build, run_config
 from auvsim.cli import main
 from auvsim.errors import ScenarioError

@@ -12,18 +12,10 @@ import json
 import numpy as np
 import pytest
 
-from auvsim.peers import (
-    CASES,
-    DiscreteMPC,
-    DoMPCController,
-    PythonControlMPC,
-    _closed_loop,
-    _spec,
-    _weights,
-    format_peers,
-    run_peer_bench,
-    smallest_matching_nc,
-)
+from auvsim.bench.peer_controllers.discrete_mpc import DiscreteMPC, held_input
+from auvsim.bench.peer_controllers.dompc import DoMPCController
+from auvsim.bench.peer_controllers.pycontrol import PythonControlMPC
+from auvsim.bench.peers import CASES, bench_peers, format_peers, scenario_spec, smallest_matching_nc, timed_closed_loop
 from auvsim.plants.linear import LinearPlant
 from auvsim.runner import Schedule, run
 from controllers.constraints import Limits
@@ -80,12 +72,12 @@ def test_python_control_tracks_and_holds_limits_small_plant():
 @pytest.mark.parametrize("solver", ["daqp", "osqp"])
 def test_discrete_mpc_on_the_tanks_case_heads_for_the_setpoint_within_limits(solver):
     case = CASES["tanks"]
-    cfg, spec = _spec(case)
+    cfg, spec = scenario_spec(case)
     d = spec.design
     lim = Limits(**{k: spec.limits.get(k) for k in ("udot_min", "udot_max", "u_min", "u_max")})
-    Q, R = _weights(cfg, d.model)
+    Q, R = d.Q, d.R
     ctrl = DiscreteMPC(d.model, cfg["simulation"]["dt"], spec.observer_gain, lim, d.Tp, case.h, 4, Q, R, solver=solver)
-    traj, times = _closed_loop(cfg, spec, ctrl, duration=100.0)
+    traj, times = timed_closed_loop(cfg, spec, ctrl, duration=100.0)
     e0 = np.abs(traj.r[:, 0] - traj.y[:, 0])
     e1 = np.abs(traj.r[:, -1] - traj.y[:, -1])
     assert np.all(e1 < 0.1 * e0), (e0, e1)
@@ -96,7 +88,6 @@ def test_discrete_mpc_on_the_tanks_case_heads_for_the_setpoint_within_limits(sol
 
 def test_held_input_model_is_the_runner_exactly():
     """X_{k+1} = Φᵐ X_k + (Σ Φʲ)Γ u̇ is m runner samples with the same u̇ (no approximation)."""
-    from auvsim.peers import _held_input
     from controllers.models import sampled_augmented
 
     Pa, Ga = sampled_augmented(_MODEL, _DT)
@@ -106,7 +97,7 @@ def test_held_input_model_is_the_runner_exactly():
     Xs = X.copy()
     for _ in range(4):
         Xs = Pa @ Xs + Ga @ v
-    np.testing.assert_allclose(np.linalg.matrix_power(Pa, 4) @ X + _held_input(Pa, Ga, 4) @ v, Xs, atol=1e-12)
+    np.testing.assert_allclose(np.linalg.matrix_power(Pa, 4) @ X + held_input(Pa, Ga, 4) @ v, Xs, atol=1e-12)
 
 
 def test_smallest_matching_nc():
@@ -119,7 +110,7 @@ def test_smallest_matching_nc():
 
 @pytest.fixture(scope="module")
 def short_bench():
-    return run_peer_bench(plant="extruder", duration=20.0, nc_grid=(1, 2, 3), dt_grid=(2,), peers=("discrete",))
+    return bench_peers(plant="extruder", duration=20.0, nc_grid=(1, 2, 3), dt_grid=(2,), peers=("discrete",))
 
 
 def test_sweep_stops_at_the_first_match(short_bench):
@@ -167,11 +158,11 @@ def test_json_shape(short_bench):
 
 
 def test_missing_peer_is_a_skipped_row(monkeypatch):
-    import auvsim.peers as peers
+    from auvsim.bench.peer_controllers import dompc, pycontrol
 
-    monkeypatch.setattr(peers, "_import_do_mpc", lambda: "do-mpc is not installed (test)")
-    monkeypatch.setattr(peers, "_import_control", lambda: "python-control is not installed (test)")
-    res = run_peer_bench(plant="extruder", duration=1.0, peers=("do_mpc", "python_control"))
+    monkeypatch.setattr(dompc, "unavailable", lambda: "do-mpc is not installed (test)")
+    monkeypatch.setattr(pycontrol, "unavailable", lambda: "python-control is not installed (test)")
+    res = bench_peers(plant="extruder", duration=1.0, peers=("do_mpc", "python_control"))
     rows = {r["controller"]: r for r in res["plants"][0]["rows"]}
     assert rows["do_mpc"]["skipped"] == "do-mpc is not installed (test)"
     assert rows["python_control"]["skipped"].startswith("python-control is not installed")
@@ -181,4 +172,4 @@ def test_missing_peer_is_a_skipped_row(monkeypatch):
 
 def test_unknown_plant():
     with pytest.raises(ValueError, match="unknown plant"):
-        run_peer_bench(plant="boat")
+        bench_peers(plant="boat")

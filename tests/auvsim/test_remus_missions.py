@@ -179,10 +179,10 @@ def test_sweep_tables_validate(name):
 
 
 @pytest.mark.slow
-def test_bench_extra_real_time_factor():
-    from auvsim.bench_extra import bench_extra_loops
+def test_bench_remus_loop_real_time_factor():
+    from auvsim.bench.loop import remus_loop_rows
 
-    res = bench_extra_loops(repeats=1, micro_repeats=2000)
+    res = remus_loop_rows(repeats=1, micro_repeats=2000)
     row = res["vehicle"][0]
     assert row["scenario"] == "remus_impc_dive10"
     assert row["real_time_factor"] > 20.0  # goal 50; loose here, shared machines are noisy

@@ -21,7 +21,6 @@ from hypothesis import strategies as st
 from controllers.errors import ProblemError
 from controllers.qp import QP, QPResult, Status, available_methods, daqp_native, kkt_residuals, shor, solve
 from controllers.qp.backends import BACKENDS
-from controllers.qp.bench import bench_methods
 
 #: the issue's bound on the KKT residuals of a claimed optimum (bank data are O(1..10))
 KKT_TOL = 1e-6
@@ -311,16 +310,3 @@ def test_r_algorithm_nonsmooth() -> None:
 def test_r_algorithm_rejects_bad_alpha() -> None:
     with pytest.raises(ProblemError, match="alpha"):
         shor.r_algorithm(lambda x: (float(x @ x), 2 * x), np.ones(2), alpha=1.0)
-
-
-# --- bench -----------------------------------------------------------------------------------------------
-
-
-def test_bench_methods_shape() -> None:
-    qps = [qp_bank.random_qp(np.random.default_rng(s), 6, 8, active=True).qp for s in range(3)]
-    rows = bench_methods(qps, ["active_set", "daqp"], repeats=2)
-    assert [r["method"] for r in rows] == ["active_set", "daqp"]
-    for r in rows:
-        assert r["n_qps"] == 3 and r["failures"] == 0
-        assert r["median_us"] > 0 and r["p99_us"] >= r["median_us"]
-        assert r["max_kkt"] <= KKT_TOL

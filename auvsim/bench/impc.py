@@ -1,4 +1,4 @@
-"""Controller cost of IMPC against CMPC on the coupled tanks (``auvsim bench loop``).
+"""Controller cost of IMPC against CMPC on the coupled tanks (the ``impc`` rows of ``auvsim bench loop``).
 
 IMPC optimises once per open-loop interval Δ_ol and only updates its observer and plays
 P_k η at the other fast samples, so its controller time per simulated second should fall
@@ -10,6 +10,8 @@ less the growth of the QP with the number of constrained instants inside the int
 from __future__ import annotations
 
 from collections.abc import Sequence
+
+from auvsim.bench.timing import ratio
 
 __all__ = ["bench_impc"]
 
@@ -103,16 +105,8 @@ def bench_impc(
                     "optimisations": n,
                     "controller_time_s": ct,
                     "us_per_sim_s": us,
-                    "ratio": us / ref,
+                    "ratio": ratio(us, ref),
                     "ideal_ratio": float(dt) / float(ol),
                 }
             )
     return rows
-
-
-if __name__ == "__main__":  # pragma: no cover
-    for row in bench_impc():
-        print(
-            f"{row['mode']:>13} {row['controller']:>4} Δ_ol={row['open_loop_interval']:<5g} "
-            f"{row['us_per_sim_s']:>10.0f} µs/s  ratio {row['ratio']:.3f} (ideal {row['ideal_ratio']:.3f})"
-        )

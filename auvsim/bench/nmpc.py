@@ -1,4 +1,4 @@
-"""Controller cost of the chapter 5 NMPC variants: µs per controller step.
+"""Controller cost of the chapter 5 NMPC variants (the ``nmpc`` rows of ``auvsim bench loop``): µs per step.
 
 The feedback-linearisation NMPC on (5.15) with its input limits imposed three ways —
 the linear QP (5.10) at the solve instant, the nonlinear constraints (5.11)–(5.12) by SLSQP
@@ -15,6 +15,8 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from statistics import median
+
+from auvsim.bench.timing import ratio
 
 __all__ = ["DEFAULT_SCENARIOS", "bench_nmpc"]
 
@@ -76,13 +78,5 @@ def bench_nmpc(repeats: int = 1, scenarios: Sequence[str] | None = None) -> list
         )
     ref = rows[0]["us_per_step"] if rows else 1.0
     for row in rows:
-        row["ratio"] = row["us_per_step"] / ref if ref > 0 else float("nan")
+        row["ratio"] = ratio(row["us_per_step"], ref)
     return rows
-
-
-if __name__ == "__main__":  # pragma: no cover
-    for row in bench_nmpc():
-        print(
-            f"{row['scenario']:<38} {row['variant']:<20} {row['us_per_step']:>9.1f} µs/step "
-            f"{row['us_per_solve']:>10.1f} µs/solve  ×{row['ratio']:.2f}  max violation {row['max_violation']:.3g}"
-        )

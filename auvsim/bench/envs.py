@@ -1,6 +1,6 @@
 """``auvsim bench envs``: an IMPC, a tuned PID and a random policy on the dm_control REMUS tasks.
 
-:func:`run_env_bench` runs each agent on both tasks of :mod:`auvsim.envs.dmc` (``depth``, ``heading``)
+:func:`bench_envs` runs each agent on both tasks of :mod:`auvsim.envs.dmc` (``depth``, ``heading``)
 and on the same seeds (the seed fixes the episode: initial depth and target), and returns one row per
 (task, agent) with the figures side by side.
 
@@ -50,15 +50,15 @@ from __future__ import annotations
 import functools
 import math
 import statistics
-import time
 from collections.abc import Sequence
 
 import numpy as np
 
+from auvsim.bench.timing import stopwatch
 from auvsim.envs.dmc import DEFAULT_CONTROL_TIMESTEP, load, trim_point
 from auvsim.remus.params import RemusParams
 
-__all__ = ["IMPC_TUNING", "PID_TUNING", "IMPCAgent", "PIDAgent", "RandomAgent", "run_env_bench"]
+__all__ = ["IMPC_TUNING", "PID_TUNING", "IMPCAgent", "PIDAgent", "RandomAgent", "bench_envs", "run_episode"]
 
 #: IMPC design (inputs δr, δs rad; outputs z m, θ rad, ψ rad)
 IMPC_TUNING: dict = {
@@ -236,20 +236,20 @@ class RandomAgent:
 
 
 def run_episode(env, agent) -> dict:
-    """One episode; returns return, |error| per step (task units), max |pitch| and wall time."""
-    t0 = time.perf_counter()
-    ts = env.reset()
-    agent.reset(ts.observation)
-    ret, errs, pitch = 0.0, [], 0.0
-    while not ts.last():
-        ts = env.step(agent.act(ts.observation))
-        ret += float(ts.reward)
-        errs.append(abs(env.task.tracking_error(env.physics)))
-        pitch = max(pitch, abs(float(ts.observation["pitch"][0])))
-    return {"return": ret, "errors": np.array(errs), "max_abs_pitch": pitch, "wall_s": time.perf_counter() - t0}
+    """One episode; returns return, |error| per step (task units), max |pitch| and wall time (s)."""
+    with stopwatch() as sw:
+        ts = env.reset()
+        agent.reset(ts.observation)
+        ret, errs, pitch = 0.0, [], 0.0
+        while not ts.last():
+            ts = env.step(agent.act(ts.observation))
+            ret += float(ts.reward)
+            errs.append(abs(env.task.tracking_error(env.physics)))
+            pitch = max(pitch, abs(float(ts.observation["pitch"][0])))
+    return {"return": ret, "errors": np.array(errs), "max_abs_pitch": pitch, "wall_s": sw.seconds}
 
 
-def run_env_bench(
+def bench_envs(
     repeats: int = 1,
     seeds: Sequence[int] = (0, 1, 2),
     episode_seconds: float = 60.0,
