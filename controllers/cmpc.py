@@ -24,22 +24,21 @@ over long horizons.
 
 from __future__ import annotations
 
-import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import scipy.linalg as sla
 
-from controllers.base import Move
+from controllers.base import Move, MoveStatus
 from controllers.errors import DesignError, QPFailure
 from controllers.laguerre import Laguerre
 from controllers.models import LinearModel, augment
 from controllers.observer import Observer
-from controllers.qp import DEFAULT_METHOD, QP, Status, solve
-from controllers.qp.problem import GapCertifier
+from controllers.qp import DEFAULT_METHOD, QPSolver, Status
 
-__all__ = ["CMPCDesign", "design", "gramian"]
+__all__ = ["CMPCController", "CMPCDesign", "design", "gramian", "weight_matrix"]
 
 
 def gramian(G: np.ndarray, Qhat: np.ndarray, T: float) -> np.ndarray:
@@ -75,7 +74,28 @@ def gramian(G: np.ndarray, Qhat: np.ndarray, T: float) -> np.ndarray:
     return 0.5 * (W + W.T)
 
 
-def _weight(name: str, value: object, size: int) -> np.ndarray:
+def weight_matrix(name: str, value: object, size: int) -> np.ndarray:
+    """A symmetric weight matrix (Q or R of (2.19)) from a scalar, diagonal values or a matrix.
+
+    Parameters
+    ----------
+    name : str
+        Named in the error.
+    value : None, float, array_like of ``size`` values or (size, size)
+        ``None`` is the identity; a scalar s is s·I; a vector its diagonal.
+    size : int
+        Its dimension.
+
+    Returns
+    -------
+    ndarray, shape (size, size)
+        Symmetric.
+
+    Raises
+    ------
+    DesignError
+        Not numeric, wrong shape, non-finite or not symmetric.
+    """
     if value is None:
         return np.eye(size)
     try:
@@ -100,6 +120,10 @@ def _weight(name: str, value: object, size: int) -> np.ndarray:
     if not np.allclose(w, w.T, rtol=1e-12, atol=1e-14):
         raise DesignError(f"{name} must be symmetric")
     return 0.5 * (w + w.T)
+
+
+#: the former private name (callers outside this package still import it)
+_weight = weight_matrix
 
 
 @dataclass
@@ -268,8 +292,8 @@ def design(
     if not (alpha >= 0 and np.isfinite(alpha)):
         raise DesignError(f"alpha must be ≥ 0, got {alpha!r}")
     lag = Laguerre(p, N, model.r)
-    Qm = _weight("Q", Q, model.q)
-    Rm = _weight("R", R, model.r)
+    Qm = weight_matrix("Q", Q, model.q)
+    Rm = weight_matrix("R", R, model.r)
     if np.any(np.linalg.eigvalsh(Qm) < -1e-12):
         raise DesignError("Q must be positive semidefinite")
     if np.any(np.linalg.eigvalsh(Rm) <= 0):
@@ -365,8 +389,9 @@ class CMPCController:
         self._E = design.hessian
         self._udot = np.zeros(design.model.r)
         self._zeta: np.ndarray | None = None  # the last feasible η advanced to now ("hold")
-        self._warm = None
-        self._daqp = None
+        #: the QP seam: E = 2Ω and M fixed, F and γ per sample (factorisations, warm start, DAQP fast path)
+        self.qp: QPSolver | None = None
+        self._soft: QPSolver | None = None  # the soft-constrained fallback QP (built on first use)
         if self.constraints is not None:
             c = self.constraints
             q, r_ = design.model.q, design.model.r
@@ -376,43 +401,30 @@ class CMPCController:
             WF = np.hstack([2.0 * design.psi, -2.0 * design.psi1, np.zeros((design.n_eta, r_ + 1))])
             self._W = np.ascontiguousarray(np.vstack([Weta, Wgam - c.M @ Weta, Wgam, WF]))
             self._one = np.ones(1)
-            self._solve = solve
-            if self.method == "daqp" and not self.qp_options:
-                try:
-                    import daqp
-                except ImportError:  # pragma: no cover - daqp is a dependency
-                    daqp = None
-                if daqp is not None:
-                    self._daqp = daqp
-                    m = self.constraints.m
-                    self._blower = np.full(m, -1e30)
-                    self._sense = np.zeros(m, dtype=np.intc)
-                    self._Ec = np.ascontiguousarray(self._E)
-                    self._Mc = np.ascontiguousarray(self.constraints.M)
-                    # DAQP's "optimal" is accepted only with the QP module's fast certificate (E and M fixed:
-                    # its constants are computed once); the general path polishes or refuses the rest
-                    self._cert = GapCertifier(self._Ec, self._Mc)
+            self.qp = QPSolver(self._E, c.M, method=self.method, options=self.qp_options)
 
     def reset(self, y0: np.ndarray, u0: np.ndarray) -> None:
         """Start from rest at the measured output y0: X̂ = [0; y0]."""
         self.observer.reset_at_rest(y0)
         self._udot = np.zeros(self.design.model.r)
         self._zeta = None
-        self._warm = None
+        if self.qp is not None:
+            self.qp.reset()
 
-    def optimise(self, X: np.ndarray, r: np.ndarray, u_prev: np.ndarray):
+    def optimise(self, X: np.ndarray, r: np.ndarray, u_prev: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
         """η at the estimate X (n+q,), set-point r (q,), previous input u_prev (r,).
 
         Returns
         -------
         eta : ndarray, shape (ΣN,)
         stats : dict
-            ``status``, ``iterations``, ``solve_time``, ``active``, ``solved``.
+            ``status`` (a :class:`~controllers.base.MoveStatus`), ``qp_status`` (the failed QP's status
+            when held or softened, else None), ``iterations``, ``solve_time``, ``active``, ``solved``.
         """
         d = self.design
-        if self.constraints is None:
+        if self.constraints is None or self.qp is None:
             eta = d.Hr @ r - d.Hx @ X
-            return eta, {"status": "unconstrained", "iterations": 0, "solve_time": 0.0, "active": 0, "solved": False}
+            return eta, _stats(MoveStatus.UNCONSTRAINED, solved=False)
         c = self.constraints
         # η_unc, the slack γ − Mη_unc, γ and F are all linear in v = [X; r; u_prev; 1]: one product
         v = np.concatenate((X, r, u_prev, self._one))
@@ -425,93 +437,50 @@ class CMPCController:
         if self.shortcut and slack.min() >= 0.0:
             # the unconstrained optimum is feasible, hence the constrained one
             self._zeta = eta
-            return eta, {"status": "optimal", "iterations": 0, "solve_time": 0.0, "active": 0, "solved": True}
-        if self._daqp is not None:
-            fast = self._daqp_step(F, gamma, out[nL + m :])
-            if fast is not None:
-                return fast
-        qp = QP(self._E, F, c.M, gamma)
-        res = self._solve(qp, method=self.method, warm_start=self._warm, **self.qp_options)
-        stats = {
-            "status": str(res.status),
-            "iterations": int(res.iterations),
-            "solve_time": res.solve_time,
-            "active": int(np.count_nonzero(res.lam > 0)),
-            "solved": True,
-        }
+            return eta, _stats(MoveStatus.OPTIMAL, solved=True)
+        res = self.qp.solve(F, gamma)
+        stats = _stats(
+            MoveStatus.OPTIMAL,
+            solved=True,
+            iterations=int(res.iterations),
+            solve_time=res.solve_time,
+            active=int(np.count_nonzero(res.lam > 0)),
+        )
         if res.status == Status.OPTIMAL and np.all(np.isfinite(res.x)):
-            self._warm = res
             self._zeta = res.x
             return res.x, stats
         # the QP failed
         if self.policy == "raise":
-            worst = int(np.argmax(qp.M @ res.x - qp.gamma)) if qp.m else -1
+            worst = int(np.argmax(c.M @ res.x - gamma)) if m else -1
             raise QPFailure(
                 f"QP {res.status} with method {self.method!r} "
                 f"(most violated row {c.labels[worst] if worst >= 0 else '-'})",
                 res,
             )
-        self._warm = None
+        stats["qp_status"] = str(res.status)
         if self.policy == "soft":
-            m = c.m
-            scale = float(np.max(np.diag(self._E)))
-            E = np.zeros((d.n_eta + m, d.n_eta + m))
-            E[: d.n_eta, : d.n_eta] = self._E
-            E[d.n_eta :, d.n_eta :] = _SOFT_QUAD * scale * np.eye(m)
-            F = np.concatenate([qp.F, np.full(m, _SOFT_LINEAR * scale)])
-            M = np.block([[c.M, -np.eye(m)], [np.zeros((m, d.n_eta)), -np.eye(m)]])
-            g = np.concatenate([gamma, np.zeros(m)])
-            soft = self._solve(QP(E, F, M, g), method=self.method, **self.qp_options)
+            if self._soft is None:
+                scale = float(np.max(np.diag(self._E)))
+                Es = np.zeros((nL + m, nL + m))
+                Es[:nL, :nL] = self._E
+                Es[nL:, nL:] = _SOFT_QUAD * scale * np.eye(m)
+                Ms = np.block([[c.M, -np.eye(m)], [np.zeros((m, nL)), -np.eye(m)]])
+                self._soft = QPSolver(Es, Ms, method=self.method, options=self.qp_options, warm_start=False)
+                self._soft.observers = self.qp.observers  # one hook sees both QPs
+                self._soft_F = np.full(m, _SOFT_LINEAR * scale)
+                self._soft_g = np.zeros(m)
+            soft = self._soft.solve(np.concatenate([F, self._soft_F]), np.concatenate([gamma, self._soft_g]))
             stats["iterations"] += int(soft.iterations)
             stats["solve_time"] += soft.solve_time
             if soft.status == Status.OPTIMAL and np.all(np.isfinite(soft.x)):
-                stats["status"] = f"soft({res.status})"
-                self._zeta = soft.x[: d.n_eta]
-                return soft.x[: d.n_eta], stats
+                stats["status"] = MoveStatus.SOFT
+                self._zeta = soft.x[:nL]
+                return soft.x[:nL], stats
         # hold: keep playing the last feasible Laguerre trajectory (or nothing)
-        stats["status"] = f"hold({res.status})"
+        stats["status"] = MoveStatus.HOLD
         if self._zeta is None:
-            return np.zeros(d.n_eta), stats
+            return np.zeros(nL), stats
         return self._zeta, stats
-
-    def _daqp_step(self, F: np.ndarray, gamma: np.ndarray, gamma_F: np.ndarray):
-        """The default method's hot path: DAQP's own API on the fixed E and M, warm-started from the
-        last working set, its optimum certified by :class:`~controllers.qp.problem.GapCertifier` (the
-        same fast certificate as :func:`controllers.qp.problem.certify`).
-
-        Parameters
-        ----------
-        F : ndarray, shape (ΣN,)
-        gamma : ndarray, shape (m,)
-        gamma_F : ndarray, shape (m + ΣN,)
-            [γ; F] (a view of the controller's product).
-
-        Returns
-        -------
-        (eta, stats) or None
-            None when DAQP does not report optimal or its answer is not certified: the general path
-            then solves the QP again, polishes or refuses the answer, and applies the policy.
-        """
-        t0 = time.perf_counter()
-        x, _f, flag, info = self._daqp.solve(self._Ec, F, self._Mc, gamma, self._blower, self._sense)
-        if flag != 1:
-            self._sense[:] = 0
-            return None
-        lam = info["lam"]
-        _, certified = self._cert.check(x, np.maximum(lam, 0.0), gamma_F)
-        dt = time.perf_counter() - t0
-        if not certified:
-            self._sense[:] = 0
-            return None
-        np.not_equal(lam, 0.0, out=self._sense, casting="unsafe")  # warm start: this sample's working set
-        self._zeta = x
-        return x, {
-            "status": "optimal",
-            "iterations": info["iterations"],
-            "solve_time": dt,
-            "active": int(np.count_nonzero(lam)),
-            "solved": True,
-        }
 
     def step(self, meas, r: np.ndarray):
         """One sample: observer update with y(t_i), then u̇(t_i) = Λ(0)η."""
@@ -526,12 +495,18 @@ class CMPCController:
         eta, stats = self.optimise(X, r, meas.u_prev)
         udot = self.design.laguerre.Lambda0 @ eta
         self._udot = udot
-        return Move(
-            udot=udot,
-            xhat=X,
-            solved=stats["solved"],
-            status=stats["status"],
-            iterations=stats["iterations"],
-            solve_time=stats["solve_time"],
-            active=stats["active"],
-        )
+        return Move(udot=udot, xhat=X, **stats)
+
+
+def _stats(
+    status: MoveStatus, *, solved: bool, iterations: int = 0, solve_time: float = 0.0, active: int = 0
+) -> dict[str, Any]:
+    """The QP statistics of one optimisation, as :class:`~controllers.base.Move` fields."""
+    return {
+        "status": status,
+        "qp_status": None,
+        "iterations": iterations,
+        "solve_time": solve_time,
+        "active": active,
+        "solved": solved,
+    }

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.linalg as sla
 
-from controllers.cmpc import _weight
+from controllers.cmpc import weight_matrix
 from controllers.errors import DesignError
 from controllers.laguerre import Laguerre
 from controllers.models import LinearModel, augment
@@ -39,8 +39,8 @@ def riemann_design(
     """
     aug = augment(model)
     lag = Laguerre(p, N, model.r)
-    Qm = _weight("Q", Q, model.q)
-    Rm = _weight("R", R, model.r)
+    Qm = weight_matrix("Q", Q, model.q)
+    Rm = weight_matrix("R", R, model.r)
     A, B, C = aug.A, aug.B, aug.C
     na = aug.n
     h = step if step is not None else 0.001 / float(np.max(lag.p))

@@ -6,7 +6,7 @@ Laguerre coefficients η come from the estimate X̂(t_i), unconstrained (4.1)::
 
     η = Ω⁻¹(Ψ₁ r(t_i) − Ψ X̂(t_i))
 
-or from the QP ½ηᵀEη + ηᵀF s.t. Mη ≤ γ (3.6) through :func:`controllers.qp.solve`.
+or from the QP ½ηᵀEη + ηᵀF s.t. Mη ≤ γ (3.6) through the controller's :class:`controllers.qp.QPSolver`.
 For the n_ol = Δ_ol/Δt fast samples t_i + kΔt, k = 0 … n_ol − 1, of the interval the
 controller plays (4.3)::
 
@@ -33,7 +33,7 @@ from collections.abc import Sequence
 import numpy as np
 import scipy.linalg as sla
 
-from controllers.base import Move, integer_ratio
+from controllers.base import Move, MoveStatus, integer_ratio
 from controllers.cmpc import CMPCController, CMPCDesign
 from controllers.constraints import ConstraintMatrices, Limits, build_constraints
 from controllers.errors import DesignError
@@ -282,16 +282,11 @@ class IMPCController(CMPCController):
             X_, r_ = self.design.check_state(X, r)
             eta, stats = self.optimise(X_, r_, np.asarray(meas.u_prev, dtype=float).reshape(-1))
             self._eta = np.asarray(eta, dtype=float)
-            status = "optimal" if stats["status"] == "unconstrained" else stats["status"]
-            move = dict(
-                solved=True,
-                status=status,
-                iterations=stats["iterations"],
-                solve_time=stats["solve_time"],
-                active=stats["active"],
-            )
+            if stats["status"] == MoveStatus.UNCONSTRAINED:  # the closed form (4.1) is the optimum
+                stats["status"] = MoveStatus.OPTIMAL
+            move = {**stats, "solved": True}
         else:
-            move = dict(solved=False, status="open_loop", iterations=0, solve_time=0.0, active=0)
+            move = {"solved": False, "status": MoveStatus.OPEN_LOOP, "iterations": 0, "solve_time": 0.0, "active": 0}
         udot = self.play[k] @ self._eta
         self._udot = udot
         self._k = (k + 1) % self.samples_per_interval

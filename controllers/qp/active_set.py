@@ -7,8 +7,9 @@ problem: with the Cholesky factor E = LLᵀ and z = Lᵀx it reads::
 
 so the Hessian is the identity and the equality-constrained sub-problem on a
 working set W is a range-space solve with the Gram matrix ``P_WW = Â_W Â_Wᵀ``
-(``P = ÂÂᵀ`` is formed once per (E, M) pair and cached, since MPC re-solves
-with the same E and M and a new F, γ every sample).  Each iteration
+(``P = ÂÂᵀ`` is formed once per (E, M) pair: :class:`Factor`, which a
+:class:`~controllers.qp.QPSolver` keeps, since MPC re-solves with the same E and M
+and a new F, γ every sample).  Each iteration
 
 1. solves the EQP on W: λ_W = −P_WW⁻¹ Â_W g, p = −g − Â_Wᵀλ_W  (g = z + f; this
    p equals the null-space step −ZZᵀ∇f of (3.1) in the z metric);
@@ -42,7 +43,7 @@ from scipy.linalg.lapack import dpotrf as _dpotrf
 
 from controllers.qp.problem import QP, QPResult, Status, check_warm_start, finish
 
-__all__ = ["is_infeasible", "phase1_lp", "solve"]
+__all__ = ["Factor", "is_infeasible", "phase1_lp", "solve", "solve_factored"]
 
 METHOD = "active_set"
 
@@ -58,13 +59,19 @@ _RHO_TRIES = 3
 _EMPTY = np.zeros(0)
 
 
-class _Factor:
-    """What depends only on (E, M): cached between calls with identical matrices."""
+class Factor:
+    """What depends only on (E, M): computed once per solve, or once per :class:`~controllers.qp.QPSolver`.
 
-    __slots__ = ("A", "E_bytes", "LT", "Linv", "LinvT", "M_bytes", "P", "all_nonzero", "elastic", "nonzero", "rnorm")
+    Parameters
+    ----------
+    qp : QP
+        Its E (positive definite) and M; F and γ are not read.
+    """
+
+    __slots__ = ("A", "LT", "Linv", "LinvT", "P", "all_nonzero", "elastic", "nonzero", "rnorm")
 
     def __init__(self, qp: QP) -> None:
-        E, M = qp.E, qp.M
+        M = qp.M
         L = qp.cholesky(METHOD)
         Linv = np.linalg.inv(L)
         A = M @ Linv.T
@@ -74,8 +81,6 @@ class _Factor:
         safe = np.where(nonzero, rnorm, 1.0)
         A = A / safe[:, None]
         A[~nonzero] = 0.0
-        self.E_bytes = E.tobytes()
-        self.M_bytes = M.tobytes()
         self.Linv = Linv
         self.LT = np.ascontiguousarray(L.T)
         self.LinvT = np.ascontiguousarray(Linv.T)
@@ -85,29 +90,6 @@ class _Factor:
         self.all_nonzero = bool(nonzero.all())
         self.P = A @ A.T
         self.elastic: tuple[np.ndarray, np.ndarray] | None = None
-
-
-#: factors of the most recently used (E, M) pairs, newest first (a controller alternating between
-#: its QP and its soft-constrained fallback keeps both)
-_cache: list[_Factor] = []
-_CACHE_SIZE = 4
-
-
-def _factor(qp: QP) -> _Factor:
-    E, M = qp.E, qp.M
-    Eb = Mb = None
-    for k, fac in enumerate(_cache):
-        if fac.A.shape == M.shape and fac.Linv.shape == E.shape:
-            if Eb is None:
-                Eb, Mb = E.tobytes(), M.tobytes()
-            if fac.E_bytes == Eb and fac.M_bytes == Mb:
-                if k:
-                    _cache.insert(0, _cache.pop(k))
-                return fac
-    fac = _Factor(qp)
-    _cache.insert(0, fac)
-    del _cache[_CACHE_SIZE:]
-    return fac
 
 
 def _core(
@@ -352,8 +334,37 @@ def solve(
         ``active`` is the final working set (original row indices).
     """
     t0 = time.perf_counter()
+    return solve_factored(qp, Factor(qp), warm_start, max_iter=max_iter, feas_tol=feas_tol, t0=t0)
+
+
+def solve_factored(
+    qp: QP,
+    fac: Factor,
+    warm_start: QPResult | np.ndarray | None = None,
+    *,
+    max_iter: int | None = None,
+    feas_tol: float = 1e-9,
+    t0: float | None = None,
+) -> QPResult:
+    """:func:`solve` with the factorisation of (E, M) given (a :class:`~controllers.qp.QPSolver` keeps it).
+
+    Parameters
+    ----------
+    qp : QP
+    fac : Factor
+        ``Factor(qp')`` of a QP with the same E and M.
+    warm_start, max_iter, feas_tol
+        As :func:`solve`.
+    t0 : float, optional
+        ``time.perf_counter()`` at the start of the solve (default: now).
+
+    Returns
+    -------
+    QPResult
+    """
+    if t0 is None:
+        t0 = time.perf_counter()
     n, m = qp.n, qp.m
-    fac = _factor(qp)
     f = fac.Linv @ qp.F
     z0 = -f
     lam_full = np.zeros(m)
@@ -459,7 +470,7 @@ def solve(
 
 def _finish(
     qp: QP,
-    fac: _Factor,
+    fac: Factor,
     rows_idx: np.ndarray | None,
     w: np.ndarray,
     W: list[int],

@@ -8,6 +8,7 @@ that are +inf are dropped before the call (several backends reject inf).
 
 from __future__ import annotations
 
+import functools
 import time
 from collections.abc import Callable
 
@@ -179,7 +180,6 @@ _OPTIONS: dict[str, frozenset[str]] = {
         }
     ),
 }
-_valid_cache: dict[str, frozenset[str]] = {}
 
 
 def available_backends() -> list[str]:
@@ -221,6 +221,7 @@ def _introspect(name: str) -> set[str]:
     return {a for a in dir(obj) if not a.startswith("_") and not callable(getattr(obj, a))}
 
 
+@functools.cache  # one introspection per backend name (the installed solvers do not change)
 def valid_options(name: str) -> frozenset[str]:
     """The option names ``solve(qp, method=name, **options)`` accepts for backend ``name``.
 
@@ -234,12 +235,8 @@ def valid_options(name: str) -> frozenset[str]:
     frozenset of str
         The solver's settings (introspected, else :data:`_OPTIONS`) plus ``verbose``.
     """
-    out = _valid_cache.get(name)
-    if out is None:
-        extra = {"verbose"} | ({"backend"} if name in ("piqp", "proxqp") else set())
-        out = frozenset(_introspect(name) | _OPTIONS.get(name, frozenset()) | extra)
-        _valid_cache[name] = out
-    return out
+    extra = {"verbose"} | ({"backend"} if name in ("piqp", "proxqp") else set())
+    return frozenset(_introspect(name) | _OPTIONS.get(name, frozenset()) | extra)
 
 
 def _default_options(name: str) -> dict:

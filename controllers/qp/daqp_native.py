@@ -1,4 +1,4 @@
-"""DAQP through its own Python API, bypassing qpsolvers (proposal for ``backends.py``).
+"""DAQP through its own Python API, bypassing qpsolvers: the ``"daqp"`` method of :func:`controllers.qp.solve`.
 
 ``daqp.solve(H, f, A, bupper, blower, sense)`` is DAQP's dual active-set solver
 called directly: no ``qpsolvers.Problem`` construction, no dense unpacking, no
@@ -6,9 +6,12 @@ called directly: no ``qpsolvers.Problem`` construction, no dense unpacking, no
 (``sense = 1`` marks a constraint as initially active). Rows with γ = +inf are
 dropped; the lower bounds are DAQP's −∞ (−1e30).
 
-Exit flags (DAQP docs): 1 optimal, 2 optimal with soft constraints, −1 primal
-infeasible, −2 cycling, −3 unbounded, −4 iteration limit, −5 nonconvex,
-−6 overdetermined initial active set.
+Exit flags (DAQP docs): 1 optimal, 2 optimal with soft constraints (a soft row's slack
+above the primal tolerance; no row is soft here), −1 primal infeasible, −2 cycling,
+−3 unbounded, −4 iteration limit, −5 nonconvex, −6 overdetermined initial active set.
+Flags 1 and 2 are both claims of optimality: :func:`~controllers.qp.problem.finish`
+certifies them (or polishes, or refuses), as on the fast path of
+:class:`~controllers.qp.QPSolver`.
 """
 
 from __future__ import annotations

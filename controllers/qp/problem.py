@@ -43,6 +43,7 @@ __all__ = [
     "certify",
     "check_options",
     "check_warm_start",
+    "checked_hessian",
     "duality_gap",
     "finish",
     "gap_bound",
@@ -90,11 +91,6 @@ CERT_SHIFT_TOL = 1e-12
 #: unit roundoff of IEEE double precision (the rounding-error terms of :func:`gap_bound` are in it)
 _U = float(np.finfo(float).eps) / 2.0
 
-#: validation results of recently seen Hessians, keyed by their bytes (a controller builds a QP
-#: every sample with the same E; re-checking it would cost an eigendecomposition each time)
-_E_CACHE: dict[tuple[tuple[int, ...], bytes], _EInfo] = {}
-_E_CACHE_SIZE = 8
-
 
 class Status(StrEnum):
     """Outcome of a QP solve; compares equal to its string value."""
@@ -108,7 +104,8 @@ class Status(StrEnum):
 class _EInfo:
     """What the checks of one E found: exact symmetry, its eigenvalue range, its Cholesky factor.
 
-    Nothing here refers to the caller's array, so a cache hit stays right if that array is later changed.
+    Nothing here refers to the caller's array: a :class:`~controllers.qp.solver.QPSolver` keeps one for
+    its E and builds every QP on it (one eigendecomposition per E, not one per solve).
     """
 
     __slots__ = ("a_E", "chol", "eig_max", "eig_min", "mu", "symmetric")
@@ -129,13 +126,9 @@ class _EInfo:
 
 
 def _check_E(E: np.ndarray) -> _EInfo:
-    """Square, finite, symmetric to SYM_TOL, PSD to PSD_TOL (cached by content)."""
+    """Square, finite, symmetric to SYM_TOL, PSD to PSD_TOL."""
     if E.ndim != 2 or E.shape[0] != E.shape[1]:
         raise ProblemError(f"QP: E must be a square matrix, got shape {E.shape}")
-    key = (E.shape, E.tobytes())
-    info = _E_CACHE.get(key)
-    if info is not None:
-        return info
     if not np.all(np.isfinite(E)):
         raise ProblemError("QP: E has non-finite entries")
     n = E.shape[0]
@@ -162,10 +155,25 @@ def _check_E(E: np.ndarray) -> _EInfo:
             if fail == 0:
                 chol = np.tril(c)
         info = _EInfo(asym == 0.0, lo, hi, chol)
-    if len(_E_CACHE) >= _E_CACHE_SIZE:
-        del _E_CACHE[next(iter(_E_CACHE))]
-    _E_CACHE[key] = info
     return info
+
+
+def checked_hessian(E: object) -> tuple[np.ndarray, _EInfo]:
+    """E as a float array (symmetrised when not exactly symmetric) and what its checks found.
+
+    The pair is what :meth:`QP.on` takes: a solver checks its E once and builds every QP on it.
+
+    Raises
+    ------
+    ProblemError
+        E is not a real square matrix, has non-finite entries, is not symmetric to :data:`SYM_TOL`
+        or not positive semidefinite to :data:`PSD_TOL`.
+    """
+    Ea = _as_float("E", E)
+    info = _check_E(Ea)
+    if not info.symmetric:
+        Ea = 0.5 * (Ea + Ea.T)
+    return Ea, info
 
 
 def _as_float(name: str, a: object) -> np.ndarray:
@@ -205,16 +213,27 @@ class QP:
     gamma: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     def __post_init__(self) -> None:
-        E = _as_float("E", self.E)
-        info = _check_E(E)
-        if not info.symmetric:
-            E = 0.5 * (E + E.T)
+        E, info = checked_hessian(self.E)
+        self._fill(E, info, self.F, self.M, self.gamma)
+
+    @classmethod
+    def on(cls, E: np.ndarray, info: _EInfo, F: object, M: object = None, gamma: object = None) -> QP:
+        """The QP on an E already checked: ``(E, info)`` as :func:`checked_hessian` returned them.
+
+        F, M and γ are checked as the constructor checks them; E is not checked again.
+        """
+        qp = cls.__new__(cls)
+        qp._fill(E, info, F, M, gamma)
+        return qp
+
+    def _fill(self, E: np.ndarray, info: _EInfo, F_in: object, M_in: object, gamma_in: object) -> None:
+        """Check F, M, γ against the checked E and set the fields."""
         n = E.shape[0]
-        F = _as_float("F", self.F).reshape(-1)
+        F = _as_float("F", F_in).reshape(-1)
         if F.shape != (n,):
             raise ProblemError(f"QP: F must have shape ({n},) to match E {E.shape}, got {F.shape}")
-        M = _as_float("M", self.M if self.M is not None else np.zeros((0, n)))
-        gamma = _as_float("gamma", self.gamma if self.gamma is not None else np.zeros(0)).reshape(-1)
+        M = _as_float("M", M_in if M_in is not None else np.zeros((0, n)))
+        gamma = _as_float("gamma", gamma_in if gamma_in is not None else np.zeros(0)).reshape(-1)
         if M.size == 0:
             M = np.zeros((0, n))
         if M.ndim != 2 or M.shape[1] != n:
@@ -634,15 +653,25 @@ class GapCertifier:
     Parameters
     ----------
     E : ndarray, shape (n, n)
-        Symmetric positive definite (checked as :class:`QP` checks it, through the same cache).
+        Symmetric positive definite (checked as :class:`QP` checks it).
     M : ndarray, shape (m, n)
         Finite constraint matrix; every row is present (γ finite) in :meth:`check`.
+    hessian : (ndarray, info), optional
+        E as :func:`checked_hessian` returned it (then E is not checked again).
+
+    Attributes
+    ----------
+    residuals : (float, float, float)
+        After a :meth:`check` that accepted: the KKT residuals (as :func:`kkt_residuals`) of x and
+        the accepted multipliers.
     """
 
-    __slots__ = ("K", "S", "a_E", "m", "mu", "n", "norm_M", "rho_M")
+    __slots__ = ("K", "S", "a_E", "m", "mu", "n", "norm_M", "residuals", "rho_M")
 
-    def __init__(self, E: np.ndarray, M: np.ndarray) -> None:
-        qp = QP(E, np.zeros(E.shape[0]), M, np.zeros(M.shape[0]))
+    def __init__(self, E: np.ndarray, M: np.ndarray, hessian: tuple[np.ndarray, _EInfo] | None = None) -> None:
+        Ec, info = hessian if hessian is not None else checked_hessian(E)
+        qp = QP.on(Ec, info, np.zeros(Ec.shape[0]), M, np.zeros(np.shape(M)[0]))
+        self.residuals = (float("nan"),) * 3
         n, m = qp.n, qp.m
         self.n, self.m = n, m
         self.mu = qp._info.mu
@@ -696,13 +725,16 @@ class GapCertifier:
         args = (n, m, self.mu, self.a_E, self.norm_M)
         tail = (float(s.min()), tau, gg + ff)
         b, ok = _gap_core(*args, rr, xx, ll, comp, *tail)
-        if not ok and comp > 0.0:  # gap_bound's second try: λ = 0 on the unshifted rows
+        if ok:
+            self.residuals = _residuals(w[m : m + n], s, lam, tail[0])
+        elif comp > 0.0:  # gap_bound's second try: λ = 0 on the unshifted rows
             lam2 = np.where(loose, 0.0, lam)
             v[n : n + m] = lam2
             r = self.K[m : m + n] @ v
             b2, ok2 = _gap_core(*args, float(r @ r), xx, float(lam2 @ lam2), 0.0, *tail)
             if ok2:
                 lam[:] = lam2
+                self.residuals = _residuals(r, s, lam2, tail[0])
                 return b2, ok2
         return b, ok
 

@@ -72,17 +72,17 @@ def test_cmpc_case6_optimal_only_when_certified(monkeypatch) -> None:
 
 def test_cmpc_refused_answer_takes_the_general_path(monkeypatch) -> None:
     """A refused DAQP answer is solved again by the general path (polished or refused there): still
-    "optimal" here, the same loop to SAME_LOOP_TOL, and solved through controllers.qp.solve."""
-    import controllers.cmpc as cmpc
+    "optimal" here, the same loop to SAME_LOOP_TOL, and solved through the method and finish."""
+    from controllers.qp.solver import QPSolver
 
     calls = {"solve": 0}
-    orig_solve = cmpc.solve
+    orig_general = QPSolver._general
 
-    def counted(*args, **kwargs):
+    def counted(self, qp):
         calls["solve"] += 1
-        return orig_solve(*args, **kwargs)
+        return orig_general(self, qp)
 
-    monkeypatch.setattr(cmpc, "solve", counted)
+    monkeypatch.setattr(QPSolver, "_general", counted)
     ref, _ = _case6(monkeypatch)
     n_ref = calls["solve"]
     tr, verdicts = _case6(monkeypatch, check=lambda self, x, lam, gF: (float("inf"), False))

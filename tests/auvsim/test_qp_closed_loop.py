@@ -81,30 +81,23 @@ def test_unconstrained_shortcut_changes_nothing():
 
 
 def _impc_case8(monkeypatch, shortcut: bool):
-    """tanks_impc_case8 with IMPCController(shortcut=...) forced, counting the QPs actually solved."""
-    import controllers.cmpc as cmpc
+    """tanks_impc_case8 with IMPCController(shortcut=...) forced, counting the QPs actually solved (through
+    the controller's QPSolver observer hook)."""
     from controllers.impc import IMPCController
 
     calls = {"qp": 0}
     orig_init = IMPCController.__init__
-    orig_solve, orig_fast = cmpc.solve, cmpc.CMPCController._daqp_step
+
+    def count(qp, res):
+        calls["qp"] += 1
 
     def init(self, *args, **kwargs):
         kwargs["shortcut"] = shortcut
         orig_init(self, *args, **kwargs)
-
-    def counted_solve(*args, **kwargs):
-        calls["qp"] += 1
-        return orig_solve(*args, **kwargs)
-
-    def counted_fast(self, *args, **kwargs):
-        calls["qp"] += 1
-        return orig_fast(self, *args, **kwargs)
+        self.qp.observers.append(count)
 
     with monkeypatch.context() as mp:
         mp.setattr(IMPCController, "__init__", init)
-        mp.setattr(cmpc, "solve", counted_solve)
-        mp.setattr(cmpc.CMPCController, "_daqp_step", counted_fast)
         tr = run_config(load_scenario("tanks_impc_case8", ["simulation.duration=60"]))
     return tr, calls["qp"]
 
