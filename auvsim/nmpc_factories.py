@@ -44,7 +44,7 @@ from typing import Any
 import numpy as np
 
 from auvsim.errors import ScenarioError
-from controllers.base import Measurement, Move
+from controllers.base import Measurement, Move, MoveStatus
 from controllers.nmpc.feedback_linearization import FeedbackLinearizationNMPC
 from controllers.nmpc.lie import linearize_model
 from controllers.nmpc.taylor import TaylorNMPC
@@ -59,7 +59,7 @@ class ScenarioFLNMPC(FeedbackLinearizationNMPC):
     def step(self, meas: Measurement, r: np.ndarray) -> Move:
         mv = super().step(meas, r)
         if "singular" in mv.info:
-            mv.status = "singular_beta"
+            mv.status = MoveStatus.SINGULAR_BETA
         return mv
 
 

@@ -46,7 +46,7 @@ from typing import Any
 import numpy as np
 import scipy.optimize as so  # type: ignore[import-untyped]  # no stubs shipped
 
-from controllers.base import Measurement, Move
+from controllers.base import Measurement, Move, MoveStatus
 from controllers.cmpc import CMPCDesign, design
 from controllers.constraints import limit_vector
 from controllers.errors import DesignError
@@ -288,7 +288,7 @@ class FeedbackLinearizationNMPC:
         d = self.design
         E, F = d.hessian, d.linear_term(X, r)
         if not self.constrained:
-            return d.eta(X, r), {"status": "unconstrained", "iterations": 0}
+            return d.eta(X, r), {"status": MoveStatus.UNCONSTRAINED, "iterations": 0}
         info: dict[str, Any] = {}
         if b_ok:
             # (5.10) at τ = 0: u = β⁻¹(v_prev + ΔtΛ(0)η − α)
@@ -301,7 +301,7 @@ class FeedbackLinearizationNMPC:
             eta_u = d.eta(X, r)
             if np.all(M[keep] @ eta_u <= g[keep]):
                 # the unconstrained optimum is feasible: it is the QP's solution, exactly
-                eta_lin, info = eta_u, {"status": "optimal", "iterations": 0, "active": 0}
+                eta_lin, info = eta_u, {"status": MoveStatus.OPTIMAL, "iterations": 0, "active": 0}
             else:
                 Li = self._Linv_T
                 res = solve(QP(np.eye(E.shape[0]), Li.T @ F, M[keep] @ Li, g[keep]), method=self.qp_method)
@@ -313,7 +313,7 @@ class FeedbackLinearizationNMPC:
                 }
         else:
             eta_lin = d.eta(X, r)
-            info = {"status": "singular_beta", "iterations": 0}
+            info = {"status": MoveStatus.SINGULAR_BETA, "iterations": 0}
         if self.constraint_method == "linear_qp":
             return eta_lin, info
         lo, hi = self.u_min, self.u_max
@@ -353,7 +353,10 @@ class FeedbackLinearizationNMPC:
                 options=opts,
             )
             eta = Li @ sol.x if np.all(np.isfinite(sol.x)) else eta_lin
-            return eta, {"status": "optimal" if sol.success else f"slsqp: {sol.message}", "iterations": int(sol.nit)}
+            return eta, {
+                "status": MoveStatus.OPTIMAL if sol.success else f"slsqp: {sol.message}",
+                "iterations": int(sol.nit),
+            }
         # r-algorithm on the exact penalty ½ξᵀξ + F'ᵀξ + μ Σ max(0, −g(ξ))
         mu = float(self.options.get("penalty", 1e3 * max(1.0, float(np.abs(Fw).max()))))
         opts = {k: v for k, v in self.options.items() if k != "penalty"}
@@ -369,7 +372,7 @@ class FeedbackLinearizationNMPC:
         xi = np.asarray(ral.x, dtype=float).reshape(-1)
         eta = Li @ xi if np.all(np.isfinite(xi)) else eta_lin
         return eta, {
-            "status": "optimal" if ral.converged else f"r_algorithm: {ral.message}",
+            "status": MoveStatus.OPTIMAL if ral.converged else f"r_algorithm: {ral.message}",
             "iterations": int(ral.iterations),
         }
 
