@@ -26,11 +26,11 @@ PLANTS: dict[str, str] = {
     "ballbeam_thesis": "auvsim.plants.nonlinear:BallBeamThesis",
     "ballbeam": "auvsim.plants.nonlinear:BallBeam",
     "cstr": "auvsim.plants.nonlinear:CSTR",
-    "remus_diveturn_nonlinear": "auvsim.plants.nonlinear:RemusDiveTurnNonlinear",
+    "remus_diveturn_nonlinear": "auvsim.remus.diveturn:RemusDiveTurnNonlinear",
     "remus_linear": "auvsim.remus.linear:RemusLinear",
     "remus": "auvsim.remus.vehicle:RemusVehicle",
     "remus_mission": "auvsim.remus.missions:RemusMission",
-    "remus_vehicle_diveturn": "auvsim.remus.nmpc_vehicle:RemusVehicleDiveTurn",
+    "remus_vehicle_diveturn": "auvsim.remus.diveturn_vehicle:RemusVehicleDiveTurn",
 }
 
 

@@ -13,10 +13,12 @@ class                      eq.     notes
 :class:`BallBeamThesis`    (5.18)  as printed, θ = sin t; β = −2θx3 vanishes at x3 = 0
 :class:`BallBeam`          HSK92   standard ball and beam, φ̈ = u
 :class:`CSTR`              (5.32)  the two-feed CSTR of ``plants.md``
-:class:`RemusDiveTurnNonlinear`  (6.16)  REMUS dive/turn with nonlinear kinematics
 =========================  ======  =====================================================
 
 Shapes: ``u`` (r,), ``y`` (q,), ``state`` (n,) for SISO and MIMO alike.
+
+The REMUS dive/turn model (6.16), built on :class:`SymbolicPlant` too, lives with the other vehicle models in
+:mod:`auvsim.remus.diveturn` (``RemusDiveTurnNonlinear`` is still importable from here).
 """
 
 from __future__ import annotations
@@ -38,7 +40,6 @@ __all__ = [
     "BallBeamThesis",
     "Mimo515",
     "Mimo517",
-    "RemusDiveTurnNonlinear",
     "SymbolicModel",
     "SymbolicPlant",
 ]
@@ -346,56 +347,10 @@ class CSTR(SymbolicPlant):
             )
 
 
-class RemusDiveTurnNonlinear(SymbolicPlant):
-    """REMUS 100 dive/turn model (6.16) with the appendix A.2.2 coefficients.
+def __getattr__(name: str):
+    # the REMUS (6.16) plant moved to auvsim.remus.diveturn (imported lazily: that module builds on this one)
+    if name == "RemusDiveTurnNonlinear":
+        from auvsim.remus.diveturn import RemusDiveTurnNonlinear
 
-    State (y [m], z [m], θ [rad], ψ [rad], r [rad/s], q [rad/s]), input (δr, δs) [rad],
-    output (y, z). Surge speed U = 1.54 m/s, roll φ = 0.
-
-    (6.16) as printed divides by added-mass coefficients (Y_ṙ⁻¹, Z_q̇⁻¹) and uses a fin
-    constant X1 and drag term ½ρCSX_fin that the appendix does not define, so it is
-    dimensionally inconsistent. This class keeps its structure, with the (6.14–6.15)
-    coefficient set and exact kinematics::
-
-        ẏ = U cos θ sin ψ,  ż = −U sin θ,  θ̇ = q,  ψ̇ = r / cos θ
-        (I_z − N_ṙ) ṙ = N_r r − m y_g r² + m z_g q r + N_uuδr U² δr
-        (I_y − M_q̇) q̇ = M_q q + M_θ sin θ − m z_g q² + m y_g r q + M_uuδs U² δs
-
-    which reduces to (6.14–6.15) for small angles. z follows the thesis sign (ż = −Uθ).
-    Both outputs have relative degree 3 (total 6 = n, no zero dynamics).
-    """
-
-    name = "remus_diveturn_nl"
-    input_names = ("delta_r [rad]", "delta_s [rad]")
-    output_names = ("y [m]", "z [m]")
-    state_names = ("y [m]", "z [m]", "theta [rad]", "psi [rad]", "r [rad/s]", "q [rad/s]")
-
-    def __init__(self, x0: np.ndarray | None = None, U: float = 1.54) -> None:
-        y, z, th, psi, r, q = sp.symbols("y z theta psi r q", real=True)
-        m = 309.0 / 9.81
-        Iy = Iz = 3.45
-        Mqd = Nrd = -4.88
-        Mq, Mth, Nr = -6.87, -5.77, -9.4
-        Mds = Ndr = -6.15
-        yg, zg = 0.0, 0.00196
-        f = sp.Matrix(
-            [
-                U * sp.cos(th) * sp.sin(psi),
-                -U * sp.sin(th),
-                q,
-                r / sp.cos(th),
-                (Nr * r - m * yg * r**2 + m * zg * q * r) / (Iz - Nrd),
-                (Mq * q + Mth * sp.sin(th) - m * zg * q**2 + m * yg * r * q) / (Iy - Mqd),
-            ]
-        )
-        G = sp.Matrix([[0, 0], [0, 0], [0, 0], [0, 0], [Ndr * U**2 / (Iz - Nrd), 0], [0, Mds * U**2 / (Iy - Mqd)]])
-        self._model = SymbolicModel((y, z, th, psi, r, q), f, G, sp.Matrix([y, z]))
-        self.U = float(U)
-        self.x0 = self._initial_state(x0, np.zeros(6))
-        self.u0 = np.zeros(2)
-        self.max_step = 5e-3
-        self._compile()
-
-    def _guard(self, x: np.ndarray) -> None:
-        if abs(x[2]) >= 0.5 * math.pi - 1e-6:
-            raise PlantError(f"remus_diveturn_nl: pitch θ = {x[2]:.4g} rad reached ±π/2 (ψ̇ = r/cos θ is singular)")
+        return RemusDiveTurnNonlinear
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
+from auvsim.remus.diveturn_vehicle import RemusVehicleDiveTurn
 from auvsim.remus.missions import RemusMission
-from auvsim.remus.nmpc_vehicle import RemusVehicleDiveTurn
 from auvsim.runner import Disturbance, Schedule, run
 from auvsim.trajectory import Trajectory
 from controllers.base import Measurement, Move

@@ -1,4 +1,4 @@
-"""The (6.16) feedback-linearisation NMPC against the MuJoCo REMUS (auvsim.remus.nmpc_vehicle).
+"""The (6.16) feedback-linearisation NMPC against the MuJoCo REMUS (auvsim.remus.diveturn_vehicle).
 
 A model-mismatch experiment. Measured (physics dt 0.01 s, control dt 0.05 s, y = 5 m, z = 2 m, 150 s):
 
@@ -24,11 +24,11 @@ import pytest
 
 from auvsim.build import build
 from auvsim.plants import PLANTS
-from auvsim.remus.nmpc_vehicle import RemusVehicleDiveTurn, map_state
+from auvsim.remus.diveturn_vehicle import RemusVehicleDiveTurn, map_state
 from auvsim.runner import run
 from auvsim.scenario import load_scenario
 
-ENTRY = ("remus_vehicle_diveturn", "auvsim.remus.nmpc_vehicle:RemusVehicleDiveTurn")
+ENTRY = ("remus_vehicle_diveturn", "auvsim.remus.diveturn_vehicle:RemusVehicleDiveTurn")
 FIN_MAX = math.radians(15.0)
 
 

@@ -2,7 +2,7 @@
 
 :class:`RemusVehicleDiveTurn` wraps a :class:`~auvsim.remus.missions.RemusMission` (the MuJoCo vehicle
 started in straight-and-level trim) so that its inputs, outputs and state are those of
-:class:`~auvsim.plants.nonlinear.RemusDiveTurnNonlinear`, and ``symbolic()`` is that model's — so
+:class:`~auvsim.remus.diveturn.RemusDiveTurnNonlinear`, and ``symbolic()`` is that model's — so
 ``make_nmpcfl`` designs on (6.16) and the loop runs on MuJoCo: a model-mismatch experiment.
 
 Inputs (the (6.16) convention: deflections about trim)
@@ -54,8 +54,9 @@ import numpy as np
 
 from auvsim.errors import PlantError
 from auvsim.plants.base import PlantBase
-from auvsim.plants.nonlinear import RemusDiveTurnNonlinear, SymbolicModel
-from auvsim.remus.hydro import rotation_ned
+from auvsim.plants.nonlinear import SymbolicModel
+from auvsim.remus.diveturn import RemusDiveTurnNonlinear
+from auvsim.remus.kinematics import euler_rates, rotation_ned
 from auvsim.remus.missions import RemusMission
 from auvsim.remus.params import RemusParams
 from controllers.models import LinearModel
@@ -85,10 +86,7 @@ def map_state(
     # course continuous with ψ: χ = ψ + wrap(χ_raw − ψ)
     d = chi_raw - psi
     chi = psi + math.atan2(math.sin(d), math.cos(d))
-    q, r = x[10], x[11]
-    cf, sf = math.cos(phi), math.sin(phi)
-    thdot = q * cf - r * sf
-    psidot = (q * sf + r * cf) / math.cos(th)
+    _, thdot, psidot = euler_rates(phi, th, x[9], x[10], x[11])
     if angles == "body":
         t = np.zeros(12) if trim is None else np.asarray(trim, dtype=float)
         th_m, psi_m = th - t[4], psi - t[5]
