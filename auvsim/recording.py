@@ -81,6 +81,8 @@ from typing import Any
 import numpy as np
 
 from auvsim.errors import RecordingError, SimulationError
+from auvsim.remus.kinematics import quat_ned
+from auvsim.remus.params import RemusParams
 from auvsim.trajectory import Trajectory, split_channel
 
 __all__ = [
@@ -112,8 +114,8 @@ DEGREES = {"rad": ("deg", 180.0 / math.pi), "rad/s": ("deg/s", 180.0 / math.pi)}
 STATE_GROUPS = (("positions", "m"), ("angles", "rad"), ("linear velocities", "m/s"), ("angular velocities", "rad/s"))
 
 # REMUS 100 geometry (Prestero 2001; auvsim.remus.params): for drawing only
-HULL_LENGTH = 1.33  # m
-HULL_DIAMETER = 0.191  # m
+HULL_LENGTH = RemusParams().length  # m
+HULL_DIAMETER = RemusParams().diameter  # m
 X_FIN = -0.638  # m, fin post position aft of the CB
 FIN_HALF = (0.04, 0.004, 0.07)  # m, half chord, half thickness, half span of a fin plate
 #: at most this many points per trail strip, and about this many trail rows per recording
@@ -645,18 +647,6 @@ class LiveView:
 
 
 # --------------------------------------------------------------------------------------- geometry
-def _quat_ned(phi: np.ndarray, theta: np.ndarray, psi: np.ndarray) -> np.ndarray:
-    """Quaternions (x, y, z, w) of R = Rz(ψ)·Ry(θ)·Rx(φ) (body FSD to NED), shape (K, 4)."""
-    cr, sr = np.cos(phi / 2), np.sin(phi / 2)
-    cp, sp = np.cos(theta / 2), np.sin(theta / 2)
-    cy, sy = np.cos(psi / 2), np.sin(psi / 2)
-    w = cr * cp * cy + sr * sp * sy
-    x = sr * cp * cy - cr * sp * sy
-    y = cr * sp * cy + sr * cp * sy
-    z = cr * cp * sy - sr * sp * cy
-    return np.stack([x, y, z, w], axis=1)
-
-
 def _quat_axis(axis: int, angle: np.ndarray) -> np.ndarray:
     q = np.zeros((angle.size, 4))
     q[:, axis] = np.sin(angle / 2)
@@ -839,7 +829,7 @@ class _Run:
             return X[i] if i is not None and i < X.shape[0] else np.zeros(n)
 
         pos = np.stack([state("x"), state("y"), state("z")], axis=1)
-        quat = _quat_ned(state("phi"), state("theta"), state("psi"))
+        quat = quat_ned(state("phi"), state("theta"), state("psi"))
         rec.send_columns(
             lay.p("world/vehicle"), indexes=idx, columns=rr.Transform3D.columns(translation=pos, quaternion=quat)
         )

@@ -111,6 +111,7 @@ from dm_control.utils import rewards
 from dm_env import specs
 
 from auvsim.errors import PlantError
+from auvsim.remus.fins import FinActuator
 from auvsim.remus.params import RemusParams
 from auvsim.remus.vehicle import ASSETS, HydroApplier, RemusVehicle, Trim, apply_params, load_model
 from controllers.base import integer_ratio
@@ -171,7 +172,7 @@ class RemusPhysics(mujoco.Physics):
     """
 
     _params: RemusParams
-    _rate_limit: bool
+    _actuator: FinActuator
     _applier: HydroApplier | None = None
 
     @classmethod
@@ -192,7 +193,7 @@ class RemusPhysics(mujoco.Physics):
         # set the vehicle's attributes before the base constructor (which calls _reload_from_data)
         obj = cls.__new__(cls)
         obj._params = params
-        obj._rate_limit = bool(rate_limit) and math.isfinite(params.fin_rate_max)
+        obj._actuator = FinActuator.from_params(params, float(physics_timestep), rate_limit)
         obj.fins = np.zeros(2)
         obj.__init__(wrapper.MjData(wrapper.MjModel(m)))
         return obj
@@ -203,7 +204,8 @@ class RemusPhysics(mujoco.Physics):
 
     def copy(self, share_model: bool = False) -> RemusPhysics:
         new = super().copy(share_model=share_model)
-        new._params, new._rate_limit, new.fins = self._params, self._rate_limit, self.fins.copy()
+        new._params, new.fins = self._params, self.fins.copy()
+        new._actuator = FinActuator.from_params(self._params, float(new.model.opt.timestep), self.rate_limit)
         return new
 
     @property
@@ -214,7 +216,7 @@ class RemusPhysics(mujoco.Physics):
     @property
     def rate_limit(self) -> bool:
         """True when the fins slew at ``params.fin_rate_max``."""
-        return self._rate_limit
+        return self._actuator.rate_limited
 
     @property
     def applier(self) -> HydroApplier:
@@ -226,28 +228,23 @@ class RemusPhysics(mujoco.Physics):
     def step(self, nstep: int = 1) -> None:
         """Advance ``nstep`` physics steps with the fin command in ``data.ctrl`` held.
 
-        Each step: slew the fins toward the (clipped) command, ``mj_step1``, hydrodynamics and added mass
-        (:meth:`HydroApplier.apply`), ``mj_step2``.
+        Each step: the :class:`~auvsim.remus.fins.FinActuator` (the plant's own) slews the fins toward the
+        command clipped to ±``fin_max`` (the actuators' ``ctrlrange``), ``mj_step1``, hydrodynamics and added
+        mass (:meth:`HydroApplier.apply`), ``mj_step2``.
         """
         m, d = self.model.ptr, self.data.ptr
         ap = self.applier
-        lo, hi = m.actuator_ctrlrange[:2, 0], m.actuator_ctrlrange[:2, 1]
-        cmd = [min(float(hi[i]), max(float(lo[i]), float(d.ctrl[i]))) for i in (0, 1)]
-        fins = [float(self.fins[0]), float(self.fins[1])]
-        lim = self._params.fin_rate_max * m.opt.timestep
+        act = self._actuator
+        act.reset(self.fins)
+        cmd = act.clip(d.ctrl[:2])
         with self.check_invalid_state():
             for _ in range(int(nstep)):
-                if self._rate_limit:
-                    for i in (0, 1):
-                        dlt = cmd[i] - fins[i]
-                        fins[i] += lim if dlt > lim else (-lim if dlt < -lim else dlt)
-                else:
-                    fins[0], fins[1] = cmd
+                fins = act.step(cmd)
                 mj.mj_step1(m, d)
                 ap.apply(fins)
                 mj.mj_step2(m, d)
             mj.mj_step1(m, d)  # kinematics of the new state for the observations
-        self.fins = np.array(fins)
+        self.fins = np.array(act.angles)
 
     # ------------------------------------------------------------------------------------------
     def ned_state(self) -> np.ndarray:

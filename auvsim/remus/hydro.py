@@ -44,7 +44,6 @@ __all__ = [
     "gravity_direction",
     "hydro_forces",
     "rigid_body_mass_matrix",
-    "rotation_ned",
     "total_mass_matrix",
 ]
 
@@ -361,20 +360,3 @@ def coriolis_rigid_body(nu: np.ndarray, params: RemusParams) -> np.ndarray:
     f = p.m * (wxv + np.cross(w, np.cross(w, rg)))
     t = np.cross(w, I * w) + p.m * np.cross(rg, wxv)
     return np.concatenate([f, t])
-
-
-def rotation_ned(phi: float, theta: float, psi: float) -> np.ndarray:
-    """R = R_z(ψ) R_y(θ) R_x(φ), body → NED, shape (3, 3) ((6.3) with its typo in row 2 corrected).
-
-    Shared by the MuJoCo vehicle and the reference ODE (like the forces, it is the model, not the integration).
-    """
-    cf, sf = math.cos(phi), math.sin(phi)
-    ct, st = math.cos(theta), math.sin(theta)
-    cp, sp = math.cos(psi), math.sin(psi)
-    return np.array(
-        [
-            [cp * ct, -sp * cf + cp * st * sf, sp * sf + cp * st * cf],
-            [sp * ct, cp * cf + sp * st * sf, -cp * sf + sp * st * cf],
-            [-st, ct * sf, ct * cf],
-        ]
-    )

@@ -98,10 +98,10 @@ class RemusMission(RemusVehicle):
         """Back to ``x0`` with the fins at ``u0``; returns y(0)."""
         y = super().reset(x0)
         u0 = getattr(self, "u0", np.zeros(2))
-        self._fins = [float(u0[0]), float(u0[1])]
-        self.fins = np.array(self._fins)
+        self.fin_actuator.reset(u0)
+        self.fins = np.array(self.fin_actuator.angles)
         self.applied_input = self.fins.copy()
-        self.mj_data.ctrl[:] = self._fins
+        self.mj_data.ctrl[:] = self.fin_actuator.angles
         self.fin_min = self.fins.copy()
         self.fin_max_seen = self.fins.copy()
         return y
@@ -110,9 +110,9 @@ class RemusMission(RemusVehicle):
         """As :meth:`RemusVehicle.step`; also tracks the fin extremes (the fins only move at the
         physics steps, linearly when slewing, so the extremes over a control step are at its physics
         steps and the end-of-step value after the last one)."""
-        f0 = self._fins[0], self._fins[1]
+        f = self.fin_actuator.angles
+        f0 = f[0], f[1]
         y = super().step(u, dt)
-        f = self._fins
         lo, hi = self.fin_min, self.fin_max_seen
         for i in (0, 1):
             # the fins slew monotonically from f0 toward the (clipped) command within a control step

@@ -1,7 +1,8 @@
 """An independent 6-DOF ODE of Prestero's REMUS equations: the yardstick for the MuJoCo vehicle.
 
 Written without MuJoCo and independently of :mod:`auvsim.remus.vehicle`; it shares only
-:mod:`auvsim.remus.params` and :mod:`auvsim.remus.hydro`. The equations::
+:mod:`auvsim.remus.params`, :mod:`auvsim.remus.hydro` (through its term-by-term :meth:`HydroModel.scalar`, not
+the regressor matrix the vehicle uses) and the kinematics of :mod:`auvsim.remus.kinematics`. The equations::
 
     (M_RB + M_A) ν̇ + C_RB(ν) ν = f_hydro(ν, φ, θ, δ)          (kinetics, body frame at the CB)
     ṗ_NED = R(φ, θ, ψ) [u v w]ᵀ,   [φ̇ θ̇ ψ̇]ᵀ = T(φ, θ) [p q r]ᵀ    (kinematics (6.3)-(6.4), ZYX Euler)
@@ -20,19 +21,13 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from auvsim.errors import PlantError, SimulationError
-from auvsim.remus.hydro import HydroModel, rotation_ned, total_mass_matrix
+from auvsim.remus.hydro import HydroModel, total_mass_matrix
+from auvsim.remus.kinematics import euler_rates, rotation_ned
 from auvsim.remus.params import RemusParams
 
-__all__ = ["STATE_NAMES", "Dynamics", "euler_rates", "rotation_ned", "simulate"]
+__all__ = ["STATE_NAMES", "Dynamics", "simulate"]
 
 STATE_NAMES = ("x", "y", "z", "phi", "theta", "psi", "u", "v", "w", "p", "q", "r")
-
-
-def euler_rates(phi: float, theta: float, p: float, q: float, r: float) -> tuple[float, float, float]:
-    """(φ̇, θ̇, ψ̇) from body rates, (6.4); singular at θ = ±90°."""
-    cf, sf = math.cos(phi), math.sin(phi)
-    ct, tt = math.cos(theta), math.tan(theta)
-    return (p + (sf * q + cf * r) * tt, cf * q - sf * r, (sf * q + cf * r) / ct)
 
 
 class Dynamics:

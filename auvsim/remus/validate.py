@@ -32,6 +32,7 @@ from scipy.integrate import solve_ivp
 
 from auvsim.errors import PlantError
 from auvsim.remus import reference
+from auvsim.remus.kinematics import rotations_ned
 from auvsim.remus.params import RemusParams
 from auvsim.remus.vehicle import STATE_NAMES, RemusVehicle
 
@@ -152,10 +153,7 @@ def initial_state(params: RemusParams) -> np.ndarray:
 
 def _rot(X: np.ndarray) -> np.ndarray:
     """Rotation matrices (N, 3, 3) from Euler columns of X (12, N)."""
-    out = np.empty((X.shape[1], 3, 3))
-    for k in range(X.shape[1]):
-        out[k] = reference.rotation_ned(X[3, k], X[4, k], X[5, k])
-    return out
+    return rotations_ned(X[3], X[4], X[5])
 
 
 def run_pair(

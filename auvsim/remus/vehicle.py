@@ -10,8 +10,8 @@ by the same rotation T = diag(1, −1, −1) (180° about x), so::
 
 Gravity is off in the MJCF: weight and buoyancy are part of :mod:`auvsim.remus.hydro`.
 
-Added mass, implicitly (DESIGN.md "REMUS in MuJoCo")
-----------------------------------------------------
+Added mass, implicitly
+----------------------
 Between ``mj_step1`` and ``mj_step2`` of every physics step, with the free joint's qvel = [world-frame
 linear velocity of the CB, body-frame angular velocity] and J = blockdiag(Rᵀ, I) so that ν = J q̇
 (MJCF body axes), J̇ q̇ = [−ω × v; 0], M = ``mj_fullM`` and f_h = Jᵀ f_body:
@@ -24,12 +24,23 @@ J q̈ = (M_b + M_A)⁻¹ J(rhs) with the inverse computed once at load; M_b is t
 (and checked against Prestero's M_RB, so the MJCF and the parameters cannot drift apart).
 The fins are held over a physics step; the hydro forces use the state at the start of the step
 (semi-implicit Euler), the added-mass inertia enters implicitly (no "last step's acceleration").
+
+Written out with a = [−ω × v; 0] (the linear part of J̇q̇), f_b the hydro wrench in MJCF body axes and
+K = M_b + M_A, one physics step is::
+
+    rhs = f_b − J bias − M_A a;   ν̇ = K⁻¹ rhs + a;   g = f_b − M_A ν̇;   qfrc_applied = Jᵀ g = [R g_lin; g_ang]
+
+:func:`added_mass_kernel` evaluates exactly this, in scalar arithmetic with K⁻¹ (dense) and M_A (its ten
+entries: the diagonal and the v–r, w–q couplings) bound once: a numpy matrix-vector product costs more than the
+whole scalar evaluation at this size, and the closed loops are sensitive enough to the last bit of the
+linearisation (a 1e-14 relative change of A moves the IMPC dive's IAE by a factor 2) that the order of the
+operations is kept as it was.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -38,13 +49,9 @@ import numpy as np
 
 from auvsim.errors import PlantError, SimulationError
 from auvsim.plants.base import PlantBase
-from auvsim.remus.hydro import (
-    HydroModel,
-    added_mass_matrix,
-    rigid_body_mass_matrix,
-    rotation_ned,
-    total_mass_matrix,
-)
+from auvsim.remus.fins import FinActuator
+from auvsim.remus.hydro import HydroModel, added_mass_matrix, rigid_body_mass_matrix, total_mass_matrix
+from auvsim.remus.kinematics import euler_from_rotation, euler_rates, rotation_ned
 from auvsim.remus.params import RemusParams
 from controllers.base import integer_ratio
 from controllers.models import LinearModel
@@ -56,8 +63,8 @@ __all__ = [
     "HydroApplier",
     "RemusVehicle",
     "Trim",
+    "added_mass_kernel",
     "apply_params",
-    "bench_vehicle",
     "load_model",
 ]
 
@@ -84,14 +91,6 @@ class Trim:
             raise PlantError(f"Trim.fins must be 2 finite numbers (delta_r, delta_s) rad, got {f.shape}")
         object.__setattr__(self, "state", x)
         object.__setattr__(self, "fins", f)
-
-
-def _euler_from_R(R: np.ndarray) -> tuple[float, float, float]:
-    """ZYX Euler angles (φ, θ, ψ) of R (body → NED)."""
-    phi = math.atan2(R[2, 1], R[2, 2])
-    theta = -math.asin(max(-1.0, min(1.0, R[2, 0])))
-    psi = math.atan2(R[1, 0], R[0, 0])
-    return phi, theta, psi
 
 
 def load_model(xml: str | Path | None = None) -> mujoco.MjModel:
@@ -131,54 +130,80 @@ def apply_params(model: mujoco.MjModel, params: RemusParams, body: str = BODY) -
             model.actuator_ctrlrange[aid] = (-params.fin_max, params.fin_max)
 
 
-def _lin(coeffs: Sequence[float], names: Sequence[str]) -> str:
-    """Source of Σ c_i·name_i over the nonzero c_i (``0.0`` when all vanish)."""
-    terms = [f"{float(c)!r} * {n}" for c, n in zip(coeffs, names, strict=True) if c != 0.0]
-    return " + ".join(terms) if terms else "0.0"
+#: the entries of M_A (rows/columns u v w p q r) that :func:`added_mass_matrix` can fill (in any axes T₆)
+_MA_PATTERN = ((0, 0), (1, 1), (1, 5), (2, 2), (2, 4), (3, 3), (4, 2), (4, 4), (5, 1), (5, 5))
+
+_Kernel = Callable[..., tuple[float, float, float, float, float, float]]
 
 
-def _build_kernel(Kinv: np.ndarray, MA: np.ndarray):
-    """Compile the per-step added-mass algebra with the constant matrices baked in (sparse, scalar).
+def added_mass_kernel(Kinv: np.ndarray, MA: np.ndarray) -> _Kernel:
+    """The per-step added-mass algebra of the module docstring with K⁻¹ and M_A bound (MJCF body axes).
 
-    The generated function takes R (row-major, MJCF world ← body), the body-frame (MJCF axes) linear
-    velocity b, the angular velocity w, the hydro wrench fb (MJCF body axes) and qfrc_bias (q coords) and
-    returns qfrc_applied (q coords, 6-tuple)::
+    Parameters
+    ----------
+    Kinv : ndarray, shape (6, 6)
+        (M_b + M_A)⁻¹, any pattern.
+    MA : ndarray, shape (6, 6)
+        M_A; nonzero only on :data:`_MA_PATTERN` (PlantError otherwise).
 
-        a = J̇q̇ = [−ω × v; 0];  rhs = fb − J bias − M_A a;  ν̇ = (M_b + M_A)⁻¹ rhs + a;  f = fb − M_A ν̇;
-        qfrc_applied = Jᵀ f = [R f_lin; f_ang]
+    Returns
+    -------
+    callable
+        ``kernel(R00, …, R22, bx, by, bz, wx, wy, wz, f, bias)`` → qfrc_applied (6-tuple, q coordinates): R
+        row-major (MJCF world ← body), b the body-axes linear velocity (m/s), w the angular velocity (rad/s),
+        f the hydro wrench in FSD axes ((X, Y, Z) N, (K, M, N) N·m) and bias = qfrc_bias (q coordinates).
     """
-    a = ("a0", "a1", "a2", "0.0", "0.0", "0.0")
-    nd = ("n0", "n1", "n2", "n3", "n4", "n5")
-    rs = ("r0", "r1", "r2", "r3", "r4", "r5")
-    lines = [
-        "def kernel(R00, R01, R02, R10, R11, R12, R20, R21, R22, bx, by, bz, wx, wy, wz, fb, bias):",
-        "    b0, b1, b2, b3, b4, b5 = bias",
-        "    f0, f1, f2, f3, f4, f5 = fb",
-        "    a0 = wz * by - wy * bz",
-        "    a1 = wx * bz - wz * bx",
-        "    a2 = wy * bx - wx * by",
-        "    r0 = f0 - (R00 * b0 + R10 * b1 + R20 * b2)",
-        "    r1 = f1 - (R01 * b0 + R11 * b1 + R21 * b2)",
-        "    r2 = f2 - (R02 * b0 + R12 * b1 + R22 * b2)",
-        "    r3 = f3 - b3",
-        "    r4 = f4 - b4",
-        "    r5 = f5 - b5",
-    ]
-    for i in range(6):
-        ma = _lin(MA[i, :3], a[:3])
-        if ma != "0.0":
-            lines.append(f"    r{i} -= {ma}")
-    for i in range(6):
-        extra = f" + a{i}" if i < 3 else ""
-        lines.append(f"    n{i} = {_lin(Kinv[i], rs)}{extra}")
-    for i in range(6):
-        lines.append(f"    g{i} = f{i} - ({_lin(MA[i], nd)})")
-    lines.append("    return (R00 * g0 + R01 * g1 + R02 * g2, R10 * g0 + R11 * g1 + R12 * g2,")
-    lines.append("            R20 * g0 + R21 * g1 + R22 * g2, g3, g4, g5)")
-    ns: dict = {}
-    exec("\n".join(lines), ns)
-    kernel = ns["kernel"]
-    kernel.source = "\n".join(lines)
+    MA = np.asarray(MA, dtype=float)
+    off = np.ones((6, 6), dtype=bool)
+    for i, j in _MA_PATTERN:
+        off[i, j] = False
+    if np.any(MA[off] != 0.0):
+        raise PlantError(f"added_mass_kernel: M_A has entries outside {_MA_PATTERN}")
+    (
+        (k00, k01, k02, k03, k04, k05),
+        (k10, k11, k12, k13, k14, k15),
+        (k20, k21, k22, k23, k24, k25),
+        (k30, k31, k32, k33, k34, k35),
+        (k40, k41, k42, k43, k44, k45),
+        (k50, k51, k52, k53, k54, k55),
+    ) = np.asarray(Kinv, dtype=float).tolist()
+    m00, m11, m15, m22, m24, m33, m42, m44, m51, m55 = (float(MA[i, j]) for i, j in _MA_PATTERN)
+
+    def kernel(R00, R01, R02, R10, R11, R12, R20, R21, R22, bx, by, bz, wx, wy, wz, f, bias):
+        b0, b1, b2, b3, b4, b5 = bias
+        # FSD → MJCF body axes
+        f0, f1, f2, f3, f4, f5 = f[0], -f[1], -f[2], f[3], -f[4], -f[5]
+        # a = −ω × v
+        a0 = wz * by - wy * bz
+        a1 = wx * bz - wz * bx
+        a2 = wy * bx - wx * by
+        # rhs = f_b − J bias − M_A a
+        r0 = f0 - (R00 * b0 + R10 * b1 + R20 * b2) - m00 * a0
+        r1 = f1 - (R01 * b0 + R11 * b1 + R21 * b2) - m11 * a1
+        r2 = f2 - (R02 * b0 + R12 * b1 + R22 * b2) - m22 * a2
+        r3 = f3 - b3
+        r4 = f4 - b4 - m42 * a2
+        r5 = f5 - b5 - m51 * a1
+        # ν̇ = K⁻¹ rhs + a
+        n0 = k00 * r0 + k01 * r1 + k02 * r2 + k03 * r3 + k04 * r4 + k05 * r5 + a0
+        n1 = k10 * r0 + k11 * r1 + k12 * r2 + k13 * r3 + k14 * r4 + k15 * r5 + a1
+        n2 = k20 * r0 + k21 * r1 + k22 * r2 + k23 * r3 + k24 * r4 + k25 * r5 + a2
+        n3 = k30 * r0 + k31 * r1 + k32 * r2 + k33 * r3 + k34 * r4 + k35 * r5
+        n4 = k40 * r0 + k41 * r1 + k42 * r2 + k43 * r3 + k44 * r4 + k45 * r5
+        n5 = k50 * r0 + k51 * r1 + k52 * r2 + k53 * r3 + k54 * r4 + k55 * r5
+        # g = f_b − M_A ν̇, returned as Jᵀ g
+        g0 = f0 - m00 * n0
+        g1 = f1 - (m11 * n1 + m15 * n5)
+        g2 = f2 - (m22 * n2 + m24 * n4)
+        return (
+            R00 * g0 + R01 * g1 + R02 * g2,
+            R10 * g0 + R11 * g1 + R12 * g2,
+            R20 * g0 + R21 * g1 + R22 * g2,
+            f3 - m33 * n3,
+            f4 - (m42 * n2 + m44 * n4),
+            f5 - (m51 * n1 + m55 * n5),
+        )
+
     return kernel
 
 
@@ -196,6 +221,11 @@ class HydroApplier:
         Must agree with the model's mass and inertia (see :func:`apply_params`).
     body : str
         Name of the vehicle body (its frame at the CB, the free joint at its origin).
+
+    Attributes
+    ----------
+    MA, Kinv : ndarray, shape (6, 6)
+        M_A and (M_b + M_A)⁻¹ in MJCF body axes.
     """
 
     def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, params: RemusParams, body: str = BODY) -> None:
@@ -231,7 +261,12 @@ class HydroApplier:
         self.M_b = M_b
         self.MA = _T6[:, None] * added_mass_matrix(params) * _T6[None, :]  # MJCF body axes
         self.Kinv = np.linalg.inv(M_b + self.MA)
-        self._kernel = _build_kernel(self.Kinv, self.MA)
+        self._kernel = added_mass_kernel(self.Kinv, self.MA)
+        # views into the MjData buffers (fixed for its lifetime); nv = 6, so qvel etc. are the free joint's
+        self._xmat = data.xmat[self.body_id]
+        self._qvel = data.qvel
+        self._qfrc_bias = data.qfrc_bias
+        self._qfrc_applied = data.qfrc_applied
 
     def nu_fsd(self) -> tuple[list[float], tuple[float, float, float], np.ndarray]:
         """Body velocity in FSD axes, gravity direction in FSD, and R (MJCF world ← body)."""
@@ -254,21 +289,16 @@ class HydroApplier:
         fins : sequence of 2 floats
             (δr, δs), rad, held over this physics step.
         """
-        d = self.data
-        bid = self.body_id
-        va = self.vadr
-        xm = d.xmat[bid]
-        R00, R01, R02, R10, R11, R12, R20, R21, R22 = xm.tolist()
-        vx, vy, vz, wx, wy, wz = d.qvel[va : va + 6].tolist()
+        R00, R01, R02, R10, R11, R12, R20, R21, R22 = self._xmat.tolist()
+        vx, vy, vz, wx, wy, wz = self._qvel.tolist()
         # body-frame (MJCF axes) linear velocity v = Rᵀ v_world
         bx = R00 * vx + R10 * vy + R20 * vz
         by = R01 * vx + R11 * vy + R21 * vz
         bz = R02 * vx + R12 * vy + R22 * vz
         # FSD: u, v, w, p, q, r and the downward vertical
         f = self.hydro.scalar(bx, -by, -bz, wx, -wy, -wz, -R20, R21, R22, fins[0], fins[1])
-        fb = (f[0], -f[1], -f[2], f[3], -f[4], -f[5])  # FSD → MJCF body axes
-        d.qfrc_applied[va : va + 6] = self._kernel(
-            R00, R01, R02, R10, R11, R12, R20, R21, R22, bx, by, bz, wx, wy, wz, fb, d.qfrc_bias[va : va + 6].tolist()
+        self._qfrc_applied[:] = self._kernel(
+            R00, R01, R02, R10, R11, R12, R20, R21, R22, bx, by, bz, wx, wy, wz, f, self._qfrc_bias.tolist()
         )
 
     # -------------------------------------------------------------------------------------------
@@ -279,7 +309,7 @@ class HydroApplier:
         pos = d.qpos[qa : qa + 3]
         R = d.xmat[self.body_id].reshape(3, 3)
         Rn = R * _T6[:3, None] * _T6[None, :3]  # T R T
-        phi, theta, psi = _euler_from_R(Rn)
+        phi, theta, psi = euler_from_rotation(Rn)
         vb = R.T @ d.qvel[va : va + 3]
         om = d.qvel[va + 3 : va + 6]
         return np.array([pos[0], -pos[1], -pos[2], phi, theta, psi, vb[0], -vb[1], -vb[2], om[0], -om[1], -om[2]])
@@ -317,12 +347,9 @@ class HydroApplier:
         om = d.qvel[va + 3 : va + 6]
         acc = d.qacc[va : va + 6]
         nud = np.concatenate([R.T @ acc[:3] - np.cross(om, vb), acc[3:]])  # J q̈ + J̇ q̇
-        phi, theta = x[3], x[4]
-        p, q, r = x[9], x[10], x[11]
-        cf, sf, ct, tt = math.cos(phi), math.sin(phi), math.cos(theta), math.tan(theta)
         out = np.empty(12)
         out[:3] = vw * np.array([1.0, -1.0, -1.0])
-        out[3:6] = (p + (sf * q + cf * r) * tt, cf * q - sf * r, (sf * q + cf * r) / ct)
+        out[3:6] = euler_rates(x[3], x[4], x[9], x[10], x[11])
         out[6:] = nud * _T6
         return out
 
@@ -374,6 +401,10 @@ class RemusVehicle(PlantBase):
     - :attr:`fins` — ndarray (2,), rad: the actual (slewed) fin angles at the end of the last step. With
       the rate limit the fins move toward ``applied_input`` at ``fin_rate_max`` within the step, so they
       lag it after a large command change.
+
+    The travel and slew limits are the :attr:`fin_actuator` (a :class:`~auvsim.remus.fins.FinActuator`, the
+    same class the dm_control physics uses). :meth:`snapshot` / :meth:`restore` save and write back the MuJoCo
+    data around a computation on it (:meth:`xdot`, :meth:`jacobians`, a benchmark).
     """
 
     name = "remus_mujoco"
@@ -413,7 +444,7 @@ class RemusVehicle(PlantBase):
         self.outputs = outs
         self._out_idx = [STATE_NAMES.index(o) for o in outs]
         self.output_names = tuple(f"{o} [{STATE_UNITS[STATE_NAMES.index(o)]}]" for o in outs)
-        self.rate_limit = bool(rate_limit) and math.isfinite(params.fin_rate_max)
+        self.fin_actuator = FinActuator.from_params(params, self.physics_dt, rate_limit)
         if not (speed_bound > 0 and rate_bound > 0):
             raise PlantError(f"RemusVehicle: bounds must be positive, got {speed_bound!r}, {rate_bound!r}")
         self.speed_bound = float(speed_bound)
@@ -455,7 +486,7 @@ class RemusVehicle(PlantBase):
         mujoco.mj_resetData(self.mj_model, self.mj_data)
         self.applier.set_state(self.x0)
         self.fins = np.zeros(2)
-        self._fins = [0.0, 0.0]
+        self.fin_actuator.reset((0.0, 0.0))
         self.applied_input = np.zeros(2)
         self.mj_data.ctrl[:] = 0.0
         self._psi_prev = float(self.x0[5])
@@ -464,6 +495,15 @@ class RemusVehicle(PlantBase):
         self.history_t: list[float] = [0.0]
         self.history_x: list[np.ndarray] = [self.state]
         return self.output()
+
+    @property
+    def rate_limit(self) -> bool:
+        """True when the fins slew at ``params.fin_rate_max`` (the :attr:`fin_actuator`'s rate limit)."""
+        return self.fin_actuator.rate_limited
+
+    @rate_limit.setter
+    def rate_limit(self, on: bool) -> None:
+        self.fin_actuator.rate_limited = bool(on) and math.isfinite(self.params.fin_rate_max)
 
     @property
     def input_range(self) -> tuple[tuple[float, float], tuple[float, float]]:
@@ -506,14 +546,7 @@ class RemusVehicle(PlantBase):
     def physics_step(self, cmd: Sequence[float]) -> None:
         """One MuJoCo step with fin command ``cmd`` (rad, already clipped): rate limit, hydro, added mass."""
         m, d = self.mj_model, self.mj_data
-        fins = self._fins
-        if self.rate_limit:
-            lim = self.params.fin_rate_max * self.physics_dt
-            for i in (0, 1):
-                dlt = cmd[i] - fins[i]
-                fins[i] += lim if dlt > lim else (-lim if dlt < -lim else dlt)
-        else:
-            fins[0], fins[1] = cmd[0], cmd[1]
+        fins = self.fin_actuator.step(cmd)
         mujoco.mj_step1(m, d)
         self.applier.apply(fins)
         mujoco.mj_step2(m, d)
@@ -563,8 +596,7 @@ class RemusVehicle(PlantBase):
         """
         u = self._check_input(u, dt)
         n = self._substeps(float(dt))
-        fm = self.params.fin_max
-        cmd = (min(fm, max(-fm, float(u[0]))), min(fm, max(-fm, float(u[1]))))
+        cmd = self.fin_actuator.clip(u)
         self.applied_input = np.array(cmd)
         d = self.mj_data
         d.ctrl[0], d.ctrl[1] = cmd
@@ -576,7 +608,7 @@ class RemusVehicle(PlantBase):
             ):
                 self._check()
         self._check()
-        self.fins = np.array(self._fins)
+        self.fins = np.array(self.fin_actuator.angles)
         # mj_step2 leaves xpos/xmat at the start of the last step: bring the kinematics to the new qpos so
         # the reported state is not one physics step stale (the dynamics recompute them in mj_step1 anyway)
         mujoco.mj_kinematics(self.mj_model, d)
@@ -601,22 +633,28 @@ class RemusVehicle(PlantBase):
         return -p.W * z_cg + p.B * z_cb
 
     # ------------------------------------------------------------------------------------------
-    def _save(self) -> tuple:
+    def snapshot(self) -> tuple:
+        """The MuJoCo data this plant's helpers overwrite (qpos, qvel, time, qfrc_applied, ctrl), for :meth:`restore`.
+
+        Fins, history and the ψ unwrapping are not included: the pair brackets a computation on the data
+        (:meth:`xdot`, :meth:`jacobians`, a micro-benchmark), not a run.
+        """
         d = self.mj_data
         return (d.qpos.copy(), d.qvel.copy(), d.time, d.qfrc_applied.copy(), d.ctrl.copy())
 
-    def _restore(self, s: tuple) -> None:
+    def restore(self, s: tuple) -> None:
+        """Write a :meth:`snapshot` back and run ``mj_forward``."""
         d = self.mj_data
         d.qpos[:], d.qvel[:], d.time, d.qfrc_applied[:], d.ctrl[:] = s[0], s[1], s[2], s[3], s[4]
         mujoco.mj_forward(self.mj_model, d)
 
     def xdot(self, x: Sequence[float], fins: Sequence[float]) -> np.ndarray:
         """Continuous-time Ẋ (12,) of the MuJoCo model (qacc with the added-mass forces) at state x, fins."""
-        saved = self._save()
+        saved = self.snapshot()
         try:
             return self.applier.state_derivative(np.asarray(x, dtype=float), fins)
         finally:
-            self._restore(saved)
+            self.restore(saved)
 
     def trim(self, speed: float | None = None, depth: float = 0.0) -> Trim:
         """Straight, level flight: solve Ẋ = 0 for (u, v, w, φ, θ, δr, δs) at heading 0, with ż = ẏ = 0.
@@ -713,7 +751,7 @@ class RemusVehicle(PlantBase):
         x0, f0 = trim.state, trim.fins
         A = np.zeros((12, 12))
         B = np.zeros((12, 2))
-        saved = self._save()
+        saved = self.snapshot()
         try:
             for j in range(12):
                 h = eps * max(1.0, abs(x0[j]))
@@ -730,52 +768,9 @@ class RemusVehicle(PlantBase):
                 sd = self.applier.state_derivative
                 B[:, j] = (sd(x0, fp) - sd(x0, fm_)) / (2 * h)
         finally:
-            self._restore(saved)
+            self.restore(saved)
         return A, B
 
     def model(self) -> LinearModel:
         """Linearisation about straight-level trim, all 12 states, the plant's outputs."""
         return self.linearize(self.trim())
-
-
-def bench_vehicle(
-    physics_dt: float = 0.01, sim_seconds: float = 20.0, control_dt: float = 0.1, repeats: int = 20000
-) -> dict[str, float]:
-    """Speed of the bare vehicle (for ``auvsim bench``).
-
-    Returns
-    -------
-    dict
-        ``real_time_factor`` of :meth:`RemusVehicle.step` (fins (0.05, 0.02) rad, steps of ``control_dt``),
-        ``us_per_physics_step`` of that loop, ``us_hydro_added_mass`` (one :meth:`HydroApplier.apply`:
-        hydro forces plus the implicit added mass) and ``us_mujoco_step`` (bare mj_step1 + mj_step2).
-    """
-    import time
-
-    veh = RemusVehicle(physics_dt=physics_dt, control_dt=control_dt)
-    n = round(sim_seconds / control_dt)
-    u = np.array([0.05, 0.02])
-    t0 = time.perf_counter()
-    for _ in range(n):
-        veh.step(u, control_dt)
-    wall = time.perf_counter() - t0
-    m, d, ap = veh.mj_model, veh.mj_data, veh.applier
-    fins = (0.05, 0.02)
-    t0 = time.perf_counter()
-    for _ in range(repeats):
-        ap.apply(fins)
-    us_apply = (time.perf_counter() - t0) / repeats * 1e6
-    veh.reset()
-    d.qfrc_applied[:] = 0.0  # bare MuJoCo: the free body coasts
-    t0 = time.perf_counter()
-    for _ in range(repeats):
-        mujoco.mj_step1(m, d)
-        mujoco.mj_step2(m, d)
-    us_mj = (time.perf_counter() - t0) / repeats * 1e6
-    return {
-        "physics_dt": physics_dt,
-        "real_time_factor": sim_seconds / wall,
-        "us_per_physics_step": wall / (sim_seconds / physics_dt) * 1e6,
-        "us_hydro_added_mass": us_apply,
-        "us_mujoco_step": us_mj,
-    }

@@ -229,7 +229,7 @@ def test_forces_and_next_state_equal_the_runners_vehicle():
     # the same state in both
     ph.set_ned_state(x, fins)
     veh.reset(x)
-    veh._fins = [float(fins[0]), float(fins[1])]
+    veh.fin_actuator.reset(fins)
     np.testing.assert_allclose(d_e.qpos, d_v.qpos, rtol=0, atol=1e-15)
     np.testing.assert_allclose(d_e.qvel, d_v.qvel, rtol=0, atol=1e-15)
 
@@ -245,7 +245,7 @@ def test_forces_and_next_state_equal_the_runners_vehicle():
     # one control step (5 physics steps, fins slewing toward the command) from the same state
     ph.set_ned_state(x, fins)
     veh.reset(x)
-    veh._fins = [float(fins[0]), float(fins[1])]
+    veh.fin_actuator.reset(fins)
     cmd = np.array([-0.2, 0.2])  # far from the fins: the 20°/s slew limit binds
     env.step(cmd)
     veh.step(cmd, 0.05)

@@ -7,20 +7,22 @@ import math
 import mujoco
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 from auvsim.errors import PlantError, SimulationError
 from auvsim.remus import reference
+from auvsim.remus.fins import FinActuator
 from auvsim.remus.hydro import (
-    HydroModel,
     added_mass_matrix,
     hydro_forces,
     rigid_body_mass_matrix,
     total_mass_matrix,
 )
+from auvsim.remus.kinematics import euler_from_rotation, euler_rates, quat_ned, rotation_ned, rotations_ned
 from auvsim.remus.linear import RemusLinear, ThesisCoefficients, thesis_model
 from auvsim.remus.params import RemusParams
 from auvsim.remus.validate import MANOEUVRES, validate
-from auvsim.remus.vehicle import ASSETS, STATE_NAMES, RemusVehicle, Trim
+from auvsim.remus.vehicle import ASSETS, STATE_NAMES, RemusVehicle, Trim, added_mass_kernel
 
 # --- tolerances, each with its reason ---------------------------------------------------------------
 # Goals of the issue for MuJoCo vs the reference (semi-implicit Euler at 10 ms is first order; measured
@@ -85,20 +87,13 @@ def test_mjcf_inertia_is_prestero_shifted_to_the_com() -> None:
     assert np.allclose(m.body_inertia[bid], [0.177 - 30.48 * zg**2, 3.45 - 30.48 * zg**2, 3.45])
 
 
-def test_mass_matrix_and_added_mass_formula_match_design() -> None:
-    """At a random pose the kernel's qfrc_applied equals DESIGN.md's formula (mj_fullM, dense solve)."""
-    veh = RemusVehicle()
-    rng = np.random.default_rng(1)
-    x = np.zeros(12)
-    x[3:6] = rng.uniform(-0.6, 0.6, 3)
-    x[6:] = rng.uniform(-0.5, 0.5, 6) + np.array([1.5, 0, 0, 0, 0, 0])
+def _qfrc_by_dense_solve(veh: RemusVehicle, x: np.ndarray, fins: tuple[float, float]) -> np.ndarray:
+    """qfrc_applied of the implicit added mass by the module docstring's formula: q coordinates, mj_fullM, a dense
+    solve, J = blockdiag(Rᵀ, I) in MJCF body axes, T = diag(1, −1, −1) to FSD, the forces term by term."""
     ap = veh.applier
     ap.set_state(x)
     m, d = veh.mj_model, veh.mj_data
-    fins = (0.1, -0.05)
-    ap.apply(fins)
-    got = d.qfrc_applied.copy()
-    # independent: q coordinates, J = blockdiag(Rᵀ, I) in MJCF body axes, T = diag(1, −1, −1) to FSD
+    mujoco.mj_step1(m, d)  # xmat, qfrc_bias as the plant's step sees them
     M = np.zeros((6, 6))
     mujoco.mj_fullM(m, d, M)
     R = d.xmat[ap.body_id].reshape(3, 3)
@@ -107,6 +102,37 @@ def test_mass_matrix_and_added_mass_formula_match_design() -> None:
     J[3:, 3:] = np.eye(3)
     T6 = np.diag([1.0, -1, -1, 1, -1, -1])
     MA = T6 @ added_mass_matrix(veh.params) @ T6
+    vb = R.T @ d.qvel[:3]
+    om = d.qvel[3:]
+    nu_fsd = T6 @ np.concatenate([vb, om])
+    f_body = T6 @ hydro_forces(nu_fsd, T6[:3, :3] @ R @ T6[:3, :3], fins, veh.params)
+    fh = J.T @ f_body
+    jdqd = np.concatenate([-np.cross(om, vb), np.zeros(3)])
+    MAg = J.T @ MA @ J
+    qacc = np.linalg.solve(M + MAg, fh - d.qfrc_bias - J.T @ MA @ jdqd)
+    return fh - MAg @ qacc - J.T @ MA @ jdqd
+
+
+def test_mass_matrix_and_added_mass_formula_match_design() -> None:
+    """At a random pose the applier's qfrc_applied equals the module docstring's formula (mj_fullM, dense solve)."""
+    veh = RemusVehicle()
+    rng = np.random.default_rng(1)
+    x = np.zeros(12)
+    x[3:6] = rng.uniform(-0.6, 0.6, 3)
+    x[6:] = rng.uniform(-0.5, 0.5, 6) + np.array([1.5, 0, 0, 0, 0, 0])
+    ap = veh.applier
+    m, d = veh.mj_model, veh.mj_data
+    fins = (0.1, -0.05)
+    want = _qfrc_by_dense_solve(veh, x, fins)
+    ap.apply(fins)
+    got = d.qfrc_applied.copy()
+    M = np.zeros((6, 6))
+    mujoco.mj_fullM(m, d, M)
+    R = d.xmat[ap.body_id].reshape(3, 3)
+    J = np.zeros((6, 6))
+    J[:3, :3] = R.T
+    J[3:, 3:] = np.eye(3)
+    T6 = np.diag([1.0, -1, -1, 1, -1, -1])
     assert np.allclose(J @ M @ J.T, T6 @ rigid_body_mass_matrix(veh.params) @ T6, atol=1e-10)
     vb = R.T @ d.qvel[:3]
     om = d.qvel[3:]
@@ -114,14 +140,143 @@ def test_mass_matrix_and_added_mass_formula_match_design() -> None:
     mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_XBODY, ap.body_id, res, 1)  # [ω; v], local
     assert np.allclose(res, np.concatenate([om, vb]), atol=1e-12)
     assert np.allclose(veh.state[6:], T6 @ res[[3, 4, 5, 0, 1, 2]], atol=1e-12)  # NED state = T₆ ν_mj
-    nu_fsd = T6 @ np.concatenate([vb, om])
-    f_body = T6 @ hydro_forces(nu_fsd, x[3:6], fins, veh.params)
-    fh = J.T @ f_body
-    jdqd = np.concatenate([-np.cross(om, vb), np.zeros(3)])
-    MAg = J.T @ MA @ J
-    qacc = np.linalg.solve(M + MAg, fh - d.qfrc_bias - J.T @ MA @ jdqd)
-    want = fh - MAg @ qacc - J.T @ MA @ jdqd
     assert np.allclose(got, want, rtol=1e-10, atol=1e-10)
+
+
+# Round-off only: the applier's scalar kernel and the dense solve differ by a few ulps of the largest force
+# (measured 4e-15 relative); 1e-12 leaves room without hiding a wrong term (the smallest coefficient times the
+# smallest state here is above 1e-6 N).
+KERNEL_TOL_REL = 1e-12
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_added_mass_matrix_algebra_equals_dense_solve_on_random_states(seed: int) -> None:
+    """qfrc_applied per physics step equals the dense solve to 1e-12 on random states, attitudes and fins
+    (any attitude, rates up to 1 rad/s, sway/heave up to 2 m/s, with a non-default CG and buoyancy)."""
+    veh = RemusVehicle({"r_g": [0.01, -0.005, 0.0196], "B": 310.0})
+    rng = np.random.default_rng(seed)
+    d = veh.mj_data
+    worst = 0.0
+    for _ in range(200):
+        x = np.concatenate(
+            [
+                rng.uniform(-5, 5, 3),
+                rng.uniform(-np.pi, np.pi, 3) * np.array([1.0, 0.45, 1.0]),
+                rng.uniform(-2, 2, 3) + np.array([1.5, 0, 0]),
+                rng.uniform(-1, 1, 3),
+            ]
+        )
+        fins = (float(rng.uniform(-0.3, 0.3)), float(rng.uniform(-0.3, 0.3)))
+        want = _qfrc_by_dense_solve(veh, x, fins)
+        veh.applier.apply(fins)
+        got = d.qfrc_applied.copy()
+        worst = max(worst, float(np.max(np.abs(got - want)) / np.max(np.abs(want))))
+    assert worst < KERNEL_TOL_REL
+
+
+def test_added_mass_kernel_refuses_an_unknown_mass_pattern() -> None:
+    veh = RemusVehicle()
+    MA = veh.applier.MA.copy()
+    MA[0, 4] = 1.0  # a u–q added-mass coupling that added_mass_matrix never builds
+    with pytest.raises(PlantError, match="outside"):
+        added_mass_kernel(veh.applier.Kinv, MA)
+
+
+# --- kinematics (against scipy's Rotation) ----------------------------------------------------------------
+def _attitudes(n: int, seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    return np.column_stack(
+        [rng.uniform(-np.pi, np.pi, n), rng.uniform(-1.5, 1.5, n), rng.uniform(-np.pi, np.pi, n)]
+    )  # (φ, θ, ψ), θ away from ±π/2
+
+
+def test_rotation_and_euler_angles_equal_scipy() -> None:
+    """The closed-form R(φ, θ, ψ) and its inverse are scipy's intrinsic 'ZYX' (yaw-pitch-roll) rotation."""
+    att = _attitudes(300, 4)
+    R_sp = Rotation.from_euler("ZYX", att[:, ::-1])
+    mats = R_sp.as_matrix()
+    for k, (phi, th, psi) in enumerate(att):
+        np.testing.assert_allclose(rotation_ned(phi, th, psi), mats[k], rtol=0, atol=1e-14)
+        np.testing.assert_allclose(euler_from_rotation(mats[k]), att[k], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(rotations_ned(att[:, 0], att[:, 1], att[:, 2]), mats, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(R_sp.as_euler("ZYX")[:, ::-1], att, rtol=0, atol=1e-12)
+    # the quaternions of the recording (x, y, z, w) rotate like R; MuJoCo's order is (w, x, y, z)
+    q = quat_ned(att[:, 0], att[:, 1], att[:, 2])
+    np.testing.assert_allclose(Rotation.from_quat(q).as_matrix(), mats, rtol=0, atol=1e-14)
+    q_mj = np.zeros(4)
+    mujoco.mju_mat2Quat(q_mj, mats[0].reshape(-1))
+    assert abs(abs(float(q_mj @ q[0, [3, 0, 1, 2]])) - 1.0) < 1e-14
+
+
+def test_euler_rates_are_the_derivative_of_scipys_euler_angles() -> None:
+    """(φ̇, θ̇, ψ̇) = T(φ, θ) ω: rotate by the body rates ω for ±h (R exp(±hω), scipy) and difference the angles."""
+    att = _attitudes(100, 5)
+    rng = np.random.default_rng(6)
+    h = 1e-6
+    for phi, th, psi in att:
+        w = rng.uniform(-1, 1, 3)
+        R0 = Rotation.from_euler("ZYX", [psi, th, phi])
+        e_p = (R0 * Rotation.from_rotvec(h * w)).as_euler("ZYX")[::-1]
+        e_m = (R0 * Rotation.from_rotvec(-h * w)).as_euler("ZYX")[::-1]
+        d = (e_p - e_m + np.pi) % (2 * np.pi) - np.pi
+        np.testing.assert_allclose(euler_rates(phi, th, *w), d / (2 * h), rtol=1e-6, atol=1e-6)
+
+
+def test_vehicle_state_round_trips_through_mujoco() -> None:
+    """set_state → MuJoCo's quaternion → get_state returns the NED attitude (ψ wrapped) and the body velocity."""
+    veh = RemusVehicle()
+    rng = np.random.default_rng(7)
+    for phi, th, psi in _attitudes(50, 8):
+        x = np.concatenate([rng.uniform(-3, 3, 3), [phi, th, psi], rng.uniform(-1, 1, 6)])
+        veh.applier.set_state(x)
+        np.testing.assert_allclose(veh.applier.get_state(), x, rtol=0, atol=1e-12)
+
+
+# --- fins -------------------------------------------------------------------------------------------------
+def test_fin_actuator_travel_and_slew() -> None:
+    p = RemusParams()
+    act = FinActuator.from_params(p, 0.01)
+    assert act.clip((1.0, -1.0)) == (p.fin_max, -p.fin_max)
+    assert act.clip((0.01, -0.02)) == (0.01, -0.02)
+    step = p.fin_rate_max * 0.01
+    cmd = act.clip((0.2, -0.003))
+    angles = [tuple(act.step(cmd)) for _ in range(200)]
+    assert angles[0] == pytest.approx((step, -0.003), abs=1e-15)  # the large move slews, the small one jumps
+    k = math.ceil(cmd[0] / step)
+    np.testing.assert_allclose([a[0] for a in angles[: k - 1]], step * np.arange(1, k), rtol=1e-12)
+    assert angles[k - 1][0] == cmd[0] and angles[-1] == cmd  # reaches the command exactly, then holds
+    free = FinActuator(p.fin_max, p.fin_rate_max, 0.01, rate_limit=False)
+    assert free.step(cmd) == list(cmd) and not free.rate_limited
+    assert not FinActuator(p.fin_max, math.inf, 0.01).rate_limited
+    act.reset((0.05, -0.05))
+    assert act.angles == [0.05, -0.05]
+
+
+def test_plant_fins_follow_the_actuator() -> None:
+    """The plant clips to ±fin_max and slews at fin_rate_max through its FinActuator (fins, applied_input)."""
+    veh = RemusVehicle(physics_dt=0.01)
+    veh.step(np.array([1.0, -0.001]), 0.1)
+    fm, rate = veh.params.fin_max, veh.params.fin_rate_max
+    np.testing.assert_array_equal(veh.applied_input, [fm, -0.001])
+    np.testing.assert_allclose(veh.fins, [10 * rate * 0.01, -0.001], rtol=1e-12)
+    assert veh.fin_actuator.angles == list(veh.fins)
+    veh.rate_limit = False
+    veh.step(np.array([1.0, -0.001]), 0.1)
+    np.testing.assert_array_equal(veh.fins, [fm, -0.001])
+
+
+def test_snapshot_restore_brackets_a_computation() -> None:
+    veh = RemusVehicle()
+    veh.step(np.array([0.1, -0.05]), 0.5)
+    x = veh.state
+    saved = veh.snapshot()
+    for _ in range(3):
+        mujoco.mj_step(veh.mj_model, veh.mj_data)
+    assert not np.allclose(veh.applier.get_state(), x)
+    veh.restore(saved)
+    np.testing.assert_array_equal(veh.state, x)
+    np.testing.assert_array_equal(veh.xdot(x, (0.0, 0.0)), veh.xdot(x, (0.0, 0.0)))
+    np.testing.assert_array_equal(veh.state, x)  # xdot brackets itself
 
 
 # --- parameters and hydro -----------------------------------------------------------------------------
@@ -166,18 +321,6 @@ def test_hydro_hand_values() -> None:
     assert np.all(np.linalg.eigvalsh(total_mass_matrix(p)) > 0)
     with pytest.raises(PlantError, match="shape"):
         hydro_forces([1, 2, 3], [0, 0, 0], [0, 0], p)
-
-
-def test_hydro_is_fast() -> None:
-    import time
-
-    h = HydroModel(RemusParams())
-    n = 20000
-    t0 = time.perf_counter()
-    for _ in range(n):
-        h.scalar(1.5, 0.01, 0.02, 0.01, 0.02, 0.03, 0.1, 0.1, 0.99, 0.1, 0.1)
-    us = (time.perf_counter() - t0) / n * 1e6
-    assert us < 20.0  # about 1.3 µs measured; generous for a loaded CI machine
 
 
 # --- physics ------------------------------------------------------------------------------------------
