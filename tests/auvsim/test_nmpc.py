@@ -8,11 +8,10 @@ import scipy.linalg as sla
 import sympy as sp
 
 from auvsim.errors import PlantError
-from auvsim.nmpc_loop import simulate
 from auvsim.plants.nonlinear import CSTR, BallBeam, BallBeamThesis, Mimo515, Mimo517, RemusDiveTurnNonlinear
+from auvsim.runner import Disturbance, Schedule, run
 from controllers.base import Measurement
 from controllers.cmpc import design
-from controllers.errors import DesignError
 from controllers.models import LinearModel
 from controllers.nmpc.feedback_linearization import (
     FeedbackLinearizationNMPC,
@@ -21,6 +20,20 @@ from controllers.nmpc.feedback_linearization import (
     linearize_model,
 )
 from controllers.nmpc.taylor import TaylorNMPC
+
+
+def simulate(plant, controller, r, duration: float, dt: float, disturbances=()):
+    """The closed loop of every scenario (``auvsim.runner.run``), with the plant state measured (chapter 5)."""
+    return run(
+        plant,
+        controller,
+        duration=duration,
+        dt=dt,
+        setpoint=Schedule([0.0], [np.asarray(r, dtype=float)]),
+        disturbances=disturbances,
+        state_feedback=True,
+    )
+
 
 # ---------------------------------------------------------------- hand-derived Lie algebra
 
@@ -86,7 +99,7 @@ def test_numeric_callables_path_matches_sympy():
         simulate(Mimo515(), FeedbackLinearizationNMPC(lin, 5, 3, 150, None, 1e-4, dt=1e-3), [1, 1], 0.3, 1e-3)
         for lin in (num, sym)
     ]
-    np.testing.assert_allclose(runs[0]["y"], runs[1]["y"], atol=1e-7)
+    np.testing.assert_allclose(runs[0].y, runs[1].y, atol=1e-7)
 
 
 def _rk4(fun, x, dt, k=20):
@@ -160,19 +173,11 @@ def _run515_constrained(method):
     return simulate(pl, c, [4.0, 1.5], 2.0, 1e-3)
 
 
-def _has_shor() -> bool:
-    try:
-        import controllers.qp.shor as shor
-    except ImportError:
-        return False
-    return hasattr(shor, "r_algorithm")
-
-
 @pytest.mark.parametrize(
     "method",
     [
         "nonlinear_slsqp",
-        pytest.param("nonlinear_shor", marks=pytest.mark.skipif(not _has_shor(), reason="no r-algorithm yet")),
+        "nonlinear_shor",
     ],
 )
 def test_nonlinear_constraints_keep_u_inside_where_linear_qp_lets_peaks_through(method):
@@ -181,13 +186,13 @@ def test_nonlinear_constraints_keep_u_inside_where_linear_qp_lets_peaks_through(
     lo, hi = np.array([-7.0, -8.0])[:, None], np.array([50.0, 10.0])[:, None]
 
     def peak(res):
-        return float(np.max(np.maximum(res["u"] - hi, lo - res["u"])))
+        return float(np.max(np.maximum(res.u - hi, lo - res.u)))
 
     p_lin, p_nl = peak(lin_run), peak(nl_run)
     assert p_lin > 0.1, p_lin  # the thesis's observation: peaks exceed the limits
     assert p_nl < 0.02 and p_nl < p_lin / 10, (p_lin, p_nl)
     for res in (lin_run, nl_run):  # and both still track
-        np.testing.assert_allclose(res["y"][:, -1], [4.0, 1.5], atol=0.1)
+        np.testing.assert_allclose(res.y[:, -1], [4.0, 1.5], atol=0.1)
 
 
 def test_unconstrained_limits_are_inactive_for_small_steps():
@@ -196,17 +201,19 @@ def test_unconstrained_limits_are_inactive_for_small_steps():
     kw = dict(dt=1e-3, u_min=[-7, -8], u_max=[50, 10])
     a = simulate(pl, FeedbackLinearizationNMPC(lin, 5, 3, 150, None, 1e-4, **kw), [1, 1], 0.5, 1e-3)
     b = simulate(pl, FeedbackLinearizationNMPC(lin, 5, 3, 150, None, 1e-4, dt=1e-3), [1, 1], 0.5, 1e-3)
-    np.testing.assert_allclose(a["u"], b["u"], atol=1e-6)
+    np.testing.assert_allclose(a.u, b.u, atol=1e-6)
 
 
-def test_shor_path_is_lazy():
+def test_shor_constraint_method_keeps_one_move_inside_the_limits():
     lin = linearize_model(Mimo515().symbolic())
-    kw = dict(dt=1e-3, u_max=[50, 10], constraint_method="nonlinear_shor")
-    if _has_shor():
-        FeedbackLinearizationNMPC(lin, 5, 3, 150, None, 1e-4, **kw)
-    else:
-        with pytest.raises(DesignError, match="nonlinear_slsqp"):
-            FeedbackLinearizationNMPC(lin, 5, 3, 150, None, 1e-4, **kw)
+    c = FeedbackLinearizationNMPC(
+        lin, 5, 3, 150, None, 1e-4, dt=1e-3, u_min=[-7, -8], u_max=[50, 10], constraint_method="nonlinear_shor"
+    )
+    c.reset(np.zeros(2), np.zeros(2))
+    mv = c.step(Measurement(0.0, np.zeros(2), np.zeros(2), np.zeros(3)), np.array([4.0, 1.5]))
+    assert (
+        np.all(np.isfinite(mv.u)) and np.all(mv.u >= [-7 - 1e-6, -8 - 1e-6]) and np.all(mv.u <= [50 + 1e-6, 10 + 1e-6])
+    )
 
 
 def test_input_disturbance_rejected_offset_free():
@@ -218,9 +225,9 @@ def test_input_disturbance_rejected_offset_free():
         [1, 1],
         2.0,
         1e-3,
-        disturbance=lambda t: (np.full(2, 15.0) if 0.1 <= t < 0.6 else None, None),
+        disturbances=[Disturbance("input", np.full(2, 15.0), 0.1, 0.6)],
     )
-    np.testing.assert_allclose(res["y"][:, -1], [1, 1], atol=0.02)
+    np.testing.assert_allclose(res.y[:, -1], [1, 1], atol=0.02)
 
 
 def test_singular_beta_is_reported_not_nan():
@@ -254,7 +261,7 @@ def test_ballbeam_as_printed_closed_loop_stays_finite():
         linearize_model(pl.symbolic()), 5, 3, 150, None, 1e-4, dt=0.01, u_min=-3, u_max=5, theta=np.sin, alpha=0.5
     )
     res = simulate(pl, c, [0.5], 2.0, 0.01)
-    assert np.all(np.isfinite(res["u"])) and len(c.events) > 0  # stuck at x3 = 0: reported every sample
+    assert np.all(np.isfinite(res.u)) and len(c.events) > 0  # stuck at x3 = 0: reported every sample
 
 
 def test_standard_ballbeam_tracks_with_hsk_design_model():
@@ -265,7 +272,7 @@ def test_standard_ballbeam_tracks_with_hsk_design_model():
     assert lin.relative_degrees == (4,)
     c = FeedbackLinearizationNMPC(lin, 2, 3, 150, None, 1e-4, dt=0.01, alpha=0.5)
     res = simulate(pl, c, [0.3], 12.0, 0.01)
-    assert abs(res["y"][0, -1] - 0.3) < 0.01
+    assert abs(res.y[0, -1] - 0.3) < 0.01
 
 
 def test_remus_nonlinear_diveturn_relative_degrees():
@@ -277,11 +284,11 @@ def test_cstr_taylor_stays_inside_output_limits():
     pl = CSTR()
     c = TaylorNMPC(pl.symbolic(), dt=0.02, order=6, Np=6, u_min=[0, 0], u_max=[0.2, 5], y_max=[1, 1])
     res = simulate(pl, c, [1.2, 1.2], 20.0, 0.02)
-    assert res["y"].max() <= 1.0 + 1e-6, res["y"].max()
-    np.testing.assert_allclose(res["y"][:, -1], [1.0, 1.0], atol=1e-2)  # pushed onto the limits
-    assert res["u"].min() >= -1e-9 and np.all(res["u"] <= np.array([[0.2], [5.0]]) + 1e-9)
+    assert res.y.max() <= 1.0 + 1e-6, res.y.max()
+    np.testing.assert_allclose(res.y[:, -1], [1.0, 1.0], atol=1e-2)  # pushed onto the limits
+    assert res.u.min() >= -1e-9 and np.all(res.u <= np.array([[0.2], [5.0]]) + 1e-9)
     free = simulate(pl, TaylorNMPC(pl.symbolic(), dt=0.02, u_min=[0, 0], u_max=[0.2, 5]), [1.2, 1.2], 5.0, 0.02)
-    assert free["y"].max() > 1.1  # the limits do bind
+    assert free.y.max() > 1.1  # the limits do bind
 
 
 def test_taylor_prediction_matches_ode():
