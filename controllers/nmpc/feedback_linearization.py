@@ -59,7 +59,7 @@ from controllers.nmpc.lie import (
     linearize_model,
 )
 from controllers.nmpc.numeric import NumericLinearization
-from controllers.qp import QP, solve
+from controllers.qp import QPSolver
 from controllers.qp.shor import r_algorithm
 
 __all__ = [
@@ -108,7 +108,8 @@ class FeedbackLinearizationNMPC:
     constraint_method : {"linear_qp", "nonlinear_slsqp", "nonlinear_shor"}
         (5.10) as a QP at the current state, or (5.11)–(5.12) by SLSQP or the r-algorithm.
     qp_method : str
-        Method for :func:`controllers.qp.solve` (linear QP, and the SLSQP warm start).
+        Method of the controller's :class:`controllers.qp.QPSolver` (the linear QP (5.10), whose
+        optimum also starts SLSQP and the r-algorithm).
     solve_every : int
         Solve the MPC every this many samples (the law runs at every sample).
     singular_policy : {"hold", "saturate", "raise"}
@@ -193,6 +194,10 @@ class FeedbackLinearizationNMPC:
         # ill-conditioned for integrator chains over long horizons (cond ≈ 1e12 for (5.15), Tp = 150)
         Lc = np.linalg.cholesky(self.design.hessian)
         self._Linv_T = np.linalg.inv(Lc).T
+        #: the QP seam of (5.10): E = I in ξ for every solve; M = β⁻¹ΔtΛ(0)L⁻ᵀ moves with x, given per solve.
+        #: Cold starts: a warm start cuts DAQP's iterations (0.040 → 0.025 per sample on mimo515) but
+        #: changes the logged iteration counts and, through SLSQP's start, the trajectories (4e-8).
+        self.qp = QPSolver(np.eye(self.design.n_eta), method=qp_method, warm_start=False)
         lag = self.design.laguerre
         # Δt·Λ(jΔt) for j = 0 … solve_every (the v increments over the hold and one beyond)
         self._steps = np.stack([self.dt * lag.Lambda(j * self.dt) for j in range(solve_every + 1)])
@@ -211,6 +216,7 @@ class FeedbackLinearizationNMPC:
         self._j = 0
         self._z_prev: np.ndarray | None = None
         self.events = []
+        self.qp.reset()
 
     def _beta_ok(self, beta: np.ndarray) -> bool:
         if not np.all(np.isfinite(beta)):
@@ -286,7 +292,7 @@ class FeedbackLinearizationNMPC:
         self, X: np.ndarray, r: np.ndarray, x: np.ndarray, t: float, a: np.ndarray, b: np.ndarray, b_ok: bool
     ) -> tuple[np.ndarray, dict[str, Any]]:
         d = self.design
-        E, F = d.hessian, d.linear_term(X, r)
+        F = d.linear_term(X, r)
         if not self.constrained:
             return d.eta(X, r), {"status": MoveStatus.UNCONSTRAINED, "iterations": 0}
         info: dict[str, Any] = {}
@@ -304,7 +310,7 @@ class FeedbackLinearizationNMPC:
                 eta_lin, info = eta_u, {"status": MoveStatus.OPTIMAL, "iterations": 0, "active": 0}
             else:
                 Li = self._Linv_T
-                res = solve(QP(np.eye(E.shape[0]), Li.T @ F, M[keep] @ Li, g[keep]), method=self.qp_method)
+                res = self.qp.solve(Li.T @ F, g[keep], M=M[keep] @ Li)
                 eta_lin = Li @ res.x
                 info = {
                     "status": str(res.status),
