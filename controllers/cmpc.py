@@ -444,7 +444,7 @@ class CMPCController:
             solved=True,
             iterations=int(res.iterations),
             solve_time=res.solve_time,
-            active=int(np.count_nonzero(res.lam > 0)),
+            active=len(res.active),
         )
         if res.status == Status.OPTIMAL and np.all(np.isfinite(res.x)):
             self._zeta = res.x

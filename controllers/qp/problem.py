@@ -662,8 +662,10 @@ class GapCertifier:
     Attributes
     ----------
     residuals : (float, float, float)
-        After a :meth:`check` that accepted: the KKT residuals (as :func:`kkt_residuals`) of x and
-        the accepted multipliers.
+        After a :meth:`check` that accepted: upper bounds of the KKT residuals of x and the accepted
+        multipliers (as :func:`kkt_residuals` orders them: primal (−min s̃)₊, dual ‖r̃‖₂ ≥ ‖r̃‖∞,
+        complementarity max(Σ over unshifted rows of λᵢs̃ᵢ, max(τ, −min s̃)·‖λ‖₂) ≥ max|λᵢs̃ᵢ|), the
+        quantities the verdict bounds (no extra pass over the data on the fast path).
     """
 
     __slots__ = ("K", "S", "a_E", "m", "mu", "n", "norm_M", "residuals", "rho_M")
@@ -695,7 +697,9 @@ class GapCertifier:
             S[k, bounds[k] : bounds[k + 1]] = 1.0
         self.S = S
 
-    def check(self, x: np.ndarray, lam: np.ndarray, gamma_F: np.ndarray) -> tuple[float, bool]:
+    def check(
+        self, x: np.ndarray, lam: np.ndarray, gamma_F: np.ndarray, F: np.ndarray | None = None
+    ) -> tuple[float, bool]:
         """Bound and verdict for (x, λ) on the QP with right-hand side γ and linear term F.
 
         Parameters
@@ -705,7 +709,9 @@ class GapCertifier:
             Multipliers, already ≥ 0; overwritten with the certified ones when the second try (λ = 0
             on the unshifted rows, see :func:`gap_bound`) is the one that accepts.
         gamma_F : ndarray, shape (m + n,)
-            [γ; F], γ finite.
+            [γ; F] (a non-finite γ is never accepted).
+        F : ndarray, shape (n,), optional
+            When given, ``gamma_F`` is γ alone, shape (m,), and this is F (saves a concatenation).
 
         Returns
         -------
@@ -715,7 +721,7 @@ class GapCertifier:
             As ``gap_bound(...).accepted``.
         """
         m, n = self.m, self.n
-        v = np.concatenate((x, lam, gamma_F))
+        v = np.concatenate((x, lam, gamma_F) if F is None else (x, lam, gamma_F, F))
         w = self.K @ v
         _, rr, xx, ll, gg, ff = (self.S @ (w * w)).tolist()
         s = w[:m]
@@ -725,16 +731,18 @@ class GapCertifier:
         args = (n, m, self.mu, self.a_E, self.norm_M)
         tail = (float(s.min()), tau, gg + ff)
         b, ok = _gap_core(*args, rr, xx, ll, comp, *tail)
+        viol = max(-tail[0], 0.0)
         if ok:
-            self.residuals = _residuals(w[m : m + n], s, lam, tail[0])
+            self.residuals = (viol, rr**0.5, max(comp, max(tau, viol) * ll**0.5))
         elif comp > 0.0:  # gap_bound's second try: λ = 0 on the unshifted rows
             lam2 = np.where(loose, 0.0, lam)
             v[n : n + m] = lam2
             r = self.K[m : m + n] @ v
-            b2, ok2 = _gap_core(*args, float(r @ r), xx, float(lam2 @ lam2), 0.0, *tail)
+            rr2, ll2 = float(r @ r), float(lam2 @ lam2)
+            b2, ok2 = _gap_core(*args, rr2, xx, ll2, 0.0, *tail)
             if ok2:
                 lam[:] = lam2
-                self.residuals = _residuals(r, s, lam2, tail[0])
+                self.residuals = (viol, rr2**0.5, max(tau, viol) * ll2**0.5)
                 return b2, ok2
         return b, ok
 

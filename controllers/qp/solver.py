@@ -308,8 +308,7 @@ class QPSolver:
             and cEM[1] is self._M
             and Fa.shape == (self._E.shape[0],)
             and ga.shape == (self._M.shape[0],)
-            and np.isfinite(ga.sum())
-        ):
+        ):  # a non-finite γ is never certified there (‖γ‖ = inf makes the bound infinite): general path
             res = self._daqp_fast(Fa, ga)
         if res is None:
             qp = QP.on(self._E, self._info, Fa, self._M, ga)
@@ -334,16 +333,14 @@ class QPSolver:
             return None
         lam_raw = info["lam"]
         lam = np.maximum(lam_raw, 0.0)
-        _, certified = self._cert.check(x, lam, np.concatenate((gamma, F)))
+        _, certified = self._cert.check(x, lam, gamma, F)
         dt = time.perf_counter() - t0
         if not certified:
             self._sense[:] = 0
             return None
         np.not_equal(lam_raw, 0.0, out=self._sense, casting="unsafe")  # warm start: this working set
-        pr, du, co = self._cert.residuals
-        return QPResult(
-            x, lam, Status.OPTIMAL, int(info["iterations"]), dt, "daqp", pr, du, co, np.flatnonzero(lam_raw)
-        )
+        pr, du, co = self._cert.residuals  # upper bounds of the KKT residuals (see GapCertifier)
+        return QPResult(x, lam, Status.OPTIMAL, int(info["iterations"]), dt, "daqp", pr, du, co, lam_raw.nonzero()[0])
 
     def _general(self, qp: QP) -> QPResult:
         """The method on the QP, through :func:`~controllers.qp.problem.finish`, warm-started."""

@@ -44,8 +44,8 @@ def _case6(monkeypatch, check=None):
     verdicts: list[bool] = []
     orig = P.GapCertifier.check
 
-    def wrapped(self, x, lam, gamma_F):
-        b, ok = (check or orig)(self, x, lam, gamma_F)
+    def wrapped(self, x, lam, *gamma_F):
+        b, ok = (check or orig)(self, x, lam, *gamma_F)
         verdicts.append(ok)
         return b, ok
 
@@ -65,7 +65,7 @@ def test_cmpc_case6_optimal_only_when_certified(monkeypatch) -> None:
     assert all(verdicts)
     assert np.all(status[solved] == "optimal")
     # the uncertified hot path (DAQP's flag 1 taken as optimal, as before the certificate) gives the same loop
-    old, _ = _case6(monkeypatch, check=lambda self, x, lam, gF: (0.0, True))
+    old, _ = _case6(monkeypatch, check=lambda self, x, lam, *gF: (0.0, True))
     for name in ("y", "u", "udot"):
         np.testing.assert_allclose(getattr(tr, name), getattr(old, name), rtol=0, atol=SAME_LOOP_TOL, err_msg=name)
 
@@ -85,7 +85,7 @@ def test_cmpc_refused_answer_takes_the_general_path(monkeypatch) -> None:
     monkeypatch.setattr(QPSolver, "_general", counted)
     ref, _ = _case6(monkeypatch)
     n_ref = calls["solve"]
-    tr, verdicts = _case6(monkeypatch, check=lambda self, x, lam, gF: (float("inf"), False))
+    tr, verdicts = _case6(monkeypatch, check=lambda self, x, lam, *gF: (float("inf"), False))
     assert calls["solve"] - n_ref == len(verdicts) > 0
     solved = np.asarray(tr.qp_solved, dtype=bool)
     assert np.all(np.asarray(tr.qp_status)[solved] == "optimal")
