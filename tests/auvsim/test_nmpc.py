@@ -13,12 +13,9 @@ from auvsim.runner import Disturbance, Schedule, run
 from controllers.base import Measurement
 from controllers.cmpc import design
 from controllers.models import LinearModel
-from controllers.nmpc.feedback_linearization import (
-    FeedbackLinearizationNMPC,
-    NumericLinearization,
-    SingularDecouplingError,
-    linearize_model,
-)
+from controllers.nmpc.feedback_linearization import FeedbackLinearizationNMPC, SingularDecouplingError
+from controllers.nmpc.lie import linearize_model
+from controllers.nmpc.numeric import NumericLinearization
 from controllers.nmpc.taylor import TaylorNMPC
 
 

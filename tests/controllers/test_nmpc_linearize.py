@@ -7,10 +7,7 @@ import pytest
 import sympy as sp
 
 from controllers.errors import DesignError, ModelError
-from controllers.nmpc.feedback_linearization import (
-    linearize,
-    linearize_callables,
-)
+from controllers.nmpc.lie import linearize, linearize_callables
 
 # ---------------------------------------------------------------- hand-derived Lie algebra
 
