@@ -155,8 +155,8 @@ def test_singular_E_without_rows(method: str) -> None:
         solve(QP(np.diag([1.0, 0.0]), np.ones(2)), method=method)
 
 
-def test_validation_is_cached_by_content() -> None:
-    """The eigen-check runs once per distinct E; a changed E (same array, new values) is re-checked."""
+def test_a_changed_E_is_checked_again() -> None:
+    """Nothing of a QP's checks outlives it: the same array with new values is checked again."""
     E, F, M, g = _valid(np.random.default_rng(9), 5, 4)
     E = E.copy()
     QP(E, F, M, g)
