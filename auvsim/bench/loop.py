@@ -1,7 +1,7 @@
 """``auvsim bench loop``: µs per closed-loop step, and the REMUS closed loop's real-time factor.
 
 Rows: the extruder unconstrained and constrained (goals ≤ 30 and ≤ 150 µs per step), IMPC against CMPC
-on the tanks (:mod:`auvsim.bench.impc`), the bare vehicle (``bench_vehicle``), the chapter 5 NMPC
+on the tanks (:mod:`auvsim.bench.impc`), the bare vehicle (:mod:`auvsim.bench.vehicle`), the chapter 5 NMPC
 variants (:mod:`auvsim.bench.nmpc`) and the REMUS closed loop (MuJoCo + hydro + observer + IMPC:
 :func:`remus_loop_rows`). Figures are medians over ``repeats`` runs in this process (one core; the
 machines are shared and noisy).
@@ -43,18 +43,6 @@ def _loop_case(name: str, overrides: list[str], repeats: int) -> dict:
     }
 
 
-def _bench_vehicle():
-    """``bench_vehicle`` from :mod:`auvsim.bench.vehicle` (its home), or from :mod:`auvsim.remus.vehicle` until
-    it has moved there."""
-    try:
-        from auvsim.bench.vehicle import bench_vehicle
-    except ModuleNotFoundError as exc:
-        if exc.name != "auvsim.bench.vehicle":
-            raise
-        from auvsim.remus.vehicle import bench_vehicle
-    return bench_vehicle
-
-
 def bench_loop(repeats: int = 3) -> dict:
     """µs per closed-loop step on the extruder, unconstrained and constrained (goals ≤ 30 and ≤ 150 µs),
     plus the IMPC, bare-vehicle, NMPC and REMUS closed-loop rows.
@@ -64,11 +52,12 @@ def bench_loop(repeats: int = 3) -> dict:
     dict
         ``{"loop": [...], "impc": [...], "vehicle_bare": {...}, "nmpc": [...], "vehicle": [...]}``: ``loop``
         rows carry ``ratio_to_unconstrained`` (step time against the unconstrained extruder of the same run);
-        the others are :func:`auvsim.bench.impc.bench_impc`, ``bench_vehicle``,
+        the others are :func:`auvsim.bench.impc.bench_impc`, :func:`auvsim.bench.vehicle.bench_vehicle`,
         :func:`auvsim.bench.nmpc.bench_nmpc` (one repeat) and :func:`remus_loop_rows`.
     """
     from auvsim.bench.impc import bench_impc
     from auvsim.bench.nmpc import bench_nmpc
+    from auvsim.bench.vehicle import bench_vehicle
 
     rows = [_loop_case("extruder_cmpc_case2", [], repeats), _loop_case("extruder_cmpc_case6", [], repeats)]
     base = rows[0]["step_us"]
@@ -76,7 +65,7 @@ def bench_loop(repeats: int = 3) -> dict:
         r["ratio_to_unconstrained"] = ratio(r["step_us"], base)
     out: dict = {"loop": rows}
     out["impc"] = bench_impc(repeats=repeats)
-    out["vehicle_bare"] = _bench_vehicle()()
+    out["vehicle_bare"] = bench_vehicle()
     out["nmpc"] = bench_nmpc(repeats=1)
     out.update(remus_loop_rows(repeats=repeats))
     return out

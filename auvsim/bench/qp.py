@@ -129,38 +129,16 @@ def bench_methods(qps: list[QP], methods: list[str], repeats: int = 5) -> list[d
 
 
 def record_qps(ctrl: Any) -> list[QP]:
-    """Make a CMPC/IMPC controller record every QP it solves (the soft-constrained fallback's too).
-
-    Through the controller's public QP solver, ``ctrl.qp`` (:class:`controllers.qp.QPSolver`): an entry of its
-    ``observers`` appends each QP. A controller without that seam (the controllers before it existed) goes
-    through :func:`_record_qps_by_wrapping_private_solver`.
+    """Make a CMPC/IMPC controller record every QP it solves (the soft-constrained fallback's too), through
+    its public QP solver ``ctrl.qp`` (:class:`controllers.qp.QPSolver`): an entry of its ``observers``.
 
     Returns
     -------
     list of QP
         The list the QPs are appended to, in solve order, as the controller runs.
     """
-    solver = getattr(ctrl, "qp", None)
-    if solver is None or not hasattr(solver, "observers"):
-        return _record_qps_by_wrapping_private_solver(ctrl)
     captured: list[QP] = []
-    solver.observers.append(lambda qp, _res: captured.append(qp))
-    return captured
-
-
-def _record_qps_by_wrapping_private_solver(ctrl: Any) -> list[QP]:
-    """The capture for a controller without a public QP solver: wraps its private ``_solve`` and switches off
-    its private DAQP fast path (which would bypass the wrapper). The one place that reaches into a
-    controller; it goes when every controller has ``qp.observers``."""
-    captured: list[QP] = []
-    inner = ctrl._solve
-
-    def grab(qp: QP, **kw: Any) -> QPResult:
-        captured.append(qp)
-        return inner(qp, **kw)
-
-    ctrl._solve = grab
-    ctrl._daqp = None
+    ctrl.qp.observers.append(lambda qp, _res: captured.append(qp))
     return captured
 
 
