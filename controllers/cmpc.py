@@ -29,9 +29,10 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-import scipy.linalg as sla
+import scipy.linalg as sla  # type: ignore[import-untyped]  # scipy no stubs installed
 
-from controllers.base import Move, MoveStatus
+from controllers.base import Measurement, Move, MoveStatus
+from controllers.constraints import ConstraintMatrices
 from controllers.errors import DesignError, QPFailure
 from controllers.laguerre import Laguerre
 from controllers.models import LinearModel, augment
@@ -71,7 +72,8 @@ def gramian(G: np.ndarray, Qhat: np.ndarray, T: float) -> np.ndarray:
     for _ in range(k):
         W = W + E.T @ W @ E
         E = E @ E
-    return 0.5 * (W + W.T)
+    out: np.ndarray = 0.5 * (W + W.T)
+    return out
 
 
 def weight_matrix(name: str, value: object, size: int) -> np.ndarray:
@@ -119,7 +121,8 @@ def weight_matrix(name: str, value: object, size: int) -> np.ndarray:
         raise DesignError(f"{name} has non-finite entries")
     if not np.allclose(w, w.T, rtol=1e-12, atol=1e-14):
         raise DesignError(f"{name} must be symmetric")
-    return 0.5 * (w + w.T)
+    out: np.ndarray = 0.5 * (w + w.T)
+    return out
 
 
 #: the former private name (callers outside this package still import it)
@@ -167,9 +170,9 @@ class CMPCDesign:
     psi: np.ndarray
     psi1: np.ndarray
     rbar: np.ndarray
-    _chol: tuple = field(repr=False, default=None)  # type: ignore[assignment]
-    Kx: np.ndarray = field(repr=False, default=None)  # type: ignore[assignment]
-    Kr: np.ndarray = field(repr=False, default=None)  # type: ignore[assignment]
+    _chol: tuple[np.ndarray, bool] = field(init=False, repr=False)
+    Kx: np.ndarray = field(init=False, repr=False)
+    Kr: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         try:
@@ -204,16 +207,19 @@ class CMPCDesign:
     def eta(self, X: np.ndarray, r: np.ndarray) -> np.ndarray:
         """Unconstrained optimum η = Ω⁻¹(Ψ₁ r − Ψ X) (2.20), shape (ΣN,)."""
         X, r = self.check_state(X, r)
-        return self.Hr @ r - self.Hx @ X
+        eta: np.ndarray = self.Hr @ r - self.Hx @ X
+        return eta
 
     def udot(self, X: np.ndarray, r: np.ndarray) -> np.ndarray:
         """Unconstrained receding-horizon move u̇(t_i) = Λ(0)η, shape (r,)."""
         X, r = self.check_state(X, r)
-        return self.Kr @ r - self.Kx @ X
+        udot: np.ndarray = self.Kr @ r - self.Kx @ X
+        return udot
 
     def linear_term(self, X: np.ndarray, r: np.ndarray) -> np.ndarray:
         """F of the QP ½ηᵀEη + ηᵀF with E = 2Ω: F = −2(Ψ₁ r − Ψ X)."""
-        return -2.0 * (self.psi1 @ r - self.psi @ X)
+        F: np.ndarray = -2.0 * (self.psi1 @ r - self.psi @ X)
+        return F
 
     @property
     def hessian(self) -> np.ndarray:
@@ -369,10 +375,10 @@ class CMPCController:
         design: CMPCDesign,
         dt: float,
         observer_gain: np.ndarray,
-        constraints=None,
+        constraints: ConstraintMatrices | None = None,
         method: str | None = None,
         policy: str = "hold",
-        qp_options: dict | None = None,
+        qp_options: dict[str, Any] | None = None,
         shortcut: bool = True,
     ) -> None:
         if policy not in POLICIES:
@@ -482,7 +488,7 @@ class CMPCController:
             return np.zeros(nL), stats
         return self._zeta, stats
 
-    def step(self, meas, r: np.ndarray):
+    def step(self, meas: Measurement, r: np.ndarray) -> Move:
         """One sample: observer update with y(t_i), then u̇(t_i) = Λ(0)η."""
         X = self.observer.update(self._udot, meas.y)
         if self.constraints is None:

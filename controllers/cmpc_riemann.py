@@ -9,8 +9,10 @@ exact design, not to be used.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
-import scipy.linalg as sla
+import scipy.linalg as sla  # type: ignore[import-untyped]  # scipy no stubs installed
 
 from controllers.cmpc import weight_matrix
 from controllers.errors import DesignError
@@ -21,7 +23,13 @@ __all__ = ["riemann_design"]
 
 
 def riemann_design(
-    model: LinearModel, p, N, Tp: float, Q=None, R=None, step: float | None = None
+    model: LinearModel,
+    p: float | Sequence[float],
+    N: int | Sequence[int],
+    Tp: float,
+    Q: np.ndarray | float | None = None,
+    R: np.ndarray | float | None = None,
+    step: float | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """(Ω, Ψ) by Wang's Riemann sum.
 

@@ -18,11 +18,15 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
-import scipy.linalg as sla
+import scipy.linalg as sla  # type: ignore[import-untyped]  # scipy no stubs installed
 
 from controllers.errors import DesignError
+
+if TYPE_CHECKING:
+    from controllers.cmpc import CMPCDesign
 
 __all__ = ["ConstraintMatrices", "Limits", "build_constraints", "limit_vector", "output_prediction"]
 
@@ -96,6 +100,17 @@ class Limits:
         )
 
 
+class _Bounds(NamedTuple):
+    """The normalised limits as arrays (what :meth:`Limits.normalized` holds)."""
+
+    udot_min: np.ndarray
+    udot_max: np.ndarray
+    u_min: np.ndarray
+    u_max: np.ndarray
+    y_min: np.ndarray
+    y_max: np.ndarray
+
+
 @dataclass
 class ConstraintMatrices:
     """M η ≤ γ(u_prev, X) with γ = g0 + Gu·u_prev + Gx·X.
@@ -122,14 +137,15 @@ class ConstraintMatrices:
     @property
     def m(self) -> int:
         """Number of rows."""
-        return self.M.shape[0]
+        return int(self.M.shape[0])
 
     def gamma(self, u_prev: np.ndarray, X: np.ndarray) -> np.ndarray:
         """γ for the previous input (r,) and the augmented state estimate (n + q,)."""
-        return self.g0 + self.Gu @ u_prev + self.Gx @ X
+        g: np.ndarray = self.g0 + self.Gu @ u_prev + self.Gx @ X
+        return g
 
 
-def output_prediction(design, tau: float) -> tuple[np.ndarray, np.ndarray]:
+def output_prediction(design: CMPCDesign, tau: float) -> tuple[np.ndarray, np.ndarray]:
     """(C e^{Aτ}, C S(τ)): y(t_i + τ) = C e^{Aτ} X + C S(τ) η, shapes (q, n+q) and (q, ΣN)."""
     aug, lag = design.augmented, design.laguerre
     na = aug.n
@@ -142,7 +158,7 @@ def output_prediction(design, tau: float) -> tuple[np.ndarray, np.ndarray]:
 
 
 def build_constraints(
-    design,
+    design: CMPCDesign,
     limits: Limits,
     dt: float,
     instants: Sequence[float] = (0.0,),
@@ -186,15 +202,20 @@ def build_constraints(
     na = design.augmented.n
     if not (dt > 0):
         raise DesignError(f"constraints: dt must be positive, got {dt!r}")
-    lim = limits.normalized(r, q)
+    lim = _Bounds(*(np.asarray(getattr(limits.normalized(r, q), f), dtype=float) for f in _FIELDS))
     taus = [float(t) for t in instants]
     if not taus or any(t < 0 or not np.isfinite(t) for t in taus):
         raise DesignError(f"constraints: instants must be a non-empty list of times ≥ 0, got {list(instants)}")
     if amplitude not in ("continuous", "sampled"):
         raise DesignError(f'constraints: amplitude must be "continuous" or "sampled", got {amplitude!r}')
-    rows, g0, Gu, Gx, labels, kinds = [], [], [], [], [], []
+    rows: list[np.ndarray] = []
+    g0: list[float] = []
+    Gu: list[np.ndarray] = []
+    Gx: list[np.ndarray] = []
+    labels: list[str] = []
+    kinds: list[str] = []
 
-    def add(row, const, gu, gx, kind, ch, tau):
+    def add(row: np.ndarray, const: float, gu: np.ndarray, gx: np.ndarray, kind: str, ch: int, tau: float) -> None:
         rows.append(row)
         g0.append(const)
         Gu.append(gu)

@@ -29,14 +29,16 @@ sample for sample.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
-import scipy.linalg as sla
+import scipy.linalg as sla  # type: ignore[import-untyped]  # scipy no stubs installed
 
-from controllers.base import Move, MoveStatus, integer_ratio
+from controllers.base import Measurement, Move, MoveStatus, integer_ratio
 from controllers.cmpc import CMPCController, CMPCDesign
 from controllers.constraints import ConstraintMatrices, Limits, build_constraints
 from controllers.errors import DesignError
+from controllers.laguerre import Laguerre
 
 __all__ = ["IMPCController", "play_matrices", "samples_per_interval"]
 
@@ -83,7 +85,7 @@ def samples_per_interval(open_loop_interval: float, dt: float) -> int:
     return n
 
 
-def play_matrices(laguerre, dt: float, n_samples: int, predicted_steps: int | None = None) -> np.ndarray:
+def play_matrices(laguerre: Laguerre, dt: float, n_samples: int, predicted_steps: int | None = None) -> np.ndarray:
     """The rate matrices P_k played at the fast samples of one open-loop interval.
 
     Parameters
@@ -201,7 +203,7 @@ class IMPCController(CMPCController):
         instants: Sequence[float] | None = None,
         method: str | None = None,
         policy: str = "hold",
-        qp_options: dict | None = None,
+        qp_options: dict[str, Any] | None = None,
         shortcut: bool = True,
         shrink_rate: float = 0.0,
         shrink_amplitude: float = 0.0,
@@ -259,7 +261,7 @@ class IMPCController(CMPCController):
         """The η being played, shape (ΣN,)."""
         return self._eta.copy()
 
-    def step(self, meas, r: np.ndarray) -> Move:
+    def step(self, meas: Measurement, r: np.ndarray) -> Move:
         """One fast sample: observer update with y(t_i); optimise at intermittent instants, else play P_k η.
 
         Parameters

@@ -38,7 +38,7 @@ from __future__ import annotations
 import time
 
 import numpy as np
-from scipy.linalg.lapack import dposv as _dposv
+from scipy.linalg.lapack import dposv as _dposv  # type: ignore[import-untyped]  # scipy no stubs installed
 from scipy.linalg.lapack import dpotrf as _dpotrf
 
 from controllers.qp.problem import QP, QPResult, Status, check_warm_start, finish
@@ -261,7 +261,7 @@ def _independent(A: np.ndarray, P: np.ndarray, W: list[int]) -> list[int]:
     c, info = _dpotrf(P.take(Wa, 0).take(Wa, 1), lower=1)
     if info == 0 and float(np.abs(c.diagonal()).min()) > _DEP_TOL:
         return list(W)
-    R = np.linalg.qr(A.take(Wa, 0).T, mode="r")
+    R: np.ndarray = np.linalg.qr(A.take(Wa, 0).T, mode="r")  # type: ignore[assignment]  # mode="r": R only
     k = min(R.shape)
     diag = np.abs(np.diag(R)[:k])
     return [W[i] for i in range(k) if diag[i] > _DEP_TOL]
@@ -283,7 +283,7 @@ def phase1_lp(M: np.ndarray, gamma: np.ndarray) -> tuple[np.ndarray | None, floa
     violation : float
         The minimal largest violation (0 when feasible, ``inf`` on failure).
     """
-    from scipy.optimize import linprog
+    from scipy.optimize import linprog  # type: ignore[import-untyped]  # scipy no stubs installed
 
     m, n = M.shape
     if m == 0:
@@ -406,7 +406,7 @@ def solve_factored(
 
     def to_reduced(idx: np.ndarray) -> list[int]:
         if rows_idx is None:
-            return idx[(idx >= 0) & (idx < m)].tolist()
+            return [int(i) for i in idx[(idx >= 0) & (idx < m)]]
         pos = np.full(m, -1)
         pos[rows_idx] = np.arange(mr)
         return [int(pos[i]) for i in idx if 0 <= i < m and pos[i] >= 0]

@@ -11,6 +11,7 @@ from __future__ import annotations
 import functools
 import time
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -196,21 +197,21 @@ def _introspect(name: str) -> set[str]:
     """Setting names the installed solver itself exposes (empty when it cannot tell)."""
     try:
         if name == "clarabel":
-            import clarabel
+            import clarabel  # type: ignore[import-untyped]  # clarabel ships no stubs or py.typed
 
             obj = clarabel.DefaultSettings()
         elif name == "piqp":
-            import piqp
+            import piqp  # type: ignore[import-untyped]  # piqp ships no stubs or py.typed
 
             obj = piqp.DenseSolver().settings
         elif name == "proxqp":
-            import proxsuite
+            import proxsuite  # type: ignore[import-untyped]  # proxsuite ships no stubs or py.typed
 
             obj = proxsuite.proxqp.dense.QP(1, 0, 0).settings
         elif name == "daqp":
             import inspect
 
-            import daqp
+            import daqp  # type: ignore[import-not-found]  # daqp ships no type information
 
             skip = {"H", "f", "A", "bupper", "blower", "sense", "break_points", "is_avi", "primal_start", "dual_start"}
             return {p for p in inspect.signature(daqp.solve).parameters if p not in skip}
@@ -239,7 +240,7 @@ def valid_options(name: str) -> frozenset[str]:
     return frozenset(_introspect(name) | _OPTIONS.get(name, frozenset()) | extra)
 
 
-def _default_options(name: str) -> dict:
+def _default_options(name: str) -> dict[str, Any]:
     if name == "osqp":
         from importlib.metadata import version
 
@@ -264,7 +265,7 @@ def make_backend(name: str) -> Callable[..., QPResult]:
     if name not in BACKENDS:
         raise SolverNotFound(f"unknown qpsolvers backend {name!r}; wrapped: {sorted(BACKENDS)}")
 
-    def solve(qp: QP, warm_start: QPResult | np.ndarray | None = None, **options) -> QPResult:
+    def solve(qp: QP, warm_start: QPResult | np.ndarray | None = None, **options: Any) -> QPResult:
         import qpsolvers
 
         if name not in qpsolvers.available_solvers:
@@ -283,7 +284,7 @@ def make_backend(name: str) -> Callable[..., QPResult]:
         initvals = warm_start.x if isinstance(warm_start, QPResult) else warm_start
         P = qp.E
         if name in _SPARSE:
-            import scipy.sparse as sp
+            import scipy.sparse as sp  # type: ignore[import-untyped]  # scipy no stubs installed
 
             P = sp.csc_matrix(qp.E)
             if G.shape[0]:

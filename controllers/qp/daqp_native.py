@@ -17,6 +17,7 @@ certifies them (or polishes, or refuses), as on the fast path of
 from __future__ import annotations
 
 import time
+from typing import Any
 
 import numpy as np
 
@@ -30,7 +31,7 @@ METHOD = "daqp_native"
 _DAQP_INF = 1e30
 
 
-def solve(qp: QP, warm_start: QPResult | np.ndarray | None = None, **options) -> QPResult:
+def solve(qp: QP, warm_start: QPResult | np.ndarray | None = None, **options: Any) -> QPResult:
     """Solve ``qp`` with DAQP's native API.
 
     Parameters
@@ -48,7 +49,7 @@ def solve(qp: QP, warm_start: QPResult | np.ndarray | None = None, **options) ->
     QPResult
     """
     try:
-        import daqp
+        import daqp  # type: ignore[import-not-found]  # daqp ships no type information
     except ImportError:  # pragma: no cover - daqp is a hard dependency
         raise SolverNotFound("daqp_native needs the daqp package: `pip install daqp`") from None
     from controllers.qp.backends import valid_options
@@ -103,6 +104,7 @@ def solve(qp: QP, warm_start: QPResult | np.ndarray | None = None, **options) ->
         lam_full = lam
         active = np.flatnonzero(lam > 0.0)
     else:
+        assert keep is not None
         lam_full[keep] = lam
         active = keep[lam > 0.0]
     return _result(qp, x, lam_full, status, it, t0, active)

@@ -146,7 +146,7 @@ def solve(
         while sweeps < max_sweeps:
             sweeps += 1
             change = 0.0
-            for i in rows:
+            for i in rows.tolist():
                 new = max(0.0, lam[i] - (w[i] + K[i]) / d[i])
                 delta = new - lam[i]
                 if delta != 0.0:

@@ -21,10 +21,10 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 from enum import StrEnum
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
-from scipy.linalg.lapack import dpotrf, dpotrs, dtrtrs
+from scipy.linalg.lapack import dpotrf, dpotrs, dtrtrs  # type: ignore[import-untyped]  # scipy no stubs installed
 
 from controllers.errors import ProblemError
 
@@ -176,7 +176,7 @@ def checked_hessian(E: object) -> tuple[np.ndarray, _EInfo]:
     return Ea, info
 
 
-def _as_float(name: str, a: object) -> np.ndarray:
+def _as_float(name: str, a: Any) -> np.ndarray:
     if np.iscomplexobj(a):
         raise ProblemError(f"QP: {name} must be real, got a complex array")
     try:
@@ -211,6 +211,8 @@ class QP:
     F: np.ndarray
     M: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
     gamma: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    #: what the checks of E found (set by the constructor or :meth:`on`)
+    _info: _EInfo = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         E, info = checked_hessian(self.E)
@@ -253,12 +255,12 @@ class QP:
     @property
     def n(self) -> int:
         """Number of decision variables."""
-        return self.E.shape[0]
+        return int(self.E.shape[0])
 
     @property
     def m(self) -> int:
         """Number of inequality constraints."""
-        return self.M.shape[0]
+        return int(self.M.shape[0])
 
     @property
     def positive_definite(self) -> bool:
@@ -268,7 +270,7 @@ class QP:
     @property
     def eig_min(self) -> float:
         """Smallest eigenvalue of E."""
-        return self._info.eig_min
+        return float(self._info.eig_min)
 
     def cholesky(self, method: str = "QP") -> np.ndarray:
         """Lower Cholesky factor L of E = LLᵀ (cached with the checks of E).
@@ -289,7 +291,8 @@ class QP:
                 f"{method}: E ({self.n}x{self.n}) is singular (smallest eigenvalue "
                 f"{self.eig_min:.3g}); {method} needs a positive definite E"
             )
-        return L
+        out: np.ndarray = L
+        return out
 
     def objective(self, x: np.ndarray) -> float:
         """½ xᵀEx + xᵀF."""
@@ -298,13 +301,15 @@ class QP:
     def unconstrained(self) -> np.ndarray:
         """The unconstrained minimiser −E⁻¹F (:class:`ProblemError` when E is singular)."""
         L = self.cholesky("the unconstrained minimiser")
-        return -dpotrs(L, self.F, lower=1)[0]
+        x: np.ndarray = -dpotrs(L, self.F, lower=1)[0]
+        return x
 
     def fallback_x(self) -> np.ndarray:
         """A finite x to report with a failure: −E⁻¹F, or its least-squares version when E is singular."""
         if self.positive_definite:
             return self.unconstrained()
-        return -np.linalg.lstsq(self.E, self.F, rcond=None)[0]
+        x: np.ndarray = -np.linalg.lstsq(self.E, self.F, rcond=None)[0]
+        return x
 
 
 @dataclass
@@ -391,7 +396,7 @@ def _gamma_k(k: int) -> float:
 
 def _shift_tol(gg: float, xx: float, rho_M: float) -> float:
     """τ = :data:`CERT_SHIFT_TOL`·(‖γ‖₂ + max_i‖M_i‖₂·‖x‖₂), an upper bound of every |γ_i| + |M_i||x|."""
-    return CERT_SHIFT_TOL * (gg**0.5 + rho_M * xx**0.5) * (1.0 + _gamma_k(8))
+    return float(CERT_SHIFT_TOL * (gg**0.5 + rho_M * xx**0.5) * (1.0 + _gamma_k(8)))
 
 
 def _gap_core(
@@ -546,7 +551,7 @@ def gap_bound(qp: QP, x: np.ndarray, lam: np.ndarray) -> GapBound:
 
 def _fast_parts(
     qp: QP, x: np.ndarray, lam: np.ndarray
-) -> tuple[float, bool, np.ndarray, np.ndarray | None, float, tuple | None] | None:
+) -> tuple[float, bool, np.ndarray, np.ndarray | None, float, tuple[float, float, float] | None] | None:
     """(bound, accepted, λ₊ with zeros on absent rows, s̃ on the finite rows, τ, KKT residuals), None when
     the fast certificate cannot apply; the residuals (as :func:`kkt_residuals`) only when accepted."""
     info = qp._info
@@ -766,7 +771,8 @@ def _independent(U: np.ndarray, order: list[int], dim: int) -> list[int]:
 
 def _tri(T: np.ndarray, b: np.ndarray, trans: int = 0, lower: int = 1) -> np.ndarray:
     """T⁻¹b (trans=0) or T⁻ᵀb (trans=1) for triangular T (LAPACK dtrtrs: scipy's wrapper costs ~30 µs)."""
-    return dtrtrs(T, b, lower=lower, trans=trans)[0]
+    x: np.ndarray = dtrtrs(T, b, lower=lower, trans=trans)[0]
+    return x
 
 
 def _eqp(qp: QP, G: np.ndarray, h: np.ndarray, A: list[int]) -> tuple[np.ndarray, np.ndarray] | None:
@@ -850,7 +856,7 @@ def certify(qp: QP, x: np.ndarray, lam: np.ndarray) -> tuple[np.ndarray, np.ndar
 
 def _certify(
     qp: QP, x: np.ndarray, lam: np.ndarray, checked: bool = False
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple | None] | None:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple[float, float, float] | None] | None:
     """:func:`certify`, plus the KKT residuals when the fast path accepted (x, λ₊ as given), else None.
 
     ``checked``: x is already a finite float array of shape (n,) (:func:`finish`).
@@ -906,9 +912,9 @@ def _polish(qp: QP, x: np.ndarray, lam: np.ndarray) -> tuple[np.ndarray, np.ndar
         if tuple(A) in tried:
             continue
         tried.add(tuple(A))
-        out = _polish_on(qp, G, h, A, pscale, first)
-        if out is not None:
-            xs, lamA, A = out
+        pol = _polish_on(qp, G, h, A, pscale, first)
+        if pol is not None:
+            xs, lamA, A = pol
             lam_full = np.zeros(m)
             lam_full[rows[A]] = lamA
             pr, du, co = kkt_residuals(qp, xs, lam_full)
@@ -932,7 +938,7 @@ def _polish_on(
     not unique and an independent subset may need a negative one); failing that, the most negative row
     leaves A.
     """
-    from scipy.optimize import nnls
+    from scipy.optimize import nnls  # type: ignore[import-untyped]  # scipy no stubs installed
 
     A = list(A)
     for _ in range(qp.n + len(A) + 2):
@@ -1086,7 +1092,7 @@ def check_warm_start(qp: QP, warm_start: object, method: str, size: str = "n") -
     return arr
 
 
-def check_options(method: str, options: dict, valid: frozenset[str] | set[str]) -> None:
+def check_options(method: str, options: dict[str, Any], valid: frozenset[str] | set[str]) -> None:
     """:class:`ProblemError` naming the unknown option(s) of ``method`` and listing the valid ones."""
     bad = sorted(set(options) - set(valid))
     if bad:

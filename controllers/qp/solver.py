@@ -18,6 +18,7 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from controllers.errors import ProblemError, SolverNotFound
 from controllers.qp.backends import BACKENDS, available_backends, make_backend, valid_options
@@ -208,8 +209,8 @@ class QPSolver:
 
     def __init__(
         self,
-        E: object,
-        M: object = None,
+        E: npt.ArrayLike,
+        M: npt.ArrayLike | None = None,
         *,
         method: str = DEFAULT_METHOD,
         options: dict[str, Any] | None = None,
@@ -231,7 +232,7 @@ class QPSolver:
         self._daqp: Any = None
         if method == "daqp" and not self.options and self._M.shape[0] > 0 and self._info.chol is not None:
             try:
-                import daqp
+                import daqp  # type: ignore[import-not-found]  # daqp ships no type information
             except ImportError:  # pragma: no cover - daqp is a dependency
                 daqp = None
             if daqp is not None:
@@ -242,7 +243,7 @@ class QPSolver:
                 self._cert = GapCertifier(self._E, self._M, hessian=(self._E, self._info))
                 self._cert_EM = (self._E, self._M)
 
-    def _as_M(self, M: object) -> np.ndarray:
+    def _as_M(self, M: npt.ArrayLike | None) -> np.ndarray:
         n = self._E.shape[0]
         Ma = np.zeros((0, n)) if M is None else np.asarray(M, dtype=float)
         if Ma.size == 0:
@@ -269,7 +270,9 @@ class QPSolver:
         if self._daqp is not None:
             self._sense[:] = 0
 
-    def solve(self, F: object, gamma: object, *, M: object = None, E: object = None) -> QPResult:
+    def solve(
+        self, F: npt.ArrayLike, gamma: npt.ArrayLike, *, M: npt.ArrayLike | None = None, E: npt.ArrayLike | None = None
+    ) -> QPResult:
         """Solve the QP with linear term F and right-hand side γ.
 
         Parameters
