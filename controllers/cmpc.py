@@ -125,10 +125,6 @@ def weight_matrix(name: str, value: object, size: int) -> np.ndarray:
     return out
 
 
-#: the former private name (callers outside this package still import it)
-_weight = weight_matrix
-
-
 @dataclass
 class CMPCDesign:
     """The result of :func:`design`.
