@@ -9,12 +9,12 @@ import argparse
 import json
 import os
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 
 from auvsim.errors import AuvsimError, SimulationError
+from auvsim.progress import ProgressBar
 from controllers.errors import ControllersError
 
 os.environ.setdefault("MUJOCO_GL", "disable")
@@ -35,36 +35,6 @@ def _json_default(o):
 
 def _print_json(obj) -> None:
     print(json.dumps(obj, indent=2, default=_json_default))
-
-
-class Progress:
-    """A one-line progress bar on stderr, shown only for runs longer than a second."""
-
-    def __init__(self, label: str, enabled: bool = True) -> None:
-        self.label = label
-        self.enabled = (enabled and sys.stderr.isatty()) or os.environ.get("AUVSIM_PROGRESS") == "1"
-        self.t0 = time.perf_counter()
-        self.shown = False
-        self.last = 0.0
-
-    def __call__(self, k: int, K: int) -> None:
-        if not self.enabled:
-            return
-        now = time.perf_counter()
-        if now - self.t0 < 1.0 or (now - self.last < 0.1 and k < K):
-            return
-        self.last = now
-        frac = k / K
-        bar = "#" * int(30 * frac)
-        eta = (now - self.t0) * (1 - frac) / max(frac, 1e-9)
-        sys.stderr.write(f"\r{self.label} [{bar:<30}] {100 * frac:5.1f} %  eta {eta:5.1f} s")
-        sys.stderr.flush()
-        self.shown = True
-
-    def close(self) -> None:
-        if self.shown:
-            sys.stderr.write("\n")
-            sys.stderr.flush()
 
 
 def _positive_int(text: str) -> int:
@@ -201,7 +171,7 @@ def _cmd_run_one(args) -> int:
             raise OutputError(f"{what} {p} is also the {seen[key]} output: give each output its own file")
         seen[key] = what
 
-    prog = Progress(name, enabled=not args.json)
+    prog = ProgressBar(name, enabled=not args.json)
     ready = os.environ.get(READY_ENV) == "1"
     started = False
 
@@ -345,7 +315,7 @@ def _cmd_run_many(args, names: list[str]) -> int:
     failures: list[str] = []
     with interrupt_signals() as sig:
         for cfg in cfgs:
-            prog = Progress(cfg["name"], enabled=not args.json)
+            prog = ProgressBar(cfg["name"], enabled=not args.json)
             try:
                 traj, err = run_config(cfg, progress=prog, partial_dir=out_dir if args.out else None), None
             except SimulationError as exc:

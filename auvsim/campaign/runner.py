@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import math
-import os
-import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -23,37 +21,20 @@ from auvsim.campaign.store import (
 )
 from auvsim.campaign.worker import run_batch
 from auvsim.errors import ScenarioError
+from auvsim.progress import ProgressBar
 
 __all__ = ["Progress", "batch_size", "make_tasks", "parse_keep", "run_campaign"]
 
 
-class Progress:
-    """done / failed / running and an ETA on one stderr line; only on a terminal, never under ``CI``."""
+class Progress(ProgressBar):
+    """The campaign's bar: runs done of the total, with done / failed / running counts and an ETA (stderr)."""
 
     def __init__(self, total: int, enabled: bool | None = None) -> None:
-        if enabled is None:
-            enabled = (sys.stderr.isatty() and not os.environ.get("CI")) or os.environ.get("AUVSIM_PROGRESS") == "1"
-        self.enabled, self.total, self.t0, self.shown = enabled, total, time.perf_counter(), False
+        super().__init__("campaign", total, enabled)
 
-    def update(self, done: int, failed: int, running: int) -> None:
-        """Redraw the line."""
-        if not self.enabled or self.total == 0:
-            return
-        el = time.perf_counter() - self.t0
-        frac = (done + failed) / self.total
-        eta = el * (1 - frac) / frac if frac > 0 else float("nan")
-        bar = "#" * int(30 * frac)
-        sys.stderr.write(
-            f"\rcampaign [{bar:<30}] {done} done, {failed} failed, {running} running of {self.total}  eta {eta:6.1f} s "
-        )
-        sys.stderr.flush()
-        self.shown = True
-
-    def close(self) -> None:
-        """End the line."""
-        if self.shown:
-            sys.stderr.write("\n")
-            sys.stderr.flush()
+    def update(self, done: int, failed: int = 0, running: int = 0) -> None:  # type: ignore[override]
+        """Redraw: ``done`` finished runs, ``failed`` errors, ``running`` in flight."""
+        super().update(done + failed, status=f"{done} done, {failed} failed, {running} running")
 
 
 def batch_size(n_runs: int, workers: int, requested: int | None = None) -> int:
