@@ -140,9 +140,11 @@ CASES: dict[tuple[str, str], tuple] = {
     },
     ("IMPCController", "open_loop_interval"): (TANKS, ["controller.open_loop_interval=1.0"]),
     ("IMPCController", "predicted_steps"): (TANKS, ["controller.predicted_steps=2"]),
-    ("FLController", "p"): (FL, ["controller.p=8.0"]),
+    # p, Tp and damping changed to values that keep the loop finite (p = 8, Tp = 0.5 and damping = 1 drove (5.15)
+    # to overflow, whose numpy warnings are errors in the project's tests): the key must change a run, not break it
+    ("FLController", "p"): (FL, ["controller.p=2.0"]),
     ("FLController", "N"): (FL, ["controller.N=2"]),
-    ("FLController", "Tp"): (FL, ["controller.Tp=0.5"]),
+    ("FLController", "Tp"): (FL, ["controller.Tp=5.0"]),
     ("FLController", "Q"): (FL, ["controller.Q=[1.0, 10.0]"]),
     ("FLController", "R"): (FL, ["controller.R=1.0"]),
     ("FLController", "alpha"): (FL, ["controller.alpha=2.0"]),
@@ -159,7 +161,7 @@ CASES: dict[tuple[str, str], tuple] = {
     ("FLOptions", "design_model"): ("ballbeam_nmpcfl_constrained", ['controller.options.design_model="exact"']),
     ("FLOptions", "cond_max"): (FL, ["controller.options.cond_max=1.000001"]),
     ("FLOptions", "sigma_min"): (FL, ["controller.options.sigma_min=1e6"]),
-    ("FLOptions", "damping"): (FL, ["controller.options.sigma_min=1e6"], ["controller.options.damping=1.0"]),
+    ("FLOptions", "damping"): (FL, ["controller.options.sigma_min=1e6"], ["controller.options.damping=0.1"]),
     ("FLOptions", "optimizer"): (
         FL,
         ['controller.options.constraint_method="nonlinear_slsqp"'],
@@ -266,7 +268,10 @@ ELSEWHERE = {
     ("Scenario", "sweep"): "test_sweep_table_is_what_auvsim_sweep_runs",
     ("FLController", "options"): "the table",
     ("TaylorController", "options"): "the table",
-    ("PythonPlant", "factory"): "tests/auvsim/test_api.py::test_plant_factory_from_a_temporary_module_runs_through_the_cli",
+    (
+        "PythonPlant",
+        "factory",
+    ): "tests/auvsim/test_api.py::test_plant_factory_from_a_temporary_module_runs_through_the_cli",
     ("PythonController", "state_feedback"): "tests/auvsim/test_api.py::test_state_feedback_passes_the_plant_state",
     **{("Output", k): "test_output_keys_take_effect" for k in ("dir", "save", "record", "plot")},
 }
