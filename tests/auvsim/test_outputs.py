@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from auvsim import runner
 from auvsim.cli import main
 from auvsim.errors import OutputError
 from auvsim.outputs import (
@@ -42,12 +43,16 @@ def test_atomic_writer_keeps_the_old_file_when_the_write_raises(tmp_path: Path) 
     assert f.read_bytes() == b"new" and os.listdir(tmp_path) == ["a.npz"]
 
 
-def test_out_under_a_regular_file_is_exit_2_before_anything_runs(tmp_path: Path, capsys) -> None:
+def test_out_under_a_regular_file_is_exit_2_before_anything_runs(tmp_path: Path, capsys, monkeypatch) -> None:
     blocker = tmp_path / "file"
     blocker.write_text("x")
-    t0 = time.perf_counter()
+
+    def loop_started(*args, **kwargs):
+        raise AssertionError("the closed loop started although the output location is unusable")
+
+    monkeypatch.setattr(runner, "_run", loop_started)
     rc = main(["run", "extruder_cmpc_case2", "--out", str(blocker / "sub"), "--plot", str(tmp_path / "f.png")])
-    assert rc == 2 and time.perf_counter() - t0 < 5.0
+    assert rc == 2
     err = capsys.readouterr().err
     assert str(blocker) in err and "not a directory" in err
     assert sorted(os.listdir(tmp_path)) == ["file"]

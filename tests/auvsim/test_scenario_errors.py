@@ -8,17 +8,16 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
-import time
 from pathlib import Path
+from unittest import mock
 
 import pytest
 import tomli_w
 
+from auvsim import runner
 from auvsim.cli import main
 from auvsim.scenario import SCENARIO_DIR, _read, load_scenario
 
-#: a bad scenario must be refused long before a run could start (the 1e9 s run would take hours)
-REFUSE_WITHIN_S = 5.0
 SHORT_RUN = "extrudersiso_cmpc_qpcase1"
 
 
@@ -39,9 +38,10 @@ def _file(tmp_path: Path, name: str, doc: dict, filename: str = "s.toml") -> Pat
 
 
 def _exit2(argv: list[str], capsys, *needles: str) -> str:
-    t0 = time.perf_counter()
-    assert main(argv) == 2
-    assert time.perf_counter() - t0 < REFUSE_WITHIN_S
+    """Exit 2 with the needles in the message, before anything runs: the closed loop must never start."""
+    refused = AssertionError("the closed loop started on an input that should have been refused")
+    with mock.patch.object(runner, "_run", side_effect=refused):
+        assert main(argv) == 2
     err = capsys.readouterr().err
     assert "Traceback" not in err
     for n in needles:
