@@ -28,3 +28,48 @@ def test_readme_comparison_table_is_measured() -> None:
 
     table = markdown(comparison())
     assert table in README.read_text(encoding="utf-8"), f"README's comparison table is stale; now:\n{table}"
+
+
+def _resolve(dotted: str) -> object:
+    """The object a dotted name names: the longest importable module prefix, then attributes."""
+    import importlib
+
+    parts = dotted.split(".")
+    for i in range(len(parts), 0, -1):
+        try:
+            obj: object = importlib.import_module(".".join(parts[:i]))
+        except ImportError:
+            continue
+        for attr in parts[i:]:
+            obj = getattr(obj, attr)
+        return obj
+    raise ImportError(dotted)
+
+
+def _try(dotted: str) -> object | None:
+    try:
+        return _resolve(dotted)
+    except (ImportError, AttributeError):
+        return None
+
+
+def test_equation_index_names_exist() -> None:
+    """Every name in README's Equation index resolves; a bare name is looked up beside the cell's previous one."""
+    text = README.read_text(encoding="utf-8")
+    section = text.split("## Equation index", 1)[1].split("\n## ", 1)[0]
+    rows = [line for line in section.splitlines() if line.startswith("| (")]
+    assert len(rows) >= 20
+    checked = 0
+    for row in rows:
+        cell = row.rstrip("|").split("|")[-1]
+        parent = ""
+        for name in re.findall(r"`([A-Za-z_][\w.]*)`", cell):
+            if name.startswith(("controllers.", "auvsim.")):
+                obj, parent = _resolve(name), name.rsplit(".", 1)[0]
+            else:  # beside the previous name: in its class or module, or further up
+                prefixes = [parent.rsplit(".", i)[0] for i in range(parent.count(".") + 1)]
+                obj = next((o for o in (_try(f"{p}.{name}") for p in prefixes) if o is not None), None)
+                assert obj is not None, f"README's Equation index names {name!r} (after {parent!r}): not found"
+            assert obj is not None
+            checked += 1
+    assert checked >= 40
