@@ -1,4 +1,4 @@
-"""The closed loop (DESIGN.md): the only place that knows both plant and controller.
+"""The closed loop: the only place that knows both plant and controller.
 
 One step at t_i = iΔt:
 

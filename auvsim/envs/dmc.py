@@ -11,7 +11,7 @@ forces are recomputed at each physics substep, never held across a control step:
 ``Task.before_substep``), and ends with one ``mj_step1`` so that the kinematics the observations
 read are those of the new state. The NED state comes from ``HydroApplier.get_state``.
 
-Physics / Task / Environment are kept apart (DESIGN.md): :class:`RemusPhysics` knows the vehicle,
+Physics / Task / Environment are kept apart (dm_control's own split): :class:`RemusPhysics` knows the vehicle,
 :class:`DepthTask` and :class:`HeadingTask` know set-points, observations and rewards, and
 :func:`load` puts them into a ``control.Environment``.
 
