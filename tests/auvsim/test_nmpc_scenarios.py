@@ -225,11 +225,18 @@ def test_cli_run_json(capsys):
     assert out["qp"]["solves"] == 11 and set(out["constraints"]) == {"u_min", "u_max"}
 
 
-def test_bench_rows_shape():
-    rows = bench_nmpc(1, scenarios=["ballbeam_nmpcfl_constrained"])
-    assert len(rows) == 1
-    r = rows[0]
-    assert r["samples"] == 1201 and r["solves"] == 1201 and r["us_per_step"] > 0 and r["ratio"] == 1.0
+def test_bench_rows_agree_with_the_runs_they_time():
+    names = ["mimo515_nmpcfl_constrained", "cstr_nmpctaylor_outputlimits"]
+    rows = bench_nmpc(1, scenarios=names)
+    assert [r["scenario"] for r in rows] == names
+    for r in rows:
+        tr = run_config(load_scenario(r["scenario"]))  # the same run, untimed
+        assert r["samples"] == tr.n_samples and r["solves"] == int(tr.qp_solved.sum())
+        assert r["max_violation"] == pytest.approx(max(tr.violations().values(), default=0.0), abs=1e-12)
+        # one controller time, charged per step and per solve
+        assert r["us_per_solve"] * r["solves"] == pytest.approx(r["us_per_step"] * r["samples"], rel=1e-9)
+        assert r["us_per_step_runs"] == [r["us_per_step"]]
+    assert rows[1]["ratio"] == pytest.approx(rows[1]["us_per_step"] / rows[0]["us_per_step"], rel=1e-9)
 
 
 @pytest.mark.slow
