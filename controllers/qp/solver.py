@@ -11,6 +11,7 @@ fast path :class:`~controllers.qp.problem.GapCertifier`, which accepts exactly w
 
 from __future__ import annotations
 
+import functools
 import importlib
 import inspect
 import time
@@ -96,6 +97,7 @@ def _daqp_native(qp: QP, warm_start: QPResult | np.ndarray | None = None, **opti
     return res
 
 
+@functools.cache  # one lookup per method name (the installed solvers do not change during a run)
 def resolve(method: str) -> Callable[..., QPResult]:
     """The function ``f(qp, warm_start=None, **options) -> QPResult`` of ``method``.
 
