@@ -38,6 +38,12 @@ README = ROOT / "README.md"
 RTOL = 1e-6
 #: Absolute floor for quantities that are zero up to rounding (limit violations of 1e-16, final errors of 1e-12).
 ATOL = 1e-9
+#: Per-scenario relative tolerance where the run amplifies rounding. ``remusvehicle_nmpcfl_case1`` is the documented
+#: divergent case (p = 1/15 on the MuJoCo vehicle leaves the depth by 21 m): after its first infeasible QP at
+#: t = 89.45 s the loop magnifies last-bit differences, and an extra LAPACK call elsewhere in the process (an
+#: eigvalsh whose result is discarded) was measured to move its final depth error by 7.7e-5 relative and its IAE by
+#: 3.3e-7; 1e-3 keeps the check meaningful (a different divergence moves these by tens of per cent).
+SCENARIO_RTOL = {"remusvehicle_nmpcfl_case1": 1e-3}
 #: Wall-clock figures in the JSON: they differ from run to run and are not results.
 TIMING_KEYS = frozenset({"median_us", "p99_us"})
 #: Scenarios whose run takes more than ~2 s here (the copolymer's pole placement, the ball and beam at 10 ms,
@@ -60,35 +66,35 @@ def _write(path: Path, data: Any) -> None:
     tmp.replace(path)
 
 
-def _compare(golden: Any, now: Any, where: str, bad: list[str]) -> None:
-    """Collect every difference between two JSON-like values (floats to RTOL/ATOL, the rest exactly)."""
+def _compare(golden: Any, now: Any, where: str, bad: list[str], rtol: float = RTOL) -> None:
+    """Collect every difference between two JSON-like values (floats to rtol/ATOL, the rest exactly)."""
     if isinstance(golden, dict) and isinstance(now, dict):
         if set(golden) != set(now):
             bad.append(f"{where}: keys differ: {sorted(set(golden) ^ set(now))}")
             return
         for k in golden:
             if k not in TIMING_KEYS:
-                _compare(golden[k], now[k], f"{where}.{k}", bad)
+                _compare(golden[k], now[k], f"{where}.{k}", bad, rtol)
     elif isinstance(golden, list) and isinstance(now, list):
         if len(golden) != len(now):
             bad.append(f"{where}: {len(golden)} entries golden, {len(now)} now")
             return
         for i, (g, n) in enumerate(zip(golden, now, strict=True)):
-            _compare(g, n, f"{where}[{i}]", bad)
+            _compare(g, n, f"{where}[{i}]", bad, rtol)
     elif isinstance(golden, bool) or isinstance(now, bool) or not isinstance(golden, int | float):
         if golden != now:
             bad.append(f"{where}: golden {golden!r}, now {now!r}")
-    elif not isinstance(now, int | float) or not math.isclose(golden, now, rel_tol=RTOL, abs_tol=ATOL):
+    elif not isinstance(now, int | float) or not math.isclose(golden, now, rel_tol=rtol, abs_tol=ATOL):
         bad.append(f"{where}: golden {golden!r}, now {now!r}")
 
 
-def _check_or_update(path: Path, now: Any, update: bool) -> None:
+def _check_or_update(path: Path, now: Any, update: bool, rtol: float = RTOL) -> None:
     if update:
         _write(path, now)
         return
     assert path.exists(), f"{path.relative_to(ROOT)} missing: regenerate with --update-golden (README)"
     bad: list[str] = []
-    _compare(json.loads(path.read_text(encoding="utf-8")), now, path.stem, bad)
+    _compare(json.loads(path.read_text(encoding="utf-8")), now, path.stem, bad, rtol)
     assert not bad, f"{len(bad)} difference(s) from {path.relative_to(ROOT)}:\n" + "\n".join(bad[:20])
 
 
@@ -110,7 +116,7 @@ def test_scenario_json_metrics_match_golden(name: str, capsys: pytest.CaptureFix
     now = json.loads(capsys.readouterr().out)
     for key in TIMING_KEYS:  # keep the golden files free of wall-clock noise
         now.get("qp", {}).pop(key, None)
-    _check_or_update(GOLDEN / "scenarios" / f"{name}.json", now, update_golden)
+    _check_or_update(GOLDEN / "scenarios" / f"{name}.json", now, update_golden, SCENARIO_RTOL.get(name, RTOL))
 
 
 def test_every_shipped_scenario_has_a_golden_file() -> None:
