@@ -27,7 +27,7 @@ import math
 import re
 from collections.abc import Callable
 from fractions import Fraction
-from typing import Annotated, Any, ClassVar, Literal
+from typing import TYPE_CHECKING, Annotated, Any, ClassVar, Literal, TypeAlias, get_args
 
 from pydantic import (
     BaseModel,
@@ -74,6 +74,7 @@ class Quantity(float):
     """A float that came from a string with a unit (``"15 deg"`` → 0.2618, ``unit == "deg"``)."""
 
     __slots__ = ("unit",)
+    unit: str
 
     def __new__(cls, value: float, unit: str) -> Quantity:
         obj = super().__new__(cls, value)
@@ -247,24 +248,23 @@ def _weight(*, definite: bool) -> Callable[[Any], Any]:
     return check
 
 
-def _T(fn: Callable[[Any], Any]) -> Any:
-    return Annotated[Any, PlainValidator(fn)]
-
-
 # ------------------------------------------------------------------ the number types of the schema
-Real = _T(_real())
-PosReal = _T(_real(lo=0.0, lo_strict=True))
-NonNegReal = _T(_real(lo=0.0))
-Int = _T(_int())
-PosInt = _T(_int(1))
-NonNegInt = _T(_int(0))
+# Each is ``Annotated[Any, PlainValidator(check)]``: the validator alone decides what is accepted and what it
+# becomes (a float, an int, a Quantity or a list of them: most keys take a scalar or one value per channel), and a
+# field's default None means "not given"; so the static type of such a field is Any.
+Real = Annotated[Any, PlainValidator(_real())]
+PosReal = Annotated[Any, PlainValidator(_real(lo=0.0, lo_strict=True))]
+NonNegReal = Annotated[Any, PlainValidator(_real(lo=0.0))]
+Int = Annotated[Any, PlainValidator(_int())]
+PosInt = Annotated[Any, PlainValidator(_int(1))]
+NonNegInt = Annotated[Any, PlainValidator(_int(0))]
 #: per-channel signal values: angles allowed, checked against the channel by the build step
-Signal = _T(_vec(_real(units={**ANGLE_UNITS, **RATE_UNITS})))
+Signal = Annotated[Any, PlainValidator(_vec(_real(units={**ANGLE_UNITS, **RATE_UNITS})))]
 #: limits may be ±inf (no limit on that channel)
-Limit = _T(_vec(_real(units=ANGLE_UNITS, allow_inf=True)))
-RateLimit = _T(_vec(_real(units=RATE_UNITS, allow_inf=True)))
-PosReals = _T(_vec(_real(lo=0.0, lo_strict=True)))
-NonNegReals = _T(_vec(_real(lo=0.0)))
+Limit = Annotated[Any, PlainValidator(_vec(_real(units=ANGLE_UNITS, allow_inf=True)))]
+RateLimit = Annotated[Any, PlainValidator(_vec(_real(units=RATE_UNITS, allow_inf=True)))]
+PosReals = Annotated[Any, PlainValidator(_vec(_real(lo=0.0, lo_strict=True)))]
+NonNegReals = Annotated[Any, PlainValidator(_vec(_real(lo=0.0)))]
 #: the most Laguerre functions per input: far above any useful network (the thesis uses N ≤ 12), and it keeps
 #: the design's matrices (ΣN × ΣN) and the IMPC play matrices small
 MAX_LAGUERRE_N = 50
@@ -275,11 +275,11 @@ MAX_INTERVAL_SAMPLES = 10_000
 MAX_TAYLOR_ORDER = 20
 #: the most prediction instants of the Taylor NMPC (each adds a block of rows to its QP)
 MAX_TAYLOR_INSTANTS = 1_000
-LaguerreN = _T(_vec(_int(1, MAX_LAGUERRE_N)))
-Reals = _T(_vec(_real()))
+LaguerreN = Annotated[Any, PlainValidator(_vec(_int(1, MAX_LAGUERRE_N)))]
+Reals = Annotated[Any, PlainValidator(_vec(_real()))]
 #: output weights Q ≥ 0 and input-rate weights R > 0
-QWeight = _T(_weight(definite=False))
-RWeight = _T(_weight(definite=True))
+QWeight = Annotated[Any, PlainValidator(_weight(definite=False))]
+RWeight = Annotated[Any, PlainValidator(_weight(definite=True))]
 
 
 def _strings(v: Any) -> list[str]:
@@ -292,16 +292,27 @@ def _strings(v: Any) -> list[str]:
     return list(v)
 
 
-Names = _T(_strings)
+Names = Annotated[Any, PlainValidator(_strings)]
 
 
-def _choices(*allowed: str) -> Any:
+def _choices(*allowed: str) -> PlainValidator:
     def check(v: Any) -> str:
         if not isinstance(v, str) or v not in allowed:
             raise _err("choice", f"expected one of {', '.join(repr(a) for a in allowed)}, got {_got(v)}")
         return v
 
-    return _T(check)
+    return PlainValidator(check)
+
+
+if TYPE_CHECKING:
+    # Keys whose default None means "not given": that None is never validated (validate_default=False), and an
+    # explicit None is refused, since the run-time annotation is the strict type alone; statically the value may be
+    # None.
+    OptBool: TypeAlias = bool | None
+    OptStr: TypeAlias = str | None
+else:
+    OptBool = StrictBool
+    OptStr = StrictStr
 
 
 class Section(BaseModel):
@@ -338,7 +349,7 @@ class _Options(Section):
         )
 
 
-def _param_table(dataclass_path: str, what: str) -> Any:
+def _param_table(dataclass_path: str, what: str) -> PlainValidator:
     """A table of named numeric parameters (e.g. RemusParams overrides); the names are those of the
     dataclass's fields (looked up when first needed, so importing the schema stays light)."""
 
@@ -356,7 +367,7 @@ def _param_table(dataclass_path: str, what: str) -> Any:
                 raise _err(exc.type, f"{k}: {exc.message()}") from None
         return out
 
-    return _T(check)
+    return PlainValidator(check)
 
 
 @functools.cache
@@ -376,7 +387,7 @@ VEHICLE_OUTPUTS = ("x", "y", "z", "phi", "theta", "psi", "u", "v", "w", "p", "q"
 LINEAR_REMUS_OUTPUTS = ("q", "r", "y", "z", "psi", "theta")
 
 
-def _outputs(allowed: tuple[str, ...]) -> Any:
+def _outputs(allowed: tuple[str, ...]) -> PlainValidator:
     def check(v: Any) -> list[str]:
         names = _strings(v)
         bad = [n for n in names if n not in allowed]
@@ -384,7 +395,7 @@ def _outputs(allowed: tuple[str, ...]) -> Any:
             raise _err("choice", f"expected outputs among {', '.join(allowed)}, got {bad}")
         return names
 
-    return _T(check)
+    return PlainValidator(check)
 
 
 # ------------------------------------------------------------------------------------ [plant]
@@ -420,16 +431,16 @@ class TanksPlant(_Plant):
     levels0: Annotated[Any, PlainValidator(_vec(_real(lo=0.0, hi=100.0), allow_scalar=False, length=2))] = None
     u0: Annotated[Any, PlainValidator(_vec(_real(lo=0.0), allow_scalar=False, length=2))] = None
     design_level: Annotated[Any, PlainValidator(_real(lo=0.0, hi=100.0, lo_strict=True))] = None
-    linearization: _choices("thesis", "operating_point") = None
+    linearization: Annotated[Any, _choices("thesis", "operating_point")] = None
     targets: Annotated[Any, PlainValidator(_vec(_real(lo=0.0, hi=100.0), allow_scalar=False, length=2))] = None
-    params: _TANK_PARAMS = None
+    params: Annotated[Any, _TANK_PARAMS] = None
     max_substep: PosReal = None
 
 
 class TanksLinearPlant(_Plant):
     name: Literal["tanks_linear"]
     design_level: Annotated[Any, PlainValidator(_real(lo=0.0, hi=100.0, lo_strict=True))] = None
-    linearization: _choices("thesis", "operating_point") = None
+    linearization: Annotated[Any, _choices("thesis", "operating_point")] = None
     targets: Annotated[Any, PlainValidator(_vec(_real(lo=0.0, hi=100.0), allow_scalar=False, length=2))] = None
 
 
@@ -462,8 +473,8 @@ class DiveTurnNonlinearPlant(_Plant):
 
 class RemusLinearPlant(_Plant):
     name: Literal["remus_linear"]
-    coeffs: _THESIS_COEFFS = None
-    outputs: _outputs(LINEAR_REMUS_OUTPUTS) = None
+    coeffs: Annotated[Any, _THESIS_COEFFS] = None
+    outputs: Annotated[Any, _outputs(LINEAR_REMUS_OUTPUTS)] = None
     x0: Signal = None
 
 
@@ -472,35 +483,35 @@ class RemusPlant(_Plant):
     a scenario's control step is ``simulation.dt``.)"""
 
     name: Literal["remus"]
-    params: _REMUS_PARAMS = None
+    params: Annotated[Any, _REMUS_PARAMS] = None
     physics_dt: PosReal = None
-    outputs: _outputs(VEHICLE_OUTPUTS) = None
+    outputs: Annotated[Any, _outputs(VEHICLE_OUTPUTS)] = None
     x0: Signal = None
-    rate_limit: StrictBool = None
+    rate_limit: OptBool = None
     speed_bound: PosReal = None
     rate_bound: PosReal = None
-    xml: StrictStr = None
+    xml: OptStr = None
 
 
 class RemusMissionPlant(_Plant):
     """The MuJoCo vehicle started in trim, designed on its own linearisation."""
 
     name: Literal["remus_mission"]
-    params: _REMUS_PARAMS = None
-    outputs: _outputs(VEHICLE_OUTPUTS) = None
+    params: Annotated[Any, _REMUS_PARAMS] = None
+    outputs: Annotated[Any, _outputs(VEHICLE_OUTPUTS)] = None
     physics_dt: PosReal = None
     x0: Signal = None
     u0: Signal = None
-    model: _choices("trim", "trim_full") = None
+    model: Annotated[Any, _choices("trim", "trim_full")] = None
 
 
 class RemusDiveTurnPlant(_Plant):
     name: Literal["remus_vehicle_diveturn"]
-    params: _REMUS_PARAMS = None
+    params: Annotated[Any, _REMUS_PARAMS] = None
     physics_dt: PosReal = None
     x0: Signal = None
     U: PosReal = None
-    model: _choices("body", "velocity") = None
+    model: Annotated[Any, _choices("body", "velocity")] = None
 
 
 _FACTORY = re.compile(r"^[A-Za-z_][\w]*(\.[A-Za-z_][\w]*)*:[A-Za-z_][\w]*(\.[A-Za-z_][\w]*)*$")
@@ -525,8 +536,8 @@ class PythonPlant(_Plant):
     """``name = "python"``: a plant built by user code, ``factory(**options)`` (the scenario executes it)."""
 
     name: Literal["python"]
-    factory: _T(_factory_name)
-    options: _T(_free_table) = Field(default_factory=dict)
+    factory: Annotated[Any, PlainValidator(_factory_name)]
+    options: Annotated[Any, PlainValidator(_free_table)] = Field(default_factory=dict)
 
 
 PLANT_MODELS: tuple[type[_Plant], ...] = (
@@ -550,16 +561,16 @@ def _plant_tag(v: Any) -> str | None:
 
 
 def _plant_names() -> dict[str, type[_Plant]]:
-    out = {}
+    out: dict[str, type[_Plant]] = {}
     for m in PLANT_MODELS:
-        for n in m.model_fields["name"].annotation.__args__:
+        for n in get_args(m.model_fields["name"].annotation):
             out[n] = m
     return out
 
 
 PLANT_BY_NAME = _plant_names()
 #: the union's tag of each plant model (one tag per model; a plant name maps to its model's tag)
-_TAGS: dict[str, type[_Plant]] = {m.model_fields["name"].annotation.__args__[0]: m for m in PLANT_MODELS}
+_TAGS: dict[str, type[_Plant]] = {get_args(m.model_fields["name"].annotation)[0]: m for m in PLANT_MODELS}
 _NAME_TO_TAG = {n: next(t for t, mm in _TAGS.items() if mm is m) for n, m in PLANT_BY_NAME.items()}
 
 
@@ -597,8 +608,8 @@ class _Laguerre(_Controller):
     Q: QWeight = None
     R: RWeight = None
     alpha: NonNegReal = 0.0
-    rbar: _choices("thesis", "horizon") = "thesis"
-    observer: _choices("poles", "kalman") = "poles"
+    rbar: Annotated[Any, _choices("thesis", "horizon")] = "thesis"
+    observer: Annotated[Any, _choices("poles", "kalman")] = "poles"
     observer_poles: Reals = None
     kalman_process_noise: Annotated[Any, PlainValidator(_matrix(_real(lo=0.0)))] = 1.0
     kalman_measurement_noise: Annotated[Any, PlainValidator(_matrix(_real(lo=0.0)))] = 1.0
@@ -615,14 +626,14 @@ class IMPCController(_Laguerre):
 
     type: Literal["impc"]
     open_loop_interval: PosReal = None
-    predicted_steps: _T(_int(1, MAX_INTERVAL_SAMPLES)) = None
+    predicted_steps: Annotated[Any, PlainValidator(_int(1, MAX_INTERVAL_SAMPLES))] = None
 
 
 FL_CONSTRAINT_METHODS = ("linear_qp", "nonlinear_slsqp", "nonlinear_shor")
 FL_POLICIES = ("hold", "saturate", "raise")
 
 
-def _theta(allowed: tuple[str, ...]) -> Any:
+def _theta(allowed: tuple[str, ...]) -> PlainValidator:
     def check(v: Any) -> Any:
         if isinstance(v, str) and not _NUM.match(v):
             if v not in allowed:
@@ -632,7 +643,7 @@ def _theta(allowed: tuple[str, ...]) -> Any:
             return v
         return _vec(_real())(v)
 
-    return _T(check)
+    return PlainValidator(check)
 
 
 def _table(v: Any) -> dict:
@@ -645,28 +656,28 @@ class FLOptions(_Options):
     """``[controller.options]`` of ``nmpcfl``."""
 
     _design: ClassVar[str] = "nmpcfl"
-    constraint_method: _choices(*FL_CONSTRAINT_METHODS) = "linear_qp"
-    solve_every: _T(_int(1, MAX_SAMPLES)) = 1
-    policy: _choices(*FL_POLICIES) = "saturate"
+    constraint_method: Annotated[Any, _choices(*FL_CONSTRAINT_METHODS)] = "linear_qp"
+    solve_every: Annotated[Any, PlainValidator(_int(1, MAX_SAMPLES))] = 1
+    policy: Annotated[Any, _choices(*FL_POLICIES)] = "saturate"
     clip: StrictBool = False
-    zdot: _choices("difference", "model") = "difference"
-    theta: _theta(("plant", "zero")) = "plant"
-    design_model: _choices("exact", "approximate") = "exact"
+    zdot: Annotated[Any, _choices("difference", "model")] = "difference"
+    theta: Annotated[Any, _theta(("plant", "zero"))] = "plant"
+    design_model: Annotated[Any, _choices("exact", "approximate")] = "exact"
     cond_max: Annotated[Any, PlainValidator(_real(lo=1.0, lo_strict=True))] = None
     sigma_min: NonNegReal = None
     damping: PosReal = None
-    optimizer: _T(_table) = Field(default_factory=dict)
+    optimizer: Annotated[Any, PlainValidator(_table)] = Field(default_factory=dict)
 
 
 class TaylorOptions(_Options):
     """``[controller.options]`` of ``nmpctaylor``; ``tau`` defaults to ``simulation.dt``."""
 
     _design: ClassVar[str] = "nmpctaylor"
-    order: _T(_int(1, MAX_TAYLOR_ORDER)) = 6
-    Np: _T(_int(1, MAX_TAYLOR_INSTANTS)) = 6
+    order: Annotated[Any, PlainValidator(_int(1, MAX_TAYLOR_ORDER))] = 6
+    Np: Annotated[Any, PlainValidator(_int(1, MAX_TAYLOR_INSTANTS))] = 6
     tau: PosReal = None
-    relinearize: _T(_int(0, MAX_SAMPLES)) = 2
-    theta: _theta(("zero",)) = None
+    relinearize: Annotated[Any, PlainValidator(_int(0, MAX_SAMPLES))] = 2
+    theta: Annotated[Any, _theta(("zero",))] = None
 
 
 class FLController(_Controller):
@@ -701,8 +712,8 @@ class PythonController(_Controller):
     """
 
     type: Literal["python"]
-    factory: _T(_factory_name)
-    options: _T(_free_table) = Field(default_factory=dict)
+    factory: Annotated[Any, PlainValidator(_factory_name)]
+    options: Annotated[Any, PlainValidator(_free_table)] = Field(default_factory=dict)
     state_feedback: StrictBool = False
 
 
@@ -712,7 +723,7 @@ def _controller_tag(v: Any) -> str | None:
     return getattr(v, "type", None)
 
 
-CONTROLLER_MODELS = {
+CONTROLLER_MODELS: dict[str, type[_Controller]] = {
     "cmpc": CMPCController,
     "impc": IMPCController,
     "nmpcfl": FLController,
@@ -754,8 +765,8 @@ class Constraints(Section):
     shrink_rate: NonNegReal = 0.0
     shrink_amplitude: NonNegReal = 0.0
     shrink_relative: StrictBool = False
-    amplitude: _choices("continuous", "sampled") = "continuous"
-    policy: _choices("hold", "soft", "raise") = "hold"
+    amplitude: Annotated[Any, _choices("continuous", "sampled")] = "continuous"
+    policy: Annotated[Any, _choices("hold", "soft", "raise")] = "hold"
 
     @model_validator(mode="after")
     def _ordered(self) -> Constraints:
@@ -795,8 +806,8 @@ class QPSection(Section):
     """``method`` defaults to each design's own (``daqp``); ``shortcut = false`` solves the QP even when the
     unconstrained optimum is feasible."""
 
-    method: _T(_method) = None
-    options: _T(_table) = Field(default_factory=dict)
+    method: Annotated[Any, PlainValidator(_method)] = None
+    options: Annotated[Any, PlainValidator(_table)] = Field(default_factory=dict)
     shortcut: StrictBool = True
 
     @model_validator(mode="after")
@@ -832,8 +843,14 @@ class SetpointEntry(Section):
     r: Signal
 
 
+if TYPE_CHECKING:
+    OptSetpoints: TypeAlias = list[SetpointEntry] | None  # as OptBool: None is "not given", never an input
+else:
+    OptSetpoints = list[SetpointEntry]
+
+
 class DisturbanceEntry(Section):
-    kind: _choices("input", "output")
+    kind: Annotated[Any, _choices("input", "output")]
     magnitude: Signal
     start: NonNegReal
     stop: Annotated[Any, PlainValidator(_real(allow_inf=True))] = math.inf
@@ -856,7 +873,7 @@ class Simulation(Section):
     duration: PosReal
     dt: PosReal
     r: Signal = None
-    setpoint: list[SetpointEntry] = None
+    setpoint: OptSetpoints = None
     disturbances: list[DisturbanceEntry] = Field(default_factory=list)
     noise_std: NonNegReals = None
     seed: NonNegInt = 0
@@ -891,8 +908,8 @@ class Simulation(Section):
 class Output(Section):
     dir: StrictStr = "out"
     save: StrictBool = False
-    record: StrictStr = None
-    plot: StrictStr = None
+    record: OptStr = None
+    plot: OptStr = None
 
 
 def _sweep(v: Any) -> dict:
@@ -911,7 +928,7 @@ class Scenario(Section):
     qp: QPSection = Field(default_factory=QPSection)
     simulation: Simulation
     output: Output = Field(default_factory=Output)
-    sweep: _T(_sweep) = None
+    sweep: Annotated[Any, PlainValidator(_sweep)] = None
 
     @model_validator(mode="after")
     def _keys_read(self) -> Scenario:
@@ -1050,6 +1067,7 @@ def section_keys() -> dict[str, dict[str, str]]:
         return model.__name__
 
     out: dict[str, dict[str, str]] = {"plant": {}, "controller": {}}
+    m: type[BaseModel]
     for m in PLANT_MODELS:
         for k in m.model_fields:
             out["plant"].setdefault(k, doc(m, k))
@@ -1066,7 +1084,13 @@ def _field_models(section: str) -> list[type[BaseModel]]:
         return list(PLANT_MODELS)
     if section == "controller":
         return list(CONTROLLER_MODELS.values())
-    return [{"constraints": Constraints, "qp": QPSection, "simulation": Simulation, "output": Output}[section]]
+    sections: dict[str, type[BaseModel]] = {
+        "constraints": Constraints,
+        "qp": QPSection,
+        "simulation": Simulation,
+        "output": Output,
+    }
+    return [sections[section]]
 
 
 def check_key_value(key: str, value: Any, source: str | None = None) -> None:
@@ -1085,7 +1109,11 @@ def check_key_value(key: str, value: Any, source: str | None = None) -> None:
             key=key,
         )
     sec, name = parts[0], parts[1]
-    tags = {("plant", "name"): PLANT_BY_NAME, ("controller", "type"): CONTROLLER_MODELS}.get((sec, name))
+    tag_tables: dict[tuple[str, str], dict[str, type[BaseModel]]] = {
+        ("plant", "name"): dict(PLANT_BY_NAME),
+        ("controller", "type"): dict(CONTROLLER_MODELS),
+    }
+    tags = tag_tables.get((sec, name))
     if tags is not None:
         if value not in tags:
             what = "plant" if sec == "plant" else "controller type"
