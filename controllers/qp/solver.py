@@ -313,7 +313,9 @@ class QPSolver:
             and cEM[1] is self._M
             and Fa.shape == (self._E.shape[0],)
             and ga.shape == (self._M.shape[0],)
-        ):  # a non-finite γ is never certified there (‖γ‖ = inf makes the bound infinite): general path
+            and bool(np.isfinite(ga).all())
+        ):  # a non-finite γ (a row switched off by +inf, an empty one by −inf) cannot be certified there (the
+            # certificate's inf − inf would be NaN, with numpy's warning): it takes the general path
             res = self._daqp_fast(Fa, ga)
         if res is None:
             qp = QP.on(self._E, self._info, Fa, self._M, ga)
