@@ -146,12 +146,15 @@ def test_json_shape(short_bench):
         ):
             assert key in r, key
         assert r["skipped"] is None
-        assert isinstance(r["median_us"], float) and isinstance(r["p99_us"], float)
         assert r["p99_us"] >= r["median_us"] > 0
-        assert isinstance(r["iae"], list) and len(r["iae"]) == 2 and all(isinstance(v, float) for v in r["iae"])
+        assert len(r["iae"]) == 2 and all(np.isfinite(v) and v > 0 for v in r["iae"])
         assert r["max_violation"] <= 1e-9
-        assert r["n_c"] is None if r["controller"] == "cmpc" else isinstance(r["n_c"], int)
-    assert pl["rows"][0]["ratio_to_cmpc"] == 1.0
+        assert r["n_c"] is None if r["controller"] == "cmpc" else r["n_c"] >= 1
+    cmpc, daqp, osqp = pl["rows"]
+    for r in pl["rows"]:  # every ratio is the row's median over CMPC's, measured in the same run
+        assert r["ratio_to_cmpc"] == pytest.approx(r["median_us"] / cmpc["median_us"], rel=1e-3)
+    # the two discrete MPCs solve the same QPs (one dense, one sparse): the same closed loop
+    np.testing.assert_allclose(daqp["iae"], osqp["iae"], rtol=1e-3)
     assert pl["rows"][0]["decision_variables"] == 6 and pl["rows"][0]["constraints_per_step"] == 8
     text = format_peers(res)
     assert "[peers: extruder]" in text and "discrete_osqp" in text
