@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-import scipy.linalg as sla  # type: ignore[import-untyped]  # scipy no stubs installed
+import scipy.linalg as sla
 
 from controllers.base import Measurement, Move, MoveStatus
 from controllers.constraints import ConstraintMatrices

@@ -12,7 +12,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-import scipy.linalg as sla  # type: ignore[import-untyped]  # scipy no stubs installed
+import scipy.linalg as sla
 
 from controllers.cmpc import weight_matrix
 from controllers.errors import DesignError

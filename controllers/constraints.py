@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
-import scipy.linalg as sla  # type: ignore[import-untyped]  # scipy no stubs installed
+import scipy.linalg as sla
 
 from controllers.errors import DesignError
 

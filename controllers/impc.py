@@ -32,7 +32,7 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-import scipy.linalg as sla  # type: ignore[import-untyped]  # scipy no stubs installed
+import scipy.linalg as sla
 
 from controllers.base import Measurement, Move, MoveStatus, integer_ratio
 from controllers.cmpc import CMPCController, CMPCDesign

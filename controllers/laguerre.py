@@ -14,7 +14,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-import scipy.linalg as sla  # type: ignore[import-untyped]  # no stubs shipped
+import scipy.linalg as sla
 
 from controllers.errors import DesignError
 

@@ -15,8 +15,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg as sla  # type: ignore[import-untyped]  # no stubs shipped
-import scipy.signal as sig  # type: ignore[import-untyped]  # no stubs shipped
+import scipy.linalg as sla
+import scipy.signal as sig
 
 from controllers.errors import ModelError
 

@@ -23,8 +23,8 @@ import warnings
 from collections.abc import Sequence
 
 import numpy as np
-import scipy.linalg as sla  # type: ignore[import-untyped]  # no stubs shipped
-import scipy.signal as sig  # type: ignore[import-untyped]  # no stubs shipped
+import scipy.linalg as sla
+import scipy.signal as sig
 
 from controllers.errors import ObserverError
 from controllers.models import LinearModel

@@ -44,7 +44,7 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
-import scipy.optimize as so  # type: ignore[import-untyped]  # no stubs shipped
+import scipy.optimize as so
 
 from controllers.base import Measurement, Move, MoveStatus
 from controllers.cmpc import CMPCDesign, design

@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-import sympy as sp  # type: ignore[import-untyped]  # no stubs shipped
+import sympy as sp
 
 from controllers.errors import DesignError, ModelError
 from controllers.models import LinearModel

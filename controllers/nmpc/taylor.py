@@ -41,7 +41,7 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-import sympy as sp  # type: ignore[import-untyped]  # no stubs shipped
+import sympy as sp
 
 from controllers.base import Measurement, Move
 from controllers.constraints import limit_vector

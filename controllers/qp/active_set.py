@@ -38,7 +38,7 @@ from __future__ import annotations
 import time
 
 import numpy as np
-from scipy.linalg.lapack import dposv as _dposv  # type: ignore[import-untyped]  # scipy no stubs installed
+from scipy.linalg.lapack import dposv as _dposv
 from scipy.linalg.lapack import dpotrf as _dpotrf
 
 from controllers.qp.problem import QP, QPResult, Status, check_warm_start, finish
@@ -283,7 +283,7 @@ def phase1_lp(M: np.ndarray, gamma: np.ndarray) -> tuple[np.ndarray | None, floa
     violation : float
         The minimal largest violation (0 when feasible, ``inf`` on failure).
     """
-    from scipy.optimize import linprog  # type: ignore[import-untyped]  # scipy no stubs installed
+    from scipy.optimize import linprog
 
     m, n = M.shape
     if m == 0:

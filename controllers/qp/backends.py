@@ -284,7 +284,7 @@ def make_backend(name: str) -> Callable[..., QPResult]:
         initvals = warm_start.x if isinstance(warm_start, QPResult) else warm_start
         P = qp.E
         if name in _SPARSE:
-            import scipy.sparse as sp  # type: ignore[import-untyped]  # scipy no stubs installed
+            import scipy.sparse as sp
 
             P = sp.csc_matrix(qp.E)
             if G.shape[0]:

@@ -26,7 +26,7 @@ from __future__ import annotations
 import time
 
 import numpy as np
-from scipy.linalg.lapack import dpotrf, dpotrs  # type: ignore[import-untyped]  # scipy no stubs installed
+from scipy.linalg.lapack import dpotrf, dpotrs
 
 from controllers.errors import ProblemError
 from controllers.qp.problem import QP, QPResult, Status, check_warm_start, finish

@@ -24,7 +24,7 @@ from enum import StrEnum
 from typing import Any, NamedTuple
 
 import numpy as np
-from scipy.linalg.lapack import dpotrf, dpotrs, dtrtrs  # type: ignore[import-untyped]  # scipy no stubs installed
+from scipy.linalg.lapack import dpotrf, dpotrs, dtrtrs
 
 from controllers.errors import ProblemError
 
@@ -938,7 +938,7 @@ def _polish_on(
     not unique and an independent subset may need a negative one); failing that, the most negative row
     leaves A.
     """
-    from scipy.optimize import nnls  # type: ignore[import-untyped]  # scipy no stubs installed
+    from scipy.optimize import nnls
 
     A = list(A)
     for _ in range(qp.n + len(A) + 2):

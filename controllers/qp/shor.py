@@ -33,8 +33,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg.lapack import dpotrs  # type: ignore[import-untyped]  # scipy no stubs installed
-from scipy.optimize import nnls  # type: ignore[import-untyped]  # scipy no stubs installed
+from scipy.linalg.lapack import dpotrs
+from scipy.optimize import nnls
 
 from controllers.errors import ProblemError
 from controllers.qp.pdip import polish as polish_eqp
