@@ -74,6 +74,7 @@ import re
 import shutil
 import sys
 from collections.abc import Mapping, Sequence
+from collections.abc import Set as AbstractSet
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -176,7 +177,7 @@ def _rate_unit(unit: str | None) -> str:
     return "1/s" if not unit else f"{unit}/s"
 
 
-def run_slug(label: str) -> str:
+def run_slug(label: str | None) -> str:
     """The entity-path part of a run's label (``"p=1/20"`` -> ``"p_1_20"``)."""
     s = re.sub(r"[^A-Za-z0-9_.-]+", "_", str(label)).strip("_")
     return s or "run"
@@ -229,6 +230,7 @@ def check_writable_dir(directory: str | Path) -> Path:
 
 def is_remus(traj_or_names: Trajectory | Mapping, meta: Mapping | None = None) -> bool:
     """True for REMUS vehicle runs: ``meta["plant"] == "remus"`` or states named x y z φ θ ψ."""
+    names: Mapping
     if isinstance(traj_or_names, Trajectory):
         names, meta = traj_or_names.names, traj_or_names.meta
     else:
@@ -394,7 +396,7 @@ def _time_range(t_range: tuple[float, float] | None) -> dict:
     }
 
 
-def _groups(chans: Sequence[_Ch], skip: set[str] = frozenset()) -> list[tuple[str, list[_Ch]]]:
+def _groups(chans: Sequence[_Ch], skip: AbstractSet[str] = frozenset()) -> list[tuple[str, list[_Ch]]]:
     """Channels grouped by unit: positions, angles, linear, angular velocities, then any other unit."""
     chans = [c for c in chans if c.label not in skip]
     out = []
@@ -407,8 +409,8 @@ def _groups(chans: Sequence[_Ch], skip: set[str] = frozenset()) -> list[tuple[st
     for c in chans:
         if c.unit not in known:
             others.setdefault(c.unit, []).append(c)
-    for unit, g in others.items():
-        out.append((f"[{unit}]" if unit else "no unit", g))
+    for other, members in others.items():
+        out.append((f"[{other}]" if other else "no unit", members))
     return out
 
 
@@ -462,7 +464,7 @@ def _blueprint(runs: Sequence[tuple[_Layout, Mapping]], *, qp: bool, remus: bool
         for lay, _ in runs
     ]
     tabs = [*info, *grouped("plant", "x", {"x", "y"} if remus else set()), *grouped("observer", "xhat", set())]
-    side = []
+    side: list[Any] = []  # rerun blueprint containers (Horizontal, Tabs)
     if remus:
         multi = len(runs) > 1
         origin = "/runs" if multi else "/world"
@@ -602,7 +604,7 @@ class LiveView:
     def __init__(self, *, t_range: tuple[float, float], info: Mapping | None = None, flush_every: int = 10) -> None:
         sink, self.message = viewer_sink()
         self.active = sink is not None
-        self._opts = {"t_range": t_range, "info": info, "flush_every": flush_every}
+        self._opts: dict[str, Any] = {"t_range": t_range, "info": info, "flush_every": flush_every}
         self._dir: str | None = None
         self._rec: Recorder | None = None
 
@@ -980,7 +982,7 @@ class Recorder:
         self._closed = False
         self._buf: list[dict[str, Any]] = []
         self.view_message: str | None = None
-        specs = (
+        specs: list[dict[str, Any]] = (
             list(_runs)
             if _runs is not None
             else [{"names": names, "limits": limits, "meta": meta, "info": info, "metrics": metrics, "label": None}]
@@ -992,11 +994,11 @@ class Recorder:
         self._specs = specs
         self._n_xhat = n_xhat
         self._has_xhat = has_xhat
-        self._bp_opts = {"blueprint": blueprint, "qp": qp, "t_range": t_range}
+        self._bp_opts: dict[str, Any] = {"blueprint": blueprint, "qp": qp, "t_range": t_range}
         self._recording_id = recording_id
         self._view = view
         self._runs: list[_Run] = []
-        self._rec = None
+        self._rec: Any = None  # the rerun RecordingStream, once the stream starts
         if _runs is not None or n_xhat is not None or not has_xhat:
             self._start(n_xhat if n_xhat is not None else 0)
 
@@ -1096,7 +1098,7 @@ class Recorder:
         """
         if self._closed:
             raise RecordingError(f"recording {self.path} is closed")
-        row = {
+        row: dict[str, Any] = {
             "k": int(k),
             "t": float(t),
             "y": np.asarray(y, dtype=float).reshape(-1),
@@ -1327,21 +1329,21 @@ def record_runs(
     RecordingError
         No runs, a label count that does not match, an unwritable path, or rerun failed.
     """
-    trajs = [_with_stop(t) for t in trajs]
-    if not trajs:
+    done: list[Trajectory] = [_with_stop(t) for t in trajs]
+    if not done:
         raise RecordingError("record_runs: no runs to record")
-    for tr in trajs:
+    for tr in done:
         if not isinstance(tr, Trajectory):
             raise RecordingError(f"record_runs needs Trajectory objects, got {type(tr).__name__}")
-    infos = list(infos) if infos is not None else [None] * len(trajs)
-    if len(infos) != len(trajs):
-        raise RecordingError(f"record_runs: {len(trajs)} runs but {len(infos)} infos")
-    if labels is None and len(trajs) > 1:
-        labels = [str(tr.meta.get("scenario") or f"run{j + 1}") for j, tr in enumerate(trajs)]
+    infos = list(infos) if infos is not None else [None] * len(done)
+    if len(infos) != len(done):
+        raise RecordingError(f"record_runs: {len(done)} runs but {len(infos)} infos")
+    if labels is None and len(done) > 1:
+        labels = [str(tr.meta.get("scenario") or f"run{j + 1}") for j, tr in enumerate(done)]
     if labels is not None:
         labels = [str(s) for s in labels]
-        if len(labels) != len(trajs):
-            raise RecordingError(f"record_runs: {len(trajs)} runs but {len(labels)} labels")
+        if len(labels) != len(done):
+            raise RecordingError(f"record_runs: {len(done)} runs but {len(labels)} labels")
         slugs = [run_slug(s) for s in labels]
         if len(set(slugs)) != len(slugs):  # the same scenario twice: number them
             labels = [f"{lab} #{j + 1}" for j, lab in enumerate(labels)]
@@ -1355,22 +1357,22 @@ def record_runs(
             "label": None if labels is None else labels[j],
             "n_xhat": tr.xhat.shape[0],
         }
-        for j, (tr, info) in enumerate(zip(trajs, infos, strict=True))
+        for j, (tr, info) in enumerate(zip(done, infos, strict=True))
     ]
-    nonempty = [tr for tr in trajs if tr.n_samples]
+    nonempty = [tr for tr in done if tr.n_samples]
     t_range = (min(tr.t[0] for tr in nonempty), max(tr.t[-1] for tr in nonempty)) if nonempty else None
     rec = Recorder(
         path,
         names=specs[0]["names"],
         blueprint=blueprint,
         recording_id=recording_id,
-        qp=any(bool(tr.qp_solved.any()) for tr in trajs),
+        qp=any(bool(tr.qp_solved.any()) for tr in done),
         t_range=t_range,
         view=view,
         _runs=specs,
     )
     try:
-        for j, tr in enumerate(trajs):
+        for j, tr in enumerate(done):
             rec.log_trajectory(tr, run=j)
     except BaseException:
         rec.abort()  # all or nothing: a failed write leaves the previous file in place

@@ -171,7 +171,7 @@ class DaskExecutor:
         from distributed import as_completed
 
         it = iter(enumerate(tasks))
-        index: dict[str, int] = {}
+        index: dict[Any, int] = {}  # by the future's key
 
         def submit(n: int) -> list:
             out = []

@@ -109,7 +109,7 @@ class Draw(_Strict):
             raise ValueError(f"low ({self.low}) > high ({self.high})")
         if self.dist == "truncnormal" and (self.std == 0 or self.low == self.high):
             raise ValueError("truncnormal needs std > 0 and low < high")
-        if self.dist == "integers" and (self.low != int(self.low) or self.high != int(self.high)):
+        if self.dist == "integers" and any(v != int(v) for v in (self._param("low"), self._param("high"))):
             raise ValueError("integers: low and high must be integers")
         if self.dist == "choice" and not self.values:
             raise ValueError("choice needs a non-empty list of values")
@@ -126,21 +126,30 @@ class Draw(_Strict):
         """The keys this draw sets."""
         return [self.key] if self.key is not None else list(self.keys or [])
 
+    def _param(self, name: str) -> float:
+        """A number the distribution takes (``_check`` made sure it is given)."""
+        v = getattr(self, name)
+        assert v is not None, name
+        return v
+
     def sample(self, rng: np.random.Generator) -> Any:
         """One value (a factor when ``relative``) from ``rng``."""
         if self.dist == "uniform":
-            return float(rng.uniform(self.low, self.high))
+            return float(rng.uniform(self._param("low"), self._param("high")))
         if self.dist == "normal":
-            return float(self.mean + self.std * rng.standard_normal())
+            return float(self._param("mean") + self._param("std") * rng.standard_normal())
         if self.dist == "truncnormal":
             from scipy.special import ndtr, ndtri
 
-            a, b = ndtr((self.low - self.mean) / self.std), ndtr((self.high - self.mean) / self.std)
-            x = float(self.mean + self.std * ndtri(a + (b - a) * rng.random()))
-            return min(max(x, self.low), self.high)
+            mean, std, low, high = (self._param(p) for p in ("mean", "std", "low", "high"))
+            a, b = ndtr((low - mean) / std), ndtr((high - mean) / std)
+            x = float(mean + std * ndtri(a + (b - a) * rng.random()))
+            return min(max(x, low), high)
         if self.dist == "integers":
-            return int(rng.integers(int(self.low), int(self.high), endpoint=True))
-        return self.values[int(rng.integers(len(self.values)))]
+            return int(rng.integers(int(self._param("low")), int(self._param("high")), endpoint=True))
+        values = self.values
+        assert values is not None  # dist == "choice": _check made sure of a non-empty list
+        return values[int(rng.integers(len(values)))]
 
 
 class Campaign(_Strict):
@@ -296,10 +305,15 @@ def _param_default(cfg: dict, key: str) -> Any:
     if parts[:2] != ["plant", "params"] or len(parts) != 3:
         return None
     plant = str(cfg.get("plant", {}).get("name", ""))
+    P: type
     if "remus" in plant:
-        from auvsim.remus.params import RemusParams as P
+        from auvsim.remus.params import RemusParams
+
+        P = RemusParams
     elif "tanks" in plant:
-        from auvsim.plants.tanks import TankParams as P
+        from auvsim.plants.tanks import TankParams
+
+        P = TankParams
     else:
         return None
     fields = {f.name: f for f in dataclasses.fields(P)}
@@ -373,7 +387,7 @@ def make_plan(campaign: Campaign, source: str | Path) -> Plan:
             if not d.relative and len(key.split(".")) == 2:
                 from auvsim.schema import check_key_value
 
-                probe = d.values if d.dist == "choice" else [d.low if d.low is not None else d.mean]
+                probe: list[Any] = (d.values or []) if d.dist == "choice" else [d.low if d.low is not None else d.mean]
                 for v in probe:
                     try:
                         check_key_value(key, int(v) if d.dist == "integers" else v)

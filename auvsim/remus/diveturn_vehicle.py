@@ -68,7 +68,10 @@ MAPPINGS = ("body", "velocity")
 
 
 def map_state(
-    x: Sequence[float], origin: Sequence[float] = (0.0, 0.0), angles: str = "body", trim: Sequence[float] | None = None
+    x: Sequence[float] | np.ndarray,
+    origin: Sequence[float] | np.ndarray = (0.0, 0.0),
+    angles: str = "body",
+    trim: Sequence[float] | np.ndarray | None = None,
 ) -> np.ndarray:
     """(6.16) state (y, z, θ, ψ, r, q) of an NED state (12,) (ψ continuous); ``origin`` = (y_0, z_0).
 
@@ -130,7 +133,7 @@ class RemusVehicleDiveTurn(PlantBase):
         params: RemusParams | Mapping | None = None,
         *,
         physics_dt: float = 0.01,
-        x0: Sequence[float] | None = None,
+        x0: Sequence[float] | np.ndarray | None = None,
         U: float = 1.54,
         model: str = "body",
     ) -> None:

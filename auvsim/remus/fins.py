@@ -8,8 +8,12 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 from auvsim.remus.params import RemusParams
+
+if TYPE_CHECKING:
+    import numpy as np
 
 __all__ = ["FinActuator"]
 
@@ -54,16 +58,16 @@ class FinActuator:
         """The actuator of ``params`` (``fin_max``, ``fin_rate_max``) at physics step ``physics_dt`` s."""
         return cls(params.fin_max, params.fin_rate_max, physics_dt, rate_limit)
 
-    def reset(self, angles: Sequence[float] = (0.0, 0.0)) -> None:
+    def reset(self, angles: Sequence[float] | np.ndarray = (0.0, 0.0)) -> None:
         """Set the applied angles (δr, δs), rad (in place: :attr:`angles` stays the same list)."""
         self.angles[0], self.angles[1] = float(angles[0]), float(angles[1])
 
-    def clip(self, u: Sequence[float]) -> tuple[float, float]:
+    def clip(self, u: Sequence[float] | np.ndarray) -> tuple[float, float]:
         """The command ``u`` (δr, δs) rad clipped to the travel ±``fin_max``."""
         fm = self.fin_max
         return (min(fm, max(-fm, float(u[0]))), min(fm, max(-fm, float(u[1]))))
 
-    def step(self, cmd: Sequence[float]) -> list[float]:
+    def step(self, cmd: Sequence[float] | np.ndarray) -> list[float]:
         """One physics step toward the (clipped) command ``cmd`` (rad); returns :attr:`angles`."""
         fins = self.angles
         if self.rate_limited:

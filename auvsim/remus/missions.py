@@ -72,8 +72,8 @@ class RemusMission(RemusVehicle):
         *,
         outputs: Sequence[str] = ("z", "psi"),
         physics_dt: float = 0.01,
-        x0: Sequence[float] | None = None,
-        u0: Sequence[float] | None = None,
+        x0: Sequence[float] | np.ndarray | None = None,
+        u0: Sequence[float] | np.ndarray | None = None,
         model: str = "trim",
     ) -> None:
         if model not in MODEL_KINDS:
@@ -94,7 +94,7 @@ class RemusMission(RemusVehicle):
         self._model = self.linearize(self.trim_point, states=states)
         self.reset()
 
-    def reset(self, x0: Sequence[float] | None = None) -> np.ndarray:
+    def reset(self, x0: Sequence[float] | np.ndarray | None = None) -> np.ndarray:
         """Back to ``x0`` with the fins at ``u0``; returns y(0)."""
         y = super().reset(x0)
         u0 = getattr(self, "u0", np.zeros(2))

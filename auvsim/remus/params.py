@@ -262,7 +262,7 @@ class RemusParams:
             self.Izz - m * (xg * xg + yg * yg),
         )
 
-    def inertia_com_full(self) -> tuple[tuple[float, float, float], ...]:
+    def inertia_com_full(self) -> tuple[tuple[float, ...], ...]:
         """The full 3×3 inertia about the CG, kg·m²: I_CB − m(|r_g|² I − r_g r_gᵀ)."""
         r = self.r_g
         n2 = sum(c * c for c in r)

@@ -46,7 +46,7 @@ class Dynamics:
         self.rg = np.asarray(params.r_g, dtype=float)
         self.I = np.array([params.Ixx, params.Iyy, params.Izz])
 
-    def __call__(self, X: np.ndarray, fins: Sequence[float]) -> np.ndarray:
+    def __call__(self, X: np.ndarray, fins: Sequence[float] | np.ndarray) -> np.ndarray:
         """Ẋ, shape (12,), for state X (12,) and fins (δr, δs) in rad."""
         phi, theta, psi = float(X[3]), float(X[4]), float(X[5])
         u, v, w, p, q, r = (float(c) for c in X[6:12])
@@ -68,12 +68,12 @@ class Dynamics:
 
 def simulate(
     params: RemusParams,
-    fins_of_t: Callable[[float], Sequence[float]],
+    fins_of_t: Callable[[float], Sequence[float] | np.ndarray],
     t_final: float,
-    x0: Sequence[float],
+    x0: Sequence[float] | np.ndarray,
     *,
     t_eval: np.ndarray | None = None,
-    breakpoints: Sequence[float] | None = None,
+    breakpoints: Sequence[float] | np.ndarray | None = None,
     rtol: float = 1e-9,
     atol: float = 1e-10,
     method: str = "DOP853",
@@ -140,14 +140,19 @@ def simulate(
         except Exception as exc:
             raise PlantError(f"reference.simulate: fins_of_t failed at t = {mid:.6g} s: {exc}") from exc
 
+        rhs: Callable[..., np.ndarray]
         if fins_const is not None:
 
-            def rhs(t: float, X: np.ndarray, _f: np.ndarray = fins_const) -> np.ndarray:
+            def rhs_const(t: float, X: np.ndarray, _f: np.ndarray = fins_const) -> np.ndarray:
                 return dyn(X, _f)
+
+            rhs = rhs_const
         else:
 
-            def rhs(t: float, X: np.ndarray) -> np.ndarray:
+            def rhs_of_t(t: float, X: np.ndarray) -> np.ndarray:
                 return dyn(X, fins_of_t(t))
+
+            rhs = rhs_of_t
 
         t_seg = np.union1d(sel, [b])
         sol = solve_ivp(rhs, (a, b), x, method=method, rtol=rtol, atol=atol, t_eval=t_seg)

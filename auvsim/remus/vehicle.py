@@ -281,7 +281,7 @@ class HydroApplier:
         g = (-R[2, 0], R[2, 1], R[2, 2])
         return nu, g, R
 
-    def apply(self, fins: Sequence[float]) -> None:
+    def apply(self, fins: Sequence[float] | np.ndarray) -> None:
         """Compute the hydro forces and the implicit added mass and write ``qfrc_applied``.
 
         Parameters
@@ -331,7 +331,7 @@ class HydroApplier:
         d.qfrc_applied[:] = 0.0
         mujoco.mj_forward(self.model, d)
 
-    def state_derivative(self, x: np.ndarray, fins: Sequence[float]) -> np.ndarray:
+    def state_derivative(self, x: np.ndarray, fins: Sequence[float] | np.ndarray) -> np.ndarray:
         """Ẋ (12,) of MuJoCo's model at NED state x and fins: MuJoCo's qacc with the added-mass forces.
 
         Overwrites the data's state (callers save and restore).
@@ -418,7 +418,7 @@ class RemusVehicle(PlantBase):
         physics_dt: float = 0.01,
         control_dt: float | None = None,
         outputs: Sequence[str] = ("z", "theta", "psi"),
-        x0: Sequence[float] | None = None,
+        x0: Sequence[float] | np.ndarray | None = None,
         rate_limit: bool = True,
         speed_bound: float = 10.0,
         rate_bound: float = 20.0,
@@ -450,13 +450,12 @@ class RemusVehicle(PlantBase):
         self.speed_bound = float(speed_bound)
         self.rate_bound = float(rate_bound)
         self.u0 = np.zeros(2)
+        x_init = np.asarray(np.zeros(12) if x0 is None else x0, dtype=float).reshape(-1)
         if x0 is None:
-            x0 = np.zeros(12)
-            x0[6] = params.trim_speed
-        x0 = np.asarray(x0, dtype=float).reshape(-1)
-        if x0.shape != (12,) or not np.all(np.isfinite(x0)):
-            raise PlantError(f"RemusVehicle: x0 must be 12 finite numbers {STATE_NAMES}, got {x0}")
-        self.x0 = x0
+            x_init[6] = params.trim_speed
+        if x_init.shape != (12,) or not np.all(np.isfinite(x_init)):
+            raise PlantError(f"RemusVehicle: x0 must be 12 finite numbers {STATE_NAMES}, got {x_init}")
+        self.x0 = x_init
 
         self.mj_model = load_model(xml)
         apply_params(self.mj_model, params)
@@ -476,7 +475,7 @@ class RemusVehicle(PlantBase):
             )
         return n
 
-    def reset(self, x0: Sequence[float] | None = None) -> np.ndarray:
+    def reset(self, x0: Sequence[float] | np.ndarray | None = None) -> np.ndarray:
         """Back to ``x0`` (or the given state) with neutral fins; returns y(0)."""
         if x0 is not None:
             x = np.asarray(x0, dtype=float).reshape(-1)
@@ -543,7 +542,7 @@ class RemusVehicle(PlantBase):
         """y = selected state entries, shape (q,)."""
         return self.state[self._out_idx]
 
-    def physics_step(self, cmd: Sequence[float]) -> None:
+    def physics_step(self, cmd: Sequence[float] | np.ndarray) -> None:
         """One MuJoCo step with fin command ``cmd`` (rad, already clipped): rate limit, hydro, added mass."""
         m, d = self.mj_model, self.mj_data
         fins = self.fin_actuator.step(cmd)
@@ -648,7 +647,7 @@ class RemusVehicle(PlantBase):
         d.qpos[:], d.qvel[:], d.time, d.qfrc_applied[:], d.ctrl[:] = s[0], s[1], s[2], s[3], s[4]
         mujoco.mj_forward(self.mj_model, d)
 
-    def xdot(self, x: Sequence[float], fins: Sequence[float]) -> np.ndarray:
+    def xdot(self, x: Sequence[float] | np.ndarray, fins: Sequence[float] | np.ndarray) -> np.ndarray:
         """Continuous-time Ẋ (12,) of the MuJoCo model (qacc with the added-mass forces) at state x, fins."""
         saved = self.snapshot()
         try:
