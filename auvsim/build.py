@@ -432,7 +432,7 @@ def controller_summary(spec: RunSpec) -> dict:
     """The Laguerre set-up, Ω, Ψ, observer gain and closed-loop eigenvalues (``auvsim design``)."""
     d = spec.design
     ctrl = spec.controller
-    extra = {}
+    extra: dict[str, Any] = {}
     if d is None and getattr(ctrl, "design", None) is not None:
         # feedback-linearisation NMPC: the Laguerre CMPC runs on the Brunovsky model ż = Az + Bv
         d = ctrl.design

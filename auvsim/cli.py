@@ -10,12 +10,16 @@ import json
 import os
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from auvsim.errors import AuvsimError, SimulationError
 from auvsim.progress import ProgressBar
 from controllers.errors import ControllersError
+
+if TYPE_CHECKING:
+    from auvsim.trajectory import Trajectory
 
 os.environ.setdefault("MUJOCO_GL", "disable")
 
@@ -311,7 +315,7 @@ def _cmd_run_many(args, names: list[str]) -> int:
         args.plot = check_output(args.plot, figure_format(args.plot), inputs=inputs)
     if record and args.plot and os.path.realpath(record) == os.path.realpath(args.plot):
         raise OutputError(f"--plot {args.plot} is also the --record output: give each output its own file")
-    results: list[tuple[dict, object, SimulationError | None]] = []
+    results: list[tuple[dict, Trajectory | None, SimulationError | None]] = []
     failures: list[str] = []
     with interrupt_signals() as sig:
         for cfg in cfgs:
@@ -368,7 +372,7 @@ def _cmd_run_many(args, names: list[str]) -> int:
     for msg in failures:
         print(f"auvsim run: {msg}", file=sys.stderr)
     out = []
-    for cfg, traj, err in results:
+    for cfg, done, err in results:
         if err is not None:
             print(f"auvsim run: {cfg['name']}: {err}", file=sys.stderr)
         row = {
@@ -377,7 +381,8 @@ def _cmd_run_many(args, names: list[str]) -> int:
             "stop_reason": None if err is None else str(err),
         }
         if err is None:
-            row.update(traj.metrics())
+            assert done is not None  # run_config returned it
+            row.update(done.metrics())
         out.append(row)
     if args.json:
         _print_json(out)

@@ -90,8 +90,8 @@ def _title(traj: Trajectory) -> str:
     return figure_title(traj.meta.get("scenario"), traj.meta.get("description"), traj.meta.get("stopped"))
 
 
-def _wrap(title: str | None, ncols: int) -> str | None:
-    return "\n".join(textwrap.wrap(title, width=60 * max(1, ncols))) if title else None
+def _wrap(title: str, ncols: int) -> str:
+    return "\n".join(textwrap.wrap(title, width=60 * max(1, ncols)))
 
 
 def _limit(traj: Trajectory, name: str, i: int) -> float | None:

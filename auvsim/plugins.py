@@ -80,6 +80,7 @@ def _call(
 ) -> Any:
     """Call a factory with ``args``, ``kwargs`` (the scenario's options) and whichever of ``extra``
     its signature names (or all of them when it takes ``**kwargs``)."""
+    params: Mapping[str, inspect.Parameter]
     try:
         params = inspect.signature(fn).parameters
     except (TypeError, ValueError):

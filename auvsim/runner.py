@@ -54,16 +54,17 @@ class Schedule:
         Set-point from each switching time on.
     """
 
-    times: Sequence[float]
+    times: Sequence[float] | np.ndarray
     values: np.ndarray
 
     def __post_init__(self) -> None:
-        self.times = np.asarray(self.times, dtype=float).reshape(-1)
+        times = np.asarray(self.times, dtype=float).reshape(-1)
+        self.times = times
         self.values = np.atleast_2d(np.asarray(self.values, dtype=float))
-        if self.values.shape[0] != self.times.size:
-            raise AuvsimError(f"set-point schedule: {self.times.size} times but {self.values.shape[0]} values")
-        if np.any(np.diff(self.times) < 0):
-            raise AuvsimError(f"set-point schedule times must increase, got {self.times.tolist()}")
+        if self.values.shape[0] != times.size:
+            raise AuvsimError(f"set-point schedule: {times.size} times but {self.values.shape[0]} values")
+        if np.any(np.diff(times) < 0):
+            raise AuvsimError(f"set-point schedule times must increase, got {times.tolist()}")
 
     def __call__(self, t: float) -> np.ndarray:
         k = int(np.searchsorted(self.times, t + 1e-12, side="right")) - 1

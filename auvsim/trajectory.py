@@ -10,6 +10,7 @@ import json
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -80,7 +81,7 @@ def _optional(module: str):
         ) from None
 
 
-def _nan_to_none(v: float) -> float | None:
+def _nan_to_none(v: float | None) -> float | None:
     return None if v is None or not np.isfinite(v) else float(v)
 
 
@@ -318,7 +319,7 @@ class Trajectory:
                 out[(sig, n)] = (f"{u}/s" if u else "1/s") if sig == "udot" else u
         return out
 
-    def to_pandas(self):
+    def to_pandas(self) -> Any:  # a pandas.DataFrame (pandas is optional)
         """The run as a :class:`pandas.DataFrame`: one row per sample, indexed by ``t`` (s).
 
         Columns are a two-level MultiIndex (signal, channel): ``y``, ``r`` (per output), ``u``, ``udot``
@@ -344,7 +345,7 @@ class Trajectory:
         df.attrs.update(units=units, meta=dict(self.meta), limits=dict(self.limits), names=dict(self.names))
         return df
 
-    def to_xarray(self):
+    def to_xarray(self) -> Any:  # an xarray.Dataset (xarray is optional)
         """The run as an :class:`xarray.Dataset` with coordinate ``t`` (s).
 
         Variables ``y``, ``r`` (dims ``t``, ``output``), ``u``, ``udot``, ``u_cmd`` (``t``, ``input``),
@@ -365,7 +366,9 @@ class Trajectory:
             "xhat": "estimate",
         }
         units = self.units()
-        data, coords = {}, {"t": ("t", self.t, {"units": "s"})}
+        # xarray's (dims, values[, attrs]) tuples
+        data: dict[str, tuple[Any, ...]] = {}
+        coords: dict[str, tuple[Any, ...]] = {"t": ("t", self.t, {"units": "s"})}
         for sig, names, arr in self._channels():
             d = dims[sig]
             coords.setdefault(d, (d, list(names)))

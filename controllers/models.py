@@ -169,10 +169,10 @@ def sampled_augmented(model: LinearModel, dt: float) -> tuple[np.ndarray, np.nda
     return Pa, Ga
 
 
-Element = tuple[Sequence[float], Sequence[float]] | None
+Element = tuple[Sequence[float] | np.ndarray, Sequence[float] | np.ndarray] | None
 
 
-def _poly(name: str, p: Sequence[float]) -> np.ndarray:
+def _poly(name: str, p: Sequence[float] | np.ndarray) -> np.ndarray:
     a = np.atleast_1d(np.asarray(p, dtype=float))
     if a.ndim != 1 or a.size == 0 or not np.all(np.isfinite(a)):
         raise ModelError(f"{name}: polynomial coefficients must be a non-empty list of finite numbers, got {p!r}")

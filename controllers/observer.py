@@ -96,7 +96,7 @@ def _sampled(model: LinearModel, dt: float, plant_model: LinearModel | None) -> 
 
 
 def discrete_gain(
-    model: LinearModel, dt: float, poles: Sequence[float], plant_model: LinearModel | None = None
+    model: LinearModel, dt: float, poles: Sequence[float] | np.ndarray, plant_model: LinearModel | None = None
 ) -> np.ndarray:
     """Current-estimator gain L (n × q) whose error dynamics (I − LC)Φ have the eigenvalues e^{λΔt}.
 

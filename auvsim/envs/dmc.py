@@ -174,6 +174,7 @@ class RemusPhysics(mujoco.Physics):
     _params: RemusParams
     _actuator: FinActuator
     _applier: HydroApplier | None = None
+    fins: np.ndarray
 
     @classmethod
     def from_params(
@@ -195,7 +196,7 @@ class RemusPhysics(mujoco.Physics):
         obj._params = params
         obj._actuator = FinActuator.from_params(params, float(physics_timestep), rate_limit)
         obj.fins = np.zeros(2)
-        obj.__init__(wrapper.MjData(wrapper.MjModel(m)))
+        obj.__init__(wrapper.MjData(wrapper.MjModel(m)))  # type: ignore[misc]  # on purpose: attributes first
         return obj
 
     def _reload_from_data(self, data) -> None:

@@ -8,11 +8,11 @@ garbled copy (G15's denominator, G25's gain −3.72 → −0.372, G34, G45).
 from __future__ import annotations
 
 from auvsim.plants.linear import LinearPlant
-from controllers.models import LinearModel, tf2ss
+from controllers.models import Element, LinearModel, tf2ss
 
 __all__ = ["COPOLYMER_TF", "copolymer", "copolymer_model"]
 
-COPOLYMER_TF = [
+COPOLYMER_TF: list[list[Element]] = [
     [
         ([0.34], [0.85, 1.0]),
         ([0.21], [0.42, 1.0]),

@@ -93,6 +93,7 @@ class SymbolicPlant(PlantBase):
 
     x0: np.ndarray
     u0: np.ndarray
+    _model: SymbolicModel
     #: largest RK4 sub-step, s
     max_step: float = 1e-3
 

@@ -18,7 +18,7 @@ outflow then vanishes (documented physical clamp); a level above 100 % raises
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -85,7 +85,7 @@ def tanks_linear_model(
     H: float = 50.0,
     *,
     linearization: str = "thesis",
-    levels: tuple[float, float] = (45.0, 40.0),
+    levels: Sequence[float] = (45.0, 40.0),
     params: TankParams = TankParams(),
 ) -> LinearModel:
     """The linearised tanks (4.10) in scenario units (levels %, flows L/s).
@@ -171,7 +171,9 @@ class CoupledTanks(PlantBase):
             raise PlantError(f"tanks: params must be positive and finite, got {params}")
         self.params = params
         self.levels0 = lv
-        self.u0 = np.maximum(steady_inflows(*lv, params), 0.0) if u0 is None else np.asarray(u0, float).reshape(2)
+        self.u0 = (
+            np.maximum(steady_inflows(lv[0], lv[1], params), 0.0) if u0 is None else np.asarray(u0, float).reshape(2)
+        )
         self.design_level = float(design_level)
         self.linearization = linearization
         self.targets = targets
