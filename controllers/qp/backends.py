@@ -211,7 +211,7 @@ def _introspect(name: str) -> set[str]:
         elif name == "daqp":
             import inspect
 
-            import daqp  # type: ignore[import-not-found]  # daqp ships no type information
+            import daqp
 
             skip = {"H", "f", "A", "bupper", "blower", "sense", "break_points", "is_avi", "primal_start", "dual_start"}
             return {p for p in inspect.signature(daqp.solve).parameters if p not in skip}

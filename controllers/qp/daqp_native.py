@@ -49,7 +49,7 @@ def solve(qp: QP, warm_start: QPResult | np.ndarray | None = None, **options: An
     QPResult
     """
     try:
-        import daqp  # type: ignore[import-not-found]  # daqp ships no type information
+        import daqp
     except ImportError:  # pragma: no cover - daqp is a hard dependency
         raise SolverNotFound("daqp_native needs the daqp package: `pip install daqp`") from None
     from controllers.qp.backends import valid_options

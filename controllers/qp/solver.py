@@ -234,7 +234,7 @@ class QPSolver:
         self._daqp: Any = None
         if method == "daqp" and not self.options and self._M.shape[0] > 0 and self._info.chol is not None:
             try:
-                import daqp  # type: ignore[import-not-found]  # daqp ships no type information
+                import daqp
             except ImportError:  # pragma: no cover - daqp is a dependency
                 daqp = None
             if daqp is not None:
