@@ -23,10 +23,8 @@ if TYPE_CHECKING:
 
 os.environ.setdefault("MUJOCO_GL", "disable")
 
-#: `auvsim run` with no scenario runs the REMUS 10 m dive mission (falls back to the extruder
-#: when the vehicle is not available in this build)
+#: `auvsim run` with no scenario runs the REMUS 10 m dive mission
 DEFAULT_SCENARIO = "remus_impc_dive10"
-FALLBACK_SCENARIO = "extruder_cmpc_case2"
 
 
 def _json_default(o):
@@ -61,14 +59,16 @@ def _fmt(v, digits: int = 4) -> str:
 
 
 def _metrics_table(name: str, metrics: dict) -> str:
+    from auvsim.tables import text_table
+
     lines = [f"scenario {name}", ""]
-    head = f"{'output':<22}{'rise [s]':>10}{'settle [s]':>12}{'overshoot %':>13}{'IAE':>12}{'final err':>12}"
-    lines += [head, "-" * len(head)]
-    for o in metrics["outputs"]:
-        lines.append(
-            f"{o['name'][:21]:<22}{_fmt(o['rise_time']):>10}{_fmt(o['settling_time']):>12}"
-            f"{_fmt(o['overshoot']):>13}{_fmt(o['iae']):>12}{_fmt(o['final_error']):>12}"
+    keys = ("rise_time", "settling_time", "overshoot", "iae", "final_error")
+    lines.append(
+        text_table(
+            ["output", "rise [s]", "settle [s]", "overshoot %", "IAE", "final err"],
+            ([o["name"], *(o[k] for k in keys)] for o in metrics["outputs"]),
         )
+    )
     if metrics["constraints"]:
         worst = ", ".join(f"{k} {v:.3g}" for k, v in metrics["constraints"].items())
         lines += ["", "largest limit violation: " + worst]
@@ -83,15 +83,9 @@ def _metrics_table(name: str, metrics: dict) -> str:
 
 
 def _load(name: str | None, overrides: list[str]):
-    from auvsim.scenario import load_scenario, resolve_path
+    from auvsim.scenario import load_scenario
 
-    if name is None:
-        try:
-            resolve_path(DEFAULT_SCENARIO)
-            name = DEFAULT_SCENARIO
-        except AuvsimError:
-            name = FALLBACK_SCENARIO
-    return load_scenario(name, overrides)
+    return load_scenario(DEFAULT_SCENARIO if name is None else name, overrides)
 
 
 #: ``auvsim run`` exit code when the run completed but an output (recording, figure) could not be written
@@ -575,20 +569,22 @@ def cmd_sweep(args) -> int:
             runs.append(run)
         _print_json({"scenario": args.scenario, "runs": runs})
         return rc
+    from auvsim.tables import text_table
+
     q = len(rows_ok[0]["metrics"]["outputs"]) if rows_ok else 0
-    head = f"{'run':<28}" + "".join(f"{'rise y' + str(i + 1):>10}{'IAE y' + str(i + 1):>10}" for i in range(q))
-    print(head)
-    print("-" * len(head))
+    columns = ["run", *(h for i in range(q) for h in (f"rise y{i + 1}", f"IAE y{i + 1}"))]
+    table: list[list[object]] = []
     for r in rows:
         if r["status"] == "stopped":
             when = "?" if r["stopped_at"] is None else f"{r['stopped_at']:.4g}"
-            print(f"{r['label'][:27]:<28}  stopped at t = {when} s: {r['stop_reason']}")
+            note = f"stopped at t = {when} s: {r['stop_reason']}"
+        elif r["status"] != "ok":
+            note = f"error: {r.get('error')}"
+        else:
+            table.append([r["label"], *(v for o in r["metrics"]["outputs"] for v in (o["rise_time"], o["iae"]))])
             continue
-        if r["status"] != "ok":
-            print(f"{r['label'][:27]:<28}  error: {r.get('error')}")
-            continue
-        cells = "".join(f"{_fmt(o['rise_time']):>10}{_fmt(o['iae']):>10}" for o in r["metrics"]["outputs"])
-        print(f"{r['label'][:27]:<28}{cells}")
+        table.append([r["label"], note, *([""] * (2 * q - 1))] if q else [r["label"]])
+    print(text_table(columns, table))
     if rc:
         bad = len(rows) - len(rows_ok)
         print(f"auvsim sweep: {bad} of {len(rows)} runs did not finish (exit 3)", file=sys.stderr)

@@ -11,6 +11,7 @@ import numpy as np
 from auvsim.campaign.store import read_manifest, read_rows
 from auvsim.campaign.worker import TIMING_COLUMNS
 from auvsim.errors import OutputError
+from auvsim.tables import text_table
 
 __all__ = ["METRIC_PREFIXES", "campaign_report", "campaign_status", "format_report", "plot_report"]
 
@@ -115,13 +116,9 @@ def format_report(rep: dict[str, Any], columns: list[str] | None = None) -> str:
         names = columns or [
             c for c in g["metrics"] if c.startswith(("iae.", "overshoot.", "violation.max", "qp.failures"))
         ]
-        w = max((len(c) for c in names), default=10)
-        if names:
-            lines.append(f"  {'metric':<{w}}  {'q05':>11} {'q50':>11} {'q95':>11}")
-        for c in names:
-            q = g["metrics"].get(c)
-            if q:
-                lines.append(f"  {c:<{w}}  {q['q05']:>11.4g} {q['q50']:>11.4g} {q['q95']:>11.4g}")
+        table = [[c, q["q05"], q["q50"], q["q95"]] for c in names if (q := g["metrics"].get(c))]
+        if table:
+            lines += ["  " + line for line in text_table(["metric", "q05", "q50", "q95"], table).splitlines()]
     return "\n".join(lines)
 
 

@@ -287,14 +287,20 @@ def validate(
 
 def format_table(result: dict) -> str:
     """A plain-text table of :func:`validate`'s result."""
-    head = f"{'manoeuvre':<10} {'dist m':>8} {'pos err m':>10} {'pos %':>7} {'att err °':>10} {'speed %':>8}"
-    lines = [head]
-    for e in result["manoeuvres"]:
-        pct = 100 * e["position_error_m"] / max(e["distance_m"], 1e-9)
-        lines.append(
-            f"{e['name']:<10} {e['distance_m']:8.2f} {e['position_error_m']:10.4f} {pct:7.3f} "
-            f"{e['attitude_error_deg']:10.4f} {100 * e['speed_error_rel']:8.3f}"
-        )
+    from auvsim.tables import text_table
+
+    rows = [
+        [
+            e["name"],
+            f"{e['distance_m']:.2f}",
+            f"{e['position_error_m']:.4f}",
+            f"{100 * e['position_error_m'] / max(e['distance_m'], 1e-9):.3f}",
+            f"{e['attitude_error_deg']:.4f}",
+            f"{100 * e['speed_error_rel']:.3f}",
+        ]
+        for e in result["manoeuvres"]
+    ]
+    lines = [text_table(["manoeuvre", "dist m", "pos err m", "pos %", "att err °", "speed %"], rows)]
     for name, vals in result.get("steady", {}).items():
         for k, v in vals.items():
             lines.append(f"{name}: {k} mujoco {v['mujoco']:.4g}, reference {v['reference']:.4g}")
