@@ -74,7 +74,7 @@ TITLE_CHARS = 150
 
 def figure_title(name: str | None, description: str | None = None, stopped: str | None = None) -> str:
     """``"name: first sentence of the description"``, cut at a word boundary to :data:`TITLE_CHARS`
-    (scenario descriptions run to a page; the title is a line or two), plus the stop reason."""
+    (a description is up to 300 characters; the title is a line or two), plus the stop reason."""
     name = str(name or "").strip()
     desc = " ".join(str(description or "").split())
     first = re.split(r"(?<=[.;])\s(?=[A-Z])", desc, maxsplit=1)[0] if desc else ""  # not at "ch. 4"
