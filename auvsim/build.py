@@ -23,7 +23,7 @@ from auvsim.trajectory import Trajectory, channel_unit
 from controllers.constraints import Limits, build_constraints
 from controllers.errors import ControllersError
 
-__all__ = ["CONTROLLERS", "RunSpec", "build", "controller_summary", "run_config"]
+__all__ = ["CONTROLLERS", "RunSpec", "build", "controller_summary", "run_config", "run_spec"]
 
 #: controller type -> "module:factory(cfg, plant, spec) -> Controller"
 CONTROLLERS: dict[str, str] = {
@@ -400,6 +400,19 @@ def run_config(
     """Build and run a scenario; returns its trajectory (``plant``/``controller``: as :func:`build`;
     ``on_sample``: as :func:`auvsim.runner.run`)."""
     spec = build(cfg, plant=plant, controller=controller)
+    name = None if controller is None else type(controller).__name__
+    return run_spec(spec, progress=progress, partial_dir=partial_dir, on_sample=on_sample, controller_name=name)
+
+
+def run_spec(
+    spec: RunSpec, *, progress=None, partial_dir=None, on_sample=None, controller_name: str | None = None
+) -> Trajectory:
+    """Run a built scenario (:func:`build`) through :func:`auvsim.runner.run`: the loop of ``auvsim run``.
+
+    Use it instead of :func:`run_config` when the plant or controller is needed after the run (the REMUS
+    mission's fin extremes, a controller's event log). ``controller_name`` goes into the trajectory's metadata
+    instead of the scenario's controller type (a user's controller object: its class name).
+    """
     cfg = spec.cfg
     sim = cfg["simulation"]
     plant = spec.plant
@@ -407,7 +420,7 @@ def run_config(
     model_states = getattr(plant, "design_state_names", None)  # the design model's states, when it is reduced
     if model_states is not None:
         names["model_states"] = list(model_states)
-    ctype = cfg["controller"]["type"] if controller is None else type(controller).__name__
+    ctype = controller_name or cfg["controller"]["type"]
     meta = {"scenario": cfg.get("name"), "controller": ctype, "dt": sim["dt"], "duration": sim["duration"]}
     return run(
         plant,

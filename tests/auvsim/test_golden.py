@@ -24,7 +24,7 @@ import numpy as np
 import pytest
 
 from auvsim.api import list_scenarios, load_scenario
-from auvsim.build import build, run_config
+from auvsim.build import build, run_config, run_spec
 from auvsim.cli import main
 from auvsim.sweep import grid, scenario_sweep
 
@@ -182,22 +182,10 @@ def _remus_validation() -> Rows:
 
 
 def _remus_missions() -> Rows:
-    from auvsim.runner import run
-
     rows = []
     for name in ("remus_impc_dive10", "remus_impc_dive20", "remus_impc_heading", "remus_impc_turn"):
-        cfg = load_scenario(name).config
-        spec = build(cfg)
-        sim = cfg["simulation"]
-        tr = run(
-            spec.plant,
-            spec.controller,
-            duration=sim["duration"],
-            dt=sim["dt"],
-            setpoint=spec.setpoint,
-            disturbances=spec.disturbances,
-            limits=spec.limits,
-        )
+        spec = build(load_scenario(name).config)
+        tr = run_spec(spec)
         p = spec.plant
         if name.startswith("remus_impc_dive"):
             lo, hi = np.degrees(p.fin_min), np.degrees(p.fin_max_seen)

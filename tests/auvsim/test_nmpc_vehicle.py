@@ -22,10 +22,9 @@ import math
 import numpy as np
 import pytest
 
-from auvsim.build import build
+from auvsim.build import build, run_spec
 from auvsim.plants import PLANTS
 from auvsim.remus.diveturn_vehicle import RemusVehicleDiveTurn, map_state
-from auvsim.runner import run
 from auvsim.scenario import load_scenario
 
 ENTRY = ("remus_vehicle_diveturn", "auvsim.remus.diveturn_vehicle:RemusVehicleDiveTurn")
@@ -48,16 +47,7 @@ def _run(name: str, overrides=()):
     cfg = load_scenario(name, list(overrides))
     spec = build(cfg)
     sim = cfg["simulation"]
-    tr = run(
-        spec.plant,
-        spec.controller,
-        duration=sim["duration"],
-        dt=sim["dt"],
-        setpoint=spec.setpoint,
-        disturbances=spec.disturbances,
-        limits=spec.limits,
-        state_feedback=spec.state_feedback,
-    )
+    tr = run_spec(spec)
     e = tr.r - tr.y
     stats = {"iae": np.sum(np.abs(e), axis=1) * sim["dt"], "final": e[:, -1], "u_peak": np.abs(tr.u).max(axis=1)}
     return spec.plant, tr, stats

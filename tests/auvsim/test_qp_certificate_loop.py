@@ -1,40 +1,15 @@
-"""The fast QP certificate (controllers.qp.problem.gap_bound / GapCertifier) and its use on CMPC's hot path.
-
-- the duality-gap identity f(x) − g(λ) = ½ dᵀE d + λᵀs holds (against a direct computation);
-- the bound is rigorous: the true distance to the minimiser (of the QP with the shifted γ'' it names)
-  never exceeds it, for exact, slightly and grossly perturbed answers;
-- exact answers are accepted unpolished, an answer off by 1e-5 (like an interior-point backend's) is not
-  and goes to the polish;
-- CMPC on extruder_cmpc_case6 reports "optimal" only for certified answers and its closed loop is the
-  one of the uncertified hot path.
-"""
+"""The fast QP certificate on CMPC's hot path (extruder_cmpc_case6): "optimal" only for certified answers, the
+closed loop that of the uncertified hot path, and a refused answer solved again by the general path. The
+certificate itself (identity, rigour, acceptance) is tested in tests/controllers/test_qp_certificate.py."""
 
 from __future__ import annotations
 
 import numpy as np
-from hypothesis import HealthCheck, Phase, settings
 
 from auvsim.build import run_config
 from auvsim.scenario import load_scenario
 from controllers.qp import problem as P
 
-SETTINGS = settings(
-    max_examples=40,
-    deadline=None,
-    derandomize=True,
-    database=None,
-    phases=[Phase.explicit, Phase.generate, Phase.shrink],
-    suppress_health_check=[HealthCheck.too_slow],
-)
-#: the identity against a direct evaluation of f(x) − g(λ): the direct form cancels terms of size
-#: |f| + |g| (≤ ~1e3 here), so it is good to ~1e-13 of that; 1e-10 leaves room for κ(E) ≤ 50
-IDENTITY_TOL = 1e-10
-#: accuracy of the reference minimiser (DAQP polished on its active set by the certificate's EQP:
-#: ~κ·eps ~ 1e-14 on the bank's κ ≤ 50); the bound is compared with the true error up to this
-REF_TOL = 1e-11
-#: GapCertifier and gap_bound sum r = Ex + F + Mᵀλ in different orders; at an exact answer r̃ is all
-#: rounding, so their bounds (both rigorous) agree only to a fraction of themselves
-AGREE_REL = 0.1
 #: the same closed loop (the hot path's answer is the same array whether or not it is certified)
 SAME_LOOP_TOL = 1e-9
 

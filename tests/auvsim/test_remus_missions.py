@@ -14,9 +14,8 @@ import numpy as np
 import pytest
 import scipy.linalg as sla
 
-from auvsim.build import build
+from auvsim.build import build, run_spec
 from auvsim.plants import PLANTS
-from auvsim.runner import run
 from auvsim.scenario import load_scenario
 from auvsim.sweep import grid, scenario_sweep
 
@@ -32,17 +31,7 @@ MISSIONS = ["remus_impc_dive10", "remus_impc_dive20", "remus_impc_heading", "rem
 def _run(name: str, overrides=()):
     cfg = load_scenario(name, list(overrides))
     spec = build(cfg)
-    sim = cfg["simulation"]
-    traj = run(
-        spec.plant,
-        spec.controller,
-        duration=sim["duration"],
-        dt=sim["dt"],
-        setpoint=spec.setpoint,
-        disturbances=spec.disturbances,
-        limits=spec.limits,
-    )
-    return cfg, spec, traj
+    return cfg, spec, run_spec(spec)
 
 
 @pytest.fixture(scope="module")
