@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from auvsim.bench.timing import median_time, ratio
@@ -32,14 +34,16 @@ def bench_design(repeats: int = 5) -> dict:
     from auvsim.plants.extruder import extruder_model
     from controllers.cmpc import design
     from controllers.cmpc_riemann import riemann_design
+    from controllers.models import LinearModel
 
     rows = []
-    for name, model, p, N, Tp in (
+    cases: tuple[tuple[str, LinearModel, float, int, float], ...] = (
         ("copolymer", copolymer_model(), 0.1, 3, 100.0),
         ("extruder", extruder_model(), 1 / 15, 3, 150.0),
-    ):
-        exact, _ = median_time(lambda m=model, p=p, N=N, Tp=Tp: design(m, p, N, Tp), max(repeats, 5) * 4)
-        riem, _ = median_time(lambda m=model, p=p, N=N, Tp=Tp: riemann_design(m, p, N, Tp), max(1, repeats // 3))
+    )
+    for name, model, p, N, Tp in cases:
+        exact, _ = median_time(functools.partial(design, model, p, N, Tp), max(repeats, 5) * 4)
+        riem, _ = median_time(functools.partial(riemann_design, model, p, N, Tp), max(1, repeats // 3))
         d = design(model, p, N, Tp)
         om, ps = riemann_design(model, p, N, Tp)
         rows.append(

@@ -118,7 +118,8 @@ def _impc_design(params: RemusParams, dt: float):
     trim = trim_point(params)
     veh = RemusVehicle(params)
     model = veh.linearize(trim, outputs=tu["outputs"], states=design_states(tu["outputs"]))
-    d = design(model, tu["p"], tu["N"], tu["Tp"], list(tu["Q"]), list(tu["R"]), alpha=tu["alpha"])
+    Q, R = (np.asarray(tu[k], dtype=float) for k in ("Q", "R"))
+    d = design(model, tu["p"], tu["N"], tu["Tp"], Q, R, alpha=tu["alpha"])
     K = discrete_gain(d.augmented, dt, default_poles(tu["p"], d.augmented.n), plant_model=model)
     return d, K
 
@@ -294,6 +295,7 @@ def bench_envs(
                 runs = []
                 for _ in range(int(repeats)):
                     env.task.random.seed(int(seed))  # the same episode on every repeat
+                    agent: IMPCAgent | PIDAgent | RandomAgent
                     if name == "impc":
                         agent = IMPCAgent(task, params, control_timestep)
                     elif name == "pid":

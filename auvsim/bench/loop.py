@@ -30,6 +30,7 @@ def _loop_case(name: str, overrides: list[str], repeats: int) -> dict:
         traj = run_config(cfg)
         walls.append(traj.meta["wall_time_s"] / traj.n_samples)
         ctrls.append(traj.meta["controller_time_s"] / traj.n_samples)
+    assert traj is not None, "repeats must be at least 1"
     m = traj.metrics()
     return {
         "scenario": name,
@@ -95,6 +96,7 @@ def _vehicle_case(name: str, repeats: int, micro_repeats: int) -> dict:
         )
         walls.append(traj.meta["wall_time_s"])
         ctrls.append(traj.meta["controller_time_s"])
+    assert traj is not None and spec is not None  # max(1, repeats) runs
     plant = spec.plant
     sim_s = float(traj.t[-1])
     physics_steps = round(sim_s / plant.physics_dt)

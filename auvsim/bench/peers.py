@@ -34,6 +34,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import partial
+from typing import Any
 
 import numpy as np
 
@@ -184,7 +185,7 @@ def _row(controller: str, n_c, times_list, traj, dv, ncons, **extra) -> dict:
 
 
 def _skipped(controller: str, reason: str, **extra) -> dict:
-    row = {
+    row: dict[str, Any] = {
         "controller": controller,
         "n_c": None,
         "median_us": None,
@@ -212,7 +213,7 @@ def _run_slow(make, cfg, spec, cmpc_traj, budget_s: float, duration: float | Non
     dur = full if steps * dt >= full else max(probe, steps) * dt
     ctrl = make()
     traj, times = timed_closed_loop(cfg, spec, ctrl, duration=dur)
-    extra = {}
+    extra: dict[str, Any] = {}
     if dur < full:
         extra["cmpc_iae_same_window"] = _iae(cmpc_traj, traj.n_samples)
         extra["note"] = (
@@ -332,12 +333,12 @@ def bench_peers(
                 if tot <= (1.0 + IAE_TOL) * ref_iae:
                     break
             for solver in ("daqp", "osqp"):
-                times, tr, ctrl = [], None, None
+                times = []  # max(1, repeats) runs: tr and ctrl are the last one's
                 for _ in range(max(1, repeats)):
                     ctrl = DiscreteMPC(model, dt, K, lim, Tp, case.h, chosen, Q, R, solver=solver)
                     tr, t = timed_closed_loop(cfg, spec, ctrl, duration)
                     times.append(t)
-                extra = {"h_s": ctrl.h, "Np": ctrl.Np, "iae_matched": matched}
+                extra: dict[str, Any] = {"h_s": ctrl.h, "Np": ctrl.Np, "iae_matched": matched}
                 if solver == "daqp":
                     extra["nc_sweep"] = sweep
                     extra["nc_sweep_h_dt"] = sweep_dt

@@ -180,6 +180,7 @@ def _loop_time(name: str, overrides: list[str], repeats: int, unconstrained: boo
     for _ in range(repeats):
         traj = run_config(cfg)
         walls.append(traj.meta["wall_time_s"])
+    assert traj is not None, "repeats must be at least 1"
     return float(np.median(walls)), traj.metrics()
 
 

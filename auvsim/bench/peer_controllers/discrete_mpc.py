@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 import time
+from typing import NamedTuple
 
 import numpy as np
 import scipy.linalg as sla
@@ -32,9 +33,24 @@ from controllers.constraints import Limits
 from controllers.models import sampled_augmented
 from controllers.observer import Observer
 
-__all__ = ["DiscreteMPC", "held_input"]
+__all__ = ["DiscreteMPC", "InputBounds", "held_input", "input_bounds"]
 
 _BIG = 1e30  # DAQP's / OSQP's infinity
+
+
+class InputBounds(NamedTuple):
+    """The rate and amplitude limits of the inputs, shape (r,) each, ±inf where a channel has none."""
+
+    udot_min: np.ndarray
+    udot_max: np.ndarray
+    u_min: np.ndarray
+    u_max: np.ndarray
+
+
+def input_bounds(limits: Limits, r: int, q: int) -> InputBounds:
+    """``limits.normalized(r, q)``'s input limits as float arrays."""
+    lim = limits.normalized(r, q)
+    return InputBounds(*(np.asarray(getattr(lim, f), dtype=float) for f in InputBounds._fields))
 
 
 def held_input(Pa: np.ndarray, Ga: np.ndarray, m: int) -> np.ndarray:
@@ -103,7 +119,7 @@ class DiscreteMPC:
         C = aug.C
         Q = np.asarray(Q, dtype=float)
         R = np.asarray(R, dtype=float)
-        lim = limits.normalized(r, q)
+        lim = input_bounds(limits, r, q)
         self.lim = lim
         Np, Nc, na = self.Np, self.n_c, self.na
         nz = r * Nc
@@ -130,7 +146,7 @@ class DiscreteMPC:
         )
         self.decision_variables = nz if solver == "daqp" else nz + Np * na
         self._udot = np.zeros(r)
-        self._r_cached = None
+        self._r_cached: np.ndarray | None = None
         if solver == "daqp":
             # condensed prediction Y = Sx X + Su z
             CPhi = [C]
@@ -226,7 +242,7 @@ class DiscreteMPC:
         solved, status, it, st, act = False, "optimal", 0, 0.0, 0
         if self.solver == "daqp":
             z = -(self.Kx @ X + self.Kr @ r)
-            ok = np.all(z >= self.zlo) and np.all(z <= self.zhi)
+            ok = bool(np.all(z >= self.zlo) and np.all(z <= self.zhi))
             if ok and self.A_amp.shape[0]:
                 a = self.A_amp @ z
                 ok = bool(np.all(a >= alo) and np.all(a <= ahi))

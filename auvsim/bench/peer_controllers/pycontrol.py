@@ -10,10 +10,11 @@ from __future__ import annotations
 
 import math
 import time
+from typing import Any
 
 import numpy as np
 
-from auvsim.bench.peer_controllers.discrete_mpc import held_input
+from auvsim.bench.peer_controllers.discrete_mpc import held_input, input_bounds
 from controllers.base import Move
 from controllers.constraints import Limits
 from controllers.models import sampled_augmented
@@ -60,7 +61,7 @@ class PythonControlMPC:
         self.h = self.m * self.dt
         self.Np = max(1, math.ceil(Tp / self.h - 1e-9))
         self.observer = Observer(aug, observer_gain, dt, plant_model=model)
-        lim = limits.normalized(r, q)
+        lim = input_bounds(limits, r, q)
         self.lim = lim
         Pa, Ga = sampled_augmented(model, dt)
         Phi = np.linalg.matrix_power(Pa, self.m)
@@ -86,8 +87,8 @@ class PythonControlMPC:
             cons.append((LinearConstraint, Sel, lo_u, hi_u))
         self._cons = cons
         self.timepts = np.arange(self.Np + 1) * self.h
-        self._ctrl = None
-        self._ref = None
+        self._ctrl: Any = None  # python-control's MPC I/O system, built for the current set-point
+        self._ref = np.zeros(0)  # the set-point self._ctrl was built for (none yet)
         self.decision_variables = r * self.timepts.size
         self.constraints_per_step = int(
             self.timepts.size
