@@ -6,9 +6,11 @@ Every command that prints a table takes ``--json`` for one machine-readable obje
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -775,14 +777,50 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
+@contextlib.contextmanager
+def _c_stdout_to_stderr() -> Iterator[None]:
+    """While ``--json`` work runs, what compiled code prints to file descriptor 1 goes to stderr.
+
+    Solvers written in C (OSQP prints "Polishing not needed …" whatever its ``verbose``) write straight to the
+    process's stdout, which would break the one JSON document ``--json`` promises there. Python's own
+    ``sys.stdout`` keeps pointing at the real stdout (or at a test's capture), so the JSON still lands there.
+    """
+    try:
+        sys.stdout.flush()
+        on_fd1 = sys.stdout.fileno() == 1
+    except (AttributeError, OSError, ValueError):  # captured (a test) or closed: the descriptor is still moved
+        on_fd1 = False
+    try:
+        saved = os.dup(1)
+    except OSError:  # no descriptor 1 at all: nothing to protect
+        yield
+        return
+    old = sys.stdout
+    try:
+        os.dup2(2, 1)
+        if on_fd1:
+            sys.stdout = open(saved, "w", encoding=old.encoding, errors=old.errors, closefd=False)
+        yield
+    finally:
+        try:
+            sys.stdout.flush()
+        finally:
+            if sys.stdout is not old:
+                sys.stdout.close()
+                sys.stdout = old
+            os.dup2(saved, 1)
+            os.close(saved)
+
+
 def main(argv: list[str] | None = None) -> int:
     from threadpoolctl import threadpool_limits
 
     from auvsim import blas_threads
 
     args = build_parser().parse_args(argv)
+    guard = _c_stdout_to_stderr() if getattr(args, "json", False) else contextlib.nullcontext()
     try:
-        with threadpool_limits(limits=blas_threads(), user_api="blas"):
+        with guard, threadpool_limits(limits=blas_threads(), user_api="blas"):
             return int(args.fn(args) or 0)
     except (AuvsimError, ControllersError) as exc:
         print(f"auvsim {args.command}: {exc}", file=sys.stderr)

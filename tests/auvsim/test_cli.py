@@ -120,3 +120,27 @@ def test_validate_one_manoeuvre_json(capsys):
     m = out["manoeuvres"][0]
     assert m["name"] == "straight" and m["position_error_m"] < 0.01 * m["distance_m"]
     assert set(m["final_mujoco"]) == set("x y z phi theta psi u v w p q r".split())
+
+
+def test_json_stdout_survives_compiled_code_printing_to_fd_1(tmp_path) -> None:
+    """A C solver printing to the process's stdout (OSQP's "Polishing not needed …") during a --json run goes
+    to stderr; stdout stays one JSON document."""
+    import subprocess
+    import sys
+
+    code = (
+        "import ctypes, sys\n"
+        "import auvsim.cli as cli\n"
+        "orig = cli.cmd_run\n"
+        "def noisy(args):\n"
+        "    libc = ctypes.CDLL(None)\n"
+        "    libc.puts(b'C noise on fd 1')\n"
+        "    libc.fflush(None)\n"
+        "    return orig(args)\n"
+        "cli.cmd_run = noisy\n"
+        "sys.exit(cli.main(['run', 'extruder_cmpc_case2', '--set', 'simulation.duration=5', '--json']))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path, timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert json.loads(out.stdout)["scenario"] == "extruder_cmpc_case2"
+    assert "C noise on fd 1" in out.stderr
