@@ -448,7 +448,7 @@ class CMPCController:
             solve_time=res.solve_time,
             active=len(res.active),
         )
-        if res.status == Status.OPTIMAL and np.all(np.isfinite(res.x)):
+        if res.status == Status.OPTIMAL and np.isfinite(res.x).all():  # (np.all is a 3 µs wrapper)
             self._zeta = res.x
             return res.x, stats
         # the QP failed
