@@ -832,6 +832,13 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"auvsim {args.command}: interrupted", file=sys.stderr)
         return 130
+    except ImportError as exc:
+        # Ctrl-C/SIGTERM while a compiled module initialises (scipy's HiGHS, MuJoCo) surfaces as
+        # "ImportError: initialization failed" caused by the KeyboardInterrupt: an interruption, not a crash
+        if isinstance(exc.__cause__, KeyboardInterrupt) or isinstance(exc.__context__, KeyboardInterrupt):
+            print(f"auvsim {args.command}: interrupted", file=sys.stderr)
+            return 130
+        raise
 
 
 def _silence_stdout() -> None:

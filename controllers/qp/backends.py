@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import functools
 import time
+import warnings
 from collections.abc import Callable
 from typing import Any
 
@@ -292,7 +293,12 @@ def make_backend(name: str) -> Callable[..., QPResult]:
         problem = qpsolvers.Problem(P, qp.F, G if G.shape[0] else None, h if G.shape[0] else None)
         lam = np.zeros(qp.m)
         try:
-            sol = qpsolvers.solve_problem(problem, solver=name, initvals=initvals, **opts)
+            with warnings.catch_warnings():
+                # qpsolvers re-announces the solver's own status ("OSQP exited with status 'primal infeasible'",
+                # "Clarabel.rs terminated with status AlmostSolved", "QP is unconstrained: solving with LSQR"):
+                # the answer's status and certificate below say it, so the warning is noise in every log
+                warnings.filterwarnings("ignore", category=UserWarning, module=r"qpsolvers\.")
+                sol = qpsolvers.solve_problem(problem, solver=name, initvals=initvals, **opts)
         except Exception:
             return finish(qp, qp.fallback_x(), lam, Status.NUMERICAL_ERROR, 0, t0, name)
         iters = int(getattr(sol, "extras", {}).get("iter", 0) or 0)

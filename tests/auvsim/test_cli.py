@@ -144,3 +144,27 @@ def test_json_stdout_survives_compiled_code_printing_to_fd_1(tmp_path) -> None:
     assert out.returncode == 0, out.stderr
     assert json.loads(out.stdout)["scenario"] == "extruder_cmpc_case2"
     assert "C noise on fd 1" in out.stderr
+
+
+def test_interrupt_inside_a_compiled_import_is_exit_130_not_a_traceback(monkeypatch, capsys) -> None:
+    """Ctrl-C while scipy's HiGHS module initialises arrives as ImportError('initialization failed') caused by
+    the KeyboardInterrupt (seen by the kill test): exit 130 with 'interrupted', like any interruption before
+    the loop; an ImportError of its own is still an error."""
+    import auvsim.cli as cli
+
+    def interrupted_import(args):
+        try:
+            raise KeyboardInterrupt
+        except KeyboardInterrupt as exc:
+            raise ImportError("initialization failed") from exc
+
+    monkeypatch.setattr(cli, "cmd_list", interrupted_import)
+    assert cli.main(["list"]) == 130
+    assert "interrupted" in capsys.readouterr().err
+
+    def broken_import(args):
+        raise ImportError("no module named nothing")
+
+    monkeypatch.setattr(cli, "cmd_list", broken_import)
+    with pytest.raises(ImportError, match="nothing"):
+        cli.main(["list"])
