@@ -46,14 +46,17 @@ ATOL = 1e-9
 SCENARIO_RTOL = {"remusvehicle_nmpcfl_case1": 1e-3}
 #: Wall-clock figures in the JSON: they differ from run to run and are not results.
 TIMING_KEYS = frozenset({"median_us", "p99_us"})
-#: Scenarios whose run takes more than ~2 s here (the copolymer's pole placement, the ball and beam at 10 ms,
-#: the REMUS missions): in the slow set. Every other scenario is checked in the default run.
+#: Scenarios whose run takes more than ~4 s here (the copolymer's pole placement, the ball and beam at 10 ms,
+#: Shor's r-algorithm and PDIP at every sample (21 s and 11 s), the long REMUS missions): in the slow set.
+#: Every other scenario is checked in the default run.
 SLOW_SCENARIOS = frozenset(
     {
         "copolymer_cmpc_case1a",
         "copolymer_cmpc_case2a",
         "copolymer_cmpc_case3a",
         "ballbeam_nmpcfl_constrained",
+        "extruder_cmpc_qpcase2",
+        "extruder_cmpc_qpcase4",
     }
 )
 
