@@ -353,67 +353,37 @@ def bench_peers(
                         **extra,
                     )
                 )
-        if "do_mpc" in peers:
-            why = dompc.unavailable()
+        # SLSQP with finite-difference gradients grows ~cubically with the number of input values:
+        # python-control gets at most PC_STEPS prediction steps over the same Tp
+        h_pc = max(case.h, dt * math.ceil(Tp / PC_STEPS / dt - 1e-9))
+        slow_peers = (
+            ("do_mpc", dompc, partial(dompc.DoMPCController, model, dt, K, lim, Tp, case.h, Q, R)),
+            ("python_control", pycontrol, partial(pycontrol.PythonControlMPC, model, dt, K, lim, Tp, h_pc, Q, R)),
+        )
+        for name, module, make in slow_peers:
+            if name not in peers:
+                continue
+            why = module.unavailable()
             if why:
-                rows.append(_skipped("do_mpc", why))
-            else:
-                try:
-                    ctrl, tr, t, extra = _run_slow(
-                        partial(dompc.DoMPCController, model, dt, K, lim, Tp, case.h, Q, R),
-                        cfg,
-                        spec,
-                        traj_c,
-                        slow_budget_s,
-                        duration,
+                rows.append(_skipped(name, why))
+                continue
+            try:
+                ctrl, tr, t, extra = _run_slow(make, cfg, spec, traj_c, slow_budget_s, duration)
+                rows.append(
+                    _row(
+                        name,
+                        None,
+                        [t],
+                        tr,
+                        ctrl.decision_variables,
+                        ctrl.constraints_per_step,
+                        h_s=ctrl.h,
+                        Np=ctrl.Np,
+                        **extra,
                     )
-                    rows.append(
-                        _row(
-                            "do_mpc",
-                            None,
-                            [t],
-                            tr,
-                            ctrl.decision_variables,
-                            ctrl.constraints_per_step,
-                            h_s=ctrl.h,
-                            Np=ctrl.Np,
-                            **extra,
-                        )
-                    )
-                except Exception as exc:  # a peer that cannot run is reported, not fatal
-                    rows.append(_skipped("do_mpc", f"failed: {type(exc).__name__}: {exc}"))
-        if "python_control" in peers:
-            why = pycontrol.unavailable()
-            if why:
-                rows.append(_skipped("python_control", why))
-            else:
-                try:
-                    # SLSQP with finite-difference gradients grows ~cubically with the number of input
-                    # values: python-control gets at most PC_STEPS prediction steps over the same Tp
-                    h_pc = max(case.h, dt * math.ceil(Tp / PC_STEPS / dt - 1e-9))
-                    ctrl, tr, t, extra = _run_slow(
-                        partial(pycontrol.PythonControlMPC, model, dt, K, lim, Tp, h_pc, Q, R),
-                        cfg,
-                        spec,
-                        traj_c,
-                        slow_budget_s,
-                        duration,
-                    )
-                    rows.append(
-                        _row(
-                            "python_control",
-                            None,
-                            [t],
-                            tr,
-                            ctrl.decision_variables,
-                            ctrl.constraints_per_step,
-                            h_s=ctrl.h,
-                            Np=ctrl.Np,
-                            **extra,
-                        )
-                    )
-                except Exception as exc:
-                    rows.append(_skipped("python_control", f"failed: {type(exc).__name__}: {exc}"))
+                )
+            except Exception as exc:  # a peer that cannot run is reported, not fatal
+                rows.append(_skipped(name, f"failed: {type(exc).__name__}: {exc}"))
         base = rows[0]["median_us"]
         for row in rows:
             if row["median_us"] is not None:
