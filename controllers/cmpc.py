@@ -403,6 +403,7 @@ class CMPCController:
             WF = np.hstack([2.0 * design.psi, -2.0 * design.psi1, np.zeros((design.n_eta, r_ + 1))])
             self._W = np.ascontiguousarray(np.vstack([Weta, Wgam - c.M @ Weta, Wgam, WF]))
             self._one = np.ones(1)
+            self._cuts = (design.n_eta, design.n_eta + c.m, design.n_eta + 2 * c.m)  # η | slack | γ | F in _W's rows
             self.qp = QPSolver(self._E, c.M, method=self.method, options=self.qp_options)
 
     def reset(self, y0: np.ndarray, u0: np.ndarray) -> None:
@@ -431,12 +432,13 @@ class CMPCController:
         # η_unc, the slack γ − Mη_unc, γ and F are all linear in v = [X; r; u_prev; 1]: one product
         v = np.concatenate((X, r, u_prev, self._one))
         out = self._W @ v
-        nL, m = d.n_eta, c.m
+        nL, a, b = self._cuts
+        m = a - nL
         eta = out[:nL]
-        slack = out[nL : nL + m]
-        gamma = out[nL + m : nL + 2 * m]
-        F = out[nL + 2 * m :]
-        if self.shortcut and slack.min() >= 0.0:
+        slack = out[nL:a]
+        gamma = out[a:b]
+        F = out[b:]
+        if self.shortcut and np.minimum.reduce(slack) >= 0.0:  # (ndarray.min adds a 0.5 µs Python wrapper)
             # the unconstrained optimum is feasible, hence the constrained one
             self._zeta = eta
             return eta, _stats(MoveStatus.OPTIMAL, solved=True)
@@ -448,7 +450,7 @@ class CMPCController:
             solve_time=res.solve_time,
             active=len(res.active),
         )
-        if res.status == Status.OPTIMAL and np.isfinite(res.x).all():  # (np.all is a 3 µs wrapper)
+        if res.status == Status.OPTIMAL:  # an optimal x is finite: certified, by finish or the fast certificate
             self._zeta = res.x
             return res.x, stats
         # the QP failed

@@ -14,6 +14,7 @@ from __future__ import annotations
 import functools
 import importlib
 import inspect
+import math
 import time
 from collections.abc import Callable
 from typing import Any
@@ -242,8 +243,10 @@ class QPSolver:
                 self._daqp = daqp
                 self._blower = np.full(m, -_DAQP_INF)
                 self._sense = np.zeros(m, dtype=np.intc)
+                self._mask = np.zeros(m, dtype=bool)
                 self._cert = GapCertifier(self._E, self._M, hessian=(self._E, self._info))
                 self._cert_EM = (self._E, self._M)
+                self._shape_F, self._shape_g = (self._E.shape[0],), (m,)
 
     def _as_M(self, M: npt.ArrayLike | None) -> np.ndarray:
         n = self._E.shape[0]
@@ -302,8 +305,8 @@ class QPSolver:
                 self._warm = None
             self._M = M
             self._factor = None
-        Fa = np.asarray(F, dtype=float)
-        ga = np.asarray(gamma, dtype=float)
+        Fa = F if type(F) is np.ndarray and F.dtype == np.float64 else np.asarray(F, dtype=float)
+        ga = gamma if type(gamma) is np.ndarray and gamma.dtype == np.float64 else np.asarray(gamma, dtype=float)
         res: QPResult | None = None
         qp: QP | None = None
         cEM = self._cert_EM
@@ -311,11 +314,13 @@ class QPSolver:
             cEM is not None
             and cEM[0] is self._E
             and cEM[1] is self._M
-            and Fa.shape == (self._E.shape[0],)
-            and ga.shape == (self._M.shape[0],)
-            and bool(np.isfinite(ga).all())
+            and Fa.shape == self._shape_F
+            and ga.shape == self._shape_g
+            and math.isfinite(ga.dot(ga))
         ):  # a non-finite γ (a row switched off by +inf, an empty one by −inf) cannot be certified there (the
-            # certificate's inf − inf would be NaN, with numpy's warning): it takes the general path
+            # certificate's inf − inf would be NaN, with numpy's warning): it takes the general path. γᵀγ is
+            # finite exactly when every entry is, short of an overflow (|γᵢ| > 1e154), which also goes there;
+            # ndarray.dot costs a third of np.isfinite(γ).all()
             res = self._daqp_fast(Fa, ga)
         if res is None:
             qp = QP.on(self._E, self._info, Fa, self._M, ga)
@@ -345,7 +350,9 @@ class QPSolver:
         if not certified:
             self._sense[:] = 0
             return None
-        np.not_equal(lam_raw, 0.0, out=self._sense, casting="unsafe")  # warm start: this working set
+        # warm start: this working set (a bool mask copied into DAQP's int sense costs half of one
+        # not_equal straight into it, which casts through a buffer)
+        np.copyto(self._sense, np.not_equal(lam_raw, 0.0, out=self._mask))
         pr, du, co = self._cert.residuals  # upper bounds of the KKT residuals (see GapCertifier)
         return QPResult(x, lam, Status.OPTIMAL, int(info["iterations"]), dt, "daqp", pr, du, co, lam_raw.nonzero()[0])
 
