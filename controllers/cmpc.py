@@ -443,13 +443,14 @@ class CMPCController:
             self._zeta = eta
             return eta, _stats(MoveStatus.OPTIMAL, solved=True)
         res = self.qp.solve(F, gamma)
-        stats = _stats(
-            MoveStatus.OPTIMAL,
-            solved=True,
-            iterations=int(res.iterations),
-            solve_time=res.solve_time,
-            active=len(res.active),
-        )
+        stats: dict[str, Any] = {  # _stats' dict, written out: this is the hot path (a keyword call costs 0.3 µs)
+            "status": MoveStatus.OPTIMAL,
+            "qp_status": None,
+            "iterations": int(res.iterations),
+            "solve_time": res.solve_time,
+            "active": len(res.active),
+            "solved": True,
+        }
         if res.status == Status.OPTIMAL:  # an optimal x is finite: certified, by finish or the fast certificate
             self._zeta = res.x
             return res.x, stats
