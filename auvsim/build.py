@@ -16,10 +16,11 @@ import numpy as np
 
 from auvsim.errors import PlantError, ScenarioError
 from auvsim.plants import make_plant
+from auvsim.reference_model import ChannelModel, ReferenceModel
 from auvsim.runner import Disturbance, Schedule, run
 from auvsim.scenario import validate
 from auvsim.schema import Quantity
-from auvsim.trajectory import Trajectory, channel_unit
+from auvsim.trajectory import Trajectory, channel_unit, split_channel
 from controllers.constraints import Limits, build_constraints
 from controllers.errors import ControllersError
 
@@ -50,7 +51,7 @@ class RunSpec:
     cfg: dict
     plant: Any
     controller: Any
-    setpoint: Schedule
+    setpoint: Schedule | ReferenceModel
     disturbances: list[Disturbance]
     limits: dict
     design: Any = None
@@ -88,6 +89,29 @@ def _setpoint(cfg: dict, q: int) -> Schedule:
             f"set-point needs {q} values (one per output), got {r.size}", source=_src(cfg), key="simulation.r"
         )
     return Schedule([0.0], r[None, :])
+
+
+def _reference_model(cfg: dict, plant, schedule: Schedule) -> Schedule | ReferenceModel:
+    """The schedule, smoothed on the outputs ``simulation.reference_model`` names."""
+    table = cfg["simulation"].get("reference_model")
+    if not table:
+        return schedule
+    outs = [split_channel(n)[0] for n in plant.output_names]
+    channels = {}
+    for name, entry in table.items():
+        if name not in outs:
+            raise ScenarioError(
+                f"no output {name!r} to smooth; the plant's outputs are {outs}",
+                source=_src(cfg),
+                key=f"simulation.reference_model.{name}",
+            )
+        channels[outs.index(name)] = ChannelModel(
+            float(entry["omega"]),
+            float(entry.get("zeta", 1.0)),
+            None if entry.get("rate_max") is None else float(entry["rate_max"]),
+            None if entry.get("start") is None else float(entry["start"]),
+        )
+    return ReferenceModel(schedule, channels)
 
 
 def _disturbances(cfg: dict, r: int, q: int) -> list[Disturbance]:
@@ -244,6 +268,12 @@ def _check_units(cfg: dict, plant) -> None:
             names = [names[d["channel"]]]
         checks.append((f"simulation.disturbances[{i}].magnitude", d["magnitude"], names, False))
     checks += [("plant.x0", pl.get("x0"), states, False), ("plant.u0", pl.get("u0"), ins, False)]
+    bare = [split_channel(n)[0] for n in outs]
+    for ch, entry in (sim.get("reference_model") or {}).items():
+        if ch in bare:
+            full = [outs[bare.index(ch)]]
+            checks.append((f"simulation.reference_model.{ch}.start", entry.get("start"), full, False))
+            checks.append((f"simulation.reference_model.{ch}.rate_max", entry.get("rate_max"), full, True))
     for key, vals, names, rate_of in checks:
         if vals is None:
             continue
@@ -369,7 +399,7 @@ def build(cfg: dict, *, plant=None, controller=None) -> RunSpec:
                     f"needs {size} values (one per channel), got {arr.size}", source=_src(cfg), key=f"constraints.{k}"
                 )
             limits[k] = arr.tolist()
-    spec = RunSpec(cfg, plant, None, _setpoint(cfg, q), _disturbances(cfg, r, q), limits)
+    spec = RunSpec(cfg, plant, None, _reference_model(cfg, plant, _setpoint(cfg, q)), _disturbances(cfg, r, q), limits)
     if cacheable:
         spec.extra["design_key"] = json.dumps(
             [cfg["plant"], cfg["controller"], cfg["simulation"]["dt"]], sort_keys=True, default=repr

@@ -142,7 +142,7 @@ def run(
     *,
     duration: float,
     dt: float,
-    setpoint: Schedule,
+    setpoint: Schedule | Callable[[float], np.ndarray],
     disturbances: Sequence[Disturbance] = (),
     noise_std: np.ndarray | float | None = None,
     seed: int = 0,
@@ -162,7 +162,9 @@ def run(
     controller : Controller
     duration, dt : float
         s; the run has K = round(duration/dt) + 1 samples (t = 0 … duration).
-    setpoint : Schedule
+    setpoint : Schedule or callable
+        The set-point source, ``setpoint(t) -> ndarray (q,)``, called once per sample in time order (a
+        :class:`Schedule`, or a :class:`~auvsim.reference_model.ReferenceModel` that smooths one).
     disturbances : sequence of Disturbance
     noise_std : float or array (q,), optional
         Standard deviation of white measurement noise added to y.

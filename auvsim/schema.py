@@ -867,6 +867,15 @@ class DisturbanceEntry(Section):
         return self
 
 
+class ReferenceModelEntry(Section):
+    """The reference model of one output (:class:`auvsim.reference_model.ChannelModel`)."""
+
+    omega: PosReal  # rad/s
+    zeta: PosReal = 1.0
+    rate_max: Annotated[Any, PlainValidator(_real(lo=0.0, lo_strict=True, units=RATE_UNITS))] = None
+    start: Annotated[Any, PlainValidator(_real(units=ANGLE_UNITS))] = None
+
+
 class Simulation(Section):
     """Exactly one of ``r`` (constant set-point) and ``setpoint`` (a schedule)."""
 
@@ -877,6 +886,7 @@ class Simulation(Section):
     disturbances: list[DisturbanceEntry] = Field(default_factory=list)
     noise_std: NonNegReals = None
     seed: NonNegInt = 0
+    reference_model: dict[str, ReferenceModelEntry] | None = None
 
     @model_validator(mode="after")
     def _consistent(self) -> Simulation:

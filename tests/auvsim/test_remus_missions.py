@@ -90,6 +90,25 @@ def test_dive_reaches_depth_with_fins_inside_limits(missions, name, target):
     assert not traj.meta.get("stopped")
 
 
+#: the dive's heading band: the −5.3° trim roll turns every pitch change Δθ into a heading change ≈ Δθ·sin φ
+#: the rudder must take out (README, "Set-point reference models")
+DIVE_HEADING_BAND = math.radians(0.5)
+#: peak-to-peak fin motion allowed in any 10 s window after the first 10 s (a staircase set-point gave 7–8°)
+DIVE_FIN_PP = math.radians(2.0)
+
+
+def test_dive10_has_no_sustained_oscillation(missions):
+    _cfg, _spec, traj = missions["remus_impc_dive10"]
+    psi_err = traj.y[2] - traj.r[2]
+    assert np.max(np.abs(psi_err)) < DIVE_HEADING_BAND, f"heading error {np.degrees(np.abs(psi_err).max()):.3f} deg"
+    t = traj.t
+    for a in np.arange(10.0, t[-1] - 10.0 + 1e-9, 0.5):
+        w = (t >= a) & (t <= a + 10.0)
+        for i, fin in enumerate(("rudder", "stern plane")):
+            pp = np.ptp(traj.u[i, w])
+            assert pp < DIVE_FIN_PP, f"{fin}: {np.degrees(pp):.2f} deg peak to peak in [{a:g}, {a + 10:g}] s"
+
+
 def test_heading_change(missions):
     _cfg, spec, traj = missions["remus_impc_heading"]
     psi_ref = traj.r[2, -1]

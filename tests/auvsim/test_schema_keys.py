@@ -237,6 +237,27 @@ CASES: dict[tuple[str, str], tuple] = {
     ),
     ("Simulation", "noise_std"): (SISO, ["simulation.noise_std=0.01"]),
     ("Simulation", "seed"): (SISO, ["simulation.noise_std=0.01"], ["simulation.seed=7"]),
+    ("Simulation", "reference_model"): ("setpoint", ["simulation.reference_model.SME.omega=2.0"]),
+    ("ReferenceModelEntry", "omega"): (
+        "setpoint",
+        ["simulation.reference_model.SME.omega=2.0"],
+        ["simulation.reference_model.SME.omega=3.0"],
+    ),
+    ("ReferenceModelEntry", "zeta"): (
+        "setpoint",
+        ["simulation.reference_model.SME.omega=2.0"],
+        ["simulation.reference_model.SME.omega=2.0", "simulation.reference_model.SME.zeta=0.5"],
+    ),
+    ("ReferenceModelEntry", "rate_max"): (
+        "setpoint",
+        ["simulation.reference_model.SME.omega=2.0"],
+        ["simulation.reference_model.SME.omega=2.0", "simulation.reference_model.SME.rate_max=0.2"],
+    ),
+    ("ReferenceModelEntry", "start"): (
+        "setpoint",
+        ["simulation.reference_model.SME.omega=2.0"],
+        ["simulation.reference_model.SME.omega=2.0", "simulation.reference_model.SME.start=0.0"],
+    ),
     ("SetpointEntry", "t"): ("setpoint", ["simulation.setpoint=[{t = 0.0, r = 1.0}, {t = 1.5, r = 2.0}]"]),
     ("SetpointEntry", "r"): ("setpoint", ["simulation.setpoint=[{t = 0.0, r = 1.0}, {t = 1.0, r = 3.0}]"]),
     **{
@@ -300,6 +321,7 @@ MODELS = {
         schema.QPSection,
         schema.Simulation,
         schema.SetpointEntry,
+        schema.ReferenceModelEntry,
         schema.DisturbanceEntry,
         schema.Output,
         schema.Scenario,
