@@ -29,7 +29,9 @@ heading    depth U(initial_depth), heading 0    heading U(target_heading) rad, d
 =========  ===================================  ===================================================
 
 ``initial_depth`` defaults to U(8, 12) m (its low end must be ≥ 0: depth is positive down). Episodes
-last ``time_limit`` (default 60 s; NaN or ≤ 0 is a ValueError, inf no limit) and never terminate early;
+last ``time_limit`` (default 60 s; NaN or ≤ 0 is a ValueError, inf no limit), that is
+``ceil(time_limit / control_timestep)`` control steps, ending in a dm_env ``LAST`` with discount 1 (a
+truncation), and never terminate early;
 a MuJoCo warning (a diverged state) raises dm_control's ``PhysicsError``.
 
 Action space
@@ -521,4 +523,9 @@ def load(
         the_task = TASKS[task](params, random=random, **tk)
     except TypeError as exc:
         raise ValueError(f"bad task_kwargs for task {task!r}: {exc}") from None
-    return control.Environment(physics, the_task, time_limit=time_limit, n_sub_steps=n_sub, **ek)
+    env = control.Environment(physics, the_task, time_limit=time_limit, n_sub_steps=n_sub, **ek)
+    if math.isfinite(time_limit):
+        # dm_control ends the episode once step_count >= time_limit / control_step in floating point, so
+        # 0.07 s at 0.01 s (7.000000000000001) ran 8 steps; the documented count, with the round-off taken off
+        env._step_limit = math.ceil(time_limit / env.control_timestep() * (1.0 - _MULTIPLE_TOL))
+    return env

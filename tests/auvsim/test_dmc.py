@@ -35,30 +35,7 @@ def _rollout(env, actions):
     return out
 
 
-# ---------------------------------------------------------------------------------------------------
-# dm_env conformance
-# ---------------------------------------------------------------------------------------------------
-try:
-    from absl.testing import absltest
-    from dm_env import test_utils
-
-    class DepthConformance(test_utils.EnvironmentTestMixin, absltest.TestCase):
-        """dm_env's own interface checks (reset/step contract, specs) on an episode that ends."""
-
-        task = "depth"
-
-        def make_object_under_test(self):
-            return load("remus", self.task, environment_kwargs={"time_limit": 1.0}, random=0)
-
-        def make_action_sequence(self):
-            for _ in range(45):  # 20 steps per episode: crosses two LAST → FIRST boundaries
-                yield self.make_action()
-
-    class HeadingConformance(DepthConformance):
-        task = "heading"
-
-except ImportError:  # pragma: no cover - absl ships with dm_control
-    pass
+# dm_env conformance (dm_env.test_utils on every registered task): tests/auvsim/test_dmc_conformance.py
 
 
 @pytest.mark.parametrize("task", TASKS)
