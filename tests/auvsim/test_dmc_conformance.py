@@ -108,16 +108,17 @@ def test_episode_lasts_the_time_limit_and_ends_truncated(
 ) -> None:
     ek = {"time_limit": time_limit, "control_timestep": control_timestep}
     env = load("remus", task, environment_kwargs=ek, random=4)
+    hold = env.action_spec().generate_value()
     for _episode in range(2):
         first = env.reset()
         assert first.first() and first.reward is None and first.discount is None
-        steps = [env.step(np.zeros(2)) for _ in range(n_steps)]
+        steps = [env.step(hold) for _ in range(n_steps)]
         assert all(ts.mid() and ts.discount == 1.0 for ts in steps[:-1])
         # LAST with discount 1: the time limit cut the episode (a truncation), the task never terminates
         assert steps[-1].last() and steps[-1].discount == 1.0
         assert env.physics.data.time == pytest.approx(n_steps * control_timestep)
     # a step after LAST starts the next episode (dm_env's contract, which the Gymnasium adapter refuses)
-    assert env.step(np.zeros(2)).first()
+    assert env.step(hold).first()
 
 
 @pytest.mark.parametrize("task", TASK_NAMES)

@@ -204,15 +204,16 @@ def test_spec_to_box_keeps_declared_bounds() -> None:
 @pytest.mark.parametrize("task", TASK_NAMES)
 def test_time_limit_is_truncation_and_the_end_needs_a_reset(task: str) -> None:
     env = agym.RemusEnv(task, time_limit=0.2)  # 4 steps of 0.05 s; no gymnasium.make wrappers
+    zero = np.zeros(env.action_space.shape)
     with pytest.raises(agym.ResetNeeded):
-        env.step(np.zeros(2))  # before the first reset
+        env.step(zero)  # before the first reset
     for _episode in range(2):
         env.reset()
-        flags = [env.step(np.zeros(2))[2:4] for _ in range(4)]
+        flags = [env.step(zero)[2:4] for _ in range(4)]
         assert flags == [(False, False)] * 3 + [(False, True)]
         # dm_control would silently start a new episode here; the adapter refuses
         with pytest.raises(gymnasium.error.ResetNeeded, match="reset"):
-            env.step(np.zeros(2))
+            env.step(zero)
 
 
 def test_a_task_termination_is_terminated_not_truncated(monkeypatch) -> None:
@@ -325,6 +326,7 @@ def test_shimmy_wrapper_passes_check_env(task: str) -> None:
     np.testing.assert_allclose(env.action_space.high, [FIN_MAX, FIN_MAX], rtol=1e-15)  # rad, not normalised
     # built without gymnasium.make, the wrapper has no spec (so check_env says so)
     assert _checked(env) == _expected_warnings(env.observation_space) | {NO_SPEC}
+    zero = np.zeros(env.action_space.shape)
 
     # reset(seed=s) is load(random=s) there too, and the time limit is a truncation
     ref = load("remus", task, environment_kwargs={"time_limit": SHORT_S}, random=9)
@@ -332,6 +334,6 @@ def test_shimmy_wrapper_passes_check_env(task: str) -> None:
     ts = ref.reset()
     for key in ts.observation:
         np.testing.assert_array_equal(obs[key], ts.observation[key])
-    flags = [env.step(np.zeros(2))[2:4] for _ in range(SHORT_STEPS)]
+    flags = [env.step(zero)[2:4] for _ in range(SHORT_STEPS)]
     assert flags == [(False, False)] * (SHORT_STEPS - 1) + [(False, True)]
     env.close()
