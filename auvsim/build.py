@@ -57,6 +57,8 @@ class RunSpec:
     observer_gain: np.ndarray | None = None
     state_feedback: bool = False
     extra: dict = field(default_factory=dict)
+    #: the ``[guidance]`` set-point source (its base is ``setpoint``), None without one
+    guidance: Any = None
 
 
 def _src(cfg: dict) -> str | None:
@@ -301,6 +303,47 @@ def _check_ranges(cfg: dict, plant, spec: RunSpec) -> None:
                 )
 
 
+def _guidance(cfg: dict, plant):
+    """The ``[guidance]`` section as a :class:`~auvsim.guidance.Guidance` on the scenario's schedule: the heading
+    set-point (and the depth's, for 3-D waypoints) comes from the guidance, every other output's from the
+    schedule."""
+    from auvsim.errors import AuvsimError
+    from auvsim.guidance import Guidance, position_reader
+    from auvsim.trajectory import split_channel
+
+    g = cfg["guidance"]
+    outs = [split_channel(n)[0] for n in plant.output_names]
+    if "psi" not in outs:
+        raise ScenarioError(
+            f"guidance steers the heading: the plant's outputs must include psi, got {outs}",
+            source=_src(cfg),
+            key="plant.outputs",
+        )
+    three_d = len(g["waypoints"][0]) == 3
+    if three_d and "z" not in outs:
+        raise ScenarioError(
+            f"3-D waypoints give a depth set-point: the plant's outputs must include z, got {outs}",
+            source=_src(cfg),
+            key="guidance.waypoints",
+        )
+    try:
+        position = position_reader(plant)
+        return Guidance(
+            g["waypoints"],
+            lookahead=g["lookahead"],
+            acceptance_radius=g["acceptance_radius"],
+            base=_setpoint(cfg, len(outs)),
+            psi_index=outs.index("psi"),
+            z_index=outs.index("z") if three_d else None,
+            law=g["law"],
+            kappa=g.get("kappa", 0.0),
+            position=position,
+            turn_rate=g.get("turn_rate"),
+        )
+    except AuvsimError as exc:
+        raise ScenarioError(str(exc), source=_src(cfg), key="guidance") from None
+
+
 def _make_plant(cfg: dict, name: str, pl: dict):
     if name == "python":  # user code: the factory is imported and called (auvsim.plugins)
         from auvsim.plugins import python_plant
@@ -375,6 +418,8 @@ def build(cfg: dict, *, plant=None, controller=None) -> RunSpec:
             [cfg["plant"], cfg["controller"], cfg["simulation"]["dt"]], sort_keys=True, default=repr
         )
     _check_ranges(cfg, plant, spec)
+    if cfg.get("guidance") is not None:
+        spec.guidance = _guidance(cfg, plant)
     if controller is not None:
         from auvsim.plugins import check_controller
 
@@ -427,7 +472,7 @@ def run_spec(
         spec.controller,
         duration=sim["duration"],
         dt=sim["dt"],
-        setpoint=spec.setpoint,
+        setpoint=spec.setpoint if spec.guidance is None else spec.guidance,
         disturbances=spec.disturbances,
         noise_std=sim.get("noise_std"),
         seed=sim["seed"],

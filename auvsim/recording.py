@@ -1251,6 +1251,7 @@ def _with_stop(err_or_traj: SimulationError | Trajectory) -> Trajectory:
         names=traj.names,
         limits=traj.limits,
         meta={**traj.meta, "stopped": str(err_or_traj)},
+        path=traj.path,
     )
 
 

@@ -28,6 +28,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -36,7 +37,7 @@ from auvsim.trajectory import Trajectory
 from controllers.base import Measurement
 from controllers.errors import ControllersError
 
-__all__ = ["Disturbance", "Schedule", "partial_path", "run"]
+__all__ = ["Disturbance", "GuidedSetpoint", "Schedule", "partial_path", "run"]
 
 #: |y| or |u| above this is divergence
 DIVERGENCE_BOUND = 1e9
@@ -69,6 +70,28 @@ class Schedule:
     def __call__(self, t: float) -> np.ndarray:
         k = int(np.searchsorted(self.times, t + 1e-12, side="right")) - 1
         return self.values[max(k, 0)]
+
+
+@runtime_checkable
+class GuidedSetpoint(Protocol):
+    """A set-point source that reads the vehicle each sample (guidance, :class:`auvsim.guidance.Guidance`).
+
+    :class:`Schedule` is the other kind (``setpoint(t)``). The runner calls ``reset()`` before the first
+    sample and ``reference(t, y, plant)`` at every sample, with the measured outputs ``y`` (q,) and the plant,
+    before the controller's step; what it returns, (q,), is what the controller gets and what is recorded as
+    ``r``. The trajectory keeps ``log(k)`` (the first k samples' record, (G, k)) in ``Trajectory.path``,
+    ``row_names`` in ``names["path"]`` and ``describe()`` in ``meta["guidance"]``.
+    """
+
+    row_names: Sequence[str]
+
+    def reset(self) -> None: ...
+
+    def reference(self, t: float, y: np.ndarray, plant: Any) -> np.ndarray: ...
+
+    def log(self, k: int) -> np.ndarray: ...
+
+    def describe(self) -> dict: ...
 
 
 @dataclass
@@ -142,7 +165,7 @@ def run(
     *,
     duration: float,
     dt: float,
-    setpoint: Schedule,
+    setpoint: Schedule | GuidedSetpoint,
     disturbances: Sequence[Disturbance] = (),
     noise_std: np.ndarray | float | None = None,
     seed: int = 0,
@@ -162,7 +185,9 @@ def run(
     controller : Controller
     duration, dt : float
         s; the run has K = round(duration/dt) + 1 samples (t = 0 … duration).
-    setpoint : Schedule
+    setpoint : Schedule or GuidedSetpoint
+        ``setpoint(t)``, or a guidance that reads the measured outputs and the plant at every sample
+        (:class:`GuidedSetpoint`).
     disturbances : sequence of Disturbance
     noise_std : float or array (q,), optional
         Standard deviation of white measurement noise added to y.
@@ -252,6 +277,9 @@ def _run(
     if noise_std is not None and np.any(np.asarray(noise_std) > 0):
         noise = np.broadcast_to(np.asarray(noise_std, dtype=float), (q,))
     controller.reset(y0, u_prev)
+    guided = isinstance(setpoint, GuidedSetpoint)
+    if guided:
+        setpoint.reset()
     xhat_dim = 0
     T = np.arange(K) * dt
     Y = np.zeros((q, K))
@@ -279,6 +307,10 @@ def _run(
 
     def make(kk: int) -> Trajectory:
         xh = XH[:, :kk] if XH is not None else np.zeros((0, kk))
+        chan, info = dict(names or {}), dict(meta or {})
+        if guided:
+            chan["path"] = list(setpoint.row_names)
+            info["guidance"] = setpoint.describe()
         return Trajectory(
             T[:kk],
             Y[:, :kk],
@@ -293,10 +325,11 @@ def _run(
             active[:kk],
             ok[:kk],
             status[:kk],
-            names=dict(names or {}),
+            names=chan,
             limits=dict(limits or {}),
-            meta=dict(meta or {}),
+            meta=info,
             u_cmd=UC[:, :kk] if inp[2] else np.zeros((0, kk)),
+            path=setpoint.log(kk) if guided else np.zeros((0, kk)),
         )
 
     def record_input(kk: int, u_cmd: np.ndarray, udot_cmd: np.ndarray, u_app: np.ndarray, before: tuple) -> None:
@@ -356,7 +389,7 @@ def _run(
                     y = y + v
             if noise is not None:
                 y = y + noise * rng.standard_normal(q)
-            r = setpoint(t)
+            r = setpoint.reference(t, y, plant) if guided else setpoint(t)
             meas = Measurement(t=t, y=y, u_prev=u_prev, x=plant.state if state_feedback else None)
             c0 = time.perf_counter()
             move = controller.step(meas, r)

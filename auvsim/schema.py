@@ -905,6 +905,74 @@ class Simulation(Section):
         return self
 
 
+# ------------------------------------------------------------------------------- [guidance]
+#: plants whose state has the horizontal NED position (x, y) the guidance reads, and a heading output
+GUIDED_PLANTS = ("remus", "remus_mission", "python")
+#: the default outputs of the REMUS plants (when ``plant.outputs`` is not given)
+_DEFAULT_OUTPUTS = {"remus": ("z", "theta", "psi"), "remus_mission": ("z", "psi")}
+
+
+def _waypoints(v: Any) -> list[list[float]]:
+    """At least two [x, y] or [x, y, z] rows (m, NED; the same length each, depth z ≥ 0)."""
+    what = "a list of at least two waypoints [x, y] or [x, y, z] (m, NED)"
+    if not isinstance(v, list | tuple) or len(v) < 2:
+        raise _err("waypoints", f"expected {what}, got {_got(v)}")
+    out: list[list[float]] = []
+    for i, w in enumerate(v):
+        if not isinstance(w, list | tuple) or len(w) not in (2, 3):
+            raise _err("waypoints", f"[{i}] expected [x, y] or [x, y, z] (m), got {_got(w)}")
+        row = []
+        for j, c in enumerate(w):
+            try:
+                row.append(float(_real()(c)))
+            except PydanticCustomError as exc:
+                raise _err(exc.type, f"[{i}][{j}] {exc.message()}") from None
+        if len(row) == 3 and row[2] < 0:
+            raise _err("range", f"[{i}] depth z = {row[2]:g} m is above the surface (NED: z ≥ 0)")
+        out.append(row)
+    if len({len(r) for r in out}) != 1:
+        raise _err("waypoints", f"expected every waypoint with the same number of coordinates, got {_got(v)}")
+    return out
+
+
+class GuidanceSection(Section):
+    """``[guidance]``: LOS/ILOS waypoint path following (:mod:`auvsim.guidance`)."""
+
+    law: Annotated[Any, _choices("los", "ilos")] = "ilos"
+    lookahead: PosReal
+    kappa: PosReal = None
+    acceptance_radius: PosReal
+    waypoints: Annotated[Any, PlainValidator(_waypoints)]
+    #: the heading set-point's largest rate (rad/s, or "3 deg/s")
+    turn_rate: Annotated[Any, PlainValidator(_real(lo=0.0, lo_strict=True, units=RATE_UNITS))] = None
+
+    @model_validator(mode="after")
+    def _consistent(self) -> GuidanceSection:
+        def bad(key: str, msg: str) -> PydanticCustomError:
+            return PydanticCustomError("not_read", "{msg}", {"key": key, "path": f"guidance.{key}", "msg": msg})
+
+        if self.law == "los" and self.kappa is not None:
+            raise bad("kappa", 'kappa (the ILOS integral gain) is not used by law = "los"; remove it or use "ilos"')
+        if self.law == "ilos" and self.kappa is None:
+            raise bad("kappa", 'law = "ilos" needs kappa, the integral gain (m/s, > 0), e.g. kappa = 0.3')
+        for i, (a, b) in enumerate(itertools.pairwise(self.waypoints)):
+            d = math.hypot(b[0] - a[0], b[1] - a[1])
+            if d <= self.acceptance_radius:
+                raise bad(
+                    "waypoints",
+                    f"waypoints [{i}] and [{i + 1}] are {d:.4g} m apart (horizontally), not more than "
+                    f"acceptance_radius = {self.acceptance_radius:g} m: the leg would be switched as soon as it "
+                    f"starts",
+                )
+        return self
+
+
+if TYPE_CHECKING:
+    OptGuidance: TypeAlias = GuidanceSection | None  # as OptBool: None is "not given"
+else:
+    OptGuidance = GuidanceSection
+
+
 class Output(Section):
     dir: StrictStr = "out"
     save: StrictBool = False
@@ -928,7 +996,39 @@ class Scenario(Section):
     qp: QPSection = Field(default_factory=QPSection)
     simulation: Simulation
     output: Output = Field(default_factory=Output)
+    guidance: OptGuidance = None
     sweep: Annotated[Any, PlainValidator(_sweep)] = None
+
+    @model_validator(mode="after")
+    def _guided_plant(self) -> Scenario:
+        """Guidance needs a position (x, y) in the plant's state and the heading ψ (and, for 3-D waypoints, the
+        depth z) among its outputs (a python plant is checked when it is built)."""
+        g = self.guidance
+        if g is None:
+            return self
+        name = self.plant.name
+
+        def bad(path: str, msg: str) -> PydanticCustomError:
+            return PydanticCustomError("not_read", "{msg}", {"key": path, "path": path, "msg": msg})
+
+        if name not in GUIDED_PLANTS:
+            raise bad(
+                "guidance",
+                f"guidance needs a vehicle with a horizontal position (x, y) and a heading output: plant "
+                f"{name!r} has none (guided plants: {', '.join(GUIDED_PLANTS)})",
+            )
+        if name == "python":
+            return self
+        outs = getattr(self.plant, "outputs", None) or _DEFAULT_OUTPUTS[name]
+        if "psi" not in outs:
+            raise bad("plant.outputs", f"guidance steers the heading: the outputs must include 'psi', got {list(outs)}")
+        if len(g.waypoints[0]) == 3 and "z" not in outs:
+            raise bad(
+                "guidance.waypoints",
+                f"3-D waypoints give a depth set-point: the outputs must include 'z', got {list(outs)} "
+                f"(or give [x, y] waypoints)",
+            )
+        return self
 
     @model_validator(mode="after")
     def _keys_read(self) -> Scenario:
@@ -1074,7 +1174,13 @@ def section_keys() -> dict[str, dict[str, str]]:
     for m in CONTROLLER_MODELS.values():
         for k in m.model_fields:
             out["controller"].setdefault(k, doc(m, k))
-    for sec, m in (("constraints", Constraints), ("qp", QPSection), ("simulation", Simulation), ("output", Output)):
+    for sec, m in (
+        ("constraints", Constraints),
+        ("qp", QPSection),
+        ("simulation", Simulation),
+        ("output", Output),
+        ("guidance", GuidanceSection),
+    ):
         out[sec] = {k: doc(m, k) for k in m.model_fields}
     return out
 
@@ -1089,6 +1195,7 @@ def _field_models(section: str) -> list[type[BaseModel]]:
         "qp": QPSection,
         "simulation": Simulation,
         "output": Output,
+        "guidance": GuidanceSection,
     }
     return [sections[section]]
 

@@ -1,7 +1,8 @@
 """Closed-loop results: time-last arrays with named channels, metrics, .npz save/load.
 
 Shapes (K samples): ``t`` (K,), ``y`` and ``r`` (q, K), ``u`` and ``udot`` (r, K),
-``u_cmd`` (r, K) or (0, K), ``xhat`` (n_a, K), ``x`` (n, K), QP statistics (K,). The same for SISO and MIMO.
+``u_cmd`` (r, K) or (0, K), ``xhat`` (n_a, K), ``x`` (n, K), QP statistics (K,), ``path`` (G, K) or (0, K).
+The same for SISO and MIMO.
 """
 
 from __future__ import annotations
@@ -33,9 +34,10 @@ _ARRAYS = (
     "qp_active",
     "qp_ok",
     "u_cmd",
+    "path",
 )
 #: arrays that files written before they existed lack (load gives the field's default)
-_OPTIONAL = ("u_cmd",)
+_OPTIONAL = ("u_cmd", "path")
 
 #: settling band of the 2 % settling time
 SETTLING_BAND = 0.02
@@ -162,7 +164,11 @@ class Trajectory:
     limits : dict
         ``u_min`` … ``y_max`` as lists (None when absent), for metrics and plots.
     meta : dict
-        Scenario name, controller, timings, anything JSON-serialisable.
+        Scenario name, controller, timings, anything JSON-serialisable; ``meta["guidance"]`` the path and the
+        guidance law's parameters of a guided run (:meth:`auvsim.guidance.Guidance.describe`).
+    path : ndarray, shape (G, K) or (0, K)
+        A guided run's per-sample guidance record (rows ``names["path"]``, :data:`auvsim.guidance.PATH_ROWS`:
+        cross-track error, progress, leg, look-ahead point, LOS course, ILOS integral); no rows otherwise.
     """
 
     t: np.ndarray
@@ -182,8 +188,14 @@ class Trajectory:
     limits: dict = field(default_factory=dict)
     meta: dict = field(default_factory=dict)
     u_cmd: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    path: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
 
     def __post_init__(self) -> None:
+        self.path = np.asarray(self.path, dtype=float)
+        if self.path.size == 0:
+            self.path = np.zeros((0, np.asarray(self.t).size))
+        elif self.path.ndim != 2 or self.path.shape[1] != np.asarray(self.t).size:
+            raise AuvsimError(f"Trajectory: path has shape {self.path.shape} for {np.asarray(self.t).size} samples")
         self.u_cmd = np.asarray(self.u_cmd, dtype=float)
         if self.u_cmd.size == 0:
             self.u_cmd = np.zeros((0, np.asarray(self.t).size))
@@ -238,6 +250,7 @@ class Trajectory:
 
         ``input_applied``: ``samples_differing`` (samples where the command ``u_cmd`` differs from the
         applied ``u``) and ``max_difference`` (largest |u_cmd − u|, the input's units); 0 when none.
+        ``path`` (guided runs only): :meth:`path_metrics`.
         """
         outputs = []
         for i in range(self.y.shape[0]):
@@ -262,7 +275,18 @@ class Trajectory:
             "samples_differing": int(np.count_nonzero(np.any(gap > 0, axis=0))) if gap.size else 0,
             "max_difference": float(np.max(gap)) if gap.size else 0.0,
         }
-        return {"outputs": outputs, "constraints": self.violations(), "qp": qp, "input_applied": applied}
+        out = {"outputs": outputs, "constraints": self.violations(), "qp": qp, "input_applied": applied}
+        if self.path.shape[0]:
+            out["path"] = self.path_metrics()
+        return out
+
+    def path_metrics(self) -> dict:
+        """A guided run's path metrics (:func:`auvsim.guidance.path_metrics`): ``cross_track_rms``,
+        ``cross_track_max`` (m), ``along_track_progress`` (0…1), ``completion_time`` (s, None when the last
+        waypoint was not reached), ``completed``. The ``path`` block of ``--json``."""
+        from auvsim.guidance import path_metrics
+
+        return path_metrics(self.t, self.path, int(self.meta.get("guidance", {}).get("legs", 0)))
 
     # -------------------------------------------------------------- save/load
     def save(self, path: str | Path) -> Path:
