@@ -108,7 +108,8 @@ def _scenario_params() -> list[Any]:
         for n in list_scenarios()
         if not n.startswith("remus_impc_") or n == "remus_impc_dive10"
     ] + [
-        pytest.param(n, marks=pytest.mark.slow) for n in ("remus_impc_dive20", "remus_impc_heading", "remus_impc_turn")
+        pytest.param(n, marks=pytest.mark.slow)
+        for n in ("remus_impc_dive20", "remus_impc_heading", "remus_impc_turn", "remus_impc_lawnmower")
     ]
 
 
