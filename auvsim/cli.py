@@ -74,6 +74,17 @@ def _metrics_table(name: str, metrics: dict) -> str:
     if metrics["constraints"]:
         worst = ", ".join(f"{k} {v:.3g}" for k, v in metrics["constraints"].items())
         lines += ["", "largest limit violation: " + worst]
+    path = metrics.get("path")
+    if path is not None:
+        done = (
+            f"completed at {path['completion_time']:.1f} s"
+            if path["completed"]
+            else f"NOT completed (the last waypoint was not reached; {path['along_track_progress']:.0%} of the path)"
+        )
+        lines += [
+            "",
+            f"path: {done}; cross-track RMS {_fmt(path['cross_track_rms'])} m, max {_fmt(path['cross_track_max'])} m",
+        ]
     qp = metrics["qp"]
     if qp["solves"]:
         lines += [

@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.patches import Circle
 
 from auvsim.errors import AuvsimError, RecordingError
 from auvsim.recording import check_writable
@@ -105,10 +106,10 @@ def _limit(traj: Trajectory, name: str, i: int) -> float | None:
     return float(x)
 
 
-def _grid(trajs: Sequence[Trajectory], title: str | None):
+def _grid(trajs: Sequence[Trajectory], title: str | None, extra: int = 0):
     q = trajs[0].y.shape[0]
     r = trajs[0].u.shape[0]
-    ncols = max(q, r, 1)
+    ncols = max(q, r, 1) + extra
     fig = Figure(figsize=(4.2 * ncols + 0.6, 8.0), dpi=110, layout="constrained")
     FigureCanvasAgg(fig)
     axes = fig.subplots(3, ncols, squeeze=False, sharex=True)
@@ -255,7 +256,10 @@ def plot_trajectory(
         figure_format(path)  # an unknown suffix fails before anything is drawn
     if title is None:
         title = _title(traj)
-    fig, axes, q, r = _grid([traj], title or None)
+    guided = bool(traj.path.shape[0]) and "guidance" in traj.meta
+    fig, axes, q, r = _grid([traj], title or None, extra=1 if guided else 0)
+    if guided:
+        _draw_path(fig, axes, traj)
     sc = _scales(traj, q, r, degrees)
     outs = [_split(n)[0] for n in _names(traj, "outputs", q, "y")]
     ins = [_split(n)[0] for n in _names(traj, "inputs", r, "u")]
@@ -287,6 +291,46 @@ def plot_trajectory(
     if path is not None:
         _save(fig, path, dpi)
     return fig
+
+
+def _draw_path(fig: Figure, axes, traj: Trajectory) -> None:
+    """A guided run's plan view (north up, east right: the track, the legs, the waypoints with their circles of
+    acceptance, the LOS look-ahead point every 10 s) over the last column's top two rows, and the cross-track
+    error below it."""
+    gs = axes[0][-1].get_gridspec()
+    for row in axes:
+        row[-1].remove()  # removed from the figure; the grid's other loops never draw into it
+    g = traj.meta["guidance"]
+    wp = np.asarray(g["waypoints"], dtype=float)
+    names = [_split(n)[0] for n in traj.names.get("states", [])]
+    plan = fig.add_subplot(gs[0:2, -1])
+    if "x" in names and "y" in names:
+        plan.plot(traj.x[names.index("y")], traj.x[names.index("x")], color="tab:blue", linewidth=1.5, label="track")
+    plan.plot(wp[:, 1], wp[:, 0], color="tab:orange", linestyle="--", marker="o", label="legs, waypoints")
+    for w in wp:
+        plan.add_patch(
+            Circle((w[1], w[0]), g["acceptance_radius"], fill=False, color="tab:orange", linewidth=0.6, alpha=0.7)
+        )
+    dt = float(traj.t[1] - traj.t[0]) if traj.t.size > 1 else 1.0
+    every = max(1, round(10.0 / dt))
+    plan.plot(
+        traj.path[4, ::every], traj.path[3, ::every], "x", color="tab:red", markersize=4, label="LOS point (10 s)"
+    )
+    plan.set_aspect("equal", adjustable="datalim")
+    plan.set_xlabel("y east [m]")
+    plan.set_ylabel("x north [m]")
+    done = traj.path_metrics()
+    plan.set_title(
+        f"{g['law'].upper()} Δ = {g['lookahead']:g} m: "
+        + (f"completed at {done['completion_time']:.1f} s" if done["completed"] else "NOT completed"),
+        fontsize="small",
+    )
+    plan.legend(loc="best", fontsize="small")
+    ct = fig.add_subplot(gs[2, -1])
+    ct.plot(traj.t, traj.path[0], color="tab:blue", linewidth=1.2)
+    ct.axhline(0.0, color="black", linewidth=0.6)
+    ct.set_xlabel("t [s]")
+    ct.set_ylabel("cross-track error [m]")
 
 
 def plot_sweep(

@@ -36,6 +36,9 @@ entity path                        content
 ``world/trail``                    path travelled so far (LineStrips3D, ``send_columns``)
 ``world/setpoint/depth``           plate at the depth set-point (Boxes3D)
 ``world/setpoint/heading``         arrow along the heading set-point (Arrows3D)
+``world/path/legs``, ``…/waypoints`` a guided run's legs and waypoints (LineStrips3D, Points3D, static)
+``world/path/los_target``          the LOS look-ahead point per sample (Points3D)
+``path/cross_track``               the cross-track error, m (Scalars)
 =================================  ======================================================
 
 Several runs in one recording (:func:`record_runs`; ``auvsim run A B``, ``auvsim sweep
@@ -820,6 +823,37 @@ class _Run:
             raise RecordingError(f"writing the recording {self.path} failed: {exc}") from exc
         self.n_logged += n
 
+    def send_path(self, ks, t, path: np.ndarray, guidance: Mapping, depth: float) -> None:
+        """A guided run's path: the legs and waypoints (static, at their depth or ``depth``), the LOS
+        look-ahead point and the cross-track error per sample (``world/path/…``, ``path/cross_track``)."""
+        rr = _rr()
+        rec, lay = self.rec, self.lay
+        wp = np.asarray(guidance.get("waypoints", []), dtype=float)
+        if wp.ndim != 2 or wp.shape[0] < 2 or path.shape[0] < 5:
+            return
+        z = wp[:, 2] if wp.shape[1] == 3 else np.full(wp.shape[0], depth)
+        pts = np.stack([wp[:, 0], wp[:, 1], z], axis=1)
+        rec.log(lay.p("world/path/legs"), rr.LineStrips3D([pts], colors=[(255, 165, 0)], radii=0.05), static=True)
+        radius = float(guidance.get("acceptance_radius") or 0.5)
+        rec.log(
+            lay.p("world/path/waypoints"),
+            rr.Points3D(
+                pts, colors=[(255, 165, 0)], radii=min(radius, 2.0), labels=[f"wp{i}" for i in range(len(pts))]
+            ),
+            static=True,
+        )
+        t = np.asarray(t, dtype=float)
+        idx = [rr.TimeColumn(TIMELINE, duration=t), rr.TimeColumn(SAMPLE_TIMELINE, sequence=np.asarray(ks))]
+        target = np.stack([path[3], path[4], np.full(t.size, depth)], axis=1)
+        rec.send_columns(
+            lay.p("world/path/los_target"),
+            indexes=idx,
+            columns=rr.Points3D.columns(
+                positions=target, colors=np.tile([214, 39, 40, 255], (t.size, 1)).astype(np.uint8)
+            ),
+        )
+        rec.send_columns(lay.p("path/cross_track"), indexes=idx, columns=rr.Scalars.columns(scalars=path[0]))
+
     def _send_vehicle(self, ks, t, index, R, U, X) -> None:
         rr = _rr()
         rec, lay = self.rec, self.lay
@@ -1145,6 +1179,13 @@ class Recorder:
             "qp_solved": traj.qp_solved.astype(float),
         }
         w.send(np.arange(K), traj.t, traj.y, traj.r, traj.u, traj.udot, traj.xhat, traj.x, qp)
+        if traj.path.shape[0] and "guidance" in traj.meta:
+            zs = [i for i, n in enumerate(traj.names.get("outputs", [])) if _bare(n) == "z"]
+            depth = float(np.median(traj.r[zs[0]])) if zs and K else 0.0
+            try:
+                w.send_path(np.arange(K), traj.t, traj.path, traj.meta["guidance"], depth)
+            except Exception as exc:
+                raise RecordingError(f"writing the recording {self.path} failed: {exc}") from exc
 
     def flush(self) -> None:
         """Send the buffered samples."""
