@@ -53,6 +53,17 @@ CUSTOM = {
         "controller": {"type": "python", "factory": "auvsim.examples.pid:make", "options": {"Kp": 5.0, "Ki": 2.0}},
         "simulation": {"duration": 2.0, "dt": 0.05, "r": 0.3},
     },
+    # guidance: the vehicle starts 5 m to port of a 33 m leg whose end it reaches in ≈ 2 s (every key acts at once)
+    "guided": {
+        "extends": "remus_impc_dive10",
+        "simulation": {"duration": 3.0},
+        "guidance": {
+            "law": "los",
+            "lookahead": 20.0,
+            "acceptance_radius": 4.0,
+            "waypoints": [[-30.0, 5.0], [3.0, 5.0], [3.0, 60.0]],
+        },
+    },
     "dist": {
         "plant": {"name": "extruder"},
         "controller": dict(
@@ -69,6 +80,13 @@ CUSTOM = {
 
 #: (model, field) -> (scenario, overrides that change the key[, design quantity to compare])
 CASES: dict[tuple[str, str], tuple] = {
+    # ---------------------------------------------------------------- guidance
+    ("GuidanceSection", "law"): ("guided", ['guidance.law="ilos"', "guidance.kappa=1.0"]),
+    ("GuidanceSection", "lookahead"): ("guided", ["guidance.lookahead=8.0"]),
+    ("GuidanceSection", "kappa"): ("guided", ['guidance.law="ilos"', "guidance.kappa=1.0"], ["guidance.kappa=3.0"]),
+    ("GuidanceSection", "acceptance_radius"): ("guided", ["guidance.acceptance_radius=8.0"]),
+    ("GuidanceSection", "waypoints"): ("guided", ["guidance.waypoints=[[-30.0, 8.0], [3.0, 8.0], [3.0, 60.0]]"]),
+    ("GuidanceSection", "turn_rate"): ("guided", ['guidance.turn_rate="2 deg/s"']),
     # ---------------------------------------------------------------- plants
     ("TanksPlant", "levels0"): (TANKS, ["plant.levels0=[20.0, 20.0]"]),
     ("TanksPlant", "u0"): (TANKS, ["plant.u0=[0.2, 0.3]"]),
@@ -265,6 +283,7 @@ ELSEWHERE = {
     ("Scenario", "qp"): "the section",
     ("Scenario", "simulation"): "the section",
     ("Scenario", "output"): "the section",
+    ("Scenario", "guidance"): "the section",
     ("Scenario", "sweep"): "test_sweep_table_is_what_auvsim_sweep_runs",
     ("FLController", "options"): "the table",
     ("TaylorController", "options"): "the table",
@@ -302,6 +321,7 @@ MODELS = {
         schema.SetpointEntry,
         schema.DisturbanceEntry,
         schema.Output,
+        schema.GuidanceSection,
         schema.Scenario,
     )
 }
