@@ -216,7 +216,7 @@ def test_lawnmower_turns_give_no_2pi_jump_and_the_turn_rate_bounds_the_set_point
             position=v.position,
             turn_rate=rate,
         )
-        log, psi_d, psi = _fly(g, v, 500.0)
+        _, psi_d, psi = _fly(g, v, 500.0)
         assert g.completion_time is not None
         jumps = np.abs(np.diff(psi_d))
         if rate is None:
