@@ -57,6 +57,7 @@ class RunSpec:
     observer_gain: np.ndarray | None = None
     state_feedback: bool = False
     extra: dict = field(default_factory=dict)
+    sensors: Any = None  # auvsim.sensors.SensorSuite of [sensors], None without
 
 
 def _src(cfg: dict) -> str | None:
@@ -370,6 +371,12 @@ def build(cfg: dict, *, plant=None, controller=None) -> RunSpec:
                 )
             limits[k] = arr.tolist()
     spec = RunSpec(cfg, plant, None, _setpoint(cfg, q), _disturbances(cfg, r, q), limits)
+    if cfg.get("sensors"):
+        from auvsim.sensors import SensorSuite
+
+        spec.sensors = SensorSuite.from_config(
+            cfg["sensors"], list(plant.output_names), cfg["simulation"]["dt"], plant_name=name, source=_src(cfg)
+        )
     if cacheable:
         spec.extra["design_key"] = json.dumps(
             [cfg["plant"], cfg["controller"], cfg["simulation"]["dt"]], sort_keys=True, default=repr
@@ -438,6 +445,7 @@ def run_spec(
         partial_dir=partial_dir,
         state_feedback=spec.state_feedback,
         on_sample=on_sample,
+        sensors=spec.sensors,
     )
 
 

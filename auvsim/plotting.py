@@ -263,6 +263,16 @@ def plot_trajectory(
     for i in range(q):
         ax = axes[0][i]
         f = sc[0][i][0]
+        if traj.y_meas.shape[0]:  # what the controller saw (the sensors), under the truth
+            ax.plot(
+                t,
+                traj.y_meas[i] * f,
+                color="tab:blue",
+                alpha=0.35,
+                linewidth=0.8,
+                drawstyle="steps-post",
+                label=f"{outs[i]} measured",
+            )
         ax.plot(t, traj.y[i] * f, color="tab:blue", linewidth=1.5, label=outs[i])
         ax.plot(t, traj.r[i] * f, color="black", linestyle="--", linewidth=1.0, label=f"{outs[i]} set-point")
     for i in range(r):

@@ -18,7 +18,8 @@ views plot.
 =================================  ======================================================
 entity path                        content
 =================================  ======================================================
-``outputs/<ch>/y``, ``…/r``        measured output and its set-point (Scalars, per sample)
+``outputs/<ch>/y``, ``…/r``        output (the truth) and its set-point (Scalars, per sample)
+``outputs/<ch>/y_meas``            what the controller saw of it: the sensor output (runs with ``[sensors]``)
 ``inputs/<ch>/u``, ``…/udot``      input and its rate u̇ (per second)
 ``observer/xhat/dxdt/<s>``         observer estimate of the model state's rate, ``dx/dt[s]``
 ``observer/xhat/y/<ch>``           observer estimate of the output, ``y[ch]``
@@ -296,7 +297,9 @@ class _Ch:
 class _Layout:
     """The entity paths of one run (channels named by their quantities)."""
 
-    def __init__(self, names: Mapping, n_xhat: int, prefix: str = "", label: str | None = None) -> None:
+    def __init__(
+        self, names: Mapping, n_xhat: int, prefix: str = "", label: str | None = None, has_meas: bool = False
+    ) -> None:
         self.prefix = prefix
         self.label = label
         outs = list(names["outputs"])
@@ -309,6 +312,12 @@ class _Layout:
         )
         self.y = [_Ch(f"outputs/{s}/y", _bare(n), _unit(n)) for s, n in zip(o_slug, outs, strict=True)]
         self.r = [_Ch(f"outputs/{s}/r", f"{_bare(n)} set-point", _unit(n)) for s, n in zip(o_slug, outs, strict=True)]
+        # the sensors' output (what the controller saw), beside the truth; only for runs with sensors
+        self.y_meas = (
+            [_Ch(f"outputs/{s}/y_meas", f"{_bare(n)} measured", _unit(n)) for s, n in zip(o_slug, outs, strict=True)]
+            if has_meas
+            else []
+        )
         self.u = [_Ch(f"inputs/{s}/u", _bare(n), _unit(n)) for s, n in zip(i_slug, ins, strict=True)]
         self.udot = [
             _Ch(f"inputs/{s}/udot", f"d/dt {_bare(n)}", _rate_unit(_unit(n))) for s, n in zip(i_slug, ins, strict=True)
@@ -342,7 +351,7 @@ class _Layout:
 
     def scalars(self, limits: Mapping) -> list[_Ch]:
         """Every scalar series of this run (without the ``_deg`` siblings)."""
-        chans = [*self.y, *self.r, *self.u, *self.udot, *self.xhat, *self.x]
+        chans = [*self.y, *self.y_meas, *self.r, *self.u, *self.udot, *self.xhat, *self.x]
         for name, vals in limits.items():
             chans += [self.limit(name, i) for i, v in enumerate(vals) if v is not None]
         chans += [_Ch(f"qp/{s}", s, None) for s in ("iterations", "solve_time_us", "active", "solved")]
@@ -371,7 +380,7 @@ def entity_paths(traj: Trajectory, *, degrees: bool = False) -> list[str]:
     list of str
         Every series has one row per sample, except limits (two rows: first and last sample).
     """
-    lay = _Layout(_names_of(traj), traj.xhat.shape[0])
+    lay = _Layout(_names_of(traj), traj.xhat.shape[0], has_meas=bool(traj.y_meas.shape[0]))
     limits = _active_limits(traj.limits, {"y": traj.y.shape[0], "u": traj.u.shape[0]})
     chans = lay.scalars(limits)
     paths = [c.path for c in chans]
@@ -432,6 +441,8 @@ def _blueprint(runs: Sequence[tuple[_Layout, Mapping]], *, qp: bool, remus: bool
                 contents = views.setdefault(c.path, (title(c), []))[1]
                 contents.append("/" + lay.p(c.view_path))
                 if key == "y":
+                    if lay.y_meas:
+                        contents.append("/" + lay.p(lay.y_meas[i].view_path))
                     contents.append("/" + lay.p(lay.r[i].view_path))
                 for n in lim_names:
                     if n in limits and limits[n][i] is not None:
@@ -627,6 +638,7 @@ class LiveView:
             k,
             sample["t"],
             y=sample["y"],
+            y_meas=sample.get("y_meas"),
             r=sample["r"],
             u=sample["u"],
             udot=sample["udot"],
@@ -712,6 +724,8 @@ class _Run:
         for i, c in enumerate(lay.y):
             self._style(c, col(i), 2.0)
             self._style(lay.r[i], (90, 90, 90) if self.color is not None else (0, 0, 0), 1.0)
+        for i, c in enumerate(lay.y_meas):
+            self._style(c, tuple(int(0.55 * v + 0.45 * 255) for v in col(i)), 1.0)  # the truth's colour, lighter
         for i, c in enumerate(lay.u):
             self._style(c, col(i), 2.0)
             self._style(lay.udot[i], col(i), 2.0)
@@ -766,7 +780,7 @@ class _Run:
                 static=True,
             )
 
-    def send(self, ks, t, Y, R, U, UD, XH, X, qp: dict[str, np.ndarray]) -> None:
+    def send(self, ks, t, Y, R, U, UD, XH, X, qp: dict[str, np.ndarray], YM: np.ndarray | None = None) -> None:
         rr = _rr()
         rec, lay = self.rec, self.lay
         n = t.size
@@ -790,6 +804,9 @@ class _Run:
             for i in range(Y.shape[0]):
                 scalars(lay.y[i], Y[i])
                 scalars(lay.r[i], R[i])
+            if YM is not None and lay.y_meas:
+                for i in range(YM.shape[0]):
+                    scalars(lay.y_meas[i], YM[i])
             for i in range(U.shape[0]):
                 scalars(lay.u[i], U[i])
                 scalars(lay.udot[i], UD[i])
@@ -1003,7 +1020,7 @@ class Recorder:
             self._start(n_xhat if n_xhat is not None else 0)
 
     # the stream starts once the observer's size is known (the first sample, or given)
-    def _start(self, n_xhat_default: int, n_x: int = 0) -> None:
+    def _start(self, n_xhat_default: int, n_x: int = 0, has_meas: bool = False) -> None:
         try:
             multi = len(self._specs) > 1 or self._specs[0].get("label") is not None
             layouts = []
@@ -1012,7 +1029,8 @@ class Recorder:
                 nm["states"] = _channel_names(nm, "states", max(n_x, len(nm.get("states", []))), "x")
                 nx = spec.get("n_xhat", n_xhat_default)
                 label = spec.get("label")
-                lay = _Layout(nm, nx, prefix=f"runs/{run_slug(label)}/" if multi else "", label=label)
+                meas = bool(spec.get("has_meas", has_meas))
+                lay = _Layout(nm, nx, prefix=f"runs/{run_slug(label)}/" if multi else "", label=label, has_meas=meas)
                 q, r = len(nm["outputs"]), len(nm["inputs"])
                 lim = _active_limits(spec.get("limits") or {}, {"y": q, "u": r})
                 layouts.append((lay, lim, nm, spec))
@@ -1072,6 +1090,7 @@ class Recorder:
         r: Sequence[float],
         u: Sequence[float],
         udot: Sequence[float],
+        y_meas: Sequence[float] | None = None,
         xhat: Sequence[float] | None = None,
         x: Sequence[float] | None = None,
         qp_iterations: int = 0,
@@ -1089,6 +1108,8 @@ class Recorder:
             Simulated time, s.
         y, r : array_like, shape (q,)
         u, udot : array_like, shape (r,)
+        y_meas : array_like, shape (q,), optional
+            What the controller saw (the sensors' output); give it at every sample or never.
         xhat, x : array_like, optional
             Observer estimate and plant state.
         qp_iterations, qp_active : int
@@ -1102,6 +1123,7 @@ class Recorder:
             "k": int(k),
             "t": float(t),
             "y": np.asarray(y, dtype=float).reshape(-1),
+            "y_meas": np.zeros(0) if y_meas is None else np.asarray(y_meas, dtype=float).reshape(-1),
             "r": np.asarray(r, dtype=float).reshape(-1),
             "u": np.asarray(u, dtype=float).reshape(-1),
             "udot": np.asarray(udot, dtype=float).reshape(-1),
@@ -1115,8 +1137,14 @@ class Recorder:
         for key, n in (("y", self.q), ("r", self.q), ("u", self.r), ("udot", self.r)):
             if row[key].size != n:
                 raise RecordingError(f"log_sample: {key} needs {n} values, got {row[key].size}")
+        if row["y_meas"].size not in (0, self.q):
+            raise RecordingError(f"log_sample: y_meas needs {self.q} values, got {row['y_meas'].size}")
         if self._rec is None:
-            self._start(row["xhat"].size, row["x"].size)
+            self._start(row["xhat"].size, row["x"].size, has_meas=bool(row["y_meas"].size))
+        if row["y_meas"].size and not self._runs[0].lay.y_meas:
+            raise RecordingError(
+                "log_sample: y_meas given, but the recording started without it (give it from the first sample)"
+            )
         self._buf.append(row)
         if len(self._buf) >= self.flush_every:
             self.flush()
@@ -1144,7 +1172,8 @@ class Recorder:
             "qp_active": traj.qp_active.astype(float),
             "qp_solved": traj.qp_solved.astype(float),
         }
-        w.send(np.arange(K), traj.t, traj.y, traj.r, traj.u, traj.udot, traj.xhat, traj.x, qp)
+        ym = traj.y_meas if traj.y_meas.shape[0] else None
+        w.send(np.arange(K), traj.t, traj.y, traj.r, traj.u, traj.udot, traj.xhat, traj.x, qp, ym)
 
     def flush(self) -> None:
         """Send the buffered samples."""
@@ -1171,6 +1200,7 @@ class Recorder:
             stack("xhat"),
             stack("x"),
             qp,
+            stack("y_meas"),
         )
 
     # ---- lifecycle
@@ -1251,6 +1281,7 @@ def _with_stop(err_or_traj: SimulationError | Trajectory) -> Trajectory:
         names=traj.names,
         limits=traj.limits,
         meta={**traj.meta, "stopped": str(err_or_traj)},
+        y_meas=traj.y_meas,
     )
 
 
@@ -1356,6 +1387,7 @@ def record_runs(
             "metrics": _metrics_of(tr) if tr.n_samples else None,
             "label": None if labels is None else labels[j],
             "n_xhat": tr.xhat.shape[0],
+            "has_meas": bool(tr.y_meas.shape[0]),
         }
         for j, (tr, info) in enumerate(zip(done, infos, strict=True))
     ]

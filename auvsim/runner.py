@@ -2,7 +2,8 @@
 
 One step at t_i = iΔt:
 
-1. the plant's output y(t_i) is measured (plus output disturbance and noise);
+1. the plant's output y(t_i) (plus output disturbance and ``noise_std`` noise) is measured by the sensors, when
+   there are any (:mod:`auvsim.sensors`): the controller sees their output, the trajectory keeps both;
 2. the controller updates its observer and returns a move for [t_i, t_i + Δt);
 3. u(t_i) = u(t_i − Δt) + Δt·u̇(t_i) (or the controller's u), input disturbance added;
 4. the plant advances by Δt;
@@ -153,6 +154,7 @@ def run(
     partial_dir: str | Path | None = None,
     state_feedback: bool = False,
     on_sample: Callable[[int, dict], None] | None = None,
+    sensors=None,
 ) -> Trajectory:
     """Run the closed loop for ``duration`` seconds at sampling interval ``dt``.
 
@@ -167,19 +169,25 @@ def run(
     noise_std : float or array (q,), optional
         Standard deviation of white measurement noise added to y.
     seed : int
-        Noise seed.
+        Noise seed (of ``noise_std``).
     limits : dict, optional
         The limits (lists, None where absent), stored for metrics.
     state_feedback : bool
         Pass the plant state to the controller (the chapter 5 NMPC assumes it measured).
     on_sample : callable(k, sample), optional
         Called once per sample as soon as it is final (after the plant has reported what it applied):
-        ``sample`` holds ``t``, ``y``, ``r``, ``u``, ``udot``, ``xhat`` (None without an observer),
-        ``x``, ``qp_solved``, ``qp_iterations``, ``qp_time``, ``qp_active`` (the live ``--view``). An
-        ``on_sample`` with a ``begin(names, limits, meta)`` method is told the channels before the first sample.
+        ``sample`` holds ``t``, ``y``, ``y_meas`` (None without sensors), ``r``, ``u``, ``udot``, ``xhat`` (None
+        without an observer), ``x``, ``qp_solved``, ``qp_iterations``, ``qp_time``, ``qp_active`` (the live
+        ``--view``). An ``on_sample`` with a ``begin(names, limits, meta)`` method is told the channels before the
+        first sample.
     partial_dir : str or Path, optional
         A run that stops early (also Ctrl-C/SIGTERM) saves what it computed to
         ``partial_dir/<meta["scenario"]>.partial.npz`` (:func:`partial_path`), atomically.
+    sensors : SensorSuite, optional
+        :class:`auvsim.sensors.SensorSuite` (anything with ``reset()`` and ``measure(t, y) -> (q,)``): the
+        controller's ``Measurement.y`` is ``sensors.measure(t, y)``; the trajectory's ``y`` stays y (plant output
+        plus output disturbance and ``noise_std`` noise, as without sensors) and ``y_meas`` holds what the
+        controller saw. ``Measurement.x`` (``state_feedback``) is the true state either way.
 
     Returns
     -------
@@ -220,6 +228,7 @@ def run(
             partial_dir=partial_dir,
             state_feedback=state_feedback,
             on_sample=on_sample,
+            sensors=sensors,
         )
 
 
@@ -240,6 +249,7 @@ def _run(
     partial_dir,
     state_feedback,
     on_sample=None,
+    sensors=None,
 ) -> Trajectory:
     K = round(duration / dt) + 1
     rng = np.random.default_rng(seed)
@@ -251,10 +261,15 @@ def _run(
     noise = None
     if noise_std is not None and np.any(np.asarray(noise_std) > 0):
         noise = np.broadcast_to(np.asarray(noise_std, dtype=float), (q,))
+    if sensors is not None:
+        sensors.reset()
+        if hasattr(sensors, "describe"):  # the sensors' parameters travel with the trajectory (and its .npz)
+            meta = {**(meta or {}), "sensors": sensors.describe()}
     controller.reset(y0, u_prev)
     xhat_dim = 0
     T = np.arange(K) * dt
     Y = np.zeros((q, K))
+    YM = np.zeros((q if sensors is not None else 0, K))  # what the controller saw (sensors only)
     R = np.zeros((q, K))
     U = np.zeros((r_dim, K))
     UD = np.zeros((r_dim, K))
@@ -297,6 +312,7 @@ def _run(
             limits=dict(limits or {}),
             meta=dict(meta or {}),
             u_cmd=UC[:, :kk] if inp[2] else np.zeros((0, kk)),
+            y_meas=YM[:, :kk],
         )
 
     def record_input(kk: int, u_cmd: np.ndarray, udot_cmd: np.ndarray, u_app: np.ndarray, before: tuple) -> None:
@@ -314,6 +330,7 @@ def _run(
         return {
             "t": T[kk],
             "y": Y[:, kk],
+            "y_meas": YM[:, kk] if sensors is not None else None,
             "r": R[:, kk],
             "u": U[:, kk],
             "udot": UD[:, kk],
@@ -356,8 +373,9 @@ def _run(
                     y = y + v
             if noise is not None:
                 y = y + noise * rng.standard_normal(q)
+            y_meas = y if sensors is None else np.asarray(sensors.measure(t, y), dtype=float).reshape(q)
             r = setpoint(t)
-            meas = Measurement(t=t, y=y, u_prev=u_prev, x=plant.state if state_feedback else None)
+            meas = Measurement(t=t, y=y_meas, u_prev=u_prev, x=plant.state if state_feedback else None)
             c0 = time.perf_counter()
             move = controller.step(meas, r)
             ctrl_time += time.perf_counter() - c0
@@ -386,6 +404,8 @@ def _run(
             u_sat = u_applied if bounds is None else np.minimum(np.maximum(u_applied, bounds[0]), bounds[1])
             record_input(k, u, udot, u_sat, before)
             Y[:, k] = y
+            if sensors is not None:
+                YM[:, k] = y_meas
             R[:, k] = r
             X[:, k] = plant.state
             solved[k] = move.solved

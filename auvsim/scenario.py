@@ -263,7 +263,7 @@ def apply_overrides(raw: dict, overrides: Iterable[str], source: str | None = No
         sec = parts[0]
         if sec not in SCHEMA:
             raise ScenarioError(f"unknown section {sec!r}; valid: {', '.join(SCHEMA)}", source=source, key=key)
-        if parts[1] not in SCHEMA[sec]:
+        if parts[1] not in SCHEMA[sec] and sec != "sensors":  # [sensors.<output name>]: any name (build checks)
             raise ScenarioError(
                 f"unknown key {parts[1]!r} in [{sec}]; valid: {', '.join(sorted(SCHEMA[sec]))}", source=source, key=key
             )

@@ -746,6 +746,11 @@ CONSTRAINT_KEYS_READ = {
     # a user controller gets the limits (its factory's ``limits``) and is checked against them; no QP keys
     "python": {"udot_min", "udot_max", "u_min", "u_max", "y_min", "y_max"},
 }
+#: designs that never read the measured outputs (so a sensor could change nothing)
+SENSORLESS = {
+    "nmpctaylor": "controller type 'nmpctaylor' reads the plant state (Measurement.x) and never the measured "
+    "outputs, so a sensor would change nothing; remove [sensors] (sensors act on the outputs y only)"
+}
 QP_KEYS_READ = {"nmpcfl": {"method"}, "nmpctaylor": {"method"}, "python": set()}
 
 
@@ -912,6 +917,55 @@ class Output(Section):
     plot: OptStr = None
 
 
+# ------------------------------------------------------------------------------------ [sensors]
+#: the REMUS instruments of ``[sensors]`` and the outputs each measures, in this order (auvsim.sensors)
+SENSOR_GROUPS: dict[str, tuple[str, ...]] = {
+    "depth": ("z",),
+    "ahrs": ("phi", "theta", "psi"),
+    "dvl": ("u", "v", "w"),
+    "gyro": ("p", "q", "r"),
+    "position": ("x", "y"),
+}
+_SENSOR_UNITS = {**ANGLE_UNITS, **RATE_UNITS}
+
+
+class SensorEntry(Section):
+    """One sensor: white noise ``sigma`` (≥ 0) and constant ``bias`` in the output's unit (angles may carry a unit),
+    one value or one per channel; ``rate`` in Hz (default: the control rate, 1/``simulation.dt``)."""
+
+    sigma: Annotated[Any, PlainValidator(_vec(_real(lo=0.0, units=_SENSOR_UNITS)))] = 0.0
+    bias: Signal = 0.0
+    rate: PosReal = None
+
+
+class Sensors(Section):
+    """``[sensors]``: ``seed`` and one table per sensor, keyed by a REMUS instrument (:data:`SENSOR_GROUPS`) or by
+    an output's name (``[sensors.SME]``); which names exist is the plant's business (checked by the build)."""
+
+    model_config = ConfigDict(extra="allow", arbitrary_types_allowed=True, validate_default=False)
+    __pydantic_extra__: dict[str, SensorEntry] = Field(init=False)
+    seed: NonNegInt = 0
+
+    @model_validator(mode="before")
+    @classmethod
+    def _known_keys(cls, data: Any) -> Any:
+        if not isinstance(data, dict):
+            raise _err("table", f"expected a table, got {type(data).__name__} {_got(data)}")
+        if not any(k != "seed" for k in data):
+            raise _err(
+                "missing",
+                "expected at least one sensor table: [sensors.depth], [sensors.ahrs], [sensors.dvl], "
+                "[sensors.gyro], [sensors.position] (REMUS) or [sensors.<output name>]",
+            )
+        return data
+
+
+if TYPE_CHECKING:
+    OptSensors: TypeAlias = Sensors | None  # as OptBool: None is "not given", never an input
+else:
+    OptSensors = Sensors
+
+
 def _sweep(v: Any) -> dict:
     if not isinstance(v, dict):
         raise _err("table", f'expected a table of KEY = [values] (e.g. "controller.p" = [0.1, 0.2]), got {_got(v)}')
@@ -928,6 +982,7 @@ class Scenario(Section):
     qp: QPSection = Field(default_factory=QPSection)
     simulation: Simulation
     output: Output = Field(default_factory=Output)
+    sensors: OptSensors = None
     sweep: Annotated[Any, PlainValidator(_sweep)] = None
 
     @model_validator(mode="after")
@@ -944,6 +999,12 @@ class Scenario(Section):
                     "msg": f"open_loop_interval / dt = {ol / self.simulation.dt:.4g} fast samples; at most "
                     f"{MAX_INTERVAL_SAMPLES:,} are allowed (IMPC precomputes every one of them)",
                 },
+            )
+        if self.sensors is not None and ctype in SENSORLESS:
+            raise PydanticCustomError(
+                "not_read",
+                "{msg}",
+                {"key": "sensors", "path": "sensors", "msg": SENSORLESS[ctype]},
             )
         for section, table in (("constraints", CONSTRAINT_KEYS_READ), ("qp", QP_KEYS_READ)):
             allowed = table.get(ctype)
@@ -1076,6 +1137,8 @@ def section_keys() -> dict[str, dict[str, str]]:
             out["controller"].setdefault(k, doc(m, k))
     for sec, m in (("constraints", Constraints), ("qp", QPSection), ("simulation", Simulation), ("output", Output)):
         out[sec] = {k: doc(m, k) for k in m.model_fields}
+    # the sensor tables are keyed by instrument or by output name (any name: the build checks it against the plant)
+    out["sensors"] = {"seed": "Sensors", **{g: "SensorEntry" for g in SENSOR_GROUPS}}
     return out
 
 
@@ -1089,6 +1152,7 @@ def _field_models(section: str) -> list[type[BaseModel]]:
         "qp": QPSection,
         "simulation": Simulation,
         "output": Output,
+        "sensors": Sensors,
     }
     return [sections[section]]
 
@@ -1109,6 +1173,14 @@ def check_key_value(key: str, value: Any, source: str | None = None) -> None:
             key=key,
         )
     sec, name = parts[0], parts[1]
+    if sec == "sensors" and name != "seed":  # sensors.<sensor>[.<key>]: one sensor table, checked as one
+        try:
+            SensorEntry.model_validate(value if len(parts) == 2 else {".".join(parts[2:]): value})
+        except ValidationError as exc:
+            err = to_scenario_error(exc, None)
+            sub = f".{err.key}" if err.key and len(parts) == 2 else ""
+            raise ScenarioError(err.detail, source=source, key=key + sub) from None
+        return
     tag_tables: dict[tuple[str, str], dict[str, type[BaseModel]]] = {
         ("plant", "name"): dict(PLANT_BY_NAME),
         ("controller", "type"): dict(CONTROLLER_MODELS),

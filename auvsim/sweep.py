@@ -109,7 +109,7 @@ def _check_key(key: str) -> None:
     sec, name = parts[0], parts[1]
     if sec not in SCHEMA:
         raise ScenarioError(f"--vary: unknown section {sec!r} in {key!r}; valid: {', '.join(SCHEMA)}", key=key)
-    if name not in SCHEMA[sec]:
+    if name not in SCHEMA[sec] and sec != "sensors":  # [sensors.<output name>]: any name (build checks)
         raise ScenarioError(
             f"--vary: unknown key {name!r} in [{sec}]; valid: {', '.join(sorted(SCHEMA[sec]))}", key=key
         )

@@ -1,7 +1,8 @@
 """Closed-loop results: time-last arrays with named channels, metrics, .npz save/load.
 
 Shapes (K samples): ``t`` (K,), ``y`` and ``r`` (q, K), ``u`` and ``udot`` (r, K),
-``u_cmd`` (r, K) or (0, K), ``xhat`` (n_a, K), ``x`` (n, K), QP statistics (K,). The same for SISO and MIMO.
+``u_cmd`` (r, K) or (0, K), ``y_meas`` (q, K) or (0, K), ``xhat`` (n_a, K), ``x`` (n, K), QP statistics (K,).
+The same for SISO and MIMO.
 """
 
 from __future__ import annotations
@@ -33,9 +34,12 @@ _ARRAYS = (
     "qp_active",
     "qp_ok",
     "u_cmd",
+    "y_meas",
 )
 #: arrays that files written before they existed lack (load gives the field's default)
-_OPTIONAL = ("u_cmd",)
+_OPTIONAL = ("u_cmd", "y_meas")
+#: optional arrays written only when they have rows (a run without sensors writes the same file as before them)
+_SAVED_IF_ROWS = ("y_meas",)
 
 #: settling band of the 2 % settling time
 SETTLING_BAND = 0.02
@@ -135,7 +139,8 @@ class Trajectory:
     t : ndarray, shape (K,)
         Sample times t_i, s.
     y, r : ndarray, shape (q, K)
-        Measured output and set-point at t_i.
+        Output and set-point at t_i: y is the plant's output plus any output disturbance (and the white noise of
+        ``simulation.noise_std``, when given) — the truth the metrics and limits are computed on.
     u, udot : ndarray, shape (r, K)
         The input the plant received and applied over [t_i, t_i + Δt) — the controller's command plus any
         input disturbance, after the plant's own saturation (``plant.applied_input``, e.g. the vehicle's
@@ -146,6 +151,11 @@ class Trajectory:
         The controller's command u(t_i) when it differs from ``u`` at any sample (a clipped fin, an input
         disturbance); shape (0, K) — no rows — when ``u`` is the command everywhere (then
         :attr:`command` is ``u``). Files written before this field existed load with no rows.
+    y_meas : ndarray, shape (q, K) or (0, K)
+        What the controller saw of y at t_i (``Measurement.y``) when the run had sensors (``[sensors]``,
+        :mod:`auvsim.sensors`): y where no sensor is configured, else the sensor's latest sample (noise, bias,
+        hold); shape (0, K) — no rows — without sensors (then the controller saw ``y``, :attr:`measured`).
+        Files written before this field existed, or without sensors, load with no rows.
     xhat : ndarray, shape (n_a, K)
         Observer estimate at t_i (empty rows for controllers without one).
     x : ndarray, shape (n, K)
@@ -182,8 +192,14 @@ class Trajectory:
     limits: dict = field(default_factory=dict)
     meta: dict = field(default_factory=dict)
     u_cmd: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    y_meas: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
 
     def __post_init__(self) -> None:
+        self.y_meas = np.asarray(self.y_meas, dtype=float)
+        if self.y_meas.size == 0:
+            self.y_meas = np.zeros((0, np.asarray(self.t).size))
+        elif self.y_meas.shape != np.shape(self.y):
+            raise AuvsimError(f"Trajectory: y_meas has shape {self.y_meas.shape}, y has {np.shape(self.y)}")
         self.u_cmd = np.asarray(self.u_cmd, dtype=float)
         if self.u_cmd.size == 0:
             self.u_cmd = np.zeros((0, np.asarray(self.t).size))
@@ -194,6 +210,11 @@ class Trajectory:
     def n_samples(self) -> int:
         """K."""
         return int(self.t.size)
+
+    @property
+    def measured(self) -> np.ndarray:
+        """What the controller saw of the outputs, shape (q, K): ``y_meas`` when stored, else ``y``."""
+        return self.y_meas if self.y_meas.shape[0] else self.y
 
     @property
     def command(self) -> np.ndarray:
@@ -211,7 +232,8 @@ class Trajectory:
     def violations(self) -> dict:
         """Largest violation of each limit (0 when held), in the limit's units.
 
-        On what the plant received: ``u`` and ``udot`` (not the command ``u_cmd``) and the measured ``y``.
+        On what the plant received: ``u`` and ``udot`` (not the command ``u_cmd``), and on ``y`` (not on the
+        sensors' ``y_meas``).
         """
         out = {}
         for key, series, sign in (
@@ -237,7 +259,9 @@ class Trajectory:
         """Per-output step metrics, constraint violations and QP statistics (the ``--json`` body).
 
         ``input_applied``: ``samples_differing`` (samples where the command ``u_cmd`` differs from the
-        applied ``u``) and ``max_difference`` (largest |u_cmd − u|, the input's units); 0 when none.
+        applied ``u``) and ``max_difference`` (largest |u_cmd − u|, the input's units); 0 when none. With sensors
+        (``y_meas`` stored), ``sensors``: per measured output, ``name``, ``key`` (its ``[sensors]`` table),
+        ``mean_error`` and ``std_error`` of y_meas − y (the output's unit); the step metrics stay on the true y.
         """
         outputs = []
         for i in range(self.y.shape[0]):
@@ -262,7 +286,30 @@ class Trajectory:
             "samples_differing": int(np.count_nonzero(np.any(gap > 0, axis=0))) if gap.size else 0,
             "max_difference": float(np.max(gap)) if gap.size else 0.0,
         }
-        return {"outputs": outputs, "constraints": self.violations(), "qp": qp, "input_applied": applied}
+        out = {"outputs": outputs, "constraints": self.violations(), "qp": qp, "input_applied": applied}
+        if self.y_meas.shape[0]:
+            out["sensors"] = self._sensor_metrics()
+        return out
+
+    def _sensor_metrics(self) -> list[dict]:
+        """Per measured output (``meta["sensors"]``, else every output): the mean and the standard deviation of
+        the measurement error y_meas − y over the run, in the output's unit."""
+        outs = _names(self.names, "outputs", self.y.shape[0], "y")
+        described = self.meta.get("sensors") or {}
+        rows = []
+        for i, name in enumerate(outs):
+            if described and name not in described:
+                continue
+            err = self.y_meas[i] - self.y[i]
+            rows.append(
+                {
+                    "name": name,
+                    "key": (described.get(name) or {}).get("key"),
+                    "mean_error": float(np.mean(err)) if err.size else 0.0,
+                    "std_error": float(np.std(err)) if err.size else 0.0,
+                }
+            )
+        return rows
 
     # -------------------------------------------------------------- save/load
     def save(self, path: str | Path) -> Path:
@@ -291,7 +338,8 @@ class Trajectory:
             {"qp_status": self.qp_status, "names": self.names, "limits": self.limits, "meta": self.meta}, default=str
         )
         with atomic_file(path) as fh:
-            np.savez_compressed(fh, header=np.array(header), **{a: getattr(self, a) for a in _ARRAYS})
+            arrays = {a: getattr(self, a) for a in _ARRAYS if a not in _SAVED_IF_ROWS or getattr(self, a).shape[0]}
+            np.savez_compressed(fh, header=np.array(header), **arrays)
         return path
 
     # ------------------------------------------------------------ data frames
@@ -302,6 +350,8 @@ class Trajectory:
         ins = _names(self.names, "inputs", r, "u")
         states = _names(self.names, "states", self.x.shape[0], "x")
         rows = [("y", outs, self.y), ("r", outs, self.r), ("u", ins, self.u), ("udot", ins, self.udot)]
+        if self.y_meas.shape[0]:
+            rows.insert(1, ("y_meas", outs, self.y_meas))
         if self.u_cmd.shape[0]:
             rows.append(("u_cmd", ins, self.u_cmd))
         rows.append(("x", states, self.x))
@@ -322,7 +372,8 @@ class Trajectory:
     def to_pandas(self) -> Any:  # a pandas.DataFrame (pandas is optional)
         """The run as a :class:`pandas.DataFrame`: one row per sample, indexed by ``t`` (s).
 
-        Columns are a two-level MultiIndex (signal, channel): ``y``, ``r`` (per output), ``u``, ``udot``
+        Columns are a two-level MultiIndex (signal, channel): ``y``, ``y_meas`` (with sensors), ``r`` (per
+        output), ``u``, ``udot``
         (and ``u_cmd`` when the command differs) per input, ``x`` per state, ``xhat`` per estimate, and
         ``qp`` with ``solved``, ``ok``, ``iterations``, ``active``, ``time`` (s) and ``status``. Units are
         in ``df.attrs["units"]`` ({(signal, channel): unit or None}); ``df.attrs`` also holds ``meta``,
@@ -348,8 +399,8 @@ class Trajectory:
     def to_xarray(self) -> Any:  # an xarray.Dataset (xarray is optional)
         """The run as an :class:`xarray.Dataset` with coordinate ``t`` (s).
 
-        Variables ``y``, ``r`` (dims ``t``, ``output``), ``u``, ``udot``, ``u_cmd`` (``t``, ``input``),
-        ``x`` (``t``, ``state``), ``xhat`` (``t``, ``estimate``) and ``qp_solved``, ``qp_ok``,
+        Variables ``y``, ``y_meas`` (with sensors), ``r`` (dims ``t``, ``output``), ``u``, ``udot``, ``u_cmd``
+        (``t``, ``input``), ``x`` (``t``, ``state``), ``xhat`` (``t``, ``estimate``) and ``qp_solved``, ``qp_ok``,
         ``qp_iterations``, ``qp_active``, ``qp_time``, ``qp_status`` (``t``); the channel coordinates
         carry the names. Each variable's ``attrs["units"]`` lists the unit of each channel ("" when none);
         the dataset's attrs hold ``scenario``, ``controller``, ``dt``, ``duration`` where known and the
@@ -358,6 +409,7 @@ class Trajectory:
         xr = _optional("xarray")
         dims = {
             "y": "output",
+            "y_meas": "output",
             "r": "output",
             "u": "input",
             "udot": "input",
