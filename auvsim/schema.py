@@ -953,7 +953,7 @@ class Sensors(Section):
             raise _err("table", f"expected a table, got {type(data).__name__} {_got(data)}")
         if not any(k != "seed" for k in data):
             raise _err(
-                "missing",
+                "no_sensor",
                 "expected at least one sensor table: [sensors.depth], [sensors.ahrs], [sensors.dvl], "
                 "[sensors.gyro], [sensors.position] (REMUS) or [sensors.<output name>]",
             )

@@ -230,7 +230,7 @@ def _per_channel(value, present: list[int], output_names: Sequence[str], key: st
         vals = vals * len(present)
     if len(vals) != len(present):
         raise ScenarioError(
-            f"expected 1 or {len(present)} values (one per channel measured: "
+            f"expected {'1 value' if len(present) == 1 else f'1 or {len(present)} values'} (one per channel measured: "
             f"{', '.join(split_channel(n)[0] for n in names)}), got {len(vals)}",
             source=source,
             key=key,

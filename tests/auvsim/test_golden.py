@@ -106,7 +106,7 @@ def _scenario_params() -> list[Any]:
     return [
         pytest.param(n, marks=pytest.mark.slow) if n in SLOW_SCENARIOS else n
         for n in list_scenarios()
-        if not n.startswith("remus_impc_") or n == "remus_impc_dive10"
+        if not n.startswith("remus_impc_") or n in ("remus_impc_dive10", "remus_impc_dive10noisy")
     ] + [
         pytest.param(n, marks=pytest.mark.slow) for n in ("remus_impc_dive20", "remus_impc_heading", "remus_impc_turn")
     ]

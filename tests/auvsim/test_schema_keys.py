@@ -237,6 +237,12 @@ CASES: dict[tuple[str, str], tuple] = {
     ),
     ("Simulation", "noise_std"): (SISO, ["simulation.noise_std=0.01"]),
     ("Simulation", "seed"): (SISO, ["simulation.noise_std=0.01"], ["simulation.seed=7"]),
+    # ---------------------------------------------------------------- sensors
+    ("Scenario", "sensors"): (SISO, ["sensors.SME={sigma = 0.01}"]),
+    ("Sensors", "seed"): (SISO, ["sensors.SME={sigma = 0.01}"], ["sensors.seed=7"]),
+    ("SensorEntry", "sigma"): (SISO, ["sensors.SME={}"], ["sensors.SME.sigma=0.01"]),
+    ("SensorEntry", "bias"): (SISO, ["sensors.SME={}"], ["sensors.SME.bias=0.05"]),
+    ("SensorEntry", "rate"): (SISO, ["sensors.SME={sigma = 0.01}"], ["sensors.SME.rate=2.0"]),
     ("SetpointEntry", "t"): ("setpoint", ["simulation.setpoint=[{t = 0.0, r = 1.0}, {t = 1.5, r = 2.0}]"]),
     ("SetpointEntry", "r"): ("setpoint", ["simulation.setpoint=[{t = 0.0, r = 1.0}, {t = 1.0, r = 3.0}]"]),
     **{
@@ -302,6 +308,8 @@ MODELS = {
         schema.SetpointEntry,
         schema.DisturbanceEntry,
         schema.Output,
+        schema.Sensors,
+        schema.SensorEntry,
         schema.Scenario,
     )
 }
