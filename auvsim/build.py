@@ -60,6 +60,7 @@ class RunSpec:
     extra: dict = field(default_factory=dict)
     #: the ``[guidance]`` set-point source (its base is ``setpoint``), None without one
     guidance: Any = None
+    sensors: Any = None  # auvsim.sensors.SensorSuite of [sensors], None without
 
 
 def _src(cfg: dict) -> str | None:
@@ -452,6 +453,12 @@ def build(cfg: dict, *, plant=None, controller=None) -> RunSpec:
                 )
             limits[k] = arr.tolist()
     spec = RunSpec(cfg, plant, None, _reference_model(cfg, plant, _setpoint(cfg, q)), _disturbances(cfg, r, q), limits)
+    if cfg.get("sensors"):
+        from auvsim.sensors import SensorSuite
+
+        spec.sensors = SensorSuite.from_config(
+            cfg["sensors"], list(plant.output_names), cfg["simulation"]["dt"], plant_name=name, source=_src(cfg)
+        )
     if cacheable:
         spec.extra["design_key"] = json.dumps(
             [cfg["plant"], cfg["controller"], cfg["simulation"]["dt"]], sort_keys=True, default=repr
@@ -522,6 +529,7 @@ def run_spec(
         partial_dir=partial_dir,
         state_feedback=spec.state_feedback,
         on_sample=on_sample,
+        sensors=spec.sensors,
     )
 
 

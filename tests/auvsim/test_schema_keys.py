@@ -276,6 +276,12 @@ CASES: dict[tuple[str, str], tuple] = {
         ["simulation.reference_model.SME.omega=2.0"],
         ["simulation.reference_model.SME.omega=2.0", "simulation.reference_model.SME.start=0.0"],
     ),
+    # ---------------------------------------------------------------- sensors
+    ("Scenario", "sensors"): (SISO, ["sensors.SME={sigma = 0.01}"]),
+    ("Sensors", "seed"): (SISO, ["sensors.SME={sigma = 0.01}"], ["sensors.seed=7"]),
+    ("SensorEntry", "sigma"): (SISO, ["sensors.SME={}"], ["sensors.SME.sigma=0.01"]),
+    ("SensorEntry", "bias"): (SISO, ["sensors.SME={}"], ["sensors.SME.bias=0.05"]),
+    ("SensorEntry", "rate"): (SISO, ["sensors.SME={sigma = 0.01}"], ["sensors.SME.rate=2.0"]),
     ("SetpointEntry", "t"): ("setpoint", ["simulation.setpoint=[{t = 0.0, r = 1.0}, {t = 1.5, r = 2.0}]"]),
     ("SetpointEntry", "r"): ("setpoint", ["simulation.setpoint=[{t = 0.0, r = 1.0}, {t = 1.0, r = 3.0}]"]),
     **{
@@ -344,6 +350,8 @@ MODELS = {
         schema.DisturbanceEntry,
         schema.Output,
         schema.GuidanceSection,
+        schema.Sensors,
+        schema.SensorEntry,
         schema.Scenario,
     )
 }
