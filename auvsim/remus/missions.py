@@ -10,7 +10,14 @@ model unobservable and the observer impossible). :class:`RemusMission` does exac
 else; the physics are :class:`RemusVehicle`'s.
 
 Scenario keys (``[plant]``, name ``"remus_mission"``): ``params``, ``outputs``, ``physics_dt``, ``x0``,
-``u0``, ``model``.
+``u0``, ``model``, ``hydro_scale``; and the scenario's ``[environment]`` (the ocean current).
+
+Nominal design, perturbed plant: the trim and the design model are always those of the *nominal* vehicle
+(``params`` without ``hydro_scale``) in *still water*. With ``hydro_scale`` the simulated vehicle is the perturbed
+one (:func:`~auvsim.remus.params.scale_hydro`) and a current acts on it, but the controller is designed on the
+nominal linearisation and the run starts from the nominal trim (fins at the nominal trim angles; in a current the
+vehicle starts moving with the water): the controller meets the perturbation as a model error, which is the point
+of the key.
 """
 
 from __future__ import annotations
@@ -21,6 +28,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 from auvsim.errors import PlantError
+from auvsim.remus.current import OceanCurrent, moving_with_water
 from auvsim.remus.params import RemusParams
 from auvsim.remus.vehicle import STATE_NAMES, RemusVehicle, Trim
 from controllers.models import LinearModel
@@ -55,11 +63,15 @@ class RemusMission(RemusVehicle):
     model : {"trim", "trim_full"}
         Design model: the linearisation about the trim reduced to :func:`design_states` (default),
         or all 12 states (only for analysis: x is unobservable from any output but x itself).
+    current : optional
+        Ocean current (as :class:`RemusVehicle`).
+    hydro_scale : mapping, optional
+        Perturbation of the simulated vehicle (as :class:`RemusVehicle`); the design stays nominal.
 
     Attributes
     ----------
     trim_point : Trim
-        The straight-and-level trim (state (12,), fins (2,)).
+        The straight-and-level trim of the nominal vehicle in still water (state (12,), fins (2,)).
     fin_min, fin_max_seen : ndarray (2,)
         Smallest and largest fin angle actually applied at any physics step since the last reset, rad.
     """
@@ -75,13 +87,18 @@ class RemusMission(RemusVehicle):
         x0: Sequence[float] | np.ndarray | None = None,
         u0: Sequence[float] | np.ndarray | None = None,
         model: str = "trim",
+        current: OceanCurrent | Sequence[float] | Mapping | None = None,
+        hydro_scale: Mapping[str, float] | None = None,
     ) -> None:
         if model not in MODEL_KINDS:
             raise PlantError(f"remus_mission: model must be one of {MODEL_KINDS}, got {model!r}")
-        super().__init__(params, physics_dt=physics_dt, outputs=tuple(outputs), x0=x0)
-        self.trim_point: Trim = self.trim()
+        super().__init__(
+            params, physics_dt=physics_dt, outputs=tuple(outputs), x0=x0, current=current, hydro_scale=hydro_scale
+        )
+        twin = self.design_twin()  # self for the nominal vehicle in still water
+        self.trim_point: Trim = twin.trim()
         if x0 is None:
-            self.x0 = self.trim_point.state.copy()
+            self.x0 = moving_with_water(self.trim_point.state.copy(), self.current)
         u0 = self.trim_point.fins.copy() if u0 is None else np.asarray(u0, dtype=float).reshape(-1)
         if u0.shape != (2,) or not np.all(np.isfinite(u0)) or np.any(np.abs(u0) > self.params.fin_max):
             raise PlantError(
@@ -91,7 +108,7 @@ class RemusMission(RemusVehicle):
         self.model_kind = model
         states = STATE_NAMES if model == "trim_full" else design_states(self.outputs)
         self.design_state_names = tuple(states)
-        self._model = self.linearize(self.trim_point, states=states)
+        self._model = twin.linearize(self.trim_point, outputs=self.outputs, states=states)
         self.reset()
 
     def reset(self, x0: Sequence[float] | np.ndarray | None = None) -> np.ndarray:
@@ -129,7 +146,8 @@ class RemusMission(RemusVehicle):
         return float(min(fm - np.max(self.fin_max_seen), np.min(self.fin_min) + fm))
 
     def model(self) -> LinearModel:
-        """The linearisation of this MuJoCo vehicle about straight-and-level trim (``design_state_names``)."""
+        """The linearisation of the nominal MuJoCo vehicle in still water about its straight-and-level trim
+        (``design_state_names``), whatever ``hydro_scale`` and the current do to the simulated one."""
         return self._model
 
     def trim_degrees(self) -> dict[str, float]:

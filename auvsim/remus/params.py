@@ -28,7 +28,7 @@ from typing import Any
 
 from auvsim.errors import PlantError
 
-__all__ = ["RemusParams"]
+__all__ = ["HYDRO_GROUPS", "HYDRO_SCALE_KEYS", "RemusParams", "coefficient_parts", "scale_hydro"]
 
 _VEC3 = ("r_g", "r_b")
 
@@ -276,3 +276,141 @@ class RemusParams:
     def trim_speed(self) -> float:
         """√(X_prop / −X_uu), m/s: the surge speed where thrust balances axial drag."""
         return math.sqrt(max(self.X_prop, 0.0) / -self.X_uu)
+
+
+# ----------------------------------------------------------------------------------------------
+# Uncertainty: Prestero's coefficient groups, scaled by a factor each
+# ----------------------------------------------------------------------------------------------
+#: coefficients that belong to one group as a whole
+HYDRO_GROUPS: dict[str, tuple[str, ...]] = {
+    "axial_drag": ("X_uu",),
+    "crossflow_drag": ("Y_vv", "Y_rr", "Z_ww", "Z_qq", "M_ww", "M_qq", "N_vv", "N_rr"),
+    "lift": (),
+    "added_mass": (
+        # the acceleration derivatives (M_A) ...
+        "X_udot",
+        "Y_vdot",
+        "Y_rdot",
+        "Z_wdot",
+        "Z_qdot",
+        "K_pdot",
+        "M_wdot",
+        "M_qdot",
+        "N_vdot",
+        "N_rdot",
+        # ... and the added-mass cross (Coriolis) terms made of them
+        "X_wq",
+        "X_qq",
+        "X_vr",
+        "X_rr",
+        "Y_wp",
+        "Y_pq",
+        "Z_vp",
+        "Z_rp",
+        "M_vp",
+        "M_rp",
+        "N_wp",
+        "N_pq",
+    ),
+    "fin_lift": ("Y_uudr", "Z_uuds", "M_uuds", "N_uudr"),
+}
+#: the keys of ``hydro_scale``: the groups (factors) and ``buoyancy_offset`` (N)
+HYDRO_SCALE_KEYS = (*HYDRO_GROUPS, "buoyancy_offset")
+
+
+def coefficient_parts(p: RemusParams) -> dict[str, dict[str, float]]:
+    """The combined coefficients split into their groups' parts, from the table's own values.
+
+    The fin's angle of attack is (v + x_fin r)/u sideways and (w − x_fin q)/u vertically, so the fin lift parts
+    follow from the fin lift coefficients Y_uuδr, Z_uuδs and the fin post x_fin (Prestero's decomposition)::
+
+        Y_uv,f = −Y_uuδr,  Y_ur,f = x_fin Y_uv,f,  N_uv,f = x_fin Y_uv,f,  N_ur,f = x_fin² Y_uv,f
+        Z_uw,f = Z_uuδs,   Z_uq,f = −x_fin Z_uw,f, M_uw,f = −x_fin Z_uw,f, M_uq,f = x_fin² Z_uw,f
+
+    the Munk moments (potential flow, ``added_mass``) are M_uw,a = −(Z_ẇ − X_u̇), N_uv,a = −(X_u̇ − Y_v̇), and the
+    remainder is body lift (``lift``: Y_uv, Z_uw, M_uw, N_uv) or the added-mass cross term (``added_mass``: Y_ur,
+    Z_uq, M_uq, N_ur). With the table: Y_uv = −18.96 (body) − 9.64 (fin); M_uw = 34.57 (Munk) − 4.42 (body) −
+    6.15 (fin); Y_ur = −0.93 (added mass) + 6.15 (fin).
+
+    Returns
+    -------
+    dict
+        coefficient name → {group: part}; the parts add up to the coefficient (to rounding).
+    """
+    xf = p.x_fin
+    yf = -p.Y_uudr
+    zf = p.Z_uuds
+    fin = {
+        "Y_uv": yf,
+        "Y_ur": xf * yf,
+        "N_uv": xf * yf,
+        "N_ur": xf * xf * yf,
+        "Z_uw": zf,
+        "Z_uq": -xf * zf,
+        "M_uw": -xf * zf,
+        "M_uq": xf * xf * zf,
+    }
+    munk = {"M_uw": -(p.Z_wdot - p.X_udot), "N_uv": -(p.X_udot - p.Y_vdot)}
+    out: dict[str, dict[str, float]] = {}
+    for name, f in fin.items():
+        total = getattr(p, name)
+        a = munk.get(name, 0.0)
+        rest = "lift" if name in ("Y_uv", "Z_uw", "M_uw", "N_uv") else "added_mass"
+        parts = {"fin_lift": f, rest: total - f - a}
+        if a:
+            parts["added_mass"] = a
+        out[name] = parts
+    return out
+
+
+def scale_hydro(p: RemusParams, scale: Mapping[str, float] | None) -> RemusParams:
+    """A perturbed vehicle: Prestero's coefficient groups scaled, the buoyancy offset.
+
+    Parameters
+    ----------
+    p : RemusParams
+        The nominal vehicle.
+    scale : mapping, optional
+        ``{group: factor}`` with groups of :data:`HYDRO_GROUPS` (factor finite and > 0) and ``buoyancy_offset``
+        (N, added to B; positive = more buoyant). A coefficient of a group is multiplied by its factor; a combined
+        coefficient (:func:`coefficient_parts`) becomes the sum of its parts, each times its group's factor.
+        Rigid-body data, propeller, roll drag K_pp and the fin geometry are not scaled. None or {} returns ``p``.
+
+    Raises
+    ------
+    PlantError
+        Naming ``hydro_scale.<key>`` for an unknown group, a factor that is not finite and > 0, a non-finite offset
+        or one that leaves B ≤ 0.
+    """
+    if not scale:
+        return p
+    if not isinstance(scale, Mapping):
+        raise PlantError(f"hydro_scale must be a table {{group = factor}}, got {scale!r}")
+    factors: dict[str, float] = {}
+    offset = 0.0
+    for k, v in scale.items():
+        if k not in HYDRO_SCALE_KEYS:
+            raise PlantError(f"hydro_scale.{k}: unknown group {k!r}; valid: {', '.join(HYDRO_SCALE_KEYS)}")
+        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+            raise PlantError(f"hydro_scale.{k}: expected a finite number, got {v!r}")
+        if k == "buoyancy_offset":
+            offset = float(v)
+            if not p.B + offset > 0:
+                raise PlantError(
+                    f"hydro_scale.buoyancy_offset = {v!r} N leaves the buoyancy B = {p.B:g} N + offset ≤ 0"
+                )
+        elif not v > 0:
+            raise PlantError(f"hydro_scale.{k}: a factor must be > 0, got {v!r}")
+        else:
+            factors[k] = float(v)
+    new: dict[str, Any] = {}
+    for g, f in factors.items():
+        for name in HYDRO_GROUPS[g]:
+            new[name] = getattr(p, name) * f
+    if factors:
+        for name, parts in coefficient_parts(p).items():
+            if any(g in factors for g in parts):
+                new[name] = sum(part * factors.get(g, 1.0) for g, part in parts.items())
+    if offset:
+        new["B"] = p.B + offset
+    return p.replace(**new) if new else p

@@ -24,14 +24,16 @@ limit is off (the reference has no fin dynamics); both are actuator settings, no
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy.integrate import solve_ivp
 
 from auvsim.errors import PlantError
 from auvsim.remus import reference
+from auvsim.remus.current import make_current, moving_with_water
 from auvsim.remus.kinematics import rotations_ned
 from auvsim.remus.params import RemusParams
 from auvsim.remus.vehicle import STATE_NAMES, RemusVehicle
@@ -60,6 +62,7 @@ class Manoeuvre:
     t_final: float
     schedule: Callable[[RemusParams, np.ndarray, float], np.ndarray]
     description: str
+    current: Mapping[str, Any] | None = None
 
 
 def _n(t_final: float) -> int:
@@ -134,6 +137,30 @@ MANOEUVRES: dict[str, Manoeuvre] = {
         Manoeuvre("dive5", 60.0, _constant(0.0, 5 * _DEG), "stern plane +5° held, 60 s"),
         Manoeuvre("zigzag20", 60.0, _zigzag(20 * _DEG, 20 * _DEG), "20°/20° rudder zig-zag, 60 s"),
         Manoeuvre("random60", 60.0, _random(60, 10 * _DEG, 4.0), "seeded random fins ±10° every 4 s, 60 s"),
+        Manoeuvre(
+            "straight_current",
+            20.0,
+            _constant(0.0, 0.0),
+            "fins neutral, 20 s, in a 0.4 m/s cross current (to the east)",
+            {"current": [0.0, 0.4, 0.0]},
+        ),
+        Manoeuvre(
+            "turn10_current",
+            60.0,
+            _constant(10 * _DEG, 0.0),
+            "rudder +10° held, 60 s, in a 0.4 m/s cross current (to the east)",
+            {"current": [0.0, 0.4, 0.0]},
+        ),
+        Manoeuvre(
+            "random60_gmcurrent",
+            60.0,
+            _random(60, 10 * _DEG, 4.0),
+            "random60's fins in a Gauss–Markov current: mean 0.3 m/s to the north-east, τ = 10 s, σ = 0.1 m/s, seed 13",
+            {
+                "current": [0.3 * math.sqrt(0.5), 0.3 * math.sqrt(0.5), 0.0],
+                "current_variation": {"tau": 10.0, "sigma": 0.1, "seed": 13},
+            },
+        ),
     )
 }
 
@@ -169,11 +196,12 @@ def run_pair(
     fins : ndarray (N-1, 2)
     """
     T = man.t_final if t_final is None else float(t_final)
-    x0 = initial_state(params)
+    current = make_current(man.current, physics_dt)
+    x0 = moving_with_water(initial_state(params), current)
     fins = man.schedule(params, x0, T)
     n = fins.shape[0]
     t = np.arange(n + 1) * CONTROL_DT
-    veh = RemusVehicle(params, physics_dt=physics_dt, control_dt=CONTROL_DT, rate_limit=False, x0=x0)
+    veh = RemusVehicle(params, physics_dt=physics_dt, control_dt=CONTROL_DT, rate_limit=False, x0=x0, current=current)
     Xm = np.empty((12, n + 1))
     Xm[:, 0] = veh.state
     for k in range(n):
@@ -185,7 +213,7 @@ def run_pair(
         k = min(n - 1, max(0, math.floor(tt / CONTROL_DT + 1e-9)))
         return fins[k]
 
-    _, Xr = reference.simulate(params, fins_of_t, t[-1], x0, t_eval=t, breakpoints=changes)
+    _, Xr = reference.simulate(params, fins_of_t, t[-1], x0, t_eval=t, breakpoints=changes, current=current)
     return t, Xm, Xr, fins
 
 

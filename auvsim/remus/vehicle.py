@@ -49,10 +49,11 @@ import numpy as np
 
 from auvsim.errors import PlantError, SimulationError
 from auvsim.plants.base import PlantBase
+from auvsim.remus.current import OceanCurrent, make_current, moving_with_water
 from auvsim.remus.fins import FinActuator
 from auvsim.remus.hydro import HydroModel, added_mass_matrix, rigid_body_mass_matrix, total_mass_matrix
 from auvsim.remus.kinematics import euler_from_rotation, euler_rates, rotation_ned
-from auvsim.remus.params import RemusParams
+from auvsim.remus.params import RemusParams, scale_hydro
 from controllers.base import integer_ratio
 from controllers.models import LinearModel
 
@@ -228,7 +229,14 @@ class HydroApplier:
         M_A and (M_b + M_A)⁻¹ in MJCF body axes.
     """
 
-    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, params: RemusParams, body: str = BODY) -> None:
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        data: mujoco.MjData,
+        params: RemusParams,
+        body: str = BODY,
+        current: OceanCurrent | None = None,
+    ) -> None:
         self.model = model
         self.data = data
         self.params = params
@@ -267,6 +275,17 @@ class HydroApplier:
         self._qvel = data.qvel
         self._qfrc_bias = data.qfrc_bias
         self._qfrc_applied = data.qfrc_applied
+        ma = added_mass_matrix(params)  # FSD axes: M_A ν̇_c for a current (ν̇_c has no angular part)
+        self._ma_c = (float(ma[0, 0]), float(ma[1, 1]), float(ma[2, 2]), float(ma[4, 2]), float(ma[5, 1]))
+        self.current: OceanCurrent | None = None
+        self.set_current(current)
+
+    def set_current(self, current: OceanCurrent | None) -> None:
+        """Use ``current`` (None: still water) from the next :meth:`apply` on; a varying one is resampled at the
+        model's timestep. The current's sample index is ``round(data.time / timestep)``, so a reset of the data
+        (time 0) replays the same current."""
+        self.current = None if current is None else current.with_dt(float(self.model.opt.timestep))
+        self._h = float(self.model.opt.timestep)
 
     def nu_fsd(self) -> tuple[list[float], tuple[float, float, float], np.ndarray]:
         """Body velocity in FSD axes, gravity direction in FSD, and R (MJCF world ← body)."""
@@ -288,7 +307,18 @@ class HydroApplier:
         ----------
         fins : sequence of 2 floats
             (δr, δs), rad, held over this physics step.
+
+        Notes
+        -----
+        In a current (:meth:`set_current`) the hydrodynamic forces are those of the velocity relative to the water,
+        ν_r = ν − ν_c with ν_c = [Rᵀ v_c; 0], and the wrench handed to the added-mass algebra is
+        f(ν_r) + M_A ν̇_c with ν̇_c = [Rᵀ v̇_c − ω × ν_c; 0]: then MuJoCo's acceleration solves
+        M_RB ν̇ + C_RB(ν) ν + M_A ν̇_r = f(ν_r, Θ, δ) (rigid-body inertia and hydrostatics on ν, not ν_r).
+        v_c is the current at the start of the step, v̇_c its change over the step divided by the step.
         """
+        if self.current is not None:
+            self._apply_current(fins)
+            return
         R00, R01, R02, R10, R11, R12, R20, R21, R22 = self._xmat.tolist()
         vx, vy, vz, wx, wy, wz = self._qvel.tolist()
         # body-frame (MJCF axes) linear velocity v = Rᵀ v_world
@@ -297,6 +327,40 @@ class HydroApplier:
         bz = R02 * vx + R12 * vy + R22 * vz
         # FSD: u, v, w, p, q, r and the downward vertical
         f = self.hydro.scalar(bx, -by, -bz, wx, -wy, -wz, -R20, R21, R22, fins[0], fins[1])
+        self._qfrc_applied[:] = self._kernel(
+            R00, R01, R02, R10, R11, R12, R20, R21, R22, bx, by, bz, wx, wy, wz, f, self._qfrc_bias.tolist()
+        )
+
+    def _apply_current(self, fins: Sequence[float] | np.ndarray) -> None:
+        """:meth:`apply` in a current (its Notes)."""
+        cur = self.current
+        assert cur is not None
+        R00, R01, R02, R10, R11, R12, R20, R21, R22 = self._xmat.tolist()
+        vx, vy, vz, wx, wy, wz = self._qvel.tolist()
+        bx = R00 * vx + R10 * vy + R20 * vz
+        by = R01 * vx + R11 * vy + R21 * vz
+        bz = R02 * vx + R12 * vy + R22 * vz
+        k = int(self.data.time / self._h + 0.5)
+        cN, cE, cD = cur.sample(k)
+        # the current in MJCF world axes (N, −E, −D), then body axes: c_b = Rᵀ c_w
+        cx, cy, cz = cN, -cE, -cD
+        ux = R00 * cx + R10 * cy + R20 * cz
+        uy = R01 * cx + R11 * cy + R21 * cz
+        uz = R02 * cx + R12 * cy + R22 * cz
+        # ν̇_c = Rᵀ v̇_c − ω × c_b (MJCF body axes)
+        dx = -(wy * uz - wz * uy)
+        dy = -(wz * ux - wx * uz)
+        dz = -(wx * uy - wy * ux)
+        if not cur.constant:
+            nN, nE, nD = cur.sample(k + 1)
+            ax, ay, az = (nN - cN) / self._h, (cE - nE) / self._h, (cD - nD) / self._h
+            dx += R00 * ax + R10 * ay + R20 * az
+            dy += R01 * ax + R11 * ay + R21 * az
+            dz += R02 * ax + R12 * ay + R22 * az
+        X, Y, Z, K, M, N = self.hydro.scalar(bx - ux, uy - by, uz - bz, wx, -wy, -wz, -R20, R21, R22, fins[0], fins[1])
+        # + M_A ν̇_c in FSD axes (ν̇_c,FSD = (dx, −dy, −dz, 0, 0, 0))
+        m00, m11, m22, m42, m51 = self._ma_c
+        f = (X + m00 * dx, Y - m11 * dy, Z - m22 * dz, K, M - m42 * dz, N - m51 * dy)
         self._qfrc_applied[:] = self._kernel(
             R00, R01, R02, R10, R11, R12, R20, R21, R22, bx, by, bz, wx, wy, wz, f, self._qfrc_bias.tolist()
         )
@@ -378,9 +442,21 @@ class RemusVehicle(PlantBase):
         |ω| (rad/s) beyond which the run is declared diverged (quantity ``"angular_rate"``).
     xml : path, optional
         MJCF file (default ``assets/remus100.xml``; ``assets/scene.xml`` works too).
+    current : OceanCurrent, sequence of 3 floats or mapping, optional
+        Ocean current (:func:`~auvsim.remus.current.make_current`; a scenario's ``[environment]``); default still
+        water. With a current the default ``x0`` moves with the water (:func:`~auvsim.remus.current.moving_with_water`);
+        a given ``x0`` is taken as it is (ν relative to the earth).
+    hydro_scale : mapping, optional
+        ``{group: factor, buoyancy_offset: N}`` (:func:`~auvsim.remus.params.scale_hydro`): the simulated vehicle is
+        ``params`` perturbed so; :attr:`nominal_params` keeps ``params``.
 
     Notes
     -----
+    The design model (:meth:`model`) is always the nominal vehicle's in still water: with ``hydro_scale`` or a
+    current it is the linearisation of a still-water twin built from :attr:`nominal_params` (a controller designed
+    on it meets the perturbed vehicle and the current as a model error and a disturbance). :meth:`trim`,
+    :meth:`linearize`, :meth:`xdot` and :meth:`jacobians` are of the simulated (perturbed) vehicle.
+
     ========  ===================  =======
     input     meaning              unit
     ========  ===================  =======
@@ -423,6 +499,8 @@ class RemusVehicle(PlantBase):
         speed_bound: float = 10.0,
         rate_bound: float = 20.0,
         xml: str | Path | None = None,
+        current: OceanCurrent | Sequence[float] | Mapping | None = None,
+        hydro_scale: Mapping[str, float] | None = None,
     ) -> None:
         if params is None:
             params = RemusParams()
@@ -430,10 +508,15 @@ class RemusVehicle(PlantBase):
             params = RemusParams.from_dict(params)
         elif not isinstance(params, RemusParams):
             raise PlantError(f"RemusVehicle: params must be RemusParams or a mapping, got {type(params).__name__}")
+        self.nominal_params = params
+        self.hydro_scale = dict(hydro_scale) if hydro_scale else {}
+        params = scale_hydro(params, self.hydro_scale)
         self.params = params
+        self._xml = xml
         if not (physics_dt > 0 and math.isfinite(physics_dt)):
             raise PlantError(f"RemusVehicle: physics_dt must be positive, got {physics_dt!r}")
         self.physics_dt = float(physics_dt)
+        self.current = make_current(current, self.physics_dt)
         self.control_dt = None if control_dt is None else float(control_dt)
         if self.control_dt is not None:
             self._substeps(self.control_dt)
@@ -455,15 +538,29 @@ class RemusVehicle(PlantBase):
             x_init[6] = params.trim_speed
         if x_init.shape != (12,) or not np.all(np.isfinite(x_init)):
             raise PlantError(f"RemusVehicle: x0 must be 12 finite numbers {STATE_NAMES}, got {x_init}")
-        self.x0 = x_init
+        self.x0 = moving_with_water(x_init, self.current) if x0 is None else x_init
 
         self.mj_model = load_model(xml)
         apply_params(self.mj_model, params)
         self.mj_model.opt.timestep = self.physics_dt
         self.mj_model.opt.gravity[:] = 0.0
         self.mj_data = mujoco.MjData(self.mj_model)
-        self.applier = HydroApplier(self.mj_model, self.mj_data, params)
+        self.applier = HydroApplier(self.mj_model, self.mj_data, params, current=self.current)
         self.reset()
+
+    @property
+    def nominal(self) -> bool:
+        """True for the nominal vehicle in still water (no ``hydro_scale``, no current)."""
+        return self.current is None and self.params is self.nominal_params
+
+    def design_twin(self) -> RemusVehicle:
+        """The vehicle :meth:`model` linearises: ``self`` when :attr:`nominal`, else a still-water
+        :class:`RemusVehicle` of :attr:`nominal_params` (same physics step, outputs and MJCF)."""
+        if self.nominal:
+            return self
+        return RemusVehicle(
+            self.nominal_params, physics_dt=self.physics_dt, outputs=self.outputs, rate_limit=False, xml=self._xml
+        )
 
     # ------------------------------------------------------------------------------------------
     def _substeps(self, dt: float) -> int:
@@ -771,5 +868,7 @@ class RemusVehicle(PlantBase):
         return A, B
 
     def model(self) -> LinearModel:
-        """Linearisation about straight-level trim, all 12 states, the plant's outputs."""
-        return self.linearize(self.trim())
+        """Linearisation about straight-level trim, all 12 states, the plant's outputs: of the nominal vehicle in
+        still water (:meth:`design_twin`)."""
+        twin = self.design_twin()
+        return twin.linearize(twin.trim(), outputs=self.outputs)
