@@ -306,6 +306,9 @@ def _make_plant(cfg: dict, name: str, pl: dict):
         from auvsim.plugins import python_plant
 
         return python_plant(pl["factory"], pl.get("options"), source=_src(cfg))
+    env = cfg.get("environment") or {}
+    if env.get("current") is not None:  # the schema allows [environment] only on the REMUS vehicles
+        pl["current"] = {k: env[k] for k in ("current", "current_variation") if k in env}
     return make_plant(name, **pl)
 
 

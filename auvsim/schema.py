@@ -383,6 +383,29 @@ _REMUS_PARAMS = _param_table("auvsim.remus.params:RemusParams", "RemusParams")
 _TANK_PARAMS = _param_table("auvsim.plants.tanks:TankParams", "TankParams")
 _THESIS_COEFFS = _param_table("auvsim.remus.linear:ThesisCoefficients", "ThesisCoefficients")
 
+
+def _hydro_scale(v: Any) -> dict:
+    """``[plant] hydro_scale``: {group = factor > 0, buoyancy_offset = N} (:func:`auvsim.remus.params.scale_hydro`)."""
+    from auvsim.remus.params import HYDRO_SCALE_KEYS
+
+    if not isinstance(v, dict):
+        raise _err("table", f"expected a table {{group = factor}} of {', '.join(HYDRO_SCALE_KEYS)}, got {_got(v)}")
+    out = {}
+    for k, x in v.items():
+        path = f"plant.hydro_scale.{k}"
+        if k not in HYDRO_SCALE_KEYS:
+            msg = f"unknown coefficient group {k!r}; valid: {', '.join(HYDRO_SCALE_KEYS)}"
+            raise PydanticCustomError("not_read", "{msg}", {"path": path, "msg": msg})
+        try:
+            out[k] = _real()(x) if k == "buoyancy_offset" else _real(lo=0.0, lo_strict=True)(x)
+        except PydanticCustomError as exc:
+            what = " (N, added to the buoyancy)" if k == "buoyancy_offset" else " (a factor)"
+            raise PydanticCustomError("not_read", "{msg}", {"path": path, "msg": exc.message() + what}) from None
+    return out
+
+
+_HYDRO_SCALE = PlainValidator(_hydro_scale)
+
 VEHICLE_OUTPUTS = ("x", "y", "z", "phi", "theta", "psi", "u", "v", "w", "p", "q", "r")
 LINEAR_REMUS_OUTPUTS = ("q", "r", "y", "z", "psi", "theta")
 
@@ -491,6 +514,7 @@ class RemusPlant(_Plant):
     speed_bound: PosReal = None
     rate_bound: PosReal = None
     xml: OptStr = None
+    hydro_scale: Annotated[Any, _HYDRO_SCALE] = None
 
 
 class RemusMissionPlant(_Plant):
@@ -503,6 +527,7 @@ class RemusMissionPlant(_Plant):
     x0: Signal = None
     u0: Signal = None
     model: Annotated[Any, _choices("trim", "trim_full")] = None
+    hydro_scale: Annotated[Any, _HYDRO_SCALE] = None
 
 
 class RemusDiveTurnPlant(_Plant):
@@ -905,6 +930,83 @@ class Simulation(Section):
         return self
 
 
+# ------------------------------------------------------------------------------ [environment]
+#: plants an ocean current acts on (the MuJoCo REMUS vehicles)
+CURRENT_PLANTS = ("remus", "remus_mission")
+
+
+def _current(v: Any) -> list[float]:
+    from auvsim.remus.current import MAX_CURRENT
+
+    out = _vec(_real(), allow_scalar=False, length=3)(v)
+    speed = math.sqrt(sum(c * c for c in out))
+    if speed > MAX_CURRENT:
+        raise _err(
+            "range",
+            f"expected a current of at most {MAX_CURRENT:g} m/s (the vehicle makes ≈ 1.5 m/s through the water and "
+            f"could not make way against more), got {_got(v)} of speed {speed:.4g} m/s",
+        )
+    return out
+
+
+class CurrentVariation(Section):
+    """A first-order Gauss–Markov variation of the current's speed and direction (:mod:`auvsim.remus.current`)."""
+
+    tau: PosReal
+    sigma: NonNegReal
+    seed: NonNegInt = 0
+
+
+if TYPE_CHECKING:
+    OptCurrentVariation: TypeAlias = CurrentVariation | None
+else:
+    OptCurrentVariation = CurrentVariation
+
+
+class Environment(Section):
+    """The water the vehicle moves in: ``current = [vN, vE, vD]`` m/s (NED) and its ``current_variation``."""
+
+    current: Annotated[Any, PlainValidator(_current)] = None
+    current_variation: OptCurrentVariation = None
+
+    @model_validator(mode="after")
+    def _consistent(self) -> Environment:
+        from auvsim.remus.current import MAX_CURRENT
+
+        var = self.current_variation
+        if var is None:
+            return self
+        mean = self.current or [0.0, 0.0, 0.0]
+        if not math.hypot(mean[0], mean[1]) > 0:
+            raise PydanticCustomError(
+                "not_read",
+                "{msg}",
+                {
+                    "path": "environment.current_variation",
+                    "msg": "a current variation varies the speed and direction of a horizontal mean current: give "
+                    f"environment.current with a horizontal part, got {mean}",
+                },
+            )
+        top = math.sqrt(sum(c * c for c in mean)) + 3.0 * var.sigma
+        if top > MAX_CURRENT:
+            raise PydanticCustomError(
+                "not_read",
+                "{msg}",
+                {
+                    "path": "environment.current_variation.sigma",
+                    "msg": f"|current| + 3 sigma = {top:.4g} m/s exceeds {MAX_CURRENT:g} m/s (the vehicle could not "
+                    f"make way against it), got sigma = {var.sigma!r}",
+                },
+            )
+        return self
+
+
+if TYPE_CHECKING:
+    OptEnvironment: TypeAlias = Environment | None
+else:
+    OptEnvironment = Environment
+
+
 class Output(Section):
     dir: StrictStr = "out"
     save: StrictBool = False
@@ -927,11 +1029,24 @@ class Scenario(Section):
     constraints: Constraints = Field(default_factory=Constraints)
     qp: QPSection = Field(default_factory=QPSection)
     simulation: Simulation
+    environment: OptEnvironment = None
     output: Output = Field(default_factory=Output)
     sweep: Annotated[Any, PlainValidator(_sweep)] = None
 
     @model_validator(mode="after")
     def _keys_read(self) -> Scenario:
+        env = self.environment
+        if env is not None and env.model_fields_set and self.plant.name not in CURRENT_PLANTS:
+            key = sorted(env.model_fields_set)[0]
+            raise PydanticCustomError(
+                "not_read",
+                "{msg}",
+                {
+                    "path": f"environment.{key}",
+                    "msg": f"an ocean current acts only on the MuJoCo REMUS plants ({', '.join(CURRENT_PLANTS)}); "
+                    f"plant {self.plant.name!r} has no current (remove [environment])",
+                },
+            )
         ctype = self.controller.type
         ol = getattr(self.controller, "open_loop_interval", None)
         if ol is not None and not ol / self.simulation.dt <= MAX_INTERVAL_SAMPLES:
@@ -1074,7 +1189,13 @@ def section_keys() -> dict[str, dict[str, str]]:
     for m in CONTROLLER_MODELS.values():
         for k in m.model_fields:
             out["controller"].setdefault(k, doc(m, k))
-    for sec, m in (("constraints", Constraints), ("qp", QPSection), ("simulation", Simulation), ("output", Output)):
+    for sec, m in (
+        ("constraints", Constraints),
+        ("qp", QPSection),
+        ("simulation", Simulation),
+        ("environment", Environment),
+        ("output", Output),
+    ):
         out[sec] = {k: doc(m, k) for k in m.model_fields}
     return out
 
@@ -1088,6 +1209,7 @@ def _field_models(section: str) -> list[type[BaseModel]]:
         "constraints": Constraints,
         "qp": QPSection,
         "simulation": Simulation,
+        "environment": Environment,
         "output": Output,
     }
     return [sections[section]]

@@ -94,7 +94,7 @@ import collections
 import functools
 import math
 import os
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import mujoco as mj
@@ -111,6 +111,7 @@ from dm_control.utils import rewards
 from dm_env import specs
 
 from auvsim.errors import PlantError
+from auvsim.remus.current import OceanCurrent, make_current, moving_with_water
 from auvsim.remus.fins import FinActuator
 from auvsim.remus.params import RemusParams
 from auvsim.remus.vehicle import ASSETS, HydroApplier, RemusVehicle, Trim, apply_params, load_model
@@ -174,6 +175,7 @@ class RemusPhysics(mujoco.Physics):
     _params: RemusParams
     _actuator: FinActuator
     _applier: HydroApplier | None = None
+    _current: OceanCurrent | None = None
     fins: np.ndarray
 
     @classmethod
@@ -184,8 +186,14 @@ class RemusPhysics(mujoco.Physics):
         physics_timestep: float = DEFAULT_PHYSICS_TIMESTEP,
         rate_limit: bool = True,
         xml: str | None = None,
+        current: OceanCurrent | Sequence[float] | Mapping | None = None,
     ) -> RemusPhysics:
-        """Load the MJCF (default ``assets/scene.xml``), write ``params`` into it, gravity off."""
+        """Load the MJCF (default ``assets/scene.xml``), write ``params`` into it, gravity off.
+
+        ``current``: an ocean current (:func:`~auvsim.remus.current.make_current`: 3 floats NED m/s, a mapping
+        ``{current, current_variation}`` or an :class:`~auvsim.remus.current.OceanCurrent`); default still water.
+        :meth:`set_current` changes it later (e.g. a new Gauss–Markov seed per episode).
+        """
         params = RemusParams() if params is None else params
         m = load_model(ASSETS / "scene.xml" if xml is None else xml)
         apply_params(m, params)
@@ -196,6 +204,7 @@ class RemusPhysics(mujoco.Physics):
         obj._params = params
         obj._actuator = FinActuator.from_params(params, float(physics_timestep), rate_limit)
         obj.fins = np.zeros(2)
+        obj._current = make_current(current, float(physics_timestep))
         obj.__init__(wrapper.MjData(wrapper.MjModel(m)))  # type: ignore[misc]  # on purpose: attributes first
         return obj
 
@@ -205,7 +214,7 @@ class RemusPhysics(mujoco.Physics):
 
     def copy(self, share_model: bool = False) -> RemusPhysics:
         new = super().copy(share_model=share_model)
-        new._params, new.fins = self._params, self.fins.copy()
+        new._params, new.fins, new._current = self._params, self.fins.copy(), self._current
         new._actuator = FinActuator.from_params(self._params, float(new.model.opt.timestep), self.rate_limit)
         return new
 
@@ -220,10 +229,23 @@ class RemusPhysics(mujoco.Physics):
         return self._actuator.rate_limited
 
     @property
+    def current(self) -> OceanCurrent | None:
+        """The ocean current (None: still water), sampled at the physics step."""
+        return self._current
+
+    def set_current(self, current: OceanCurrent | Sequence[float] | Mapping | None) -> None:
+        """Use ``current`` (as in :meth:`from_params`; None: still water) from the next step on. Its sample index
+        is the physics time over the timestep, so after a reset (time 0) a varying current replays from its start;
+        give a new :class:`~auvsim.remus.current.OceanCurrent` (another seed) for another path."""
+        self._current = make_current(current, float(self.model.opt.timestep))
+        if self._applier is not None:
+            self._applier.set_current(self._current)
+
+    @property
     def applier(self) -> HydroApplier:
         """The :class:`HydroApplier` bound to this Physics' MjModel/MjData."""
         if self._applier is None:
-            self._applier = HydroApplier(self.model.ptr, self.data.ptr, self._params)
+            self._applier = HydroApplier(self.model.ptr, self.data.ptr, self._params, current=self._current)
         return self._applier
 
     def step(self, nstep: int = 1) -> None:
@@ -323,6 +345,7 @@ class _RemusTask(base.Task):
         x = self.trim.state.copy()
         x[2] = self.random.uniform(*self.initial_depth)
         self.target = float(self._draw_target())
+        x = moving_with_water(x, physics.current)  # in a current the trim is relative to the water
         physics.set_ned_state(x, self.trim.fins)
         self.start_state = x
         super().initialize_episode(physics)
@@ -462,7 +485,9 @@ def load(
         ``"remus"`` (the only domain).
     task : {"depth", "heading"}
     task_kwargs : mapping, optional
-        ``params`` (RemusParams or a mapping of overrides), ``rate_limit`` (bool, default True), and the
+        ``params`` (RemusParams or a mapping of overrides), ``rate_limit`` (bool, default True), ``current``
+        (an ocean current for :meth:`RemusPhysics.from_params`, default still water; episodes start moving with
+        the water), and the
         task's own keywords: ``target_depth`` / ``target_heading`` ((low, high)), ``initial_depth``
         ((low, high) m), ``bounds``, ``margin`` (reward shape, m or rad).
     environment_kwargs : mapping, optional
@@ -497,6 +522,7 @@ def load(
     elif not isinstance(params, RemusParams):
         raise ValueError(f"task_kwargs['params'] must be RemusParams or a mapping, got {type(params).__name__}")
     rate_limit = bool(tk.pop("rate_limit", True))
+    current = tk.pop("current", None)
     physics_timestep = ek.pop("physics_timestep", DEFAULT_PHYSICS_TIMESTEP)
     control_timestep = ek.pop("control_timestep", DEFAULT_CONTROL_TIMESTEP)
     n_sub = _n_sub_steps(control_timestep, physics_timestep)
@@ -516,7 +542,9 @@ def load(
             f"unknown environment_kwargs {sorted(extra)}; available: physics_timestep, "
             f"control_timestep, time_limit, {', '.join(sorted(allowed))}"
         )
-    physics = RemusPhysics.from_params(params, physics_timestep=float(physics_timestep), rate_limit=rate_limit)
+    physics = RemusPhysics.from_params(
+        params, physics_timestep=float(physics_timestep), rate_limit=rate_limit, current=current
+    )
     try:
         the_task = TASKS[task](params, random=random, **tk)
     except TypeError as exc:
