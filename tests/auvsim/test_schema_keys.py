@@ -111,6 +111,27 @@ CASES: dict[tuple[str, str], tuple] = {
     ("RemusMissionPlant", "x0"): (MISSION, ["plant.x0=[0, 0, 0.5, 0, 0, 0, 1.4, 0, 0, 0, 0, 0]"]),
     ("RemusMissionPlant", "u0"): (MISSION, ["plant.u0=[0.0, -0.1]"]),
     ("RemusMissionPlant", "model"): (MISSION, ['plant.model="trim_full"']),
+    ("RemusMissionPlant", "hydro_scale"): (MISSION, ["plant.hydro_scale={crossflow_drag = 1.5}"]),
+    ("RemusPlant", "hydro_scale"): ("remus", ["plant.hydro_scale={buoyancy_offset = 5.0}"]),
+    # ---------------------------------------------------------------- environment
+    ("Environment", "current"): (MISSION, ["environment.current=[0.0, 0.3, 0.0]"]),
+    ("Environment", "current_variation"): (
+        MISSION,
+        ["environment.current=[0.0, 0.3, 0.0]"],
+        ["environment.current=[0.0, 0.3, 0.0]", "environment.current_variation={tau = 5.0, sigma = 0.1}"],
+    ),
+    **{
+        ("CurrentVariation", k): (
+            MISSION,
+            ["environment.current=[0.0, 0.3, 0.0]", "environment.current_variation={tau = 5.0, sigma = 0.1}"],
+            ["environment.current=[0.0, 0.3, 0.0]", f"environment.current_variation={v}"],
+        )
+        for k, v in (
+            ("tau", "{tau = 2.0, sigma = 0.1}"),
+            ("sigma", "{tau = 5.0, sigma = 0.2}"),
+            ("seed", "{tau = 5.0, sigma = 0.1, seed = 9}"),
+        )
+    },
     ("RemusDiveTurnPlant", "params"): (DIVETURN, ["plant.params={M_qq = -10.0}"]),
     ("RemusDiveTurnPlant", "physics_dt"): (DIVETURN, ["plant.physics_dt=0.005"]),
     ("RemusDiveTurnPlant", "x0"): (DIVETURN, ["plant.x0=[0, 0, 0.5, 0, 0, 0, 1.4, 0, 0, 0, 0, 0]"]),
@@ -265,6 +286,7 @@ ELSEWHERE = {
     ("Scenario", "qp"): "the section",
     ("Scenario", "simulation"): "the section",
     ("Scenario", "output"): "the section",
+    ("Scenario", "environment"): "the section",
     ("Scenario", "sweep"): "test_sweep_table_is_what_auvsim_sweep_runs",
     ("FLController", "options"): "the table",
     ("TaylorController", "options"): "the table",
@@ -302,6 +324,8 @@ MODELS = {
         schema.SetpointEntry,
         schema.DisturbanceEntry,
         schema.Output,
+        schema.Environment,
+        schema.CurrentVariation,
         schema.Scenario,
     )
 }
