@@ -1,8 +1,8 @@
 """TOML scenarios: schema, validation with clear messages, ``extends`` and ``--set`` overrides.
 
 A scenario file has the sections ``[plant]``, ``[controller]``, ``[constraints]``,
-``[qp]``, ``[simulation]`` and ``[output]`` (plus top-level ``description``,
-``extends`` and ``[sweep]``). Unknown keys are rejected with the list of valid ones;
+``[qp]``, ``[simulation]``, ``[environment]`` (the REMUS's ocean current) and ``[output]``
+(plus top-level ``description``, ``extends`` and ``[sweep]``). Unknown keys are rejected with the list of valid ones;
 every error names the file and the key, what was expected and what came. Numbers may be written as fractions
 (``p = "1/15"``) and angles with a unit (``u_max = "15 deg"``); inside the code
 everything is SI and radians.

@@ -411,6 +411,13 @@ def test_perturbed_mission_designs_on_the_nominal_model() -> None:
     assert abs(Xp[2, -1] - Xn[2, -1]) > 0.05
 
 
+def test_the_bare_vehicle_designs_on_the_nominal_still_water_model() -> None:
+    nom = RemusVehicle(outputs=("theta", "psi"))
+    per = RemusVehicle(outputs=("theta", "psi"), hydro_scale={"added_mass": 1.2}, current=[0.0, 0.3, 0.0])
+    assert np.array_equal(nom.model().A, per.model().A) and np.array_equal(nom.model().B, per.model().B)
+    assert not np.array_equal(nom.xdot(nom.x0, [0.0, 0.0]), per.xdot(nom.x0, [0.0, 0.0]))
+
+
 def test_a_run_with_hydro_scale_differs_but_the_design_is_nominal() -> None:
     cfg = load_scenario(_DIVE)
     cfg["simulation"]["duration"] = 5.0
