@@ -109,7 +109,13 @@ def _scenario_params() -> list[Any]:
         if not n.startswith("remus_impc_") or n in ("remus_impc_dive10", "remus_impc_dive10noisy")
     ] + [
         pytest.param(n, marks=pytest.mark.slow)
-        for n in ("remus_impc_dive20", "remus_impc_heading", "remus_impc_turn", "remus_impc_lawnmower")
+        for n in (
+            "remus_impc_dive20",
+            "remus_impc_heading",
+            "remus_impc_turn",
+            "remus_impc_lawnmower",
+            "remus_impc_lawnmowercurrent",
+        )
     ]
 
 

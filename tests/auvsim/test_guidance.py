@@ -17,7 +17,7 @@ import pytest
 import tomli_w
 
 from auvsim import runner
-from auvsim.build import build, run_spec
+from auvsim.build import build, run_config, run_spec
 from auvsim.cli import main
 from auvsim.guidance import PATH_ROWS, Guidance, path_metrics, wrap_angle
 from auvsim.scenario import SCENARIO_DIR, _read, load_scenario
@@ -344,3 +344,22 @@ def test_the_recorded_set_point_is_what_the_controller_got() -> None:
     # remus_impc_dive10 gives the mission (from 0 m at rest, rising), θ the schedule's
     assert np.any(traj.r[2] != 0.0)
     assert traj.r[0, 0] == 0.0 and np.all(np.diff(traj.r[0]) >= 0.0) and 0.0 < traj.r[0, -1] < 5.0
+
+
+#: LOS's steady offset on the 100 m legs in the 0.3 m/s cross current: Δ·tan(asin(V_c/U)) = 25·tan(asin(0.3/1.48))
+#: = 5.2 m (the kinematic result above; measured on the vehicle with law = "los": 5.3 and 5.8 m)
+LOS_OFFSET = 25.0 * math.tan(math.asin(0.3 / 1.48))
+#: ILOS (κ = 1 m/s) at the end of the long legs: measured 1.5 m (north leg, still converging after 68 s) and 0.05 m
+#: (south leg); the bound is 40 % of LOS's offset
+ILOS_END_BOUND = 0.4 * LOS_OFFSET
+
+
+def test_lawnmower_in_a_cross_current_ilos_removes_the_offset() -> None:
+    traj = run_config(load_scenario("remus_impc_lawnmowercurrent"))
+    m = traj.metrics()["path"]
+    assert m["completed"] and m["along_track_progress"] == 1.0
+    rows = dict(zip(traj.names["path"], traj.path, strict=True))
+    leg, e = rows["leg"], rows["cross_track [m]"]
+    for k in (0, 2):  # the 100 m legs, across the current
+        last = np.flatnonzero(leg == k)[-int(20.0 / traj.meta["dt"]) :]
+        assert abs(float(np.mean(e[last]))) < ILOS_END_BOUND, f"leg {k}: mean cross-track {np.mean(e[last]):.2f} m"
