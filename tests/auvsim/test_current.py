@@ -5,16 +5,13 @@ design of a perturbed mission."""
 from __future__ import annotations
 
 import math
-from pathlib import Path
-from unittest import mock
 
 import numpy as np
 import pytest
-import tomli_w
+from bad_input import exit2 as _exit2
+from bad_input import scenario_file as _file
 
-from auvsim import runner
 from auvsim.build import build, run_spec
-from auvsim.cli import main
 from auvsim.errors import PlantError
 from auvsim.remus import reference
 from auvsim.remus.current import GaussMarkov, OceanCurrent, make_current, moving_with_water
@@ -24,33 +21,7 @@ from auvsim.remus.missions import RemusMission
 from auvsim.remus.params import HYDRO_GROUPS, RemusParams, coefficient_parts, scale_hydro
 from auvsim.remus.validate import validate
 from auvsim.remus.vehicle import STATE_NAMES, RemusVehicle
-from auvsim.scenario import SCENARIO_DIR, _read, load_scenario
-
-
-def _file(tmp_path: Path, name: str, doc: dict) -> Path:
-    """A shipped scenario with the dotted keys of ``doc`` set, written to a file."""
-    raw = _read(SCENARIO_DIR / f"{name}.toml")
-    for dotted, value in doc.items():
-        node = raw
-        *head, last = dotted.split(".")
-        for h in head:
-            node = node.setdefault(h, {})
-        node[last] = value
-    path = tmp_path / "s.toml"
-    path.write_text(tomli_w.dumps(raw))
-    return path
-
-
-def _exit2(argv: list[str], capsys, *needles: str) -> None:
-    """Exit 2 with the needles in the message and no traceback, and the closed loop never started."""
-    refused = AssertionError("the closed loop started on an input that should have been refused")
-    with mock.patch.object(runner, "_run", side_effect=refused):
-        assert main(argv) == 2
-    err = capsys.readouterr().err
-    assert "Traceback" not in err
-    for n in needles:
-        assert n in err, f"{n!r} not in {err!r}"
-
+from auvsim.scenario import load_scenario
 
 # MuJoCo vs the reference: the same goals as the still-water comparison (tests/auvsim/test_remus.py: semi-implicit
 # Euler at 10 ms is first order; 1 % of the distance, 0.5°, 1 % speed)

@@ -15,6 +15,7 @@ from unittest import mock
 import numpy as np
 import pytest
 import tomli_w
+from bad_input import scenario_file
 
 from auvsim import runner
 from auvsim.build import build, run_config, run_spec
@@ -231,20 +232,6 @@ def test_lawnmower_turns_give_no_2pi_jump_and_the_turn_rate_bounds_the_set_point
 
 
 # ------------------------------------------------------------------------------------------------ bad input
-def _file(tmp_path: Path, doc: dict) -> Path:
-    raw = _read(SCENARIO_DIR / "remus_impc_lawnmower.toml")
-    for dotted, value in doc.items():
-        node = raw
-        *head, last = dotted.split(".")
-        for h in head:
-            node = node.setdefault(h, {})
-        if value is None:
-            node.pop(last, None)
-        else:
-            node[last] = value
-    path = tmp_path / "g.toml"
-    path.write_text(tomli_w.dumps(raw))
-    return path
 
 
 @pytest.mark.parametrize(
@@ -363,3 +350,7 @@ def test_lawnmower_in_a_cross_current_ilos_removes_the_offset() -> None:
     for k in (0, 2):  # the 100 m legs, across the current
         last = np.flatnonzero(leg == k)[-int(20.0 / traj.meta["dt"]) :]
         assert abs(float(np.mean(e[last]))) < ILOS_END_BOUND, f"leg {k}: mean cross-track {np.mean(e[last]):.2f} m"
+
+
+def _file(tmp_path: Path, doc: dict) -> Path:
+    return scenario_file(tmp_path, "remus_impc_lawnmower", doc, "g.toml")

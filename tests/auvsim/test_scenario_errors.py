@@ -8,45 +8,16 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
-from pathlib import Path
-from unittest import mock
 
 import pytest
 import tomli_w
+from bad_input import exit2 as _exit2
+from bad_input import scenario_file as _file
 
-from auvsim import runner
 from auvsim.cli import main
 from auvsim.scenario import SCENARIO_DIR, _read, load_scenario
 
 SHORT_RUN = "extrudersiso_cmpc_qpcase1"
-
-
-def _file(tmp_path: Path, name: str, doc: dict, filename: str = "s.toml") -> Path:
-    raw = _read(SCENARIO_DIR / f"{name}.toml")
-    for dotted, value in doc.items():
-        node = raw
-        *head, last = dotted.split(".")
-        for h in head:
-            node = node.setdefault(h, {})
-        if value is None:
-            node.pop(last, None)
-        else:
-            node[last] = value
-    path = tmp_path / filename
-    path.write_text(tomli_w.dumps(raw))
-    return path
-
-
-def _exit2(argv: list[str], capsys, *needles: str) -> str:
-    """Exit 2 with the needles in the message, before anything runs: the closed loop must never start."""
-    refused = AssertionError("the closed loop started on an input that should have been refused")
-    with mock.patch.object(runner, "_run", side_effect=refused):
-        assert main(argv) == 2
-    err = capsys.readouterr().err
-    assert "Traceback" not in err
-    for n in needles:
-        assert n in err, f"{n!r} not in {err!r}"
-    return err
 
 
 @pytest.mark.parametrize(

@@ -5,17 +5,15 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from unittest import mock
 
 import numpy as np
 import pytest
-import tomli_w
+from bad_input import exit2 as _exit2
+from bad_input import scenario_file as _file
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from auvsim import runner
 from auvsim.build import build, run_config, run_spec
-from auvsim.cli import main
 from auvsim.errors import ScenarioError
 from auvsim.plants import make_plant
 from auvsim.scenario import SCENARIO_DIR, _read, load_scenario, validate
@@ -212,27 +210,6 @@ def test_the_recording_has_the_measurement_beside_the_truth(tmp_path: Path) -> N
 
 
 # ------------------------------------------------------------------------------------------ bad input
-def _file(tmp_path: Path, name: str, doc: dict) -> Path:
-    raw = _read(SCENARIO_DIR / f"{name}.toml")
-    for dotted, value in doc.items():
-        node = raw
-        *head, last = dotted.split(".")
-        for h in head:
-            node = node.setdefault(h, {})
-        node[last] = value
-    path = tmp_path / "s.toml"
-    path.write_text(tomli_w.dumps(raw))
-    return path
-
-
-def _exit2(argv: list[str], capsys, *needles: str) -> None:
-    refused = AssertionError("the closed loop started on an input that should have been refused")
-    with mock.patch.object(runner, "_run", side_effect=refused):
-        assert main(argv) == 2
-    err = capsys.readouterr().err
-    assert "Traceback" not in err
-    for n in needles:
-        assert n in err, f"{n!r} not in {err!r}"
 
 
 @pytest.mark.parametrize(
