@@ -1,8 +1,8 @@
-"""``auvsim bench envs``: an IMPC, a tuned PID and a random policy on the dm_control REMUS tasks.
+"""``auvsim bench envs``: an MPC, a tuned PID, the earlier IMPC and a random policy on the dm_control REMUS tasks.
 
-:func:`bench_envs` runs each agent on both tasks of :mod:`auvsim.envs.dmc` (``depth``, ``heading``)
-and on the same seeds (the seed fixes the episode: initial depth and target), and returns one row per
-(task, agent) with the figures side by side.
+:func:`bench_envs` runs each agent (:data:`AGENTS`) on every task of :mod:`auvsim.envs.dmc` (``depth``,
+``heading``, ``path``, ``depth_current``) and on the same seeds (the seed fixes the episode: initial depth,
+target, leg, current), and returns one row per (task, agent) with the figures side by side.
 
 Agents
 ------
@@ -10,7 +10,21 @@ All three see only the observation dict (plus the trim point, which a controller
 return fin commands (rad) within the action spec. Every agent controls both fins: on the depth task
 it holds the initial heading, on the heading task the initial depth.
 
-``impc``
+``mpc``
+    Laguerre CMPC (:class:`controllers.impc.IMPCController` with Δ_ol = Δt = 0.05 s, i.e. one QP per control
+    step), :class:`MPCAgent`, :data:`MPC_TUNING` per task, on the trim linearisation with outputs
+    (z, θ, ψ, v, w, p, q, r): z, θ, ψ tracked (set-points: depth, trim pitch, heading), the body velocities
+    measured with weight 0 so that the observer (poles −2p − 0.5k) sees them. The pitch is held by an output
+    constraint in the QP, θ ∈ ±:data:`MPC_PITCH_CONSTRAINT` (27.5°, inside the 30° goal by the linear
+    prediction's error at large pitch) at τ = :data:`MPC_PITCH_INSTANTS`, with the fin travel and rate
+    limits at τ = 0 ("soft" policy on an infeasible QP). The depth set-point is the target, a step (no ramp, no
+    reference model: Fossen's reference model, ``depth_omega``, made the return lower in the tuning). On
+    ``path`` the model has the NED y as a further output, written in the leg's frame: ψ − π_p and the
+    cross-track error e, both with set-point 0, so the MPC steers e to 0 itself rather than through the LOS
+    heading. Tuning on seeds 10–13 (not the bench seeds): grids over p ∈ {0.5, 1}, N ∈ {3, 5}, Tp ∈ {4 … 15} s,
+    Q, R, observer pole scale {0.5, 1, 2}, Δ_ol ∈ {0.05, 0.25} s, the outputs measured, and the reference
+    model (ω ∈ {0.7, 1.5}, rate limit none or 0.75 m/s); the best mean return was kept.
+``impc`` (the earlier agent, kept for comparison; superseded by ``mpc``)
     Laguerre IMPC (:class:`controllers.impc.IMPCController`, thesis ch. 4) designed on the
     linearisation of the MuJoCo vehicle about straight-and-level trim
     (:meth:`RemusVehicle.linearize` at :meth:`RemusVehicle.trim`, states: all but x, y), MIMO with
@@ -39,7 +53,8 @@ Figures
 -------
 Per (task, agent): ``seed_mean_return`` (mean over seeds of the episode's summed reward; at most
 ``episode_seconds / control_timestep``), ``return_std``, ``mean_abs_tracking_error`` (mean over
-seeds and control steps of ``|depth − target|`` in m, or of ``|wrap(ψ − target)|`` in rad), ``final_abs_error``
+seeds and control steps of ``|depth − target|`` in m, of ``|wrap(ψ − target)|`` in rad, or of the
+cross-track error in m on ``path``), ``final_abs_error``
 (mean over seeds at the last step), ``max_abs_pitch_deg`` (over all seeds and steps),
 ``wall_s_per_episode`` (agent plus environment; median over ``repeats``, mean over seeds) and
 ``returns`` (one per seed).
@@ -58,7 +73,24 @@ from auvsim.bench.timing import stopwatch
 from auvsim.envs.dmc import DEFAULT_CONTROL_TIMESTEP, load, trim_point
 from auvsim.remus.params import RemusParams
 
-__all__ = ["IMPC_TUNING", "PID_TUNING", "IMPCAgent", "PIDAgent", "RandomAgent", "bench_envs", "run_episode"]
+__all__ = [
+    "AGENTS",
+    "IMPC_TUNING",
+    "MPC_PITCH_CONSTRAINT",
+    "MPC_PITCH_MAX",
+    "MPC_TUNING",
+    "PID_TASK_GAINS",
+    "PID_TUNING",
+    "IMPCAgent",
+    "MPCAgent",
+    "PIDAgent",
+    "RandomAgent",
+    "bench_envs",
+    "run_episode",
+]
+
+#: the agents of the bench, in its row order
+AGENTS = ("mpc", "pid", "impc", "random")
 
 #: IMPC design (inputs δr, δs rad; outputs z m, θ rad, ψ rad)
 IMPC_TUNING: dict = {
@@ -85,6 +117,8 @@ PID_TUNING: dict = {
     "kipsi": 0.0,  # rad/(rad·s), integral of the heading error
     "kr": 1.0,  # rad/(rad/s), yaw rate damping
 }
+#: per-task overrides of :data:`PID_TUNING` (the same gain-grid procedure on seeds 10–13, one task at a time)
+PID_TASK_GAINS: dict[str, dict] = {"depth": {}, "heading": {}, "path": {"kpsi": 4.0, "kr": 0.5}, "depth_current": {}}
 
 
 class _HeadingUnwrap:
@@ -101,8 +135,11 @@ class _HeadingUnwrap:
 
 
 def _setpoints(task: str, obs) -> tuple[float, float]:
-    """(depth, heading) set-points: the target for the task's channel, the initial value for the other."""
-    if task == "depth":
+    """(depth, heading) set-points: the target for the task's channel, the current value for the other.
+
+    On the path task the heading set-point is the target, the LOS heading; the depth is held.
+    """
+    if task in ("depth", "depth_current"):
         return float(obs["target"][0]), float(obs["heading"][0])
     return float(obs["depth"][0]), float(obs["target"][0])
 
@@ -170,10 +207,177 @@ class IMPCAgent:
         from controllers.base import Measurement
 
         rate = IMPC_TUNING["depth_rate"]
+        if self.task == "path":  # the LOS heading, as the PID
+            self.r[2] = self._psi.prev + math.remainder(float(obs["target"][0]) - self._psi.prev, 2 * math.pi)
         if rate is not None:
             step = rate * self.dt
             self.r[0] += max(-step, min(step, self.z_goal - self.r[0]))
         move = self.controller.step(Measurement(t=0.0, y=self._y(obs), u_prev=self.u), self.r)
+        self.u = np.clip(self.u + self.dt * np.asarray(move.udot, dtype=float), -self.fin_max, self.fin_max)
+        return self.u.copy()
+
+
+#: MPC agent (:class:`MPCAgent`): Laguerre CMPC/IMPC with the pitch held by an output constraint in the QP.
+#: One entry per task; ``outputs`` names the linearisation's outputs (``y`` on the path task is the cross-track
+#: error in the leg's frame), Q their weights, R the input-rate weights (δr, δs).
+_MPC_OUTPUTS = ("z", "theta", "psi", "v", "w", "p", "q", "r")
+MPC_TUNING: dict[str, dict] = {
+    "depth": {
+        "outputs": _MPC_OUTPUTS,  # z, θ, ψ tracked; v, w, p, q, r measured (weight 0) for the observer
+        "p": 1.0,  # 1/s, Laguerre pole (both inputs)
+        "N": 3,  # Laguerre terms per input
+        "Tp": 6.0,  # s, prediction horizon
+        "Q": (1.0, 5.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+        "R": (10.0, 1.0),  # input-rate weights (δr, δs): a calm rudder during the dive
+        "open_loop_interval": 0.05,  # s: Δ_ol = Δt, i.e. CMPC
+        "pole_scale": 1.0,  # observer poles: the thesis's −2p − 0.5k times this
+        "depth_omega": None,  # rad/s, Fossen's reference model on the depth set-point (None: the step)
+    },
+    "heading": {
+        "outputs": _MPC_OUTPUTS,
+        "p": 1.0,
+        "N": 3,
+        "Tp": 6.0,
+        "Q": (1.0, 5.0, 30.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+        "R": (0.3, 0.3),
+        "open_loop_interval": 0.05,
+        "pole_scale": 1.0,
+        "depth_omega": None,
+    },
+    "path": {
+        # ψ relative to the leg and y = the cross-track error e in the leg's frame: the MPC steers e to 0 itself
+        "outputs": ("z", "theta", "psi", "y", "v", "w", "p", "q", "r"),
+        "p": 1.0,
+        "N": 3,
+        "Tp": 6.0,
+        "Q": (1.0, 5.0, 1.0, 0.1, 0.0, 0.0, 0.0, 0.0, 0.0),
+        "R": (1.0, 1.0),
+        "open_loop_interval": 0.05,
+        "pole_scale": 1.0,
+        "depth_omega": None,
+    },
+}
+MPC_TUNING["depth_current"] = dict(MPC_TUNING["depth"])
+#: the pitch the MPC must hold, rad (|θ| ≤ 30°)
+MPC_PITCH_MAX = math.radians(30.0)
+#: the output constraint in the QP, rad: 2.5° inside MPC_PITCH_MAX for the linear prediction's error at large
+#: pitch (with the constraint at 30° the vehicle reached 31.2° on a 10 m dive, at 28.5° 30.4° on a bench seed;
+#: at 27.5° 28.9° over tuning seeds 10–15)
+MPC_PITCH_CONSTRAINT = math.radians(27.5)
+#: the future instants (s) where the pitch constraint is imposed
+MPC_PITCH_INSTANTS: tuple[float, ...] = (0.25, 0.5, 1.0, 1.5, 2.0, 3.0, 4.0, 6.0)
+
+
+@functools.lru_cache(maxsize=16)
+def _mpc_design(params: RemusParams, dt: float, key: tuple):
+    from auvsim.remus.missions import design_states
+    from auvsim.remus.vehicle import RemusVehicle
+    from controllers.cmpc import design
+    from controllers.observer import default_poles, discrete_gain
+
+    tu = dict(key)
+    trim = trim_point(params)
+    veh = RemusVehicle(params)
+    model = veh.linearize(trim, outputs=tu["outputs"], states=design_states(tu["outputs"]))
+    Q, R = (np.asarray(tu[k], dtype=float) for k in ("Q", "R"))
+    d = design(model, tu["p"], tu["N"], tu["Tp"], Q, R)
+    poles = default_poles(tu["p"], d.augmented.n) * float(tu["pole_scale"])
+    K = discrete_gain(d.augmented, dt, poles, plant_model=model)
+    return d, K
+
+
+_VELOCITIES = ("u", "v", "w", "p", "q", "r")
+_DESIGN_KEYS = ("outputs", "p", "N", "Tp", "Q", "R", "pole_scale")
+
+
+class MPCAgent:
+    """Laguerre MPC on the trim linearisation with |θ| ≤ 30° as an output constraint (:data:`MPC_TUNING`)."""
+
+    name = "mpc"
+
+    def __init__(
+        self,
+        task: str,
+        params: RemusParams | None = None,
+        control_timestep: float = DEFAULT_CONTROL_TIMESTEP,
+        tuning: dict | None = None,
+    ) -> None:
+        from controllers.constraints import Limits
+        from controllers.impc import IMPCController
+
+        self.task = task
+        self.params = RemusParams() if params is None else params
+        self.dt = float(control_timestep)
+        self.trim = trim_point(self.params)
+        self.tuning = {**MPC_TUNING[task], **(tuning or {})}
+        tu = self.tuning
+        key = tuple(sorted((k, tuple(v) if isinstance(v, list) else v) for k, v in tu.items() if k in _DESIGN_KEYS))
+        d, K = _mpc_design(self.params, self.dt, key)
+        fm, fr = self.params.fin_max, self.params.fin_rate_max
+        q = len(tu["outputs"])
+        y_lo, y_hi = np.full(q, -np.inf), np.full(q, np.inf)
+        it = list(tu["outputs"]).index("theta")
+        pm = float(tu.get("pitch_limit", MPC_PITCH_CONSTRAINT))
+        y_lo[it], y_hi[it] = -pm, pm
+        lim = Limits(udot_min=[-fr, -fr], udot_max=[fr, fr], u_min=[-fm, -fm], u_max=[fm, fm], y_min=y_lo, y_max=y_hi)
+        self.controller = IMPCController(
+            d,
+            self.dt,
+            K,
+            open_loop_interval=tu["open_loop_interval"],
+            limits=lim,
+            output_instants=MPC_PITCH_INSTANTS,
+            method="daqp",
+            policy="soft",
+        )
+        self.fin_max = fm
+        self.path = "y" in tu["outputs"]
+
+    def _y(self, obs) -> np.ndarray:
+        psi = self._psi(float(obs["heading"][0]))
+        vals = {"z": float(obs["depth"][0]), "theta": float(obs["pitch"][0]), "psi": psi}
+        if self.path:  # the leg's frame: heading relative to the leg, y = the cross-track error
+            vals["psi"] = psi - self.leg
+            vals["y"] = float(obs["cross_track"][0])
+        vals.update(zip(_VELOCITIES, (float(v) for v in obs["velocity"]), strict=True))
+        return np.array([vals[k] for k in self.tuning["outputs"]])
+
+    def _psi_ref(self, obs) -> float:
+        """Heading set-point (continuous): the target (heading task) or the initial heading."""
+        _, psi_ref = _setpoints(self.task, obs)
+        return self._psi.prev + math.remainder(psi_ref - self._psi.prev, 2 * math.pi)
+
+    def reset(self, obs) -> None:
+        self._psi = _HeadingUnwrap(float(obs["heading"][0]))
+        self.t = 0.0
+        z_ref, _ = _setpoints(self.task, obs)
+        th0 = float(self.trim.state[4])
+        ref = {"z": z_ref, "theta": th0, "psi": self._psi_ref(obs), "y": 0.0}
+        if self.path:
+            self.leg = self._psi.prev + math.remainder(float(obs["leg_heading"][0]) - self._psi.prev, 2 * math.pi)
+            ref["psi"] = 0.0
+        ref.update(zip(_VELOCITIES, (float(v) for v in self.trim.state[6:12]), strict=True))
+        self.r = np.array([ref[k] for k in self.tuning["outputs"]])
+        self.z_model = None
+        om = self.tuning.get("depth_omega")
+        if om is not None:
+            from auvsim.reference_model import ChannelModel, ReferenceModel
+
+            goal = np.array([z_ref])
+            vmax = self.tuning.get("depth_rate_max")
+            channel = ChannelModel(float(om), float(self.tuning.get("depth_zeta", 1.0)), vmax, float(obs["depth"][0]))
+            self.z_model = ReferenceModel(lambda t: goal, {0: channel})
+        self.u = np.asarray(obs["fins"], dtype=float).copy()
+        self.controller.reset(self._y(obs), self.u)
+
+    def act(self, obs) -> np.ndarray:
+        from controllers.base import Measurement
+
+        y = self._y(obs)
+        if self.z_model is not None:
+            self.r[0] = float(self.z_model(self.t)[0])
+        move = self.controller.step(Measurement(t=self.t, y=y, u_prev=self.u), self.r)
+        self.t += self.dt
         self.u = np.clip(self.u + self.dt * np.asarray(move.udot, dtype=float), -self.fin_max, self.fin_max)
         return self.u.copy()
 
@@ -194,7 +398,7 @@ class PIDAgent:
         self.params = RemusParams() if params is None else params
         self.dt = float(control_timestep)
         self.trim = trim_point(self.params)
-        self.g = {**PID_TUNING, **(gains or {})}
+        self.g = {**PID_TUNING, **PID_TASK_GAINS.get(task, {}), **(gains or {})}
 
     def reset(self, obs) -> None:
         self.z_ref, self.psi_ref = _setpoints(self.task, obs)
@@ -206,6 +410,8 @@ class PIDAgent:
         th0, (dr0, ds0) = float(self.trim.state[4]), self.trim.fins
         z, theta, psi = float(obs["depth"][0]), float(obs["pitch"][0]), float(obs["heading"][0])
         q, r = float(obs["velocity"][4]), float(obs["velocity"][5])
+        if self.task == "path":
+            self.psi_ref = float(obs["target"][0])  # the LOS heading
         ez = self.z_ref - z  # > 0: go deeper, nose down (θ < θ_trim)
         self.iz += ez * self.dt
         dth = -(g["kz"] * ez + g["kiz"] * self.iz)
@@ -255,8 +461,8 @@ def bench_envs(
     seeds: Sequence[int] = (0, 1, 2),
     episode_seconds: float = 60.0,
     control_timestep: float = DEFAULT_CONTROL_TIMESTEP,
-    agents: Sequence[str] = ("impc", "pid", "random"),
-    tasks: Sequence[str] = ("depth", "heading"),
+    agents: Sequence[str] = AGENTS,
+    tasks: Sequence[str] = ("depth", "heading", "path", "depth_current"),
 ) -> dict:
     """Every agent on every task and seed (module docstring).
 
@@ -281,9 +487,9 @@ def bench_envs(
         raise ValueError(f"repeats must be >= 1, got {repeats!r}")
     if not seeds:
         raise ValueError("seeds must not be empty")
-    bad = [a for a in agents if a not in ("impc", "pid", "random")]
+    bad = [a for a in agents if a not in AGENTS]
     if bad:
-        raise ValueError(f"unknown agent(s) {bad}; available: impc, pid, random")
+        raise ValueError(f"unknown agent(s) {bad}; available: {', '.join(AGENTS)}")
     params = RemusParams()
     rows = []
     ek = {"time_limit": float(episode_seconds), "control_timestep": float(control_timestep)}
@@ -295,8 +501,10 @@ def bench_envs(
                 runs = []
                 for _ in range(int(repeats)):
                     env.task.random.seed(int(seed))  # the same episode on every repeat
-                    agent: IMPCAgent | PIDAgent | RandomAgent
-                    if name == "impc":
+                    agent: MPCAgent | IMPCAgent | PIDAgent | RandomAgent
+                    if name == "mpc":
+                        agent = MPCAgent(task, params, control_timestep)
+                    elif name == "impc":
                         agent = IMPCAgent(task, params, control_timestep)
                     elif name == "pid":
                         agent = PIDAgent(task, params, control_timestep)
@@ -317,7 +525,7 @@ def bench_envs(
                     "return_std": float(np.std(rets)),
                     "mean_abs_tracking_error": float(np.mean(errs)),
                     "final_abs_error": float(np.mean(finals)),
-                    "error_unit": "m" if task == "depth" else "rad",
+                    "error_unit": "rad" if task == "heading" else "m",
                     "max_abs_pitch_deg": float(math.degrees(max(pitch))),
                     "wall_s_per_episode": float(np.mean(walls)),
                     "returns": [float(v) for v in rets],

@@ -1,4 +1,4 @@
-"""dm_control environments on the REMUS 100: ``load(domain="remus", task="depth" | "heading")``.
+"""dm_control environments on the REMUS 100: ``load(domain="remus", task=...)``, tasks :data:`TASKS`.
 
 The environment is a :class:`dm_control.rl.control.Environment` over the same MJCF
 (``assets/scene.xml`` = ``assets/remus100.xml`` plus a visual world) and the same hydrodynamics code
@@ -26,6 +26,9 @@ task       start                                target (drawn per episode)
 =========  ===================================  ===================================================
 depth      depth U(initial_depth), heading 0    depth U(target_depth) m, default U(5, 15)
 heading    depth U(initial_depth), heading 0    heading U(target_heading) rad, default U(−π/2, π/2)
+path       depth U(initial_depth), heading 0    a straight leg (:class:`PathTask`), the depth held
+depth_cur  as depth, in a current drawn per      as depth (:class:`DepthCurrentTask`)
+rent       episode from the same ``random``
 =========  ===================================  ===================================================
 
 ``initial_depth`` defaults to U(8, 12) m (its low end must be ≥ 0: depth is positive down). Episodes
@@ -75,6 +78,11 @@ In [0, 1], from ``dm_control.utils.rewards.tolerance`` (Gaussian sigmoid):
 
 - depth: ``tolerance(depth − target, bounds=(−0.25, 0.25), margin=2.0)`` (m; 0.1 at 2.25 m off)
 - heading: ``tolerance(wrap(ψ − target), bounds=(−2°, 2°), margin=30°)`` (0.1 at 32° off)
+- path: ``tolerance(e, bounds=(−1, 1), margin=10)`` on the cross-track error e (m; 0.1 at 11 m off)
+- depth_current: as depth
+
+``path`` adds the observations ``cross_track`` (e, m) and ``leg_heading`` (π_p, rad), and its ``target`` is
+the LOS heading (rad).
 
 Time steps
 ----------
@@ -113,7 +121,8 @@ from dm_control.utils import rewards
 from dm_env import specs
 
 from auvsim.errors import PlantError
-from auvsim.remus.current import OceanCurrent, make_current, moving_with_water
+from auvsim.guidance import Guidance
+from auvsim.remus.current import GaussMarkov, OceanCurrent, make_current, moving_with_water
 from auvsim.remus.fins import FinActuator
 from auvsim.remus.params import RemusParams
 from auvsim.remus.vehicle import ASSETS, HydroApplier, RemusVehicle, Trim, apply_params, load_model
@@ -125,9 +134,12 @@ __all__ = [
     "DEFAULT_TIME_LIMIT",
     "DOMAINS",
     "OBSERVATION_UNITS",
+    "PATH_LEG_LENGTH",
     "TASKS",
+    "DepthCurrentTask",
     "DepthTask",
     "HeadingTask",
+    "PathTask",
     "RemusPhysics",
     "load",
     "trim_point",
@@ -343,10 +355,14 @@ class _RemusTask(base.Task):
     def _draw_target(self) -> float:
         raise NotImplementedError
 
+    def _draw_episode(self, physics: RemusPhysics) -> None:
+        """Further per-episode draws from ``self.random`` (after the initial depth and the target; none here)."""
+
     def initialize_episode(self, physics: RemusPhysics) -> None:
         x = self.trim.state.copy()
         x[2] = self.random.uniform(*self.initial_depth)
         self.target = float(self._draw_target())
+        self._draw_episode(physics)
         x = moving_with_water(x, physics.current)  # in a current the trim is relative to the water
         physics.set_ned_state(x, self.trim.fins)
         self.start_state = x
@@ -445,7 +461,152 @@ class HeadingTask(_RemusTask):
         )
 
 
-TASKS: dict[str, type[_RemusTask]] = {"depth": DepthTask, "heading": HeadingTask}
+class PathTask(_RemusTask):
+    """Follow a straight leg drawn per episode (LOS guidance of :mod:`auvsim.guidance`), holding the start depth.
+
+    The leg has the path-tangential angle π_p ~ U(leg_heading) (rad) and passes at a signed cross-track
+    distance e_0 ~ U(cross_track) (m, > 0: the vehicle starts starboard of the leg) from the start position
+    (x, y) = (0, 0); its first waypoint lies 20 m behind the start's projection on the leg and it is
+    :data:`PATH_LEG_LENGTH` long (an episode covers ≈ 90 m, so it never switches). The cross-track error
+    e and the LOS heading χ_d = π_p − atan(e / Δ) come from :class:`~auvsim.guidance.Guidance`
+    (``leg_coordinates``, ``course``). The reward is ``tolerance(e, bounds=(−bounds, bounds), margin=margin)``.
+    The observation adds ``cross_track`` (e, m) and ``leg_heading`` (π_p, rad) and its ``target`` is the LOS
+    heading χ_d (rad, wrapped): a heading controller that tracks ``target`` follows the leg by LOS.
+    """
+
+    target_name = "los_heading"
+
+    def __init__(
+        self,
+        params: RemusParams,
+        *,
+        leg_heading=(-math.pi / 4, math.pi / 4),
+        cross_track=(-10.0, 10.0),
+        lookahead: float = 20.0,
+        initial_depth=(8.0, 12.0),
+        bounds: float = 1.0,
+        margin: float = 10.0,
+        random=None,
+    ) -> None:
+        super().__init__(params, initial_depth=initial_depth, random=random)
+        self.leg_heading = _range("leg_heading", leg_heading)
+        self.cross_track = _range("cross_track", cross_track)
+        if not (lookahead > 0 and math.isfinite(lookahead)):
+            raise ValueError(f"path task: lookahead must be > 0 (m), got {lookahead!r}")
+        if not (bounds >= 0 and margin > 0):
+            raise ValueError(f"path reward: bounds must be >= 0 and margin > 0 (m), got {bounds}, {margin}")
+        self.lookahead = float(lookahead)
+        self.bounds, self.margin = float(bounds), float(margin)
+        self.guidance: Guidance | None = None
+        self.leg_angle = float("nan")
+
+    def _draw_target(self) -> float:
+        return float("nan")  # the LOS heading, set by _draw_episode once the leg is drawn
+
+    def _draw_episode(self, physics: RemusPhysics) -> None:
+        a = float(self.random.uniform(*self.leg_heading))
+        e0 = float(self.random.uniform(*self.cross_track))
+        c, s = math.cos(a), math.sin(a)
+        # the start (0, 0) is at cross-track e0 and 20 m along the leg
+        p0 = np.array([e0 * s - 20.0 * c, -e0 * c - 20.0 * s])
+        p1 = p0 + PATH_LEG_LENGTH * np.array([c, s])
+        self.guidance = Guidance(
+            np.stack([p0, p1]),
+            lookahead=self.lookahead,
+            acceptance_radius=1.0,
+            base=lambda t: np.zeros(1),
+            psi_index=0,
+            law="los",
+        )
+        self.leg_angle = float(self.guidance.angles[0])
+        self.target = self.guidance.course(0, e0)
+
+    def cross_track_error(self, physics: RemusPhysics) -> float:
+        """e, m: the signed distance from the leg (> 0 starboard of it)."""
+        assert self.guidance is not None  # set by initialize_episode
+        x = physics.ned_state()
+        return float(self.guidance.leg_coordinates(0, float(x[0]), float(x[1]))[1])
+
+    def get_observation(self, physics: RemusPhysics) -> collections.OrderedDict:
+        e = self.cross_track_error(physics)
+        assert self.guidance is not None
+        self.target = self.guidance.course(0, e)
+        obs = super().get_observation(physics)
+        obs["cross_track"] = np.array([e])
+        obs["leg_heading"] = np.array([self.leg_angle])
+        return obs
+
+    def observation_spec(self, physics: RemusPhysics) -> collections.OrderedDict:
+        out = super().observation_spec(physics)
+        for k in ("cross_track", "leg_heading"):
+            out[k] = specs.Array((1,), np.float64, name=k)
+        return out
+
+    def tracking_error(self, physics: RemusPhysics) -> float:
+        return self.cross_track_error(physics)
+
+    def get_reward(self, physics: RemusPhysics) -> float:
+        return float(
+            rewards.tolerance(self.tracking_error(physics), bounds=(-self.bounds, self.bounds), margin=self.margin)
+        )
+
+
+class DepthCurrentTask(DepthTask):
+    """The depth task in an ocean current drawn per episode (Gauss–Markov variation, not observed).
+
+    The mean current has horizontal speed V̄ ~ U(current_speed) (m/s) toward β̄ ~ U(−π, π) and a vertical
+    component v̄_D ~ U(current_vertical) (m/s, > 0 down; the one part of a uniform current that moves the vehicle
+    off its depth, since a horizontal one only carries it along); speed and direction vary as first-order
+    Gauss–Markov processes (:class:`~auvsim.remus.current.GaussMarkov`: ``current_tau`` s,
+    ``current_sigma`` m/s) whose seed is drawn from the task's ``random`` too, so the seed fixes the episode.
+    The draws come after the depth task's (initial depth, target), so seed s has the depth task's depths.
+    """
+
+    def __init__(
+        self,
+        params: RemusParams,
+        *,
+        current_speed=(0.1, 0.5),
+        current_vertical=(-0.05, 0.05),
+        current_sigma: float = 0.05,
+        current_tau: float = 30.0,
+        target_depth=(5.0, 15.0),
+        initial_depth=(8.0, 12.0),
+        bounds: float = 0.25,
+        margin: float = 2.0,
+        random=None,
+    ) -> None:
+        super().__init__(
+            params, target_depth=target_depth, initial_depth=initial_depth, bounds=bounds, margin=margin, random=random
+        )
+        self.current_speed = _range("current_speed", current_speed)
+        self.current_vertical = _range("current_vertical", current_vertical)
+        if not self.current_speed[0] > 0:
+            raise ValueError(f"current_speed must be > 0 m/s (the variation turns its direction), got {current_speed}")
+        GaussMarkov(current_tau, current_sigma)  # validates tau and sigma (PlantError, a ValueError)
+        self.current_sigma, self.current_tau = float(current_sigma), float(current_tau)
+        self.current: OceanCurrent | None = None
+
+    def _draw_episode(self, physics: RemusPhysics) -> None:
+        speed = float(self.random.uniform(*self.current_speed))
+        beta = float(self.random.uniform(-math.pi, math.pi))
+        down = float(self.random.uniform(*self.current_vertical))
+        seed = int(self.random.randint(0, 2**31 - 1))
+        mean = (speed * math.cos(beta), speed * math.sin(beta), down)
+        variation = GaussMarkov(self.current_tau, self.current_sigma, seed)
+        self.current = OceanCurrent(mean, variation, float(physics.model.opt.timestep))
+        physics.set_current(self.current)
+
+
+#: length of the path task's leg, m
+PATH_LEG_LENGTH = 1000.0
+
+TASKS: dict[str, type[_RemusTask]] = {
+    "depth": DepthTask,
+    "heading": HeadingTask,
+    "path": PathTask,
+    "depth_current": DepthCurrentTask,
+}
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -525,6 +686,11 @@ def load(
         raise ValueError(f"task_kwargs['params'] must be RemusParams or a mapping, got {type(params).__name__}")
     rate_limit = bool(tk.pop("rate_limit", True))
     current = tk.pop("current", None)
+    if current is not None and task == "depth_current":
+        raise ValueError(
+            "task 'depth_current' draws its own current per episode: give current_speed, "
+            "current_vertical, current_sigma, current_tau instead of task_kwargs['current']"
+        )
     physics_timestep = ek.pop("physics_timestep", DEFAULT_PHYSICS_TIMESTEP)
     control_timestep = ek.pop("control_timestep", DEFAULT_CONTROL_TIMESTEP)
     n_sub = _n_sub_steps(control_timestep, physics_timestep)

@@ -285,11 +285,20 @@ def test_physics_copy_steps_identically():
 
 
 def test_env_bench_smoke():
-    from auvsim.bench.envs import bench_envs
+    from auvsim.bench.envs import AGENTS, bench_envs
+    from auvsim.envs.dmc import TASKS as ALL_TASKS
 
+    assert AGENTS == ("mpc", "pid", "impc", "random")
     res = bench_envs(seeds=(0,), episode_seconds=2.0)
     rows = res["envs"]
-    assert [(r["task"], r["agent"]) for r in rows] == [(t, a) for t in TASKS for a in ("impc", "pid", "random")]
+    # every agent on every registered task
+    assert [(r["task"], r["agent"]) for r in rows] == [(t, a) for t in ALL_TASKS for a in AGENTS]
+    assert {r["task"]: r["error_unit"] for r in rows} == {
+        "depth": "m",
+        "heading": "rad",
+        "path": "m",
+        "depth_current": "m",
+    }
     for r in rows:
         assert 0.0 <= r["seed_mean_return"] <= 2.0 / 0.05
         assert np.isfinite(r["mean_abs_tracking_error"]) and r["mean_abs_tracking_error"] >= 0
