@@ -22,7 +22,7 @@ anything is built.
 
 ``[controller.options]`` of nmpcfl
     ``constraint_method`` ("linear_qp" | "nonlinear_slsqp" | "nonlinear_shor"), ``solve_every``
-    (int ≥ 1), ``policy`` (singular β: "hold" | "saturate" | "raise"), ``clip`` (bool),
+    (int ≥ 1), ``policy`` (singular β: "hold" | "saturate" | "raise"),
     ``zdot`` ("difference" | "model"), ``theta`` ("plant": the plant's own θ(t), known to the
     controller; "zero"; or nominal value(s)), ``design_model`` ("exact" | "approximate", the
     latter for plants whose ``symbolic()`` takes ``approximate``, e.g. ballbeam: HSK's model),
@@ -32,7 +32,9 @@ anything is built.
     ``order`` (Taylor order ρ), ``Np`` (prediction instants), ``tau`` (their spacing, s,
     default dt), ``relinearize`` (int ≥ 0), ``theta`` (nominal θ values or "zero").
 
-A singular β is visible in the trajectory: every sample where it occurred has the status
+The applied input is always inside ``[constraints] u_min``/``u_max`` (the controller saturates the law's u;
+where it clipped, the trajectory's ``u_cmd`` holds the law's u and ``--json`` ``input_applied`` counts the samples
+and the largest excess). A singular β is visible in the trajectory: every sample where it occurred has the status
 ``"singular_beta"`` (``Trajectory.qp_status``), and the controller keeps the reports in ``events``.
 """
 
@@ -121,7 +123,7 @@ def make_nmpcfl(cfg: dict, plant, spec) -> FeedbackLinearizationNMPC:
     opts = c["options"]  # every option checked and defaulted by auvsim.schema.FLOptions
     model = _symbolic(cfg, plant, opts)
     method, policy, zdot = opts["constraint_method"], opts["policy"], opts["zdot"]
-    solve_every, clip, optimizer = opts["solve_every"], opts["clip"], opts["optimizer"]
+    solve_every, optimizer = opts["solve_every"], opts["optimizer"]
     kw: dict[str, Any] = {k: float(opts[k]) for k in ("cond_max", "sigma_min", "damping") if k in opts}
     n_th = len(getattr(model, "theta", ()))
     theta_opt = opts["theta"]
@@ -153,7 +155,6 @@ def make_nmpcfl(cfg: dict, plant, spec) -> FeedbackLinearizationNMPC:
         qp_method=cfg["qp"].get("method", "daqp"),
         solve_every=solve_every,
         singular_policy=policy,
-        clip=clip,
         theta=theta,
         zdot=zdot,
         optimizer_options=dict(optimizer),

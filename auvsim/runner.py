@@ -13,9 +13,12 @@ What is recorded as the input is what the plant received: ``u`` = command + inpu
 the plant's own saturation (``plant.applied_input`` after the step, when the plant has it: ndarray (r,),
 what it held over the step; else the clip of what it was sent to ``plant.input_range``, a (lo, hi) pair
 per input, None or ±inf where unbounded; else what it was sent). ``udot`` is that input's rate; the
-command goes to ``u_cmd`` when it differs anywhere. ``Measurement.u_prev`` — the base of the next
-u = u_prev + Δt·u̇ — is the command after the actuator's saturation (clipped to ``input_range``), without
-the input disturbance (unmeasured): a clipped command does not wind up beyond the actuator.
+command goes to ``u_cmd`` when it differs anywhere — for a controller that saturates its own law to its limits
+(the feedback-linearisation NMPC: ``Move.u_unsaturated``), the command recorded is what the law asked for, so
+``u_cmd − u`` shows where and by how much it clipped, while the plant is sent the saturated ``Move.u``.
+``Measurement.u_prev`` — the base of the next u = u_prev + Δt·u̇ — is the command sent after the actuator's
+saturation (clipped to ``input_range``), without the input disturbance (unmeasured): a clipped command does not
+wind up beyond the actuator.
 
 A run that stops early (divergence, plant error, a raised QP policy, a numerical failure, Ctrl-C) raises
 :class:`~auvsim.errors.SimulationError` carrying the trajectory up to that point
@@ -437,7 +440,9 @@ def _run(
             before = (inp[0], inp[1], inp[2])
             # what the plant will apply; replaced by its own report (applied_input) after the step
             u_sat = u_applied if bounds is None else np.minimum(np.maximum(u_applied, bounds[0]), bounds[1])
-            record_input(k, u, udot, u_sat, before)
+            # the command as recorded: the law's own u when the controller saturated it (sent: the saturated u)
+            u_rec = u if move.u_unsaturated is None else np.asarray(move.u_unsaturated, dtype=float).reshape(u.shape)
+            record_input(k, u_rec, udot, u_sat, before)
             Y[:, k] = y
             if sensors is not None:
                 YM[:, k] = y_meas
@@ -461,7 +466,7 @@ def _run(
             if held is not None:
                 held = np.asarray(held, dtype=float).reshape(-1)
                 if held.shape == u_sat.shape and not np.array_equal(held, u_sat):
-                    record_input(k, u, udot, held, before)
+                    record_input(k, u_rec, udot, held, before)
             if not float(np.abs(y_true).max()) <= DIVERGENCE_BOUND:  # also catches NaN
                 i = int(np.argmax(~np.isfinite(y_true) | (np.abs(y_true) > DIVERGENCE_BOUND)))
                 name = (names or {}).get("outputs", [f"y{j + 1}" for j in range(q)])[i]

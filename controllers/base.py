@@ -104,6 +104,10 @@ class Move:
         Input rate u̇(t_i); the runner integrates it.
     u : ndarray, shape (r,) or None
         Input u(t_i) directly (overrides ``udot`` when given).
+    u_unsaturated : ndarray, shape (r,) or None
+        What the control law asked for before the controller saturated ``u`` to its own limits
+        (given only at samples where it did; the runner records it as the command ``u_cmd``, while ``u`` is
+        what is sent). None: the controller's ``u`` (or ``udot``) is its command.
     xhat : ndarray or None
         The observer's estimate after this update (logged).
     solved : bool
@@ -132,6 +136,7 @@ class Move:
     active: int = 0
     info: dict[str, Any] = field(default_factory=dict)
     qp_status: str | None = None
+    u_unsaturated: np.ndarray | None = None
 
     @property
     def ok(self) -> bool:

@@ -22,13 +22,19 @@ Interpretations (the thesis is terse or garbled here)
   by Euler steps of the closed loop, x_{j+1} = x_j + Δt[f + Gβ⁻¹(v_j − α)](x_j), and constrain
   u_j at every predicted x_j, j = 0 … ``solve_every`` (with ``solve_every = 1`` this is exactly
   (5.11)–(5.12): the current instant and the next one).
-* **Anti-windup.** After the law (and any clipping or singularity policy) the integrated v is
+* **What is applied.** The law's u, or the singularity policy's, is saturated to ``u_min``/``u_max``
+  at every sample before it is returned: whatever the constraint method, the plant never receives an
+  input outside the limits. The linear QP may thus be violated by the law between solves (its
+  constraint holds at the solve instant only); that excess is clipped, reported per sample
+  (``Move.u_unsaturated``, ``Move.info["saturation"]``) and counted (:attr:`saturation`).
+* **Anti-windup.** After the law, the singularity policy and the saturation, the integrated v is
   reset to the realised one, v = α(x) + β(x)u.
 * **Disturbances θ (5.13)–(5.14).** The controller uses θ(t) when given a function, a nominal
   constant otherwise (the "unknown" case).
 
-Per-step ``Move.info``: ``"v"`` (the v the law inverted), ``"violation"`` (max limit excess of u,
-0 inside), ``"singular"`` (a :class:`~controllers.nmpc.lie.SingularityReport`, only when β was
+Per-step ``Move.info``: ``"v"`` (the v the law inverted), ``"saturation"`` (max limit excess of
+the law's u that was clipped off, 0 inside; the applied u is always inside), ``"u_law"`` (the law's u
+before the saturation, (m,)), ``"singular"`` (a :class:`~controllers.nmpc.lie.SingularityReport`, only when β was
 singular), ``"nonlinear"`` (``"linear_qp_feasible"`` when the linear-QP optimum already met (5.12)).
 
 Singular β. β is checked at every sample (its condition number). Near singularity the law
@@ -104,7 +110,8 @@ class FeedbackLinearizationNMPC:
     dt : float
         Sampling interval, s: the law runs every dt.
     u_min, u_max : array_like (m,), optional
-        Input limits (±inf for none).
+        Input limits (±inf for none). The constraint method keeps the predicted inputs inside them; the
+        u returned is always saturated to them (module docstring, "What is applied").
     constraint_method : {"linear_qp", "nonlinear_slsqp", "nonlinear_shor"}
         (5.10) as a QP at the current state, or (5.11)–(5.12) by SLSQP or the r-algorithm.
     qp_method : str
@@ -119,8 +126,6 @@ class FeedbackLinearizationNMPC:
         Absolute smallest singular value of β below which it is singular.
     damping : float
         λ of the damped pseudo-inverse, relative to max(σ_max, 1).
-    clip : bool
-        Clip u to the limits after the law (off by default so that violations are visible).
     theta : callable t -> (p,), array_like (p,) or None
         θ the controller uses: a known θ(t), a nominal constant (unknown disturbance), or
         None for zeros.
@@ -151,7 +156,6 @@ class FeedbackLinearizationNMPC:
         cond_max: float = 1e8,
         sigma_min: float = 1e-9,
         damping: float = 1e-3,
-        clip: bool = False,
         theta: Callable[[float], Any] | Any = None,
         zdot: str = "difference",
         optimizer_options: dict[str, Any] | None = None,
@@ -179,7 +183,6 @@ class FeedbackLinearizationNMPC:
         self.solve_every = solve_every
         self.policy = singular_policy
         self.cond_max, self.sigma_min, self.damping = float(cond_max), float(sigma_min), float(damping)
-        self.clip = bool(clip)
         self.zdot_mode = zdot
         self.options: dict[str, Any] = dict(optimizer_options or {})
         if callable(theta):
@@ -205,6 +208,8 @@ class FeedbackLinearizationNMPC:
             with np.errstate(all="ignore"):
                 self.lin.jacobians(np.full(self.lin.n, 0.5), self.lin._th(None))  # lambdify now, not mid-run
         self.events: list[SingularityReport] = []
+        #: saturations since the reset: ``samples`` (how many clipped), ``max`` (largest excess clipped off)
+        self.saturation: dict[str, float] = {"samples": 0, "max": 0.0}
         self.reset(np.zeros(m), np.zeros(m))
 
     # -- Controller protocol -------------------------------------------------------------
@@ -216,6 +221,7 @@ class FeedbackLinearizationNMPC:
         self._j = 0
         self._z_prev: np.ndarray | None = None
         self.events = []
+        self.saturation = {"samples": 0, "max": 0.0}
         self.qp.reset()
 
     def _beta_ok(self, beta: np.ndarray) -> bool:
@@ -432,10 +438,15 @@ class FeedbackLinearizationNMPC:
                 u = self.u.copy()
             else:
                 u = np.clip(self._damped(a, b, v_cmd), self.u_min, self.u_max)
-        if self.clip:
-            u = np.clip(u, self.u_min, self.u_max)
-        viol = float(np.max(np.concatenate([u - self.u_max, self.u_min - u, [0.0]])))
-        info["violation"] = viol
+        # what is applied never leaves the limits (the law's excess is reported, not sent)
+        u_law = u
+        u = np.minimum(np.maximum(u_law, self.u_min), self.u_max)
+        excess = float(np.max(np.abs(u - u_law), initial=0.0))
+        if excess > 0:
+            self.saturation["samples"] += 1
+            self.saturation["max"] = max(self.saturation["max"], excess)
+        info["saturation"] = excess
+        info["u_law"] = u_law.copy()
         info["v"] = v_cmd
         self.u = u
         with np.errstate(all="ignore"):
@@ -449,4 +460,5 @@ class FeedbackLinearizationNMPC:
             solve_time=time.perf_counter() - t0,
             active=int(info.get("active", 0)),
             info=info,
+            u_unsaturated=u_law.copy() if excess > 0 else None,
         )

@@ -91,11 +91,62 @@ def test_scenario_runs_without_nan(name):
         assert err < TRACK[name], (name, err)
 
 
+def _law_excess(traj: Trajectory) -> float:
+    """Largest excess of the control law's own u (``Trajectory.command``: u_cmd where the controller saturated
+    it, else u) over [constraints] u_min/u_max, computed here from the limits (not from violations())."""
+    cmd = traj.command
+    worst = 0.0
+    for key, sign in (("u_min", -1.0), ("u_max", 1.0)):
+        lim = np.array([np.nan if v is None else v for v in traj.limits.get(key) or []], dtype=float)
+        for i, v in enumerate(lim):
+            if np.isfinite(v):
+                worst = max(worst, float(np.max(sign * (cmd[i] - v))))
+    return worst
+
+
 @pytest.mark.parametrize("variant", ["mimo515_nmpcfl_constrainednonlinear", "mimo515_nmpcfl_constrainedshor"])
-def test_linear_qp_lets_u_exceed_limits_where_nonlinear_constraints_hold(variant):
-    p_lin, p_nl = _peak(_run("mimo515_nmpcfl_constrained")), _peak(_run(variant))
-    assert p_lin > 0.1, p_lin  # peaks through the limits between solves
-    assert p_nl < 0.02 and p_nl < p_lin / 10, (p_lin, p_nl)
+def test_linear_qp_lets_the_law_exceed_limits_where_nonlinear_constraints_hold(variant):
+    # the thesis's linear QP (5.10) constrains u at the solve instant only: between solves the law's u leaves
+    # the limits (clipped before it reaches the plant); the nonlinear constraints (5.11)-(5.12) keep it inside
+    lin, nl = _run("mimo515_nmpcfl_constrained"), _run(variant)
+    p_lin, p_nl = _law_excess(lin), _law_excess(nl)
+    assert p_lin > 0.05, p_lin
+    assert p_nl < 0.002 and p_nl < p_lin / 10, (p_lin, p_nl)
+    for tr in (lin, nl):
+        assert _peak(tr) == 0.0  # applied: never outside
+        # where the controller clipped, the trajectory says so: the law's u is kept as u_cmd
+        assert tr.metrics()["input_applied"]["max_difference"] == pytest.approx(_law_excess(tr), abs=1e-15)
+
+
+def _constrained_nmpc_scenarios() -> list:
+    """Every shipped scenario with an NMPC controller and [constraints] u_min or u_max (found, not listed);
+    those outside NAMES (the MuJoCo vehicle runs, 150 s and more of physics) in the slow set."""
+    out = []
+    for name in list_scenarios():
+        cfg = load_scenario(name)
+        lim = cfg.get("constraints") or {}
+        if cfg["controller"]["type"] in {"nmpcfl", "nmpctaylor"} and (
+            lim.get("u_min") is not None or lim.get("u_max") is not None
+        ):
+            out.append(name if name in NAMES else pytest.param(name, marks=pytest.mark.slow))
+    return out
+
+
+@pytest.mark.parametrize("name", _constrained_nmpc_scenarios())
+def test_the_applied_input_never_leaves_its_limits(name):
+    """What the plant received (Trajectory.u) is inside [u_min, u_max] at every sample, exactly (the controller
+    saturates its law), whatever the constraint method; checked against the scenario's own limits."""
+    tr = _run(name)
+    cfg = load_scenario(name)
+    for key, inside in (("u_min", np.greater_equal), ("u_max", np.less_equal)):
+        lim = cfg["constraints"].get(key)
+        if lim is None:
+            continue
+        lim = np.array([np.nan if v is None else v for v in np.atleast_1d(lim)], float)
+        lim = np.broadcast_to(lim, (tr.u.shape[0],))
+        for i, v in enumerate(lim):
+            if np.isfinite(v):
+                assert np.all(inside(tr.u[i], v)), (name, key, i, float(tr.u[i].min()), float(tr.u[i].max()))
 
 
 def test_cstr_output_limits_hold_and_bind():
@@ -177,7 +228,8 @@ def test_factories_build_the_designs_with_the_scenario_values():
             'controller.options.policy="ignore"',
             r"\[controller\.options\.policy\] expected one of 'hold', 'saturate', 'raise'",
         ),
-        ("mimo515_nmpcfl_constrained", 'controller.options.clip="yes"', r"options\.clip\] expected true or false"),
+        # the applied input is always saturated now: the old switch is refused, not silently ignored
+        ("mimo515_nmpcfl_constrained", "controller.options.clip=true", r"options\.clip\] unknown option 'clip'"),
         (
             "mimo515_nmpcfl_constrained",
             'controller.options.design_model="approximate"',

@@ -47,8 +47,11 @@ class Model:
 PENDULUM = Model((X1, X2), sp.Matrix([X2, -sp.sin(X1)]), sp.Matrix([[0], [1 + X1**2]]), sp.Matrix([X1]))
 
 
-def _simulate(ctrl, f, G, h, x0, r, duration, dt):
+def _simulate(ctrl, f, G, h, x0, r, duration, dt, laws=None):
     """Closed loop with u held over each interval; the plant ẋ = f(x) + G(x)u by solve_ivp.
+
+    ``laws``: a list that gets the control law's own u at each sample (``Move.u_unsaturated`` where the
+    controller saturated it, else the u it returned).
 
     Returns
     -------
@@ -62,6 +65,8 @@ def _simulate(ctrl, f, G, h, x0, r, duration, dt):
         t = i * dt
         mv = ctrl.step(Measurement(t=t, y=h(x), u_prev=u, x=x.copy()), np.asarray(r, dtype=float))
         u = np.asarray(mv.u if mv.u is not None else u + dt * mv.udot, dtype=float)
+        if laws is not None:
+            laws.append(np.asarray(u if mv.u_unsaturated is None else mv.u_unsaturated, dtype=float))
         ts.append(t), ys.append(h(x)), us.append(u.copy())
         sol = solve_ivp(lambda _t, s, u=u: f(s) + G(s) @ u, (t, t + dt), x, rtol=1e-11, atol=1e-13, method="DOP853")
         x = sol.y[:, -1]
@@ -224,16 +229,26 @@ def _constrained_run(method: str, solve_every: int):
         constraint_method=method,
         solve_every=solve_every,
     )
-    _, y, u = _simulate(ctrl, *_pendulum_plant(), [0, 0], [1.0], 6.0, 0.01)
-    return y, u, float(np.max(np.maximum(u - 0.5, -0.5 - u)))  # the largest excess of what is applied
+    laws: list[np.ndarray] = []
+    _, y, u = _simulate(ctrl, *_pendulum_plant(), [0, 0], [1.0], 6.0, 0.01, laws)
+    law = np.array(laws)
+    # what is applied never leaves the limits, whatever the method: the controller saturates the law's u
+    assert np.all((u >= -0.5) & (u <= 0.5)), (method, solve_every, u.min(), u.max())
+    # the counter agrees with the samples where the law's u was clipped
+    clipped = np.any(law != u, axis=1)
+    assert ctrl.saturation["samples"] == int(clipped.sum())
+    assert ctrl.saturation["max"] == pytest.approx(float(np.max(np.abs(law - u), initial=0.0)), abs=0.0)
+    return y, u, float(np.max(np.maximum(law - 0.5, -0.5 - law)))  # the largest excess of the law's own u
 
 
 def test_constrained_fl_nmpc_keeps_the_applied_input_inside_its_limits():
     """|u| ≤ 0.5 (at y = 1 the plant needs u = sin(1)/2 = 0.42; unconstrained the step asks for 0.8).
 
-    Solved every sample, the linear QP (5.10) holds the limit exactly; solved every 5 samples it lets
-    peaks through between solves (0.031 measured), which the nonlinear constraints (5.11)–(5.12)
-    remove up to their Euler prediction of x (3.9e-5 measured, SLSQP and r-algorithm alike).
+    Solved every sample, the linear QP (5.10) holds the limit exactly; solved every 5 samples it lets the
+    law's u through the limits between solves (peaks measured on the law's u before the controller's
+    saturation: 5.4e-3 measured), which the nonlinear constraints (5.11)–(5.12) remove up to their Euler
+    prediction of x (3.7e-5, SLSQP and r-algorithm alike). What is applied stays inside in every case
+    (checked in the runs).
     """
     free = FeedbackLinearizationNMPC(PENDULUM, 2.0, 3, 3.0, None, 0.1, dt=0.01)
     _, _, u_free = _simulate(free, *_pendulum_plant(), [0, 0], [1.0], 3.0, 0.01)
@@ -242,10 +257,13 @@ def test_constrained_fl_nmpc_keeps_the_applied_input_inside_its_limits():
     assert excess < 1e-9 and u.max() > 0.5 - 1e-6  # held, and binding
     assert abs(y[-1, 0] - 1.0) < 0.03
     _, _, peaks = _constrained_run("linear_qp", 5)
-    assert peaks > 0.01
+    # measured: 5.4e-3 (0.031 before the saturation: clipping, and v reset to the realised α + βu, keep the
+    # loop nearer the limits' interior, so the law asks for less beyond them)
+    assert peaks > 3e-3
     for method in ("nonlinear_slsqp", "nonlinear_shor"):
         y, u, excess = _constrained_run(method, 5)
-        assert excess < 1e-4 and excess < peaks / 100, (method, excess, peaks)
+        # measured 3.7e-5 for both: the Euler prediction's error; 145 times smaller than the linear QP's
+        assert excess < 1e-4 and excess < peaks / 50, (method, excess, peaks)
         assert abs(y[-1, 0] - 1.0) < 0.03
 
 
