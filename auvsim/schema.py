@@ -530,6 +530,14 @@ class RemusMissionPlant(_Plant):
     hydro_scale: Annotated[Any, _HYDRO_SCALE] = None
 
 
+def _diveturn_outputs(v: Any) -> list[str]:
+    """``["y", "z"]`` or ``["psi", "z"]``: the output pairs (6.16) is feedback-linearisable for."""
+    names = _strings(v)
+    if names not in (["y", "z"], ["psi", "z"]):
+        raise _err("choice", f'expected ["y", "z"] or ["psi", "z"] (heading guidance), got {_got(v)}')
+    return names
+
+
 class RemusDiveTurnPlant(_Plant):
     name: Literal["remus_vehicle_diveturn"]
     params: Annotated[Any, _REMUS_PARAMS] = None
@@ -537,6 +545,7 @@ class RemusDiveTurnPlant(_Plant):
     x0: Signal = None
     U: PosReal = None
     model: Annotated[Any, _choices("body", "velocity")] = None
+    outputs: Annotated[Any, PlainValidator(_diveturn_outputs)] = None
 
 
 _FACTORY = re.compile(r"^[A-Za-z_][\w]*(\.[A-Za-z_][\w]*)*:[A-Za-z_][\w]*(\.[A-Za-z_][\w]*)*$")
@@ -684,7 +693,6 @@ class FLOptions(_Options):
     constraint_method: Annotated[Any, _choices(*FL_CONSTRAINT_METHODS)] = "linear_qp"
     solve_every: Annotated[Any, PlainValidator(_int(1, MAX_SAMPLES))] = 1
     policy: Annotated[Any, _choices(*FL_POLICIES)] = "saturate"
-    clip: StrictBool = False
     zdot: Annotated[Any, _choices("difference", "model")] = "difference"
     theta: Annotated[Any, _theta(("plant", "zero"))] = "plant"
     design_model: Annotated[Any, _choices("exact", "approximate")] = "exact"
@@ -947,9 +955,9 @@ class Simulation(Section):
 
 # ------------------------------------------------------------------------------- [guidance]
 #: plants whose state has the horizontal NED position (x, y) the guidance reads, and a heading output
-GUIDED_PLANTS = ("remus", "remus_mission", "python")
+GUIDED_PLANTS = ("remus", "remus_mission", "remus_vehicle_diveturn", "python")
 #: the default outputs of the REMUS plants (when ``plant.outputs`` is not given)
-_DEFAULT_OUTPUTS = {"remus": ("z", "theta", "psi"), "remus_mission": ("z", "psi")}
+_DEFAULT_OUTPUTS = {"remus": ("z", "theta", "psi"), "remus_mission": ("z", "psi"), "remus_vehicle_diveturn": ("y", "z")}
 
 
 def _waypoints(v: Any) -> list[list[float]]:

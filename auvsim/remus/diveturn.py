@@ -14,7 +14,12 @@ import sympy as sp
 from auvsim.errors import PlantError
 from auvsim.plants.nonlinear import SymbolicModel, SymbolicPlant
 
-__all__ = ["RemusDiveTurnNonlinear"]
+__all__ = ["DIVETURN_OUTPUTS", "RemusDiveTurnNonlinear"]
+
+#: the output choices of (6.16): (y, z) as the thesis (relative degrees 3, 3; det β ∝ cos ψ cos θ, singular
+#: flying east or west), or (ψ, z) for heading guidance (relative degrees 2, 3; det β = −U·b_r·b_s, constant)
+DIVETURN_OUTPUTS = (("y", "z"), ("psi", "z"))
+_OUTPUT_NAMES = {"y": "y [m]", "z": "z [m]", "psi": "psi [rad]"}
 
 
 class RemusDiveTurnNonlinear(SymbolicPlant):
@@ -34,14 +39,35 @@ class RemusDiveTurnNonlinear(SymbolicPlant):
 
     which reduces to (6.14–6.15) for small angles. z follows the thesis sign (ż = −Uθ).
     Both outputs have relative degree 3 (total 6 = n, no zero dynamics).
+
+    ``outputs = ("psi", "z")`` (for heading guidance) instead: ψ has relative degree 2 (ψ̈ = ṙ/cos θ + r q
+    sin θ/cos²θ, δr through ṙ), z relative degree 3 (δs through q̇), and β = diag(b_r/cos θ, −U cos θ b_s)
+    with b_r = N_uuδr U²/(I_z − N_ṙ), b_s = M_uuδs U²/(I_y − M_q̇): det β = −U b_r b_s ≠ 0 for |θ| < 90°,
+    whatever the heading. The east position y is then the one-dimensional zero dynamics, ẏ = U cos θ sin ψ:
+    an integrator driven by the outputs, not an unstable mode.
+
+    Parameters
+    ----------
+    x0 : array_like (6,), optional
+    U : float
+        Surge speed, m/s.
+    outputs : sequence of str
+        ``("y", "z")`` (default) or ``("psi", "z")`` (:data:`DIVETURN_OUTPUTS`).
     """
 
     name = "remus_diveturn_nl"
     input_names = ("delta_r [rad]", "delta_s [rad]")
-    output_names = ("y [m]", "z [m]")
+    output_names: tuple[str, ...] = ("y [m]", "z [m]")
     state_names = ("y [m]", "z [m]", "theta [rad]", "psi [rad]", "r [rad/s]", "q [rad/s]")
 
-    def __init__(self, x0: np.ndarray | None = None, U: float = 1.54) -> None:
+    def __init__(self, x0: np.ndarray | None = None, U: float = 1.54, outputs: tuple[str, ...] = ("y", "z")) -> None:
+        outputs = tuple(outputs)
+        if outputs not in DIVETURN_OUTPUTS:
+            raise PlantError(
+                f"remus_diveturn_nl: outputs must be one of {[list(o) for o in DIVETURN_OUTPUTS]}, got {list(outputs)}"
+            )
+        self.outputs = outputs
+        self.output_names = tuple(_OUTPUT_NAMES[o] for o in outputs)
         y, z, th, psi, r, q = sp.symbols("y z theta psi r q", real=True)
         m = 309.0 / 9.81
         Iy = Iz = 3.45
@@ -60,7 +86,8 @@ class RemusDiveTurnNonlinear(SymbolicPlant):
             ]
         )
         G = sp.Matrix([[0, 0], [0, 0], [0, 0], [0, 0], [Ndr * U**2 / (Iz - Nrd), 0], [0, Mds * U**2 / (Iy - Mqd)]])
-        self._model = SymbolicModel((y, z, th, psi, r, q), f, G, sp.Matrix([y, z]))
+        sym = {"y": y, "z": z, "psi": psi}
+        self._model = SymbolicModel((y, z, th, psi, r, q), f, G, sp.Matrix([sym[o] for o in outputs]))
         self.U = float(U)
         self.x0 = self._initial_state(x0, np.zeros(6))
         self.u0 = np.zeros(2)

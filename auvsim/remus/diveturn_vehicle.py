@@ -38,11 +38,18 @@ direct fin-lift path fin → γ̇). It closed the loop less well (see the tests)
 
 Either way the mapped state at the trim is exactly (0, 0, 0, 0, 0, 0), the (6.16) equilibrium.
 
-Outputs: (y_m, z_m) m. ``model()`` is (6.16)'s Jacobian linearisation at the origin; ``symbolic()``
-its :class:`~auvsim.plants.nonlinear.SymbolicModel`.
+Outputs: (y_m, z_m) m by default. ``model()`` is (6.16)'s Jacobian linearisation at the origin;
+``symbolic()`` its :class:`~auvsim.plants.nonlinear.SymbolicModel`.
+
+Heading outputs (``outputs = ("psi", "z")``, for path following under ``[guidance]``): (ψ_m, z_m), rad and m,
+with (6.16)'s h = (ψ, z) (relative degrees 2 and 3; det β constant, non-singular for |θ| < 90° at any heading:
+the (y, z) outputs' det β = −7.27 cos ψ cos θ vanishes flying east or west). ψ_m is then the NED heading itself
+(unwrapped; the body mapping does not subtract ψ_t, the velocity mapping gives the course χ), so the guidance's
+NED course set-point and the controller's output agree; (6.16) depends on ψ only through ẏ, which no output
+feeds back, so the offset changes nothing else. The east position y_m is the zero dynamics.
 
 Scenario keys (``[plant]``, name ``"remus_vehicle_diveturn"``): ``params``, ``physics_dt``, ``x0``, ``model`` (the
-angle mapping: ``"body"``, default, or ``"velocity"``).
+angle mapping: ``"body"``, default, or ``"velocity"``), ``outputs`` (``["y", "z"]``, default, or ``["psi", "z"]``).
 """
 
 from __future__ import annotations
@@ -55,7 +62,7 @@ import numpy as np
 from auvsim.errors import PlantError
 from auvsim.plants.base import PlantBase
 from auvsim.plants.nonlinear import SymbolicModel
-from auvsim.remus.diveturn import RemusDiveTurnNonlinear
+from auvsim.remus.diveturn import DIVETURN_OUTPUTS, RemusDiveTurnNonlinear
 from auvsim.remus.kinematics import euler_rates, rotation_ned
 from auvsim.remus.missions import RemusMission
 from auvsim.remus.params import RemusParams
@@ -114,6 +121,8 @@ class RemusVehicleDiveTurn(PlantBase):
     U : float
         Surge speed of the (6.16) design model (default 1.54 m/s, the thesis value; the MuJoCo
         trim speed is ≈ 1.478 m/s — part of the mismatch).
+    outputs : sequence of str
+        ``("y", "z")`` (default) or ``("psi", "z")`` (module docstring, "Heading outputs").
 
     Attributes
     ----------
@@ -125,7 +134,6 @@ class RemusVehicleDiveTurn(PlantBase):
 
     name = "remus_vehicle_diveturn"
     input_names = ("delta_r - trim [rad]", "delta_s - trim [rad]")
-    output_names = RemusDiveTurnNonlinear.output_names
     state_names = RemusDiveTurnNonlinear.state_names
 
     def __init__(
@@ -136,18 +144,27 @@ class RemusVehicleDiveTurn(PlantBase):
         x0: Sequence[float] | np.ndarray | None = None,
         U: float = 1.54,
         model: str = "body",
+        outputs: Sequence[str] = ("y", "z"),
     ) -> None:
         if model not in MAPPINGS:
             raise PlantError(
                 f"remus_vehicle_diveturn: model (the angle mapping) must be one of {MAPPINGS}, got {model!r}"
             )
         self.angles = model
+        outputs = tuple(outputs)
+        if outputs not in DIVETURN_OUTPUTS:
+            raise PlantError(
+                f"remus_vehicle_diveturn: outputs must be one of {[list(o) for o in DIVETURN_OUTPUTS]}, "
+                f"got {list(outputs)}"
+            )
+        self.outputs = outputs
         self.vehicle = RemusMission(params, outputs=("y", "z"), physics_dt=physics_dt, x0=x0)
         self.params = self.vehicle.params
         self.physics_dt = self.vehicle.physics_dt
         self.fins_trim = self.vehicle.u0.copy()
         self.trim_point = self.vehicle.trim_point
-        self.design = RemusDiveTurnNonlinear(U=U)
+        self.design = RemusDiveTurnNonlinear(U=U, outputs=outputs)
+        self.output_names = self.design.output_names
         self.U = float(U)
         self.u0 = np.zeros(2)
         self.origin = (float(self.vehicle.x0[1]), float(self.vehicle.x0[2]))
@@ -176,12 +193,22 @@ class RemusVehicleDiveTurn(PlantBase):
     @property
     def state(self) -> np.ndarray:
         """The (6.16) state (y, z, θ, ψ, r, q) mapped from the NED state, shape (6,)."""
-        return map_state(self.vehicle.state, self.origin, self.angles, self.trim_point.state)
+        return map_state(self.vehicle.state, self.origin, self.angles, self._trim_ref)
+
+    @property
+    def _trim_ref(self) -> np.ndarray:
+        """The NED state the body mapping measures θ, ψ from: the trim's, with ψ_t = 0 for heading outputs."""
+        ref = self.trim_point.state.copy()
+        if "psi" in self.outputs:
+            ref[5] = 0.0
+        return ref
 
     def output(self) -> np.ndarray:
-        """(y_m, z_m), m."""
+        """(y_m, z_m), m; or (ψ_m, z_m), rad and m, with heading outputs."""
         x = self.vehicle.state
-        return np.array([x[1] - self.origin[0], x[2] - self.origin[1]])
+        if self.outputs == ("y", "z"):
+            return np.array([x[1] - self.origin[0], x[2] - self.origin[1]])
+        return np.array([self.state[3], x[2] - self.origin[1]])
 
     @property
     def time(self) -> float:
@@ -200,8 +227,8 @@ class RemusVehicleDiveTurn(PlantBase):
 
     @property
     def output_range(self) -> tuple[tuple[float, float], tuple[float, float]]:
-        """Set-point ranges of (y, z), m: z is the depth relative to the start, so it may not rise above the
-        surface (z ≥ −z0); y is unbounded."""
+        """Set-point ranges of (y, z) or (ψ, z): z is the depth relative to the start, so it may not rise above
+        the surface (z ≥ −z0, m); y and ψ are unbounded."""
         return ((-math.inf, math.inf), (0.0 - float(self.vehicle.x0[2]), math.inf))
 
     @property
@@ -242,6 +269,6 @@ class RemusVehicleDiveTurn(PlantBase):
         x_ned = np.asarray(x_ned, dtype=float)
         xd = self.vehicle.xdot(x_ned, self.fins_trim + np.asarray(u, dtype=float))
         return (
-            map_state(x_ned + h * xd, self.origin, self.angles, self.trim_point.state)
-            - map_state(x_ned - h * xd, self.origin, self.angles, self.trim_point.state)
+            map_state(x_ned + h * xd, self.origin, self.angles, self._trim_ref)
+            - map_state(x_ned - h * xd, self.origin, self.angles, self._trim_ref)
         ) / (2 * h)

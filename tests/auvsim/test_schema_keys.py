@@ -155,6 +155,7 @@ CASES: dict[tuple[str, str], tuple] = {
     ("RemusDiveTurnPlant", "x0"): (DIVETURN, ["plant.x0=[0, 0, 0.5, 0, 0, 0, 1.4, 0, 0, 0, 0, 0]"]),
     ("RemusDiveTurnPlant", "U"): (DIVETURN, ["plant.U=1.3"]),
     ("RemusDiveTurnPlant", "model"): (DIVETURN, ['plant.model="velocity"']),
+    ("RemusDiveTurnPlant", "outputs"): (DIVETURN, ['plant.outputs=["psi", "z"]']),
     # ------------------------------------------------------------ controllers
     **{
         (m, k): (base, [ov])
@@ -190,7 +191,6 @@ CASES: dict[tuple[str, str], tuple] = {
     ("FLOptions", "constraint_method"): (FL, ['controller.options.constraint_method="nonlinear_slsqp"']),
     ("FLOptions", "solve_every"): (FL, ["controller.options.solve_every=3"]),
     ("FLOptions", "policy"): ("ballbeamthesis_nmpcfl_constrained", ['controller.options.policy="raise"']),
-    ("FLOptions", "clip"): (FL, ["controller.options.clip=true"]),
     ("FLOptions", "zdot"): (FL, ['controller.options.zdot="model"']),
     ("FLOptions", "theta"): (
         "ballbeamthesis_nmpcfl_constrained",
