@@ -46,7 +46,9 @@ def bench_nmpc(repeats: int = 1, scenarios: Sequence[str] | None = None) -> list
         MPC was solved), ``us_per_step`` (median over repeats), ``us_per_step_runs`` (each run),
         ``us_per_solve`` (median controller time per solve, all steps' time charged to the solves),
         ``ratio`` (to the first row, the linear QP), ``max_violation`` (largest limit excess of the
-        last run, in the limit's units).
+        last run's applied input, in the limit's units: 0 for the FL-NMPC, which saturates its law),
+        ``max_clipped`` (largest excess of the control law's own u that the controller clipped off,
+        ``input_applied.max_difference``; 0 when it never clipped).
     """
     from auvsim.build import run_config
     from auvsim.scenario import load_scenario
@@ -74,6 +76,7 @@ def bench_nmpc(repeats: int = 1, scenarios: Sequence[str] | None = None) -> list
                 "us_per_step_runs": per_step,
                 "us_per_solve": float(median(per_solve)),
                 "max_violation": float(max(viol.values(), default=0.0)),
+                "max_clipped": float(tr.metrics()["input_applied"]["max_difference"]),
             }
         )
     ref = rows[0]["us_per_step"] if rows else 1.0

@@ -57,7 +57,6 @@ SLOW_SCENARIOS = frozenset(
         "ballbeam_nmpcfl_constrained",
         "extruder_cmpc_qpcase2",
         "extruder_cmpc_qpcase4",
-        "remus_nmpcfl_lawnmower",  # 240 s of MuJoCo under the NMPC: 10–22 s here
     }
 )
 

@@ -296,7 +296,10 @@ def test_bench_nmpc_default_rows():
     rows = bench_nmpc(1)
     assert [r["variant"] for r in rows] == ["fl linear_qp", "fl nonlinear_slsqp", "fl nonlinear_shor", "taylor"]
     assert all(r["us_per_step"] > 0 and np.isfinite(r["us_per_step"]) for r in rows)
-    assert rows[0]["max_violation"] > 0.1 and rows[1]["max_violation"] < 0.02
+    # applied: inside for every FL variant (the Taylor row's is its output limit's 3e-14); the linear QP's law
+    # leaves the limits between solves and is clipped
+    assert all(r["max_violation"] == 0.0 for r in rows[:3]), rows
+    assert rows[0]["max_clipped"] > 0.05 and rows[1]["max_clipped"] < 0.002
 
 
 @pytest.mark.slow
