@@ -35,14 +35,17 @@ import math
 import numpy as np
 
 from auvsim.errors import PlantError
+from auvsim.remus.fossen import FossenModel, FossenParams
 from auvsim.remus.params import RemusParams
 
 __all__ = [
+    "HYDRODYNAMICS",
     "HydroModel",
     "added_mass_matrix",
     "coriolis_rigid_body",
     "gravity_direction",
     "hydro_forces",
+    "hydro_model",
     "rigid_body_mass_matrix",
     "total_mass_matrix",
 ]
@@ -130,6 +133,14 @@ class HydroModel:
             p.W * yg - p.B * yb,
             p.W * zg - p.B * zb,
         )
+
+    def rigid_body_mass_matrix(self) -> np.ndarray:
+        """M_RB (6, 6) of :attr:`params` (:func:`rigid_body_mass_matrix`)."""
+        return rigid_body_mass_matrix(self.params)
+
+    def added_mass_matrix(self) -> np.ndarray:
+        """M_A (6, 6) of :attr:`params` (:func:`added_mass_matrix`)."""
+        return added_mass_matrix(self.params)
 
     def scalar(
         self,
@@ -261,6 +272,22 @@ class HydroModel:
             raise PlantError(f"hydro: fins must have shape (2,) [delta_r, delta_s] rad, got {np.shape(fins)}")
         gx, gy, gz = gravity_direction(att)
         return np.array(self.scalar(n[0], n[1], n[2], n[3], n[4], n[5], gx, gy, gz, f[0], f[1]))
+
+
+#: the ``[plant] hydrodynamics`` choices: Prestero's table (:class:`HydroModel`) or Fossen's remus100
+#: (:class:`~auvsim.remus.fossen.FossenModel`)
+HYDRODYNAMICS = ("prestero", "fossen")
+
+
+def hydro_model(params: RemusParams | FossenParams) -> HydroModel | FossenModel:
+    """The force model of a parameter set: :class:`HydroModel` for RemusParams, FossenModel for FossenParams.
+
+    Both have ``scalar(u, v, w, p, q, r, gx, gy, gz, δr, δs)``, ``rigid_body_mass_matrix()`` and
+    ``added_mass_matrix()``.
+    """
+    if isinstance(params, FossenParams):
+        return FossenModel(params)
+    return HydroModel(params)
 
 
 _last: list = [None, None]

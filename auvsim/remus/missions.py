@@ -10,7 +10,7 @@ model unobservable and the observer impossible). :class:`RemusMission` does exac
 else; the physics are :class:`RemusVehicle`'s.
 
 Scenario keys (``[plant]``, name ``"remus_mission"``): ``params``, ``outputs``, ``physics_dt``, ``x0``,
-``u0``, ``model``, ``hydro_scale``; and the scenario's ``[environment]`` (the ocean current).
+``u0``, ``model``, ``hydro_scale``, ``hydrodynamics``; and the scenario's ``[environment]`` (the ocean current).
 
 Nominal design, perturbed plant: the trim and the design model are always those of the *nominal* vehicle
 (``params`` without ``hydro_scale``) in *still water*. With ``hydro_scale`` the simulated vehicle is the perturbed
@@ -29,6 +29,7 @@ import numpy as np
 
 from auvsim.errors import PlantError
 from auvsim.remus.current import OceanCurrent, moving_with_water
+from auvsim.remus.fossen import FossenParams
 from auvsim.remus.params import RemusParams
 from auvsim.remus.vehicle import STATE_NAMES, RemusVehicle, Trim
 from controllers.models import LinearModel
@@ -67,6 +68,8 @@ class RemusMission(RemusVehicle):
         Ocean current (as :class:`RemusVehicle`).
     hydro_scale : mapping, optional
         Perturbation of the simulated vehicle (as :class:`RemusVehicle`); the design stays nominal.
+    hydrodynamics : {"prestero", "fossen"}, optional
+        The force model (as :class:`RemusVehicle`); trim and design model are that model's.
 
     Attributes
     ----------
@@ -80,7 +83,7 @@ class RemusMission(RemusVehicle):
 
     def __init__(
         self,
-        params: RemusParams | Mapping | None = None,
+        params: RemusParams | FossenParams | Mapping | None = None,
         *,
         outputs: Sequence[str] = ("z", "psi"),
         physics_dt: float = 0.01,
@@ -89,11 +92,18 @@ class RemusMission(RemusVehicle):
         model: str = "trim",
         current: OceanCurrent | Sequence[float] | Mapping | None = None,
         hydro_scale: Mapping[str, float] | None = None,
+        hydrodynamics: str | None = None,
     ) -> None:
         if model not in MODEL_KINDS:
             raise PlantError(f"remus_mission: model must be one of {MODEL_KINDS}, got {model!r}")
         super().__init__(
-            params, physics_dt=physics_dt, outputs=tuple(outputs), x0=x0, current=current, hydro_scale=hydro_scale
+            params,
+            physics_dt=physics_dt,
+            outputs=tuple(outputs),
+            x0=x0,
+            current=current,
+            hydro_scale=hydro_scale,
+            hydrodynamics=hydrodynamics,
         )
         twin = self.design_twin()  # self for the nominal vehicle in still water
         self.trim_point: Trim = twin.trim()

@@ -30,11 +30,13 @@ from scipy.integrate import solve_ivp
 
 from auvsim.errors import PlantError, SimulationError
 from auvsim.remus.current import OceanCurrent
+from auvsim.remus.fossen import FossenParams
+from auvsim.remus.fossen_reference import FossenDynamics
 from auvsim.remus.hydro import HydroModel, added_mass_matrix, total_mass_matrix
 from auvsim.remus.kinematics import euler_rates, rotation_ned
 from auvsim.remus.params import RemusParams
 
-__all__ = ["STATE_NAMES", "Dynamics", "simulate"]
+__all__ = ["STATE_NAMES", "Dynamics", "dynamics", "simulate"]
 
 STATE_NAMES = ("x", "y", "z", "phi", "theta", "psi", "u", "v", "w", "p", "q", "r")
 
@@ -94,8 +96,16 @@ class Dynamics:
         return out
 
 
+def dynamics(params: RemusParams | FossenParams, current: OceanCurrent | None = None) -> Dynamics | FossenDynamics:
+    """The reference right-hand side of a parameter set: Prestero's :class:`Dynamics` or Fossen's
+    :class:`~auvsim.remus.fossen_reference.FossenDynamics` (its own matrix-form ODE)."""
+    if isinstance(params, FossenParams):
+        return FossenDynamics(params, current)
+    return Dynamics(params, current)
+
+
 def simulate(
-    params: RemusParams,
+    params: RemusParams | FossenParams,
     fins_of_t: Callable[[float], Sequence[float] | np.ndarray],
     t_final: float,
     x0: Sequence[float] | np.ndarray,
@@ -111,7 +121,8 @@ def simulate(
 
     Parameters
     ----------
-    params : RemusParams
+    params : RemusParams or FossenParams
+        The model (:func:`dynamics`): Prestero's equations or Fossen's remus100.
     fins_of_t : callable
         t (s) → (δr, δs) in rad. Should be smooth between ``breakpoints``.
     t_final : float
@@ -146,7 +157,7 @@ def simulate(
         raise PlantError(f"reference.simulate: x0 must be 12 finite numbers {STATE_NAMES}, got shape {x0.shape}")
     if not (t_final > 0 and math.isfinite(t_final)):
         raise PlantError(f"reference.simulate: t_final must be positive, got {t_final!r}")
-    dyn = Dynamics(params, current)
+    dyn = dynamics(params, current)
     if t_eval is None:
         n = round(t_final / 0.1)
         t_eval = np.linspace(0.0, t_final, n + 1)

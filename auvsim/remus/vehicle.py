@@ -51,7 +51,8 @@ from auvsim.errors import PlantError, SimulationError
 from auvsim.plants.base import PlantBase
 from auvsim.remus.current import OceanCurrent, make_current, moving_with_water
 from auvsim.remus.fins import FinActuator
-from auvsim.remus.hydro import HydroModel, added_mass_matrix, rigid_body_mass_matrix, total_mass_matrix
+from auvsim.remus.fossen import FossenParams
+from auvsim.remus.hydro import HYDRODYNAMICS, hydro_model
 from auvsim.remus.kinematics import euler_from_rotation, euler_rates, rotation_ned
 from auvsim.remus.params import RemusParams, scale_hydro
 from controllers.base import integer_ratio
@@ -67,6 +68,7 @@ __all__ = [
     "added_mass_kernel",
     "apply_params",
     "load_model",
+    "vehicle_params",
 ]
 
 ASSETS = Path(__file__).resolve().parents[2] / "assets"
@@ -105,7 +107,7 @@ def load_model(xml: str | Path | None = None) -> mujoco.MjModel:
         raise PlantError(f"could not load {path}: {exc}") from exc
 
 
-def apply_params(model: mujoco.MjModel, params: RemusParams, body: str = BODY) -> None:
+def apply_params(model: mujoco.MjModel, params: RemusParams | FossenParams, body: str = BODY) -> None:
     """Write mass, COM and inertia (about the COM) of ``params`` into ``model`` (MJCF axes)."""
     bid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, body)
     if bid < 0:
@@ -218,8 +220,9 @@ class HydroApplier:
     ----------
     model : mujoco.MjModel
     data : mujoco.MjData
-    params : RemusParams
-        Must agree with the model's mass and inertia (see :func:`apply_params`).
+    params : RemusParams or FossenParams
+        Must agree with the model's mass and inertia (see :func:`apply_params`). Its type picks the force model
+        (:func:`~auvsim.remus.hydro.hydro_model`: Prestero's or Fossen's) and with it M_RB and M_A.
     body : str
         Name of the vehicle body (its frame at the CB, the free joint at its origin).
 
@@ -233,14 +236,14 @@ class HydroApplier:
         self,
         model: mujoco.MjModel,
         data: mujoco.MjData,
-        params: RemusParams,
+        params: RemusParams | FossenParams,
         body: str = BODY,
         current: OceanCurrent | None = None,
     ) -> None:
         self.model = model
         self.data = data
         self.params = params
-        self.hydro = HydroModel(params)
+        self.hydro = hydro_model(params)  # Prestero's HydroModel or Fossen's FossenModel, by the params' type
         self.body_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, body)
         if self.body_id < 0:
             raise PlantError(f"REMUS model has no body named {body!r}")
@@ -260,14 +263,14 @@ class HydroApplier:
         J[:3, :3] = R.T
         J[3:, 3:] = np.eye(3)
         M_b = J @ M @ J.T
-        M_rb = _T6[:, None] * rigid_body_mass_matrix(params) * _T6[None, :]
+        M_rb = _T6[:, None] * self.hydro.rigid_body_mass_matrix() * _T6[None, :]
         err = np.max(np.abs(M_b - M_rb))
         if err > 1e-8 * max(1.0, np.max(np.abs(M_rb))):
             raise PlantError(
-                f"MJCF mass matrix differs from RemusParams' M_RB by {err:.3g} (mass/inertia not applied?)"
+                f"MJCF mass matrix differs from the parameters' M_RB by {err:.3g} (mass/inertia not applied?)"
             )
         self.M_b = M_b
-        self.MA = _T6[:, None] * added_mass_matrix(params) * _T6[None, :]  # MJCF body axes
+        self.MA = _T6[:, None] * self.hydro.added_mass_matrix() * _T6[None, :]  # MJCF body axes (the model's M_A)
         self.Kinv = np.linalg.inv(M_b + self.MA)
         self._kernel = added_mass_kernel(self.Kinv, self.MA)
         # views into the MjData buffers (fixed for its lifetime); nv = 6, so qvel etc. are the free joint's
@@ -275,7 +278,7 @@ class HydroApplier:
         self._qvel = data.qvel
         self._qfrc_bias = data.qfrc_bias
         self._qfrc_applied = data.qfrc_applied
-        ma = added_mass_matrix(params)  # FSD axes: M_A ν̇_c for a current (ν̇_c has no angular part)
+        ma = self.hydro.added_mass_matrix()  # FSD axes: M_A ν̇_c for a current (ν̇_c has no angular part)
         self._ma_c = (float(ma[0, 0]), float(ma[1, 1]), float(ma[2, 2]), float(ma[4, 2]), float(ma[5, 1]))
         self.current: OceanCurrent | None = None
         self.set_current(current)
@@ -418,13 +421,46 @@ class HydroApplier:
         return out
 
 
+def vehicle_params(
+    params: RemusParams | FossenParams | Mapping | None, hydrodynamics: str | None = None
+) -> tuple[RemusParams | FossenParams, str]:
+    """The parameter set of a vehicle and its ``hydrodynamics`` name.
+
+    Parameters
+    ----------
+    params : RemusParams, FossenParams, mapping of overrides or None
+    hydrodynamics : {"prestero", "fossen"}, optional
+        None: from the type of ``params`` (``"prestero"`` for a mapping or None).
+
+    Raises
+    ------
+    PlantError
+        Naming ``plant.hydrodynamics`` for an unknown model or one that contradicts ``params``' type.
+    """
+    if hydrodynamics is None:
+        hydrodynamics = "fossen" if isinstance(params, FossenParams) else "prestero"
+    if hydrodynamics not in HYDRODYNAMICS:
+        raise PlantError(f"plant.hydrodynamics: expected one of {', '.join(HYDRODYNAMICS)}, got {hydrodynamics!r}")
+    cls = FossenParams if hydrodynamics == "fossen" else RemusParams
+    if params is None:
+        params = cls()
+    elif isinstance(params, Mapping):
+        params = cls.from_dict(params)
+    elif not isinstance(params, cls):
+        raise PlantError(
+            f"plant.hydrodynamics = {hydrodynamics!r} needs {cls.__name__} parameters, got {type(params).__name__}"
+        )
+    return params, hydrodynamics
+
+
 class RemusVehicle(PlantBase):
     """REMUS 100 plant on MuJoCo: inputs (δr, δs) in rad, outputs a choice of the NED state.
 
     Parameters
     ----------
-    params : RemusParams or mapping, optional
-        Vehicle parameters (a mapping is passed to :meth:`RemusParams.from_dict`).
+    params : RemusParams, FossenParams or mapping, optional
+        Vehicle parameters (a mapping is passed to :meth:`RemusParams.from_dict`, or with
+        ``hydrodynamics="fossen"`` to :meth:`~auvsim.remus.fossen.FossenParams.from_dict`).
     physics_dt : float
         MuJoCo time step, s (default 0.01).
     control_dt : float, optional
@@ -448,7 +484,12 @@ class RemusVehicle(PlantBase):
         a given ``x0`` is taken as it is (ν relative to the earth).
     hydro_scale : mapping, optional
         ``{group: factor, buoyancy_offset: N}`` (:func:`~auvsim.remus.params.scale_hydro`): the simulated vehicle is
-        ``params`` perturbed so; :attr:`nominal_params` keeps ``params``.
+        ``params`` perturbed so; :attr:`nominal_params` keeps ``params``. Prestero's groups only: refused
+        (PlantError) with ``hydrodynamics="fossen"``.
+    hydrodynamics : {"prestero", "fossen"}, optional
+        The force model: Prestero's table (:mod:`auvsim.remus.hydro`, the default) or Fossen's remus100
+        (:mod:`auvsim.remus.fossen`, with its own rigid body and added mass on the same MJCF body). Default: from
+        the type of ``params`` (``"prestero"`` when it is a mapping or None).
 
     Notes
     -----
@@ -501,16 +542,17 @@ class RemusVehicle(PlantBase):
         xml: str | Path | None = None,
         current: OceanCurrent | Sequence[float] | Mapping | None = None,
         hydro_scale: Mapping[str, float] | None = None,
+        hydrodynamics: str | None = None,
     ) -> None:
-        if params is None:
-            params = RemusParams()
-        elif isinstance(params, Mapping):
-            params = RemusParams.from_dict(params)
-        elif not isinstance(params, RemusParams):
-            raise PlantError(f"RemusVehicle: params must be RemusParams or a mapping, got {type(params).__name__}")
+        params, self.hydrodynamics = vehicle_params(params, hydrodynamics)
         self.nominal_params = params
         self.hydro_scale = dict(hydro_scale) if hydro_scale else {}
-        params = scale_hydro(params, self.hydro_scale)
+        if self.hydro_scale and isinstance(params, FossenParams):
+            raise PlantError(
+                "plant.hydro_scale: the coefficient groups are Prestero's; they are not defined for "
+                "plant.hydrodynamics = 'fossen' (remove hydro_scale, or use hydrodynamics = 'prestero')"
+            )
+        params = scale_hydro(params, self.hydro_scale) if isinstance(params, RemusParams) else params
         self.params = params
         self._xml = xml
         if not (physics_dt > 0 and math.isfinite(physics_dt)):
@@ -559,7 +601,12 @@ class RemusVehicle(PlantBase):
         if self.nominal:
             return self
         return RemusVehicle(
-            self.nominal_params, physics_dt=self.physics_dt, outputs=self.outputs, rate_limit=False, xml=self._xml
+            self.nominal_params,
+            physics_dt=self.physics_dt,
+            outputs=self.outputs,
+            rate_limit=False,
+            xml=self._xml,
+            hydrodynamics=self.hydrodynamics,
         )
 
     # ------------------------------------------------------------------------------------------
@@ -717,7 +764,8 @@ class RemusVehicle(PlantBase):
     def kinetic_energy(self) -> float:
         """½ νᵀ (M_RB + M_A) ν, J (rigid body plus added mass)."""
         nu = self.state[6:]
-        return 0.5 * float(nu @ total_mass_matrix(self.params) @ nu)
+        h = self.applier.hydro
+        return 0.5 * float(nu @ (h.rigid_body_mass_matrix() + h.added_mass_matrix()) @ nu)
 
     def potential_energy(self) -> float:
         """Hydrostatic potential, J: −W z_CG + B z_CB (NED depth; W pulls down at the CG, B up at the CB)."""
