@@ -495,13 +495,15 @@ def cmd_bench(args) -> int:
 
 
 def cmd_validate(args) -> int:
-    from auvsim.remus.validate import format_table, validate
+    from auvsim.remus.validate import format_open_loop, format_table, open_loop, validate
 
-    result = validate(names=args.manoeuvre or None, physics_dt=args.physics_dt)
+    result = validate(names=args.manoeuvre or None, physics_dt=args.physics_dt, hydrodynamics=args.hydrodynamics)
+    result["open_loop"] = open_loop(hydrodynamics=args.hydrodynamics)
     if args.json:
         _print_json(result)
     else:
         print(format_table(result))
+        print(format_open_loop(result["open_loop"]))
     return 0
 
 
@@ -783,6 +785,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("target", choices=["remus"])
     p.add_argument("--manoeuvre", action="append", help="run only these (default: all)")
     p.add_argument("--physics-dt", type=float, default=0.005, help="MuJoCo step, s (default 0.005)")
+    p.add_argument(
+        "--hydrodynamics",
+        choices=["prestero", "fossen"],
+        default="prestero",
+        help="the force model, each against its own reference ODE (default prestero)",
+    )
     p.add_argument("--json", action="store_true")
     p.set_defaults(fn=cmd_validate)
     return ap

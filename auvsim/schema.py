@@ -380,6 +380,20 @@ def _dataclass_fields(path: str) -> tuple[str, ...]:
 
 
 _REMUS_PARAMS = _param_table("auvsim.remus.params:RemusParams", "RemusParams")
+_FOSSEN_PARAMS = _param_table("auvsim.remus.fossen:FossenParams", "FossenParams")
+
+
+def _vehicle_params(v: Any) -> dict:
+    """``[plant] params`` of the MuJoCo vehicles: RemusParams or (``hydrodynamics = "fossen"``) FossenParams names;
+    which of the two is checked by :meth:`_RemusHydro._model_keys` once ``hydrodynamics`` is known."""
+    if isinstance(v, dict) and any(k not in _dataclass_fields("auvsim.remus.params:RemusParams") for k in v):
+        try:
+            return _FOSSEN_PARAMS.func(v)  # type: ignore[call-arg]
+        except PydanticCustomError:
+            pass
+    return _REMUS_PARAMS.func(v)  # type: ignore[call-arg]
+
+
 _TANK_PARAMS = _param_table("auvsim.plants.tanks:TankParams", "TankParams")
 _THESIS_COEFFS = _param_table("auvsim.remus.linear:ThesisCoefficients", "ThesisCoefficients")
 
@@ -501,12 +515,43 @@ class RemusLinearPlant(_Plant):
     x0: Signal = None
 
 
-class RemusPlant(_Plant):
+class _RemusHydro(_Plant):
+    """``hydrodynamics = "prestero" | "fossen"`` of the MuJoCo vehicles: ``params`` names the chosen model's
+    parameters, and ``hydro_scale`` (Prestero's coefficient groups) is refused on Fossen's model."""
+
+    hydrodynamics: Annotated[Any, _choices("prestero", "fossen")] = None
+
+    @model_validator(mode="after")
+    def _model_keys(self) -> _RemusHydro:
+        def bad(path: str, msg: str) -> PydanticCustomError:
+            return PydanticCustomError("not_read", "{msg}", {"key": path, "path": path, "msg": msg})
+
+        fossen = self.hydrodynamics == "fossen"
+        if fossen and getattr(self, "hydro_scale", None):
+            raise bad(
+                "plant.hydro_scale",
+                "hydro_scale scales Prestero's coefficient groups; it is not defined for plant.hydrodynamics = "
+                "'fossen' (remove hydro_scale, or use hydrodynamics = 'prestero')",
+            )
+        params = getattr(self, "params", None) or {}
+        cls = "auvsim.remus.fossen:FossenParams" if fossen else "auvsim.remus.params:RemusParams"
+        fields = _dataclass_fields(cls)
+        unknown = [k for k in params if k not in fields]
+        if unknown:
+            what = "FossenParams (plant.hydrodynamics = 'fossen')" if fossen else "RemusParams"
+            raise bad("plant.params", f"unknown {what} parameter {unknown[0]!r}; valid: {', '.join(fields)}")
+        return self
+
+
+_VEHICLE_PARAMS = PlainValidator(_vehicle_params)
+
+
+class RemusPlant(_RemusHydro):
     """The MuJoCo vehicle, fins neutral at the start. (``RemusVehicle``'s ``control_dt`` is not a scenario key:
     a scenario's control step is ``simulation.dt``.)"""
 
     name: Literal["remus"]
-    params: Annotated[Any, _REMUS_PARAMS] = None
+    params: Annotated[Any, _VEHICLE_PARAMS] = None
     physics_dt: PosReal = None
     outputs: Annotated[Any, _outputs(VEHICLE_OUTPUTS)] = None
     x0: Signal = None
@@ -517,11 +562,11 @@ class RemusPlant(_Plant):
     hydro_scale: Annotated[Any, _HYDRO_SCALE] = None
 
 
-class RemusMissionPlant(_Plant):
+class RemusMissionPlant(_RemusHydro):
     """The MuJoCo vehicle started in trim, designed on its own linearisation."""
 
     name: Literal["remus_mission"]
-    params: Annotated[Any, _REMUS_PARAMS] = None
+    params: Annotated[Any, _VEHICLE_PARAMS] = None
     outputs: Annotated[Any, _outputs(VEHICLE_OUTPUTS)] = None
     physics_dt: PosReal = None
     x0: Signal = None

@@ -115,8 +115,9 @@ from dm_env import specs
 from auvsim.errors import PlantError
 from auvsim.remus.current import OceanCurrent, make_current, moving_with_water
 from auvsim.remus.fins import FinActuator
+from auvsim.remus.fossen import FossenParams
 from auvsim.remus.params import RemusParams
-from auvsim.remus.vehicle import ASSETS, HydroApplier, RemusVehicle, Trim, apply_params, load_model
+from auvsim.remus.vehicle import ASSETS, HydroApplier, RemusVehicle, Trim, apply_params, load_model, vehicle_params
 from controllers.base import integer_ratio
 
 __all__ = [
@@ -157,7 +158,7 @@ def _wrap(a: float) -> float:
 
 
 @functools.lru_cache(maxsize=8)
-def trim_point(params: RemusParams) -> Trim:
+def trim_point(params: RemusParams | FossenParams) -> Trim:
     """Straight-and-level trim of the MuJoCo vehicle (``RemusVehicle.trim``), cached per parameter set."""
     return RemusVehicle(params).trim()
 
@@ -174,7 +175,7 @@ class RemusPhysics(mujoco.Physics):
     after the last substep brings the kinematics up to date with the new qpos/qvel.
     """
 
-    _params: RemusParams
+    _params: RemusParams | FossenParams
     _actuator: FinActuator
     _applier: HydroApplier | None = None
     _current: OceanCurrent | None = None
@@ -183,7 +184,7 @@ class RemusPhysics(mujoco.Physics):
     @classmethod
     def from_params(
         cls,
-        params: RemusParams | None = None,
+        params: RemusParams | FossenParams | None = None,
         *,
         physics_timestep: float = DEFAULT_PHYSICS_TIMESTEP,
         rate_limit: bool = True,
@@ -191,6 +192,8 @@ class RemusPhysics(mujoco.Physics):
         current: OceanCurrent | Sequence[float] | Mapping | None = None,
     ) -> RemusPhysics:
         """Load the MJCF (default ``assets/scene.xml``), write ``params`` into it, gravity off.
+
+        ``params``: Prestero's RemusParams (default) or Fossen's FossenParams; the type picks the force model.
 
         ``current``: an ocean current (:func:`~auvsim.remus.current.make_current`: 3 floats NED m/s, a mapping
         ``{current, current_variation}`` or an :class:`~auvsim.remus.current.OceanCurrent`); default still water.
@@ -221,7 +224,7 @@ class RemusPhysics(mujoco.Physics):
         return new
 
     @property
-    def params(self) -> RemusParams:
+    def params(self) -> RemusParams | FossenParams:
         """The vehicle parameters written into the model."""
         return self._params
 
@@ -328,7 +331,7 @@ class _RemusTask(base.Task):
 
     target_name = ""
 
-    def __init__(self, params: RemusParams, *, initial_depth=(8.0, 12.0), random=None) -> None:
+    def __init__(self, params: RemusParams | FossenParams, *, initial_depth=(8.0, 12.0), random=None) -> None:
         super().__init__(random=random)
         self.params = params
         self.initial_depth = _range("initial_depth", initial_depth)
@@ -386,7 +389,7 @@ class DepthTask(_RemusTask):
 
     def __init__(
         self,
-        params: RemusParams,
+        params: RemusParams | FossenParams,
         *,
         target_depth=(5.0, 15.0),
         initial_depth=(8.0, 12.0),
@@ -419,7 +422,7 @@ class HeadingTask(_RemusTask):
 
     def __init__(
         self,
-        params: RemusParams,
+        params: RemusParams | FossenParams,
         *,
         target_heading=(-math.pi / 2, math.pi / 2),
         initial_depth=(8.0, 12.0),
@@ -487,9 +490,10 @@ def load(
         ``"remus"`` (the only domain).
     task : {"depth", "heading"}
     task_kwargs : mapping, optional
-        ``params`` (RemusParams or a mapping of overrides), ``rate_limit`` (bool, default True), ``current``
-        (an ocean current for :meth:`RemusPhysics.from_params`, default still water; episodes start moving with
-        the water), and the
+        ``params`` (RemusParams, FossenParams or a mapping of overrides), ``hydrodynamics`` (``"prestero"``, the
+        default, or ``"fossen"``: the force model, :class:`~auvsim.remus.vehicle.RemusVehicle`), ``rate_limit``
+        (bool, default True), ``current`` (an ocean current for :meth:`RemusPhysics.from_params`, default still
+        water; episodes start moving with the water), and the
         task's own keywords: ``target_depth`` / ``target_heading`` ((low, high)), ``initial_depth``
         ((low, high) m), ``bounds``, ``margin`` (reward shape, m or rad).
     environment_kwargs : mapping, optional
@@ -517,12 +521,12 @@ def load(
     tk = dict(task_kwargs or {})
     ek = dict(environment_kwargs or {})
     params = tk.pop("params", None)
-    if params is None:
-        params = RemusParams()
-    elif isinstance(params, Mapping):
-        params = RemusParams.from_dict(params)
-    elif not isinstance(params, RemusParams):
-        raise ValueError(f"task_kwargs['params'] must be RemusParams or a mapping, got {type(params).__name__}")
+    hydrodynamics = tk.pop("hydrodynamics", None)
+    if params is not None and not isinstance(params, RemusParams | FossenParams | Mapping):
+        raise ValueError(
+            f"task_kwargs['params'] must be RemusParams, FossenParams or a mapping, got {type(params).__name__}"
+        )
+    params, _ = vehicle_params(params, hydrodynamics)  # PlantError (a ValueError) naming plant.hydrodynamics
     rate_limit = bool(tk.pop("rate_limit", True))
     current = tk.pop("current", None)
     physics_timestep = ek.pop("physics_timestep", DEFAULT_PHYSICS_TIMESTEP)

@@ -13,6 +13,9 @@ from typing import TYPE_CHECKING
 from auvsim.remus.params import RemusParams
 
 if TYPE_CHECKING:
+    from auvsim.remus.fossen import FossenParams
+
+if TYPE_CHECKING:
     import numpy as np
 
 __all__ = ["FinActuator"]
@@ -54,7 +57,7 @@ class FinActuator:
         self.angles = [0.0, 0.0]
 
     @classmethod
-    def from_params(cls, params: RemusParams, physics_dt: float, rate_limit: bool = True) -> FinActuator:
+    def from_params(cls, params: RemusParams | FossenParams, physics_dt: float, rate_limit: bool = True) -> FinActuator:
         """The actuator of ``params`` (``fin_max``, ``fin_rate_max``) at physics step ``physics_dt`` s."""
         return cls(params.fin_max, params.fin_rate_max, physics_dt, rate_limit)
 

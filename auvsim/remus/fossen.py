@@ -39,8 +39,9 @@ Model (everything but the rigid-body inertia, which MuJoCo or the reference ODE 
   constant-thrust approach, with Fossen's thrust law instead of a constant force): thrust and torque from
   the linear K_T(J), K_Q(J) fits of a Wageningen B3-71.8 propeller, T = ρ D_p⁴ (K_T0 n² + (K_Tmax − K_T0)/J_max
   · (V_a/D_p) n) for n > 0 (V_a = 0.944 U_r, here the speed through the water; Fossen's code uses the ground
-  speed), X_prop = (1 − t) T, K_prop = Q/10 (Fossen's factor to match measured roll). The default ``rpm`` gives
-  a cruise of about Prestero's 1.5 m/s (Fossen's 1525 rpm is the vehicle's 2.5 m/s top speed).
+  speed), X_prop = (1 − t) T, K_prop = Q/10 (Fossen's factor to match measured roll). The default 882 rpm gives
+  a cruise of 1.476 m/s, the trim speed of Prestero's vehicle (1.477 m/s), so the two models are compared at the
+  same speed (Fossen's 1525 rpm is the vehicle's 2.5 m/s top speed).
 - **Hydrostatics**: −g(Θ) = [(W − B) g_b; (W r_g − B r_b) × g_b] with g_b = Rᵀ e_z.
 
 Fossen's own code also evaluates C_RB on ν_r and integrates with forward Euler; here the rigid-body inertia
@@ -93,7 +94,7 @@ class FossenParams:
     damping_fade: float = 3.0  # s/m       surge/sway linear damping × exp(−damping_fade · U_r)
     Cd_crossflow: float = 1.198  # -       Hoerner's 2-D cross-flow coefficient of a circle (B/2T = 0.5)
     crossflow_strips: int = 20  # -        strips of the cross-flow integral (midpoint rule)
-    rpm: float = 920.0  # rpm              constant propeller shaft speed (no RPM input; 1525 = top speed)
+    rpm: float = 882.0  # rpm              constant propeller shaft speed (no RPM input; 1525 = top speed)
     D_prop: float = 0.14  # m              propeller diameter
     t_prop: float = 0.1  # -               thrust deduction
     wake: float = 0.944  # -               advance speed V_a = wake · U_r
@@ -464,4 +465,5 @@ class FossenModel:
         if n.shape != (6,) or f.shape != (2,):
             raise PlantError(f"FossenModel: nu must be (6,) and fins (2,), got {np.shape(nu)}, {np.shape(fins)}")
         gx, gy, gz = gravity_direction(att)
-        return np.array(self.scalar(*n.tolist(), gx, gy, gz, f[0], f[1]))
+        u, v, w, p, q, r = (float(c) for c in n)
+        return np.array(self.scalar(u, v, w, p, q, r, gx, gy, gz, float(f[0]), float(f[1])))

@@ -1,28 +1,33 @@
 """The MuJoCo vehicle against the reference ODE on a fixed set of open-loop manoeuvres.
 
-Every manoeuvre starts at the origin, level, at u = √(X_prop/−X_uu) ≈ 1.544 m/s with all else zero,
-with the table's parameters. The fin schedules are piecewise constant on a 0.1 s grid (the control step
-the vehicle is driven with), so MuJoCo and the ODE see exactly the same inputs:
+Every manoeuvre starts at the origin in the straight-and-level trim of the model (:func:`reference_trim`: the
+reference ODE's equilibrium, speed, roll, pitch and the trim fins δ₀), and its fins are δ₀ plus the deflection
+below, so that ``straight`` stays straight, ``turn10`` is a turn and ``dive5`` a dive rather than the departure
+from an un-trimmed start. The fin schedules are piecewise constant on a 0.1 s grid (the control step the vehicle
+is driven with), so MuJoCo and the ODE see exactly the same inputs:
 
 ==========  =====  ==========================================================================
-name        t (s)  fins
+name        t (s)  fins (added to the trim fins δ₀)
 ==========  =====  ==========================================================================
-straight    20     neutral
+straight    20     none (the trim fins)
 turn10      60     rudder +10° held
 dive5       60     stern plane +5° held
-zigzag20    60     rudder ±20°, reversed when the heading passes ∓20° (switch times from the
-                   reference, rounded up to the 0.1 s grid, then replayed on both)
+zigzag20    60     rudder ±20°, reversed when the heading passes ∓20° from the trim heading (switch
+                   times from the reference, rounded up to the 0.1 s grid, then replayed on both)
 random60    60     seeded (seed 60) random rudder and stern plane in ±10°, new values every 4 s
 ==========  =====  ==========================================================================
 
-For validation the fin travel is opened to ±20° (so that zigzag20 is not clipped) and the fin rate
-limit is off (the reference has no fin dynamics); both are actuator settings, not table values.
+The model is Prestero's (RemusParams, the default) or Fossen's remus100 (FossenParams, ``hydrodynamics =
+"fossen"``), each against its own reference ODE. For validation the fin travel is opened to ±25° (so that the
+trim fins plus zigzag20's 20° are not clipped) and the fin rate limit is off (the reference has no fin
+dynamics); both are actuator settings, not model values.
 
 :func:`validate` returns ``{"manoeuvres": [...], "steady": {...}}``; see its docstring.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -34,11 +39,23 @@ from scipy.integrate import solve_ivp
 from auvsim.errors import PlantError
 from auvsim.remus import reference
 from auvsim.remus.current import make_current, moving_with_water
+from auvsim.remus.fossen import FossenParams
 from auvsim.remus.kinematics import rotations_ned
 from auvsim.remus.params import RemusParams
-from auvsim.remus.vehicle import STATE_NAMES, RemusVehicle
+from auvsim.remus.vehicle import STATE_NAMES, RemusVehicle, Trim, vehicle_params
 
-__all__ = ["CONTROL_DT", "MANOEUVRES", "Manoeuvre", "format_table", "validate"]
+__all__ = [
+    "CONTROL_DT",
+    "MANOEUVRES",
+    "Manoeuvre",
+    "format_open_loop",
+    "format_table",
+    "open_loop",
+    "reference_trim",
+    "validate",
+]
+
+Params = RemusParams | FossenParams
 
 CONTROL_DT = 0.1  # s, fin-schedule grid and sampling of both trajectories
 _DEG = math.pi / 180.0
@@ -54,13 +71,14 @@ class Manoeuvre:
     t_final : float
         Duration, s.
     schedule : callable
-        (params, x0, t_final) → fins array of shape (n_steps, 2), rad, one row per CONTROL_DT interval.
+        (params, x0, t_final, trim_fins) → fins array of shape (n_steps, 2), rad, one row per CONTROL_DT
+        interval (the trim fins included).
     description : str
     """
 
     name: str
     t_final: float
-    schedule: Callable[[RemusParams, np.ndarray, float], np.ndarray]
+    schedule: Callable[[Params, np.ndarray, float, np.ndarray], np.ndarray]
     description: str
     current: Mapping[str, Any] | None = None
 
@@ -69,31 +87,31 @@ def _n(t_final: float) -> int:
     return round(t_final / CONTROL_DT)
 
 
-def _constant(dr: float, ds: float) -> Callable[[RemusParams, np.ndarray, float], np.ndarray]:
-    def sched(params: RemusParams, x0: np.ndarray, t_final: float) -> np.ndarray:
-        return np.tile([dr, ds], (_n(t_final), 1))
+def _constant(dr: float, ds: float) -> Callable[[Params, np.ndarray, float, np.ndarray], np.ndarray]:
+    def sched(params: Params, x0: np.ndarray, t_final: float, f0: np.ndarray) -> np.ndarray:
+        return np.tile([f0[0] + dr, f0[1] + ds], (_n(t_final), 1))
 
     return sched
 
 
-def _random(seed: int, amp: float, hold: float) -> Callable[[RemusParams, np.ndarray, float], np.ndarray]:
-    def sched(params: RemusParams, x0: np.ndarray, t_final: float) -> np.ndarray:
+def _random(seed: int, amp: float, hold: float) -> Callable[[Params, np.ndarray, float, np.ndarray], np.ndarray]:
+    def sched(params: Params, x0: np.ndarray, t_final: float, f0: np.ndarray) -> np.ndarray:
         rng = np.random.default_rng(seed)
         n = _n(t_final)
         per = round(hold / CONTROL_DT)
         vals = rng.uniform(-amp, amp, size=(n // per + 1, 2))
-        return np.repeat(vals, per, axis=0)[:n]
+        return np.repeat(vals, per, axis=0)[:n] + np.asarray(f0)
 
     return sched
 
 
-def _zigzag(amp: float, psi_sw: float) -> Callable[[RemusParams, np.ndarray, float], np.ndarray]:
-    """Rudder ±amp, reversed when ψ − ψ0 passes ∓psi_sw (a positive rudder turns to port, ψ decreasing)."""
+def _zigzag(amp: float, psi_sw: float) -> Callable[[Params, np.ndarray, float, np.ndarray], np.ndarray]:
+    """Rudder δ₀ ± amp, reversed when ψ − ψ0 passes ∓psi_sw (a positive rudder turns to port, ψ decreasing)."""
 
-    def sched(params: RemusParams, x0: np.ndarray, t_final: float) -> np.ndarray:
-        dyn = reference.Dynamics(params)
+    def sched(params: Params, x0: np.ndarray, t_final: float, f0: np.ndarray) -> np.ndarray:
+        dyn = reference.dynamics(params)
         n = _n(t_final)
-        fins = np.zeros((n, 2))
+        fins = np.tile(np.asarray(f0, dtype=float), (n, 1))
         t, x, dr = 0.0, np.asarray(x0, dtype=float), amp
         psi0 = float(x0[5])
         while t < t_final - 1e-9:
@@ -105,7 +123,7 @@ def _zigzag(amp: float, psi_sw: float) -> Callable[[RemusParams, np.ndarray, flo
             event.terminal = True  # type: ignore[attr-defined]
 
             sol = solve_ivp(
-                lambda _t, X, _d=dr: dyn(X, (_d, 0.0)),
+                lambda _t, X, _d=dr: dyn(X, (f0[0] + _d, f0[1])),
                 (t, t_final),
                 x,
                 method="DOP853",
@@ -116,12 +134,17 @@ def _zigzag(amp: float, psi_sw: float) -> Callable[[RemusParams, np.ndarray, flo
             t_sw = t_final if sol.t_events[0].size == 0 else float(sol.t_events[0][0])
             k_sw = min(n, math.ceil(t_sw / CONTROL_DT - 1e-9))
             k0 = round(t / CONTROL_DT)
-            fins[k0:k_sw, 0] = dr
+            fins[k0:k_sw, 0] = f0[0] + dr
             t_new = k_sw * CONTROL_DT
             if k_sw >= n:
                 break
             x = solve_ivp(
-                lambda _t, X, _d=dr: dyn(X, (_d, 0.0)), (t, t_new), x, method="DOP853", rtol=1e-9, atol=1e-10
+                lambda _t, X, _d=dr: dyn(X, (f0[0] + _d, f0[1])),
+                (t, t_new),
+                x,
+                method="DOP853",
+                rtol=1e-9,
+                atol=1e-10,
             ).y[:, -1]
             t, dr = t_new, -dr
         return fins
@@ -165,17 +188,53 @@ MANOEUVRES: dict[str, Manoeuvre] = {
 }
 
 
-def validation_params(params: RemusParams | None = None) -> RemusParams:
-    """The table's parameters with fin travel ±20° and no rate limit (see the module docstring)."""
-    p = params if params is not None else RemusParams()
-    return p.replace(fin_max=max(p.fin_max, 20 * _DEG), fin_rate_max=math.inf)
+#: the validation's fin travel, rad: the trim fins (Prestero's stern plane −9.3°) plus the largest deflection
+VALIDATION_FIN_MAX = 25 * _DEG
 
 
-def initial_state(params: RemusParams) -> np.ndarray:
-    """Origin, level, u = √(X_prop/−X_uu), all else zero; shape (12,)."""
-    x0 = np.zeros(12)
-    x0[6] = params.trim_speed
-    return x0
+def validation_params(params: Params | None = None, hydrodynamics: str | None = None) -> Params:
+    """The model's parameters with fin travel ±25° and no rate limit (see the module docstring)."""
+    p, _ = vehicle_params(params, hydrodynamics)
+    return p.replace(fin_max=max(p.fin_max, VALIDATION_FIN_MAX), fin_rate_max=math.inf)
+
+
+@functools.lru_cache(maxsize=16)
+def reference_trim(params: Params) -> Trim:
+    """Straight, level flight of the reference ODE: Ẋ = 0 for (u, v, w, φ, θ, ψ, δr, δs) with ẏ = ż = 0.
+
+    Solved on :func:`auvsim.remus.reference.dynamics` (independently of the MuJoCo plant's own
+    :meth:`~auvsim.remus.vehicle.RemusVehicle.trim`), at the origin; the speed follows from the thrust.
+
+    Raises
+    ------
+    PlantError
+        When no trim within the fin travel is found.
+    """
+    from scipy.optimize import least_squares
+
+    dyn = reference.dynamics(params)
+
+    def state(z: np.ndarray) -> np.ndarray:
+        x = np.zeros(12)
+        x[3:6] = z[3:6]
+        x[6:9] = z[0:3]
+        return x
+
+    def res(z: np.ndarray) -> np.ndarray:
+        xd = dyn(state(z), z[6:8])
+        return np.concatenate([xd[6:], xd[1:3]])
+
+    z0 = np.zeros(8)
+    z0[0] = params.trim_speed
+    sol = least_squares(res, z0, xtol=1e-14, ftol=1e-14, gtol=1e-14)
+    if not (np.max(np.abs(sol.fun)) < 1e-8 and np.all(np.abs(sol.x[6:8]) <= params.fin_max)):
+        raise PlantError(f"reference_trim: no straight-level trim (residual {np.max(np.abs(sol.fun)):.3g})")
+    return Trim(state(sol.x), sol.x[6:8])
+
+
+def initial_state(params: Params) -> np.ndarray:
+    """The reference's straight-and-level trim state at the origin (:func:`reference_trim`); shape (12,)."""
+    return reference_trim(params).state.copy()
 
 
 def _rot(X: np.ndarray) -> np.ndarray:
@@ -184,7 +243,7 @@ def _rot(X: np.ndarray) -> np.ndarray:
 
 
 def run_pair(
-    man: Manoeuvre, params: RemusParams, physics_dt: float = 0.01, t_final: float | None = None
+    man: Manoeuvre, params: Params, physics_dt: float = 0.01, t_final: float | None = None
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Run one manoeuvre on MuJoCo and on the reference.
 
@@ -198,7 +257,7 @@ def run_pair(
     T = man.t_final if t_final is None else float(t_final)
     current = make_current(man.current, physics_dt)
     x0 = moving_with_water(initial_state(params), current)
-    fins = man.schedule(params, x0, T)
+    fins = man.schedule(params, x0, T, reference_trim(params).fins)
     n = fins.shape[0]
     t = np.arange(n + 1) * CONTROL_DT
     veh = RemusVehicle(params, physics_dt=physics_dt, control_dt=CONTROL_DT, rate_limit=False, x0=x0, current=current)
@@ -243,24 +302,85 @@ def _circle_diameter(x: np.ndarray, y: np.ndarray) -> float:
 
 
 def _steady(name: str, t: np.ndarray, X: np.ndarray) -> dict[str, float]:
+    """The turn's and the dive's figures over their last 20 s (turn10) or 10 s (dive5).
+
+    turn10: Kåsa-circle diameter (m), mean yaw rate (°/s), speed loss 100 (1 − mean ‖v‖ / ‖v(0)‖) (% of the trim
+    speed), mean pitch (°, ≈ 0 in a level turn) and depth rate (m/s); dive5: mean pitch (°), depth rate (m/s)
+    and mean yaw rate (°/s, ≈ 0 in a straight dive).
+    """
+    speed = np.linalg.norm(X[6:9], axis=0)
     if name == "turn10":
         sel = t >= t[-1] - 20.0
+        dz = (X[2, sel][-1] - X[2, sel][0]) / (t[sel][-1] - t[sel][0])
         return {
             "turning_diameter_m": _circle_diameter(X[0, sel], X[1, sel]),
             "yaw_rate_deg_s": float(np.degrees(np.mean(X[11, sel]))),
+            "speed_loss_pct": float(100.0 * (1.0 - np.mean(speed[sel]) / speed[0])),
+            "pitch_deg": float(np.degrees(np.mean(X[4, sel]))),
+            "depth_rate_m_s": float(dz),
         }
     if name == "dive5":
         sel = t >= t[-1] - 10.0
         dz = (X[2, sel][-1] - X[2, sel][0]) / (t[sel][-1] - t[sel][0])
-        return {"pitch_deg": float(np.degrees(np.mean(X[4, sel]))), "depth_rate_m_s": float(dz)}
+        return {
+            "pitch_deg": float(np.degrees(np.mean(X[4, sel]))),
+            "depth_rate_m_s": float(dz),
+            "yaw_rate_deg_s": float(np.degrees(np.mean(X[11, sel]))),
+        }
     return {}
+
+
+#: the subsystems whose open-loop eigenvalues :func:`open_loop` reports (state names)
+SUBSYSTEMS = {"sway_yaw": ("v", "r"), "heave_pitch": ("w", "q", "theta")}
+
+
+def open_loop(params: Params | None = None, hydrodynamics: str | None = None) -> dict[str, Any]:
+    """The trim and the open-loop eigenvalues of the MuJoCo vehicle's linearisation there.
+
+    Parameters
+    ----------
+    params : RemusParams or FossenParams, optional
+        The model (default: Prestero's table, or Fossen's with ``hydrodynamics="fossen"``).
+    hydrodynamics : {"prestero", "fossen"}, optional
+
+    Returns
+    -------
+    dict
+        ``{"hydrodynamics", "trim": {"u" m/s, "phi", "theta", "delta_r", "delta_s" (°)}, "eigenvalues":
+        {"sway_yaw": [...], "heave_pitch": [...], "all": [...]}}`` with eigenvalues (1/s) as [real, imaginary] pairs,
+        sorted by real part (largest first): of the sub-matrices of ∂Ẋ/∂X on :data:`SUBSYSTEMS`' states and of the
+        full 12-state matrix.
+    """
+    p, hyd = vehicle_params(params, hydrodynamics)
+    veh = RemusVehicle(p, rate_limit=False)
+    tr = veh.trim()
+    A, _ = veh.jacobians(tr)
+
+    def eig(states: Sequence[str]) -> list[list[float]]:
+        i = [STATE_NAMES.index(s) for s in states]
+        ev = np.linalg.eigvals(A[np.ix_(i, i)])
+        return [[float(z.real), float(z.imag)] for z in sorted(ev, key=lambda z: (-z.real, -z.imag))]
+
+    x, f = tr.state, tr.fins
+    return {
+        "hydrodynamics": hyd,
+        "trim": {
+            "u": float(x[6]),
+            "phi": math.degrees(x[3]),
+            "theta": math.degrees(x[4]),
+            "delta_r": math.degrees(f[0]),
+            "delta_s": math.degrees(f[1]),
+        },
+        "eigenvalues": {**{k: eig(v) for k, v in SUBSYSTEMS.items()}, "all": eig(STATE_NAMES)},
+    }
 
 
 def validate(
     names: Sequence[str] | None = None,
     physics_dt: float = 0.005,
-    params: RemusParams | None = None,
+    params: Params | None = None,
     t_final: float | None = None,
+    hydrodynamics: str | None = None,
 ) -> dict:
     """Compare the MuJoCo vehicle with the reference ODE.
 
@@ -270,10 +390,13 @@ def validate(
         Manoeuvres to run (default all of :data:`MANOEUVRES`, in order).
     physics_dt : float
         MuJoCo step, s.
-    params : RemusParams, optional
-        Vehicle parameters (default the table); fin travel/rate are opened as in :func:`validation_params`.
+    params : RemusParams or FossenParams, optional
+        Vehicle parameters (default the table, or Fossen's with ``hydrodynamics="fossen"``); fin travel/rate are
+        opened as in :func:`validation_params`.
     t_final : float, optional
         Shorten every manoeuvre to this many seconds (for quick tests).
+    hydrodynamics : {"prestero", "fossen"}, optional
+        The model (default: from the type of ``params``, Prestero's for None).
 
     Returns
     -------
@@ -281,7 +404,9 @@ def validate(
         ``{"manoeuvres": [{"name", "distance_m", "position_error_m", "attitude_error_deg",
         "speed_error_rel", "final_mujoco": {x y z phi theta psi u v w p q r},
         "final_reference": {...}}, ...], "steady": {"turn10": {"turning_diameter_m": {"mujoco", "reference"},
-        "yaw_rate_deg_s": {...}}, "dive5": {"pitch_deg": {...}, "depth_rate_m_s": {...}}}}``.
+        "yaw_rate_deg_s", "speed_loss_pct", "pitch_deg", "depth_rate_m_s": {...}}, "dive5": {"pitch_deg",
+        "depth_rate_m_s", "yaw_rate_deg_s": {...}}}, "hydrodynamics", "trim": {"state", "fins"}}`` (:func:`_steady`;
+        the trim is the reference's, :func:`reference_trim`).
         Errors are maxima over the run (sampled every 0.1 s): position in m, attitude as the rotation angle
         between the two attitudes in degrees, speed as |‖v_mj‖ − ‖v_ref‖| / ‖v_ref‖. Final states are NED m,
         rad, body m/s and rad/s.
@@ -295,8 +420,14 @@ def validate(
     bad = [n for n in sel if n not in MANOEUVRES]
     if bad:
         raise PlantError(f"unknown manoeuvre(s) {bad}; valid: {', '.join(MANOEUVRES)}")
-    p = validation_params(params)
-    out: dict = {"manoeuvres": [], "steady": {}}
+    p = validation_params(params, hydrodynamics)
+    tr = reference_trim(p)
+    out: dict = {
+        "manoeuvres": [],
+        "steady": {},
+        "hydrodynamics": p.hydrodynamics if isinstance(p, FossenParams) else "prestero",
+        "trim": {"state": [float(c) for c in tr.state], "fins": [float(c) for c in tr.fins]},
+    }
     for name in sel:
         man = MANOEUVRES[name]
         t, Xm, Xr, _ = run_pair(man, p, physics_dt, t_final)
@@ -311,6 +442,23 @@ def validate(
         if sm:
             out["steady"][name] = {k: {"mujoco": sm[k], "reference": sr[k]} for k in sm}
     return out
+
+
+def format_open_loop(ol: dict) -> str:
+    """Plain text of :func:`open_loop`'s result: the trim and the subsystems' eigenvalues."""
+    t = ol["trim"]
+
+    def fmt(z: Sequence[float]) -> str:
+        return f"{z[0]:+.4g}" if z[1] == 0 else f"{z[0]:+.4g}{z[1]:+.4g}j"
+
+    lines = [
+        f"open loop ({ol['hydrodynamics']}): trim u = {t['u']:.4f} m/s, phi = {t['phi']:.3f}°, "
+        f"theta = {t['theta']:.3f}°, delta_r = {t['delta_r']:.3f}°, delta_s = {t['delta_s']:.3f}°"
+    ]
+    for k, states in SUBSYSTEMS.items():
+        ev = ", ".join(fmt(z) for z in ol["eigenvalues"][k])
+        lines.append(f"  eigenvalues {k} ({', '.join(states)}): {ev} 1/s")
+    return "\n".join(lines)
 
 
 def format_table(result: dict) -> str:

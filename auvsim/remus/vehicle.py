@@ -530,7 +530,7 @@ class RemusVehicle(PlantBase):
 
     def __init__(
         self,
-        params: RemusParams | Mapping | None = None,
+        params: RemusParams | FossenParams | Mapping | None = None,
         *,
         physics_dt: float = 0.01,
         control_dt: float | None = None,
@@ -544,16 +544,16 @@ class RemusVehicle(PlantBase):
         hydro_scale: Mapping[str, float] | None = None,
         hydrodynamics: str | None = None,
     ) -> None:
-        params, self.hydrodynamics = vehicle_params(params, hydrodynamics)
-        self.nominal_params = params
+        vp, self.hydrodynamics = vehicle_params(params, hydrodynamics)
+        self.nominal_params: RemusParams | FossenParams = vp
         self.hydro_scale = dict(hydro_scale) if hydro_scale else {}
-        if self.hydro_scale and isinstance(params, FossenParams):
+        if self.hydro_scale and isinstance(vp, FossenParams):
             raise PlantError(
                 "plant.hydro_scale: the coefficient groups are Prestero's; they are not defined for "
                 "plant.hydrodynamics = 'fossen' (remove hydro_scale, or use hydrodynamics = 'prestero')"
             )
-        params = scale_hydro(params, self.hydro_scale) if isinstance(params, RemusParams) else params
-        self.params = params
+        params = scale_hydro(vp, self.hydro_scale) if isinstance(vp, RemusParams) else vp
+        self.params: RemusParams | FossenParams = params
         self._xml = xml
         if not (physics_dt > 0 and math.isfinite(physics_dt)):
             raise PlantError(f"RemusVehicle: physics_dt must be positive, got {physics_dt!r}")
