@@ -131,6 +131,8 @@ CASES: dict[tuple[str, str], tuple] = {
     ("RemusMissionPlant", "model"): (MISSION, ['plant.model="trim_full"']),
     ("RemusMissionPlant", "hydro_scale"): (MISSION, ["plant.hydro_scale={crossflow_drag = 1.5}"]),
     ("RemusPlant", "hydro_scale"): ("remus", ["plant.hydro_scale={buoyancy_offset = 5.0}"]),
+    ("RemusMissionPlant", "hydrodynamics"): (MISSION, ['plant.hydrodynamics="fossen"']),
+    ("RemusPlant", "hydrodynamics"): ("remus", ['plant.hydrodynamics="fossen"']),
     # ---------------------------------------------------------------- environment
     ("Environment", "current"): (MISSION, ["environment.current=[0.0, 0.3, 0.0]"]),
     ("Environment", "current_variation"): (
