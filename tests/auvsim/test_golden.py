@@ -175,11 +175,11 @@ def _chapter4_tanks() -> Rows:
     return rows
 
 
-def _remus_validation() -> Rows:
+def _remus_validation(hydrodynamics: str = "prestero") -> Rows:
     from auvsim.remus.validate import validate
 
     rows = []
-    for e in validate()["manoeuvres"]:
+    for e in validate(hydrodynamics=hydrodynamics)["manoeuvres"]:
         pct = 100 * e["position_error_m"] / e["distance_m"]
         rows.append([[e["distance_m"]], [pct], [e["attitude_error_deg"]], [100 * e["speed_error_rel"]]])
     return rows
@@ -217,6 +217,11 @@ TABLES: dict[str, Table] = {
     "remus_validation": Table(
         "| manoeuvre | distance | position | attitude | speed |", (1, 2, 3, 4), _remus_validation
     ),
+    "fossen_validation": Table(
+        "| manoeuvre (Fossen) | distance | position | attitude | speed |",
+        (1, 2, 3, 4),
+        lambda: _remus_validation("fossen"),
+    ),
     "remus_missions": Table(
         "| mission | result | fins applied (every physics step) | margin to ±15° | peak fin rate |",
         (1, 2, 3, 4),
@@ -224,7 +229,7 @@ TABLES: dict[str, Table] = {
     ),
 }
 #: the tables whose computation takes more than a few seconds
-SLOW_TABLES = frozenset({"chapter4_tanks", "remus_validation", "remus_missions"})
+SLOW_TABLES = frozenset({"chapter4_tanks", "remus_validation", "fossen_validation", "remus_missions"})
 
 _NUMBER = re.compile(r"[-−]?\d[\d,]*(?:\.\d+)?(?:e[-−+]?\d+)?")
 
