@@ -484,6 +484,11 @@ def cmd_bench(args) -> int:
         kwargs["repeats"] = args.repeats
     if args.what == "campaign" and args.runs:
         kwargs["runs"] = args.runs
+    if args.hydrodynamics is not None:
+        if args.what != "envs":
+            print(f"auvsim bench: --hydrodynamics applies to `bench envs` only, not {args.what!r}", file=sys.stderr)
+            return 2
+        kwargs["hydrodynamics"] = args.hydrodynamics
     result = getattr(mod, name)(**kwargs)
     if args.json:
         _print_json(result)
@@ -779,6 +784,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--repeats", type=_positive_int)
     p.add_argument("--plant", choices=["extruder", "tanks", "copolymer"])
     p.add_argument("--runs", type=_positive_int, help="bench campaign: runs per executor (default 200)")
+    p.add_argument(
+        "--hydrodynamics",
+        choices=["prestero", "fossen"],
+        help="bench envs: the vehicle's force model (default prestero)",
+    )
     p.set_defaults(fn=cmd_bench)
 
     p = sub.add_parser("validate", help="the MuJoCo REMUS against the independent reference ODE")

@@ -19,12 +19,14 @@ set-point is what the controller got.
 
 from __future__ import annotations
 
+import bisect
 from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
 
 from auvsim.errors import AuvsimError
+from auvsim.runner import Schedule
 
 __all__ = ["ChannelModel", "ReferenceModel"]
 
@@ -97,6 +99,11 @@ class ReferenceModel:
         self._start = [m.start for m in models]
         self._t: float | None = None
         self._x = np.zeros((3, self._idx.size))
+        times, values = getattr(schedule, "times", None), getattr(schedule, "values", None)
+        self._table: tuple[list[float], list[list[float]]] | None = None
+        if isinstance(schedule, Schedule) and times is not None and values is not None:
+            rows = np.atleast_2d(np.asarray(values, dtype=float))[:, self._idx]
+            self._table = ([float(v) for v in np.asarray(times, dtype=float).reshape(-1)], rows.tolist())
 
     @property
     def times(self):
@@ -114,14 +121,13 @@ class ReferenceModel:
         self._x[0] = [r0[j] if s is None else s for j, s in enumerate(self._start)]
         self._t = 0.0
 
-    def _f(self, x: np.ndarray, r: np.ndarray) -> np.ndarray:
-        return np.stack(
-            [
-                np.clip(x[1], -self._vmax, self._vmax),
-                x[2],
-                self._c0 * (r - x[0]) - self._c1 * x[1] - self._c2 * x[2],
-            ]
-        )
+    def _raw(self, t: float) -> list[float]:
+        """The scheduled set-point of the filtered channels at t (a :class:`~auvsim.runner.Schedule` is read by
+        bisection on its times, with its own rule: the entry from its time − 1e-12 on)."""
+        if self._table is None:
+            return [float(v) for v in np.asarray(self.schedule(t), dtype=float)[self._idx]]
+        times, rows = self._table
+        return rows[max(bisect.bisect_right(times, t + 1e-12) - 1, 0)]
 
     def state(self) -> np.ndarray:
         """(x_d, v_d, a_d) of the filtered channels at the last call, shape (3, n_channels)."""
@@ -132,17 +138,32 @@ class ReferenceModel:
         if self._t is None or t < self._t - 1e-12:
             self._restart()
         assert self._t is not None
-        x = self._x
-        while self._t < t - 1e-12:
-            h = min(MAX_SUBSTEP, t - self._t)
-            r = np.asarray(self.schedule(self._t), dtype=float)[self._idx]
-            k1 = self._f(x, r)
-            k2 = self._f(x + 0.5 * h * k1, r)
-            k3 = self._f(x + 0.5 * h * k2, r)
-            k4 = self._f(x + h * k3, r)
-            x = x + (h / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
-            self._t = self._t + h
-        self._x = x
+        # RK4 in plain floats, channel by channel: the same operations in the same order as the vector form
+        # (bit for bit), at a tenth of its cost on the one or two channels a scenario smooths
+        end = self._t
+        for j in range(self._idx.size):
+            x0, x1, x2 = (float(v) for v in self._x[:, j])
+            c0, c1, c2, vm = float(self._c0[j]), float(self._c1[j]), float(self._c2[j]), float(self._vmax[j])
+            tj = self._t
+            while tj < t - 1e-12:
+                h = min(MAX_SUBSTEP, t - tj)
+                r = self._raw(tj)[j]
+                hh = 0.5 * h
+                a1, b1, c_1 = min(max(x1, -vm), vm), x2, c0 * (r - x0) - c1 * x1 - c2 * x2
+                y0, y1, y2 = x0 + hh * a1, x1 + hh * b1, x2 + hh * c_1
+                a2, b2, c_2 = min(max(y1, -vm), vm), y2, c0 * (r - y0) - c1 * y1 - c2 * y2
+                y0, y1, y2 = x0 + hh * a2, x1 + hh * b2, x2 + hh * c_2
+                a3, b3, c_3 = min(max(y1, -vm), vm), y2, c0 * (r - y0) - c1 * y1 - c2 * y2
+                y0, y1, y2 = x0 + h * a3, x1 + h * b3, x2 + h * c_3
+                a4, b4, c_4 = min(max(y1, -vm), vm), y2, c0 * (r - y0) - c1 * y1 - c2 * y2
+                h6 = h / 6.0
+                x0 = x0 + h6 * (a1 + 2 * a2 + 2 * a3 + a4)
+                x1 = x1 + h6 * (b1 + 2 * b2 + 2 * b3 + b4)
+                x2 = x2 + h6 * (c_1 + 2 * c_2 + 2 * c_3 + c_4)
+                tj = tj + h
+            self._x[:, j] = (x0, x1, x2)
+            end = tj
+        self._t = end  # every channel took the same substeps (there is at least one)
         out = np.array(self.schedule(t), dtype=float)
-        out[self._idx] = x[0]
+        out[self._idx] = self._x[0]
         return out

@@ -71,6 +71,7 @@ import numpy as np
 
 from auvsim.bench.timing import stopwatch
 from auvsim.envs.dmc import DEFAULT_CONTROL_TIMESTEP, load, trim_point
+from auvsim.remus.fossen import FossenParams
 from auvsim.remus.params import RemusParams
 
 __all__ = [
@@ -145,7 +146,7 @@ def _setpoints(task: str, obs) -> tuple[float, float]:
 
 
 @functools.lru_cache(maxsize=4)
-def _impc_design(params: RemusParams, dt: float):
+def _impc_design(params: RemusParams | FossenParams, dt: float):
     from auvsim.remus.missions import design_states
     from auvsim.remus.vehicle import RemusVehicle
     from controllers.cmpc import design
@@ -167,7 +168,10 @@ class IMPCAgent:
     name = "impc"
 
     def __init__(
-        self, task: str, params: RemusParams | None = None, control_timestep: float = DEFAULT_CONTROL_TIMESTEP
+        self,
+        task: str,
+        params: RemusParams | FossenParams | None = None,
+        control_timestep: float = DEFAULT_CONTROL_TIMESTEP,
     ) -> None:
         from controllers.constraints import Limits
         from controllers.impc import IMPCController
@@ -269,7 +273,7 @@ MPC_PITCH_INSTANTS: tuple[float, ...] = (0.25, 0.5, 1.0, 1.5, 2.0, 3.0, 4.0, 6.0
 
 
 @functools.lru_cache(maxsize=16)
-def _mpc_design(params: RemusParams, dt: float, key: tuple):
+def _mpc_design(params: RemusParams | FossenParams, dt: float, key: tuple):
     from auvsim.remus.missions import design_states
     from auvsim.remus.vehicle import RemusVehicle
     from controllers.cmpc import design
@@ -298,7 +302,7 @@ class MPCAgent:
     def __init__(
         self,
         task: str,
-        params: RemusParams | None = None,
+        params: RemusParams | FossenParams | None = None,
         control_timestep: float = DEFAULT_CONTROL_TIMESTEP,
         tuning: dict | None = None,
     ) -> None:
@@ -390,7 +394,7 @@ class PIDAgent:
     def __init__(
         self,
         task: str,
-        params: RemusParams | None = None,
+        params: RemusParams | FossenParams | None = None,
         control_timestep: float = DEFAULT_CONTROL_TIMESTEP,
         gains: dict | None = None,
     ) -> None:
@@ -463,6 +467,7 @@ def bench_envs(
     control_timestep: float = DEFAULT_CONTROL_TIMESTEP,
     agents: Sequence[str] = AGENTS,
     tasks: Sequence[str] = ("depth", "heading", "path", "depth_current"),
+    hydrodynamics: str = "prestero",
 ) -> dict:
     """Every agent on every task and seed (module docstring).
 
@@ -476,6 +481,9 @@ def bench_envs(
         Episode length, s (the environment's ``time_limit``).
     control_timestep : float
         s, an integer multiple of the 0.01 s physics step.
+    hydrodynamics : {"prestero", "fossen"}
+        The vehicle's force model. The environment and every agent's design (trim, linearisation, feed-forward)
+        use it; the gains and weights are those tuned on Prestero's model.
 
     Returns
     -------
@@ -490,14 +498,16 @@ def bench_envs(
     bad = [a for a in agents if a not in AGENTS]
     if bad:
         raise ValueError(f"unknown agent(s) {bad}; available: {', '.join(AGENTS)}")
-    params = RemusParams()
+    from auvsim.remus.vehicle import vehicle_params
+
+    params, hydrodynamics = vehicle_params(None, hydrodynamics)
     rows = []
     ek = {"time_limit": float(episode_seconds), "control_timestep": float(control_timestep)}
     for task in tasks:
         for name in agents:
             rets, errs, finals, pitch, walls = [], [], [], [], []
             for seed in seeds:
-                env = load("remus", task, environment_kwargs=ek, random=int(seed))
+                env = load("remus", task, environment_kwargs=ek, task_kwargs={"params": params}, random=int(seed))
                 runs = []
                 for _ in range(int(repeats)):
                     env.task.random.seed(int(seed))  # the same episode on every repeat
@@ -532,6 +542,7 @@ def bench_envs(
                     "seeds": [int(s) for s in seeds],
                     "episode_seconds": float(episode_seconds),
                     "control_timestep": float(control_timestep),
+                    "hydrodynamics": hydrodynamics,
                 }
             )
     return {"envs": rows}
