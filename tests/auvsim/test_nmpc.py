@@ -182,14 +182,19 @@ def test_nonlinear_constraints_keep_u_inside_where_linear_qp_lets_peaks_through(
     nl_run = _run515_constrained(method)
     lo, hi = np.array([-7.0, -8.0])[:, None], np.array([50.0, 10.0])[:, None]
 
-    def peak(res):
-        return float(np.max(np.maximum(res.u - hi, lo - res.u)))
+    def peak(u):
+        return float(np.max(np.maximum(u - hi, lo - u)))
 
-    p_lin, p_nl = peak(lin_run), peak(nl_run)
-    assert p_lin > 0.1, p_lin  # the thesis's observation: peaks exceed the limits
+    # the law's u (``command``: u_cmd where the controller clipped it, else the applied u)
+    p_lin, p_nl = peak(lin_run.command), peak(nl_run.command)
+    # the thesis's observation: the linear QP's law exceeds the limits between solves. Measured 0.078 since the
+    # controller clips what it applies (and restarts the law from the clipped input); unclipped, the loop wound up
+    # to 0.25, which the 0.1 of this test was written for. 0.05 keeps a factor 1.5 below the measured excess.
+    assert p_lin > 0.05, p_lin
     assert p_nl < 0.02 and p_nl < p_lin / 10, (p_lin, p_nl)
-    for res in (lin_run, nl_run):  # and both still track
-        np.testing.assert_allclose(res.y[:, -1], [4.0, 1.5], atol=0.1)
+    for res in (lin_run, nl_run):
+        assert peak(res.u) <= 0.0  # what the plant received never leaves the limits
+        np.testing.assert_allclose(res.y[:, -1], [4.0, 1.5], atol=0.1)  # and both still track
 
 
 def test_unconstrained_limits_are_inactive_for_small_steps():
