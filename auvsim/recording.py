@@ -71,6 +71,7 @@ truncated one; :func:`record_trajectory` is all or nothing.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -1315,16 +1316,8 @@ def _with_stop(err_or_traj: SimulationError | Trajectory) -> Trajectory:
     traj = err_or_traj.trajectory
     if traj is None:
         raise RecordingError(f"the run stopped with nothing to record: {err_or_traj}")
-    fields = ("t", "y", "r", "u", "udot", "xhat", "x", "qp_solved", "qp_iterations", "qp_time", "qp_active", "qp_ok")
-    return Trajectory(
-        **{a: getattr(traj, a) for a in fields},
-        qp_status=traj.qp_status,
-        names=traj.names,
-        limits=traj.limits,
-        meta={**traj.meta, "stopped": str(err_or_traj)},
-        path=traj.path,
-        y_meas=traj.y_meas,
-    )
+    # every field kept (u_cmd, y_meas, path, …: a copy field by field had dropped u_cmd), the stop reason added
+    return dataclasses.replace(traj, meta={**traj.meta, "stopped": str(err_or_traj)})
 
 
 def record_trajectory(

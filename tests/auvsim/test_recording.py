@@ -363,3 +363,30 @@ def test_mujoco_remus_run_is_recognised_and_drawn(tmp_path: Path) -> None:
     np.testing.assert_allclose(_rows(data["world/setpoint/depth"], "Boxes3D:centers")[:, 2], 2.0)
     heading = _rows(data["world/setpoint/heading"], "Arrows3D:vectors")
     np.testing.assert_allclose(np.arctan2(heading[:, 1], heading[:, 0]), 0.5, atol=1e-6)
+
+
+def test_a_stopped_runs_recording_keeps_every_array() -> None:
+    """The trajectory a stopped run records is the partial one with every field (u_cmd included) and the reason."""
+    from auvsim.recording import _with_stop
+
+    K = 4
+    z = np.zeros((1, K))
+    traj = Trajectory(
+        np.arange(K) * 0.1,
+        z + 1.0,
+        z,
+        z + 0.5,
+        z,
+        np.zeros((0, K)),
+        z,
+        *(np.zeros(K, dtype=b) for b in (bool, int)),
+        np.zeros(K),
+        np.zeros(K, dtype=int),
+        np.ones(K, dtype=bool),
+        ["ok"] * K,
+        u_cmd=z + 0.7,
+    )
+    out = _with_stop(SimulationError("diverged", time=0.3, quantity="y[0]", trajectory=traj))
+    np.testing.assert_array_equal(out.u_cmd, traj.u_cmd)
+    np.testing.assert_array_equal(out.u, traj.u)
+    assert out.meta["stopped"] == "diverged"
