@@ -241,9 +241,9 @@ MPC_TUNING: dict[str, dict] = {
         "outputs": _MPC_OUTPUTS,
         "p": 1.0,
         "N": 3,
-        "Tp": 6.0,
+        "Tp": 2.0,  # s: a short horizon for the minimum-time turn (6 s: 1119.9 against 1121.9 on seeds 10–13)
         "Q": (1.0, 5.0, 30.0, 0.0, 0.0, 0.0, 0.0, 0.0),
-        "R": (0.3, 0.3),
+        "R": (0.03, 0.3),  # a free rudder (0.3: 1121.0 at Tp = 3 s)
         "open_loop_interval": 0.05,
         "pole_scale": 1.0,
         "depth_omega": None,
