@@ -162,13 +162,16 @@ class SymbolicPlant(PlantBase):
         k = max(1, math.ceil(dt / self.max_step - 1e-9))
         h = dt / k
         x, t = self._x, self._t
-        for _ in range(k):
-            k1 = self.rhs(t, x, u)
-            k2 = self.rhs(t + h / 2, x + h / 2 * k1, u)
-            k3 = self.rhs(t + h / 2, x + h / 2 * k2, u)
-            k4 = self.rhs(t + h, x + h * k3, u)
-            x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-            t += h
+        # a diverging state overflows inside the step: that is reported below as a PlantError (the run's stop
+        # reason), so numpy's overflow/invalid warnings along the way would only repeat it
+        with np.errstate(over="ignore", invalid="ignore"):
+            for _ in range(k):
+                k1 = self.rhs(t, x, u)
+                k2 = self.rhs(t + h / 2, x + h / 2 * k1, u)
+                k3 = self.rhs(t + h / 2, x + h / 2 * k2, u)
+                k4 = self.rhs(t + h, x + h * k3, u)
+                x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+                t += h
         if not np.all(np.isfinite(x)):
             raise PlantError(f"{self.name}: state became non-finite at t = {t:.4g} s: {x}")
         self._guard(x)
