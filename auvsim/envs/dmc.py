@@ -355,6 +355,12 @@ class _RemusTask(base.Task):
         self.target = float("nan")
         self.start_state = self.trim.state.copy()
 
+    def _reward_shape(self, what: str, unit: str, bounds: float, margin: float) -> None:
+        """Set the reward's ``tolerance`` bounds and margin (ValueError unless bounds ≥ 0 and margin > 0)."""
+        if not (bounds >= 0 and margin > 0):
+            raise ValueError(f"{what} reward: bounds must be >= 0 and margin > 0 ({unit}), got {bounds}, {margin}")
+        self.bounds, self.margin = float(bounds), float(margin)
+
     def _draw_target(self) -> float:
         raise NotImplementedError
 
@@ -415,9 +421,7 @@ class DepthTask(_RemusTask):
     ) -> None:
         super().__init__(params, initial_depth=initial_depth, random=random)
         self.target_depth = _range("target_depth", target_depth)
-        if not (bounds >= 0 and margin > 0):
-            raise ValueError(f"depth reward: bounds must be >= 0 and margin > 0 (m), got {bounds}, {margin}")
-        self.bounds, self.margin = float(bounds), float(margin)
+        self._reward_shape("depth", "m", bounds, margin)
 
     def _draw_target(self) -> float:
         return self.random.uniform(*self.target_depth)
@@ -448,9 +452,7 @@ class HeadingTask(_RemusTask):
     ) -> None:
         super().__init__(params, initial_depth=initial_depth, random=random)
         self.target_heading = _range("target_heading", target_heading)
-        if not (bounds >= 0 and margin > 0):
-            raise ValueError(f"heading reward: bounds must be >= 0 and margin > 0 (rad), got {bounds}, {margin}")
-        self.bounds, self.margin = float(bounds), float(margin)
+        self._reward_shape("heading", "rad", bounds, margin)
 
     def _draw_target(self) -> float:
         return self.random.uniform(*self.target_heading)
@@ -481,7 +483,7 @@ class PathTask(_RemusTask):
 
     def __init__(
         self,
-        params: RemusParams,
+        params: RemusParams | FossenParams,
         *,
         leg_heading=(-math.pi / 4, math.pi / 4),
         cross_track=(-10.0, 10.0),
@@ -496,10 +498,8 @@ class PathTask(_RemusTask):
         self.cross_track = _range("cross_track", cross_track)
         if not (lookahead > 0 and math.isfinite(lookahead)):
             raise ValueError(f"path task: lookahead must be > 0 (m), got {lookahead!r}")
-        if not (bounds >= 0 and margin > 0):
-            raise ValueError(f"path reward: bounds must be >= 0 and margin > 0 (m), got {bounds}, {margin}")
+        self._reward_shape("path", "m", bounds, margin)
         self.lookahead = float(lookahead)
-        self.bounds, self.margin = float(bounds), float(margin)
         self.guidance: Guidance | None = None
         self.leg_angle = float("nan")
 
@@ -567,7 +567,7 @@ class DepthCurrentTask(DepthTask):
 
     def __init__(
         self,
-        params: RemusParams,
+        params: RemusParams | FossenParams,
         *,
         current_speed=(0.1, 0.5),
         current_vertical=(-0.05, 0.05),
