@@ -145,23 +145,6 @@ def _setpoints(task: str, obs) -> tuple[float, float]:
     return float(obs["depth"][0]), float(obs["target"][0])
 
 
-@functools.lru_cache(maxsize=4)
-def _impc_design(params: RemusParams | FossenParams, dt: float):
-    from auvsim.remus.missions import design_states
-    from auvsim.remus.vehicle import RemusVehicle
-    from controllers.cmpc import design
-    from controllers.observer import default_poles, discrete_gain
-
-    tu = IMPC_TUNING
-    trim = trim_point(params)
-    veh = RemusVehicle(params)
-    model = veh.linearize(trim, outputs=tu["outputs"], states=design_states(tu["outputs"]))
-    Q, R = (np.asarray(tu[k], dtype=float) for k in ("Q", "R"))
-    d = design(model, tu["p"], tu["N"], tu["Tp"], Q, R, alpha=tu["alpha"])
-    K = discrete_gain(d.augmented, dt, default_poles(tu["p"], d.augmented.n), plant_model=model)
-    return d, K
-
-
 class IMPCAgent:
     """Laguerre IMPC on the trim linearisation (module docstring, :data:`IMPC_TUNING`)."""
 
@@ -180,7 +163,7 @@ class IMPCAgent:
         self.params = RemusParams() if params is None else params
         self.dt = float(control_timestep)
         self.trim = trim_point(self.params)
-        d, K = _impc_design(self.params, self.dt)
+        d, K = _laguerre_design(self.params, self.dt, _design_key(IMPC_TUNING))
         fm, fr = self.params.fin_max, self.params.fin_rate_max
         lim = Limits(udot_min=[-fr, -fr], udot_max=[fr, fr], u_min=[-fm, -fm], u_max=[fm, fm])
         self.controller = IMPCController(
@@ -273,7 +256,9 @@ MPC_PITCH_INSTANTS: tuple[float, ...] = (0.25, 0.5, 1.0, 1.5, 2.0, 3.0, 4.0, 6.0
 
 
 @functools.lru_cache(maxsize=16)
-def _mpc_design(params: RemusParams | FossenParams, dt: float, key: tuple):
+def _laguerre_design(params: RemusParams | FossenParams, dt: float, key: tuple):
+    """The Laguerre design and observer gain of one tuning (:func:`_design_key` of an agent's tuning dict), on
+    the linearisation at trim; ``alpha`` (default 0) and ``pole_scale`` (default 1) are optional in the key."""
     from auvsim.remus.missions import design_states
     from auvsim.remus.vehicle import RemusVehicle
     from controllers.cmpc import design
@@ -284,14 +269,21 @@ def _mpc_design(params: RemusParams | FossenParams, dt: float, key: tuple):
     veh = RemusVehicle(params)
     model = veh.linearize(trim, outputs=tu["outputs"], states=design_states(tu["outputs"]))
     Q, R = (np.asarray(tu[k], dtype=float) for k in ("Q", "R"))
-    d = design(model, tu["p"], tu["N"], tu["Tp"], Q, R)
-    poles = default_poles(tu["p"], d.augmented.n) * float(tu["pole_scale"])
+    d = design(model, tu["p"], tu["N"], tu["Tp"], Q, R, alpha=float(tu.get("alpha", 0.0)))
+    poles = default_poles(tu["p"], d.augmented.n) * float(tu.get("pole_scale", 1.0))
     K = discrete_gain(d.augmented, dt, poles, plant_model=model)
     return d, K
 
 
+_DESIGN_KEYS = ("outputs", "p", "N", "Tp", "Q", "R", "alpha", "pole_scale")
+
+
+def _design_key(tuning: dict) -> tuple:
+    """The hashable part of a tuning dict that :func:`_laguerre_design` reads."""
+    return tuple(sorted((k, tuple(v) if isinstance(v, list) else v) for k, v in tuning.items() if k in _DESIGN_KEYS))
+
+
 _VELOCITIES = ("u", "v", "w", "p", "q", "r")
-_DESIGN_KEYS = ("outputs", "p", "N", "Tp", "Q", "R", "pole_scale")
 
 
 class MPCAgent:
@@ -315,8 +307,7 @@ class MPCAgent:
         self.trim = trim_point(self.params)
         self.tuning = {**MPC_TUNING[task], **(tuning or {})}
         tu = self.tuning
-        key = tuple(sorted((k, tuple(v) if isinstance(v, list) else v) for k, v in tu.items() if k in _DESIGN_KEYS))
-        d, K = _mpc_design(self.params, self.dt, key)
+        d, K = _laguerre_design(self.params, self.dt, _design_key(tu))
         fm, fr = self.params.fin_max, self.params.fin_rate_max
         q = len(tu["outputs"])
         y_lo, y_hi = np.full(q, -np.inf), np.full(q, np.inf)
