@@ -276,7 +276,12 @@ def register_envs() -> dict[str, str]:
     for task in TASKS:
         eid = env_id(task)
         if eid not in gymnasium.registry:
-            gymnasium.register(id=eid, entry_point=f"{__name__}:RemusEnv", kwargs={"task": task})
+            gymnasium.register(
+                id=eid,
+                entry_point=f"{__name__}:RemusEnv",
+                vector_entry_point="auvsim.envs.vector:RemusVectorEnv",  # make_vec: one batched env
+                kwargs={"task": task},
+            )
         ENV_IDS[task] = eid
     return dict(ENV_IDS)
 
