@@ -51,6 +51,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -76,9 +77,9 @@ from auvsim.remus.params import RemusParams
 from auvsim.remus.vehicle import ASSETS, STATE_NAMES, RemusVehicle
 
 try:  # the vectorised backend (auvsim.batch); the loop backend below stands in for it when it is absent
-    from auvsim.batch.vehicle import BatchVehicle
+    from auvsim.batch.vehicle import BatchVehicle  # type: ignore[import-not-found,unused-ignore]
 except ImportError:  # pragma: no cover - depends on the installed tree
-    BatchVehicle = None
+    BatchVehicle = None  # type: ignore[assignment,misc,unused-ignore]
 
 __all__ = ["BACKENDS", "LoopBatchVehicle", "RemusVectorEnv", "make_backend"]
 
@@ -146,7 +147,7 @@ class LoopBatchVehicle:
         current: Any = None,
         hydrodynamics: str = "prestero",
         outputs: Sequence[str] = ("z", "theta", "psi"),
-        xml: str | None = None,
+        xml: str | Path | None = None,
     ) -> None:
         if not (isinstance(B, int | np.integer) and B >= 1):
             raise PlantError(f"LoopBatchVehicle: B must be an integer >= 1, got {B!r}")
@@ -155,7 +156,7 @@ class LoopBatchVehicle:
         ps = _per_body(params, self.B, ())
         cs = _per_body(current, self.B, (int, float))
         x = None if x0 is None else np.broadcast_to(np.asarray(x0, dtype=float), (self.B, 12))
-        path = str(ASSETS / "scene.xml") if xml is None else xml
+        path = ASSETS / "scene.xml" if xml is None else xml
         self.vehicles = [
             RemusVehicle(
                 ps[i],
