@@ -143,8 +143,9 @@ def _single_rate(steps: int, time_limit: float) -> float:
     return steps / sw.seconds
 
 
-def _vector_rate(B: int, steps: int, time_limit: float, backend: str) -> float:
-    """Environment steps per second (B per vector step) of a RemusVectorEnv with a BatchPIDAgent."""
+def _vector_rate(B: int, steps: int, time_limit: float, backend: str) -> tuple[float, str]:
+    """Environment steps per second (B per vector step) of a RemusVectorEnv with a BatchPIDAgent, and the
+    backend's class name."""
     from auvsim.envs.vector import RemusVectorEnv
 
     env = RemusVectorEnv(
@@ -159,8 +160,9 @@ def _vector_rate(B: int, steps: int, time_limit: float, backend: str) -> float:
             done = term | trunc
             if done.any():
                 agent.reset(obs, done)
+    name = type(env.backend).__name__
     env.close()
-    return B * steps / sw.seconds
+    return B * steps / sw.seconds, name
 
 
 def bench_vector_env(
@@ -190,13 +192,20 @@ def bench_vector_env(
     -------
     list of dict
         One row per B: ``B``, ``vector_env_steps_per_s``, ``single_env_steps_per_s`` (the same baseline in every
-        row), ``ratio`` (vector over single).
+        row), ``ratio`` (vector over single), ``backend`` (the class that stepped the bodies: ``BatchVehicle`` or
+        the reference ``LoopBatchVehicle``, whose rate is about the single env's).
     """
     single = _single_rate(int(single_steps), time_limit)
     rows = []
     for B in Bs:
-        rate = _vector_rate(int(B), int(steps), time_limit, backend)
+        rate, used = _vector_rate(int(B), int(steps), time_limit, backend)
         rows.append(
-            {"B": int(B), "vector_env_steps_per_s": rate, "single_env_steps_per_s": single, "ratio": rate / single}
+            {
+                "B": int(B),
+                "vector_env_steps_per_s": rate,
+                "single_env_steps_per_s": single,
+                "ratio": rate / single,
+                "backend": used,
+            }
         )
     return rows

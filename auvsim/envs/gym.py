@@ -11,6 +11,9 @@ a thin :class:`gymnasium.Env` over :func:`auvsim.envs.dmc.load`:
 >>> obs, info = env.reset(seed=0)
 >>> obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
 
+``gymnasium.make_vec(id, num_envs=B)`` builds one batched :class:`auvsim.envs.vector.RemusVectorEnv` (the ids'
+``vector_entry_point``); ``vectorization_mode="sync"`` gives Gymnasium's ``SyncVectorEnv`` of B of these instead.
+
 Spaces
 ------
 - **Observation**: by default one flat ``Box`` of dtype float64 (the physics' own precision, and the dm_env

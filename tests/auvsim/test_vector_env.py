@@ -344,6 +344,7 @@ def test_bench_vector_env_rows() -> None:
     rows = bench_vector_env(Bs=(1, 3), steps=4, single_steps=10, time_limit=0.1)  # autoresets inside the loop
     assert [r["B"] for r in rows] == [1, 3]
     for r in rows:
-        assert set(r) == {"B", "vector_env_steps_per_s", "single_env_steps_per_s", "ratio"}
+        assert set(r) == {"B", "vector_env_steps_per_s", "single_env_steps_per_s", "ratio", "backend"}
+        assert r["backend"] in ("BatchVehicle", "LoopBatchVehicle")
         assert r["vector_env_steps_per_s"] > 0 and r["single_env_steps_per_s"] > 0
         assert r["ratio"] == pytest.approx(r["vector_env_steps_per_s"] / r["single_env_steps_per_s"])
