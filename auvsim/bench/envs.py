@@ -217,8 +217,12 @@ MPC_TUNING: dict[str, dict] = {
         "Q": (1.0, 5.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0),
         "R": (10.0, 1.0),  # input-rate weights (δr, δs): a calm rudder during the dive
         "open_loop_interval": 0.05,  # s: Δ_ol = Δt, i.e. CMPC
-        "pole_scale": 1.0,  # observer poles: the thesis's −2p − 0.5k times this
+        "pole_scale": 2.0,  # observer poles: the thesis's −2p − 0.5k times this (1.0: 1055.5 on seeds 10–13)
         "depth_omega": None,  # rad/s, Fossen's reference model on the depth set-point (None: the step)
+        # the pitch constraint from τ = 1 s on: the pitch's momentum makes rows at τ < 1 s infeasible at the end
+        # of the pitch-over, and the soft fallback then brakes at full plane and steers the rudder to full travel
+        # (the trim roll φ ≈ −5° couples yaw rate into pitch, θ̇ = q cos φ − r sin φ); 1057.8 against 1055.7
+        "pitch_instants": (1.0, 1.5, 2.0, 3.0, 4.0, 6.0),
     },
     "heading": {
         "outputs": _MPC_OUTPUTS,
@@ -251,7 +255,7 @@ MPC_PITCH_MAX = math.radians(30.0)
 #: pitch (with the constraint at 30° the vehicle reached 31.2° on a 10 m dive, at 28.5° 30.4° on a bench seed;
 #: at 27.5° 28.9° over tuning seeds 10–15)
 MPC_PITCH_CONSTRAINT = math.radians(27.5)
-#: the future instants (s) where the pitch constraint is imposed
+#: the future instants (s) where the pitch constraint is imposed (a task's ``pitch_instants`` overrides them)
 MPC_PITCH_INSTANTS: tuple[float, ...] = (0.25, 0.5, 1.0, 1.5, 2.0, 3.0, 4.0, 6.0)
 
 
@@ -321,7 +325,7 @@ class MPCAgent:
             K,
             open_loop_interval=tu["open_loop_interval"],
             limits=lim,
-            output_instants=MPC_PITCH_INSTANTS,
+            output_instants=tuple(tu.get("pitch_instants", MPC_PITCH_INSTANTS)),
             method="daqp",
             policy="soft",
         )

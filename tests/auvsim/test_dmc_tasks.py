@@ -96,3 +96,25 @@ def test_mpc_agent_holds_the_pitch_by_its_constraint(z0: float, z1: float) -> No
     free = MPCAgent("depth", tuning={"pitch_limit": math.inf})
     res_free = run_episode(load("remus", "depth", task_kwargs=kw, environment_kwargs=ek, random=0), free)
     assert res_free["max_abs_pitch"] > math.radians(45.0)
+
+
+#: rudder travel from its trim that the depth MPC may use in a dive, rad: measured ≤ 5.4° on depth seeds
+#: 0–2, 10–13 (15 s); with the pitch rows from τ = 0.25 s the soft fallback swung it 14° on seed 1
+MPC_DIVE_RUDDER_MAX = math.radians(7.0)
+
+
+def test_mpc_agent_leaves_the_rudder_alone_in_a_dive() -> None:
+    """Depth seed 1 (a 2.5 m dive): the pitch stays within ±30° and the rudder near its trim, i.e. the pitch
+    constraint's fallback does not trade heading for pitch (bench seed, 15 s)."""
+    env = load("remus", "depth", environment_kwargs={"time_limit": 15.0}, random=1)
+    agent = MPCAgent("depth")
+    ts = env.reset()
+    agent.reset(ts.observation)
+    dr0 = float(ts.observation["fins"][0])
+    rudder, pitch = 0.0, 0.0
+    while not ts.last():
+        ts = env.step(agent.act(ts.observation))
+        rudder = max(rudder, abs(float(ts.observation["fins"][0]) - dr0))
+        pitch = max(pitch, abs(float(ts.observation["pitch"][0])))
+    assert pitch <= MPC_PITCH_MAX
+    assert rudder < MPC_DIVE_RUDDER_MAX
