@@ -106,7 +106,8 @@ def _scenario_params() -> list[Any]:
     return [
         pytest.param(n, marks=pytest.mark.slow) if n in SLOW_SCENARIOS else n
         for n in list_scenarios()
-        if not n.startswith("remus_impc_") or n in ("remus_impc_dive10", "remus_impc_dive10noisy")
+        if not n.startswith("remus_impc_")
+        or n in ("remus_impc_dive10", "remus_impc_dive10noisy", "remus_impc_dive10fossen")
     ] + [
         pytest.param(n, marks=pytest.mark.slow)
         for n in (
@@ -193,7 +194,13 @@ def _remus_validation(hydrodynamics: str = "prestero") -> Rows:
 
 def _remus_missions() -> Rows:
     rows = []
-    for name in ("remus_impc_dive10", "remus_impc_dive20", "remus_impc_heading", "remus_impc_turn"):
+    for name in (
+        "remus_impc_dive10",
+        "remus_impc_dive10fossen",
+        "remus_impc_dive20",
+        "remus_impc_heading",
+        "remus_impc_turn",
+    ):
         spec = build(load_scenario(name).config)
         tr = run_spec(spec)
         p = spec.plant

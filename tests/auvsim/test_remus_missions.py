@@ -25,7 +25,13 @@ PLANTS.setdefault("remus_mission", "auvsim.remus.missions:RemusMission")
 DEPTH_TOL = 0.05  # m
 RATE_TOL = 1e-9  # rad/s, QP tolerance on the commanded fin rate
 LINEAR_CASES = [f"remus_linear_impc_case{i}" for i in range(1, 7)]
-MISSIONS = ["remus_impc_dive10", "remus_impc_dive20", "remus_impc_heading", "remus_impc_turn"]
+MISSIONS = [
+    "remus_impc_dive10",
+    "remus_impc_dive10fossen",
+    "remus_impc_dive20",
+    "remus_impc_heading",
+    "remus_impc_turn",
+]
 
 
 def _run(name: str, overrides=()):
@@ -65,7 +71,9 @@ def test_mission_model_is_the_vehicle_linearisation():
 
 
 # ------------------------------------------------------------------------------------------- missions
-@pytest.mark.parametrize("name, target", [("remus_impc_dive10", 10.0), ("remus_impc_dive20", 20.0)])
+@pytest.mark.parametrize(
+    "name, target", [("remus_impc_dive10", 10.0), ("remus_impc_dive10fossen", 10.0), ("remus_impc_dive20", 20.0)]
+)
 def test_dive_reaches_depth_with_fins_inside_limits(missions, name, target):
     _cfg, spec, traj = missions[name]
     plant = spec.plant
@@ -97,8 +105,9 @@ DIVE_HEADING_BAND = math.radians(0.5)
 DIVE_FIN_PP = math.radians(2.0)
 
 
-def test_dive10_has_no_sustained_oscillation(missions):
-    _cfg, _spec, traj = missions["remus_impc_dive10"]
+@pytest.mark.parametrize("name", ["remus_impc_dive10", "remus_impc_dive10fossen"])
+def test_dive10_has_no_sustained_oscillation(missions, name):
+    _cfg, _spec, traj = missions[name]
     psi_err = traj.y[2] - traj.r[2]
     assert np.max(np.abs(psi_err)) < DIVE_HEADING_BAND, f"heading error {np.degrees(np.abs(psi_err).max()):.3f} deg"
     t = traj.t
