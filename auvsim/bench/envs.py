@@ -16,7 +16,8 @@ it holds the initial heading, on the heading task the initial depth.
     (z, θ, ψ, v, w, p, q, r): z, θ, ψ tracked (set-points: depth, trim pitch, heading), the body velocities
     measured with weight 0 so that the observer (poles −2p − 0.5k) sees them. The pitch is held by an output
     constraint in the QP, θ ∈ ±:data:`MPC_PITCH_CONSTRAINT` (27.5°, inside the 30° goal by the linear
-    prediction's error at large pitch) at τ = :data:`MPC_PITCH_INSTANTS`, with the fin travel and rate
+    prediction's error at large pitch) at τ = :data:`MPC_PITCH_INSTANTS` (on the depth tasks τ = 1 … 6 s, with
+    observer poles 2× the default: see ``pitch_instants`` in :data:`MPC_TUNING`), with the fin travel and rate
     limits at τ = 0 ("soft" policy on an infeasible QP). The depth set-point is the target, a step (no ramp, no
     reference model: Fossen's reference model, ``depth_omega``, made the return lower in the tuning). On
     ``path`` the model has the NED y as a further output, written in the leg's frame: ψ − π_p and the
