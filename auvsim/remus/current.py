@@ -188,6 +188,13 @@ class OceanCurrent:
             self._extend(k + 255)  # in blocks: one draw call per 256 steps
         return self._vel[k]
 
+    def window(self, k0: int, n: int) -> np.ndarray:
+        """The samples k0 … k0 + n − 1 (v_c at t_k = k·dt), shape (n, 3), NED m/s: :meth:`sample` in bulk."""
+        if self.constant:
+            return np.tile(np.array(self.mean), (n, 1))
+        self.sample(k0 + n - 1)
+        return np.array(self._vel[k0 : k0 + n])
+
     def samples(self, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The first n samples: velocity (3, n) m/s NED, speed (n,) m/s and direction β (n,) rad."""
         if self.constant:

@@ -1,0 +1,1 @@
+"""Batched closed loops: many REMUS vehicles in one MuJoCo model (:mod:`auvsim.batch.vehicle`)."""
