@@ -72,6 +72,10 @@ _CUR_BLOCK = 256
 #: attached as ⌈√B⌉ groups of ⌈√B⌉ instead of one by one (1000 bodies: 0.1 s instead of 5 s)
 _GROUP_MIN = 16
 
+#: the MjData arena (stack) of a batch, bytes: a base plus a share per body (measured need: ≈ 0.1 kB)
+_ARENA_BASE = 16 << 20
+_ARENA_PER_BODY = 8 << 10
+
 
 def _coef(rows: Sequence[Sequence[float]] | Sequence[np.ndarray]) -> tuple[Any, ...]:
     """Per-body coefficient tuples (B rows of n) → n entries, each a float (equal in all bodies) or (B,) array."""
@@ -331,6 +335,9 @@ def _build_model(B: int, xml: str | Path | None, spacing: float) -> mujoco.MjMod
         raise PlantError(f"BatchVehicle: the MJCF {path} must hold one vehicle body, got {len(bodies) // max(B, 1)}")
     for i, b in enumerate(bodies):
         b.name = f"{BODY}_{i}"
+    # MuJoCo's default arena grows with nv² (1.8 GB of address space at B = 1000, none of it used without
+    # contacts or constraints: B = 10000 could not be allocated); the stack of a physics step needs O(nv)
+    parent.memory = max(parent.memory, _ARENA_BASE + _ARENA_PER_BODY * B)
     try:
         return parent.compile()
     except ValueError as exc:
