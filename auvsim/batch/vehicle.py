@@ -588,20 +588,7 @@ class BatchVehicle:
         self._ma = _coef(ma_rows)
         self._mac = _coef(mac_rows)
 
-        # ---- currents: constant means into (3, B), varying ones sampled in blocks
-        self._has_current = any(c is not None for c in self.current)
-        self._c0 = np.zeros((3, B))
-        self._c1 = np.zeros((3, B))
-        var = [i for i, c in enumerate(self.current) if c is not None and not c.constant]
-        for i, c in enumerate(self.current):
-            if c is not None:
-                self._c0[:, i] = c.mean
-        self._c1[:] = self._c0
-        self._var_idx = np.array(var, dtype=np.intp)
-        self._var_cur: list[OceanCurrent] = [c for c in self.current if c is not None and not c.constant]
-        self._cbuf = np.zeros((len(var), _CUR_BLOCK + 1, 3))
-        self._cbase = np.full(len(var), -(_CUR_BLOCK + 1), dtype=np.int64)
-        self._var_ar = np.arange(len(var))
+        self._setup_currents()
 
         # ---- buffers
         self._R = np.empty((9, B))
@@ -715,12 +702,46 @@ class BatchVehicle:
         [R g_lin; g_ang] of the module docstring, N and N·m in MuJoCo's joint coordinates."""
         return self._qfrc.copy()
 
+    def _setup_currents(self) -> None:
+        """Constant means into (3, B), varying currents sampled in blocks (from :attr:`current`)."""
+        B = self.B
+        self._has_current = any(c is not None for c in self.current)
+        self._c0 = np.zeros((3, B))
+        self._c1 = np.zeros((3, B))
+        var = [i for i, c in enumerate(self.current) if c is not None and not c.constant]
+        for i, c in enumerate(self.current):
+            if c is not None:
+                self._c0[:, i] = c.mean
+        self._c1[:] = self._c0
+        self._var_idx = np.array(var, dtype=np.intp)
+        self._var_cur: list[OceanCurrent] = [c for c in self.current if c is not None and not c.constant]
+        self._cbuf = np.zeros((len(var), _CUR_BLOCK + 1, 3))
+        self._cbase = np.full(len(var), -(_CUR_BLOCK + 1), dtype=np.int64)
+        self._var_ar = np.arange(len(var))
+
+    def set_current(self, index: int, current: Any) -> None:
+        """Body ``index`` in ``current`` (as ``RemusVehicle``'s ``current``: an OceanCurrent, 3 floats, a mapping;
+        None: still water) from its next physics step on. A varying current's sample index is the body's own
+        physics-step count since its last :meth:`reset` (so a reset replays it from its start)."""
+        i = int(index)
+        if not 0 <= i < self.B:
+            raise PlantError(f"BatchVehicle.set_current: body index {index!r} outside 0 … {self.B - 1}")
+        h = self.physics_dt
+        c = make_current(current, h)
+        if c is not None and not c.constant and c.dt != h:
+            c = c.with_dt(h)
+        self.current[i] = c
+        self._setup_currents()
+
     def _warnings(self) -> int:
         return int(self.mj_data.warning.number.sum())
 
     # ------------------------------------------------------------------------------------------
     def reset(
-        self, x0: Sequence[float] | np.ndarray | None = None, mask: Sequence[bool] | np.ndarray | None = None
+        self,
+        x0: Sequence[float] | np.ndarray | None = None,
+        mask: Sequence[bool] | np.ndarray | None = None,
+        u0: Sequence[float] | np.ndarray | None = None,
     ) -> np.ndarray:
         """Back to ``x0`` (or the given states) with the fins at ``u0`` (neutral by default); returns y, (B, q).
 
@@ -730,6 +751,9 @@ class BatchVehicle:
             New initial states (kept as :attr:`x0` of the reset bodies); default: the stored ones.
         mask : array_like of bool, shape (B,), optional
             Reset only these bodies (default all); the others are not touched.
+        u0 : array_like, shape (2,) or (B, 2), optional
+            Fins (δr, δs) of the reset bodies, rad, kept as their :attr:`u0` (the rate limiter slews from them);
+            default: the stored ones.
         """
         B = self.B
         if mask is None:
@@ -743,6 +767,12 @@ class BatchVehicle:
             new = _per_body_rows(x0, B, 12, "reset x0")
             assert new is not None
             self.x0[idx] = new[idx]
+        if u0 is not None:
+            fins = _per_body_rows(u0, B, 2, "reset u0")
+            assert fins is not None
+            if not np.all(np.isfinite(fins)):
+                raise PlantError("BatchVehicle.reset: u0 must be finite fin angles (rad)")
+            self.u0[idx] = fins[idx]
         qp, qv = self._qpos, self._qvel
         quat = np.zeros(4)
         for i in idx.tolist():

@@ -37,14 +37,14 @@ Backend
 hydrodynamics); ``"loop"``: :class:`LoopBatchVehicle`, the same interface over B
 :class:`~auvsim.remus.vehicle.RemusVehicle` (exact, slow: the reference); ``"auto"`` (default): the batch one
 when it is installed. Either way each body starts from its episode's state with the fins at the trim angles
-(written into the backend's ``fins``, which its rate limiter slews from), and the control step holds the
+(the backend's ``reset(x0, mask, u0=trim fins)``: its rate limiter slews from them), and the control step holds the
 clipped command for ``control_timestep / physics_timestep`` physics steps, each with the hydrodynamics
 recomputed, as ``RemusPhysics.step`` does.
 
 A body whose state diverges raises :class:`~auvsim.errors.SimulationError` naming the sub-environments (the
 single environment raises dm_control's ``PhysicsError``); call ``reset()`` after it. ``depth_current`` (a
-current drawn per episode) and a time-varying ``task_kwargs["current"]`` need a backend with per-body
-currents and per-body time (``set_current``): the loop backend has them.
+current drawn per episode) and a time-varying ``task_kwargs["current"]`` use the backend's per-body currents
+and per-body time (``set_current``; both backends have them).
 """
 
 from __future__ import annotations
@@ -207,8 +207,14 @@ class LoopBatchVehicle:
             raise PlantError(f"mask must be a bool array of shape ({self.B},), got {m.dtype} {m.shape}")
         return m
 
-    def reset(self, x0: np.ndarray | Sequence[float] | None = None, mask: np.ndarray | None = None) -> np.ndarray:
-        """Reset the masked bodies (all by default) to ``x0`` ((12,) or (B, 12); None: their own), fins neutral.
+    def reset(
+        self,
+        x0: np.ndarray | Sequence[float] | None = None,
+        mask: np.ndarray | None = None,
+        u0: np.ndarray | Sequence[float] | None = None,
+    ) -> np.ndarray:
+        """Reset the masked bodies (all by default) to ``x0`` ((12,) or (B, 12); None: their own) with the fins at
+        ``u0`` ((2,) or (B, 2), rad; default neutral).
 
         Returns
         -------
@@ -217,10 +223,11 @@ class LoopBatchVehicle:
         """
         m = self._mask(mask)
         x = None if x0 is None else np.broadcast_to(np.asarray(x0, dtype=float), (self.B, 12))
+        f = np.zeros((self.B, 2)) if u0 is None else np.broadcast_to(np.asarray(u0, dtype=float), (self.B, 2))
         for i in np.flatnonzero(m):
             self.vehicles[i].reset(None if x is None else x[i])
-            self.fins[i] = 0.0
-            self.applied_input[i] = 0.0
+            self.fins[i] = f[i]
+            self.applied_input[i] = f[i]
             self.diverged[i] = False
             self.stop_reason[i] = None
         return self.state[:, self._out_idx]
@@ -462,10 +469,7 @@ class RemusVectorEnv(VectorEnv):
 
     def _restart(self, mask: np.ndarray) -> None:
         """Put the masked bodies at their drawn start states with the fins at trim."""
-        self.backend.reset(self._x0, mask)
-        self.backend.fins[mask] = self._trim.fins
-        if not np.array_equal(self.backend.fins[mask], np.broadcast_to(self._trim.fins, (int(mask.sum()), 2))):
-            raise RuntimeError(f"{type(self.backend).__name__}.fins is not writable: the episodes cannot start at trim")
+        self.backend.reset(self._x0, mask, u0=self._trim.fins)
 
     def _observe(self) -> tuple[np.ndarray, np.ndarray]:
         """(observation (B, n), the tracking error (B,)) of the current states."""

@@ -48,8 +48,8 @@ SHORT_STEPS = 6
 B = 3
 
 
-def _pair(task: str, mode: AutoresetMode, **kw) -> tuple[RemusVectorEnv, SyncVectorEnv]:
-    venv = RemusVectorEnv(B, task, time_limit=SHORT_S, autoreset_mode=mode, **kw)
+def _pair(task: str, mode: AutoresetMode, backend: str = "auto", **kw) -> tuple[RemusVectorEnv, SyncVectorEnv]:
+    venv = RemusVectorEnv(B, task, time_limit=SHORT_S, autoreset_mode=mode, backend=backend, **kw)
     ref = SyncVectorEnv([lambda: agym.RemusEnv(task, time_limit=SHORT_S, **kw) for _ in range(B)], autoreset_mode=mode)
     return venv, ref
 
@@ -144,10 +144,11 @@ def test_seeding_determinism_and_streams() -> None:
 # ---------------------------------------------------------------------------------------------------
 # Per sample the single envs, through autoresets
 # ---------------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("backend", ["batch", "loop"])
 @pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP])
 @pytest.mark.parametrize("task", TASKS)
-def test_matches_single_envs_through_autoresets(task: str, mode: AutoresetMode) -> None:
-    venv, ref = _pair(task, mode)
+def test_matches_single_envs_through_autoresets(task: str, mode: AutoresetMode, backend: str) -> None:
+    venv, ref = _pair(task, mode, backend)
     rng = np.random.default_rng(3)
     _close(venv.reset(seed=11), ref.reset(seed=11), "reset")
     ends = 0
