@@ -39,7 +39,7 @@ from controllers.cmpc import CMPCController
 from controllers.errors import ControllersError, DesignError
 from controllers.impc import IMPCController
 from controllers.observer import Observer
-from controllers.qp.problem import CERT_TOL
+from controllers.qp.problem import CERT_NEG_TOL, CERT_SHIFT_TOL, CERT_TOL
 
 __all__ = ["STATUS_CODES", "BatchCMPC", "BatchIMPC", "BatchMove", "BatchObserver", "stack"]
 
@@ -421,8 +421,8 @@ class BatchCMPC:
 
         For a working set W: λ_W = −H_WW⁻¹ s_W (s = γ − Mη_unc), η = η_unc − E⁻¹M_Wᵀλ_W. A round drops every
         row whose multiplier is negative or, when none is, adds the most violated row (in place of the rows
-        parallel to it); a sample stops when neither
-        happens, and its answer is accepted only when certified (KKT residuals, :data:`CERT_TOL`).
+        parallel to it); a sample stops when neither happens, and its answer is accepted only when
+        certified: every row feasible to the fast certificate's shift tolerance CERT_SHIFT_TOL·(‖γ‖ + max‖M_i‖·‖η‖), stationarity and complementarity ≤ CERT_TOL·(1 + max(|F|, |γ|, |Eη|)).
 
         Returns
         -------
@@ -438,7 +438,16 @@ class BatchCMPC:
         live = np.ones(S, dtype=bool)
         rounds = np.zeros(S, dtype=int)
         bad = np.zeros(S, dtype=bool)
-        tol = CERT_TOL * (1.0 + np.maximum(np.abs(gamma).max(axis=1), np.abs(F).max(axis=1)))
+        # a row is violated beyond the fast certificate's shift tolerance τ = CERT_SHIFT_TOL·(‖γ‖ + ‖M_i‖·‖η‖)
+        # (tight: F can be large, and a primal test on F's scale would accept a visibly infeasible η)
+        rho = float(np.sqrt((self.M * self.M).sum(axis=1).max()))
+        gn = np.sqrt((gamma * gamma).sum(axis=1))
+
+        def shift_tol(x: np.ndarray) -> np.ndarray:
+            out: np.ndarray = CERT_SHIFT_TOL * (gn + rho * np.sqrt((x * x).sum(axis=1))) + 1e-300
+            return out
+
+        tol = shift_tol(eta)
         for _ in range(self.max_rounds):
             li = np.flatnonzero(live)
             if li.size == 0:
@@ -467,7 +476,7 @@ class BatchCMPC:
             sn = sl + lm @ self.H
             lam[li], s_new[li] = lm, sn
             ws = Wset[li]
-            neg = ws & (lm < -tol[li, None])
+            neg = ws & (lm < -CERT_NEG_TOL * (1.0 + np.abs(lm).max(axis=1, keepdims=True)))
             viol = ~ws & (sn < -tol[li, None])
             drop, add = neg.any(axis=1), viol.any(axis=1)
             ws[neg] = False
@@ -489,7 +498,7 @@ class BatchCMPC:
         primal = np.maximum(res.max(axis=1), 0.0)
         dual = np.abs(grad).max(axis=1)
         comp = np.abs(lam * res).max(axis=1)
-        ok = ~live & ~bad & (np.maximum(np.maximum(primal, dual), comp) <= CERT_TOL * scale)
+        ok = ~live & ~bad & (primal <= shift_tol(x)) & (np.maximum(dual, comp) <= CERT_TOL * scale)
         w_ok = idx[ok]
         self.working[w_ok] = Wset[ok]
         self.working[idx[~ok]] = False
