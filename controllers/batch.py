@@ -422,7 +422,8 @@ class BatchCMPC:
         For a working set W: λ_W = −H_WW⁻¹ s_W (s = γ − Mη_unc), η = η_unc − E⁻¹M_Wᵀλ_W. A round drops every
         row whose multiplier is negative or, when none is, adds the most violated row (in place of the rows
         parallel to it); a sample stops when neither happens, and its answer is accepted only when
-        certified: every row feasible to the fast certificate's shift tolerance CERT_SHIFT_TOL·(‖γ‖ + max‖M_i‖·‖η‖), stationarity and complementarity ≤ CERT_TOL·(1 + max(|F|, |γ|, |Eη|)).
+        certified: every row feasible to the fast certificate's shift tolerance
+        CERT_SHIFT_TOL·(‖γ‖ + max‖M_i‖·‖η‖), stationarity and complementarity ≤ CERT_TOL·(1 + max(|F|, |γ|, |Eη|)).
 
         Returns
         -------
