@@ -237,7 +237,7 @@ class BatchCMPC:
             self.W = stack([c._W for c in ctrls])
             self.shortcut = np.array([c.shortcut for c in ctrls])
             E = stack([c._E for c in ctrls])
-            M = stack([c.constraints.M for c in ctrls])
+            M = stack([c.constraints.M for c in ctrls if c.constraints is not None])
             self._batched_qp = qp == "batched" and E.ndim == 2 and M.ndim == 2 and self.m <= BATCH_QP_MAX_ROWS
             if self._batched_qp:
                 self.E, self.M = E, M
@@ -342,7 +342,8 @@ class BatchCMPC:
         return mv
 
     def _unconstrained_eta(self, X: np.ndarray, R: np.ndarray) -> np.ndarray:
-        return _mv(self.Hr, R) - _mv(self.Hx, X)
+        out: np.ndarray = _mv(self.Hr, R) - _mv(self.Hx, X)
+        return out
 
     def _optimise(self, t: float, X: np.ndarray, R: np.ndarray, u_prev: np.ndarray) -> tuple[np.ndarray, BatchMove]:
         """η (B, ΣN) of every sample and the statistics, as :meth:`CMPCController.optimise` per sample."""
@@ -455,8 +456,9 @@ class BatchCMPC:
                 break
             codes = Wset[li] @ self._pow2
             uniq, inv = np.unique(codes, return_inverse=True)
-            tabs = [self._table(int(c)) for c in uniq]
-            sing = np.array([tb is None for tb in tabs])
+            tabs_all = [self._table(int(c)) for c in uniq]
+            tabs: list[np.ndarray] = [tb for tb in tabs_all if tb is not None]
+            sing = np.array([tb is None for tb in tabs_all])
             if sing.any():
                 hit = sing[inv]
                 bad[li[hit]] = True
@@ -464,7 +466,6 @@ class BatchCMPC:
                 li, inv = li[~hit], inv[~hit]
                 keep = ~sing
                 remap = np.cumsum(keep) - 1
-                tabs = [tb for tb in tabs if tb is not None]
                 inv = remap[inv]
                 if li.size == 0:
                     break

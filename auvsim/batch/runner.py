@@ -299,8 +299,8 @@ def _run_batch(
             noisy[i] = True
     rngs = {int(i): np.random.default_rng(seeds_l[i]) for i in np.flatnonzero(noisy)}
     zbuf = np.zeros((B, NOISE_CHUNK, q))
-    lims = [limits] * B if limits is None or isinstance(limits, dict) else _per_sample(list(limits), B, "limits")
-    lims = [dict(x or {}) for x in lims]
+    lims_raw = [limits] * B if limits is None or isinstance(limits, dict) else _per_sample(list(limits), B, "limits")
+    lims: list[dict] = [dict(x or {}) for x in lims_raw]
     metas = [dict(meta or {})] * B if meta is None or isinstance(meta, dict) else [dict(m or {}) for m in meta]
     bounds = plant.input_range  # (B, r, 2) or None
     controller.reset(y_true, u_prev)
@@ -452,9 +452,9 @@ def _run_batch(
         y_true = plant.step(u_applied, dt)
         big = ~(np.abs(y_true).max(axis=1) <= DIVERGENCE_BOUND)
         if big.any():
-            rows = np.flatnonzero(big)
+            big_rows = np.flatnonzero(big)
             msgs = []
-            for row in rows:
+            for row in big_rows:
                 yi = y_true[row]
                 j = int(np.argmax(~np.isfinite(yi) | (np.abs(yi) > DIVERGENCE_BOUND)))
                 msgs.append(
@@ -464,7 +464,7 @@ def _run_batch(
                         f"y[{j}]",
                     )
                 )
-            kr = drop(rows, k + 1, msgs)
+            kr = drop(big_rows, k + 1, msgs)
             y_true, u_prev, inp_u, inp_same = y_true[kr], u_prev[kr], inp_u[kr], inp_same[kr]
     wall = time.perf_counter() - t_wall
 
