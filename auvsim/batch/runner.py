@@ -99,6 +99,21 @@ class _PerSample:
         return np.stack([np.asarray(s(t), dtype=float) for s in self.sources])
 
 
+def _setpoint_source(srcs: list) -> Any:
+    """B set-point sources as one: stacked schedules, stacked reference models, or called one by one."""
+    from auvsim.batch.reference import BatchReferenceModel
+    from auvsim.reference_model import ReferenceModel
+
+    if all(type(s) is Schedule for s in srcs):
+        return BatchSchedule.from_schedules(srcs)
+    if all(type(s) is ReferenceModel for s in srcs):
+        try:
+            return BatchReferenceModel.from_models(srcs)
+        except AuvsimError:  # channels differ, or a schedule that is not a Schedule: one by one
+            pass
+    return _PerSample(srcs)
+
+
 class _Slots:
     """The d-th disturbance of a kind of every sample: start, stop (B,), magnitude (B, size); zero where absent."""
 
@@ -281,7 +296,7 @@ def _run_batch(
         srcs = list(setpoints)
         if len(srcs) != B:
             raise AuvsimError(f"run_batch: {len(srcs)} set-point sources for {B} samples")
-        sp = BatchSchedule.from_schedules(srcs) if all(type(s) is Schedule for s in srcs) else _PerSample(srcs)
+        sp = _setpoint_source(srcs)
     dist = [list(d) for d in disturbances] if disturbances is not None else [[] for _ in range(B)]
     if len(dist) != B:
         raise AuvsimError(f"run_batch: {len(dist)} disturbance lists for {B} samples")
