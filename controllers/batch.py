@@ -47,8 +47,11 @@ __all__ = ["STATUS_CODES", "BatchCMPC", "BatchIMPC", "BatchMove", "BatchObserver
 #: are in ``BatchMove.logged``
 STATUS_CODES = (str(MoveStatus.UNCONSTRAINED), str(MoveStatus.OPTIMAL), str(MoveStatus.OPEN_LOOP), "other")
 _UNC, _OPT, _OPEN, _OTHER = 0, 1, 2, 3
-#: the batched QP path is used up to this many constraint rows (the working-set tables are (S, m, m))
-BATCH_QP_MAX_ROWS = 32
+#: the batched QP path is used up to this many constraint rows (each working set's table is m×m; a REMUS
+#: mission's IMPC has 80 rows: 2 fins × (u and u̇ limits, both sides) × 10 samples per open-loop interval)
+BATCH_QP_MAX_ROWS = 128
+#: the working-set tables kept at most (then the cache starts again: m×m floats each)
+_TABLE_CACHE = 2048
 #: rows i, j are parallel when |H_ij| ≥ (1 − this)·√(H_ii H_jj)
 _PARALLEL_TOL = 1e-9
 #: a working set whose H_WW has a reciprocal condition number below this is left to the per-sample solver
@@ -244,13 +247,14 @@ class BatchCMPC:
                 self._G = np.linalg.solve(E, M.T)  # E⁻¹Mᵀ (ΣN, m)
                 self.H = M @ self._G
                 self.H = 0.5 * (self.H + self.H.T)
-                self._pow2 = 1 << np.arange(self.m, dtype=np.int64)
                 # rows parallel in the metric of E⁻¹ (u̇ and u limits of one input at τ = 0): a row added to a
                 # working set replaces its parallels (both tight at once is degenerate, or infeasible)
                 dg = np.sqrt(np.diag(self.H))
                 self._par = np.abs(self.H) >= (1.0 - _PARALLEL_TOL) * np.outer(dg, dg)
                 np.fill_diagonal(self._par, False)
-                self._tables: dict[int, np.ndarray | None] = {0: np.zeros((self.m, self.m))}
+                # working sets are keyed by their packed bits (any m: an integer code would overflow past 63 rows)
+                self._empty_key = bytes(np.packbits(np.zeros(self.m, dtype=bool)).tobytes())
+                self._tables: dict[bytes, np.ndarray | None] = {self._empty_key: np.zeros((self.m, self.m))}
         self.udot = np.zeros((self.n_samples, self.r))
         self.zeta = np.zeros((self.n_samples, self.nL))
         self.has_zeta = np.zeros(self.n_samples, dtype=bool)
@@ -402,11 +406,14 @@ class BatchCMPC:
                 mv.ok[j] = (not st["solved"]) or st["status"] in (MoveStatus.OPTIMAL, MoveStatus.SINGULAR_BETA)
         return eta, mv
 
-    def _table(self, code: int) -> np.ndarray | None:
-        """(H_WW)⁻¹ embedded in an m×m zero matrix for the working set ``code`` (bits), None when singular."""
+    def _table(self, code: bytes) -> np.ndarray | None:
+        """(H_WW)⁻¹ embedded in an m×m zero matrix for the working set ``code`` (its packed bits), None when
+        singular."""
         tab = self._tables.get(code)
         if tab is None and code not in self._tables:
-            w = np.flatnonzero((code >> np.arange(self.m)) & 1)
+            if len(self._tables) >= _TABLE_CACHE:
+                self._tables = {self._empty_key: np.zeros((self.m, self.m))}
+            w = np.flatnonzero(np.unpackbits(np.frombuffer(code, dtype=np.uint8))[: self.m])
             Hw = self.H[np.ix_(w, w)]
             tab = None
             if 1.0 / np.linalg.cond(Hw) > _RCOND_MIN:
@@ -454,9 +461,10 @@ class BatchCMPC:
             li = np.flatnonzero(live)
             if li.size == 0:
                 break
-            codes = Wset[li] @ self._pow2
-            uniq, inv = np.unique(codes, return_inverse=True)
-            tabs_all = [self._table(int(c)) for c in uniq]
+            codes = np.packbits(Wset[li], axis=1)
+            uniq, inv = np.unique(codes, axis=0, return_inverse=True)
+            inv = inv.reshape(-1)
+            tabs_all = [self._table(c.tobytes()) for c in uniq]
             tabs: list[np.ndarray] = [tb for tb in tabs_all if tb is not None]
             sing = np.array([tb is None for tb in tabs_all])
             if sing.any():

@@ -465,6 +465,14 @@ def _run_batch(
         if k == K - 1:
             break
         y_true = plant.step(u_applied, dt)
+        pstops = plant.take_stops() if hasattr(plant, "take_stops") else None
+        if pstops:
+            # the plant's own stop (the vehicle's speed or rate bound): as the single runner's, the samples up to
+            # this one are kept (its record is cut), with the plant's message, time and quantity
+            kr = drop(np.array([row for row, _ in pstops], dtype=int), k, [m for _, m in pstops])
+            y_true, u_prev, inp_u, inp_same = y_true[kr], u_prev[kr], inp_u[kr], inp_same[kr]
+            if alive.size == 0:
+                break
         big = ~(np.abs(y_true).max(axis=1) <= DIVERGENCE_BOUND)
         if big.any():
             big_rows = np.flatnonzero(big)
@@ -632,10 +640,12 @@ def stack_specs(specs: Sequence[Any], *, qp: str = "batched") -> BatchSpec:
     specs = list(specs)
     if not specs:
         raise _unsupported("no scenarios")
+    from auvsim.remus.vehicle import RemusVehicle
+
     for s in specs:
         name = s.cfg.get("name") or "scenario"
-        if not isinstance(s.plant, LinearPlant):
-            raise _unsupported(f"{name}: plant {type(s.plant).__name__} is not a linear plant")
+        if not isinstance(s.plant, LinearPlant | RemusVehicle):
+            raise _unsupported(f"{name}: plant {type(s.plant).__name__} is neither a linear plant nor a REMUS vehicle")
         if type(s.controller) not in (CMPCController, IMPCController):
             raise _unsupported(f"{name}: controller {type(s.controller).__name__} (only cmpc and impc are batched)")
         if s.guidance is not None:
@@ -668,7 +678,16 @@ def stack_specs(specs: Sequence[Any], *, qp: str = "batched") -> BatchSpec:
             raise _unsupported(f"the runs do not share their {what}: {', '.join(uniq)}")
     sim = specs[0].cfg["simulation"]
     dt, duration = float(sim["dt"]), float(sim["duration"])
-    plant = BatchLinearPlant.from_plants([s.plant for s in specs], dt)
+    plant: Any
+    if isinstance(specs[0].plant, RemusVehicle):
+        from auvsim.batch.mission import BatchMissionPlant
+
+        try:
+            plant = BatchMissionPlant([s.plant for s in specs], dt)
+        except AuvsimError as exc:  # the vehicles differ in physics step, force model, outputs or MJCF
+            raise _unsupported(str(exc)) from None
+    else:
+        plant = BatchLinearPlant.from_plants([s.plant for s in specs], dt)
     cls = BatchIMPC if type(specs[0].controller) is IMPCController else BatchCMPC
     try:
         ctrl = cls.from_controllers([s.controller for s in specs], qp=qp)
@@ -676,6 +695,9 @@ def stack_specs(specs: Sequence[Any], *, qp: str = "batched") -> BatchSpec:
         raise _unsupported(str(exc)) from None
     p0 = specs[0].plant
     names = {"outputs": list(p0.output_names), "inputs": list(p0.input_names), "states": list(p0.state_names)}
+    model_states = getattr(p0, "design_state_names", None)  # as run_spec: a mission's reduced design model
+    if model_states is not None:
+        names["model_states"] = list(model_states)
     return BatchSpec(
         specs=specs,
         plant=plant,

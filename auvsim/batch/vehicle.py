@@ -390,7 +390,9 @@ class BatchVehicle:
         Per body: the quantity that diverged (``"speed"``, ``"angular_rate"``, ``"state"``, ``"acceleration"``,
         ``"input"``), None while it runs.
     stop_message : list of (str or None)
-        Per body: what happened, in words.
+        Per body: what happened, in words (``"body i: diverged at t = … s: <detail>"``).
+    stop_detail : list of (str or None)
+        Per body: the ``<detail>`` of :attr:`stop_message` alone (what a single vehicle's SimulationError says).
     stop_time : ndarray, shape (B,)
         Per body: the simulated time of the divergence, s (nan while it runs).
     applied_input : ndarray, shape (B, 2)
@@ -604,6 +606,7 @@ class BatchVehicle:
         self.diverged = np.zeros(B, dtype=bool)
         self.stop_reason: list[str | None] = [None] * B
         self.stop_message: list[str | None] = [None] * B
+        self.stop_detail: list[str | None] = [None] * B
         self.stop_time = np.full(B, np.nan)
         self.applied_input = np.zeros((B, 2))
         self._psi_prev = np.zeros(B)
@@ -793,7 +796,7 @@ class BatchVehicle:
         self._k[idx] = 0
         self.diverged[idx] = False
         for i in idx.tolist():
-            self.stop_reason[i] = self.stop_message[i] = None
+            self.stop_reason[i] = self.stop_message[i] = self.stop_detail[i] = None
         self.stop_time[idx] = np.nan
         if mask is None:
             self.mj_data.time = 0.0
@@ -836,6 +839,7 @@ class BatchVehicle:
         self.diverged[i] = True
         self.stop_reason[i] = why[0]
         self.stop_message[i] = f"body {i}: diverged at t = {t:.4f} s: {why[1]}"
+        self.stop_detail[i] = why[1]
         self.stop_time[i] = t
         if qpos_before is not None and not np.all(np.isfinite(self._qpos[i])):
             self._qpos[i] = qpos_before[i]

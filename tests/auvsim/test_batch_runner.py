@@ -177,7 +177,7 @@ def test_not_batchable_is_named():
     cm["plant"] = dict(lin["plant"])
     with pytest.raises(AuvsimError, match="controller class"):
         build_batch([lin, cm])
-    with pytest.raises(AuvsimError, match="not a linear plant"):
+    with pytest.raises(AuvsimError, match="neither a linear plant nor a REMUS vehicle"):
         build_batch([load_scenario("tanks_impc_case1")])
     s = build(a)
     with pytest.raises(AuvsimError, match="same plant object"):
