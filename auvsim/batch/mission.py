@@ -1,5 +1,6 @@
-"""B REMUS plants (:class:`~auvsim.remus.vehicle.RemusVehicle`, the missions' :class:`~auvsim.remus.missions.RemusMission`)
-as one plant of the batch runner (:func:`auvsim.batch.runner.run_batch`), on a :class:`~auvsim.batch.vehicle.BatchVehicle`.
+"""B REMUS plants (:class:`~auvsim.remus.vehicle.RemusVehicle`, the missions'
+:class:`~auvsim.remus.missions.RemusMission`) as one plant of the batch runner
+(:func:`auvsim.batch.runner.run_batch`), on a :class:`~auvsim.batch.vehicle.BatchVehicle`.
 
 The batch runner drops a sample that stops (its controller raised, its input went non-finite, its outputs
 diverged) with ``select``; its body is then held at its last command and no longer read. A body the vehicle

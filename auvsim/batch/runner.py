@@ -151,8 +151,9 @@ class BatchResult:
     trajectory : Trajectory or None
         The sample's trajectory (None with ``keep_trajectories=False``); a stopped sample's is truncated where
         the single run's would be and has ``meta["stopped"]``.
-    metrics : dict
-        ``trajectory.metrics()`` when kept, else the metrics accumulated on the fly (:func:`run_batch`).
+    metrics : dict or None
+        ``trajectory.metrics()`` when kept, else the metrics accumulated on the fly (:func:`run_batch`); None for a
+        sample stopped before its first sample was recorded (as a sweep row without samples).
     stop_reason : str or None
         The single runner's SimulationError message (without a partial file).
     stopped_at : float or None
@@ -165,7 +166,7 @@ class BatchResult:
 
     status: str
     trajectory: Trajectory | None
-    metrics: dict
+    metrics: dict | None
     stop_reason: str | None = None
     stopped_at: float | None = None
     quantity: str | None = None
@@ -523,7 +524,7 @@ def _run_batch(
                 traj.meta["controller_time_s"] = ctrl_time
             else:
                 traj.meta["stopped"] = stop[0]
-            metrics = traj.metrics()
+            metrics = traj.metrics() if n else None  # a run stopped in its first step has no metrics (as a sweep's)
         else:
             outs = [
                 {
@@ -552,6 +553,8 @@ def _run_batch(
                 },
                 "samples": n,
             }
+        if n == 0:
+            metrics = None  # nothing was recorded: no metric is true of it
         if stop is None:
             results.append(BatchResult("ok", traj, metrics, samples=n))
         else:

@@ -151,3 +151,17 @@ def test_impc_matches_single():
 @given(seed=st.integers(0, 2**31 - 1), B=st.integers(1, 6), tight=st.floats(0.2, 2.0))
 def test_property_batch_equals_singles(seed, B, tight):
     _drive(lambda i: _cmpc(lim=_limits(tight)), B, 25, seed)
+
+
+def test_impc_past_63_rows_takes_the_batched_qp():
+    # 10 samples per open-loop interval × 8 limits: 80 rows, past what an int64 working-set code can hold (the
+    # REMUS missions' IMPC has exactly this shape); the batched QP must still agree with the singles
+    def make(i: int) -> IMPCController:
+        d = design(_model(), 0.5, 3, 10.0, 1.0, 0.1)
+        L = discrete_gain(d.augmented, DT, default_poles(0.5, d.augmented.n), plant_model=d.model)
+        return IMPCController(d, DT, L, open_loop_interval=10 * DT, limits=_limits(0.5))
+
+    bc = BatchIMPC.from_controllers([make(0), make(1)])
+    assert bc.m == 80 and bc._batched_qp
+    qps, _ = _drive(make, 6, 81, 7)
+    assert qps > 0
