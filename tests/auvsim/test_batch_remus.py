@@ -77,3 +77,31 @@ def test_metrics_on_the_fly_for_missions() -> None:
         for ma, mb in zip(a.metrics["outputs"], b.metrics["outputs"], strict=True):
             assert mb["iae"] == pytest.approx(ma["iae"], rel=1e-9)
             assert mb["final_error"] == pytest.approx(ma["final_error"], rel=1e-12, abs=1e-15)
+
+
+def _rss_mib() -> float:
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024
+    return float("nan")
+
+
+@pytest.mark.slow
+def test_a_thousand_vehicle_batch_fits_in_two_gigabytes() -> None:
+    # resident memory (MuJoCo's C allocations included, which tracemalloc does not see) of building 1,000 mission
+    # scenarios, batching them and running their closed loops with trajectories; measured ≈ 1.1 GiB, almost all
+    # of it the 1,000 single plants and controllers the batch is built from (≈ 1.1 MB each: a MjData per
+    # vehicle), the batch itself ≈ 0.1 GiB
+    before = _rss_mib()
+    cfgs = [
+        load_scenario(
+            "remus_impc_dive10",
+            ["simulation.duration=5", f"simulation.setpoint=[{{t=0, r=[{5 + 0.005 * i}, 0.0, 0.0]}}]"],
+        )
+        for i in range(1000)
+    ]
+    results = build_batch(cfgs).run()
+    grown = _rss_mib() - before
+    assert all(r.status == "ok" for r in results)
+    assert grown < 2048, f"{grown:.0f} MiB"
