@@ -42,6 +42,7 @@ import math
 import numbers
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any
 
 import mujoco
@@ -88,95 +89,9 @@ def _coef(rows: Sequence[Sequence[float]] | Sequence[np.ndarray]) -> tuple[Any, 
 
 
 def _prestero(c: tuple, u, v, w, p, q, r, gx, gy, gz, dr, ds):
-    """:meth:`HydroModel.scalar` on (B,) arrays (same operations, same order)."""
-    (
-        X_uu,
-        X_wq,
-        X_qq,
-        X_vr,
-        X_rr,
-        X_prop,
-        Y_vv,
-        Y_rr,
-        Y_uv,
-        Y_ur,
-        Y_wp,
-        Y_pq,
-        Y_uudr,
-        Z_ww,
-        Z_qq,
-        Z_uw,
-        Z_uq,
-        Z_vp,
-        Z_rp,
-        Z_uuds,
-        K_pp,
-        K_prop,
-        M_ww,
-        M_qq,
-        M_uw,
-        M_uq,
-        M_vp,
-        M_rp,
-        M_uuds,
-        N_vv,
-        N_rr,
-        N_uv,
-        N_ur,
-        N_wp,
-        N_pq,
-        N_uudr,
-        WmB,
-        mx,
-        my,
-        mz,
-    ) = c
-    abs_ = np.abs
-    uu = u * u
-    au, av, aw, ap, aq, ar = abs_(u), abs_(v), abs_(w), abs_(p), abs_(q), abs_(r)
-    X = WmB * gx + X_uu * u * au + X_wq * w * q + X_qq * q * q + X_vr * v * r + X_rr * r * r + X_prop
-    Y = (
-        WmB * gy
-        + Y_vv * v * av
-        + Y_rr * r * ar
-        + Y_uv * u * v
-        + Y_ur * u * r
-        + Y_wp * w * p
-        + Y_pq * p * q
-        + Y_uudr * uu * dr
-    )
-    Z = (
-        WmB * gz
-        + Z_ww * w * aw
-        + Z_qq * q * aq
-        + Z_uw * u * w
-        + Z_uq * u * q
-        + Z_vp * v * p
-        + Z_rp * r * p
-        + Z_uuds * uu * ds
-    )
-    K = (my * gz - mz * gy) + K_pp * p * ap + K_prop
-    M = (
-        (mz * gx - mx * gz)
-        + M_ww * w * aw
-        + M_qq * q * aq
-        + M_uw * u * w
-        + M_uq * u * q
-        + M_vp * v * p
-        + M_rp * r * p
-        + M_uuds * uu * ds
-    )
-    N = (
-        (mx * gy - my * gx)
-        + N_vv * v * av
-        + N_rr * r * ar
-        + N_uv * u * v
-        + N_ur * u * r
-        + N_wp * w * p
-        + N_pq * p * q
-        + N_uudr * uu * dr
-    )
-    return X, Y, Z, K, M, N
+    """:meth:`HydroModel.scalar` itself, on (B,) arrays: its arithmetic (``+ − ×`` and ``abs``) is numpy's on
+    arrays, so each body's forces are the single vehicle's by construction (one formula, not a copy of it)."""
+    return HydroModel.scalar(SimpleNamespace(_c=c), u, v, w, p, q, r, gx, gy, gz, dr, ds)  # type: ignore[arg-type]
 
 
 def _fossen(c: tuple, u, v, w, p, q, r, gx, gy, gz, dr, ds):
