@@ -535,7 +535,9 @@ def cmd_sweep(args) -> int:
 
         vary = scenario_sweep(args.scenario)
     with interrupt_signals():  # SIGTERM stops the sweep exactly like Ctrl-C
-        rows = run_sweep(args.scenario, vary, workers=args.workers, record_dir=args.record_dir, base=args.set or [])
+        rows = run_sweep(
+            args.scenario, vary, workers=args.workers, record_dir=args.record_dir, base=args.set or [], batch=args.batch
+        )
     rows_ok = [r for r in rows if r["status"] == "ok"]
     rc = 0 if len(rows_ok) == len(rows) else 3
     drawn = [r for r in rows if r["status"] != "error" and r["samples"] > 0]
@@ -581,13 +583,16 @@ def cmd_sweep(args) -> int:
                 "error": r.get("error"),
                 "stopped_at": r["stopped_at"],
                 "samples": r["samples"],
+                "path": r["path"],
             }
             if r["status"] == "ok":
                 run.update(r["metrics"])  # outputs, constraints, qp, ... at the top level, as before
             else:
                 run["partial_metrics"] = r["partial_metrics"]
             runs.append(run)
-        _print_json({"scenario": args.scenario, "runs": runs})
+        path = rows[0]["path"] if rows else "single"
+        not_batched = rows[0]["not_batched"] if rows else None
+        _print_json({"scenario": args.scenario, "path": path, "not_batched": not_batched, "runs": runs})
         return rc
     from auvsim.tables import text_table
 
@@ -635,6 +640,7 @@ def cmd_campaign(args) -> int:
             samples=args.samples,
             keep=args.keep,
             keep_by=args.keep_by,
+            batch=args.batch,
         )
         st = cp.campaign_status(s["out"])
         s["status"] = st
@@ -694,6 +700,16 @@ def _figure_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--dpi", type=_positive_float, metavar="N", help="figure: PNG resolution (default 110)")
 
 
+def _batch_option(p: argparse.ArgumentParser, what: str) -> None:
+    p.add_argument(
+        "--batch",
+        choices=["auto", "off"],
+        default="auto",
+        help=f"auto (default): run {what} as one batch when the runs share a structure, else one by one; "
+        "off: one by one",
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="auvsim", description=__doc__.splitlines()[0])
     sub = ap.add_subparsers(dest="command", required=True)
@@ -748,6 +764,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plot", metavar="PATH.png|.pdf|.svg", help="the runs overlaid (format from the suffix)")
     p.add_argument("--record-dir", metavar="DIR", help="one recording per run")
     p.add_argument("--record", metavar="PATH.rrd", help="one recording with every run side by side")
+    _batch_option(p, "the grid")
     _figure_options(p)
     p.set_defaults(fn=cmd_sweep)
 
@@ -765,6 +782,7 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--out", metavar="DIR", help="results directory (default out/campaigns/NAME)")
     c.add_argument("--keep", metavar="worst:N,best:N,K", help="save these runs' .npz and .rrd in DIR/runs/")
     c.add_argument("--keep-by", default="iae", metavar="METRIC", help="metric ranking worst/best (default iae)")
+    _batch_option(c, "each task's runs")
     c.add_argument("--json", action="store_true")
     c.set_defaults(fn=cmd_campaign)
     c = csub.add_parser("status", help="what a campaign directory holds")

@@ -26,6 +26,15 @@ returns one row per run in grid order (the points run on the campaign executors 
   says why; no trajectory, no metrics, ``stop_reason`` None.
 
 Ctrl-C stops the whole sweep (``KeyboardInterrupt``).
+
+``batch="auto"`` (the default; ``auvsim sweep --batch auto|off``) first tries the batch path: every grid point's
+scenario goes to :func:`auvsim.batch.build_batch`; when they share a structure, all points run as one batch in this
+process (``workers`` is then not used: one batch on one core is faster than the single loops on several) and the
+rows are those of the single path (a stopped sample is a ``"stopped"`` row with the single run's
+:class:`~auvsim.errors.SimulationError` message). When ``build_batch`` refuses (``not batchable: …``, or a point
+that cannot be built), the sweep runs point by point as with ``batch="off"``. Each row's ``path`` says which ran
+(``"batch"`` or ``"single"``) and ``not_batched`` why the batch path was not taken (None when it was, or with
+``batch="off"``).
 """
 
 from __future__ import annotations
@@ -44,10 +53,23 @@ from auvsim.scenario import SCHEMA, TOP_LEVEL, load_scenario, parse_value
 from auvsim.schema import check_key_value
 from auvsim.trajectory import Trajectory
 
-__all__ = ["STATUSES", "format_value", "grid", "labels", "parse_vary", "run_sweep", "scenario_sweep", "validate_grid"]
+__all__ = [
+    "BATCH_MODES",
+    "STATUSES",
+    "format_value",
+    "grid",
+    "labels",
+    "parse_vary",
+    "run_sweep",
+    "scenario_sweep",
+    "validate_grid",
+]
 
 #: a sweep row's ``status``: finished, stopped early (partial run), or could not run
 STATUSES = ("ok", "stopped", "error")
+
+#: ``batch=`` / ``--batch`` values: try the batch path (falling back to single runs), or single runs only
+BATCH_MODES = ("auto", "off")
 
 
 def _split_top(text: str) -> list[str]:
@@ -274,6 +296,7 @@ def run_sweep(
     *,
     base: Sequence[str] = (),
     on_result: Callable[[int, dict], None] | None = None,
+    batch: str = "auto",
 ) -> list[dict]:
     """Run a scenario over the grid of ``vary``.
 
@@ -292,6 +315,9 @@ def run_sweep(
         ``--set`` overrides applied to every point before the varied ones.
     on_result : callable(index, row), optional
         Called as each run finishes (in completion order; the returned list is in grid order).
+    batch : {"auto", "off"}
+        ``"auto"``: run the grid as one batch (:func:`auvsim.batch.build_batch`) when its points share a
+        structure, in this process, else point by point; ``"off"``: point by point.
 
     Returns
     -------
@@ -300,18 +326,22 @@ def run_sweep(
         ``"error"``; see the module docstring), ``stop_reason`` (None or why it stopped), ``metrics``
         (``traj.metrics()`` of a finished run, None otherwise), ``partial_metrics`` (a stopped run's,
         else None), ``stopped_at`` (s, or None), ``samples`` (computed samples, 0 without a trajectory),
-        ``trajectory``, ``error`` (None or the message) and ``recording`` (path or None).
+        ``trajectory``, ``error`` (None or the message), ``recording`` (path or None), ``path`` (``"batch"``
+        or ``"single"``) and ``not_batched`` (with ``batch="auto"`` on the single path: why the batch path was
+        not taken; else None).
 
     Raises
     ------
     ScenarioError
-        An unknown key or a bad value, before any run starts.
+        An unknown key or a bad value (``batch`` included), before any run starts.
     RecordingError
         ``record_dir`` not writable, before any run starts.
     """
     vary = parse_vary(vary)
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise AuvsimError(f"workers must be a positive integer, got {workers!r}")
+    if batch not in BATCH_MODES:
+        raise ScenarioError(f"batch must be one of {', '.join(BATCH_MODES)}, got {batch!r}", key="--batch")
     points = validate_grid(name, vary, base)
     names = labels(vary)
     rec_dir = None
@@ -320,6 +350,7 @@ def run_sweep(
 
         rec_dir = check_writable_dir(record_dir)
     rows: list[dict | None] = [None] * len(points)
+    path, not_batched = "single", None
 
     def finish(i: int, result: tuple[str, Any, str | None, float | None]) -> None:
         status, traj, err, t_stop = result
@@ -336,6 +367,8 @@ def run_sweep(
             "trajectory": traj,
             "error": err,
             "recording": None,
+            "path": path,
+            "not_batched": not_batched,
         }
         if rec_dir is not None and isinstance(traj, Trajectory):
             from auvsim.recording import record_trajectory
@@ -347,6 +380,13 @@ def run_sweep(
             on_result(i, row)
 
     full = [(name, [*base, *ov]) for ov in points]
+    if batch == "auto":
+        results, not_batched = _run_batched(full)
+        if results is not None:
+            path = "batch"
+            for i, result in enumerate(results):
+                finish(i, result)
+            return [r for r in rows if r is not None]
     # the campaign executors (auvsim.campaign.execute): serial, or a spawn pool with one BLAS thread per worker
     from auvsim.campaign.execute import make_executor
 
@@ -357,6 +397,28 @@ def run_sweep(
     finally:
         ex.close()
     return [r for r in rows if r is not None]
+
+
+def _run_batched(full: list[tuple[str, list[str]]]) -> tuple[list[tuple] | None, str | None]:
+    """The grid points ``(scenario, overrides)`` as one batch: (per point the result of :func:`_run_point`,
+    None), or (None, why not) when :func:`auvsim.batch.build_batch` refuses them or the batch cannot run.
+
+    Ctrl-C (``KeyboardInterrupt``) propagates: it stops the sweep, as on the single path.
+    """
+    from auvsim.batch import build_batch
+
+    try:
+        spec = build_batch([load_scenario(n, ov) for n, ov in full])
+        results = spec.run(keep_trajectories=True)
+    except Exception as exc:  # not batchable, or a point that cannot be built: the single path says which
+        return None, f"{type(exc).__name__}: {exc}"
+    out: list[tuple] = []
+    for res in results:
+        if res.status == "ok":
+            out.append(("ok", res.trajectory, None, None))
+        else:
+            out.append(("stopped", res.trajectory, res.stop_reason, res.stopped_at))
+    return out, None
 
 
 def _run_task(task: tuple[str, list[str]]) -> tuple[str, Any, str | None, float | None]:

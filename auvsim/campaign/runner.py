@@ -44,8 +44,12 @@ def batch_size(n_runs: int, workers: int, requested: int | None = None) -> int:
     return max(1, min(32, math.ceil(n_runs / (4 * max(1, workers)))))
 
 
-def make_tasks(plan: Plan, runs: list, size: int) -> list[dict]:
-    """Batches of consecutive runs (runs of one grid point share a task where they can)."""
+def make_tasks(plan: Plan, runs: list, size: int, batch: str = "auto") -> list[dict]:
+    """Batches of consecutive runs (runs of one grid point share a task where they can).
+
+    ``batch`` (``"auto"`` or ``"off"``) goes into each task: with ``"auto"`` a task's runs try the batch path
+    (:func:`auvsim.campaign.worker.run_batch`).
+    """
     tasks = []
     for i in range(0, len(runs), size):
         chunk = runs[i : i + size]
@@ -56,6 +60,7 @@ def make_tasks(plan: Plan, runs: list, size: int) -> list[dict]:
                 "scenario_path": plan.scenario_path,
                 "base": list(plan.base),
                 "value_types": plan.value_types,
+                "batch": batch,
                 "runs": [[r.index, r.grid, r.sample, list(r.overrides), r.values, r.hash] for r in chunk],
             }
         )
@@ -133,6 +138,7 @@ def run_campaign(
     progress: bool | None = None,
     executor: Executor | None = None,
     task_fn: Callable[[dict], dict] | None = None,
+    batch: str = "auto",
 ) -> dict[str, Any]:
     """Run (or resume) a campaign into ``out``.
 
@@ -157,20 +163,31 @@ def run_campaign(
         Use this one instead of making one (it is not closed).
     task_fn : callable, optional
         Replaces :func:`auvsim.campaign.worker.run_batch` (tests inject faults with it).
+    batch : {"auto", "off"}
+        ``"auto"``: each task's runs (``batch_size`` of them) run as one batch (:func:`auvsim.batch.build_batch`)
+        when they share a structure, else one by one; ``"off"``: one by one. The rows are the same either way
+        (``wall_time_s`` on the batch path: the batch's wall time divided by its runs). An interrupt inside a
+        batch keeps none of its runs (they rerun on resume); finished tasks' rows are kept.
 
     Returns
     -------
     dict
         ``campaign_id``, ``out``, ``runs`` (planned), ``skipped`` (finished before), ``ran``, ``ok``,
-        ``stopped``, ``error`` (of this invocation), ``interrupted``, ``executor``, ``wall_s``, ``kept``.
+        ``stopped``, ``error`` (of this invocation), ``interrupted``, ``executor``, ``wall_s``, ``kept``,
+        ``batch`` (the mode), ``batched`` (runs of this invocation that ran on the batch path) and
+        ``not_batched`` (with ``"auto"``: why the first task of several runs that ran one by one was not batched,
+        else None).
 
     Raises
     ------
     ScenarioError, OutputError
         Bad input or an ``out`` of another campaign, before anything runs.
     """
+    from auvsim.campaign.worker import BATCH_MODES
     from auvsim.outputs import interrupt_signals
 
+    if batch not in BATCH_MODES:
+        raise ScenarioError(f"--batch must be one of {', '.join(BATCH_MODES)}, got {batch!r}", key="--batch")
     campaign, path = load_campaign(name_or_path, samples=samples)
     plan = make_plan(campaign, path)
     keep_items = parse_keep(keep)
@@ -189,13 +206,16 @@ def run_campaign(
         "error": 0,
         "interrupted": False,
         "kept": [],
+        "batch": batch,
+        "batched": 0,
+        "not_batched": None,
     }
     t0 = time.perf_counter()
     own = executor is None
     ex = executor or make_executor(workers, scheduler)
     summary["executor"] = ex.name
     size = batch_size(len(todo), ex.workers, campaign.batch_size)
-    tasks = make_tasks(plan, todo, size)
+    tasks = make_tasks(plan, todo, size, batch)
     bar = Progress(len(todo), progress)
     tag = nonce()
     serial = ex.name == "serial" and task_fn is None
@@ -234,5 +254,8 @@ def _take(d: Path, task: dict, res: dict, tag: str, summary: dict) -> None:
         with deferred_interrupts():  # a part being written is finished first
             write_part(d, task["runs"][0][0], res["parquet"], tag)
     summary["ran"] += res["n"]
+    summary["batched"] += res.get("batched", 0)
+    if summary["not_batched"] is None and res.get("not_batched"):
+        summary["not_batched"] = res["not_batched"]
     for k in ("ok", "stopped", "error"):
         summary[k] += res[k]

@@ -2,6 +2,13 @@
 
 Results travel (from a pool process or a Dask worker) as the bytes of a Parquet file, never as
 pickled Python objects; the client writes them atomically into ``<out>/parts/``.
+
+With ``task["batch"] == "auto"`` (the default of :func:`auvsim.campaign.run_campaign`), a task of two or more runs
+first tries the batch path: its runs (one scenario, different overrides and draws) go to
+:func:`auvsim.batch.build_batch` and, when they share a structure, run together; the rows are the single path's
+(same columns and values; ``wall_time_s`` is the batch's wall time, loading and building included, divided by its
+runs). When the runs do not share a structure (or one cannot be built), they run one by one. An interrupt inside a
+batch keeps nothing of that batch (its runs rerun on resume); rows of earlier tasks are already written.
 """
 
 from __future__ import annotations
@@ -16,10 +23,13 @@ from typing import Any
 
 from auvsim.errors import AuvsimError, SimulationError
 
-__all__ = ["TIMING_COLUMNS", "flat_metrics", "rows_to_parquet", "run_batch", "run_one"]
+__all__ = ["BATCH_MODES", "TIMING_COLUMNS", "flat_metrics", "rows_to_parquet", "run_batch", "run_one"]
 
 #: wall-clock QP timing columns: stored, but they differ between any two runs (not metrics)
 TIMING_COLUMNS = ("timing.qp_median_us", "timing.qp_p99_us", "wall_time_s")
+
+#: ``task["batch"]`` / ``--batch``: try the batch path for a task's runs, or run them one by one
+BATCH_MODES = ("auto", "off")
 
 _OUTPUT_KEYS = ("iae", "rise_time", "settling_time", "overshoot", "final_error")
 _INT_COLUMNS = {
@@ -101,19 +111,25 @@ def _encode(v: Any) -> Any:
     return v if isinstance(v, bool | int | float | str) or v is None else json.dumps(v)
 
 
-def run_one(raw: dict, scenario_path: str, overrides: list[str]) -> tuple[str, Any, str | None, float | None]:
-    """Load (from the already-read ``raw``) and run one scenario: (status, trajectory, reason, stop time)."""
+def _load(raw: dict, scenario_path: str, overrides: list[str]) -> dict:
+    """One run's scenario mapping from the already-read ``raw`` and its overrides."""
     from pathlib import Path
 
-    from auvsim.build import run_config
     from auvsim.scenario import apply_overrides, validate
+
+    cfg = validate(apply_overrides(raw, overrides, source=scenario_path), source=scenario_path)
+    cfg["name"] = Path(scenario_path).stem
+    cfg["source"] = scenario_path
+    return cfg
+
+
+def run_one(raw: dict, scenario_path: str, overrides: list[str]) -> tuple[str, Any, str | None, float | None]:
+    """Load (from the already-read ``raw``) and run one scenario: (status, trajectory, reason, stop time)."""
+    from auvsim.build import run_config
     from auvsim.trajectory import Trajectory
 
     try:
-        cfg = validate(apply_overrides(raw, overrides, source=scenario_path), source=scenario_path)
-        cfg["name"] = Path(scenario_path).stem
-        cfg["source"] = scenario_path
-        return "ok", run_config(cfg), None, None
+        return "ok", run_config(_load(raw, scenario_path, overrides)), None, None
     except SimulationError as exc:
         if exc.quantity == "interrupt":
             raise KeyboardInterrupt(str(exc)) from exc
@@ -128,38 +144,96 @@ def run_one(raw: dict, scenario_path: str, overrides: list[str]) -> tuple[str, A
         return "error", None, f"{type(exc).__name__}: {exc}", None
 
 
+def run_batched(task: Mapping[str, Any]) -> tuple[list[tuple] | None, str | None]:
+    """A task's runs as one batch (:func:`auvsim.batch.build_batch`).
+
+    Returns
+    -------
+    results : list of (status, trajectory, reason, stop time), or None
+        Per run, as :func:`run_one`'s; None when the runs cannot be batched.
+    why : str or None
+        Why not (``not batchable: …``, or a run that cannot be loaded or built: the single path records it).
+
+    Raises
+    ------
+    KeyboardInterrupt
+        Ctrl-C during the batch: nothing of it is kept.
+    """
+    from auvsim.batch import build_batch
+
+    try:
+        cfgs = [_load(task["raw"], task["scenario_path"], [*task["base"], *r[3]]) for r in task["runs"]]
+        results = build_batch(cfgs).run(keep_trajectories=True)
+    except Exception as exc:  # not batchable, or a run that does not build: one by one says which
+        return None, f"{type(exc).__name__}: {exc}"
+    return [
+        ("ok", r.trajectory, None, None) if r.status == "ok" else ("stopped", r.trajectory, r.stop_reason, r.stopped_at)
+        for r in results
+    ], None
+
+
 def run_batch(
     task: Mapping[str, Any], *, partial_on_interrupt: bool = False, run: Callable[..., tuple] | None = None
 ) -> dict[str, Any]:
-    """Run every run of a batch; returns ``{"parquet": bytes, "n", "ok", "stopped", "error", "interrupted"}``.
+    """Run every run of a batch; returns ``{"parquet": bytes, "n", "ok", "stopped", "error", "interrupted",
+    "batched", "not_batched"}``.
 
     Parameters
     ----------
     task : mapping
         ``campaign_id``, ``raw`` (the base scenario as read), ``scenario_path``, ``base`` (overrides of
-        every run), ``runs`` (``[index, grid, sample, overrides, values, hash]`` each), ``value_types``.
+        every run), ``runs`` (``[index, grid, sample, overrides, values, hash]`` each), ``value_types``,
+        optionally ``batch`` (``"auto"``, the default, or ``"off"``; see the module docstring).
     partial_on_interrupt : bool
-        On Ctrl-C, return the rows finished so far with ``interrupted = True`` instead of raising.
+        On Ctrl-C, return the rows finished so far with ``interrupted = True`` instead of raising (on the batch
+        path: no row of this task).
     run : callable, optional
-        Replaces :func:`run_one` (tests inject faults with it).
+        Replaces :func:`run_one` (tests inject faults with it); the runs then go one by one through it.
+
+    Returns
+    -------
+    dict
+        ``batched``: runs that went through the batch path (0 or ``n``); ``not_batched``: with ``batch="auto"``,
+        why a task of two or more runs ran one by one (else None).
     """
     from threadpoolctl import threadpool_limits
 
-    run = run or run_one
+    mode = task.get("batch", "auto")
+    if mode not in BATCH_MODES:
+        raise AuvsimError(f"task batch must be one of {', '.join(BATCH_MODES)}, got {mode!r}")
     worker = f"{socket.gethostname()}:{os.getpid()}"
     rows: list[dict] = []
     interrupted = False
+    batched: list[tuple] | None = None
+    not_batched = None
+    wall_each = 0.0
+    runs = task["runs"]
     with threadpool_limits(limits=1, user_api="blas"):
-        for index, g, s, overrides, values, h in task["runs"]:
+        if mode == "auto" and run is None and len(runs) > 1:
             t0 = time.perf_counter()
             try:
-                status, traj, reason, t_stop = run(task["raw"], task["scenario_path"], [*task["base"], *overrides])
+                batched, not_batched = run_batched(task)
             except KeyboardInterrupt:
                 if not partial_on_interrupt:
                     raise
                 interrupted = True
-                break
-            wall = time.perf_counter() - t0
+                runs = []  # nothing of this batch is kept
+            wall_each = (time.perf_counter() - t0) / len(task["runs"])
+        one = run or run_one
+        for j, (index, g, s, overrides, values, h) in enumerate(runs):
+            t0 = time.perf_counter()
+            if batched is not None:
+                status, traj, reason, t_stop = batched[j]
+                wall = wall_each
+            else:
+                try:
+                    status, traj, reason, t_stop = one(task["raw"], task["scenario_path"], [*task["base"], *overrides])
+                except KeyboardInterrupt:
+                    if not partial_on_interrupt:
+                        raise
+                    interrupted = True
+                    break
+                wall = time.perf_counter() - t0
             row: dict[str, Any] = {"campaign_id": task["campaign_id"], "run": index, "grid": g, "sample": s}
             for k, v in values.items():
                 if k.startswith("factor:"):
@@ -184,4 +258,6 @@ def run_batch(
         "n": len(rows),
         **counts,
         "interrupted": interrupted,
+        "batched": len(rows) if batched is not None else 0,
+        "not_batched": not_batched,
     }

@@ -244,8 +244,8 @@ def test_ctrl_c_stops_the_whole_sweep(monkeypatch) -> None:
         raise SimulationError("interrupted at t = 0 s", quantity="interrupt")
 
     monkeypatch.setattr(auvsim.build, "run_config", interrupted)
-    with pytest.raises(KeyboardInterrupt):
-        run_sweep(SCENARIO, VARY, base=SHORT)
+    with pytest.raises(KeyboardInterrupt):  # the single path (the batch path: tests/auvsim/test_batch_cli.py)
+        run_sweep(SCENARIO, VARY, base=SHORT, batch="off")
     assert len(calls) == 1
 
 
