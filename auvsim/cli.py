@@ -475,6 +475,7 @@ def cmd_bench(args) -> int:
         "envs": ("auvsim.bench.envs", "bench_envs"),
         "peers": ("auvsim.bench.peers", "bench_peers"),
         "campaign": ("auvsim.bench.campaign", "bench_campaign"),
+        "batch": ("auvsim.bench.batch", "bench_batch"),
     }[args.what]
     mod = importlib.import_module(module)
     kwargs = {}
@@ -489,7 +490,19 @@ def cmd_bench(args) -> int:
             print(f"auvsim bench: --hydrodynamics applies to `bench envs` only, not {args.what!r}", file=sys.stderr)
             return 2
         kwargs["hydrodynamics"] = args.hydrodynamics
+    for flag, given in (("--large", args.large), ("--plot", args.plot)):
+        if given and args.what != "batch":
+            print(f"auvsim bench: {flag} applies to `bench batch` only, not {args.what!r}", file=sys.stderr)
+            return 2
+    if args.what == "batch":
+        kwargs["large"] = args.large
+        if args.plot:
+            from auvsim.outputs import check_output, figure_format
+
+            check_output(args.plot, figure_format(args.plot))  # before the benchmark runs
     result = getattr(mod, name)(**kwargs)
+    if args.plot:
+        mod.plot_bench_batch(result, args.plot)
     if args.json:
         _print_json(result)
     elif args.what == "peers":
@@ -797,7 +810,7 @@ def build_parser() -> argparse.ArgumentParser:
     c.set_defaults(fn=cmd_campaign)
 
     p = sub.add_parser("bench", help="benchmarks (medians; ratios against a baseline of the same run)")
-    p.add_argument("what", choices=["design", "loop", "qp", "envs", "peers", "campaign"])
+    p.add_argument("what", choices=["design", "loop", "qp", "envs", "peers", "campaign", "batch"])
     p.add_argument("--json", action="store_true")
     p.add_argument("--repeats", type=_positive_int)
     p.add_argument("--plant", choices=["extruder", "tanks", "copolymer"])
@@ -807,6 +820,12 @@ def build_parser() -> argparse.ArgumentParser:
         choices=["prestero", "fossen"],
         help="bench envs: the vehicle's force model (default prestero)",
     )
+    p.add_argument(
+        "--large",
+        action="store_true",
+        help="bench batch: also B = 10,000 vehicles and vector envs (about a minute each to build)",
+    )
+    p.add_argument("--plot", metavar="PATH.png|.pdf|.svg", help="bench batch: the figures against B (log-log)")
     p.set_defaults(fn=cmd_bench)
 
     p = sub.add_parser("validate", help="the MuJoCo REMUS against the independent reference ODE")

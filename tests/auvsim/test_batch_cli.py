@@ -246,3 +246,73 @@ def test_campaign_cli_batch_flag(tmp_path, capsys) -> None:
     assert out["batch"] == "auto" and out["batched"] == 4
     with pytest.raises(Exception, match="--batch"):
         run_campaign(p, tmp_path / "b", batch="maybe")
+
+
+# ----------------------------------------------------------------------------- auvsim bench batch
+
+#: a bench figure's ratio is computed from the two rates it reports: equal to rounding
+RATIO_REL = 1e-12
+
+
+def test_bench_batch_keys_ratios_and_plot(tmp_path) -> None:
+    from auvsim.bench.batch import bench_batch, plot_bench_batch
+
+    res = bench_batch(repeats=1, Bs=(1, 2), sample_steps=20, vehicle_steps=5, env_steps=5, env_single_steps=20)
+    assert list(res) == ["rows", "vehicle", "vector_env"]
+    assert [(r["case"], r["B"]) for r in res["rows"]] == [
+        (c, B) for c in ("extruder_cmpc_case2", "extruder_cmpc_case6") for B in (1, 2)
+    ]
+    for r in res["rows"]:
+        assert {"case", "B", "us_per_sample_step", "single_us_per_step", "ratio"} <= set(r)
+        assert r["ratio"] == pytest.approx(r["single_us_per_step"] / r["us_per_sample_step"], rel=RATIO_REL)
+        assert r["us_per_sample_step"] > 0 and r["samples"] <= 20
+    assert [r["B"] for r in res["vehicle"]] == [1, 2] == [r["B"] for r in res["vector_env"]]
+    for r in res["vehicle"]:
+        assert r["ratio"] == pytest.approx(r["vehicle_steps_per_s"] / r["single_vehicle_steps_per_s"], rel=RATIO_REL)
+    for r in res["vector_env"]:
+        assert r["ratio"] == pytest.approx(r["vector_env_steps_per_s"] / r["single_env_steps_per_s"], rel=RATIO_REL)
+    png = plot_bench_batch(res, tmp_path / "b.png")
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    with pytest.raises(Exception, match="positive"):
+        bench_batch(Bs=(0,))
+
+
+def test_bench_batch_caps_the_vehicles_unless_large(monkeypatch) -> None:
+    import auvsim.bench.batch_linear as bl
+    import auvsim.bench.batch_vehicle as bv
+    import auvsim.bench.vector_env as ve
+    from auvsim.bench.batch import VEHICLE_CAP, bench_batch
+
+    seen: dict[str, list] = {}
+    monkeypatch.setattr(bl, "bench_batch_linear", lambda Bs, **kw: seen.setdefault("linear", list(Bs)) and [])
+    monkeypatch.setattr(bv, "bench_batch_vehicle", lambda Bs, **kw: seen.setdefault("vehicle", list(Bs)) and [])
+    monkeypatch.setattr(ve, "bench_vector_env", lambda Bs, **kw: seen.setdefault("env", list(Bs)) and [])
+    bench_batch(Bs=(1, VEHICLE_CAP, 10000))
+    assert seen == {"linear": [1, VEHICLE_CAP, 10000], "vehicle": [1, VEHICLE_CAP], "env": [1, VEHICLE_CAP]}
+    seen.clear()
+    bench_batch(Bs=(1, 10000), large=True)
+    assert seen == {"linear": [1, 10000], "vehicle": [1, 10000], "env": [1, 10000]}
+
+
+def test_bench_batch_cli(monkeypatch, capsys, tmp_path) -> None:
+    from auvsim.bench import batch as bb
+
+    seen = {}
+
+    def fake(**kw):
+        seen.update(kw)
+        return {
+            "rows": [{"case": "c", "B": 1, "us_per_sample_step": 2.0, "single_us_per_step": 4.0, "ratio": 2.0}],
+            "vehicle": [{"B": 1, "vehicle_steps_per_s": 10.0, "single_vehicle_steps_per_s": 5.0, "ratio": 2.0}],
+            "vector_env": [{"B": 1, "vector_env_steps_per_s": 3.0, "single_env_steps_per_s": 1.5, "ratio": 2.0}],
+        }
+
+    monkeypatch.setattr(bb, "bench_batch", fake)
+    png = tmp_path / "bench.png"
+    assert main(["bench", "batch", "--json", "--repeats", "1", "--large", "--plot", str(png)]) == 0
+    assert set(json.loads(capsys.readouterr().out)) == {"rows", "vehicle", "vector_env"}
+    assert seen == {"repeats": 1, "large": True} and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert main(["bench", "batch"]) == 0 and seen["large"] is False
+    assert "[batch: rows]" in capsys.readouterr().out
+    assert main(["bench", "design", "--large"]) == 2
+    assert "bench batch" in capsys.readouterr().err

@@ -1,0 +1,154 @@
+"""``auvsim bench batch``: how the batch path scales with B, each figure against its single baseline of the same run.
+
+:func:`bench_batch` gathers three benchmarks, each measuring its single-loop baseline in the same call:
+
+- ``rows``: the linear closed loops (:func:`auvsim.bench.batch_linear.bench_batch_linear`): extruder ``case2``
+  (unconstrained) and ``case6`` (constrained, a QP at every sample), µs per sample-step of the batch against
+  µs per step of the single loop;
+- ``vehicle``: B REMUS vehicles' physics steps per second (:func:`auvsim.bench.batch_vehicle.bench_batch_vehicle`)
+  against one vehicle's;
+- ``vector_env``: environment steps per second of the vector environment with the batched PID agent on the
+  depth task (:func:`auvsim.bench.vector_env.bench_vector_env`) against one ``RemusEnv`` with one PID agent.
+
+B = 10,000 vehicles take about a minute to build (and as much per vector environment): the vehicle and vector
+environment rows stop at B = :data:`VEHICLE_CAP` unless ``large=True`` (``--large``); the linear rows take every B.
+:func:`plot_bench_batch` draws the three figures against B (log-log) with the baselines as horizontal lines.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from auvsim.errors import AuvsimError
+
+__all__ = ["DEFAULT_BS", "VEHICLE_CAP", "bench_batch", "plot_bench_batch"]
+
+#: the batch sizes of ``auvsim bench batch``
+DEFAULT_BS = (1, 10, 100, 1000, 10000)
+#: the largest B of the vehicle and vector environment rows without ``large=True`` (B = 10,000 builds for ≈ 60 s)
+VEHICLE_CAP = 1000
+
+
+def bench_batch(
+    repeats: int = 3,
+    Bs: Sequence[int] = DEFAULT_BS,
+    *,
+    large: bool = False,
+    sample_steps: float = 3e6,
+    vehicle_steps: int = 200,
+    env_steps: int = 100,
+    env_single_steps: int = 1000,
+) -> dict[str, list[dict[str, Any]]]:
+    """The batch path's figures per B, each with its single baseline measured in this call.
+
+    Parameters
+    ----------
+    repeats : int
+        Timed repeats of the linear and vehicle figures (medians); the vector environment is timed once per B.
+    Bs : sequence of int
+        Batch sizes (positive).
+    large : bool
+        Also run the vehicle and vector environment at B > :data:`VEHICLE_CAP` (slow to build).
+    sample_steps : float
+        Linear rows: at most this many sample-steps (B × K) per measured batch run (large B run the first
+        samples of the scenario only).
+    vehicle_steps : int
+        Physics steps per timed repeat of the vehicle batch (the single baseline runs 20× as many).
+    env_steps, env_single_steps : int
+        Vector steps timed per B, and steps of the single environment's baseline.
+
+    Returns
+    -------
+    dict
+        ``rows``: ``{case, B, us_per_sample_step, single_us_per_step, ratio, samples}`` (``ratio`` = single µs
+        over batch µs; ``samples`` the K of the batch run); ``vehicle``: ``{B, vehicle_steps_per_s,
+        us_per_vehicle_step, single_vehicle_steps_per_s, ratio, build_s, rss_growth_mb}``; ``vector_env``:
+        ``{B, vector_env_steps_per_s, single_env_steps_per_s, ratio, backend}``.
+
+    Raises
+    ------
+    AuvsimError
+        A batch size or count that is not a positive integer.
+    """
+    sizes = []
+    for B in Bs:
+        if isinstance(B, bool) or not isinstance(B, int) or B < 1:
+            raise AuvsimError(f"bench batch: batch sizes must be positive integers, got {B!r}")
+        sizes.append(int(B))
+    for what, v in (("repeats", repeats), ("vehicle_steps", vehicle_steps), ("env_steps", env_steps)):
+        if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+            raise AuvsimError(f"bench batch: {what} must be a positive integer, got {v!r}")
+    from auvsim.bench.batch_linear import bench_batch_linear
+    from auvsim.bench.batch_vehicle import bench_batch_vehicle
+    from auvsim.bench.vector_env import bench_vector_env
+
+    bodies = [B for B in sizes if large or B <= VEHICLE_CAP]
+    rows = bench_batch_linear(Bs=sizes, repeats=repeats, sample_steps=sample_steps)
+    vehicle = bench_batch_vehicle(Bs=bodies, steps=vehicle_steps, repeats=repeats) if bodies else []
+    env = bench_vector_env(Bs=bodies, steps=env_steps, single_steps=env_single_steps) if bodies else []
+    return {"rows": rows, "vehicle": list(vehicle), "vector_env": env}
+
+
+def plot_bench_batch(result: dict[str, list[dict[str, Any]]], path: str | Path, dpi: float | None = None) -> Path:
+    """Draw how each figure of :func:`bench_batch` scales with B (log-log), written atomically.
+
+    Three panels: µs per sample-step of each linear case (its single loop's µs per step as a dashed horizontal
+    line of the same colour), vehicle physics steps per second and vector environment steps per second (the
+    single baseline dashed). The format follows the suffix (.png, .pdf, .svg).
+
+    Parameters
+    ----------
+    result : dict
+        :func:`bench_batch`'s (``rows``, ``vehicle``, ``vector_env``).
+    path : str or Path
+        The figure file.
+    dpi : float, optional
+        PNG resolution.
+
+    Returns
+    -------
+    Path
+        The file written.
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    from auvsim.outputs import figure_format
+    from auvsim.plotting import _save
+
+    figure_format(path)  # an unknown suffix is refused before anything is drawn
+    fig = Figure(figsize=(13.0, 4.2), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(1, 3)
+    ax = axes[0]
+    cases = list(dict.fromkeys(r["case"] for r in result.get("rows", [])))
+    for j, case in enumerate(cases):
+        rs = sorted((r for r in result["rows"] if r["case"] == case), key=lambda r: r["B"])
+        color = f"C{j}"
+        ax.plot([r["B"] for r in rs], [r["us_per_sample_step"] for r in rs], "o-", color=color, label=f"{case} batch")
+        ax.axhline(rs[0]["single_us_per_step"], color=color, linestyle="--", linewidth=1.0, label=f"{case} single")
+    ax.set_ylabel("µs per sample-step")
+    ax.set_title("linear closed loops")
+    for ax, key, rate, single, title in (
+        (axes[1], "vehicle", "vehicle_steps_per_s", "single_vehicle_steps_per_s", "REMUS physics"),
+        (axes[2], "vector_env", "vector_env_steps_per_s", "single_env_steps_per_s", "vector env, depth task, PID"),
+    ):
+        rs = sorted(result.get(key, []), key=lambda r: r["B"])
+        if rs:
+            ax.plot([r["B"] for r in rs], [r[rate] for r in rs], "o-", color="C0", label="batch")
+            ax.axhline(rs[0][single], color="C0", linestyle="--", linewidth=1.0, label="single")
+        else:
+            ax.text(0.5, 0.5, "not measured", transform=ax.transAxes, ha="center", va="center")
+        ax.set_ylabel("steps per second")
+        ax.set_title(title)
+    for ax in axes:
+        if ax.has_data():
+            ax.set_xscale("log")
+            ax.set_yscale("log")
+            ax.legend(fontsize="small")
+        ax.set_xlabel("B (runs in the batch)")
+        ax.grid(True, which="both", alpha=0.3)
+    fig.suptitle("auvsim bench batch: scaling with B (dashed: the single baseline of the same run)")
+    return _save(fig, path, dpi)
