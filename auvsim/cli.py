@@ -475,6 +475,7 @@ def cmd_bench(args) -> int:
         "envs": ("auvsim.bench.envs", "bench_envs"),
         "peers": ("auvsim.bench.peers", "bench_peers"),
         "campaign": ("auvsim.bench.campaign", "bench_campaign"),
+        "batch": ("auvsim.bench.batch", "bench_batch"),
     }[args.what]
     mod = importlib.import_module(module)
     kwargs = {}
@@ -489,7 +490,19 @@ def cmd_bench(args) -> int:
             print(f"auvsim bench: --hydrodynamics applies to `bench envs` only, not {args.what!r}", file=sys.stderr)
             return 2
         kwargs["hydrodynamics"] = args.hydrodynamics
+    for flag, given in (("--large", args.large), ("--plot", args.plot)):
+        if given and args.what != "batch":
+            print(f"auvsim bench: {flag} applies to `bench batch` only, not {args.what!r}", file=sys.stderr)
+            return 2
+    if args.what == "batch":
+        kwargs["large"] = args.large
+        if args.plot:
+            from auvsim.outputs import check_output, figure_format
+
+            check_output(args.plot, figure_format(args.plot))  # before the benchmark runs
     result = getattr(mod, name)(**kwargs)
+    if args.plot:
+        mod.plot_bench_batch(result, args.plot)
     if args.json:
         _print_json(result)
     elif args.what == "peers":
@@ -535,7 +548,9 @@ def cmd_sweep(args) -> int:
 
         vary = scenario_sweep(args.scenario)
     with interrupt_signals():  # SIGTERM stops the sweep exactly like Ctrl-C
-        rows = run_sweep(args.scenario, vary, workers=args.workers, record_dir=args.record_dir, base=args.set or [])
+        rows = run_sweep(
+            args.scenario, vary, workers=args.workers, record_dir=args.record_dir, base=args.set or [], batch=args.batch
+        )
     rows_ok = [r for r in rows if r["status"] == "ok"]
     rc = 0 if len(rows_ok) == len(rows) else 3
     drawn = [r for r in rows if r["status"] != "error" and r["samples"] > 0]
@@ -581,13 +596,16 @@ def cmd_sweep(args) -> int:
                 "error": r.get("error"),
                 "stopped_at": r["stopped_at"],
                 "samples": r["samples"],
+                "path": r["path"],
             }
             if r["status"] == "ok":
                 run.update(r["metrics"])  # outputs, constraints, qp, ... at the top level, as before
             else:
                 run["partial_metrics"] = r["partial_metrics"]
             runs.append(run)
-        _print_json({"scenario": args.scenario, "runs": runs})
+        path = rows[0]["path"] if rows else "single"
+        not_batched = rows[0]["not_batched"] if rows else None
+        _print_json({"scenario": args.scenario, "path": path, "not_batched": not_batched, "runs": runs})
         return rc
     from auvsim.tables import text_table
 
@@ -635,6 +653,7 @@ def cmd_campaign(args) -> int:
             samples=args.samples,
             keep=args.keep,
             keep_by=args.keep_by,
+            batch=args.batch,
         )
         st = cp.campaign_status(s["out"])
         s["status"] = st
@@ -694,6 +713,16 @@ def _figure_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--dpi", type=_positive_float, metavar="N", help="figure: PNG resolution (default 110)")
 
 
+def _batch_option(p: argparse.ArgumentParser, what: str) -> None:
+    p.add_argument(
+        "--batch",
+        choices=["auto", "off"],
+        default="auto",
+        help=f"auto (default): run {what} as one batch when the runs share a structure, else one by one; "
+        "off: one by one",
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="auvsim", description=__doc__.splitlines()[0])
     sub = ap.add_subparsers(dest="command", required=True)
@@ -748,6 +777,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plot", metavar="PATH.png|.pdf|.svg", help="the runs overlaid (format from the suffix)")
     p.add_argument("--record-dir", metavar="DIR", help="one recording per run")
     p.add_argument("--record", metavar="PATH.rrd", help="one recording with every run side by side")
+    _batch_option(p, "the grid")
     _figure_options(p)
     p.set_defaults(fn=cmd_sweep)
 
@@ -765,6 +795,7 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--out", metavar="DIR", help="results directory (default out/campaigns/NAME)")
     c.add_argument("--keep", metavar="worst:N,best:N,K", help="save these runs' .npz and .rrd in DIR/runs/")
     c.add_argument("--keep-by", default="iae", metavar="METRIC", help="metric ranking worst/best (default iae)")
+    _batch_option(c, "each task's runs")
     c.add_argument("--json", action="store_true")
     c.set_defaults(fn=cmd_campaign)
     c = csub.add_parser("status", help="what a campaign directory holds")
@@ -779,7 +810,7 @@ def build_parser() -> argparse.ArgumentParser:
     c.set_defaults(fn=cmd_campaign)
 
     p = sub.add_parser("bench", help="benchmarks (medians; ratios against a baseline of the same run)")
-    p.add_argument("what", choices=["design", "loop", "qp", "envs", "peers", "campaign"])
+    p.add_argument("what", choices=["design", "loop", "qp", "envs", "peers", "campaign", "batch"])
     p.add_argument("--json", action="store_true")
     p.add_argument("--repeats", type=_positive_int)
     p.add_argument("--plant", choices=["extruder", "tanks", "copolymer"])
@@ -789,6 +820,12 @@ def build_parser() -> argparse.ArgumentParser:
         choices=["prestero", "fossen"],
         help="bench envs: the vehicle's force model (default prestero)",
     )
+    p.add_argument(
+        "--large",
+        action="store_true",
+        help="bench batch: also B = 10,000 vehicles and vector envs (about a minute each to build)",
+    )
+    p.add_argument("--plot", metavar="PATH.png|.pdf|.svg", help="bench batch: the figures against B (log-log)")
     p.set_defaults(fn=cmd_bench)
 
     p = sub.add_parser("validate", help="the MuJoCo REMUS against the independent reference ODE")
