@@ -45,7 +45,7 @@ _INT_COLUMNS = {
     "qp.singular",
     "input_applied.samples_differing",
 }
-_STR_COLUMNS = {"campaign_id", "status", "stop_reason", "worker", "run_hash"}
+_STR_COLUMNS = {"campaign_id", "status", "stop_reason", "worker", "run_hash", "path"}
 
 
 def _channel(name: str) -> str:
@@ -250,7 +250,10 @@ def run_batch(
             )
             if status == "ok" and traj is not None:
                 row.update(flat_metrics(traj.metrics()))
-            row.update({"wall_time_s": wall, "worker": worker, "run_hash": h})
+            # which loop computed the row: the batch path's QP statistics are its batched solver's (the same
+            # optimum, certified; its own iteration counts)
+            path = "batch" if batched is not None else "single"
+            row.update({"wall_time_s": wall, "worker": worker, "run_hash": h, "path": path})
             rows.append(row)
     counts = {st: sum(1 for r in rows if r["status"] == st) for st in ("ok", "stopped", "error")}
     return {

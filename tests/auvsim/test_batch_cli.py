@@ -183,7 +183,7 @@ def _table(out: Path) -> dict:
 def _same_tables(a: dict, b: dict) -> None:
     assert set(a) == set(b)  # the same columns
     for c in a:
-        if c in TIMING_COLUMNS or c.startswith("timing.") or c in ("worker", "qp.mean_iterations"):
+        if c in TIMING_COLUMNS or c.startswith("timing.") or c in ("worker", "qp.mean_iterations", "path"):
             continue
         _close(a[c], b[c], c)
 
@@ -196,6 +196,7 @@ def test_campaign_batch_auto_equals_off(tmp_path) -> None:
     assert auto["batch"] == "auto" and auto["not_batched"] is None
     a, b = _table(tmp_path / "off"), _table(tmp_path / "auto")
     _same_tables(a, b)
+    assert set(a["path"]) == {"single"} and set(b["path"]) == {"batch"}  # each row says which loop computed it
     assert len(set(b["iae.SME"])) == 6  # every draw reached its run
     assert all(w > 0 for w in b["wall_time_s"])
 
