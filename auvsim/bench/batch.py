@@ -8,7 +8,10 @@
 - ``vehicle``: B REMUS vehicles' physics steps per second (:func:`auvsim.bench.batch_vehicle.bench_batch_vehicle`)
   against one vehicle's;
 - ``vector_env``: environment steps per second of the vector environment with the batched PID agent on the
-  depth task (:func:`auvsim.bench.vector_env.bench_vector_env`) against one ``RemusEnv`` with one PID agent.
+  depth task (:func:`auvsim.bench.vector_env.bench_vector_env`) against one ``RemusEnv`` with one PID agent;
+- ``mission``: the REMUS dive mission's whole closed loop (vehicles, hydrodynamics, added mass, observer, IMPC with
+  its 80 constraint rows, reference model; :func:`mission_rows`) on the batch path, vehicle physics steps per
+  second, against one ``auvsim run`` of the same mission.
 
 B = 10,000 vehicles take about a minute to build (and as much per vector environment): the vehicle and vector
 environment rows stop at B = :data:`VEHICLE_CAP` unless ``large=True`` (``--large``); the linear rows take every B.
@@ -23,12 +26,75 @@ from typing import Any
 
 from auvsim.errors import AuvsimError
 
-__all__ = ["DEFAULT_BS", "VEHICLE_CAP", "bench_batch", "plot_bench_batch"]
+__all__ = ["DEFAULT_BS", "MISSION", "VEHICLE_CAP", "bench_batch", "mission_rows", "plot_bench_batch"]
 
 #: the batch sizes of ``auvsim bench batch``
 DEFAULT_BS = (1, 10, 100, 1000, 10000)
 #: the largest B of the vehicle and vector environment rows without ``large=True`` (B = 10,000 builds for ≈ 60 s)
 VEHICLE_CAP = 1000
+#: the closed loop of the ``mission`` rows: the 10 m dive, its first 20 s (descent, IMPC constraints active)
+MISSION = ("remus_impc_dive10", ("simulation.duration=20",))
+
+
+def mission_rows(Bs: Sequence[int], repeats: int = 1) -> list[dict[str, Any]]:
+    """The dive mission's closed loop on the batch path against one single run of it, measured in this call.
+
+    Each of the B runs has its own descent rate (the reference model's ``rate_max``: 0.10–0.15 m/s), so no two
+    runs are the same; no trajectories are kept. Building the B scenarios (trim, linearisation, design per
+    vehicle) is timed apart (``build_s``) and not counted.
+
+    Returns
+    -------
+    list of dict
+        ``{B, vehicle_steps_per_s, us_per_vehicle_step, single_vehicle_steps_per_s, ratio, build_s, stopped}``:
+        vehicle physics steps (B × duration / physics step) per second of the loop's wall time, the single
+        run's (``auvsim.build.run_config``), their ratio, and how many runs stopped (0 expected).
+    """
+    import time
+
+    import numpy as np
+
+    from auvsim.batch.runner import build_batch
+    from auvsim.build import run_config
+    from auvsim.scenario import load_scenario
+
+    name, base = MISSION
+    cfg0 = load_scenario(name, list(base))
+    sim_s = float(cfg0["simulation"]["duration"])
+    steps = round(sim_s / float(cfg0["plant"].get("physics_dt", 0.01)))
+    walls = []
+    for _ in range(max(1, repeats)):
+        t0 = time.perf_counter()
+        run_config(cfg0)
+        walls.append(time.perf_counter() - t0)
+    single = steps / float(np.median(walls))
+    out = []
+    for B in Bs:
+        cfgs = [
+            load_scenario(name, [*base, f"simulation.reference_model.z={{omega=0.15, rate_max={0.10 + 0.05 * i / B}}}"])
+            for i in range(B)
+        ]
+        t0 = time.perf_counter()
+        spec = build_batch(cfgs)
+        build_s = time.perf_counter() - t0
+        runs = []
+        for _ in range(max(1, repeats)):
+            t0 = time.perf_counter()
+            res = spec.run(keep_trajectories=False)
+            runs.append(time.perf_counter() - t0)
+        rate = B * steps / float(np.median(runs))
+        out.append(
+            {
+                "B": int(B),
+                "vehicle_steps_per_s": rate,
+                "us_per_vehicle_step": 1e6 / rate,
+                "single_vehicle_steps_per_s": single,
+                "ratio": rate / single,
+                "build_s": build_s,
+                "stopped": sum(r.status != "ok" for r in res),
+            }
+        )
+    return out
 
 
 def bench_batch(
@@ -40,6 +106,7 @@ def bench_batch(
     vehicle_steps: int = 200,
     env_steps: int = 100,
     env_single_steps: int = 1000,
+    mission: bool = True,
 ) -> dict[str, list[dict[str, Any]]]:
     """The batch path's figures per B, each with its single baseline measured in this call.
 
@@ -58,6 +125,8 @@ def bench_batch(
         Physics steps per timed repeat of the vehicle batch (the single baseline runs 20× as many).
     env_steps, env_single_steps : int
         Vector steps timed per B, and steps of the single environment's baseline.
+    mission : bool
+        Also the ``mission`` rows (:func:`mission_rows`, one timed run per B: B = 1,000 builds for ≈ 30 s).
 
     Returns
     -------
@@ -65,7 +134,7 @@ def bench_batch(
         ``rows``: ``{case, B, us_per_sample_step, single_us_per_step, ratio, samples}`` (``ratio`` = single µs
         over batch µs; ``samples`` the K of the batch run); ``vehicle``: ``{B, vehicle_steps_per_s,
         us_per_vehicle_step, single_vehicle_steps_per_s, ratio, build_s, rss_growth_mb}``; ``vector_env``:
-        ``{B, vector_env_steps_per_s, single_env_steps_per_s, ratio, backend}``.
+        ``{B, vector_env_steps_per_s, single_env_steps_per_s, ratio, backend}``; ``mission``: :func:`mission_rows`.
 
     Raises
     ------
@@ -88,7 +157,8 @@ def bench_batch(
     rows = bench_batch_linear(Bs=sizes, repeats=repeats, sample_steps=sample_steps)
     vehicle = bench_batch_vehicle(Bs=bodies, steps=vehicle_steps, repeats=repeats) if bodies else []
     env = bench_vector_env(Bs=bodies, steps=env_steps, single_steps=env_single_steps) if bodies else []
-    return {"rows": rows, "vehicle": list(vehicle), "vector_env": env}
+    missions = mission_rows(bodies) if bodies and mission else []
+    return {"rows": rows, "vehicle": list(vehicle), "vector_env": env, "mission": missions}
 
 
 def plot_bench_batch(result: dict[str, list[dict[str, Any]]], path: str | Path, dpi: float | None = None) -> Path:
@@ -139,7 +209,11 @@ def plot_bench_batch(result: dict[str, list[dict[str, Any]]], path: str | Path, 
         if rs:
             ax.plot([r["B"] for r in rs], [r[rate] for r in rs], "o-", color="C0", label="batch")
             ax.axhline(rs[0][single], color="C0", linestyle="--", linewidth=1.0, label="single")
-        else:
+        ms = sorted(result.get("mission", []), key=lambda r: r["B"]) if key == "vehicle" else []
+        if ms:  # the whole closed loop of the dive mission, on the same axes
+            ax.plot([r["B"] for r in ms], [r[rate] for r in ms], "s-", color="C1", label="mission closed loop")
+            ax.axhline(ms[0][single], color="C1", linestyle="--", linewidth=1.0, label="mission, single run")
+        if not rs and not ms:
             ax.text(0.5, 0.5, "not measured", transform=ax.transAxes, ha="center", va="center")
         ax.set_ylabel("steps per second")
         ax.set_title(title)

@@ -259,7 +259,7 @@ def test_bench_batch_keys_ratios_and_plot(tmp_path) -> None:
     from auvsim.bench.batch import bench_batch, plot_bench_batch
 
     res = bench_batch(repeats=1, Bs=(1, 2), sample_steps=20, vehicle_steps=5, env_steps=5, env_single_steps=20)
-    assert list(res) == ["rows", "vehicle", "vector_env"]
+    assert list(res) == ["rows", "vehicle", "vector_env", "mission"]
     assert [(r["case"], r["B"]) for r in res["rows"]] == [
         (c, B) for c in ("extruder_cmpc_case2", "extruder_cmpc_case6") for B in (1, 2)
     ]
@@ -272,6 +272,10 @@ def test_bench_batch_keys_ratios_and_plot(tmp_path) -> None:
         assert r["ratio"] == pytest.approx(r["vehicle_steps_per_s"] / r["single_vehicle_steps_per_s"], rel=RATIO_REL)
     for r in res["vector_env"]:
         assert r["ratio"] == pytest.approx(r["vector_env_steps_per_s"] / r["single_env_steps_per_s"], rel=RATIO_REL)
+    assert [r["B"] for r in res["mission"]] == [1, 2]
+    for r in res["mission"]:
+        assert r["stopped"] == 0
+        assert r["ratio"] == pytest.approx(r["vehicle_steps_per_s"] / r["single_vehicle_steps_per_s"], rel=RATIO_REL)
     png = plot_bench_batch(res, tmp_path / "b.png")
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     with pytest.raises(Exception, match="positive"):
@@ -279,6 +283,7 @@ def test_bench_batch_keys_ratios_and_plot(tmp_path) -> None:
 
 
 def test_bench_batch_caps_the_vehicles_unless_large(monkeypatch) -> None:
+    import auvsim.bench.batch as bb
     import auvsim.bench.batch_linear as bl
     import auvsim.bench.batch_vehicle as bv
     import auvsim.bench.vector_env as ve
@@ -288,11 +293,13 @@ def test_bench_batch_caps_the_vehicles_unless_large(monkeypatch) -> None:
     monkeypatch.setattr(bl, "bench_batch_linear", lambda Bs, **kw: seen.setdefault("linear", list(Bs)) and [])
     monkeypatch.setattr(bv, "bench_batch_vehicle", lambda Bs, **kw: seen.setdefault("vehicle", list(Bs)) and [])
     monkeypatch.setattr(ve, "bench_vector_env", lambda Bs, **kw: seen.setdefault("env", list(Bs)) and [])
+    monkeypatch.setattr(bb, "mission_rows", lambda Bs, **kw: seen.setdefault("mission", list(Bs)) and [])
     bench_batch(Bs=(1, VEHICLE_CAP, 10000))
-    assert seen == {"linear": [1, VEHICLE_CAP, 10000], "vehicle": [1, VEHICLE_CAP], "env": [1, VEHICLE_CAP]}
+    cap = [1, VEHICLE_CAP]
+    assert seen == {"linear": [1, VEHICLE_CAP, 10000], "vehicle": cap, "env": cap, "mission": cap}
     seen.clear()
     bench_batch(Bs=(1, 10000), large=True)
-    assert seen == {"linear": [1, 10000], "vehicle": [1, 10000], "env": [1, 10000]}
+    assert seen == {"linear": [1, 10000], "vehicle": [1, 10000], "env": [1, 10000], "mission": [1, 10000]}
 
 
 def test_bench_batch_cli(monkeypatch, capsys, tmp_path) -> None:
