@@ -126,7 +126,8 @@ def bench_batch(
     env_steps, env_single_steps : int
         Vector steps timed per B, and steps of the single environment's baseline.
     mission : bool
-        Also the ``mission`` rows (:func:`mission_rows`, one timed run per B: B = 1,000 builds for ≈ 30 s).
+        Also the ``mission`` rows (:func:`mission_rows`, one timed run per B ≤ :data:`VEHICLE_CAP`, also with
+        ``large``: B = 1,000 builds for ≈ 30 s).
 
     Returns
     -------
@@ -157,7 +158,10 @@ def bench_batch(
     rows = bench_batch_linear(Bs=sizes, repeats=repeats, sample_steps=sample_steps)
     vehicle = bench_batch_vehicle(Bs=bodies, steps=vehicle_steps, repeats=repeats) if bodies else []
     env = bench_vector_env(Bs=bodies, steps=env_steps, single_steps=env_single_steps) if bodies else []
-    missions = mission_rows(bodies) if bodies and mission else []
+    # the mission rows stop at VEHICLE_CAP even with ``large``: 10,000 missions are built from 10,000 single plants
+    # and designs (≈ 1.1 MB and 25 ms each: 11 GB, 4 min) before the batch exists
+    flights = [B for B in bodies if B <= VEHICLE_CAP]
+    missions = mission_rows(flights) if flights and mission else []
     return {"rows": rows, "vehicle": list(vehicle), "vector_env": env, "mission": missions}
 
 

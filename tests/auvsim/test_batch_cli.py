@@ -299,7 +299,7 @@ def test_bench_batch_caps_the_vehicles_unless_large(monkeypatch) -> None:
     assert seen == {"linear": [1, VEHICLE_CAP, 10000], "vehicle": cap, "env": cap, "mission": cap}
     seen.clear()
     bench_batch(Bs=(1, 10000), large=True)
-    assert seen == {"linear": [1, 10000], "vehicle": [1, 10000], "env": [1, 10000], "mission": [1, 10000]}
+    assert seen == {"linear": [1, 10000], "vehicle": [1, 10000], "env": [1, 10000], "mission": [1]}
 
 
 def test_bench_batch_cli(monkeypatch, capsys, tmp_path) -> None:
