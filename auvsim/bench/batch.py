@@ -55,19 +55,24 @@ def mission_rows(Bs: Sequence[int], repeats: int = 1) -> list[dict[str, Any]]:
     import numpy as np
 
     from auvsim.batch.runner import build_batch
-    from auvsim.build import run_config
+    from auvsim.build import build, run_spec
     from auvsim.scenario import load_scenario
 
     name, base = MISSION
     cfg0 = load_scenario(name, list(base))
     sim_s = float(cfg0["simulation"]["duration"])
     steps = round(sim_s / float(cfg0["plant"].get("physics_dt", 0.01)))
+    # the single run's loop only (its build is not counted, as the batch's is not), after one warm-up run (the
+    # process's first MuJoCo step, imports and caches are not per-run costs); median of three
+    spec0 = build(cfg0)
+    run_spec(spec0)
     walls = []
-    for _ in range(max(1, repeats)):
+    for _ in range(max(3, repeats)):
         t0 = time.perf_counter()
-        run_config(cfg0)
+        run_spec(spec0)
         walls.append(time.perf_counter() - t0)
     single = steps / float(np.median(walls))
+    build_batch([cfg0, load_scenario(name, list(base))]).run(keep_trajectories=False)  # the batch path's warm-up
     out = []
     for B in Bs:
         cfgs = [
