@@ -36,6 +36,7 @@ def _single_us(case: str, repeats: int) -> float:
     from auvsim.scenario import load_scenario
 
     cfg = load_scenario(case)
+    run_config(cfg)  # warm-up: the process's first QP calls and caches are not per-step costs
     walls = []
     for _ in range(repeats):
         tr = run_config(cfg)
