@@ -19,6 +19,18 @@ from auvsim.remus.vehicle import RemusVehicle
 __all__ = ["bench_batch_vehicle"]
 
 
+def _resident_mb() -> float:
+    """The process's resident memory now, MB (``VmRSS``); its peak (``ru_maxrss``) where /proc is absent."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmRSS:"):
+                    return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
 def bench_batch_vehicle(
     Bs: Sequence[int] = (1, 10, 100, 1000),
     steps: int = 200,
@@ -47,8 +59,9 @@ def bench_batch_vehicle(
     list of dict
         ``B``; ``vehicle_steps_per_s`` (B × physics steps per second of wall time), ``us_per_vehicle_step`` (µs),
         ``single_vehicle_steps_per_s`` (:meth:`RemusVehicle.physics_step`, same call), ``ratio`` (batch over
-        single), ``build_s`` (building the model, s) and ``rss_growth_mb`` (growth of the process's peak resident
-        memory while building and stepping this batch, MB: an upper bound of its footprint).
+        single), ``build_s`` (building the model, s) and ``rss_growth_mb`` (growth of the process's resident memory
+        from before the build to after the stepping, with the batch alive, MB: its footprint; on a system without
+        ``/proc/self/status``, the growth of the peak, which stays 0 when an earlier peak was higher).
     """
     single = RemusVehicle(hydrodynamics=hydrodynamics)
     fins = (0.05, 0.02)
@@ -61,7 +74,7 @@ def bench_batch_vehicle(
     sizes = [*Bs, 10000] if include_10000 and 10000 not in Bs else list(Bs)
     rows: list[dict[str, float]] = []
     for B in sizes:
-        rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+        rss0 = _resident_mb()
         with stopwatch() as sw:
             bv = BatchVehicle(B, hydrodynamics=hydrodynamics)
         t_build = sw.seconds
@@ -73,7 +86,7 @@ def bench_batch_vehicle(
 
         run_batch()  # warm-up
         t_batch, _ = median_time(run_batch, repeats)
-        rss_mb = (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - rss0) / 1024
+        rss_mb = _resident_mb() - rss0
         single.reset()
         t_single, _ = median_time(run_single, repeats)
         batch_rate = B * steps / t_batch
