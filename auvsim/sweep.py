@@ -33,8 +33,8 @@ process (``workers`` is then not used: one batch on one core is faster than the 
 rows are those of the single path (a stopped sample is a ``"stopped"`` row with the single run's
 :class:`~auvsim.errors.SimulationError` message). When ``build_batch`` refuses (``not batchable: …``, or a point
 that cannot be built), the sweep runs point by point as with ``batch="off"``. Each row's ``path`` says which ran
-(``"batch"`` or ``"single"``) and ``not_batched`` why the batch path was not taken (None when it was, or with
-``batch="off"``).
+(``"batch"`` or ``"single"``) and ``not_batched`` why the batch path was not taken (None when it was, with
+``batch="off"``, or for a sweep of one point, which runs single: a batch of one costs more than the single loop).
 """
 
 from __future__ import annotations
@@ -380,7 +380,7 @@ def run_sweep(
             on_result(i, row)
 
     full = [(name, [*base, *ov]) for ov in points]
-    if batch == "auto":
+    if batch == "auto" and len(full) > 1:  # one point runs single (a batch of one costs more than the loop)
         results, not_batched = _run_batched(full)
         if results is not None:
             path = "batch"
