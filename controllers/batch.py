@@ -12,7 +12,8 @@ Built from B single controllers (:meth:`BatchCMPC.from_controllers`), which must
 - unconstrained CMPC: u̇ = K_r r − K_x X̂;
 - constrained: one batched product W·v gives η_unc, the slack γ − Mη_unc, γ and F; one mask picks the samples
   whose unconstrained optimum is infeasible (the shortcut test, batched). Only those need a QP. With ``qp=
-  "batched"`` (default) and E, M shared, their QPs are first solved together by a warm-started dual active-set
+  "batched"`` (default), the runs' QP method DAQP (:data:`BATCHED_QP_METHODS`; any other method is each run's own)
+  and E, M shared, their QPs are first solved together by a warm-started dual active-set
   iteration on the common H = M E⁻¹ Mᵀ (each sample keeps its own working set between steps), and an answer is
   accepted only when it passes the KKT test of :func:`controllers.qp.problem.certify`'s scale
   (primal, dual and complementarity residuals ≤ ``CERT_TOL``·(1 + max(|F|, |γ|, |Eη|)), multipliers ≥ 0).
@@ -41,7 +42,7 @@ from controllers.impc import IMPCController
 from controllers.observer import Observer
 from controllers.qp.problem import CERT_NEG_TOL, CERT_SHIFT_TOL, CERT_TOL
 
-__all__ = ["STATUS_CODES", "BatchCMPC", "BatchIMPC", "BatchMove", "BatchObserver", "stack"]
+__all__ = ["BATCHED_QP_METHODS", "STATUS_CODES", "BatchCMPC", "BatchIMPC", "BatchMove", "BatchObserver", "stack"]
 
 #: per-sample status codes of :class:`BatchMove` (index → the logged status); other statuses (held, softened)
 #: are in ``BatchMove.logged``
@@ -50,6 +51,8 @@ _UNC, _OPT, _OPEN, _OTHER = 0, 1, 2, 3
 #: the batched QP path is used up to this many constraint rows (each working set's table is m×m; a REMUS
 #: mission's IMPC has 80 rows: 2 fins × (u and u̇ limits, both sides) × 10 samples per open-loop interval)
 BATCH_QP_MAX_ROWS = 128
+#: the QP methods the batched iteration may stand in for (it returns their answer: the certified optimum)
+BATCHED_QP_METHODS = ("daqp",)
 #: the working-set tables kept at most (then the cache starts again: m×m floats each)
 _TABLE_CACHE = 2048
 #: rows i, j are parallel when |H_ij| ≥ (1 − this)·√(H_ii H_jj)
@@ -241,7 +244,17 @@ class BatchCMPC:
             self.shortcut = np.array([c.shortcut for c in ctrls])
             E = stack([c._E for c in ctrls])
             M = stack([c.constraints.M for c in ctrls if c.constraints is not None])
-            self._batched_qp = qp == "batched" and E.ndim == 2 and M.ndim == 2 and self.m <= BATCH_QP_MAX_ROWS
+            # the batched iteration stands in for DAQP only: both return the certified optimum. A run that asked
+            # for another method (the thesis's Hildreth, active set, primal-dual interior point, an external solver)
+            # gets it, with that method's own answers, iterations and failures, from its own solver
+            methods = {c.method for c in ctrls}
+            self._batched_qp = (
+                qp == "batched"
+                and methods <= set(BATCHED_QP_METHODS)
+                and E.ndim == 2
+                and M.ndim == 2
+                and self.m <= BATCH_QP_MAX_ROWS
+            )
             if self._batched_qp:
                 self.E, self.M = E, M
                 self._G = np.linalg.solve(E, M.T)  # E⁻¹Mᵀ (ΣN, m)

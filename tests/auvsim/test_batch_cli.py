@@ -14,7 +14,7 @@ from auvsim.campaign import read_rows, run_campaign
 from auvsim.campaign.execute import SerialExecutor
 from auvsim.campaign.worker import TIMING_COLUMNS
 from auvsim.cli import main
-from auvsim.sweep import run_sweep
+from auvsim.sweep import run_sweep, scenario_sweep
 
 #: batch against single runs: the same arithmetic summed in another order (batched matmul vs mat-vec) and
 #: certified QP optima (KKT to 1e-9 relative) over a stable closed loop, as tests/auvsim/test_batch_runner.py
@@ -96,6 +96,18 @@ def test_sweep_batch_constrained_with_a_stopped_point() -> None:
     st = auto[1]
     assert "diverged" in st["stop_reason"] and st["error"] == st["stop_reason"] and st["metrics"] is None
     assert st["partial_metrics"]["outputs"][0]["iae"] > 0 and 0 < st["samples"] < auto[0]["samples"]
+
+
+def test_sweep_over_qp_methods_keeps_each_method() -> None:
+    # a sweep comparing the thesis's QP methods runs on the batch path, but each run keeps its own method: its
+    # QP statistics (iterations, failures, held samples) are the single run's exactly, not the batched solver's
+    vary = scenario_sweep("extruder_cmpc_qpcase1")
+    off = run_sweep("extruder_cmpc_qpcase1", vary, base=SHORT, batch="off")
+    auto = run_sweep("extruder_cmpc_qpcase1", vary, base=SHORT)
+    _same_rows(off, auto)
+    for a, b in zip(off, auto, strict=True):
+        assert a["metrics"]["qp"]["mean_iterations"] == pytest.approx(b["metrics"]["qp"]["mean_iterations"], rel=0)
+        assert a["metrics"]["qp"]["solves"] > 0
 
 
 def test_sweep_not_batchable_falls_back_and_says_why() -> None:

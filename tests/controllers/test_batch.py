@@ -38,11 +38,13 @@ def _limits(tight: float = 1.0) -> Limits:
     return Limits(udot_min=[-0.5 * tight, -0.5], udot_max=[0.5 * tight, 0.5], u_min=[-1.0, -1.0], u_max=[1.0, 1.0])
 
 
-def _cmpc(p: float = 0.5, policy: str = "hold", constrained: bool = True, lim: Limits | None = None):
+def _cmpc(
+    p: float = 0.5, policy: str = "hold", constrained: bool = True, lim: Limits | None = None, method: str | None = None
+):
     d = design(_model(), p, 3, 10.0, 1.0, 0.1)
     L = discrete_gain(d.augmented, DT, default_poles(p, d.augmented.n), plant_model=d.model)
     cm = build_constraints(d, lim or _limits(), DT, [0.0]) if constrained else None
-    return CMPCController(d, DT, L, cm, policy=policy)
+    return CMPCController(d, DT, L, cm, policy=policy, method=method)
 
 
 def _impc(p: float = 0.5, constrained: bool = True):
@@ -165,3 +167,20 @@ def test_impc_past_63_rows_takes_the_batched_qp():
     assert bc.m == 80 and bc._batched_qp
     qps, _ = _drive(make, 6, 81, 7)
     assert qps > 0
+
+
+@pytest.mark.parametrize("methods", [("hildreth",), ("active_set",), ("pdip",), ("daqp", "hildreth", "pdip")])
+def test_a_named_qp_method_is_each_runs_own(methods):
+    # the batched iteration stands in for DAQP only; a run that names another method (a sweep over qp.method
+    # compares them) must get that method's answers, iterations and failures, as its single run does
+    def make(i: int) -> CMPCController:
+        return _cmpc(method=methods[i % len(methods)])
+
+    bc = BatchCMPC.from_controllers([make(i) for i in range(len(methods) * 2)])
+    assert not bc._batched_qp
+    qps, _ = _drive(make, len(methods) * 2, 40, 8)
+    assert qps > 0
+
+
+def test_daqp_runs_take_the_batched_qp():
+    assert BatchCMPC.from_controllers([_cmpc(method="daqp") for _ in range(3)])._batched_qp
