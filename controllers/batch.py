@@ -12,8 +12,8 @@ Built from B single controllers (:meth:`BatchCMPC.from_controllers`), which must
 - unconstrained CMPC: u̇ = K_r r − K_x X̂;
 - constrained: one batched product W·v gives η_unc, the slack γ − Mη_unc, γ and F; one mask picks the samples
   whose unconstrained optimum is infeasible (the shortcut test, batched). Only those need a QP. With ``qp=
-  "batched"`` (default), the runs' QP method DAQP (:data:`BATCHED_QP_METHODS`; any other method is each run's own)
-  and E, M shared, their QPs are first solved together by a warm-started dual active-set
+  "batched"`` (default), the runs' QP method DAQP without options (:data:`BATCHED_QP_METHODS`; any other method,
+  or options, is each run's own) and E, M shared, their QPs are first solved together by a warm-started dual active-set
   iteration on the common H = M E⁻¹ Mᵀ (each sample keeps its own working set between steps), and an answer is
   accepted only when it passes the KKT test of :func:`controllers.qp.problem.certify`'s scale
   (primal, dual and complementarity residuals ≤ ``CERT_TOL``·(1 + max(|F|, |γ|, |Eη|)), multipliers ≥ 0).
@@ -247,10 +247,12 @@ class BatchCMPC:
             # the batched iteration stands in for DAQP only: both return the certified optimum. A run that asked
             # for another method (the thesis's Hildreth, active set, primal-dual interior point, an external solver)
             # gets it, with that method's own answers, iterations and failures, from its own solver
+            # (and without options: a DAQP iteration limit or tolerance must act as it does in the single run)
             methods = {c.method for c in ctrls}
             self._batched_qp = (
                 qp == "batched"
                 and methods <= set(BATCHED_QP_METHODS)
+                and not any(c.qp_options for c in ctrls)
                 and E.ndim == 2
                 and M.ndim == 2
                 and self.m <= BATCH_QP_MAX_ROWS

@@ -184,3 +184,8 @@ def test_a_named_qp_method_is_each_runs_own(methods):
 
 def test_daqp_runs_take_the_batched_qp():
     assert BatchCMPC.from_controllers([_cmpc(method="daqp") for _ in range(3)])._batched_qp
+    # DAQP with options (an iteration limit, a tolerance) is the run's own: the options must act
+    with_options = [_cmpc(method="daqp") for _ in range(3)]
+    for c in with_options:
+        c.qp_options = {"iter_limit": 5}
+    assert not BatchCMPC.from_controllers(with_options)._batched_qp
