@@ -506,21 +506,26 @@ class PathTask(_RemusTask):
     def _draw_target(self) -> float:
         return float("nan")  # the LOS heading, set by _draw_episode once the leg is drawn
 
-    def _draw_episode(self, physics: RemusPhysics) -> None:
-        a = float(self.random.uniform(*self.leg_heading))
-        e0 = float(self.random.uniform(*self.cross_track))
-        c, s = math.cos(a), math.sin(a)
-        # the start (0, 0) is at cross-track e0 and 20 m along the leg
+    @staticmethod
+    def leg(angle: float, e0: float, lookahead: float) -> Guidance:
+        """The episode's leg: heading ``angle`` (rad), :data:`PATH_LEG_LENGTH` long, with the start (0, 0) at
+        cross-track ``e0`` (m) and 20 m along it; LOS with ``lookahead`` (m) on the heading output (index 0)."""
+        c, s = math.cos(angle), math.sin(angle)
         p0 = np.array([e0 * s - 20.0 * c, -e0 * c - 20.0 * s])
         p1 = p0 + PATH_LEG_LENGTH * np.array([c, s])
-        self.guidance = Guidance(
+        return Guidance(
             np.stack([p0, p1]),
-            lookahead=self.lookahead,
+            lookahead=lookahead,
             acceptance_radius=1.0,
             base=lambda t: np.zeros(1),
             psi_index=0,
             law="los",
         )
+
+    def _draw_episode(self, physics: RemusPhysics) -> None:
+        a = float(self.random.uniform(*self.leg_heading))
+        e0 = float(self.random.uniform(*self.cross_track))
+        self.guidance = self.leg(a, e0, self.lookahead)
         self.leg_angle = float(self.guidance.angles[0])
         self.target = self.guidance.course(0, e0)
 

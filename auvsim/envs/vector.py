@@ -70,7 +70,6 @@ from auvsim.envs.dmc import (
 )
 from auvsim.envs.gym import RemusEnv, ResetNeeded
 from auvsim.errors import PlantError, SimulationError
-from auvsim.guidance import Guidance
 from auvsim.remus.current import GaussMarkov, OceanCurrent, make_current, moving_with_water
 from auvsim.remus.fossen import FossenParams
 from auvsim.remus.params import RemusParams
@@ -442,17 +441,7 @@ class RemusVectorEnv(VectorEnv):
         if isinstance(t, PathTask):
             a = float(rng.uniform(*t.leg_heading))
             e0 = float(rng.uniform(*t.cross_track))
-            c, s = math.cos(a), math.sin(a)
-            p0 = np.array([e0 * s - 20.0 * c, -e0 * c - 20.0 * s])
-            p1 = p0 + 1000.0 * np.array([c, s])  # dmc.PATH_LEG_LENGTH
-            g = Guidance(
-                np.stack([p0, p1]),
-                lookahead=self._lookahead,
-                acceptance_radius=1.0,
-                base=lambda t: np.zeros(1),
-                psi_index=0,
-                law="los",
-            )
+            g = PathTask.leg(a, e0, self._lookahead)
             self._leg_origin[i] = g.waypoints[0, :2]
             self._leg_angle[i] = float(g.angles[0])
         else:
