@@ -663,7 +663,12 @@ def stack_specs(specs: Sequence[Any], *, qp: str = "batched") -> BatchSpec:
     for what, get in (
         ("plant class", lambda s: type(s.plant).__name__),
         ("controller class", lambda s: type(s.controller).__name__),
-        ("dimensions (n, r, q)", lambda s: (s.plant.model().n, s.plant.model().r, s.plant.model().q)),
+        # the design model's (a plant's own model() may linearise anew at every call: a REMUS vehicle's does); the
+        # plants' own dimensions are checked where they are stacked
+        (
+            "dimensions (n, r, q)",
+            lambda s: (s.controller.design.model.n, s.controller.design.model.r, s.controller.design.model.q),
+        ),
         ("simulation.dt", lambda s: s.cfg["simulation"]["dt"]),
         ("simulation.duration", lambda s: s.cfg["simulation"]["duration"]),
         (
@@ -690,7 +695,10 @@ def stack_specs(specs: Sequence[Any], *, qp: str = "batched") -> BatchSpec:
         except AuvsimError as exc:  # the vehicles differ in physics step, force model, outputs or MJCF
             raise _unsupported(str(exc)) from None
     else:
-        plant = BatchLinearPlant.from_plants([s.plant for s in specs], dt)
+        try:
+            plant = BatchLinearPlant.from_plants([s.plant for s in specs], dt)
+        except AuvsimError as exc:  # the plants' own dimensions differ
+            raise _unsupported(str(exc)) from None
     cls = BatchIMPC if type(specs[0].controller) is IMPCController else BatchCMPC
     try:
         ctrl = cls.from_controllers([s.controller for s in specs], qp=qp)
