@@ -636,6 +636,7 @@ class BatchVehicle:
         self._cbuf = np.zeros((len(var), _CUR_BLOCK + 1, 3))
         self._cbase = np.full(len(var), -(_CUR_BLOCK + 1), dtype=np.int64)
         self._var_ar = np.arange(len(var))
+        self._currents_stale = False
 
     def set_current(self, index: int, current: Any) -> None:
         """Body ``index`` in ``current`` (as ``RemusVehicle``'s ``current``: an OceanCurrent, 3 floats, a mapping;
@@ -649,7 +650,9 @@ class BatchVehicle:
         if c is not None and not c.constant and c.dt != h:
             c = c.with_dt(h)
         self.current[i] = c
-        self._setup_currents()
+        # rebuilt once before the next reset or physics step: a vector env's autoreset sets the currents of all B
+        # bodies one by one, and rebuilding the (B,) tables at each call cost O(B²) (0.5 s for B = 1,000)
+        self._currents_stale = True
 
     def _warnings(self) -> int:
         return int(self.mj_data.warning.number.sum())
@@ -674,6 +677,8 @@ class BatchVehicle:
             default: the stored ones.
         """
         B = self.B
+        if self._currents_stale:
+            self._setup_currents()
         if mask is None:
             idx = np.arange(B)
         else:
@@ -899,6 +904,8 @@ class BatchVehicle:
 
     def _physics_step(self, cmd: np.ndarray) -> None:
         """One physics step of every body with fin commands ``cmd`` (2, B), rad, already clipped."""
+        if self._currents_stale:
+            self._setup_currents()
         f = self._f
         if self._rl_all:
             dlt = cmd - f

@@ -222,6 +222,21 @@ def test_masked_reset_leaves_the_other_bodies_alone():
     assert bv.time[0] == pytest.approx(2.0)
 
 
+def test_set_current_acts_from_the_next_physics_step():
+    # bodies given their currents one by one (as the vector env's autoreset does) move as bodies built with them;
+    # the tables are rebuilt once, before the next step, and the step in between already sees the new currents
+    gm = OceanCurrent((0.1, 0.2, 0.0), GaussMarkov(20.0, 0.05, 3), 0.01)
+    x0 = np.r_[np.zeros(6), RemusParams().trim_speed, np.zeros(5)]  # one start for both (not moving with the water)
+    built = BatchVehicle(3, current=[None, (0.0, 0.3, 0.0), gm], x0=x0)
+    later = BatchVehicle(3, x0=x0)
+    later.set_current(1, (0.0, 0.3, 0.0))
+    later.set_current(2, gm)
+    for _ in range(50):
+        u = np.full((3, 2), 0.05)
+        np.testing.assert_array_equal(later.step(u, 0.1), built.step(u, 0.1))
+    np.testing.assert_array_equal(later.state, built.state)
+
+
 def test_bad_arguments_are_refused():
     with pytest.raises(PlantError, match="B must be"):
         BatchVehicle(0)
