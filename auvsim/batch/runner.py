@@ -376,6 +376,7 @@ def _run_batch(
         dout.select(keep_rows)
         return keep_rows
 
+    take_stops = getattr(plant, "take_stops", None)  # a plant that stops samples itself (BatchMissionPlant)
     t_wall = time.perf_counter()
     ctrl_time = 0.0
     for k in range(K):
@@ -466,7 +467,7 @@ def _run_batch(
         if k == K - 1:
             break
         y_true = plant.step(u_applied, dt)
-        pstops = plant.take_stops() if hasattr(plant, "take_stops") else None
+        pstops = take_stops() if take_stops is not None else None
         if pstops:
             # the plant's own stop (the vehicle's speed or rate bound): as the single runner's, the samples up to
             # this one are kept (its record is cut), with the plant's message, time and quantity
