@@ -11,6 +11,7 @@ import pytest
 
 from auvsim.batch.mission import BatchMissionPlant
 from auvsim.batch.runner import build_batch
+from auvsim.bench.batch_vehicle import _resident_mb
 from auvsim.build import run_config
 from auvsim.errors import SimulationError
 from auvsim.scenario import load_scenario
@@ -79,21 +80,13 @@ def test_metrics_on_the_fly_for_missions() -> None:
             assert mb["final_error"] == pytest.approx(ma["final_error"], rel=1e-12, abs=1e-15)
 
 
-def _rss_mib() -> float:
-    with open("/proc/self/status") as f:
-        for line in f:
-            if line.startswith("VmRSS:"):
-                return int(line.split()[1]) / 1024
-    return float("nan")
-
-
 @pytest.mark.slow
 def test_a_thousand_vehicle_batch_fits_in_two_gigabytes() -> None:
     # resident memory (MuJoCo's C allocations included, which tracemalloc does not see) of building 1,000 mission
     # scenarios, batching them and running their closed loops with trajectories; measured ≈ 1.1 GiB, almost all
     # of it the 1,000 single plants and controllers the batch is built from (≈ 1.1 MB each: a MjData per
     # vehicle), the batch itself ≈ 0.1 GiB
-    before = _rss_mib()
+    before = _resident_mb()
     cfgs = [
         load_scenario(
             "remus_impc_dive10",
@@ -102,6 +95,6 @@ def test_a_thousand_vehicle_batch_fits_in_two_gigabytes() -> None:
         for i in range(1000)
     ]
     results = build_batch(cfgs).run()
-    grown = _rss_mib() - before
+    grown = _resident_mb() - before
     assert all(r.status == "ok" for r in results)
     assert grown < 2048, f"{grown:.0f} MiB"

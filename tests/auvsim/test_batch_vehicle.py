@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
-import resource
-
 import numpy as np
 import pytest
 
 from auvsim.batch.vehicle import BatchVehicle
+from auvsim.bench.batch_vehicle import _resident_mb
 from auvsim.build import build
 from auvsim.errors import PlantError, SimulationError
 from auvsim.remus.current import GaussMarkov, OceanCurrent
@@ -257,10 +256,12 @@ def test_bad_arguments_are_refused():
 
 def test_thousand_vehicles_fit_in_memory():
     """1000 bodies: model, data and buffers well within 2 GB of resident memory (measured ≈ 85 MB)."""
-    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss  # KiB on Linux
+    # resident memory now, with the batch alive (the growth of the process's peak would read 0 after any
+    # earlier, larger test)
+    before = _resident_mb()
     bv = BatchVehicle(1000)
     U = np.tile([0.05, 0.02], (1000, 1))
     bv.step(U, 0.05)
-    growth_mb = (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before) / 1024
+    growth_mb = _resident_mb() - before
     assert growth_mb < 2048
     assert not bv.diverged.any() and np.all(np.isfinite(bv.state))
