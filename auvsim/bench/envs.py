@@ -1,4 +1,5 @@
-"""``auvsim bench envs``: an MPC, a tuned PID, the earlier IMPC and a random policy on the dm_control REMUS tasks.
+"""``auvsim bench envs``: an MPC, a tuned PID (free, and held to 30° of pitch), the earlier IMPC and a random policy
+on the dm_control REMUS tasks.
 
 :func:`bench_envs` runs each agent (:data:`AGENTS`) on every task of :mod:`auvsim.envs.dmc` (``depth``,
 ``heading``, ``path``, ``depth_current``) and on the same seeds (the seed fixes the episode: initial depth,
@@ -6,8 +7,8 @@ target, leg, current), and returns one row per (task, agent) with the figures si
 
 Agents
 ------
-All three see only the observation dict (plus the trim point, which a controller designer has) and
-return fin commands (rad) within the action spec. Every agent controls both fins: on the depth task
+Every agent sees only the observation dict (plus the trim point, which a controller designer has) and
+returns fin commands (rad) within the action spec. Every agent controls both fins: on the depth task
 it holds the initial heading, on the heading task the initial depth.
 
 ``mpc``
@@ -47,6 +48,12 @@ it holds the initial heading, on the heading task the initial depth.
     the wrapped heading error, 1 rad/(rad/s) on r). Both loops add the trim fin angles (feed-forward)
     and clip to the fin travel. Tuning: a grid over the gains on seeds 10–13 (not the bench seeds),
     best mean return kept.
+``pid30``
+    The same cascaded PID held to the MPC's pitch envelope, |θ| ≤ 30°: :data:`PID_ENVELOPE_GAINS` (pitch command
+    limit ±28° about trim, pitch-rate gain 1.5 rad/(rad/s); the other gains those of ``pid``), the best mean return
+    of the PID's gain grid (θ_max ∈ {26, 27, 28, 29}°, kz ∈ {0.4, 0.6}, kθ ∈ {2, 3}, kq ∈ {1, 1.5, 2}) on seeds
+    10–13 among the gains whose true pitch stayed within 30° there. It is the baseline at equal envelope: ``pid``
+    may pitch past 30° (its command limit is on the command, and the pitch overshoots it), the MPC may not.
 ``random``
     Uniform in the action spec (``numpy.random.RandomState(seed)``), a new command every control step.
 
@@ -81,18 +88,21 @@ __all__ = [
     "MPC_PITCH_CONSTRAINT",
     "MPC_PITCH_MAX",
     "MPC_TUNING",
+    "PID_ENVELOPE_GAINS",
     "PID_TASK_GAINS",
     "PID_TUNING",
+    "EnvelopePIDAgent",
     "IMPCAgent",
     "MPCAgent",
     "PIDAgent",
     "RandomAgent",
     "bench_envs",
+    "make_agent",
     "run_episode",
 ]
 
 #: the agents of the bench, in its row order
-AGENTS = ("mpc", "pid", "impc", "random")
+AGENTS = ("mpc", "pid", "pid30", "impc", "random")
 
 #: IMPC design (inputs δr, δs rad; outputs z m, θ rad, ψ rad)
 IMPC_TUNING: dict = {
@@ -121,6 +131,9 @@ PID_TUNING: dict = {
 }
 #: per-task overrides of :data:`PID_TUNING` (the same gain-grid procedure on seeds 10–13, one task at a time)
 PID_TASK_GAINS: dict[str, dict] = {"depth": {}, "heading": {}, "path": {"kpsi": 4.0, "kr": 0.5}, "depth_current": {}}
+#: the PID held to |θ| ≤ 30° (agent ``pid30``, :class:`EnvelopePIDAgent`): overrides of :data:`PID_TUNING` from its
+#: gain grid on seeds 10–13 with max |θ| ≤ 30° there (depth: 1055.7 at 29.8°; ``pid`` 1058.8 at 32.5°)
+PID_ENVELOPE_GAINS: dict = {"theta_max": math.radians(28.0), "kq": 1.5}
 
 
 class _HeadingUnwrap:
@@ -426,6 +439,21 @@ class PIDAgent:
         return np.clip(np.array([dr, ds]), -fm, fm)
 
 
+class EnvelopePIDAgent(PIDAgent):
+    """The cascaded PID held to the MPC's pitch envelope, |θ| ≤ 30° (:data:`PID_ENVELOPE_GAINS`)."""
+
+    name = "pid30"
+
+    def __init__(
+        self,
+        task: str,
+        params: RemusParams | FossenParams | None = None,
+        control_timestep: float = DEFAULT_CONTROL_TIMESTEP,
+        gains: dict | None = None,
+    ) -> None:
+        super().__init__(task, params, control_timestep, gains={**PID_ENVELOPE_GAINS, **(gains or {})})
+
+
 class RandomAgent:
     """Uniform random fin commands within the action spec."""
 
@@ -440,6 +468,30 @@ class RandomAgent:
 
     def act(self, obs) -> np.ndarray:
         return self.rng.uniform(self.spec.minimum, self.spec.maximum)
+
+
+def make_agent(
+    name: str,
+    task: str,
+    params: RemusParams | FossenParams,
+    control_timestep: float = DEFAULT_CONTROL_TIMESTEP,
+    env=None,
+    seed: int = 0,
+) -> MPCAgent | IMPCAgent | PIDAgent | RandomAgent:
+    """The bench's agent ``name`` (one of :data:`AGENTS`) for ``task``; ``random`` needs ``env`` (its action spec)."""
+    if name == "mpc":
+        return MPCAgent(task, params, control_timestep)
+    if name == "impc":
+        return IMPCAgent(task, params, control_timestep)
+    if name == "pid":
+        return PIDAgent(task, params, control_timestep)
+    if name == "pid30":
+        return EnvelopePIDAgent(task, params, control_timestep)
+    if name == "random":
+        if env is None:
+            raise ValueError("make_agent('random', ...) needs env (the random agent samples its action spec)")
+        return RandomAgent(task, env.action_spec(), int(seed))
+    raise ValueError(f"unknown agent {name!r}; available: {', '.join(AGENTS)}")
 
 
 def run_episode(env, agent) -> dict:
@@ -507,15 +559,7 @@ def bench_envs(
                 runs = []
                 for _ in range(int(repeats)):
                     env.task.random.seed(int(seed))  # the same episode on every repeat
-                    agent: MPCAgent | IMPCAgent | PIDAgent | RandomAgent
-                    if name == "mpc":
-                        agent = MPCAgent(task, params, control_timestep)
-                    elif name == "impc":
-                        agent = IMPCAgent(task, params, control_timestep)
-                    elif name == "pid":
-                        agent = PIDAgent(task, params, control_timestep)
-                    else:
-                        agent = RandomAgent(task, env.action_spec(), int(seed))
+                    agent = make_agent(name, task, params, control_timestep, env, int(seed))
                     runs.append(run_episode(env, agent))
                 res = runs[0]
                 rets.append(res["return"])

@@ -288,7 +288,7 @@ def test_env_bench_smoke():
     from auvsim.bench.envs import AGENTS, bench_envs
     from auvsim.envs.dmc import TASKS as ALL_TASKS
 
-    assert AGENTS == ("mpc", "pid", "impc", "random")
+    assert AGENTS == ("mpc", "pid", "pid30", "impc", "random")
     res = bench_envs(seeds=(0,), episode_seconds=2.0)
     rows = res["envs"]
     # every agent on every registered task
