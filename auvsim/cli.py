@@ -473,6 +473,7 @@ def cmd_bench(args) -> int:
         "loop": ("auvsim.bench.loop", "bench_loop"),
         "qp": ("auvsim.bench.qp", "bench_qp"),
         "envs": ("auvsim.bench.envs", "bench_envs"),
+        "envelope": ("auvsim.bench.envelope", "bench_envelope"),
         "peers": ("auvsim.bench.peers", "bench_peers"),
         "campaign": ("auvsim.bench.campaign", "bench_campaign"),
         "batch": ("auvsim.bench.batch", "bench_batch"),
@@ -486,8 +487,11 @@ def cmd_bench(args) -> int:
     if args.what == "campaign" and args.runs:
         kwargs["runs"] = args.runs
     if args.hydrodynamics is not None:
-        if args.what != "envs":
-            print(f"auvsim bench: --hydrodynamics applies to `bench envs` only, not {args.what!r}", file=sys.stderr)
+        if args.what not in ("envs", "envelope"):
+            print(
+                f"auvsim bench: --hydrodynamics applies to `bench envs` and `bench envelope` only, not {args.what!r}",
+                file=sys.stderr,
+            )
             return 2
         kwargs["hydrodynamics"] = args.hydrodynamics
     for flag, given in (("--large", args.large), ("--plot", args.plot)):
@@ -507,6 +511,8 @@ def cmd_bench(args) -> int:
         _print_json(result)
     elif args.what == "peers":
         print(mod.format_peers(result))
+    elif args.what == "envelope":
+        print(mod.format_envelope(result))
     else:
         print(format_result(args.what, result))
     return 0
@@ -810,7 +816,7 @@ def build_parser() -> argparse.ArgumentParser:
     c.set_defaults(fn=cmd_campaign)
 
     p = sub.add_parser("bench", help="benchmarks (medians; ratios against a baseline of the same run)")
-    p.add_argument("what", choices=["design", "loop", "qp", "envs", "peers", "campaign", "batch"])
+    p.add_argument("what", choices=["design", "loop", "qp", "envs", "envelope", "peers", "campaign", "batch"])
     p.add_argument("--json", action="store_true")
     p.add_argument("--repeats", type=_positive_int)
     p.add_argument("--plant", choices=["extruder", "tanks", "copolymer"])
@@ -818,7 +824,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--hydrodynamics",
         choices=["prestero", "fossen"],
-        help="bench envs: the vehicle's force model (default prestero)",
+        help="bench envs and envelope: the vehicle's force model (default prestero)",
     )
     p.add_argument(
         "--large",

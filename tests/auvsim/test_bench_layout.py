@@ -32,7 +32,20 @@ def test_every_benchmark_cmd_bench_names_is_a_module_of_auvsim_bench():
     targets = _cmd_bench_targets()
     sub = next(a for a in cli.build_parser()._actions if isinstance(a, argparse._SubParsersAction))
     what = next(a for a in sub.choices["bench"]._actions if a.dest == "what")
-    assert set(targets) == set(what.choices) == {"design", "loop", "qp", "envs", "peers", "campaign", "batch"}
+    assert (
+        set(targets)
+        == set(what.choices)
+        == {
+            "design",
+            "loop",
+            "qp",
+            "envs",
+            "envelope",
+            "peers",
+            "campaign",
+            "batch",
+        }
+    )
     for what, (module, name) in targets.items():
         assert module.startswith("auvsim.bench."), (what, module)
         mod = importlib.import_module(module)
