@@ -8,13 +8,15 @@ import os
 
 os.environ.setdefault("MUJOCO_GL", "disable")
 
+import numpy as np
 import pytest
 
 pytest.importorskip("dm_control")
 
-from auvsim.bench.envelope import bench_envelope, format_envelope, pitch_frontier, pitch_optimum
+from auvsim.bench.envelope import PitchProfileAgent, bench_envelope, format_envelope, pitch_frontier, pitch_optimum
 from auvsim.bench.envs import MPC_PITCH_MAX, EnvelopePIDAgent, PIDAgent, run_episode
 from auvsim.envs.dmc import load
+from auvsim.remus.params import RemusParams
 
 #: the transit to the new depth is over within 10–12 s on the bench seeds, so 15 s episodes hold every pitch peak
 TRANSIT_SECONDS = 15.0
@@ -64,6 +66,11 @@ def test_pitch_optimum_is_feasible_and_no_worse_than_its_start() -> None:
     assert len(res["knots_s"]) == len(res["pitch_command_deg"]) == 13
     assert res["evaluations"] >= 12
     assert set(res["reference"]) == {"mpc", "pid", "pid30"}
+    # the profile it reports flies to the return and pitch it reports (the episode is deterministic)
+    agent = PitchProfileAgent("depth", RemusParams(), 0.05, res["knots_s"], np.radians(res["pitch_command_deg"]))
+    replay = _episode("depth", 1, agent)
+    assert replay["return"] == pytest.approx(res["return"], rel=1e-12)
+    assert math.degrees(replay["max_abs_pitch"]) == pytest.approx(res["max_abs_pitch_deg"], rel=1e-12)
     with pytest.raises(ValueError, match="depth tasks"):
         pitch_optimum("path", 0)
     with pytest.raises(ValueError, match="knot_spacing"):
