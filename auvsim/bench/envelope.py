@@ -27,8 +27,10 @@ import numpy as np
 
 from auvsim.bench.envs import (
     DEFAULT_CONTROL_TIMESTEP,
+    MPC_PITCH_CONSTRAINT,
     MPC_PITCH_MAX,
     PID_ENVELOPE_GAINS,
+    PID_TUNING,
     EnvelopePIDAgent,
     MPCAgent,
     PIDAgent,
@@ -216,7 +218,7 @@ class PitchProfileAgent(PIDAgent):
 def _envelope_pid_commands(task, params, seed, episode_seconds, control_timestep, knots) -> np.ndarray:
     """``pid30``'s pitch command (its depth loop's output plus trim) at the knots: the optimiser's start."""
     env = _env(task, seed, params, episode_seconds, control_timestep)
-    agent = PIDAgent(task, params, control_timestep, gains=dict(PID_ENVELOPE_GAINS))
+    agent = EnvelopePIDAgent(task, params, control_timestep)
     ts = env.reset()
     agent.reset(ts.observation)
     th0, g = float(agent.trim.state[4]), agent.g
@@ -355,6 +357,11 @@ def pitch_optimum(
     }
 
 
+#: the bench agents' own limits, degrees: the MPC's output constraint and the PID's pitch command limit
+_MPC_LIMIT_DEG = math.degrees(MPC_PITCH_CONSTRAINT)
+_PID_LIMIT_DEG = math.degrees(PID_TUNING["theta_max"])
+
+
 def _at_envelope(rows: list[dict]) -> float:
     """A sweep's return at true max pitch 30°, linear between the two rows that bracket it (NaN if none do)."""
     pts = sorted((r["max_abs_pitch_deg"], r["seed_mean_return"]) for r in rows)
@@ -396,8 +403,8 @@ def bench_envelope(
         inside = [r for r in mine if r["within_envelope"]]
         best = max(inside, key=lambda r: r["seed_mean_return"]) if inside else None
         at30 = {a: _at_envelope([r for r in mine if r["agent"] == a]) for a in ("mpc", "pid")}
-        pid = next((r for r in mine if r["agent"] == "pid" and r["limit_deg"] == 30.0), None)
-        mpc = next((r for r in mine if r["agent"] == "mpc" and r["limit_deg"] == 27.5), None)
+        pid = next((r for r in mine if r["agent"] == "pid" and math.isclose(r["limit_deg"], _PID_LIMIT_DEG)), None)
+        mpc = next((r for r in mine if r["agent"] == "mpc" and math.isclose(r["limit_deg"], _MPC_LIMIT_DEG)), None)
         summary.append(
             {
                 "task": task,
