@@ -172,6 +172,12 @@ class BatchResult:
     quantity: str | None = None
     samples: int = 0
 
+    @property
+    def outcome(self) -> tuple[str, Trajectory | None, str | None, float | None]:
+        """``(status, trajectory, stop_reason, stopped_at)``: what a single run of a sweep or campaign reports
+        (the last two None for a finished sample)."""
+        return self.status, self.trajectory, self.stop_reason, self.stopped_at
+
 
 def _per_sample(value: Any, B: int, what: str) -> list:
     """A list or tuple is one value per sample (its length must be B); anything else is shared."""
@@ -499,6 +505,7 @@ def _run_batch(
         info = {**metas[i], "batch_index": i, "batch_size": B}
         stop = stops.get(i)
         traj = None
+        metrics: dict | None = None  # a sample stopped before its first record has no metrics (as a sweep row's)
         if keep:
             qs = [STATUS_CODES[c] if c != 3 else logged[(k, i)] for k, c in enumerate(status[:n, i].tolist())]
             traj = Trajectory(
@@ -525,8 +532,9 @@ def _run_batch(
                 traj.meta["controller_time_s"] = ctrl_time
             else:
                 traj.meta["stopped"] = stop[0]
-            metrics = traj.metrics() if n else None  # a run stopped in its first step has no metrics (as a sweep's)
-        else:
+            if n:
+                metrics = traj.metrics()
+        elif n:
             outs = [
                 {
                     "name": out_names[j],
@@ -554,8 +562,6 @@ def _run_batch(
                 },
                 "samples": n,
             }
-        if n == 0:
-            metrics = None  # nothing was recorded: no metric is true of it
         if stop is None:
             results.append(BatchResult("ok", traj, metrics, samples=n))
         else:
