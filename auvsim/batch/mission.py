@@ -17,6 +17,7 @@ import numpy as np
 
 from auvsim.batch.vehicle import BatchVehicle
 from auvsim.errors import AuvsimError
+from auvsim.remus.vehicle import diverged_message
 
 __all__ = ["BatchMissionPlant"]
 
@@ -120,7 +121,7 @@ class BatchMissionPlant:
             i = int(rows[row])
             self._reported[i] = True
             t = float(v.stop_time[i])
-            msg = f"{self.name}: diverged at t = {t:.4f} s: {v.stop_detail[i]}"
+            msg = diverged_message(self.name, t, str(v.stop_detail[i]))
             self._stops.append((row, (msg, t, str(v.stop_reason[i]))))
         return y
 

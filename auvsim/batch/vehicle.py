@@ -54,7 +54,16 @@ from auvsim.remus.fossen import FossenModel, FossenParams
 from auvsim.remus.hydro import HydroModel, hydro_model
 from auvsim.remus.kinematics import rotation_ned
 from auvsim.remus.params import RemusParams, scale_hydro
-from auvsim.remus.vehicle import _MA_PATTERN, ASSETS, BODY, STATE_NAMES, STATE_UNITS, apply_params, vehicle_params
+from auvsim.remus.vehicle import (
+    _MA_PATTERN,
+    ASSETS,
+    BODY,
+    STATE_NAMES,
+    STATE_UNITS,
+    apply_params,
+    diverged_message,
+    vehicle_params,
+)
 from controllers.base import integer_ratio
 
 __all__ = ["ACC_GUARD", "BatchVehicle"]
@@ -758,7 +767,7 @@ class BatchVehicle:
     def _freeze(self, i: int, why: tuple[str, str], t: float, qpos_before: np.ndarray | None) -> None:
         self.diverged[i] = True
         self.stop_reason[i] = why[0]
-        self.stop_message[i] = f"body {i}: diverged at t = {t:.4f} s: {why[1]}"
+        self.stop_message[i] = diverged_message(f"body {i}", t, why[1])
         self.stop_detail[i] = why[1]
         self.stop_time[i] = t
         if qpos_before is not None and not np.all(np.isfinite(self._qpos[i])):

@@ -67,6 +67,7 @@ __all__ = [
     "Trim",
     "added_mass_kernel",
     "apply_params",
+    "diverged_message",
     "load_model",
     "vehicle_params",
 ]
@@ -76,6 +77,12 @@ STATE_NAMES = ("x", "y", "z", "phi", "theta", "psi", "u", "v", "w", "p", "q", "r
 STATE_UNITS = ("m", "m", "m", "rad", "rad", "rad", "m/s", "m/s", "m/s", "rad/s", "rad/s", "rad/s")
 _T6 = np.array([1.0, -1.0, -1.0, 1.0, -1.0, -1.0])
 BODY = "remus"
+
+
+def diverged_message(who: str, t: float, detail: str) -> str:
+    """The words of a vehicle's divergence, ``"<who>: diverged at t = … s: <detail>"`` (t in s): the single
+    vehicle's SimulationError and the batch path's stops say it alike."""
+    return f"{who}: diverged at t = {t:.4f} s: {detail}"
 
 
 @dataclass(frozen=True)
@@ -716,7 +723,7 @@ class RemusVehicle(PlantBase):
             t = self.time
             traj = {"t": np.array(self.history_t), "X": np.array(self.history_x).T, "state_names": STATE_NAMES}
             raise SimulationError(
-                f"{self.name}: diverged at t = {t:.4f} s: {problem[1]}", time=t, quantity=problem[0], trajectory=traj
+                diverged_message(self.name, t, problem[1]), time=t, quantity=problem[0], trajectory=traj
             )
 
     def step(self, u: np.ndarray, dt: float) -> np.ndarray:
