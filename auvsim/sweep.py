@@ -48,6 +48,7 @@ from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from auvsim.campaign.worker import BATCH_MODES as _CAMPAIGN_BATCH_MODES
 from auvsim.errors import AuvsimError, ScenarioError, SimulationError
 from auvsim.scenario import SCHEMA, TOP_LEVEL, load_scenario, parse_value
 from auvsim.schema import check_key_value
@@ -68,8 +69,9 @@ __all__ = [
 #: a sweep row's ``status``: finished, stopped early (partial run), or could not run
 STATUSES = ("ok", "stopped", "error")
 
-#: ``batch=`` / ``--batch`` values: try the batch path (falling back to single runs), or single runs only
-BATCH_MODES = ("auto", "off")
+#: ``batch=`` / ``--batch`` values: try the batch path (falling back to single runs), or single runs only (the
+#: campaigns' own, :data:`auvsim.campaign.worker.BATCH_MODES`)
+BATCH_MODES = _CAMPAIGN_BATCH_MODES
 
 
 def _split_top(text: str) -> list[str]:
@@ -412,13 +414,7 @@ def _run_batched(full: list[tuple[str, list[str]]]) -> tuple[list[tuple] | None,
         results = spec.run(keep_trajectories=True)
     except Exception as exc:  # not batchable, or a point that cannot be built: the single path says which
         return None, f"{type(exc).__name__}: {exc}"
-    out: list[tuple] = []
-    for res in results:
-        if res.status == "ok":
-            out.append(("ok", res.trajectory, None, None))
-        else:
-            out.append(("stopped", res.trajectory, res.stop_reason, res.stopped_at))
-    return out, None
+    return [res.outcome for res in results], None
 
 
 def _run_task(task: tuple[str, list[str]]) -> tuple[str, Any, str | None, float | None]:

@@ -166,10 +166,7 @@ def run_batched(task: Mapping[str, Any]) -> tuple[list[tuple] | None, str | None
         results = build_batch(cfgs).run(keep_trajectories=True)
     except Exception as exc:  # not batchable, or a run that does not build: one by one says which
         return None, f"{type(exc).__name__}: {exc}"
-    return [
-        ("ok", r.trajectory, None, None) if r.status == "ok" else ("stopped", r.trajectory, r.stop_reason, r.stopped_at)
-        for r in results
-    ], None
+    return [r.outcome for r in results], None
 
 
 def run_batch(
