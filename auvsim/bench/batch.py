@@ -1,6 +1,6 @@
 """``auvsim bench batch``: how the batch path scales with B, each figure against its single baseline of the same run.
 
-:func:`bench_batch` gathers three benchmarks, each measuring its single-loop baseline in the same call:
+:func:`bench_batch` gathers four benchmarks, each measuring its single-loop baseline in the same call:
 
 - ``rows``: the linear closed loops (:func:`auvsim.bench.batch_linear.bench_batch_linear`): extruder ``case2``
   (unconstrained) and ``case6`` (constrained, a QP at every sample), µs per sample-step of the batch against
@@ -50,11 +50,8 @@ def mission_rows(Bs: Sequence[int], repeats: int = 1) -> list[dict[str, Any]]:
         vehicle physics steps (B × duration / physics step) per second of the loop's wall time, the single
         run's (``auvsim.build.run_config``), their ratio, and how many runs stopped (0 expected).
     """
-    import time
-
-    import numpy as np
-
     from auvsim.batch.runner import build_batch
+    from auvsim.bench.timing import median_time, ratio, stopwatch
     from auvsim.build import build, run_spec
     from auvsim.scenario import load_scenario
 
@@ -66,12 +63,7 @@ def mission_rows(Bs: Sequence[int], repeats: int = 1) -> list[dict[str, Any]]:
     # process's first MuJoCo step, imports and caches are not per-run costs); median of three
     spec0 = build(cfg0)
     run_spec(spec0)
-    walls = []
-    for _ in range(max(3, repeats)):
-        t0 = time.perf_counter()
-        run_spec(spec0)
-        walls.append(time.perf_counter() - t0)
-    single = steps / float(np.median(walls))
+    single = steps / median_time(lambda: run_spec(spec0), max(3, repeats))[0]
     build_batch([cfg0, load_scenario(name, list(base))]).run(keep_trajectories=False)  # the batch path's warm-up
     out = []
     for B in Bs:
@@ -79,24 +71,23 @@ def mission_rows(Bs: Sequence[int], repeats: int = 1) -> list[dict[str, Any]]:
             load_scenario(name, [*base, f"simulation.reference_model.z={{omega=0.15, rate_max={0.10 + 0.05 * i / B}}}"])
             for i in range(B)
         ]
-        t0 = time.perf_counter()
-        spec = build_batch(cfgs)
-        build_s = time.perf_counter() - t0
-        runs = []
-        for _ in range(max(1, repeats)):
-            t0 = time.perf_counter()
-            res = spec.run(keep_trajectories=False)
-            runs.append(time.perf_counter() - t0)
-        rate = B * steps / float(np.median(runs))
+        with stopwatch() as sw:
+            spec = build_batch(cfgs)
+        last: list = []  # the results of the last timed run
+
+        def run_once(spec=spec, last=last) -> None:
+            last[:] = spec.run(keep_trajectories=False)
+
+        rate = B * steps / median_time(run_once, max(1, repeats))[0]
         out.append(
             {
                 "B": int(B),
                 "vehicle_steps_per_s": rate,
                 "us_per_vehicle_step": 1e6 / rate,
                 "single_vehicle_steps_per_s": single,
-                "ratio": rate / single,
-                "build_s": build_s,
-                "stopped": sum(r.status != "ok" for r in res),
+                "ratio": ratio(rate, single),
+                "build_s": sw.seconds,
+                "stopped": sum(r.status != "ok" for r in last),
             }
         )
     return out
