@@ -1,0 +1,134 @@
+"""The reference ODE's right-hand side on a batch of states at once: the prediction model of a shooting NMPC.
+
+:class:`BatchDynamics` evaluates Ẋ = f(X, δ) of :mod:`auvsim.remus.reference` (Prestero's table) or
+:mod:`auvsim.remus.fossen_reference` (Fossen's remus100) in still water for B states and B fin pairs in one call,
+each term an operation on arrays of shape (B,), so that a controller can roll out hundreds of candidate input
+sequences in the time one scalar rollout takes per candidate. The equations are those of the reference ODE::
+
+    (M_RB + M_A) ν̇ = f_hydro(ν, φ, θ, δ) − C_RB(ν) ν              (kinetics about the CB)
+    ṗ_NED = R(φ, θ, ψ) [u v w]ᵀ,   [φ̇ θ̇ ψ̇]ᵀ = T(φ, θ) [p q r]ᵀ     (kinematics, ZYX Euler)
+
+(in a constant current v_c: f_hydro of ν_r = ν − [Rᵀ v_c; 0], plus M_A ν̇_c with ν̇_c = [−ω × Rᵀ v_c; 0]), with
+f_hydro the force model of the parameter set (:meth:`HydroModel.scalar` on arrays, or Fossen's, written on
+arrays in :mod:`auvsim.batch.vehicle`), C_RB(ν) ν = [m(ω × v + ω × (ω × r_g)); ω × (I ω) + m r_g × (ω × v)] and
+M_A the added mass. The tests check every row against the scalar reference ODE on random states, for both models.
+
+:func:`rk4_step` advances a batch one classical Runge–Kutta step with the fins held.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from auvsim.errors import PlantError
+from auvsim.remus.fossen import FossenModel, FossenParams
+from auvsim.remus.fossen import added_mass_matrix as fossen_added_mass
+from auvsim.remus.fossen import rigid_body_mass_matrix as fossen_rigid_body_mass
+from auvsim.remus.hydro import HydroModel, added_mass_matrix, total_mass_matrix
+from auvsim.remus.params import RemusParams
+
+__all__ = ["BatchDynamics", "rk4_step"]
+
+
+class BatchDynamics:
+    """Ẋ = f(X, δ) of the 12-state REMUS model in still water, for a batch of states (module docstring).
+
+    Parameters
+    ----------
+    params : RemusParams or FossenParams
+        The vehicle; the force model follows the type (Prestero's table or Fossen's remus100).
+
+    Notes
+    -----
+    State rows are :data:`auvsim.remus.reference.STATE_NAMES` = (x, y, z, φ, θ, ψ, u, v, w, p, q, r) in NED m, rad,
+    body m/s and rad/s. The batch axis comes first: X has shape (B, 12) and the fins (B, 2) = (δr, δs) in rad.
+    """
+
+    def __init__(self, params: RemusParams | FossenParams) -> None:
+        from auvsim.batch.vehicle import _fossen, _prestero
+
+        self.params = params
+        if isinstance(params, FossenParams):
+            model = FossenModel(params)
+            self._coef: tuple = (*model._c, np.asarray(model._strips, dtype=float)[:, None], None)
+            self._forces = _fossen
+            MA = fossen_added_mass(params)
+            M = fossen_rigid_body_mass(params) + MA
+        elif isinstance(params, RemusParams):
+            self._coef = HydroModel(params)._c
+            self._forces = _prestero
+            MA = added_mass_matrix(params)
+            M = total_mass_matrix(params)
+        else:
+            raise PlantError(f"BatchDynamics expects RemusParams or FossenParams, got {type(params).__name__}")
+        self.Minv = np.linalg.inv(M)
+        self._MA = MA
+        self.m = float(params.m)
+        self.r_g = tuple(float(c) for c in params.r_g)
+        self.inertia = (float(params.Ixx), float(params.Iyy), float(params.Izz))
+
+    def __call__(self, X: np.ndarray, fins: np.ndarray, current: np.ndarray | None = None) -> np.ndarray:
+        """Ẋ of shape (B, 12) for states X (B, 12) and fins (B, 2) rad (or (2,), the same for every state), in a
+        constant current (3,) NED m/s when given (or (3, B), one per state) (as :class:`~auvsim.remus.reference.Dynamics` with a constant
+        :class:`~auvsim.remus.current.OceanCurrent`: the hydrodynamics of ν_r = ν − Rᵀ v_c, plus M_A ν̇_c)."""
+        X = np.asarray(X, dtype=float)
+        if X.ndim != 2 or X.shape[1] != 12:
+            raise PlantError(f"BatchDynamics: X must have shape (B, 12), got {X.shape}")
+        f = np.broadcast_to(np.asarray(fins, dtype=float), (X.shape[0], 2))
+        return self.rows(X.T, f[:, 0], f[:, 1], current).T
+
+    def rows(self, S: np.ndarray, dr: np.ndarray, ds: np.ndarray, current: np.ndarray | None = None) -> np.ndarray:
+        """The same on the transposed layout: S (12, B) → Ṡ (12, B), fins dr, ds of shape (B,) (no checks)."""
+        _, _, _, phi, th, psi, u, v, w, p, q, r = S
+        sth, cth, sph, cph = np.sin(th), np.cos(th), np.sin(phi), np.cos(phi)
+        sps, cps = np.sin(psi), np.cos(psi)
+        # the rotation body → NED, R(φ, θ, ψ) (ZYX), by entries
+        r11, r12, r13 = cps * cth, cps * sth * sph - sps * cph, cps * sth * cph + sps * sph
+        r21, r22, r23 = sps * cth, sps * sth * sph + cps * cph, sps * sth * cph - cps * sph
+        r31, r32, r33 = -sth, cth * sph, cth * cph
+        ur, vr, wr = u, v, w
+        if current is not None:
+            cn, ce, cd = current[0], current[1], current[2]
+            uc, vc, wc = r11 * cn + r21 * ce + r31 * cd, r12 * cn + r22 * ce + r32 * cd, r13 * cn + r23 * ce + r33 * cd
+            ur, vr, wr = u - uc, v - vc, w - wc
+        X, Y, Z, K, M, N = self._forces(self._coef, ur, vr, wr, p, q, r, r31, r32, r33, dr, ds)
+        if current is not None:
+            # + M_A ν̇_c with ν̇_c = [−ω × ν_c; 0] for a constant v_c
+            dc = np.stack([-(q * wc - r * vc), -(r * uc - p * wc), -(p * vc - q * uc)])
+            MAc = self._MA[:, :3] @ dc
+            X, Y, Z, K, M, N = X + MAc[0], Y + MAc[1], Z + MAc[2], K + MAc[3], M + MAc[4], N + MAc[5]
+        m = self.m
+        xg, yg, zg = self.r_g
+        Ix, Iy, Iz = self.inertia
+        a1, a2, a3 = q * w - r * v, r * u - p * w, p * v - q * u  # ω × v
+        b1, b2, b3 = q * zg - r * yg, r * xg - p * zg, p * yg - q * xg  # ω × r_g
+        F = np.empty((6, S.shape[1]))
+        F[0] = X - m * (a1 + q * b3 - r * b2)
+        F[1] = Y - m * (a2 + r * b1 - p * b3)
+        F[2] = Z - m * (a3 + p * b2 - q * b1)
+        F[3] = K - ((Iz - Iy) * q * r + m * (yg * a3 - zg * a2))
+        F[4] = M - ((Ix - Iz) * r * p + m * (zg * a1 - xg * a3))
+        F[5] = N - ((Iy - Ix) * p * q + m * (xg * a2 - yg * a1))
+        out = np.empty_like(S)
+        # R(φ, θ, ψ) [u v w]ᵀ (ZYX)
+        out[0] = r11 * u + r12 * v + r13 * w
+        out[1] = r21 * u + r22 * v + r23 * w
+        out[2] = r31 * u + r32 * v + r33 * w
+        turn = sph * q + cph * r
+        out[3] = p + sth / cth * turn
+        out[4] = cph * q - sph * r
+        out[5] = turn / cth
+        out[6:] = self.Minv @ F
+        return out
+
+
+def rk4_step(
+    f: BatchDynamics, S: np.ndarray, dr: np.ndarray, ds: np.ndarray, h: float, current: np.ndarray | None = None
+) -> np.ndarray:
+    """One classical Runge–Kutta step of h s on the transposed layout S (12, B), the fins held over the step (and a
+    constant current (3,) NED m/s, optional)."""
+    k1 = f.rows(S, dr, ds, current)
+    k2 = f.rows(S + 0.5 * h * k1, dr, ds, current)
+    k3 = f.rows(S + 0.5 * h * k2, dr, ds, current)
+    k4 = f.rows(S + h * k3, dr, ds, current)
+    return S + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
