@@ -1,0 +1,289 @@
+"""The bench's shooting NMPC on the depth tasks: agent ``nmpc`` (:class:`NMPCAgent`, :data:`NMPC_TUNING`).
+
+A nonlinear MPC on the vehicle's own equations: every :data:`NMPC_TUNING` ``replan`` seconds it predicts, with the
+12-state ODE of the parameter set (:class:`~auvsim.remus.batch_dynamics.BatchDynamics`, classical RK4 at step
+``h``), the next ``horizon`` seconds under every candidate of a parametrised feedback policy, scores each prediction
+with the task's own reward and the pitch envelope, and flies the best candidate until the next solve. All
+candidates are predicted in one batched rollout, so the search is exhaustive over the grid (no local minimum, no
+iteration count) and deterministic.
+
+The policy family (a candidate is ``(θ_h, k_θ, k_q, t_s, k_θ', k_q')``)::
+
+    t < t_s:   δs = δs₀ + k_θ (θ − (θ₀ ∓ θ_h)) + k_q q            pitch-over toward ∓θ_h (the sign toward the target)
+    t ≥ t_s:   δs = δs₀ + k_θ' (θ − (θ₀ + θ_cmd)) + k_q' q,         θ_cmd = −sat(k_z e_z + k_iz ∫e_z, ±28°)
+
+the second line being ``pid30``'s depth loop (its k_z, k_iz, anti-windup and limit) with its pitch loop's gains
+(k_θ', k_q') from ``tail_gains``; the rudder is on the ``pid30`` heading loop throughout (the initial heading held).
+θ_h runs over ``holds_deg``, (k_θ, k_q) over ``hold_gains`` and t_s over 0 … ``switch_max`` in steps of
+``switch_step``. t_s = 0 with pid30's gains is ``pid30`` itself, so the NMPC flies the PID whenever no pitch-over
+predicts better (near the target, in steady state). The previous solve's candidate, its switch time shifted by the
+elapsed time, is always among them.
+
+The cost of a candidate over the horizon, in reward-steps (the reward's own scale)::
+
+    J = Σ_k h (1 − r(z_k − z_ref)) + w_θ Σ_k h max(0, |θ_k| − θ_c)²
+
+with r the task's reward (``tolerance(e, bounds=±0.25, margin=2)``) and θ_c = ``pitch_limit``, inside the 30° goal
+by the prediction's error (the pitch loop closes at the model step, 0.1 s, not at the 0.05 s control step). The
+weight w_θ makes any candidate past θ_c lose to every one within it.
+
+The state the prediction starts from is the observation: depth, pitch, heading, body velocities and the fin
+angles applied; the roll, which is not observed, is dead-reckoned from the measured rates (φ̇ = p + tan θ (q sin φ
++ r cos φ)) from the trim roll the episode starts in.
+
+The current (``depth_current``; not observed): the episode starts in trim through the water, so the first measured
+velocity over the ground minus the trim velocity is the current at t = 0 (a DVL's bottom track minus its water
+track). The prediction runs in that current, held constant over the horizon; at every solve one damped
+Gauss–Newton step (``current_gain``) corrects the estimate so that the model, replaying the last replan interval
+from its measured start with the measured fins, ends at the measured state. In still water the first estimate is
+zero and the prediction is the still-water one.
+
+It is defined on ``depth`` and ``depth_current`` (:data:`NMPC_TASKS`): the tasks where the return is the transit
+time to a new depth, which the pitch envelope bounds. On ``heading`` and ``path`` the Laguerre ``mpc`` already wins.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+from dm_control.utils import rewards
+
+from auvsim.bench.envs import PID_ENVELOPE_GAINS, PID_TUNING, _setpoints
+from auvsim.envs.dmc import DEFAULT_CONTROL_TIMESTEP, trim_point
+from auvsim.remus.batch_dynamics import BatchDynamics, rk4_step
+from auvsim.remus.fossen import FossenParams
+from auvsim.remus.params import RemusParams
+
+__all__ = ["NMPC_TASKS", "NMPC_TUNING", "NMPCAgent"]
+
+#: the tasks the NMPC agent is defined on
+NMPC_TASKS = ("depth", "depth_current")
+
+#: the NMPC's settings (module docstring); chosen on seeds 10–13 (not the bench seeds): ``pitch_limit`` 29.85° reached
+#: 30.09° there (29.7°: 29.88°); the stiffer ``tail_gains`` row 1060.4 against 1059.9; ``current_gain`` on
+#: ``depth_current`` 0.3 against 0 (held): see README
+NMPC_TUNING: dict = {
+    "holds_deg": tuple(float(d) for d in range(24, 35)),  # pitch-over targets θ_h about trim, degrees
+    "hold_gains": ((2.0, 1.5), (4.0, 3.0)),  # (k_θ rad/rad, k_q rad/(rad/s)) of the pitch-over: pid30's, and stiffer
+    "tail_gains": ((2.0, 1.5), (4.0, 3.0)),  # (k_θ, k_q) of the pitch loop after the switch: pid30's, and stiffer
+    "switch_step": 0.25,  # s, grid of the switch time t_s
+    "switch_max": 10.0,  # s
+    "horizon": 15.0,  # s, the prediction (≥ switch_max + the settling of the depth loop)
+    "h": 0.1,  # s, RK4 step of the prediction
+    "replan": 0.25,  # s, between solves (a multiple of the control step)
+    "pitch_limit": math.radians(29.7),  # rad, θ_c: |θ| ≤ 30° held with the prediction's error (see NMPCAgent)
+    "pitch_weight": 1.0e4,  # w_θ, per rad² s
+    "current_estimate": True,  # predict in the current measured at the start (held constant), else in still water
+    "current_gain": 0.3,  # per solve: the share of the Gauss–Newton step on the current estimate taken (0: held)
+}
+
+
+class NMPCAgent:
+    """Shooting NMPC over a parametrised pitch-over policy on the vehicle's own ODE (module docstring).
+
+    Parameters
+    ----------
+    task : {"depth", "depth_current"}
+    params : RemusParams or FossenParams, optional
+        The vehicle (default Prestero's); the prediction model and the trim follow it.
+    control_timestep : float
+        s, the environment's control step.
+    tuning : dict, optional
+        Overrides of :data:`NMPC_TUNING`.
+
+    Attributes
+    ----------
+    solves : int
+        Solves so far (one batched rollout each).
+    candidate : tuple of 6 floats
+        The candidate flown now: (θ_h rad, k_θ, k_q, t_s s from the last solve, k_θ', k_q').
+    current : ndarray, shape (3,), or None
+        The current estimate, NED m/s (None in still water).
+    """
+
+    name = "nmpc"
+
+    def __init__(
+        self,
+        task: str,
+        params: RemusParams | FossenParams | None = None,
+        control_timestep: float = DEFAULT_CONTROL_TIMESTEP,
+        tuning: dict | None = None,
+    ) -> None:
+        if task not in NMPC_TASKS:
+            raise ValueError(f"the nmpc agent is defined on {', '.join(NMPC_TASKS)}, got task {task!r}")
+        self.task = task
+        self.params = RemusParams() if params is None else params
+        self.dt = float(control_timestep)
+        self.tuning = tu = {**NMPC_TUNING, **(tuning or {})}
+        self.trim = trim_point(self.params)
+        self.model = BatchDynamics(self.params)
+        self.g = {**PID_TUNING, **PID_ENVELOPE_GAINS}
+        self.fin_max, self.fin_rate = float(self.params.fin_max), float(self.params.fin_rate_max)
+        self.h = float(tu["h"])
+        self.n_pred = round(float(tu["horizon"]) / self.h)
+        ratio = float(tu["replan"]) / self.dt
+        if ratio < 1 or abs(ratio - round(ratio)) > 1e-9:
+            raise ValueError(f"replan ({tu['replan']} s) must be a positive multiple of the control step ({self.dt} s)")
+        self.replan_steps = round(ratio)
+        switch = np.arange(0.0, float(tu["switch_max"]) + 1e-9, float(tu["switch_step"]))
+        gains = np.asarray(tu["hold_gains"], dtype=float).reshape(-1, 2)
+        tail = np.asarray(tu["tail_gains"], dtype=float).reshape(-1, 2)
+        G, H, T, L = np.meshgrid(
+            np.arange(len(gains)), np.radians(tu["holds_deg"]), switch, np.arange(len(tail)), indexing="ij"
+        )
+        G, H, T, L = G.ravel(), H.ravel(), T.ravel(), L.ravel()
+        #: the candidates, (6, n): θ_h, k_θ, k_q (pitch-over), t_s, k_θ, k_q (after the switch)
+        self.grid = np.stack([H, gains[G, 0], gains[G, 1], T, tail[L, 0], tail[L, 1]])
+        self.solves = 0
+
+    # ---- the policy, on arrays (prediction) and on floats (the plant)
+    def _depth_loop(self, ez, iz, h):
+        """The pid30 depth loop: (pitch offset command rad, the integral after this step)."""
+        g = self.g
+        raw = g["kz"] * ez + g["kiz"] * (iz + ez * h)
+        iz = np.where(np.abs(raw) <= g["theta_max"], iz + ez * h, iz)  # conditional integration (anti-windup)
+        return -np.clip(g["kz"] * ez + g["kiz"] * iz, -g["theta_max"], g["theta_max"]), iz
+
+    def _rudder(self, psi, r):
+        """The pid30 heading loop (the initial heading held), on floats or arrays."""
+        e = psi - self.psi_ref
+        e = e - 2 * math.pi * np.round(e / (2 * math.pi))
+        return self.trim.fins[0] + self.g["kpsi"] * e + self.g["kr"] * r
+
+    def cost(self, cand: np.ndarray, S0: np.ndarray, fins0: np.ndarray) -> np.ndarray:
+        """Predicted cost J of each candidate, shape (B,), for candidates (6, B) (rows as :attr:`grid`) from the
+        state S0 (12,) (:data:`~auvsim.remus.reference.STATE_NAMES`) with the fins fins0 (2,) rad applied."""
+        return self.rollout(cand, S0, fins0)[0]
+
+    def rollout(
+        self, cand: np.ndarray, S0: np.ndarray, fins0: np.ndarray, keep: bool = False
+    ) -> tuple[np.ndarray, np.ndarray | None]:
+        """The prediction behind :meth:`cost`: (J of shape (B,), the states of shape (B, 12, n) at t = h … n h,
+        or None unless ``keep``), n = horizon / h."""
+        tu, h = self.tuning, self.h
+        B = cand.shape[1]
+        hold, kth, kq, ts, kth_t, kq_t = cand
+        S = np.repeat(np.asarray(S0, dtype=float)[:, None], B, axis=1)
+        dr, ds = np.full(B, float(fins0[0])), np.full(B, float(fins0[1]))
+        iz = np.full(B, self.iz)
+        th0, ds0 = float(self.trim.state[4]), float(self.trim.fins[1])
+        step = self.fin_rate * h
+        limit, weight = float(tu["pitch_limit"]), float(tu["pitch_weight"])
+        J = np.zeros(B)
+        traj = np.empty((B, 12, self.n_pred)) if keep else None
+        for k in range(self.n_pred):
+            z, th, psi, q, r = S[2], S[4], S[5], S[10], S[11]
+            pid = k * h >= ts
+            dth, iz_next = self._depth_loop(self.z_ref - z, iz, h)
+            iz = np.where(pid, iz_next, iz)
+            cmd = np.where(
+                pid,
+                ds0 + kth_t * (th - (th0 + dth)) + kq_t * q,
+                ds0 + kth * (th - (th0 + self.sign * hold)) + kq * q,
+            )
+            ds = ds + np.clip(np.clip(cmd, -self.fin_max, self.fin_max) - ds, -step, step)
+            dr = dr + np.clip(np.clip(self._rudder(psi, r), -self.fin_max, self.fin_max) - dr, -step, step)
+            S = rk4_step(self.model, S, dr, ds, h, self.current)
+            over = np.maximum(np.abs(S[4]) - limit, 0.0)
+            reward = rewards.tolerance(S[2] - self.z_ref, bounds=(-0.25, 0.25), margin=2.0)
+            J += h * (1.0 - reward + weight * over * over)
+            if traj is not None:
+                traj[:, :, k] = S.T
+        return J, traj
+
+    def reset(self, obs) -> None:
+        self.z_ref, self.psi_ref = _setpoints(self.task, obs)
+        self.sign = -1.0 if self.z_ref > float(obs["depth"][0]) else 1.0
+        self.phi = float(self.trim.state[3])
+        self.current = self._current_at_start(obs) if self.tuning["current_estimate"] else None
+        self.iz = 0.0
+        self._last: tuple[np.ndarray, list[np.ndarray]] | None = None
+        self.k = 0
+        g = self.g
+        self.candidate = (0.0, g["ktheta"], g["kq"], 0.0, g["ktheta"], g["kq"])  # pid30
+        self.solves = 0
+
+    def _current_at_start(self, obs) -> np.ndarray | None:
+        """The current (3,) NED m/s from the first observation: the episode starts in trim through the water, so the
+        measured velocity over the ground minus the trim velocity is the current in body axes (a DVL's bottom track
+        minus its water track); None in still water."""
+        from auvsim.remus.kinematics import rotation_ned
+
+        nu = np.asarray(obs["velocity"], dtype=float)[:3] - self.trim.state[6:9]
+        if not np.any(np.abs(nu) > 1e-9):
+            return None
+        R = rotation_ned(self.phi, float(obs["pitch"][0]), float(obs["heading"][0]))
+        return R @ nu
+
+    def _refine_current(self, S_now: np.ndarray) -> None:
+        """One Gauss–Newton step on the current estimate: the model replays the last replan interval from its
+        measured start with the fins measured at each control step, in v̂ and in v̂ + ε e_i, against the measured
+        state now (depth, attitude, body velocities)."""
+        if self._last is None or self.current is None:
+            return
+        S_prev, fins_seq = self._last
+        eps = 1e-3
+        V = np.repeat(self.current[:, None], 4, axis=1)
+        V[0, 1] += eps
+        V[1, 2] += eps
+        V[2, 3] += eps
+        S = np.repeat(S_prev[:, None], 4, axis=1)
+        for a, b in itertools.pairwise(fins_seq):
+            m = 0.5 * (a + b)
+            S = rk4_step(self.model, S, np.full(4, m[0]), np.full(4, m[1]), self.dt, V)
+        rows = [2, 3, 4, 5, 6, 7, 8, 9, 10, 11]
+        r0 = S[rows, 0] - S_now[rows]
+        Jac = (S[rows, 1:] - S[rows, :1]) / eps
+        step = np.linalg.lstsq(Jac, -r0, rcond=None)[0]
+        self.current = self.current + float(self.tuning["current_gain"]) * step
+
+    def _solve(self, S0: np.ndarray, fins: np.ndarray) -> None:
+        self.sign = -1.0 if self.z_ref > S0[2] else 1.0  # the pitch-over's direction: nose down (θ < 0) to go deeper
+        cand = np.concatenate([self.grid, np.array(self.candidate, dtype=float)[:, None]], axis=1)
+        J = self.cost(cand, S0, fins)
+        best = cand[:, int(np.argmin(J))]
+        self.candidate = (
+            float(best[0]),
+            float(best[1]),
+            float(best[2]),
+            float(best[3]),
+            float(best[4]),
+            float(best[5]),
+        )
+        self.solves += 1
+
+    def act(self, obs) -> np.ndarray:
+        z, th, psi = float(obs["depth"][0]), float(obs["pitch"][0]), float(obs["heading"][0])
+        vel = np.asarray(obs["velocity"], dtype=float)
+        fins = np.asarray(obs["fins"], dtype=float)
+        j = self.k % self.replan_steps
+        if j == 0:
+            if self.k > 0:  # the candidate's switch time, shifted by the time since its solve
+                hold, kth, kq, ts, kth_t, kq_t = self.candidate
+                self.candidate = (hold, kth, kq, max(ts - self.replan_steps * self.dt, 0.0), kth_t, kq_t)
+            S0 = np.array([0.0, 0.0, z, self.phi, th, psi, *vel])
+            last = self._last
+            if last is not None:  # the fins measured along the last interval, its end included
+                last[1].append(fins.copy())
+                if self.tuning["current_gain"]:
+                    self._refine_current(S0)
+            self._last = (S0, [fins.copy()])
+            self._solve(S0, fins)
+        elif self._last is not None:
+            self._last[1].append(fins.copy())
+        hold, kth, kq, ts, kth_t, kq_t = self.candidate
+        th0, ds0 = float(self.trim.state[4]), float(self.trim.fins[1])
+        if j * self.dt < ts:
+            ds = ds0 + kth * (th - (th0 + self.sign * hold)) + kq * vel[4]
+        else:
+            dth, self.iz = self._depth_loop(self.z_ref - z, self.iz, self.dt)
+            ds = ds0 + kth_t * (th - (th0 + float(dth))) + kq_t * vel[4]
+            self.iz = float(self.iz)
+        dr = float(self._rudder(psi, vel[5]))
+        p, q, r = vel[3:]
+        self.phi += self.dt * (p + math.tan(th) * (math.sin(self.phi) * q + math.cos(self.phi) * r))
+        self.k += 1
+        return np.clip(np.array([dr, float(ds)]), -self.fin_max, self.fin_max)
