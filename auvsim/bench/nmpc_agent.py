@@ -50,7 +50,7 @@ import math
 import numpy as np
 from dm_control.utils import rewards
 
-from auvsim.bench.envs import PID_ENVELOPE_GAINS, PID_TUNING, _setpoints
+from auvsim.bench.envs import AGENT_TASKS, PID_ENVELOPE_GAINS, PID_TUNING, _setpoints
 from auvsim.envs.dmc import DEFAULT_CONTROL_TIMESTEP, trim_point
 from auvsim.remus.batch_dynamics import BatchDynamics, rk4_step
 from auvsim.remus.fossen import FossenParams
@@ -58,8 +58,8 @@ from auvsim.remus.params import RemusParams
 
 __all__ = ["NMPC_TASKS", "NMPC_TUNING", "NMPCAgent"]
 
-#: the tasks the NMPC agent is defined on
-NMPC_TASKS = ("depth", "depth_current")
+#: the tasks the NMPC agent is defined on (the bench's :data:`~auvsim.bench.envs.AGENT_TASKS` entry)
+NMPC_TASKS: tuple[str, ...] = AGENT_TASKS["nmpc"]
 
 #: the NMPC's settings (module docstring); chosen on seeds 10–13 (not the bench seeds): ``pitch_limit`` 29.85° reached
 #: 30.09° there (29.7°: 29.88°); the stiffer ``tail_gains`` row 1060.4 against 1059.9; ``current_gain`` on

@@ -123,3 +123,17 @@ def test_refined_current_tracks_a_varying_current():
     _, held, _ = _current_errors(0.05, 0.0, 10.0)
     _, refined, _ = _current_errors(0.05, 0.3, 10.0)
     assert np.mean(refined) < CURRENT_TRACKING_RATIO * np.mean(held)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("task", ["depth", "depth_current"])
+def test_nmpc_beats_the_pid_on_the_bench_seeds(task):
+    """The goal on the depth tasks: a higher mean return than ``pid`` on seeds 0, 1, 2 with |θ| ≤ 30°, no seed more
+    than 2 % below (about 4 minutes per task)."""
+    from auvsim.bench.envs import bench_envs
+
+    rows = {r["agent"]: r for r in bench_envs(agents=("nmpc", "pid"), tasks=(task,))["envs"]}
+    nmpc, pid = rows["nmpc"], rows["pid"]
+    assert nmpc["seed_mean_return"] > pid["seed_mean_return"]
+    assert nmpc["max_abs_pitch_deg"] <= 30.0
+    assert all(a >= 0.98 * b for a, b in zip(nmpc["returns"], pid["returns"], strict=True))
