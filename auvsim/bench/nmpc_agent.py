@@ -117,6 +117,9 @@ class NMPCAgent:
         self.task = task
         self.params = RemusParams() if params is None else params
         self.dt = float(control_timestep)
+        unknown = sorted(set(tuning or {}) - set(NMPC_TUNING))
+        if unknown:
+            raise ValueError(f"unknown NMPC tuning key(s) {unknown}; available: {', '.join(NMPC_TUNING)}")
         self.tuning = tu = {**NMPC_TUNING, **(tuning or {})}
         self.trim = trim_point(self.params)
         self.model = BatchDynamics(self.params)

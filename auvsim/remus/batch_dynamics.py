@@ -68,9 +68,12 @@ class BatchDynamics:
         self.inertia = (float(params.Ixx), float(params.Iyy), float(params.Izz))
 
     def __call__(self, X: np.ndarray, fins: np.ndarray, current: np.ndarray | None = None) -> np.ndarray:
-        """Ẋ of shape (B, 12) for states X (B, 12) and fins (B, 2) rad (or (2,), the same for every state), in a
-        constant current (3,) NED m/s when given (or (3, B), one per state) (as :class:`~auvsim.remus.reference.Dynamics` with a constant
-        :class:`~auvsim.remus.current.OceanCurrent`: the hydrodynamics of ν_r = ν − Rᵀ v_c, plus M_A ν̇_c)."""
+        """Ẋ of shape (B, 12) for states X (B, 12) and fins (B, 2) rad (or (2,), the same for every state).
+
+        With ``current``, a constant current (3,) NED m/s (or (3, B), one per state), as
+        :class:`~auvsim.remus.reference.Dynamics` with a constant :class:`~auvsim.remus.current.OceanCurrent`: the
+        hydrodynamics of ν_r = ν − Rᵀ v_c, plus M_A ν̇_c.
+        """
         X = np.asarray(X, dtype=float)
         if X.ndim != 2 or X.shape[1] != 12:
             raise PlantError(f"BatchDynamics: X must have shape (B, 12), got {X.shape}")

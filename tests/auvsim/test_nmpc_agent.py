@@ -82,6 +82,8 @@ def test_nmpc_is_defined_on_the_depth_tasks_only():
             make_agent("nmpc", task, p)
     with pytest.raises(ValueError, match="multiple of the control step"):
         NMPCAgent("depth", p, tuning={"replan": 0.07})
+    with pytest.raises(ValueError, match=r"unknown NMPC tuning key\(s\) \['pitch_max'\]"):
+        NMPCAgent("depth", p, tuning={"pitch_max": 0.5})  # a misspelt key is refused, not ignored
 
 
 def test_nmpc_runs_on_fossen():
