@@ -1,5 +1,5 @@
-"""``auvsim bench envs``: an MPC, a shooting NMPC (depth tasks), a tuned PID (free, and held to 30° of pitch), the
-earlier IMPC and a random policy on the dm_control REMUS tasks.
+"""``auvsim bench envs``: an MPC, a shooting NMPC, a tuned PID (free, and held to 30° of pitch), the earlier IMPC
+and a random policy on the dm_control REMUS tasks.
 
 :func:`bench_envs` runs each agent (:data:`AGENTS`) on every task of :mod:`auvsim.envs.dmc` (``depth``,
 ``heading``, ``path``, ``depth_current``) and on the same seeds (the seed fixes the episode: initial depth,
@@ -26,12 +26,13 @@ it holds the initial heading, on the heading task the initial depth.
     heading. Tuning on seeds 10–13 (not the bench seeds): grids over p ∈ {0.5, 1}, N ∈ {3, 5}, Tp ∈ {4 … 15} s,
     Q, R, observer pole scale {0.5, 1, 2}, Δ_ol ∈ {0.05, 0.25} s, the outputs measured, and the reference
     model (ω ∈ {0.7, 1.5}, rate limit none or 0.75 m/s); the best mean return was kept.
-``nmpc`` (``depth`` and ``depth_current`` only: :data:`AGENT_TASKS`)
+``nmpc``
     Shooting NMPC on the vehicle's own 12-state ODE (:class:`auvsim.bench.nmpc_agent.NMPCAgent`,
-    :data:`~auvsim.bench.nmpc_agent.NMPC_TUNING`): every 0.25 s it predicts 15 s ahead, in one batched RK4 rollout,
-    every candidate of a pitch-over policy (a pitch target about trim, two pitch-loop stiffnesses, a switch time to
-    ``pid30``'s depth loop), scores each with the task's reward and the pitch envelope (|θ| ≤ 29.7° predicted), and
-    flies the best until the next solve. Settings chosen on seeds 10–13.
+    :data:`~auvsim.bench.nmpc_agent.NMPC_TUNING`): every 0.25 s it predicts 12–15 s ahead, in one batched RK4
+    rollout, every candidate of a manoeuvre policy (on the depth tasks a pitch-over: a pitch target about trim, two
+    pitch-loop stiffnesses, a switch time to ``pid30``'s depth loop; on ``heading`` and ``path`` a turn at a held yaw
+    rate, then the PID's heading loop), scores each with the task's reward and the pitch envelope (|θ| ≤ 29.7°
+    predicted), and flies the best until the next solve. Depth settings chosen on seeds 10–13.
 ``impc`` (the earlier agent, kept for comparison; superseded by ``mpc``)
     Laguerre IMPC (:class:`controllers.impc.IMPCController`, thesis ch. 4) designed on the
     linearisation of the MuJoCo vehicle about straight-and-level trim
@@ -94,7 +95,6 @@ if TYPE_CHECKING:
 
 __all__ = [
     "AGENTS",
-    "AGENT_TASKS",
     "IMPC_TUNING",
     "MPC_PITCH_CONSTRAINT",
     "MPC_PITCH_MAX",
@@ -114,9 +114,6 @@ __all__ = [
 
 #: the agents of the bench, in its row order
 AGENTS = ("mpc", "nmpc", "pid", "pid30", "impc", "random")
-#: the tasks an agent is defined on, where not all (``nmpc``: the depth tasks,
-#: :data:`auvsim.bench.nmpc_agent.NMPC_TASKS`)
-AGENT_TASKS: dict[str, tuple[str, ...]] = {"nmpc": ("depth", "depth_current")}
 
 #: IMPC design (inputs δr, δs rad; outputs z m, θ rad, ψ rad)
 IMPC_TUNING: dict = {
@@ -492,9 +489,7 @@ def make_agent(
     env=None,
     seed: int = 0,
 ) -> MPCAgent | IMPCAgent | PIDAgent | RandomAgent | NMPCAgent:
-    """The bench's agent ``name`` (one of :data:`AGENTS`) for ``task``; ``random`` needs ``env`` (its action spec).
-
-    ``nmpc`` is defined on :data:`AGENT_TASKS` ``["nmpc"]`` only (a ValueError naming them on another task)."""
+    """The bench's agent ``name`` (one of :data:`AGENTS`) for ``task``; ``random`` needs ``env`` (its action spec)."""
     if name == "mpc":
         return MPCAgent(task, params, control_timestep)
     if name == "nmpc":
@@ -556,8 +551,7 @@ def bench_envs(
     Returns
     -------
     dict
-        ``{"envs": [row, ...]}``, one row per (task, agent) with the keys of the module docstring (an agent of
-        :data:`AGENT_TASKS` only on its tasks),
+        ``{"envs": [row, ...]}``, one row per (task, agent) with the keys of the module docstring,
         plus ``error_unit``, ``seeds``, ``episode_seconds``, ``control_timestep``.
     """
     if int(repeats) < 1:
@@ -574,8 +568,6 @@ def bench_envs(
     ek = {"time_limit": float(episode_seconds), "control_timestep": float(control_timestep)}
     for task in tasks:
         for name in agents:
-            if task not in AGENT_TASKS.get(name, (task,)):
-                continue  # an agent not defined on this task (module docstring)
             rets, errs, finals, pitch, walls = [], [], [], [], []
             for seed in seeds:
                 env = load("remus", task, environment_kwargs=ek, task_kwargs={"params": params}, random=int(seed))

@@ -1,35 +1,43 @@
-"""The bench's shooting NMPC on the depth tasks: agent ``nmpc`` (:class:`NMPCAgent`, :data:`NMPC_TUNING`).
+"""The bench's shooting NMPC: agent ``nmpc`` (:class:`NMPCAgent`, :data:`NMPC_TUNING`), on every dm_control task.
 
-A nonlinear MPC on the vehicle's own equations: every :data:`NMPC_TUNING` ``replan`` seconds it predicts, with the
-12-state ODE of the parameter set (:class:`~auvsim.remus.batch_dynamics.BatchDynamics`, classical RK4 at step
-``h``), the next ``horizon`` seconds under every candidate of a parametrised feedback policy, scores each prediction
-with the task's own reward and the pitch envelope, and flies the best candidate until the next solve. All
-candidates are predicted in one batched rollout, so the search is exhaustive over the grid (no local minimum, no
-iteration count) and deterministic.
+A nonlinear MPC on the vehicle's own equations: every ``replan`` seconds it predicts, with the 12-state ODE of the
+parameter set (:class:`~auvsim.remus.batch_dynamics.BatchDynamics`, classical RK4 at step ``h``), the next
+``horizon`` seconds under every candidate of a parametrised feedback policy, scores each prediction with the task's
+own reward and the pitch envelope, and flies the best candidate until the next solve. All candidates are predicted
+in one batched rollout, so the search is exhaustive over the grid (no local minimum, no iteration count) and
+deterministic.
 
-The policy family (a candidate is ``(θ_h, k_θ, k_q, t_s, k_θ', k_q')``)::
+The policy family, a candidate being ``(a, k₁, k₂, t_s, k₃, k₄)``. On the depth tasks, the stern plane::
 
-    t < t_s:   δs = δs₀ + k_θ (θ − (θ₀ ∓ θ_h)) + k_q q            pitch-over toward ∓θ_h (the sign toward the target)
-    t ≥ t_s:   δs = δs₀ + k_θ' (θ − (θ₀ + θ_cmd)) + k_q' q,         θ_cmd = −sat(k_z e_z + k_iz ∫e_z, ±28°)
+    t < t_s:   δs = δs₀ + k₁ (θ − (θ₀ ∓ θ_h)) + k₂ q             pitch-over toward ∓θ_h = a (the sign toward the target)
+    t ≥ t_s:   δs = δs₀ + k₃ (θ − (θ₀ + θ_cmd)) + k₄ q,           θ_cmd = −sat(k_z e_z + k_iz ∫e_z, ±28°)
 
-the second line being ``pid30``'s depth loop (its k_z, k_iz, anti-windup and limit) with its pitch loop's gains
-(k_θ', k_q') from ``tail_gains``; the rudder is on the ``pid30`` heading loop throughout (the initial heading held).
-θ_h runs over ``holds_deg``, (k_θ, k_q) over ``hold_gains`` and t_s over 0 … ``switch_max`` in steps of
-``switch_step``. t_s = 0 with pid30's gains is ``pid30`` itself, so the NMPC flies the PID whenever no pitch-over
-predicts better (near the target, in steady state). The previous solve's candidate, its switch time shifted by the
-elapsed time, is always among them.
+the second line being ``pid30``'s depth loop (its k_z, k_iz, anti-windup and limit) with the pitch loop's gains
+from ``tail_gains``; the rudder holds the initial heading on the ``pid30`` heading loop. On ``heading`` and
+``path``, the rudder::
+
+    t < t_s:   δr = δr₀ + k₁ (r ∓ r_h)                             a turn at the yaw rate r_h = a toward the set-point
+    t ≥ t_s:   δr = δr₀ + k₃ wrap(ψ − ψ_ref) + k₄ r                the PID's heading loop (``tail_gains``)
+
+with ψ_ref the target (``heading``) or the LOS heading χ_d = π_p − atan(e/Δ) of the predicted cross-track error
+(``path``; the look-ahead Δ is the one the observation implies), and the stern plane holding the initial depth on
+``pid30``'s depth loop. The targets run over ``holds_deg`` (pitch) or ``rate_holds_deg`` (yaw rate), their loop
+gains over ``hold_gains`` or ``rate_gains``, t_s over 0 … ``switch_max`` in steps of ``switch_step``. t_s = 0 with
+the first tail gains is the PID itself (``pid30`` on the depth tasks, ``pid``'s heading loop on the others), so the
+NMPC flies the PID whenever no manoeuvre predicts better. The previous solve's candidate, its switch time shifted
+by the elapsed time, is always among them.
 
 The cost of a candidate over the horizon, in reward-steps (the reward's own scale)::
 
-    J = Σ_k h (1 − r(z_k − z_ref)) + w_θ Σ_k h max(0, |θ_k| − θ_c)²
+    J = Σ_k h (1 − r(x_k)) + w_θ Σ_k h max(0, |θ_k| − θ_c)²
 
-with r the task's reward (``tolerance(e, bounds=±0.25, margin=2)``) and θ_c = ``pitch_limit``, inside the 30° goal
-by the prediction's error (the pitch loop closes at the model step, 0.1 s, not at the 0.05 s control step). The
-weight w_θ makes any candidate past θ_c lose to every one within it.
+with r the task's reward (the formulas of :mod:`auvsim.envs.dmc`) and θ_c = ``pitch_limit``, inside the 30° goal
+by the prediction's error (the loops close at the model step, 0.1 s, not at the 0.05 s control step). The weight
+w_θ makes any candidate past θ_c lose to every one within it.
 
 The state the prediction starts from is the observation: depth, pitch, heading, body velocities and the fin
-angles applied; the roll, which is not observed, is dead-reckoned from the measured rates (φ̇ = p + tan θ (q sin φ
-+ r cos φ)) from the trim roll the episode starts in.
+angles applied (x = y = 0; on ``path`` the measured cross-track error); the roll, which is not observed, is
+dead-reckoned from the measured rates (φ̇ = p + tan θ (q sin φ + r cos φ)) from the trim roll the episode starts in.
 
 The current (``depth_current``; not observed): the episode starts in trim through the water, so the first measured
 velocity over the ground minus the trim velocity is the current at t = 0 (a DVL's bottom track minus its water
@@ -37,9 +45,6 @@ track). The prediction runs in that current, held constant over the horizon; at 
 Gauss–Newton step (``current_gain``) corrects the estimate so that the model, replaying the last replan interval
 from its measured start with the measured fins, ends at the measured state. In still water the first estimate is
 zero and the prediction is the still-water one.
-
-It is defined on ``depth`` and ``depth_current`` (:data:`NMPC_TASKS`): the tasks where the return is the transit
-time to a new depth, which the pitch envelope bounds. On ``heading`` and ``path`` the Laguerre ``mpc`` already wins.
 """
 
 from __future__ import annotations
@@ -50,55 +55,80 @@ import math
 import numpy as np
 from dm_control.utils import rewards
 
-from auvsim.bench.envs import AGENT_TASKS, PID_ENVELOPE_GAINS, PID_TUNING, _setpoints
+from auvsim.bench.envs import PID_ENVELOPE_GAINS, PID_TASK_GAINS, PID_TUNING, _setpoints
 from auvsim.envs.dmc import DEFAULT_CONTROL_TIMESTEP, trim_point
 from auvsim.remus.batch_dynamics import BatchDynamics, rk4_step
 from auvsim.remus.fossen import FossenParams
 from auvsim.remus.params import RemusParams
 
-__all__ = ["NMPC_TASKS", "NMPC_TUNING", "NMPCAgent"]
+__all__ = ["NMPC_TUNING", "NMPCAgent"]
 
-#: the tasks the NMPC agent is defined on (the bench's :data:`~auvsim.bench.envs.AGENT_TASKS` entry)
-NMPC_TASKS: tuple[str, ...] = AGENT_TASKS["nmpc"]
+#: the LOS look-ahead of the path task, m (PathTask's default), until an observation implies another
+PATH_LOOKAHEAD = 20.0
 
-#: the NMPC's settings (module docstring); chosen on seeds 10–13 (not the bench seeds): ``pitch_limit`` 29.85° reached
-#: 30.09° there (29.7°: 29.88°); the stiffer ``tail_gains`` row 1060.4 against 1059.9; ``current_gain`` on
-#: ``depth_current`` 0.3 against 0 (held): see README
-NMPC_TUNING: dict = {
-    "holds_deg": tuple(float(d) for d in range(24, 35)),  # pitch-over targets θ_h about trim, degrees
-    "hold_gains": ((2.0, 1.5), (4.0, 3.0)),  # (k_θ rad/rad, k_q rad/(rad/s)) of the pitch-over: pid30's, and stiffer
-    "tail_gains": ((2.0, 1.5), (4.0, 3.0)),  # (k_θ, k_q) of the pitch loop after the switch: pid30's, and stiffer
+
+def _wrap(a):
+    """Angle(s) wrapped to [−π, π], on floats or arrays."""
+    return a - 2 * math.pi * np.round(a / (2 * math.pi))
+
+
+_COMMON: dict = {
     "switch_step": 0.25,  # s, grid of the switch time t_s
-    "switch_max": 10.0,  # s
-    "horizon": 15.0,  # s, the prediction (≥ switch_max + the settling of the depth loop)
     "h": 0.1,  # s, RK4 step of the prediction
     "replan": 0.25,  # s, between solves (a multiple of the control step)
     "pitch_limit": math.radians(29.7),  # rad, θ_c: |θ| ≤ 30° held with the prediction's error (see NMPCAgent)
     "pitch_weight": 1.0e4,  # w_θ, per rad² s
-    "current_estimate": True,  # predict in the current measured at the start (held constant), else in still water
+}
+_DEPTH: dict = {
+    **_COMMON,
+    "holds_deg": tuple(float(d) for d in range(24, 35)),  # pitch-over targets θ_h about trim, degrees
+    "hold_gains": ((2.0, 1.5), (4.0, 3.0)),  # (k_θ rad/rad, k_q rad/(rad/s)) of the pitch-over: pid30's, and stiffer
+    "tail_gains": ((2.0, 1.5), (4.0, 3.0)),  # (k_θ, k_q) of the pitch loop after the switch: pid30's, and stiffer
+    "switch_max": 10.0,  # s
+    "horizon": 15.0,  # s, the prediction (≥ switch_max + the settling of the depth loop)
+    "current_estimate": True,  # predict in the current measured at the start, else in still water
     "current_gain": 0.3,  # per solve: the share of the Gauss–Newton step on the current estimate taken (0: held)
+}
+_TURN: dict = {
+    **_COMMON,
+    "rate_holds_deg": (4.0, 6.0, 8.0, 10.0, 12.0, 14.0, 16.0),  # yaw-rate targets r_h of the turn, degrees/s
+    "rate_gains": (1.0, 3.0),  # k_r of the turn's yaw-rate loop, rad of rudder per rad/s
+    "switch_max": 8.0,  # s
+    "current_estimate": False,
+    "current_gain": 0.0,
+}
+
+#: the NMPC's settings per task (module docstring); chosen on seeds 10–13 (not the bench seeds). Depth tasks:
+#: ``pitch_limit`` 29.85° reached 30.09° there (29.7°: 29.88°); the stiffer ``tail_gains`` row 1060.4 against 1059.9;
+#: ``current_gain`` on ``depth_current`` 0.3 against 0 (held): see README. Heading and path: the tail gains are the
+#: PID's heading loop for the task and a stiffer one
+NMPC_TUNING: dict[str, dict] = {
+    "depth": dict(_DEPTH),
+    "depth_current": dict(_DEPTH),
+    "heading": {**_TURN, "tail_gains": ((2.0, 1.0), (4.0, 2.0)), "horizon": 12.0},
+    "path": {**_TURN, "tail_gains": ((4.0, 0.5), (2.0, 0.5)), "horizon": 15.0},
 }
 
 
 class NMPCAgent:
-    """Shooting NMPC over a parametrised pitch-over policy on the vehicle's own ODE (module docstring).
+    """Shooting NMPC over a parametrised manoeuvre policy on the vehicle's own ODE (module docstring).
 
     Parameters
     ----------
-    task : {"depth", "depth_current"}
+    task : {"depth", "heading", "path", "depth_current"}
     params : RemusParams or FossenParams, optional
         The vehicle (default Prestero's); the prediction model and the trim follow it.
     control_timestep : float
         s, the environment's control step.
     tuning : dict, optional
-        Overrides of :data:`NMPC_TUNING`.
+        Overrides of :data:`NMPC_TUNING` ``[task]`` (an unknown key is a ValueError).
 
     Attributes
     ----------
     solves : int
         Solves so far (one batched rollout each).
     candidate : tuple of 6 floats
-        The candidate flown now: (θ_h rad, k_θ, k_q, t_s s from the last solve, k_θ', k_q').
+        The candidate flown now: (a = θ_h rad or r_h rad/s, k₁, k₂, t_s s from the last solve, k₃, k₄).
     current : ndarray, shape (3,), or None
         The current estimate, NED m/s (None in still water).
     """
@@ -112,18 +142,19 @@ class NMPCAgent:
         control_timestep: float = DEFAULT_CONTROL_TIMESTEP,
         tuning: dict | None = None,
     ) -> None:
-        if task not in NMPC_TASKS:
-            raise ValueError(f"the nmpc agent is defined on {', '.join(NMPC_TASKS)}, got task {task!r}")
+        if task not in NMPC_TUNING:
+            raise ValueError(f"the nmpc agent is defined on {', '.join(NMPC_TUNING)}, got task {task!r}")
+        unknown = sorted(set(tuning or {}) - set(NMPC_TUNING[task]))
+        if unknown:
+            raise ValueError(f"unknown NMPC tuning key(s) {unknown}; available: {', '.join(NMPC_TUNING[task])}")
         self.task = task
+        self.depth_task = task in ("depth", "depth_current")
         self.params = RemusParams() if params is None else params
         self.dt = float(control_timestep)
-        unknown = sorted(set(tuning or {}) - set(NMPC_TUNING))
-        if unknown:
-            raise ValueError(f"unknown NMPC tuning key(s) {unknown}; available: {', '.join(NMPC_TUNING)}")
-        self.tuning = tu = {**NMPC_TUNING, **(tuning or {})}
+        self.tuning = tu = {**NMPC_TUNING[task], **(tuning or {})}
         self.trim = trim_point(self.params)
         self.model = BatchDynamics(self.params)
-        self.g = {**PID_TUNING, **PID_ENVELOPE_GAINS}
+        self.g = {**PID_TUNING, **PID_TASK_GAINS.get(task, {}), **PID_ENVELOPE_GAINS}
         self.fin_max, self.fin_rate = float(self.params.fin_max), float(self.params.fin_rate_max)
         self.h = float(tu["h"])
         self.n_pred = round(float(tu["horizon"]) / self.h)
@@ -132,13 +163,16 @@ class NMPCAgent:
             raise ValueError(f"replan ({tu['replan']} s) must be a positive multiple of the control step ({self.dt} s)")
         self.replan_steps = round(ratio)
         switch = np.arange(0.0, float(tu["switch_max"]) + 1e-9, float(tu["switch_step"]))
-        gains = np.asarray(tu["hold_gains"], dtype=float).reshape(-1, 2)
+        if self.depth_task:
+            gains = np.asarray(tu["hold_gains"], dtype=float).reshape(-1, 2)
+            targets = np.radians(tu["holds_deg"])
+        else:  # the turn: a yaw-rate target and its loop gain (the second gain unused)
+            gains = np.stack([np.asarray(tu["rate_gains"], dtype=float), np.zeros(len(tu["rate_gains"]))], axis=1)
+            targets = np.radians(tu["rate_holds_deg"])
         tail = np.asarray(tu["tail_gains"], dtype=float).reshape(-1, 2)
-        G, H, T, L = np.meshgrid(
-            np.arange(len(gains)), np.radians(tu["holds_deg"]), switch, np.arange(len(tail)), indexing="ij"
-        )
+        G, H, T, L = np.meshgrid(np.arange(len(gains)), targets, switch, np.arange(len(tail)), indexing="ij")
         G, H, T, L = G.ravel(), H.ravel(), T.ravel(), L.ravel()
-        #: the candidates, (6, n): θ_h, k_θ, k_q (pitch-over), t_s, k_θ, k_q (after the switch)
+        #: the candidates, (6, n): the target (θ_h rad or r_h rad/s), its loop's two gains, t_s, the tail's two gains
         self.grid = np.stack([H, gains[G, 0], gains[G, 1], T, tail[L, 0], tail[L, 1]])
         self.solves = 0
 
@@ -152,9 +186,27 @@ class NMPCAgent:
 
     def _rudder(self, psi, r):
         """The pid30 heading loop (the initial heading held), on floats or arrays."""
-        e = psi - self.psi_ref
-        e = e - 2 * math.pi * np.round(e / (2 * math.pi))
-        return self.trim.fins[0] + self.g["kpsi"] * e + self.g["kr"] * r
+        return self.trim.fins[0] + self.g["kpsi"] * _wrap(psi - self.psi_ref) + self.g["kr"] * r
+
+    def _heading_target(self, S: np.ndarray):
+        """The heading set-point of the turn tasks along a prediction S (12, B): the target (heading) or the LOS
+        heading χ_d = π_p − atan(e / Δ) of the predicted cross-track error (path)."""
+        if self.task == "heading":
+            return self.psi_ref
+        return self.leg - np.arctan(self._cross_track(S) / self.lookahead)
+
+    def _cross_track(self, S: np.ndarray):
+        """e (m, > 0 starboard) along a prediction whose start is x = y = 0 at the measured cross-track e₀."""
+        return self.e0 - math.sin(self.leg) * S[0] + math.cos(self.leg) * S[1]
+
+    def _reward(self, S: np.ndarray) -> np.ndarray:
+        """The task's reward at the predicted states S (12, B) (the formulas of :mod:`auvsim.envs.dmc`)."""
+        if self.depth_task:
+            return rewards.tolerance(S[2] - self.z_ref, bounds=(-0.25, 0.25), margin=2.0)
+        if self.task == "heading":
+            b, m = math.radians(2.0), math.radians(30.0)
+            return rewards.tolerance(_wrap(S[5] - self.psi_ref), bounds=(-b, b), margin=m)
+        return rewards.tolerance(self._cross_track(S), bounds=(-1.0, 1.0), margin=10.0)
 
     def cost(self, cand: np.ndarray, S0: np.ndarray, fins0: np.ndarray) -> np.ndarray:
         """Predicted cost J of each candidate, shape (B,), for candidates (6, B) (rows as :attr:`grid`) from the
@@ -166,48 +218,92 @@ class NMPCAgent:
     ) -> tuple[np.ndarray, np.ndarray | None]:
         """The prediction behind :meth:`cost`: (J of shape (B,), the states of shape (B, 12, n) at t = h … n h,
         or None unless ``keep``), n = horizon / h."""
-        tu, h = self.tuning, self.h
+        tu, h, g = self.tuning, self.h, self.g
         B = cand.shape[1]
-        hold, kth, kq, ts, kth_t, kq_t = cand
+        target, k1, k2, ts, k3, k4 = cand
         S = np.repeat(np.asarray(S0, dtype=float)[:, None], B, axis=1)
         dr, ds = np.full(B, float(fins0[0])), np.full(B, float(fins0[1]))
         iz = np.full(B, self.iz)
-        th0, ds0 = float(self.trim.state[4]), float(self.trim.fins[1])
+        th0, ds0, dr0 = float(self.trim.state[4]), float(self.trim.fins[1]), float(self.trim.fins[0])
         step = self.fin_rate * h
         limit, weight = float(tu["pitch_limit"]), float(tu["pitch_weight"])
         J = np.zeros(B)
         traj = np.empty((B, 12, self.n_pred)) if keep else None
         for k in range(self.n_pred):
             z, th, psi, q, r = S[2], S[4], S[5], S[10], S[11]
-            pid = k * h >= ts
+            late = k * h >= ts
             dth, iz_next = self._depth_loop(self.z_ref - z, iz, h)
-            iz = np.where(pid, iz_next, iz)
-            cmd = np.where(
-                pid,
-                ds0 + kth_t * (th - (th0 + dth)) + kq_t * q,
-                ds0 + kth * (th - (th0 + self.sign * hold)) + kq * q,
-            )
-            ds = ds + np.clip(np.clip(cmd, -self.fin_max, self.fin_max) - ds, -step, step)
-            dr = dr + np.clip(np.clip(self._rudder(psi, r), -self.fin_max, self.fin_max) - dr, -step, step)
+            if self.depth_task:  # the candidate on the stern plane, pid30's heading hold on the rudder
+                iz = np.where(late, iz_next, iz)
+                cmd_s = np.where(
+                    late,
+                    ds0 + k3 * (th - (th0 + dth)) + k4 * q,
+                    ds0 + k1 * (th - (th0 + self.sign * target)) + k2 * q,
+                )
+                cmd_r = self._rudder(psi, r)
+            else:  # pid30's depth hold on the stern plane, the candidate on the rudder
+                iz = iz_next
+                cmd_s = ds0 + g["ktheta"] * (th - (th0 + dth)) + g["kq"] * q
+                e_psi = _wrap(psi - self._heading_target(S))
+                cmd_r = np.where(late, dr0 + k3 * e_psi + k4 * r, dr0 + k1 * (r - self.sign * target))
+            ds = ds + np.clip(np.clip(cmd_s, -self.fin_max, self.fin_max) - ds, -step, step)
+            dr = dr + np.clip(np.clip(cmd_r, -self.fin_max, self.fin_max) - dr, -step, step)
             S = rk4_step(self.model, S, dr, ds, h, self.current)
             over = np.maximum(np.abs(S[4]) - limit, 0.0)
-            reward = rewards.tolerance(S[2] - self.z_ref, bounds=(-0.25, 0.25), margin=2.0)
-            J += h * (1.0 - reward + weight * over * over)
+            J += h * (1.0 - self._reward(S) + weight * over * over)
             if traj is not None:
                 traj[:, :, k] = S.T
         return J, traj
 
     def reset(self, obs) -> None:
         self.z_ref, self.psi_ref = _setpoints(self.task, obs)
-        self.sign = -1.0 if self.z_ref > float(obs["depth"][0]) else 1.0
         self.phi = float(self.trim.state[3])
         self.current = self._current_at_start(obs) if self.tuning["current_estimate"] else None
         self.iz = 0.0
         self._last: tuple[np.ndarray, list[np.ndarray]] | None = None
         self.k = 0
         g = self.g
-        self.candidate = (0.0, g["ktheta"], g["kq"], 0.0, g["ktheta"], g["kq"])  # pid30
+        if self.depth_task:
+            self.candidate = (0.0, g["ktheta"], g["kq"], 0.0, g["ktheta"], g["kq"])  # pid30
+        else:
+            self.candidate = (0.0, 1.0, 0.0, 0.0, g["kpsi"], g["kr"])  # the PID's heading loop
+        self.lookahead = PATH_LOOKAHEAD
+        self._observe_leg(obs)
+        self.sign = self._direction(self._state(obs))
         self.solves = 0
+
+    def _observe_leg(self, obs) -> None:
+        """On ``path``: the leg's heading π_p, the cross-track error e₀ and the LOS look-ahead Δ the observation
+        implies (χ_d = π_p − atan(e₀/Δ), when e₀ is not ≈ 0; else the last one)."""
+        if self.task != "path":
+            return
+        self.leg = float(obs["leg_heading"][0])
+        self.e0 = float(obs["cross_track"][0])
+        t = math.tan(_wrap(self.leg - float(obs["target"][0])))
+        if abs(self.e0) > 1e-3 and abs(t) > 1e-9 and self.e0 / t > 0:
+            self.lookahead = self.e0 / t
+
+    def _direction(self, S0: np.ndarray) -> float:
+        """The candidates' sign from the state S0 (12,): nose down (−1) to go deeper; on the turn tasks the sign of
+        the yaw rate toward the heading set-point (δr > 0 turns to port, ψ decreasing)."""
+        if self.depth_task:
+            return -1.0 if self.z_ref > S0[2] else 1.0
+        ref = self.psi_ref if self.task == "heading" else self.leg - math.atan(self.e0 / self.lookahead)
+        return -1.0 if float(_wrap(S0[5] - ref)) > 0 else 1.0
+
+    def _state(self, obs) -> np.ndarray:
+        """The prediction's start (12,): x = y = 0, the measured depth, attitude (roll dead-reckoned), velocities."""
+        return np.array(
+            [
+                0.0,
+                0.0,
+                float(obs["depth"][0]),
+                self.phi,
+                float(obs["pitch"][0]),
+                float(obs["heading"][0]),
+                *np.asarray(obs["velocity"], dtype=float),
+            ]
+        )
 
     def _current_at_start(self, obs) -> np.ndarray | None:
         """The current (3,) NED m/s from the first observation: the episode starts in trim through the water, so the
@@ -244,7 +340,7 @@ class NMPCAgent:
         self.current = self.current + float(self.tuning["current_gain"]) * step
 
     def _solve(self, S0: np.ndarray, fins: np.ndarray) -> None:
-        self.sign = -1.0 if self.z_ref > S0[2] else 1.0  # the pitch-over's direction: nose down (θ < 0) to go deeper
+        self.sign = self._direction(S0)
         cand = np.concatenate([self.grid, np.array(self.candidate, dtype=float)[:, None]], axis=1)
         J = self.cost(cand, S0, fins)
         best = cand[:, int(np.argmin(J))]
@@ -265,9 +361,10 @@ class NMPCAgent:
         j = self.k % self.replan_steps
         if j == 0:
             if self.k > 0:  # the candidate's switch time, shifted by the time since its solve
-                hold, kth, kq, ts, kth_t, kq_t = self.candidate
-                self.candidate = (hold, kth, kq, max(ts - self.replan_steps * self.dt, 0.0), kth_t, kq_t)
-            S0 = np.array([0.0, 0.0, z, self.phi, th, psi, *vel])
+                a, k1, k2, ts, k3, k4 = self.candidate
+                self.candidate = (a, k1, k2, max(ts - self.replan_steps * self.dt, 0.0), k3, k4)
+            self._observe_leg(obs)
+            S0 = self._state(obs)
             last = self._last
             if last is not None:  # the fins measured along the last interval, its end included
                 last[1].append(fins.copy())
@@ -277,15 +374,24 @@ class NMPCAgent:
             self._solve(S0, fins)
         elif self._last is not None:
             self._last[1].append(fins.copy())
-        hold, kth, kq, ts, kth_t, kq_t = self.candidate
-        th0, ds0 = float(self.trim.state[4]), float(self.trim.fins[1])
-        if j * self.dt < ts:
-            ds = ds0 + kth * (th - (th0 + self.sign * hold)) + kq * vel[4]
+        g = self.g
+        a, k1, k2, ts, k3, k4 = self.candidate
+        early = j * self.dt < ts
+        th0, ds0, dr0 = float(self.trim.state[4]), float(self.trim.fins[1]), float(self.trim.fins[0])
+        if self.depth_task and early:
+            ds = ds0 + k1 * (th - (th0 + self.sign * a)) + k2 * vel[4]
         else:
-            dth, self.iz = self._depth_loop(self.z_ref - z, self.iz, self.dt)
-            ds = ds0 + kth_t * (th - (th0 + float(dth))) + kq_t * vel[4]
-            self.iz = float(self.iz)
-        dr = float(self._rudder(psi, vel[5]))
+            dth, iz = self._depth_loop(self.z_ref - z, self.iz, self.dt)
+            self.iz = float(iz)
+            kth, kq = (k3, k4) if self.depth_task else (g["ktheta"], g["kq"])
+            ds = ds0 + kth * (th - (th0 + float(dth))) + kq * vel[4]
+        if self.depth_task:
+            dr = float(self._rudder(psi, vel[5]))
+        elif early:
+            dr = dr0 + k1 * (vel[5] - self.sign * a)
+        else:
+            ref = self.psi_ref if self.task == "heading" else float(obs["target"][0])  # path: the LOS heading
+            dr = dr0 + k3 * float(_wrap(psi - ref)) + k4 * vel[5]
         p, q, r = vel[3:]
         self.phi += self.dt * (p + math.tan(th) * (math.sin(self.phi) * q + math.cos(self.phi) * r))
         self.k += 1

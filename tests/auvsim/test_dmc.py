@@ -285,16 +285,14 @@ def test_physics_copy_steps_identically():
 
 
 def test_env_bench_smoke():
-    from auvsim.bench.envs import AGENT_TASKS, AGENTS, bench_envs
+    from auvsim.bench.envs import AGENTS, bench_envs
     from auvsim.envs.dmc import TASKS as ALL_TASKS
 
     assert AGENTS == ("mpc", "nmpc", "pid", "pid30", "impc", "random")
     res = bench_envs(seeds=(0,), episode_seconds=2.0)
     rows = res["envs"]
-    # every agent on every registered task it is defined on (nmpc: the depth tasks)
-    want = [(t, a) for t in ALL_TASKS for a in AGENTS if t in AGENT_TASKS.get(a, (t,))]
-    assert [(r["task"], r["agent"]) for r in rows] == want
-    assert {a for t, a in want if t == "heading"} == set(AGENTS) - {"nmpc"}
+    # every agent on every registered task
+    assert [(r["task"], r["agent"]) for r in rows] == [(t, a) for t in ALL_TASKS for a in AGENTS]
     assert {r["task"]: r["error_unit"] for r in rows} == {
         "depth": "m",
         "heading": "rad",

@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from auvsim.bench.envs import AGENT_TASKS, EnvelopePIDAgent, make_agent, run_episode
-from auvsim.bench.nmpc_agent import NMPC_TASKS, NMPCAgent
+from auvsim.bench.envs import EnvelopePIDAgent, make_agent, run_episode
+from auvsim.bench.nmpc_agent import NMPC_TUNING, NMPCAgent
 from auvsim.envs.dmc import load
 from auvsim.remus.fossen import FossenParams
 from auvsim.remus.params import RemusParams
@@ -21,17 +21,23 @@ CURRENT_START_TOL, CURRENT_CONSTANT_TOL, CURRENT_TRACKING_RATIO = 1e-12, 0.02, 0
 #: candidate at its 0.05 s control step (fins slewed per 0.01 s physics step), over 5 s of a pitch-over to 28°:
 #: measured 0.017 m and 0.19° on seed 2 (the 0.3° of pitch the NMPC keeps below 30° covers this error)
 PRED_TOL_Z, PRED_TOL_TH_DEG = 0.03, 0.3
+#: the same for the heading in a 60° turn (heading seed 2, 5 s): measured 0.45°
+TURN_PRED_TOL_DEG = 1.0
 
 
-def test_switch_at_zero_is_pid30():
+@pytest.mark.parametrize("task", ["depth", "heading", "path", "depth_current"])
+def test_switch_at_zero_is_pid30(task):
     """With t_s = 0 as the only candidate the NMPC flies pid30's law: the same episode to round-off."""
     p = RemusParams()
-    one = ((2.0, 1.5),)  # pid30's pitch loop
-    tu = {"holds_deg": (28.0,), "hold_gains": one, "tail_gains": one, "switch_max": 0.0, "horizon": 1.0}
-    env = load("remus", "depth", task_kwargs={"params": p}, random=2, environment_kwargs={"time_limit": 8.0})
-    got = run_episode(env, NMPCAgent("depth", p, tuning=tu))
+    base = {"switch_max": 0.0, "horizon": 1.0, "tail_gains": NMPC_TUNING[task]["tail_gains"][:1]}  # the PID's
+    if task in ("depth", "depth_current"):
+        tu = {**base, "holds_deg": (28.0,), "hold_gains": ((2.0, 1.5),)}
+    else:
+        tu = {**base, "rate_holds_deg": (8.0,), "rate_gains": (1.0,)}
+    env = load("remus", task, task_kwargs={"params": p}, random=2, environment_kwargs={"time_limit": 8.0})
+    got = run_episode(env, NMPCAgent(task, p, tuning=tu))
     env.task.random.seed(2)
-    want = run_episode(env, EnvelopePIDAgent("depth", p))
+    want = run_episode(env, EnvelopePIDAgent(task, p))
     assert got["return"] == pytest.approx(want["return"], abs=1e-9)
     np.testing.assert_allclose(got["errors"], want["errors"], atol=1e-9)
 
@@ -74,16 +80,49 @@ def test_nmpc_holds_the_envelope_and_leads_pid30_on_a_climb():
     assert got["return"] > base["return"]
 
 
-def test_nmpc_is_defined_on_the_depth_tasks_only():
-    assert AGENT_TASKS["nmpc"] == NMPC_TASKS == ("depth", "depth_current")
+def test_nmpc_refuses_bad_settings():
     p = RemusParams()
-    for task in ("heading", "path"):
-        with pytest.raises(ValueError, match="depth, depth_current"):
-            make_agent("nmpc", task, p)
+    with pytest.raises(ValueError, match="defined on depth, depth_current, heading, path"):
+        make_agent("nmpc", "swim", p)
     with pytest.raises(ValueError, match="multiple of the control step"):
         NMPCAgent("depth", p, tuning={"replan": 0.07})
     with pytest.raises(ValueError, match=r"unknown NMPC tuning key\(s\) \['pitch_max'\]"):
         NMPCAgent("depth", p, tuning={"pitch_max": 0.5})  # a misspelt key is refused, not ignored
+    with pytest.raises(ValueError, match=r"unknown NMPC tuning key\(s\) \['holds_deg'\]"):
+        NMPCAgent("heading", p, tuning={"holds_deg": (20.0,)})  # the depth tasks' key on a turn task
+
+
+def test_nmpc_path_leads_the_pid():
+    """The first 12 s of seed 1 of ``path`` (a 9 m cross-track start): above the PID, within 30° of pitch."""
+    p = RemusParams()
+    env = load("remus", "path", task_kwargs={"params": p}, random=1, environment_kwargs={"time_limit": 12.0})
+    got = run_episode(env, NMPCAgent("path", p))
+    env.task.random.seed(1)
+    base = run_episode(env, make_agent("pid", "path", p))
+    assert got["max_abs_pitch"] <= math.radians(30.0)
+    assert got["return"] > base["return"]
+
+
+def test_turn_prediction_matches_the_plant():
+    """``heading``, seed 2 (a 60° turn in 5 s): one solve, the chosen candidate flown for 5 s, the plant's heading
+    within TURN_PRED_TOL_DEG of the prediction."""
+    p = RemusParams()
+    env = load("remus", "heading", task_kwargs={"params": p}, random=2, environment_kwargs={"time_limit": 5.0})
+    agent = NMPCAgent("heading", p, tuning={"replan": 5.0})
+    ts = env.reset()
+    agent.reset(ts.observation)
+    S0, fins0 = agent._state(ts.observation), np.asarray(ts.observation["fins"], dtype=float)
+    psi = []
+    while not ts.last():
+        ts = env.step(agent.act(ts.observation))
+        psi.append(float(ts.observation["heading"][0]))
+    agent.iz = 0.0  # the rollout starts from the integral the solve saw
+    _, traj = agent.rollout(np.array(agent.candidate)[:, None], S0, fins0, keep=True)
+    n = len(psi) // 2
+    d = traj[0, 5, :n] - np.array(psi)[1::2][:n]
+    d = d - 2 * math.pi * np.round(d / (2 * math.pi))
+    assert math.degrees(abs(psi[-1] - psi[0])) > 45.0  # the comparison covers the turn
+    assert math.degrees(np.max(np.abs(d))) < TURN_PRED_TOL_DEG
 
 
 def test_nmpc_runs_on_fossen():
@@ -128,10 +167,10 @@ def test_refined_current_tracks_a_varying_current():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("task", ["depth", "depth_current"])
+@pytest.mark.parametrize("task", ["depth", "path", "depth_current"])
 def test_nmpc_beats_the_pid_on_the_bench_seeds(task):
-    """The goal on the depth tasks: a higher mean return than ``pid`` on seeds 0, 1, 2 with |θ| ≤ 30°, no seed more
-    than 2 % below (about 4 minutes per task)."""
+    """The goal where the NMPC meets it: a higher mean return than ``pid`` on seeds 0, 1, 2 with |θ| ≤ 30°, no seed
+    more than 2 % below (4–5 minutes per task)."""
     from auvsim.bench.envs import bench_envs
 
     rows = {r["agent"]: r for r in bench_envs(agents=("nmpc", "pid"), tasks=(task,))["envs"]}
