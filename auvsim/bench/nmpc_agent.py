@@ -61,7 +61,7 @@ from auvsim.remus.batch_dynamics import BatchDynamics, rk4_step
 from auvsim.remus.fossen import FossenParams
 from auvsim.remus.params import RemusParams
 
-__all__ = ["NMPC_TUNING", "NMPCAgent"]
+__all__ = ["NMPC_TUNING", "PATH_LOOKAHEAD", "NMPCAgent"]
 
 #: the LOS look-ahead of the path task, m (PathTask's default), until an observation implies another
 PATH_LOOKAHEAD = 20.0
@@ -100,8 +100,8 @@ _TURN: dict = {
 
 #: the NMPC's settings per task (module docstring); chosen on seeds 10–13 (not the bench seeds). Depth tasks:
 #: ``pitch_limit`` 29.85° reached 30.09° there (29.7°: 29.88°); the stiffer ``tail_gains`` row 1060.4 against 1059.9;
-#: ``current_gain`` on ``depth_current`` 0.3 against 0 (held): see README. Heading and path: the tail gains are the
-#: PID's heading loop for the task and a stiffer one
+#: ``current_gain`` on ``depth_current`` 0.3 against 0 (held): see README. Heading and path (not tuned): the tail
+#: gains are the PID's heading loop for the task and one other pair
 NMPC_TUNING: dict[str, dict] = {
     "depth": dict(_DEPTH),
     "depth_current": dict(_DEPTH),
