@@ -59,6 +59,7 @@ from auvsim.bench.envs import PID_ENVELOPE_GAINS, PID_TASK_GAINS, PID_TUNING, _s
 from auvsim.envs.dmc import DEFAULT_CONTROL_TIMESTEP, trim_point
 from auvsim.remus.batch_dynamics import BatchDynamics, rk4_step
 from auvsim.remus.fossen import FossenParams
+from auvsim.remus.kinematics import rotation_ned
 from auvsim.remus.params import RemusParams
 
 __all__ = ["NMPC_TUNING", "PATH_LOOKAHEAD", "NMPCAgent"]
@@ -153,6 +154,7 @@ class NMPCAgent:
         self.dt = float(control_timestep)
         self.tuning = tu = {**NMPC_TUNING[task], **(tuning or {})}
         self.trim = trim_point(self.params)
+        self.th0, self.ds0, self.dr0 = float(self.trim.state[4]), float(self.trim.fins[1]), float(self.trim.fins[0])
         self.model = BatchDynamics(self.params)
         self.g = {**PID_TUNING, **PID_TASK_GAINS.get(task, {}), **PID_ENVELOPE_GAINS}
         self.fin_max, self.fin_rate = float(self.params.fin_max), float(self.params.fin_rate_max)
@@ -186,7 +188,27 @@ class NMPCAgent:
 
     def _rudder(self, psi, r):
         """The pid30 heading loop (the initial heading held), on floats or arrays."""
-        return self.trim.fins[0] + self.g["kpsi"] * _wrap(psi - self.psi_ref) + self.g["kr"] * r
+        return self.dr0 + self.g["kpsi"] * _wrap(psi - self.psi_ref) + self.g["kr"] * r
+
+    def _law(self, cand, late, z, th, psi, q, r, iz, h: float, psi_ref):
+        """The candidate's fin commands (δr, δs) before the travel limit and the depth loop's integral after a step
+        of h s, on floats (the plant) or arrays (the prediction): the one policy both fly (module docstring).
+
+        ``late`` is t ≥ t_s; ``psi_ref`` the heading set-point of the turn tasks (unused on the depth tasks)."""
+        target, k1, k2, _, k3, k4 = cand
+        g = self.g
+        dth, iz_next = self._depth_loop(self.z_ref - z, iz, h)
+        if self.depth_task:  # the candidate on the stern plane, pid30's heading hold on the rudder
+            cmd_s = np.where(
+                late,
+                self.ds0 + k3 * (th - (self.th0 + dth)) + k4 * q,
+                self.ds0 + k1 * (th - (self.th0 + self.sign * target)) + k2 * q,
+            )
+            return self._rudder(psi, r), cmd_s, np.where(late, iz_next, iz)
+        # pid30's depth hold on the stern plane, the candidate on the rudder
+        cmd_s = self.ds0 + g["ktheta"] * (th - (self.th0 + dth)) + g["kq"] * q
+        cmd_r = np.where(late, self.dr0 + k3 * _wrap(psi - psi_ref) + k4 * r, self.dr0 + k1 * (r - self.sign * target))
+        return cmd_r, cmd_s, iz_next
 
     def _heading_target(self, S: np.ndarray):
         """The heading set-point of the turn tasks along a prediction S (12, B): the target (heading) or the LOS
@@ -218,34 +240,19 @@ class NMPCAgent:
     ) -> tuple[np.ndarray, np.ndarray | None]:
         """The prediction behind :meth:`cost`: (J of shape (B,), the states of shape (B, 12, n) at t = h … n h,
         or None unless ``keep``), n = horizon / h."""
-        tu, h, g = self.tuning, self.h, self.g
+        tu, h = self.tuning, self.h
         B = cand.shape[1]
-        target, k1, k2, ts, k3, k4 = cand
+        ts = cand[3]
         S = np.repeat(np.asarray(S0, dtype=float)[:, None], B, axis=1)
         dr, ds = np.full(B, float(fins0[0])), np.full(B, float(fins0[1]))
         iz = np.full(B, self.iz)
-        th0, ds0, dr0 = float(self.trim.state[4]), float(self.trim.fins[1]), float(self.trim.fins[0])
         step = self.fin_rate * h
         limit, weight = float(tu["pitch_limit"]), float(tu["pitch_weight"])
         J = np.zeros(B)
         traj = np.empty((B, 12, self.n_pred)) if keep else None
         for k in range(self.n_pred):
-            z, th, psi, q, r = S[2], S[4], S[5], S[10], S[11]
-            late = k * h >= ts
-            dth, iz_next = self._depth_loop(self.z_ref - z, iz, h)
-            if self.depth_task:  # the candidate on the stern plane, pid30's heading hold on the rudder
-                iz = np.where(late, iz_next, iz)
-                cmd_s = np.where(
-                    late,
-                    ds0 + k3 * (th - (th0 + dth)) + k4 * q,
-                    ds0 + k1 * (th - (th0 + self.sign * target)) + k2 * q,
-                )
-                cmd_r = self._rudder(psi, r)
-            else:  # pid30's depth hold on the stern plane, the candidate on the rudder
-                iz = iz_next
-                cmd_s = ds0 + g["ktheta"] * (th - (th0 + dth)) + g["kq"] * q
-                e_psi = _wrap(psi - self._heading_target(S))
-                cmd_r = np.where(late, dr0 + k3 * e_psi + k4 * r, dr0 + k1 * (r - self.sign * target))
+            psi_ref = None if self.depth_task else self._heading_target(S)
+            cmd_r, cmd_s, iz = self._law(cand, k * h >= ts, S[2], S[4], S[5], S[10], S[11], iz, h, psi_ref)
             ds = ds + np.clip(np.clip(cmd_s, -self.fin_max, self.fin_max) - ds, -step, step)
             dr = dr + np.clip(np.clip(cmd_r, -self.fin_max, self.fin_max) - dr, -step, step)
             S = rk4_step(self.model, S, dr, ds, h, self.current)
@@ -263,6 +270,7 @@ class NMPCAgent:
         self._last: tuple[np.ndarray, list[np.ndarray]] | None = None
         self.k = 0
         g = self.g
+        self.candidate: tuple[float, ...]
         if self.depth_task:
             self.candidate = (0.0, g["ktheta"], g["kq"], 0.0, g["ktheta"], g["kq"])  # pid30
         else:
@@ -288,8 +296,7 @@ class NMPCAgent:
         the yaw rate toward the heading set-point (δr > 0 turns to port, ψ decreasing)."""
         if self.depth_task:
             return -1.0 if self.z_ref > S0[2] else 1.0
-        ref = self.psi_ref if self.task == "heading" else self.leg - math.atan(self.e0 / self.lookahead)
-        return -1.0 if float(_wrap(S0[5] - ref)) > 0 else 1.0
+        return -1.0 if float(_wrap(S0[5] - self._heading_target(S0))) > 0 else 1.0
 
     def _state(self, obs) -> np.ndarray:
         """The prediction's start (12,): x = y = 0, the measured depth, attitude (roll dead-reckoned), velocities."""
@@ -309,8 +316,6 @@ class NMPCAgent:
         """The current (3,) NED m/s from the first observation: the episode starts in trim through the water, so the
         measured velocity over the ground minus the trim velocity is the current in body axes (a DVL's bottom track
         minus its water track); None in still water."""
-        from auvsim.remus.kinematics import rotation_ned
-
         nu = np.asarray(obs["velocity"], dtype=float)[:3] - self.trim.state[6:9]
         if not np.any(np.abs(nu) > 1e-9):
             return None
@@ -343,15 +348,7 @@ class NMPCAgent:
         self.sign = self._direction(S0)
         cand = np.concatenate([self.grid, np.array(self.candidate, dtype=float)[:, None]], axis=1)
         J = self.cost(cand, S0, fins)
-        best = cand[:, int(np.argmin(J))]
-        self.candidate = (
-            float(best[0]),
-            float(best[1]),
-            float(best[2]),
-            float(best[3]),
-            float(best[4]),
-            float(best[5]),
-        )
+        self.candidate = tuple(float(c) for c in cand[:, int(np.argmin(J))])
         self.solves += 1
 
     def act(self, obs) -> np.ndarray:
@@ -374,25 +371,15 @@ class NMPCAgent:
             self._solve(S0, fins)
         elif self._last is not None:
             self._last[1].append(fins.copy())
-        g = self.g
-        a, k1, k2, ts, k3, k4 = self.candidate
-        early = j * self.dt < ts
-        th0, ds0, dr0 = float(self.trim.state[4]), float(self.trim.fins[1]), float(self.trim.fins[0])
-        if self.depth_task and early:
-            ds = ds0 + k1 * (th - (th0 + self.sign * a)) + k2 * vel[4]
-        else:
-            dth, iz = self._depth_loop(self.z_ref - z, self.iz, self.dt)
-            self.iz = float(iz)
-            kth, kq = (k3, k4) if self.depth_task else (g["ktheta"], g["kq"])
-            ds = ds0 + kth * (th - (th0 + float(dth))) + kq * vel[4]
         if self.depth_task:
-            dr = float(self._rudder(psi, vel[5]))
-        elif early:
-            dr = dr0 + k1 * (vel[5] - self.sign * a)
-        else:
-            ref = self.psi_ref if self.task == "heading" else float(obs["target"][0])  # path: the LOS heading
-            dr = dr0 + k3 * float(_wrap(psi - ref)) + k4 * vel[5]
+            ref = None
+        else:  # path: the task's LOS heading of the measured cross-track error
+            ref = self.psi_ref if self.task == "heading" else float(obs["target"][0])
+        late = j * self.dt >= self.candidate[3]
+        cmd_r, cmd_s, iz = self._law(self.candidate, late, z, th, psi, vel[4], vel[5], self.iz, self.dt, ref)
+        self.iz = float(iz)
+        dr, ds = float(cmd_r), float(cmd_s)
         p, q, r = vel[3:]
         self.phi += self.dt * (p + math.tan(th) * (math.sin(self.phi) * q + math.cos(self.phi) * r))
         self.k += 1
-        return np.clip(np.array([dr, float(ds)]), -self.fin_max, self.fin_max)
+        return np.clip(np.array([dr, ds]), -self.fin_max, self.fin_max)
