@@ -82,10 +82,10 @@ def stack(mats: Sequence[np.ndarray]) -> np.ndarray:
 def _mv(A: np.ndarray, x: np.ndarray, shared_ndim: int = 2) -> np.ndarray:
     """A x per sample: x (B, b); A (a, b) shared or (B, a, b) stacked; returns (B, a)."""
     if A.ndim == shared_ndim:
-        out: np.ndarray = x @ A.T
-        return out
-    out = np.matmul(A, x[:, :, None])[:, :, 0]
-    return out
+        shared: np.ndarray = x @ A.T
+        return shared
+    stacked: np.ndarray = np.matmul(A, x[:, :, None])[:, :, 0]
+    return stacked
 
 
 def _take(A: np.ndarray, idx: np.ndarray, shared_ndim: int = 2) -> np.ndarray:
@@ -109,7 +109,7 @@ class BatchObserver:
         self.A, self.B, self.L = A, B, L
         self.q = int(n_outputs)
         self.n = A.shape[-1]
-        self.xhat = np.zeros((0, self.n))
+        self.xhat: np.ndarray = np.zeros((0, self.n))
 
     @classmethod
     def from_observers(cls, observers: Sequence[Observer]) -> BatchObserver:
@@ -136,8 +136,9 @@ class BatchObserver:
 
     def update(self, udot_prev: np.ndarray, Y: np.ndarray) -> np.ndarray:
         """Advance one interval with u̇_prev (B, r) and Y (B, q); returns X̂ (B, n)."""
-        self.xhat = _mv(self.A, self.xhat) + _mv(self.B, udot_prev) + _mv(self.L, Y)
-        return self.xhat
+        xhat: np.ndarray = _mv(self.A, self.xhat) + _mv(self.B, udot_prev) + _mv(self.L, Y)
+        self.xhat = xhat
+        return xhat
 
 
 @dataclass

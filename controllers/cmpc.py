@@ -220,12 +220,14 @@ class CMPCDesign:
     @property
     def hessian(self) -> np.ndarray:
         """E = 2Ω of the QP form (3.6)."""
-        return 2.0 * self.omega
+        E: np.ndarray = 2.0 * self.omega
+        return E
 
     def closed_loop_eigenvalues(self) -> np.ndarray:
         """Eigenvalues of A − B K_x, the nominal unconstrained closed loop in the augmented coordinates."""
         A, B = self.augmented.A, self.augmented.B
-        return np.linalg.eigvals(A - B @ self.Kx)
+        eig: np.ndarray = np.linalg.eigvals(A - B @ self.Kx)
+        return eig
 
     def is_stable(self) -> bool:
         """True when every unconstrained closed-loop eigenvalue has a negative real part."""

@@ -105,9 +105,10 @@ class LinearModel:
     def dc_gain(self) -> np.ndarray:
         """G(0) = −C A⁻¹ B, shape (q, r); raises ModelError when A is singular."""
         try:
-            return -self.C @ np.linalg.solve(self.A, self.B)
+            g: np.ndarray = -self.C @ np.linalg.solve(self.A, self.B)
         except np.linalg.LinAlgError:
             raise ModelError("dc_gain: A is singular (the model has an integrator)") from None
+        return g
 
     def discretize(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
         """Exact zero-order-hold discretisation (Φ, Γ) at ``dt`` seconds."""

@@ -204,7 +204,7 @@ class Observer:
         # X̂_i = (I − LC)(Φ X̂ + Γ u̇) + L y, precomputed
         self._A = IminusLC @ self.Phi
         self._B = IminusLC @ self.Gamma
-        self.xhat = np.zeros(n)
+        self.xhat: np.ndarray = np.zeros(n)
 
     @property
     def poles(self) -> np.ndarray:
@@ -225,5 +225,6 @@ class Observer:
 
     def update(self, udot_prev: np.ndarray, y: np.ndarray) -> np.ndarray:
         """Advance one interval with the previous input rate (r,) and the new measurement (q,); returns X̂."""
-        self.xhat = self._A @ self.xhat + self._B @ udot_prev + self.L @ y
-        return self.xhat
+        xhat: np.ndarray = self._A @ self.xhat + self._B @ udot_prev + self.L @ y
+        self.xhat = xhat
+        return xhat

@@ -371,7 +371,8 @@ class FeedbackLinearizationNMPC:
             }
         # r-algorithm on the exact penalty ½ξᵀξ + F'ᵀξ + μ Σ max(0, −g(ξ))
         mu = float(self.options.get("penalty", 1e3 * max(1.0, float(np.abs(Fw).max()))))
-        opts = {k: v for k, v in self.options.items() if k != "penalty"}
+        # the r-algorithm's own keywords (the SLSQP branch's ``opts`` above holds scipy's, of another type)
+        ral_opts: dict[str, Any] = {k: v for k, v in self.options.items() if k != "penalty"}
 
         def f_and_subgrad(xi: np.ndarray) -> tuple[float, np.ndarray]:
             g0, J = cons_both(np.asarray(xi, dtype=float))
@@ -380,7 +381,7 @@ class FeedbackLinearizationNMPC:
             grad = xi + Fw - mu * J[viol].sum(axis=0)
             return float(val), grad
 
-        ral = r_algorithm(f_and_subgrad, xi0, **opts)
+        ral = r_algorithm(f_and_subgrad, xi0, **ral_opts)
         xi = np.asarray(ral.x, dtype=float).reshape(-1)
         eta = Li @ xi if np.all(np.isfinite(xi)) else eta_lin
         return eta, {
