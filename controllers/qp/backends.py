@@ -256,6 +256,41 @@ def _default_options(name: str) -> dict[str, Any]:
     return {}
 
 
+#: two rows are the same half-space direction when their unit normals agree to this (a row scaled by 2 differs from
+#: the original by rounding, ~1e-16)
+_PARALLEL_TOL = 1e-12
+
+
+def _not_parallel_duplicate(M: np.ndarray, gamma: np.ndarray) -> np.ndarray:
+    """Rows to keep, shape (m,) bool: of rows that are positive multiples of each other, only the tightest.
+
+    quadprog (Goldfarb–Idnani) assumes linearly independent active rows and loops forever, in C and beyond Ctrl-C,
+    on a row repeated exactly (measured: a QP with one row, repeated, scaled by 2 and loosened, hangs quadprog
+    0.1.13 and 0.1.14). Dropping the looser copies of a direction gives the same feasible set and optimum; the
+    dropped rows get λ = 0, so the certificate of the full problem still holds.
+    """
+    m = M.shape[0]
+    keep = np.ones(m, dtype=bool)
+    if m < 2:
+        return keep
+    norms = np.linalg.norm(M, axis=1)
+    live = np.flatnonzero((norms > 0) & np.isfinite(gamma))
+    if live.size < 2:
+        return keep
+    U = M[live] / norms[live, None]
+    b = gamma[live] / norms[live]
+    same = np.abs(U @ U.T - 1.0) <= _PARALLEL_TOL
+    for a in range(live.size):
+        if not keep[live[a]]:
+            continue
+        group = np.flatnonzero(same[a])
+        if group.size > 1:
+            tight = group[np.argmin(b[group])]  # the first of the tightest: argmin takes the lowest index
+            keep[live[group]] = False
+            keep[live[tight]] = True
+    return keep
+
+
 def make_backend(name: str) -> Callable[..., QPResult]:
     """A solve function ``f(qp, warm_start=None, **options) -> QPResult`` for backend ``name``.
 
@@ -278,6 +313,8 @@ def make_backend(name: str) -> Callable[..., QPResult]:
         warm_start = check_warm_start(qp, warm_start, name)
         t0 = time.perf_counter()
         keep = np.isfinite(qp.gamma)
+        if name == "quadprog":
+            keep &= _not_parallel_duplicate(qp.M, qp.gamma)
         G = qp.M[keep]
         h = qp.gamma[keep]
         opts = _default_options(name)

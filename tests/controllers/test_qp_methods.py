@@ -12,6 +12,8 @@ What a method may answer:
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import qp_bank
@@ -310,3 +312,31 @@ def test_r_algorithm_nonsmooth() -> None:
 def test_r_algorithm_rejects_bad_alpha() -> None:
     with pytest.raises(ProblemError, match="alpha"):
         shor.r_algorithm(lambda x: (float(x @ x), 2 * x), np.ones(2), alpha=1.0)
+
+
+#: a hang is the failure to catch: the solve runs in a child process, killed after this many seconds (it takes
+#: 0.1 s when it works)
+HANG_TIMEOUT_S = 60.0
+
+
+@pytest.mark.skipif("quadprog" not in available_methods(), reason="quadprog is an optional backend ([qp] extra)")
+def test_quadprog_does_not_hang_on_repeated_rows() -> None:
+    """quadprog loops forever on an exactly repeated row (the bank's ``redundant`` kind drew one: a single row,
+    repeated, scaled by 2 and loosened by 0.5); the backend keeps only the tightest row of each direction."""
+    import subprocess
+    import sys
+
+    here = str(Path(__file__).resolve().parent)
+    code = (
+        f"import sys; sys.path.insert(0, {here!r})\n"
+        "import numpy as np, qp_bank\n"
+        "from controllers.qp import solve\n"
+        "qp = qp_bank.quadprog_cycle().qp\n"
+        "r = solve(qp, method='quadprog'); ref = solve(qp, method='daqp')\n"
+        "print(r.status, float(np.max(np.abs(r.x - ref.x))), r.lam.tolist())\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=HANG_TIMEOUT_S)
+    status, err, lam = out.stdout.split(" ", 2)
+    assert out.returncode == 0 and status == "optimal", out.stderr
+    assert float(err) <= X_TOL
+    assert sum(v > 0 for v in eval(lam)) == 1  # one copy carries the multiplier, the others λ = 0
