@@ -536,6 +536,19 @@ def run_spec(
     )
 
 
+def _observer_report(cfg: dict, design, gain: np.ndarray) -> dict:
+    """``observer_gain_norm``, ``observer_eigenvector_condition`` (and ``observer_pole_residual`` for placed poles)."""
+    from controllers.observer import default_poles, observer_diagnostics
+
+    c = cfg.get("controller", {})
+    poles = None
+    if c.get("observer") == "poles":
+        poles = c.get("observer_poles")
+        poles = default_poles(design.laguerre.p, design.augmented.n) if poles is None else np.atleast_1d(poles)
+    diag = observer_diagnostics(design.augmented, gain, cfg["simulation"]["dt"], poles, plant_model=design.model)
+    return {f"observer_{k}": v for k, v in diag.items()}
+
+
 def controller_summary(spec: RunSpec) -> dict:
     """The Laguerre set-up, Ω, Ψ, observer gain and closed-loop eigenvalues (``auvsim design``)."""
     d = spec.design
@@ -566,6 +579,7 @@ def controller_summary(spec: RunSpec) -> dict:
         oe = spec.controller.observer.poles if hasattr(spec.controller, "observer") else np.zeros(0)
         out["observer_gain"] = spec.observer_gain.tolist()
         out["observer_poles"] = [[float(e.real), float(e.imag)] for e in oe]
+        out.update(_observer_report(spec.cfg, d, spec.observer_gain))
     cons = getattr(ctrl, "constraints", None)
     if cons is not None and not hasattr(cons, "labels"):
         cons = None

@@ -1,4 +1,4 @@
-"""The ``auvsim`` command line: run | list | show | design | sweep | campaign | bench | validate.
+"""The ``auvsim`` command line: run | list | show | design | sweep | campaign | bench | sensitivity | validate.
 
 Every command that prints a table takes ``--json`` for one machine-readable object.
 """
@@ -456,6 +456,14 @@ def cmd_design(args) -> int:
         print("\nobserver gain L (sampled current estimator):")
         print(np.array(summary["observer_gain"]))
         print("observer poles (continuous equivalent):", np.round([complex(*e) for e in summary["observer_poles"]], 4))
+        if "observer_gain_norm" in summary:
+            line = (
+                f"observer gain norm ‖L‖₂ {summary['observer_gain_norm']:.6g}, "
+                f"eigenvector condition {summary['observer_eigenvector_condition']:.3g}"
+            )
+            if "observer_pole_residual" in summary:
+                line += f", pole residual {summary['observer_pole_residual']:.1e}"
+            print(line)
     eig = np.round([complex(*e) for e in summary["closed_loop_eigenvalues"]], 5)
     print("\nunconstrained closed-loop eigenvalues:", eig)
     print("stable:", summary["stable"])
@@ -515,6 +523,40 @@ def cmd_bench(args) -> int:
         print(mod.format_envelope(result))
     else:
         print(format_result(args.what, result))
+    return 0
+
+
+def cmd_sensitivity(args) -> int:
+    """``auvsim sensitivity``: per scenario, the largest metric change under each perturbation (exit 0)."""
+    from auvsim.sensitivity import GOAL, SENSITIVE, measure
+
+    if not 0 < args.rel < 1e-3:
+        raise AuvsimError(f"--rel must be in (0, 1e-3), got {args.rel!r}")
+    if args.all:
+        from auvsim.api import list_scenarios
+
+        names = list_scenarios()
+    else:
+        names = args.scenario or [DEFAULT_SCENARIO]
+    cfgs = [_load(n, args.set or []) for n in names]  # every file is read and checked before anything runs
+    results = []
+    if not args.json:
+        print(f"{'scenario':36s} {'x0':>9s}  {'model':>9s}  {f'≤ {GOAL:g}':10s} worst metric")
+    for cfg in cfgs:
+        res = measure(cfg, rel=args.rel, seed=args.seed)
+        results.append(res)
+        if args.json:
+            continue
+        cells, worst, peak = [], "", -1.0
+        for kind in ("x0", "model"):
+            m = res[kind]["max"]
+            cells.append("n/a" if m is None else f"{m:.1e}")
+            if m is not None and m > peak:
+                worst, peak = res[kind]["worst"], m
+        verdict = "ok" if peak <= GOAL else ("marked" if cfg["name"] in SENSITIVE else "ABOVE GOAL")
+        print(f"{cfg['name']:36s} {cells[0]:>9s}  {cells[1]:>9s}  {verdict:10s} {worst}")
+    if args.json:
+        _print_json(results)
     return 0
 
 
@@ -833,6 +875,18 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--plot", metavar="PATH.png|.pdf|.svg", help="bench batch: the figures against B (log-log)")
     p.set_defaults(fn=cmd_bench)
+
+    p = sub.add_parser(
+        "sensitivity",
+        help="how far each metric moves when x0 or the design model is perturbed by a relative 1e-12",
+    )
+    p.add_argument("scenario", nargs="*", help="shipped names or .toml paths (default: the REMUS 10 m dive)")
+    p.add_argument("--all", action="store_true", help="every shipped scenario")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE")
+    p.add_argument("--rel", type=float, default=1e-12, help="relative size of the perturbations (default 1e-12)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the perturbations' signs (default 0)")
+    p.add_argument("--json", action="store_true", help="one JSON list, every metric's change included")
+    p.set_defaults(fn=cmd_sensitivity)
 
     p = sub.add_parser("validate", help="the MuJoCo REMUS against the independent reference ODE")
     p.add_argument("target", choices=["remus"])

@@ -458,10 +458,13 @@ class CMPCController:
             return res.x, stats
         # the QP failed
         if self.policy == "raise":
-            worst = int(np.argmax(c.M @ res.x - gamma)) if m else -1
+            # named at the unconstrained optimum (slack = γ − Mη_unc), a continuous function of the state: the
+            # iterate a failed solver stops at depends on rounding (measured: a B = 1 batch and the single run
+            # of the same extruder step named udot_min[0] and udot_max[1])
+            worst = int(np.argmin(slack)) if m else -1
             raise QPFailure(
                 f"QP {res.status} with method {self.method!r} "
-                f"(most violated row {c.labels[worst] if worst >= 0 else '-'})",
+                f"(row most violated by the unconstrained move: {c.labels[worst] if worst >= 0 else '-'})",
                 res,
             )
         stats["qp_status"] = str(res.status)

@@ -65,11 +65,12 @@ def test_constrained_impc_with_open_loop_interval_dt_equals_cmpc():
 
 # ---------------------------------------------------------------- closed loop on the nonlinear plant
 def test_levels_settle_without_offset():
-    # fast design: within 0.005 % after 110 s
-    tr = _run("tanks_impc_case1", 'controller.p="10/30"', "simulation.duration=120")
-    last = tr.t >= 110.0
-    assert np.abs(tr.y[:, last] - TARGET[:, None]).max() < 5e-3
-    assert np.sum(tr.qp_solved) == 31  # t = 0, 4, …, 120 s
+    # fast design: the error halves about every 10 s to no offset (measured with the closed-form observer gain:
+    # 8.4e-3 % from 110 s, 6.0e-4 % from 150 s, 2.3e-5 % at 200 s)
+    tr = _run("tanks_impc_case1", 'controller.p="10/30"', "simulation.duration=160")
+    last = tr.t >= 150.0
+    assert np.abs(tr.y[:, last] - TARGET[:, None]).max() < 1e-3
+    assert np.sum(tr.qp_solved) == 41  # t = 0, 4, …, 160 s
     assert set(tr.qp_status[1:200]) == {"open_loop"}
     # the default design (p = 1/15) has a slow tail on h1 (the thesis linearisation (4.10) takes
     # h12 = H, ten times the real h1 − h2) but integral action removes the offset all the same
@@ -81,13 +82,14 @@ def test_levels_settle_without_offset():
 
 @pytest.mark.parametrize("name", ["tanks_impc_case6", "tanks_impc_case7"])
 def test_levels_settle_under_step_input_disturbance(name):
-    tr = _run(name, "simulation.duration=200")
-    last = tr.t >= 180.0
+    # no offset: case 6's error decays as 2.5e-2 % from 180 s, 2.4e-3 % from 250 s, 4.5e-4 % at 300 s (measured)
+    tr = _run(name, "simulation.duration=260")
+    last = tr.t >= 250.0
     err = np.abs(tr.y[:, last] - TARGET[:, None])
-    assert err.max() < 0.02, f"offset {err.max():.4f} %"
+    assert err.max() < 5e-3, f"offset {err.max():.4f} %"
     # the disturbance of 0.15 L/s on both inflows is absorbed by the controller: its command drops by ~0.15,
     # and the inflow the tanks receive (u: command + disturbance) is the undisturbed one
-    tr0 = _run(name, "simulation.duration=200", "simulation.disturbances=[]")
+    tr0 = _run(name, "simulation.duration=260", "simulation.disturbances=[]")
     np.testing.assert_allclose(tr0.command[:, -1] - tr.command[:, -1], [0.15, 0.15], atol=2e-3)
     np.testing.assert_allclose(tr.u[:, -1], tr0.u[:, -1], atol=2e-3)
 

@@ -186,5 +186,9 @@ def test_a_numerical_failure_inside_the_loop_stops_the_run_with_its_partial(tmp_
         == 3
     )
     err = capsys.readouterr().err
-    assert "Traceback" not in err and "numerical failure" in err
+    # where the overflow surfaces depends on the numpy/scipy versions: as an exception inside the controller (the
+    # runner's "numerical failure") or as an inf in the input it returns (numpy 2.4, scipy 1.17: the runner's
+    # non-finite-input guard); either is a stopped run with its reason
+    assert "Traceback" not in err
+    assert "numerical failure" in err or "controller returned a non-finite input" in err, err
     assert (tmp_path / "mimo515_nmpcfl_constrainedshor.partial.npz").exists()
