@@ -98,9 +98,10 @@ def _sampled(model: LinearModel, dt: float, plant_model: LinearModel | None) -> 
 
 
 #: a coordinate vector whose projection on the achievable eigenvectors is shorter than this is taken as
-#: unreachable (structural zeros of the augmented model give ~1e-17; a generic projection is O(1/√n))
-_REACH = 1e-6
-#: the assignment's cost of an unreachable coordinate (−log _REACH is 13.8)
+#: unreachable: structural zeros of the augmented model give ~1e-17, while a badly scaled state is reachable by
+#: genuinely small amounts (the extruder's slowest states: 1e-7 with poles at −1 … −2)
+_REACH = 1e-12
+#: the assignment's cost of an unreachable coordinate (−log _REACH is 27.6)
 _UNREACHABLE = 1e6
 #: a cost of TIE_BREAK·|slot − coordinate| prefers the natural order among assignments whose reaches are equal (a
 #: symmetric plant): ties are resolved by this rule, never by rounding; 1e-6 is far above rounding (1e-14) and
