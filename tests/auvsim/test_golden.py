@@ -26,27 +26,34 @@ import pytest
 from auvsim.api import list_scenarios, load_scenario
 from auvsim.build import build, run_config, run_spec
 from auvsim.cli import main
+from auvsim.sensitivity import ABS_FLOOR, GOAL, SENSITIVE, flatten
+from auvsim.sensitivity import TIMING_KEYS as SENSITIVITY_TIMING_KEYS
 from auvsim.sweep import grid, scenario_sweep
 
 ROOT = Path(__file__).resolve().parents[2]
 GOLDEN = ROOT / "tests" / "golden"
+SENSITIVITY = GOLDEN / "sensitivity"
 README = ROOT / "README.md"
 
-#: The same code on the same machine gives bit-identical floats (measured: two runs of every scenario agree
-#: exactly); 1e-6 leaves room for the last-bit differences of another BLAS build or CPU (a dot product summed in a
-#: different order) amplified by a closed loop, and is still far below any change of result worth a README line.
+#: The README tables' tolerance (their runs are sweeps of the shipped scenarios and the validation manoeuvres,
+#: all measured to move by < 1e-10 relative when x0 or the design model moves by 1e-12 and across BLAS kernels);
+#: README prints 3-4 digits, so 1e-6 is still far below any change worth a README line.
 RTOL = 1e-6
-#: Absolute floor for quantities that are zero up to rounding (limit violations of 1e-16, final errors of 1e-12).
-ATOL = 1e-9
-#: Per-scenario relative tolerance where the run amplifies rounding. ``remusvehicle_nmpcfl_case1`` is the documented
-#: divergent case (p = 1/15 on the MuJoCo vehicle leaves the depth by 21 m): after its first infeasible QP at
-#: t = 89.45 s the loop magnifies last-bit differences, and an extra LAPACK call elsewhere in the process (an
-#: eigvalsh whose result is discarded) was measured to move its final depth error by 7.7e-5 relative and its IAE by
-#: 3.3e-7; 1e-3 keeps the check meaningful (a different divergence moves these by tens of per cent).
-SCENARIO_RTOL = {"remusvehicle_nmpcfl_case1": 1e-3}
+#: Absolute floor for quantities that are zero up to rounding (limit violations of 1e-16, final errors of 1e-12);
+#: the same floor as auvsim.sensitivity.ABS_FLOOR.
+ATOL = ABS_FLOOR
+#: A scenario metric's tolerance is derived from its measured sensitivity (``tests/golden/sensitivity/NAME.json``,
+#: written by ``test_sensitivity.py --update-golden``): SAFETY × the larger of its absolute changes when x0 or the
+#: design model is perturbed by a relative 1e-12, and never below RTOL_FLOOR relative. Why that is enough, measured:
+#: another BLAS kernel moves the observer gains by <= 4e-10 relative (the Fossen dive; <= 5e-11 elsewhere), less
+#: than the 1e-12 design perturbation does (it moves a gain by up to its eigenvector condition times 1e-12);
+#: SAFETY covers a perturbation in another direction than the one sign pattern measured.
+SAFETY = 100.0
+#: the goal of a well-posed scenario (auvsim.sensitivity.GOAL): a metric that moves by less is held to this
+RTOL_FLOOR = GOAL
 #: Wall-clock figures in the JSON: they differ from run to run and are not results.
-TIMING_KEYS = frozenset({"median_us", "p99_us"})
-#: Scenarios whose run takes more than ~4 s here (the copolymer's pole placement, the ball and beam at 10 ms,
+TIMING_KEYS = SENSITIVITY_TIMING_KEYS
+#: Scenarios whose run takes more than ~4 s here (the copolymer, the ball and beam at 10 ms,
 #: Shor's r-algorithm and PDIP at every sample (21 s and 11 s), the long REMUS missions): in the slow set.
 #: Every other scenario is checked in the default run.
 SLOW_SCENARIOS = frozenset(
@@ -69,35 +76,78 @@ def _write(path: Path, data: Any) -> None:
     tmp.replace(path)
 
 
-def _compare(golden: Any, now: Any, where: str, bad: list[str], rtol: float = RTOL) -> None:
-    """Collect every difference between two JSON-like values (floats to rtol/ATOL, the rest exactly)."""
+def _compare(
+    golden: Any,
+    now: Any,
+    where: str,
+    bad: list[str],
+    rtol: Callable[[str], float | None],
+    path: str = "",
+    atol: float = ATOL,
+) -> None:
+    """Collect every difference between two JSON-like values (floats to ``rtol(path)``/ATOL, the rest exactly).
+
+    ``path`` is the leaf's dotted path below the file's root (``outputs[0].iae``), as auvsim.sensitivity names it.
+    """
     if isinstance(golden, dict) and isinstance(now, dict):
         if set(golden) != set(now):
             bad.append(f"{where}: keys differ: {sorted(set(golden) ^ set(now))}")
             return
         for k in golden:
             if k not in TIMING_KEYS:
-                _compare(golden[k], now[k], f"{where}.{k}", bad, rtol)
+                sub = f"{path}.{k}" if path else str(k)
+                _compare(golden[k], now[k], f"{where}.{k}", bad, rtol, sub, atol)
     elif isinstance(golden, list) and isinstance(now, list):
         if len(golden) != len(now):
             bad.append(f"{where}: {len(golden)} entries golden, {len(now)} now")
             return
         for i, (g, n) in enumerate(zip(golden, now, strict=True)):
-            _compare(g, n, f"{where}[{i}]", bad, rtol)
+            _compare(g, n, f"{where}[{i}]", bad, rtol, f"{path}[{i}]", atol)
+    elif (tol := rtol(path)) is None:
+        return  # measured discontinuous (see derived_rtol): not a golden number
     elif isinstance(golden, bool) or isinstance(now, bool) or not isinstance(golden, int | float):
         if golden != now:
             bad.append(f"{where}: golden {golden!r}, now {now!r}")
-    elif not isinstance(now, int | float) or not math.isclose(golden, now, rel_tol=rtol, abs_tol=ATOL):
-        bad.append(f"{where}: golden {golden!r}, now {now!r}")
+    elif not isinstance(now, int | float) or not math.isclose(golden, now, rel_tol=tol, abs_tol=atol):
+        bad.append(f"{where}: golden {golden!r}, now {now!r} (rtol {tol:.1e})")
 
 
-def _check_or_update(path: Path, now: Any, update: bool, rtol: float = RTOL) -> None:
+def derived_rtol(name: str) -> Callable[[str], float | None]:
+    """The per-metric relative tolerance of scenario ``name``, from its measured sensitivity (see SAFETY).
+
+    The record holds each metric's largest absolute change |Δ| under the two perturbations; the tolerance is
+    SAFETY·|Δ| relative to the golden value's size (returned as a relative tolerance of the value), never below
+    RTOL_FLOOR. A metric whose measured change is infinite (a rise time that exists in one run and not in the
+    other) is not a continuous function of the run: None, and it is not compared. Only a scenario listed with its
+    reason in auvsim.sensitivity.SENSITIVE may have one (measured: the interior point method's knife edge,
+    ``extruder_cmpc_qpcase4``).
+    """
+    record = SENSITIVITY / f"{name}.json"
+    assert record.exists(), f"{record.relative_to(ROOT)} missing: measure it (test_sensitivity.py --update-golden)"
+    deltas = json.loads(record.read_text(encoding="utf-8"))["deltas"]
+    golden_path = GOLDEN / "scenarios" / f"{name}.json"
+    golden = flatten(json.loads(golden_path.read_text(encoding="utf-8"))) if golden_path.exists() else {}
+
+    def rtol(path: str) -> float | None:
+        d = deltas.get(path, 0.0)
+        if d == "inf":
+            assert name in SENSITIVE, f"{name}: {path} is discontinuous in the run (measured) but {name} is not marked"
+            return None
+        size = abs(golden.get(path, 0.0)) if isinstance(golden.get(path), int | float) else 0.0
+        return max(RTOL_FLOOR, SAFETY * float(d) / max(size, ATOL))
+
+    return rtol
+
+
+def _check_or_update(
+    path: Path, now: Any, update: bool, rtol: Callable[[str], float | None] = lambda _: RTOL, atol: float = ATOL
+) -> None:
     if update:
         _write(path, now)
         return
     assert path.exists(), f"{path.relative_to(ROOT)} missing: regenerate with --update-golden (README)"
     bad: list[str] = []
-    _compare(json.loads(path.read_text(encoding="utf-8")), now, path.stem, bad, rtol)
+    _compare(json.loads(path.read_text(encoding="utf-8")), now, path.stem, bad, rtol, "", atol)
     assert not bad, f"{len(bad)} difference(s) from {path.relative_to(ROOT)}:\n" + "\n".join(bad[:20])
 
 
@@ -127,7 +177,22 @@ def test_scenario_json_metrics_match_golden(name: str, capsys: pytest.CaptureFix
     now = json.loads(capsys.readouterr().out)
     for key in TIMING_KEYS:  # keep the golden files free of wall-clock noise
         now.get("qp", {}).pop(key, None)
-    _check_or_update(GOLDEN / "scenarios" / f"{name}.json", now, update_golden, SCENARIO_RTOL.get(name, RTOL))
+    _check_or_update(GOLDEN / "scenarios" / f"{name}.json", now, update_golden, derived_rtol(name))
+
+
+def test_a_one_percent_weight_change_is_caught(capsys: pytest.CaptureFixture[str]) -> None:
+    """The derived tolerances still see a real change of behaviour: the main job with its input weight R
+    raised by 1 % differs from its golden file, in the tracking metrics too."""
+    name = "remus_impc_dive10"
+    cfg = load_scenario(name).config
+    R = [1.01 * float(v) for v in np.atleast_1d(cfg["controller"]["R"])]
+    assert main(["run", name, "--json", "--set", f"controller.R={R}"]) == 0
+    now = json.loads(capsys.readouterr().out)
+    bad: list[str] = []
+    golden = json.loads((GOLDEN / "scenarios" / f"{name}.json").read_text(encoding="utf-8"))
+    _compare(golden, now, name, bad, derived_rtol(name))
+    assert any(".iae:" in b for b in bad), bad
+    assert len(bad) >= 5, bad
 
 
 def test_every_shipped_scenario_has_a_golden_file() -> None:
@@ -241,6 +306,12 @@ TABLES: dict[str, Table] = {
         _remus_missions,
     ),
 }
+#: (rtol, atol) of the tables that are not RTOL/ATOL. The validation tables are differences between the MuJoCo run
+#: and the reference ODE, which DOP853 integrates adaptively (rtol 1e-9): its accepted steps are a discontinuous
+#: function of rounding, so another BLAS kernel moves the differences by up to 2.9e-5 relative (measured, Prescott
+#: against Haswell: Fossen's turn; 8e-6 on Prestero's) and a zero difference (the straight run's attitude) by 1.2e-6
+#: (° or %). 10× that; README prints them to 2-3 digits.
+TABLE_TOL: dict[str, tuple[float, float]] = {"remus_validation": (3e-4, 1e-5), "fossen_validation": (3e-4, 1e-5)}
 #: the tables whose computation takes more than a few seconds
 SLOW_TABLES = frozenset({"chapter4_tanks", "remus_validation", "fossen_validation", "remus_missions"})
 
@@ -279,7 +350,8 @@ def _table_params() -> list[Any]:
 def test_readme_table_matches_golden(key: str, update_golden: bool) -> None:
     table = TABLES[key]
     rows = table.compute()
-    _check_or_update(GOLDEN / "tables" / f"{key}.json", rows, update_golden)
+    rtol, atol = TABLE_TOL.get(key, (RTOL, ATOL))
+    _check_or_update(GOLDEN / "tables" / f"{key}.json", rows, update_golden, lambda _: rtol, atol)
     golden = json.loads((GOLDEN / "tables" / f"{key}.json").read_text(encoding="utf-8"))
     printed = readme_table(table.header)
     assert len(printed) == len(golden), f"README's {key} table has {len(printed)} rows, golden {len(golden)}"
