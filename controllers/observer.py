@@ -145,15 +145,17 @@ def discrete_gain(
     Φ is the sampled velocity form for the runner's staircase input
     (:func:`controllers.models.sampled_augmented`), else the ZOH of ``model``.
 
-    With q > 1 outputs many gains give the same poles; this one is defined without iteration,
-    so it is unique and a smooth function of (Φ, C, poles) (parametric eigenstructure
-    assignment on the dual pair (Φᵀ, (CΦ)ᵀ)): the sampled poles z_i = e^{λ_i Δt} are taken
-    fastest first; each is given one coordinate vector e_k, by the assignment (a permutation) that
-    maximises the product of the lengths of the projections of e_k on the achievable eigenvectors
-    of its pole (ties broken toward k = i), and the left eigenvector of the error dynamics for z_i
-    is the achievable one nearest (in least squares) to its e_k (e_a + j e_b for a complex pair).
-    The eigenvectors are so as near to a permutation of the identity as the structure allows: a
-    decoupled block of the model gets as many poles as it has states.
+    With q > 1 outputs many gains give the same poles; this one is defined without iteration, so it
+    is unique, and smooth in (Φ, C, poles) wherever the assignment below is strict (it can only
+    switch where two permutations' costs cross; across three BLAS kernels every shipped design keeps
+    its assignment, its gain agreeing to ≤ 4e-10). It is parametric eigenstructure assignment on the
+    dual pair (Φᵀ, (CΦ)ᵀ): the sampled poles z_i = e^{λ_i Δt} are taken fastest first; each is given
+    one coordinate vector e_k, by the assignment (a permutation) that maximises the product of the
+    lengths of the projections of e_k on the achievable eigenvectors of its pole (ties broken toward
+    k = i), and the left eigenvector of the error dynamics for z_i is the achievable one nearest (in
+    least squares) to its e_k (e_a + j e_b for a complex pair). The eigenvectors are so as near to a
+    permutation of the identity as the structure allows: a decoupled block of the model gets as many
+    poles as it has states.
     The gain then follows from one linear solve. For q = 1 it is the unique placing gain.
 
     Parameters
