@@ -150,17 +150,23 @@ def _limits(cfg: dict) -> Limits:
     return Limits(**{k: c.get(k) for k in LIMIT_KEYS})
 
 
+def _placed_poles(cfg: dict, design) -> np.ndarray:
+    """The observer's continuous poles: ``controller.observer_poles``, or the thesis's default for the design."""
+    from controllers.observer import default_poles
+
+    poles = cfg["controller"].get("observer_poles")
+    return default_poles(design.laguerre.p, design.augmented.n) if poles is None else np.atleast_1d(poles)
+
+
 def _observer_gain(cfg: dict, design) -> np.ndarray:
-    from controllers.observer import default_poles, discrete_gain, discrete_kalman_gain
+    from controllers.observer import discrete_gain, discrete_kalman_gain
 
     c = cfg["controller"]
     kind = c["observer"]
     aug = design.augmented
     dt = cfg["simulation"]["dt"]
     if kind == "poles":
-        poles = c.get("observer_poles")
-        poles = default_poles(design.laguerre.p, aug.n) if poles is None else np.atleast_1d(poles)
-        return discrete_gain(aug, dt, poles, plant_model=design.model)
+        return discrete_gain(aug, dt, _placed_poles(cfg, design), plant_model=design.model)
     if kind == "kalman":
         return discrete_kalman_gain(
             aug, dt, c["kalman_process_noise"], c["kalman_measurement_noise"], plant_model=design.model
@@ -538,13 +544,9 @@ def run_spec(
 
 def _observer_report(cfg: dict, design, gain: np.ndarray) -> dict:
     """``observer_gain_norm``, ``observer_eigenvector_condition`` (and ``observer_pole_residual`` for placed poles)."""
-    from controllers.observer import default_poles, observer_diagnostics
+    from controllers.observer import observer_diagnostics
 
-    c = cfg.get("controller", {})
-    poles = None
-    if c.get("observer") == "poles":
-        poles = c.get("observer_poles")
-        poles = default_poles(design.laguerre.p, design.augmented.n) if poles is None else np.atleast_1d(poles)
+    poles = _placed_poles(cfg, design) if cfg["controller"].get("observer") == "poles" else None
     diag = observer_diagnostics(design.augmented, gain, cfg["simulation"]["dt"], poles, plant_model=design.model)
     return {f"observer_{k}": v for k, v in diag.items()}
 

@@ -535,6 +535,8 @@ def cmd_sensitivity(args) -> int:
     if args.all:
         from auvsim.api import list_scenarios
 
+        if args.scenario:
+            raise AuvsimError(f"give scenario names or --all, not both (got {', '.join(args.scenario)} and --all)")
         names = list_scenarios()
     else:
         names = args.scenario or [DEFAULT_SCENARIO]

@@ -135,18 +135,6 @@ def flatten(metrics: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
     return out
 
 
-def change(a: Any, b: Any, floor: float = ABS_FLOOR) -> float:
-    """How far ``b`` is from ``a``: ``|a − b| / max(|a|, floor)`` for floats, ``|a − b| / max(|a|, 1)`` for
-    integers, 0 or inf for anything else (equal or not; a number against None is inf)."""
-    if isinstance(a, bool) or isinstance(b, bool) or not isinstance(a, int | float) or not isinstance(b, int | float):
-        return 0.0 if a == b else math.inf
-    if isinstance(a, int) and isinstance(b, int):
-        return abs(a - b) / max(abs(a), 1)
-    if math.isnan(a) or math.isnan(b):
-        return 0.0 if math.isnan(a) and math.isnan(b) else math.inf
-    return abs(a - b) / max(abs(a), floor)
-
-
 def delta(a: Any, b: Any) -> float:
     """|a − b| for two numbers (inf when one is not a number, or a non-number differs), 0 when equal."""
     if isinstance(a, bool) or isinstance(b, bool) or not isinstance(a, int | float) or not isinstance(b, int | float):
@@ -154,6 +142,15 @@ def delta(a: Any, b: Any) -> float:
     if math.isnan(a) or math.isnan(b):
         return 0.0 if math.isnan(a) and math.isnan(b) else math.inf
     return float(abs(a - b))
+
+
+def change(a: Any, b: Any, floor: float = ABS_FLOOR) -> float:
+    """How far ``b`` is from ``a``: :func:`delta` over ``max(|a|, floor)`` for floats, over ``max(|a|, 1)`` for
+    integers (0 or inf for anything else: equal or not; a number against None is inf)."""
+    d = delta(a, b)
+    if d == 0.0 or math.isinf(d):
+        return d
+    return d / max(abs(a), 1 if isinstance(a, int) and isinstance(b, int) else floor)
 
 
 def floors(flat: Mapping[str, Any], duration: float) -> dict[str, float]:

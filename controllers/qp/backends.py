@@ -279,11 +279,14 @@ def _not_parallel_duplicate(M: np.ndarray, gamma: np.ndarray) -> np.ndarray:
         return keep
     U = M[live] / norms[live, None]
     b = gamma[live] / norms[live]
-    same = np.abs(U @ U.T - 1.0) <= _PARALLEL_TOL
+    # cos θ ≥ 1 − 1e-12 pre-selects (it admits angles up to 1.4e-6 rad); the unit normals themselves must agree
+    # to _PARALLEL_TOL, so only rows that are the same direction up to rounding are merged
+    near = U @ U.T >= 1.0 - _PARALLEL_TOL
     for a in range(live.size):
         if not keep[live[a]]:
             continue
-        group = np.flatnonzero(same[a])
+        cand = np.flatnonzero(near[a])
+        group = cand[np.max(np.abs(U[cand] - U[a]), axis=1) <= _PARALLEL_TOL]
         if group.size > 1:
             tight = group[np.argmin(b[group])]  # the first of the tightest: argmin takes the lowest index
             keep[live[group]] = False

@@ -136,3 +136,10 @@ def test_design_json_reports_the_observer_conditioning(capsys: pytest.CaptureFix
     assert d["observer_pole_residual"] < 1e-9
     assert main(["design", "remus_impc_dive10"]) == 0
     assert "eigenvector condition" in capsys.readouterr().out
+
+
+def test_cli_refuses_names_with_all(capsys: pytest.CaptureFixture[str]) -> None:
+    from auvsim.cli import main
+
+    assert main(["sensitivity", "extruder_cmpc_case1", "--all"]) == 2
+    assert "not both" in capsys.readouterr().err

@@ -340,3 +340,14 @@ def test_quadprog_does_not_hang_on_repeated_rows() -> None:
     assert out.returncode == 0 and status == "optimal", out.stderr
     assert float(err) <= X_TOL
     assert sum(v > 0 for v in eval(lam)) == 1  # one copy carries the multiplier, the others λ = 0
+
+
+def test_only_rows_of_one_direction_are_merged_for_quadprog() -> None:
+    """Exact positive multiples merge to the tightest; a row 1e-8 rad away, or the opposite direction, stays."""
+    from controllers.qp.backends import _not_parallel_duplicate
+
+    a = np.array([1.0, 2.0, -0.5])
+    tilt = a + 1e-8 * np.array([0.0, 0.5, 2.0])
+    M = np.vstack([a, 2.0 * a, a, tilt, -a])
+    g = np.array([1.0, 1.0, 0.7, 0.7, 1.0])  # 2a·x ≤ 1 is the tightest of the three copies
+    assert _not_parallel_duplicate(M, g).tolist() == [False, True, False, True, True]
