@@ -1485,8 +1485,13 @@ def check_key_value(key: str, value: Any, source: str | None = None) -> None:
         ann = m.model_fields[name]
         if len(parts) > 2:
             return  # a key inside a table (e.g. controller.options.order): checked with the whole scenario
+        annotation = ann.annotation
+        if annotation is None:  # pragma: no cover - every schema field is annotated
+            raise TypeError(f"schema field {m.__name__}.{name} has no annotation")
+        # Annotated[...] built at run time is a typing special form, which pydantic >= 2.14 types TypeAdapter's
+        # argument (TypeForm) without: typed as Any here, the value is what pydantic documents it accepts
+        typ: Any = Annotated[annotation, *ann.metadata] if ann.metadata else annotation
         try:
-            typ = Annotated[ann.annotation, *ann.metadata] if ann.metadata else ann.annotation
             TypeAdapter(typ).validate_python(value)
             return
         except ValidationError as exc:
