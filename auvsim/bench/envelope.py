@@ -53,8 +53,8 @@ __all__ = [
     "pitch_optimum",
 ]
 
-#: the MPC's output constraint on θ swept by :func:`pitch_frontier`, degrees (27.5° is the bench's agent)
-FRONTIER_MPC_LIMITS_DEG: tuple[float, ...] = (27.5, 28.5, 29.5, 30.5, 31.5)
+#: the MPC's output constraint on θ swept by :func:`pitch_frontier`, degrees (27° is the bench's agent)
+FRONTIER_MPC_LIMITS_DEG: tuple[float, ...] = (27.0, 28.0, 29.0, 30.0, 31.0)
 #: the PID's pitch command limit about trim swept by :func:`pitch_frontier`, degrees (30° is ``pid``, 28° ``pid30``)
 FRONTIER_PID_LIMITS_DEG: tuple[float, ...] = (24.0, 26.0, 28.0, 30.0)
 #: the pitch loop of :class:`PitchProfileAgent`: stern plane per rad of pitch error and per rad/s of pitch rate,
@@ -389,7 +389,7 @@ def bench_envelope(
         ``frontier`` (the rows of :func:`pitch_frontier`) and ``summary``: per task the best return within the
         envelope (``best_within_return``, its ``best_within_agent``, ``best_within_limit_deg``,
         ``best_within_max_pitch_deg``) against the bench's ``pid`` (``pid_return``, ``pid_max_pitch_deg``: its
-        30° command limit) and ``mpc`` (``mpc_return``, ``mpc_max_pitch_deg``: its 27.5° constraint), and
+        30° command limit) and ``mpc`` (``mpc_return``, ``mpc_max_pitch_deg``: its 27° constraint), and
         ``mpc_at_30_return`` and ``pid_at_30_return``: each sweep's return interpolated linearly in its true max
         pitch at exactly 30° (NaN unless its rows bracket 30°), the two families compared at equal pitch.
     """

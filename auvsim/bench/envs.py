@@ -16,7 +16,7 @@ it holds the initial heading, on the heading task the initial depth.
     step), :class:`MPCAgent`, :data:`MPC_TUNING` per task, on the trim linearisation with outputs
     (z, θ, ψ, v, w, p, q, r): z, θ, ψ tracked (set-points: depth, trim pitch, heading), the body velocities
     measured with weight 0 so that the observer (poles −2p − 0.5k) sees them. The pitch is held by an output
-    constraint in the QP, θ ∈ ±:data:`MPC_PITCH_CONSTRAINT` (27.5°, inside the 30° goal by the linear
+    constraint in the QP, θ ∈ ±:data:`MPC_PITCH_CONSTRAINT` (27°, inside the 30° goal by the linear
     prediction's error at large pitch) at τ = :data:`MPC_PITCH_INSTANTS` (on the depth tasks τ = 1 … 6 s, with
     observer poles 2× the default: see ``pitch_instants`` in :data:`MPC_TUNING`), with the fin travel and rate
     limits at τ = 0 ("soft" policy on an infeasible QP). The depth set-point is the target, a step (no ramp, no
@@ -238,8 +238,11 @@ MPC_TUNING: dict[str, dict] = {
         "outputs": _MPC_OUTPUTS,  # z, θ, ψ tracked; v, w, p, q, r measured (weight 0) for the observer
         "p": 1.0,  # 1/s, Laguerre pole (both inputs)
         "N": 3,  # Laguerre terms per input
-        "Tp": 6.0,  # s, prediction horizon
-        "Q": (1.0, 5.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+        # s, prediction horizon, and the output weights: Tp 8 s and θ weight 7 hold |θ| ≤ 30° on seeds 10–15 of
+        # both depth tasks (max 28.0°, 29.7°) with the closed-form observer gain; Tp 6 s and 5 reached 30.6° and
+        # 31.3° (seed 14, the rudder at its stop) and the nearest grid points (Tp 7 s; θ weight 6) 28.6–30.2°
+        "Tp": 8.0,
+        "Q": (1.0, 7.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0),
         "R": (10.0, 1.0),  # input-rate weights (δr, δs): a calm rudder during the dive
         "open_loop_interval": 0.05,  # s: Δ_ol = Δt, i.e. CMPC
         "pole_scale": 2.0,  # observer poles: the thesis's −2p − 0.5k times this (1.0: 1055.5 on seeds 10–13)
@@ -276,10 +279,10 @@ MPC_TUNING: dict[str, dict] = {
 MPC_TUNING["depth_current"] = dict(MPC_TUNING["depth"])
 #: the pitch the MPC must hold, rad (|θ| ≤ 30°)
 MPC_PITCH_MAX = math.radians(30.0)
-#: the output constraint in the QP, rad: 2.5° inside MPC_PITCH_MAX for the linear prediction's error at large
-#: pitch (with the constraint at 30° the vehicle reached 31.2° on a 10 m dive, at 28.5° 30.4° on a bench seed;
-#: at 27.5° 28.9° over tuning seeds 10–15)
-MPC_PITCH_CONSTRAINT = math.radians(27.5)
+#: the output constraint in the QP, rad: 3° inside MPC_PITCH_MAX for the linear prediction's error at large
+#: pitch (measured with the depth tuning above on seeds 10–15, 15 s: at 27.5° depth_current seed 14 reached
+#: 30.2°, at 27° 29.7°; with the constraint at 30° the vehicle reached 31.2° on a 10 m dive)
+MPC_PITCH_CONSTRAINT = math.radians(27.0)
 #: the future instants (s) where the pitch constraint is imposed (a task's ``pitch_instants`` overrides them)
 MPC_PITCH_INSTANTS: tuple[float, ...] = (0.25, 0.5, 1.0, 1.5, 2.0, 3.0, 4.0, 6.0)
 

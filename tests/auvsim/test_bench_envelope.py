@@ -84,10 +84,10 @@ def test_bench_envelope_summary_reads_its_frontier() -> None:
         mine = [r for r in res["frontier"] if r["task"] == s["task"]]
         inside = [r["seed_mean_return"] for r in mine if r["within_envelope"]]
         assert s["best_within_return"] == max(inside)
-        # the rows run the MPC's limits, the PID's, then pid30: the first is the bench's MPC (27.5°), the one
+        # the rows run the MPC's limits, the PID's, then pid30: the first is the bench's MPC (27°), the one
         # before pid30 the bench's PID (30°)
         assert [r["agent"] for r in mine] == ["mpc"] * 5 + ["pid"] * 4 + ["pid30"]
-        assert (mine[0]["limit_deg"], mine[-2]["limit_deg"], mine[-1]["limit_deg"]) == (27.5, 30.0, 28.0)
+        assert (mine[0]["limit_deg"], mine[-2]["limit_deg"], mine[-1]["limit_deg"]) == (27.0, 30.0, 28.0)
         assert s["mpc_return"] == mine[0]["seed_mean_return"]
         assert s["pid_return"] == mine[-2]["seed_mean_return"]
     text = format_envelope(res, terminal=False)

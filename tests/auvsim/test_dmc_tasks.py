@@ -98,8 +98,9 @@ def test_mpc_agent_holds_the_pitch_by_its_constraint(z0: float, z1: float) -> No
     assert res_free["max_abs_pitch"] > math.radians(45.0)
 
 
-#: rudder travel from its trim that the depth MPC may use in a dive, rad: measured ≤ 5.4° on depth seeds
-#: 0–2, 10–13 (15 s); with the pitch rows from τ = 0.25 s the soft fallback swung it 14° on seed 1
+#: rudder travel from its trim that the depth MPC may use in a dive, rad: measured 5.7° on seed 1 and ≤ 8.9° on
+#: depth seeds 0–2, 10–15 (15 s); the rudder at its stop (14.1°) marks a dive whose pitch rows the stern plane alone
+#: could not meet (seed 1 with the earlier Tp = 6 s tuning, at 30.4°; with the pitch rows from τ = 0.25 s)
 MPC_DIVE_RUDDER_MAX = math.radians(7.0)
 
 
