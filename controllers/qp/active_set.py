@@ -41,7 +41,7 @@ import numpy as np
 from scipy.linalg.lapack import dposv as _dposv
 from scipy.linalg.lapack import dpotrf as _dpotrf
 
-from controllers.qp.problem import QP, QPResult, Status, check_warm_start, finish
+from controllers.qp.problem import QP, QPResult, Status, check_warm_start, finish, is_infeasible, phase1_lp
 
 __all__ = ["Factor", "is_infeasible", "phase1_lp", "solve", "solve_factored"]
 
@@ -265,46 +265,6 @@ def _independent(A: np.ndarray, P: np.ndarray, W: list[int]) -> list[int]:
     k = min(R.shape)
     diag = np.abs(np.diag(R)[:k])
     return [W[i] for i in range(k) if diag[i] > _DEP_TOL]
-
-
-def phase1_lp(M: np.ndarray, gamma: np.ndarray) -> tuple[np.ndarray | None, float]:
-    """Minimise the largest violation of ``Mx ≤ γ`` (HiGHS LP).
-
-    Parameters
-    ----------
-    M : ndarray, shape (m, n)
-    gamma : ndarray, shape (m,)
-        Finite right-hand sides.
-
-    Returns
-    -------
-    x : ndarray, shape (n,) or None
-        A minimiser of max(Mx − γ)₊ (``None`` when the LP solver failed).
-    violation : float
-        The minimal largest violation (0 when feasible, ``inf`` on failure).
-    """
-    from scipy.optimize import linprog
-
-    m, n = M.shape
-    if m == 0:
-        return np.zeros(n), 0.0
-    c = np.zeros(n + 1)
-    c[-1] = 1.0
-    A_ub = np.hstack([M, -np.ones((m, 1))])
-    bounds = [(None, None)] * n + [(0, None)]
-    res = linprog(c, A_ub=A_ub, b_ub=gamma, bounds=bounds, method="highs")
-    if res.status != 0 or res.x is None:
-        return None, float("inf")
-    return np.asarray(res.x[:n]), float(res.fun)
-
-
-def is_infeasible(M: np.ndarray, gamma: np.ndarray, scale: float) -> bool:
-    """True when the phase-1 LP proves {x : Mx ≤ γ} empty: its least largest violation exceeds 1e-9·scale.
-
-    A failed LP proves nothing (False), so callers then report a numerical error, not infeasibility.
-    """
-    _, viol = phase1_lp(M, gamma)
-    return bool(np.isfinite(viol) and viol > 1e-9 * scale)
 
 
 def _result(qp: QP, x: np.ndarray, lam: np.ndarray, status: Status, it: int, t0: float, active: np.ndarray) -> QPResult:

@@ -47,7 +47,9 @@ __all__ = [
     "duality_gap",
     "finish",
     "gap_bound",
+    "is_infeasible",
     "kkt_residuals",
+    "phase1_lp",
 ]
 
 #: symmetry of E: max|E − Eᵀ| ≤ SYM_TOL·max|E|. A Hessian assembled in floating point (ΦᵀQΦ + R̄)
@@ -1034,10 +1036,48 @@ def finish(
     )
 
 
+def phase1_lp(M: np.ndarray, gamma: np.ndarray) -> tuple[np.ndarray | None, float]:
+    """Minimise the largest violation of ``Mx ≤ γ`` (HiGHS LP).
+
+    Parameters
+    ----------
+    M : ndarray, shape (m, n)
+    gamma : ndarray, shape (m,)
+        Finite right-hand sides.
+
+    Returns
+    -------
+    x : ndarray, shape (n,) or None
+        A minimiser of max(Mx − γ)₊ (``None`` when the LP solver failed).
+    violation : float
+        The minimal largest violation (0 when feasible, ``inf`` on failure).
+    """
+    from scipy.optimize import linprog
+
+    m, n = M.shape
+    if m == 0:
+        return np.zeros(n), 0.0
+    c = np.zeros(n + 1)
+    c[-1] = 1.0
+    A_ub = np.hstack([M, -np.ones((m, 1))])
+    bounds = [(None, None)] * n + [(0, None)]
+    res = linprog(c, A_ub=A_ub, b_ub=gamma, bounds=bounds, method="highs")
+    if res.status != 0 or res.x is None:
+        return None, float("inf")
+    return np.asarray(res.x[:n]), float(res.fun)
+
+
+def is_infeasible(M: np.ndarray, gamma: np.ndarray, scale: float) -> bool:
+    """True when the phase-1 LP proves {x : Mx ≤ γ} empty: its least largest violation exceeds 1e-9·scale.
+
+    A failed LP proves nothing (False), so callers then report a numerical error, not infeasibility.
+    """
+    _, viol = phase1_lp(M, gamma)
+    return bool(np.isfinite(viol) and viol > 1e-9 * scale)
+
+
 def _proved_infeasible(qp: QP) -> bool:
     """Phase-1 LP on the finite rows (HiGHS, independent of the method): is {x : Mx ≤ γ} empty?"""
-    from controllers.qp.active_set import is_infeasible
-
     if np.any(qp.gamma == -np.inf):
         return True
     keep = np.isfinite(qp.gamma)
