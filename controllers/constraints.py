@@ -18,17 +18,47 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, NamedTuple
+from typing import NamedTuple, Protocol
 
 import numpy as np
 import scipy.linalg as sla
 
 from controllers.errors import DesignError
+from controllers.laguerre import Laguerre
+from controllers.models import LinearModel
 
-if TYPE_CHECKING:
-    from controllers.cmpc import CMPCDesign
+__all__ = [
+    "ConstraintMatrices",
+    "Limits",
+    "PredictionDesign",
+    "build_constraints",
+    "limit_vector",
+    "output_prediction",
+]
 
-__all__ = ["ConstraintMatrices", "Limits", "build_constraints", "limit_vector", "output_prediction"]
+
+class PredictionDesign(Protocol):
+    """What the constraint rows read of a design: the plant, its velocity form and the Laguerre networks.
+
+    :class:`controllers.cmpc.CMPCDesign` satisfies it; this module depends on the models and the
+    networks only, so the design (which holds a :class:`ConstraintMatrices`) sits above it.
+    """
+
+    @property
+    def model(self) -> LinearModel:
+        """The plant model (A_m, B_m, C_m): n states, r inputs, q outputs."""
+        ...
+
+    @property
+    def augmented(self) -> LinearModel:
+        """The velocity-form model (2.11), n + q states, input u̇."""
+        ...
+
+    @property
+    def laguerre(self) -> Laguerre:
+        """The stacked networks (p, N per input)."""
+        ...
+
 
 _FIELDS = ("udot_min", "udot_max", "u_min", "u_max", "y_min", "y_max")
 
@@ -145,7 +175,7 @@ class ConstraintMatrices:
         return g
 
 
-def output_prediction(design: CMPCDesign, tau: float) -> tuple[np.ndarray, np.ndarray]:
+def output_prediction(design: PredictionDesign, tau: float) -> tuple[np.ndarray, np.ndarray]:
     """(C e^{Aτ}, C S(τ)): y(t_i + τ) = C e^{Aτ} X + C S(τ) η, shapes (q, n+q) and (q, ΣN)."""
     aug, lag = design.augmented, design.laguerre
     na = aug.n
@@ -158,7 +188,7 @@ def output_prediction(design: CMPCDesign, tau: float) -> tuple[np.ndarray, np.nd
 
 
 def build_constraints(
-    design: CMPCDesign,
+    design: PredictionDesign,
     limits: Limits,
     dt: float,
     instants: Sequence[float] = (0.0,),
@@ -174,7 +204,8 @@ def build_constraints(
 
     Parameters
     ----------
-    design : CMPCDesign
+    design : PredictionDesign
+        A :class:`controllers.cmpc.CMPCDesign` (anything with its ``model``, ``augmented`` and ``laguerre``).
     limits : Limits
     dt : float
         Sampling interval Δt, s (the runner's input integration step).
