@@ -18,12 +18,15 @@ class                      eq.     notes
 Shapes: ``u`` (r,), ``y`` (q,), ``state`` (n,) for SISO and MIMO alike.
 
 The REMUS dive/turn model (6.16), built on :class:`SymbolicPlant` too, lives with the other vehicle models in
-:mod:`auvsim.remus.diveturn` (``RemusDiveTurnNonlinear`` is still importable from here).
+:mod:`auvsim.remus.diveturn`. ``RemusDiveTurnNonlinear`` is still importable from here, deprecated: the name is
+looked up through the plant registry (:data:`auvsim.plants.PLANTS`, ``"remus_diveturn_nonlinear"``), because this
+module is the layer below the vehicle's and imports nothing of :mod:`auvsim.remus`.
 """
 
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -351,10 +354,18 @@ class CSTR(SymbolicPlant):
             )
 
 
-def __getattr__(name: str):
-    # the REMUS (6.16) plant moved to auvsim.remus.diveturn (imported lazily: that module builds on this one)
+def __getattr__(name: str) -> object:
+    # the REMUS (6.16) plant moved to auvsim.remus.diveturn; the old name resolves through the plant registry
+    # (auvsim.plants, where plant names are resolved) so that this layer imports nothing of the vehicle's
     if name == "RemusDiveTurnNonlinear":
-        from auvsim.remus.diveturn import RemusDiveTurnNonlinear
+        warnings.warn(
+            "auvsim.plants.nonlinear.RemusDiveTurnNonlinear moved to auvsim.remus.diveturn.RemusDiveTurnNonlinear "
+            '(plant name "remus_diveturn_nonlinear"); import it from there',
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        from auvsim.plants import _factory
 
-        return RemusDiveTurnNonlinear
+        cls: object = _factory("remus_diveturn_nonlinear")
+        return cls
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
