@@ -7,8 +7,8 @@ loader understands); :func:`grid` turns it into one override list per run (the c
 product, the first key varying slowest); :func:`run_sweep` validates every grid point by
 loading the scenario with its overrides *before* any run starts, then runs them in
 worker processes (``spawn`` context, so results do not depend on inherited state) and
-returns one row per run in grid order (the points run on the campaign executors of
-:mod:`auvsim.campaign.execute`, the machinery of ``auvsim campaign``)::
+returns one row per run in grid order (the points run on the executors of :mod:`auvsim.sweepgrid`, which
+``auvsim campaign`` uses too; the grid functions live there and are re-exported here)::
 
     {"overrides": ["controller.p=1/20"], "label": "p=1/20", "status": "ok", "stop_reason": None,
      "metrics": {...}, "partial_metrics": None, "stopped_at": None, "samples": 301,
@@ -39,19 +39,14 @@ that cannot be built), the sweep runs point by point as with ``batch="off"``. Ea
 
 from __future__ import annotations
 
-import contextlib
-import itertools
-import json
-import os
 import re
-from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from auvsim.campaign.worker import BATCH_MODES as _CAMPAIGN_BATCH_MODES
 from auvsim.errors import AuvsimError, ScenarioError, SimulationError
-from auvsim.scenario import SCHEMA, TOP_LEVEL, load_scenario, parse_value
-from auvsim.schema import check_key_value
+from auvsim.scenario import load_scenario
+from auvsim.sweepgrid import BATCH_MODES, format_value, grid, labels, make_executor, parse_vary
 from auvsim.trajectory import Trajectory
 
 __all__ = [
@@ -68,156 +63,6 @@ __all__ = [
 
 #: a sweep row's ``status``: finished, stopped early (partial run), or could not run
 STATUSES = ("ok", "stopped", "error")
-
-#: ``batch=`` / ``--batch`` values: try the batch path (falling back to single runs), or single runs only (the
-#: campaigns' own, :data:`auvsim.campaign.worker.BATCH_MODES`)
-BATCH_MODES = _CAMPAIGN_BATCH_MODES
-
-
-def _split_top(text: str) -> list[str]:
-    """Split on commas outside brackets, braces and quotes (``[1, 2],[3, 4]`` -> two items)."""
-    out, depth, quote, cur = [], 0, "", []
-    for ch in text:
-        if quote:
-            cur.append(ch)
-            if ch == quote:
-                quote = ""
-            continue
-        if ch in "\"'":
-            quote = ch
-        elif ch in "[{":
-            depth += 1
-        elif ch in "]}":
-            depth -= 1
-        elif ch == "," and depth == 0:
-            out.append("".join(cur).strip())
-            cur = []
-            continue
-        cur.append(ch)
-    out.append("".join(cur).strip())
-    return out
-
-
-def format_value(value: Any) -> str:
-    """A value as ``--set`` text that :func:`auvsim.scenario.parse_value` reads back to the same value."""
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, int | float):
-        return repr(value)
-    if isinstance(value, str):
-        return value if (parse_value(value) == value and "," not in value) else json.dumps(value)
-    if isinstance(value, list):
-        return "[" + ", ".join(json.dumps(v) if isinstance(v, str) else format_value(v) for v in value) + "]"
-    if isinstance(value, dict):
-        return (
-            "{"
-            + ", ".join(f"{k} = {json.dumps(v) if isinstance(v, str) else format_value(v)}" for k, v in value.items())
-            + "}"
-        )
-    return str(value)
-
-
-def _check_key(key: str) -> None:
-    parts = key.split(".")
-    if len(parts) < 2:
-        if key in TOP_LEVEL:
-            raise ScenarioError(
-                f"--vary {key!r}: top-level keys cannot be swept; use section.key with a section "
-                f"of {', '.join(SCHEMA)}",
-                key=key,
-            )
-        raise ScenarioError(
-            f"--vary: unknown key {key!r}; use section.key with a section of {', '.join(SCHEMA)} (e.g. controller.p)",
-            key=key,
-        )
-    sec, name = parts[0], parts[1]
-    if sec not in SCHEMA:
-        raise ScenarioError(f"--vary: unknown section {sec!r} in {key!r}; valid: {', '.join(SCHEMA)}", key=key)
-    if name not in SCHEMA[sec] and sec != "sensors":  # [sensors.<output name>]: any name (build checks)
-        raise ScenarioError(
-            f"--vary: unknown key {name!r} in [{sec}]; valid: {', '.join(sorted(SCHEMA[sec]))}", key=key
-        )
-
-
-def _check_value(key: str, value: Any) -> None:
-    """Type-check one value against the schema's field for ``key`` (no scenario file needed)."""
-    try:
-        check_key_value(key, value)
-    except ScenarioError as exc:
-        raise ScenarioError(f"--vary value {format_value(value)!r}: {exc}") from None
-
-
-def parse_vary(items: Iterable[str] | Mapping[str, Sequence[Any]]) -> dict[str, list[Any]]:
-    """Parse ``KEY=V1,V2,...`` items into ``{key: [values]}`` and check them against the schema.
-
-    Parameters
-    ----------
-    items : iterable of str, or mapping
-        ``--vary`` arguments (commas inside ``[...]``, ``{...}`` or quotes do not split), or an
-        already split mapping such as a scenario's ``[sweep]`` table.
-
-    Returns
-    -------
-    dict
-        Keys in the order given, each with its parsed values.
-
-    Raises
-    ------
-    ScenarioError
-        Naming the key: not ``KEY=VALUES``, an unknown section or key, a key given twice,
-        no values, or a value of the wrong type.
-    """
-    pairs: list[tuple[str, list[Any]]] = []
-    if isinstance(items, Mapping):
-        for key, values in items.items():
-            vals = list(values) if isinstance(values, list | tuple) else [values]
-            pairs.append((str(key).strip(), vals))
-    else:
-        if isinstance(items, str):
-            items = [items]
-        for item in items:
-            if "=" not in item:
-                raise ScenarioError(f"--vary expects KEY=V1,V2,... (e.g. controller.p=1/20,1/15,1/10), got {item!r}")
-            key, text = item.split("=", 1)
-            texts = _split_top(text.strip())
-            if any(t == "" for t in texts):
-                raise ScenarioError(f"--vary {key.strip()}: empty value in {text!r}", key=key.strip())
-            pairs.append((key.strip(), [parse_value(t) for t in texts]))
-    out: dict[str, list[Any]] = {}
-    for key, vals in pairs:
-        _check_key(key)
-        if key in out:
-            raise ScenarioError(f"--vary {key} given twice; put all its values in one --vary", key=key)
-        if not vals:
-            raise ScenarioError(f"--vary {key}: no values", key=key)
-        for v in vals:
-            _check_value(key, v)
-        out[key] = vals
-    return out
-
-
-def grid(vary: Mapping[str, Sequence[Any]]) -> list[list[str]]:
-    """The cartesian product of ``vary`` as override lists (``["controller.p=1/20", ...]``).
-
-    The first key varies slowest.
-    """
-    keys = list(vary)
-    return [
-        [f"{k}={format_value(v)}" for k, v in zip(keys, combo, strict=True)]
-        for combo in itertools.product(*(vary[k] for k in keys))
-    ]
-
-
-def labels(vary: Mapping[str, Sequence[Any]]) -> list[str]:
-    """Legend labels of the grid points (``"p=1/20"``, ``"p=1/20, N=3"``), in grid order."""
-    keys = list(vary)
-    short = [k.split(".")[-1] for k in keys]
-    if len(set(short)) != len(short):
-        short = keys
-    out = []
-    for combo in itertools.product(*(vary[k] for k in keys)):
-        out.append(", ".join(f"{s}={format_value(v)}" for s, v in zip(short, combo, strict=True)))
-    return out
 
 
 def scenario_sweep(name: str) -> dict[str, list[Any]]:
@@ -264,23 +109,6 @@ def _run_point(name: str, overrides: list[str]) -> tuple[str, Any, str | None, f
         return "stopped", traj, str(exc), (t if t == t else None)
     except AuvsimError as exc:
         return "error", None, f"{type(exc).__name__}: {exc}", None
-
-
-#: set in the workers' environment (unless already set): one BLAS thread per worker process
-_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
-
-
-@contextlib.contextmanager
-def _one_blas_thread() -> Iterator[None]:
-    """Spawned workers inherit the environment: give each one BLAS thread (N workers on N cores)."""
-    added = [v for v in _THREAD_VARS if v not in os.environ]
-    for v in added:
-        os.environ[v] = "1"
-    try:
-        yield
-    finally:
-        for v in added:
-            os.environ.pop(v, None)
 
 
 _SLUG = re.compile(r"[^A-Za-z0-9._=-]+")
@@ -348,9 +176,9 @@ def run_sweep(
     names = labels(vary)
     rec_dir = None
     if record_dir is not None:
-        from auvsim.recording import check_writable_dir
+        from auvsim.outputs import check_output_dir
 
-        rec_dir = check_writable_dir(record_dir)
+        rec_dir = check_output_dir(record_dir)
     rows: list[dict | None] = [None] * len(points)
     path, not_batched = "single", None
 
@@ -389,9 +217,7 @@ def run_sweep(
             for i, result in enumerate(results):
                 finish(i, result)
             return [r for r in rows if r is not None]
-    # the campaign executors (auvsim.campaign.execute): serial, or a spawn pool with one BLAS thread per worker
-    from auvsim.campaign.execute import make_executor
-
+    # the executors campaigns use too (auvsim.sweepgrid): serial, or a spawn pool with one BLAS thread per worker
     ex = make_executor(min(workers, len(points)))
     try:
         for i, result in ex.imap(_run_task, full):

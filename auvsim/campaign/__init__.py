@@ -1,7 +1,7 @@
 """Campaigns: Monte-Carlo draws and grids of a scenario, run serially, on a process pool or on Dask.
 
 See README "Campaigns". The pieces: :mod:`~auvsim.campaign.spec` (the campaign file and its plan),
-:mod:`~auvsim.campaign.execute` (serial, pool and Dask executors behind one interface),
+:mod:`~auvsim.campaign.execute` (serial, pool and Dask executors behind one interface, from :mod:`auvsim.sweepgrid`),
 :mod:`~auvsim.campaign.worker` (a batch of runs -> Parquet bytes), :mod:`~auvsim.campaign.store`
 (``campaign.json`` and the atomic Parquet parts), :mod:`~auvsim.campaign.runner` (resume, batching,
 progress) and :mod:`~auvsim.campaign.report` (quantiles and figure).

@@ -183,8 +183,8 @@ def run_campaign(
     ScenarioError, OutputError
         Bad input or an ``out`` of another campaign, before anything runs.
     """
-    from auvsim.campaign.worker import BATCH_MODES
     from auvsim.outputs import interrupt_signals
+    from auvsim.sweepgrid import BATCH_MODES
 
     if batch not in BATCH_MODES:
         raise ScenarioError(f"--batch must be one of {', '.join(BATCH_MODES)}, got {batch!r}", key="--batch")

@@ -323,10 +323,10 @@ def _param_default(cfg: dict, key: str) -> Any:
 
 
 def _check_draw_key(key: str, where: str, source: str) -> None:
-    from auvsim.sweep import _check_key
+    from auvsim.sweepgrid import check_key
 
     try:
-        _check_key(key)
+        check_key(key)
     except ScenarioError as exc:
         raise ScenarioError(
             f"{where}: {str(exc).removeprefix('--vary: ').removeprefix('--vary ')}", source=source, key=key
@@ -356,7 +356,7 @@ def make_plan(campaign: Campaign, source: str | Path) -> Plan:
         Naming the campaign file and the key.
     """
     from auvsim.scenario import _read, apply_overrides, load_scenario, resolve_path, validate
-    from auvsim.sweep import format_value, grid, parse_vary
+    from auvsim.sweepgrid import format_value, grid, parse_vary
 
     source = str(source)
     name = campaign.scenario

@@ -22,14 +22,13 @@ from collections.abc import Callable, Mapping
 from typing import Any
 
 from auvsim.errors import AuvsimError, SimulationError
+from auvsim.sweepgrid import BATCH_MODES  # ``task["batch"]`` / ``--batch``: the batch path, or runs one by one
 
 __all__ = ["BATCH_MODES", "TIMING_COLUMNS", "flat_metrics", "rows_to_parquet", "run_batch", "run_one"]
 
 #: wall-clock QP timing columns: stored, but they differ between any two runs (not metrics)
 TIMING_COLUMNS = ("timing.qp_median_us", "timing.qp_p99_us", "wall_time_s")
 
-#: ``task["batch"]`` / ``--batch``: try the batch path for a task's runs, or run them one by one
-BATCH_MODES = ("auto", "off")
 
 _OUTPUT_KEYS = ("iae", "rise_time", "settling_time", "overshoot", "final_error")
 _INT_COLUMNS = {

@@ -118,9 +118,9 @@ def test_bad_input_exit_2_naming_the_key(tmp_path, capsys, edit, needle):
 
 
 def test_scheduler_not_answering_and_foreign_out(tmp_path, capsys, monkeypatch):
-    from auvsim.campaign import execute
+    from auvsim import sweepgrid  # where the executors live (auvsim.campaign.execute re-exports them)
 
-    monkeypatch.setattr(execute, "CONNECT_TIMEOUT_S", 1.0)
+    monkeypatch.setattr(sweepgrid, "CONNECT_TIMEOUT_S", 1.0)
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
