@@ -58,6 +58,7 @@ from typing import Any
 import numpy as np
 
 from auvsim.errors import AuvsimError
+from auvsim.trajectory import path_metrics  # the metric of the record Guidance.log writes
 
 __all__ = [
     "LAWS",
@@ -324,44 +325,3 @@ class Guidance:
             "legs": self.n_legs,
             "length": self.total_length,
         }
-
-
-def path_metrics(t: np.ndarray, path: np.ndarray, n_legs: int) -> dict:
-    """Path-following metrics of a guided run.
-
-    Parameters
-    ----------
-    t : ndarray, shape (K,)
-        s.
-    path : ndarray, shape (len(PATH_ROWS), K)
-        The guidance record (:meth:`Guidance.log`).
-    n_legs : int
-        W − 1.
-
-    Returns
-    -------
-    dict
-        ``cross_track_rms``, ``cross_track_max`` (m, over the samples up to the completion, or the whole run
-        when the path was not completed), ``along_track_progress`` (the largest fraction of the total path
-        length covered, 0…1: completed legs plus the along-track position on the current one, clipped to it),
-        ``completion_time`` (s at the first sample with the last waypoint inside the circle of acceptance;
-        None when it was never reached) and ``completed`` (completion_time is not None).
-    """
-    if path.shape[1] == 0:
-        return {
-            "cross_track_rms": None,
-            "cross_track_max": None,
-            "along_track_progress": 0.0,
-            "completion_time": None,
-            "completed": False,
-        }
-    done = np.flatnonzero(path[2] >= n_legs)
-    end = int(done[0]) + 1 if done.size else path.shape[1]
-    e = path[0, :end]
-    return {
-        "cross_track_rms": float(np.sqrt(np.mean(e * e))),
-        "cross_track_max": float(np.max(np.abs(e))),
-        "along_track_progress": float(np.max(path[1])),
-        "completion_time": float(t[done[0]]) if done.size else None,
-        "completed": bool(done.size),
-    }

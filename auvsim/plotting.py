@@ -27,8 +27,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Circle
 
 from auvsim.errors import AuvsimError, RecordingError
-from auvsim.recording import check_writable
-from auvsim.trajectory import Trajectory, split_channel
+from auvsim.trajectory import Trajectory, register_plotter, split_channel
 
 __all__ = ["plot_sweep", "plot_trajectory"]
 
@@ -186,12 +185,12 @@ def _zoom(axes, trajs: Sequence[Trajectory], tmax: float | None) -> None:
 
 def _save(fig: Figure, path: str | Path, dpi: float | None = None) -> Path:
     """Write ``fig`` atomically in the format its suffix names (.png, .pdf, .svg)."""
-    from auvsim.outputs import atomic_path, figure_format
+    from auvsim.outputs import atomic_path, check_output, figure_format
 
     fmt = figure_format(path)
     if dpi is not None and not (isinstance(dpi, int | float) and math.isfinite(dpi) and 10 <= dpi <= 2400):
         raise AuvsimError(f"dpi must be a number between 10 and 2400, got {dpi!r}")
-    p = check_writable(path, fmt)
+    p = check_output(path, fmt)
     try:
         with atomic_path(p) as tmp:
             fig.savefig(tmp, format=fmt, dpi=dpi if dpi is not None else "figure")
@@ -424,3 +423,6 @@ def plot_sweep(
     _zoom(axes, trajs, tmax)
     axes[0][0].legend(loc="best", fontsize="small")
     return _save(fig, path, dpi)
+
+
+register_plotter(plot_trajectory)  # Trajectory.plot draws with plot_trajectory

@@ -8,8 +8,10 @@ The same for SISO and MIMO.
 
 from __future__ import annotations
 
+import importlib
 import json
 import re
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -19,7 +21,7 @@ import numpy as np
 from auvsim.errors import AuvsimError
 from controllers.base import MoveStatus, parse_status
 
-__all__ = ["Trajectory", "channel_unit", "split_channel", "step_metrics"]
+__all__ = ["Trajectory", "channel_unit", "path_metrics", "register_plotter", "split_channel", "step_metrics"]
 
 _ARRAYS = (
     "t",
@@ -76,8 +78,6 @@ def channel_unit(name: str) -> str | None:
 
 def _optional(module: str):
     """Import an optional dependency of the data-frame methods, or say which extra installs it."""
-    import importlib
-
     try:
         return importlib.import_module(module)
     except ImportError:
@@ -130,6 +130,62 @@ def step_metrics(t: np.ndarray, y: np.ndarray, r: np.ndarray) -> dict:
         out["settling_time"] = float(ts[outside[-1] + 1])
     out["overshoot"] = float(max(0.0, (np.max(frac) - 1.0) * 100.0))
     return out
+
+
+def path_metrics(t: np.ndarray, path: np.ndarray, n_legs: int) -> dict:
+    """Path-following metrics of a guided run.
+
+    Parameters
+    ----------
+    t : ndarray, shape (K,)
+        s.
+    path : ndarray, shape (len(PATH_ROWS), K)
+        The guidance record (:meth:`auvsim.guidance.Guidance.log`, rows
+        :data:`auvsim.guidance.PATH_ROWS`: cross-track error m, progress, leg index, ...).
+    n_legs : int
+        W − 1.
+
+    Returns
+    -------
+    dict
+        ``cross_track_rms``, ``cross_track_max`` (m, over the samples up to the completion, or the whole run
+        when the path was not completed), ``along_track_progress`` (the largest fraction of the total path
+        length covered, 0…1: completed legs plus the along-track position on the current one, clipped to it),
+        ``completion_time`` (s at the first sample with the last waypoint inside the circle of acceptance;
+        None when it was never reached) and ``completed`` (completion_time is not None).
+    """
+    if path.shape[1] == 0:
+        return {
+            "cross_track_rms": None,
+            "cross_track_max": None,
+            "along_track_progress": 0.0,
+            "completion_time": None,
+            "completed": False,
+        }
+    done = np.flatnonzero(path[2] >= n_legs)
+    end = int(done[0]) + 1 if done.size else path.shape[1]
+    e = path[0, :end]
+    return {
+        "cross_track_rms": float(np.sqrt(np.mean(e * e))),
+        "cross_track_max": float(np.max(np.abs(e))),
+        "along_track_progress": float(np.max(path[1])),
+        "completion_time": float(t[done[0]]) if done.size else None,
+        "completed": bool(done.size),
+    }
+
+
+#: the function that draws a trajectory (:meth:`Trajectory.plot`), registered by :mod:`auvsim.plotting` when it is
+#: imported; until then :meth:`Trajectory.plot` loads :data:`PLOT_BACKEND` by name (as pandas loads its plotting
+#: backend), so this module, below the figures, imports nothing of them
+_PLOTTER: Callable[..., Any] | None = None
+#: the module that registers the default plotter
+PLOT_BACKEND = "auvsim.plotting"
+
+
+def register_plotter(fn: Callable[..., Any]) -> None:
+    """Make ``fn(traj, path, *, title)`` the function :meth:`Trajectory.plot` draws with."""
+    global _PLOTTER
+    _PLOTTER = fn
 
 
 @dataclass
@@ -307,11 +363,9 @@ class Trajectory:
         return out
 
     def path_metrics(self) -> dict:
-        """A guided run's path metrics (:func:`auvsim.guidance.path_metrics`): ``cross_track_rms``,
+        """A guided run's path metrics (:func:`path_metrics`): ``cross_track_rms``,
         ``cross_track_max`` (m), ``along_track_progress`` (0…1), ``completion_time`` (s, None when the last
         waypoint was not reached), ``completed``. The ``path`` block of ``--json``."""
-        from auvsim.guidance import path_metrics
-
         return path_metrics(self.t, self.path, int(self.meta.get("guidance", {}).get("legs", 0)))
 
     def _sensor_metrics(self) -> list[dict]:
@@ -471,9 +525,11 @@ class Trajectory:
         -------
         matplotlib.figure.Figure
         """
-        from auvsim.plotting import plot_trajectory
-
-        return plot_trajectory(self, path, title=title)
+        if _PLOTTER is None:
+            importlib.import_module(PLOT_BACKEND)  # registers its plotter
+        if _PLOTTER is None:
+            raise AuvsimError(f"Trajectory.plot: {PLOT_BACKEND} registered no plotter")
+        return _PLOTTER(self, path, title=title)
 
     @classmethod
     def load(cls, path: str | Path) -> Trajectory:
