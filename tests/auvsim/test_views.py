@@ -170,7 +170,7 @@ def test_cli_run_several_and_sweep_record_side_by_side(tmp_path: Path, capsys) -
 def test_view_without_a_display_falls_back_to_the_file(tmp_path: Path, monkeypatch, capsys) -> None:
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
-    monkeypatch.setattr("auvsim.recording.VIEWER_PORT", 1)  # nothing listens there: no viewer
+    monkeypatch.setattr("auvsim.recording.stream.VIEWER_PORT", 1)  # nothing listens there: no viewer
     monkeypatch.setattr("sys.platform", "linux")
     rec = tmp_path / "v.rrd"
     rc = main(["run", "extruder_cmpc_case1", "--set", "simulation.duration=3", "--record", str(rec), "--view"])
@@ -209,7 +209,7 @@ def test_view_streams_sample_by_sample_to_a_listening_viewer(tmp_path: Path, mon
                 if time.monotonic() > deadline or server.poll() is not None:
                     pytest.fail("the rerun gRPC stand-in did not start")
                 time.sleep(0.1)
-        monkeypatch.setattr(recording, "VIEWER_PORT", port)
+        monkeypatch.setattr(recording.stream, "VIEWER_PORT", port)
         seen: list[int] = []
         original = recording.LiveView.__call__
 
