@@ -187,6 +187,28 @@ def output_prediction(design: PredictionDesign, tau: float) -> tuple[np.ndarray,
     return aug.C @ E[:na, :na], aug.C @ E[:na, na:]
 
 
+def _sampled_rates(
+    lag: Laguerre, dt: float, taus: list[float], rate_matrices: Sequence[np.ndarray] | None
+) -> tuple[list[int], list[np.ndarray], np.ndarray]:
+    """For ``amplitude="sampled"``: the sample index k_i of each instant, the rate matrices P_k (r, ΣN) for
+    k = 0 … max k_i (Λ(kΔt) unless given) and their running sums times Δt, shape (max k_i + 1, r, ΣN)."""
+    ks = [round(t / dt) for t in taus]
+    if any(abs(k * dt - t) > 1e-9 * max(1.0, t) for k, t in zip(ks, taus, strict=True)):
+        raise DesignError(f"constraints: sampled instants must be multiples of dt = {dt}, got {taus}")
+    kmax = max(ks)
+    if rate_matrices is None:
+        T = lag.transition(dt)
+        P = [lag.Lambda0]
+        for _ in range(kmax):
+            P.append(P[-1] @ T)
+    else:
+        P = [np.asarray(Pk, dtype=float) for Pk in rate_matrices]
+        if len(P) < kmax + 1:
+            raise DesignError(f"constraints: {len(P)} rate matrices for instants up to k = {kmax}")
+    cum = np.cumsum(np.stack(P[: kmax + 1]), axis=0) * dt
+    return ks, P, cum
+
+
 def build_constraints(
     design: PredictionDesign,
     limits: Limits,
@@ -257,20 +279,7 @@ def build_constraints(
     zero_u = np.zeros(r)
     zero_x = np.zeros(na)
     if amplitude == "sampled":
-        ks = [round(t / dt) for t in taus]
-        if any(abs(k * dt - t) > 1e-9 * max(1.0, t) for k, t in zip(ks, taus, strict=True)):
-            raise DesignError(f"constraints: sampled instants must be multiples of dt = {dt}, got {taus}")
-        kmax = max(ks)
-        if rate_matrices is None:
-            T = lag.transition(dt)
-            P = [lag.Lambda0]
-            for _ in range(kmax):
-                P.append(P[-1] @ T)
-        else:
-            P = [np.asarray(Pk, dtype=float) for Pk in rate_matrices]
-            if len(P) < kmax + 1:
-                raise DesignError(f"constraints: {len(P)} rate matrices for instants up to k = {kmax}")
-        cum = np.cumsum(np.stack(P[: kmax + 1]), axis=0) * dt
+        ks, P, cum = _sampled_rates(lag, dt, taus, rate_matrices)
     for i, tau in enumerate(taus):
         if amplitude == "sampled":
             k = ks[i]
