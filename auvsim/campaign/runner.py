@@ -218,23 +218,10 @@ def run_campaign(
     tasks = make_tasks(plan, todo, size, batch)
     bar = Progress(len(todo), progress)
     tag = nonce()
-    serial = ex.name == "serial" and task_fn is None
-    fn = task_fn or run_batch
     try:
         with interrupt_signals():
             try:
-                if serial:
-                    for task in tasks:
-                        res = run_batch(task, partial_on_interrupt=True)
-                        _take(d, task, res, tag, summary)
-                        bar.update(summary["ok"] + summary["stopped"], summary["error"], 1)
-                        if res["interrupted"]:
-                            raise KeyboardInterrupt
-                else:
-                    for i, res in ex.imap(fn, tasks):
-                        _take(d, tasks[i], res, tag, summary)
-                        left = len(todo) - summary["ran"]
-                        bar.update(summary["ok"] + summary["stopped"], summary["error"], min(left, ex.workers * size))
+                _run_tasks(ex, tasks, task_fn, d, tag, summary, bar, len(todo), size)
             except KeyboardInterrupt:
                 summary["interrupted"] = True
     finally:
@@ -245,6 +232,33 @@ def run_campaign(
         summary["kept"] = _keep_runs(plan, d, keep_items, keep_by, keep_record)
     summary["wall_s"] = time.perf_counter() - t0
     return summary
+
+
+def _run_tasks(
+    ex: Executor,
+    tasks: list[dict],
+    task_fn: Callable[[dict], dict] | None,
+    d: Path,
+    tag: str,
+    summary: dict,
+    bar: Progress,
+    n_todo: int,
+    size: int,
+) -> None:
+    """Run the tasks on ``ex`` and store each result as it comes (serial: in this process, a task interrupted
+    by Ctrl-C keeps its finished runs and raises KeyboardInterrupt after them)."""
+    if ex.name == "serial" and task_fn is None:
+        for task in tasks:
+            res = run_batch(task, partial_on_interrupt=True)
+            _take(d, task, res, tag, summary)
+            bar.update(summary["ok"] + summary["stopped"], summary["error"], 1)
+            if res["interrupted"]:
+                raise KeyboardInterrupt
+    else:
+        for i, res in ex.imap(task_fn or run_batch, tasks):
+            _take(d, tasks[i], res, tag, summary)
+            left = n_todo - summary["ran"]
+            bar.update(summary["ok"] + summary["stopped"], summary["error"], min(left, ex.workers * size))
 
 
 def _take(d: Path, task: dict, res: dict, tag: str, summary: dict) -> None:

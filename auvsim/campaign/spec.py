@@ -343,6 +343,48 @@ def _type_of(values: list[Any]) -> str:
     return "str"
 
 
+def _check_draws(draws: Sequence[Draw], seen: set[str], source: str) -> None:
+    """Every draw's keys against the schema, none set twice (``seen``: the grid's keys), a fixed draw's first
+    value against its key's type."""
+    for j, d in enumerate(draws):
+        for key in d.targets:
+            _check_draw_key(key, f"draw[{j}]", source)
+            if key in seen:
+                raise ScenarioError(
+                    f"draw[{j}]: {key} is set twice (by the grid or another draw)", source=source, key=key
+                )
+            seen.add(key)
+            if not d.relative and len(key.split(".")) == 2:
+                from auvsim.schema import check_key_value
+
+                probe: list[Any] = (d.values or []) if d.dist == "choice" else [d.low if d.low is not None else d.mean]
+                for v in probe:
+                    try:
+                        check_key_value(key, int(v) if d.dist == "integers" else v)
+                    except ScenarioError as exc:
+                        raise ScenarioError(f"draw[{j}]: {exc}", source=source, key=key) from None
+
+
+def _relative_bases(draws: Sequence[Draw], cfg: dict, source: str) -> dict[str, float]:
+    """The base values a relative draw multiplies, at one grid point's scenario ``cfg``, by key."""
+    bases: dict[str, float] = {}
+    for j, d in enumerate(draws):
+        if d.relative:
+            for key in d.targets:
+                b = _lookup(cfg, key)
+                if b is None:
+                    b = _param_default(cfg, key)
+                if isinstance(b, bool) or not isinstance(b, int | float):
+                    raise ScenarioError(
+                        f"draw[{j}]: relative = true multiplies the base value, but the scenario "
+                        f"has no number at {key} (got {b!r})",
+                        source=source,
+                        key=key,
+                    )
+                bases[key] = float(b)
+    return bases
+
+
 def make_plan(campaign: Campaign, source: str | Path) -> Plan:
     """Expand a campaign into its runs and validate it before anything runs.
 
@@ -375,24 +417,7 @@ def make_plan(campaign: Campaign, source: str | Path) -> Plan:
         vary = parse_vary(campaign.vary) if campaign.vary else {}
     except ScenarioError as exc:
         raise ScenarioError(f"vary: {exc}", source=source, key=f"vary.{exc.key}" if exc.key else "vary") from None
-    seen: set[str] = set(vary)
-    for j, d in enumerate(campaign.draw):
-        for key in d.targets:
-            _check_draw_key(key, f"draw[{j}]", source)
-            if key in seen:
-                raise ScenarioError(
-                    f"draw[{j}]: {key} is set twice (by the grid or another draw)", source=source, key=key
-                )
-            seen.add(key)
-            if not d.relative and len(key.split(".")) == 2:
-                from auvsim.schema import check_key_value
-
-                probe: list[Any] = (d.values or []) if d.dist == "choice" else [d.low if d.low is not None else d.mean]
-                for v in probe:
-                    try:
-                        check_key_value(key, int(v) if d.dist == "integers" else v)
-                    except ScenarioError as exc:
-                        raise ScenarioError(f"draw[{j}]: {exc}", source=source, key=key) from None
+    _check_draws(campaign.draw, set(vary), source)
     cfg_for_hash = {k: v for k, v in base_cfg.items() if k != "source"}
     scenario_hash = _digest(cfg_for_hash)
     points = grid(vary) if vary else [[]]
@@ -411,21 +436,7 @@ def make_plan(campaign: Campaign, source: str | Path) -> Plan:
             cfg_g = load_scenario(str(path), [*campaign.set, *ov])
         except ScenarioError as exc:
             raise ScenarioError(f"grid point {', '.join(ov)}: {exc}", source=source, key=exc.key) from None
-        bases: dict[str, Any] = {}
-        for j, d in enumerate(campaign.draw):
-            if d.relative:
-                for key in d.targets:
-                    b = _lookup(cfg_g, key)
-                    if b is None:
-                        b = _param_default(cfg_g, key)
-                    if isinstance(b, bool) or not isinstance(b, int | float):
-                        raise ScenarioError(
-                            f"draw[{j}]: relative = true multiplies the base value, but the scenario "
-                            f"has no number at {key} (got {b!r})",
-                            source=source,
-                            key=key,
-                        )
-                    bases[key] = float(b)
+        bases = _relative_bases(campaign.draw, cfg_g, source)
         grid_vals = dict(zip(vary, combo, strict=True))
         for s in range(samples):
             vals: dict[str, Any] = dict(grid_vals)
