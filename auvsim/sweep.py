@@ -118,6 +118,33 @@ def _slug(text: str) -> str:
     return _SLUG.sub("_", text.replace("/", "_")).strip("_") or "run"
 
 
+def _row(
+    overrides: list[str],
+    label: str,
+    result: tuple[str, Any, str | None, float | None],
+    path: str,
+    not_batched: str | None,
+) -> dict:
+    """One sweep row (module docstring) from a point's (status, trajectory or None, error, stop time)."""
+    status, traj, err, t_stop = result
+    metrics = traj.metrics() if isinstance(traj, Trajectory) and traj.n_samples else None
+    return {
+        "overrides": overrides,
+        "label": label,
+        "status": status,
+        "stop_reason": err if status == "stopped" else None,
+        "metrics": metrics if status == "ok" else None,
+        "partial_metrics": metrics if status == "stopped" else None,
+        "stopped_at": t_stop,
+        "samples": traj.n_samples if isinstance(traj, Trajectory) else 0,
+        "trajectory": traj,
+        "error": err,
+        "recording": None,
+        "path": path,
+        "not_batched": not_batched,
+    }
+
+
 def run_sweep(
     name: str,
     vary: Mapping[str, Sequence[Any]] | Iterable[str],
@@ -183,23 +210,8 @@ def run_sweep(
     path, not_batched = "single", None
 
     def finish(i: int, result: tuple[str, Any, str | None, float | None]) -> None:
-        status, traj, err, t_stop = result
-        metrics = traj.metrics() if isinstance(traj, Trajectory) and traj.n_samples else None
-        row = {
-            "overrides": points[i],
-            "label": names[i],
-            "status": status,
-            "stop_reason": err if status == "stopped" else None,
-            "metrics": metrics if status == "ok" else None,
-            "partial_metrics": metrics if status == "stopped" else None,
-            "stopped_at": t_stop,
-            "samples": traj.n_samples if isinstance(traj, Trajectory) else 0,
-            "trajectory": traj,
-            "error": err,
-            "recording": None,
-            "path": path,
-            "not_batched": not_batched,
-        }
+        row = _row(points[i], names[i], result, path, not_batched)
+        traj = row["trajectory"]
         if rec_dir is not None and isinstance(traj, Trajectory):
             from auvsim.recording import record_trajectory
 
