@@ -18,17 +18,47 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, NamedTuple
+from typing import NamedTuple, Protocol
 
 import numpy as np
 import scipy.linalg as sla
 
 from controllers.errors import DesignError
+from controllers.laguerre import Laguerre
+from controllers.models import LinearModel
 
-if TYPE_CHECKING:
-    from controllers.cmpc import CMPCDesign
+__all__ = [
+    "ConstraintMatrices",
+    "Limits",
+    "PredictionDesign",
+    "build_constraints",
+    "limit_vector",
+    "output_prediction",
+]
 
-__all__ = ["ConstraintMatrices", "Limits", "build_constraints", "limit_vector", "output_prediction"]
+
+class PredictionDesign(Protocol):
+    """What the constraint rows read of a design: the plant, its velocity form and the Laguerre networks.
+
+    :class:`controllers.cmpc.CMPCDesign` satisfies it; this module depends on the models and the
+    networks only, so the design (which holds a :class:`ConstraintMatrices`) sits above it.
+    """
+
+    @property
+    def model(self) -> LinearModel:
+        """The plant model (A_m, B_m, C_m): n states, r inputs, q outputs."""
+        ...
+
+    @property
+    def augmented(self) -> LinearModel:
+        """The velocity-form model (2.11), n + q states, input u̇."""
+        ...
+
+    @property
+    def laguerre(self) -> Laguerre:
+        """The stacked networks (p, N per input)."""
+        ...
+
 
 _FIELDS = ("udot_min", "udot_max", "u_min", "u_max", "y_min", "y_max")
 
@@ -145,7 +175,7 @@ class ConstraintMatrices:
         return g
 
 
-def output_prediction(design: CMPCDesign, tau: float) -> tuple[np.ndarray, np.ndarray]:
+def output_prediction(design: PredictionDesign, tau: float) -> tuple[np.ndarray, np.ndarray]:
     """(C e^{Aτ}, C S(τ)): y(t_i + τ) = C e^{Aτ} X + C S(τ) η, shapes (q, n+q) and (q, ΣN)."""
     aug, lag = design.augmented, design.laguerre
     na = aug.n
@@ -157,8 +187,30 @@ def output_prediction(design: CMPCDesign, tau: float) -> tuple[np.ndarray, np.nd
     return aug.C @ E[:na, :na], aug.C @ E[:na, na:]
 
 
+def _sampled_rates(
+    lag: Laguerre, dt: float, taus: list[float], rate_matrices: Sequence[np.ndarray] | None
+) -> tuple[list[int], list[np.ndarray], np.ndarray]:
+    """For ``amplitude="sampled"``: the sample index k_i of each instant, the rate matrices P_k (r, ΣN) for
+    k = 0 … max k_i (Λ(kΔt) unless given) and their running sums times Δt, shape (max k_i + 1, r, ΣN)."""
+    ks = [round(t / dt) for t in taus]
+    if any(abs(k * dt - t) > 1e-9 * max(1.0, t) for k, t in zip(ks, taus, strict=True)):
+        raise DesignError(f"constraints: sampled instants must be multiples of dt = {dt}, got {taus}")
+    kmax = max(ks)
+    if rate_matrices is None:
+        T = lag.transition(dt)
+        P = [lag.Lambda0]
+        for _ in range(kmax):
+            P.append(P[-1] @ T)
+    else:
+        P = [np.asarray(Pk, dtype=float) for Pk in rate_matrices]
+        if len(P) < kmax + 1:
+            raise DesignError(f"constraints: {len(P)} rate matrices for instants up to k = {kmax}")
+    cum = np.cumsum(np.stack(P[: kmax + 1]), axis=0) * dt
+    return ks, P, cum
+
+
 def build_constraints(
-    design: CMPCDesign,
+    design: PredictionDesign,
     limits: Limits,
     dt: float,
     instants: Sequence[float] = (0.0,),
@@ -174,7 +226,8 @@ def build_constraints(
 
     Parameters
     ----------
-    design : CMPCDesign
+    design : PredictionDesign
+        A :class:`controllers.cmpc.CMPCDesign` (anything with its ``model``, ``augmented`` and ``laguerre``).
     limits : Limits
     dt : float
         Sampling interval Δt, s (the runner's input integration step).
@@ -226,20 +279,7 @@ def build_constraints(
     zero_u = np.zeros(r)
     zero_x = np.zeros(na)
     if amplitude == "sampled":
-        ks = [round(t / dt) for t in taus]
-        if any(abs(k * dt - t) > 1e-9 * max(1.0, t) for k, t in zip(ks, taus, strict=True)):
-            raise DesignError(f"constraints: sampled instants must be multiples of dt = {dt}, got {taus}")
-        kmax = max(ks)
-        if rate_matrices is None:
-            T = lag.transition(dt)
-            P = [lag.Lambda0]
-            for _ in range(kmax):
-                P.append(P[-1] @ T)
-        else:
-            P = [np.asarray(Pk, dtype=float) for Pk in rate_matrices]
-            if len(P) < kmax + 1:
-                raise DesignError(f"constraints: {len(P)} rate matrices for instants up to k = {kmax}")
-        cum = np.cumsum(np.stack(P[: kmax + 1]), axis=0) * dt
+        ks, P, cum = _sampled_rates(lag, dt, taus, rate_matrices)
     for i, tau in enumerate(taus):
         if amplitude == "sampled":
             k = ks[i]
