@@ -1,13 +1,16 @@
 """From a validated scenario to a plant, a controller and a run.
 
-Controller types: ``cmpc`` (here), ``impc`` (:mod:`controllers.impc`), ``nmpcfl`` and
-``nmpctaylor`` (:mod:`controllers.nmpc`); each gets the plant's linear model (or its
-symbolic model) and the scenario's limits.
+:func:`build` takes the typed :class:`auvsim.schema.Scenario` (validated once, by :func:`auvsim.scenario.load`)
+and reads its sections as attributes (``scenario.controller.p``); a mapping (a hand-made scenario, the dict of
+:func:`auvsim.scenario.load_scenario`) is validated once here and then built the same way.
+
+Controller types and plant names map to their builders in the one registry (:mod:`auvsim.registry`):
+``cmpc`` and ``impc`` (here), ``nmpcfl`` and ``nmpctaylor`` (:mod:`auvsim.nmpc_factories`), ``python``
+(:mod:`auvsim.plugins`); each gets the plant's linear model (or its symbolic model) and the scenario's limits.
 """
 
 from __future__ import annotations
 
-import importlib
 import json
 from dataclasses import dataclass, field
 from typing import Any
@@ -15,25 +18,32 @@ from typing import Any
 import numpy as np
 
 from auvsim.errors import PlantError, ScenarioError
-from auvsim.plants import make_plant
 from auvsim.reference_model import ChannelModel, ReferenceModel
+from auvsim.registry import CONTROLLERS as REGISTERED_CONTROLLERS
+from auvsim.registry import controller_entry, make_plant, plant_entry
 from auvsim.runner import Disturbance, Schedule, run
-from auvsim.scenario import validate
-from auvsim.schema import Quantity
+from auvsim.scenario import to_config, validate_scenario
+from auvsim.schema import IMPCController as IMPCSection
+from auvsim.schema import Quantity, Scenario, _Laguerre
 from auvsim.trajectory import Trajectory, channel_unit, split_channel
 from controllers.constraints import Limits, build_constraints
 from controllers.errors import ControllersError
 
-__all__ = ["CONTROLLERS", "RunSpec", "build", "controller_summary", "run_config", "run_spec"]
+__all__ = ["RunSpec", "build", "controller_summary", "run_config", "run_spec"]
 
-#: controller type -> "module:factory(cfg, plant, spec) -> Controller"
-CONTROLLERS: dict[str, str] = {
-    "cmpc": "auvsim.build:_make_cmpc",
-    "impc": "auvsim.build:_make_impc",
-    "nmpcfl": "auvsim.nmpc_factories:make_nmpcfl",
-    "nmpctaylor": "auvsim.nmpc_factories:make_nmpctaylor",
-    "python": "auvsim.plugins:make_python_controller",
-}
+
+def __getattr__(name: str) -> Any:
+    if name == "CONTROLLERS":  # controller type -> "module:builder" (the registry's, as a mapping of strings)
+        import warnings
+
+        warnings.warn(
+            "auvsim.build.CONTROLLERS moved to auvsim.registry.CONTROLLERS (type -> ControllerEntry)",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return {t: e.builder for t, e in REGISTERED_CONTROLLERS.items()}
+    raise AttributeError(f"module 'auvsim.build' has no attribute {name!r}")
+
 
 LIMIT_KEYS = ("udot_min", "udot_max", "u_min", "u_max", "y_min", "y_max")
 #: CMPC's constraint instants when the scenario gives none: τ = 0 (the input applied over the next interval)
@@ -44,9 +54,18 @@ def _as_list(v):
     return v if v is None or isinstance(v, list) else [v]
 
 
+def _or(v: Any, default: Any) -> Any:
+    """``v``, or ``default`` where the schema left the key unset (None: the design's own default)."""
+    return default if v is None else v
+
+
 @dataclass
 class RunSpec:
-    """Everything a run needs, built from a scenario."""
+    """Everything a run needs, built from a scenario.
+
+    ``cfg`` is the resolved configuration as a mapping (:func:`auvsim.scenario.to_config` of ``scenario``, not
+    validated again), ``scenario`` the typed :class:`auvsim.schema.Scenario` it was built from.
+    """
 
     cfg: dict
     plant: Any
@@ -61,42 +80,40 @@ class RunSpec:
     #: the ``[guidance]`` set-point source (its base is ``setpoint``), None without one
     guidance: Any = None
     sensors: Any = None  # auvsim.sensors.SensorSuite of [sensors], None without
+    #: the validated scenario (its typed sections)
+    scenario: Any = None
 
 
-def _src(cfg: dict) -> str | None:
-    return cfg.get("source")
-
-
-def _setpoint(cfg: dict, q: int) -> Schedule:
-    sim = cfg["simulation"]
-    if "setpoint" in sim:
+def _setpoint(sc: Scenario, q: int) -> Schedule:
+    sim = sc.simulation
+    if sim.setpoint is not None:
         times, values = [], []
-        for i, sp in enumerate(sim["setpoint"]):
-            r = np.atleast_1d(np.asarray(sp.get("r"), dtype=float))
+        for i, sp in enumerate(sim.setpoint):
+            r = np.atleast_1d(np.asarray(sp.r, dtype=float))
             if r.size == 1:
                 r = np.full(q, float(r[0]))
             if r.shape != (q,):
                 raise ScenarioError(
                     f"set-point needs {q} values (one per output), got {r.size}",
-                    source=_src(cfg),
+                    source=sc.source,
                     key=f"simulation.setpoint[{i}].r",
                 )
-            times.append(float(sp.get("t", 0.0)))
+            times.append(float(sp.t))
             values.append(r)
         return Schedule(times, np.array(values))
-    r = np.atleast_1d(np.asarray(sim["r"], dtype=float))
+    r = np.atleast_1d(np.asarray(sim.r, dtype=float))
     if r.size == 1:
         r = np.full(q, float(r[0]))
     if r.shape != (q,):
         raise ScenarioError(
-            f"set-point needs {q} values (one per output), got {r.size}", source=_src(cfg), key="simulation.r"
+            f"set-point needs {q} values (one per output), got {r.size}", source=sc.source, key="simulation.r"
         )
     return Schedule([0.0], r[None, :])
 
 
-def _reference_model(cfg: dict, plant, schedule: Schedule) -> Schedule | ReferenceModel:
+def _reference_model(sc: Scenario, plant, schedule: Schedule) -> Schedule | ReferenceModel:
     """The schedule, smoothed on the outputs ``simulation.reference_model`` names."""
-    table = cfg["simulation"].get("reference_model")
+    table = sc.simulation.reference_model
     if not table:
         return schedule
     outs = [split_channel(n)[0] for n in plant.output_names]
@@ -105,29 +122,29 @@ def _reference_model(cfg: dict, plant, schedule: Schedule) -> Schedule | Referen
         if name not in outs:
             raise ScenarioError(
                 f"no output {name!r} to smooth; the plant's outputs are {outs}",
-                source=_src(cfg),
+                source=sc.source,
                 key=f"simulation.reference_model.{name}",
             )
         channels[outs.index(name)] = ChannelModel(
-            float(entry["omega"]),
-            float(entry.get("zeta", 1.0)),
-            None if entry.get("rate_max") is None else float(entry["rate_max"]),
-            None if entry.get("start") is None else float(entry["start"]),
+            float(entry.omega),
+            float(entry.zeta),
+            None if entry.rate_max is None else float(entry.rate_max),
+            None if entry.start is None else float(entry.start),
         )
     return ReferenceModel(schedule, channels)
 
 
-def _disturbances(cfg: dict, r: int, q: int) -> list[Disturbance]:
+def _disturbances(sc: Scenario, r: int, q: int) -> list[Disturbance]:
     out = []
-    for i, d in enumerate(cfg["simulation"]["disturbances"]):
-        size = r if d["kind"] == "input" else q
-        mag = np.atleast_1d(np.asarray(d["magnitude"], dtype=float))
-        if "channel" in d:
-            ch = d["channel"]
+    for i, d in enumerate(sc.simulation.disturbances):
+        size = r if d.kind == "input" else q
+        mag = np.atleast_1d(np.asarray(d.magnitude, dtype=float))
+        if d.channel is not None:
+            ch = d.channel
             if not 0 <= ch < size:
                 raise ScenarioError(
                     f"channel must be in 0…{size - 1}, got {ch}",
-                    source=_src(cfg),
+                    source=sc.source,
                     key=f"simulation.disturbances[{i}].channel",
                 )
             v = np.zeros(size)
@@ -138,49 +155,49 @@ def _disturbances(cfg: dict, r: int, q: int) -> list[Disturbance]:
         if mag.shape != (size,):
             raise ScenarioError(
                 f"magnitude needs 1 or {size} values, got {mag.size}",
-                source=_src(cfg),
+                source=sc.source,
                 key=f"simulation.disturbances[{i}].magnitude",
             )
-        out.append(Disturbance(d["kind"], mag, float(d["start"]), float(d["stop"])))
+        out.append(Disturbance(d.kind, mag, float(d.start), float(d.stop)))
     return out
 
 
-def _limits(cfg: dict) -> Limits:
-    c = cfg["constraints"]
-    return Limits(**{k: c.get(k) for k in LIMIT_KEYS})
+def _limits(sc: Scenario) -> Limits:
+    c = sc.constraints
+    return Limits(**{k: getattr(c, k) for k in LIMIT_KEYS})
 
 
-def _placed_poles(cfg: dict, design) -> np.ndarray:
+def _placed_poles(sc: Scenario, design) -> np.ndarray:
     """The observer's continuous poles: ``controller.observer_poles``, or the thesis's default for the design."""
     from controllers.observer import default_poles
 
-    poles = cfg["controller"].get("observer_poles")
+    poles = sc.controller_as(_Laguerre).observer_poles
     return default_poles(design.laguerre.p, design.augmented.n) if poles is None else np.atleast_1d(poles)
 
 
-def _observer_gain(cfg: dict, design) -> np.ndarray:
+def _observer_gain(sc: Scenario, design) -> np.ndarray:
     from controllers.observer import discrete_gain, discrete_kalman_gain
 
-    c = cfg["controller"]
-    kind = c["observer"]
+    c = sc.controller_as(_Laguerre)
+    kind = c.observer
     aug = design.augmented
-    dt = cfg["simulation"]["dt"]
+    dt = sc.simulation.dt
     if kind == "poles":
-        return discrete_gain(aug, dt, _placed_poles(cfg, design), plant_model=design.model)
+        return discrete_gain(aug, dt, _placed_poles(sc, design), plant_model=design.model)
     if kind == "kalman":
         return discrete_kalman_gain(
-            aug, dt, c["kalman_process_noise"], c["kalman_measurement_noise"], plant_model=design.model
+            aug, dt, c.kalman_process_noise, c.kalman_measurement_noise, plant_model=design.model
         )
     raise ScenarioError(
-        f'observer must be "poles" or "kalman", got {kind!r}', source=_src(cfg), key="controller.observer"
+        f'observer must be "poles" or "kalman", got {kind!r}', source=sc.source, key="controller.observer"
     )
 
 
-def _design(cfg: dict, plant):
+def _design(sc: Scenario, plant):
     from controllers.cmpc import design
 
-    c = cfg["controller"]  # p, N (integers), Tp required and checked by the schema
-    return design(plant.model(), c["p"], c["N"], c["Tp"], c.get("Q"), c.get("R"), alpha=c["alpha"], rbar=c["rbar"])
+    c = sc.controller_as(_Laguerre)  # p, N (integers), Tp required and checked by the schema
+    return design(plant.model(), c.p, c.N, c.Tp, c.Q, c.R, alpha=c.alpha, rbar=c.rbar)
 
 
 #: designs and observer gains kept per process (a campaign or sweep worker builds many runs that differ only in
@@ -189,14 +206,14 @@ _DESIGN_CACHE: dict[str, tuple] = {}
 _DESIGN_CACHE_SIZE = 8
 
 
-def _design_and_gain(cfg: dict, plant, spec: RunSpec):
+def _design_and_gain(sc: Scenario, plant, spec: RunSpec):
     """The Laguerre design and the observer gain, computed once per process for a plant and controller built
     from the same scenario sections (a user's plant object is never cached)."""
     key = spec.extra.get("design_key")
     if key is not None and key in _DESIGN_CACHE:
         return _DESIGN_CACHE[key]
-    d = _design(cfg, plant)
-    out = (d, _observer_gain(cfg, d))
+    d = _design(sc, plant)
+    out = (d, _observer_gain(sc, d))
     if key is not None:
         if len(_DESIGN_CACHE) >= _DESIGN_CACHE_SIZE:
             _DESIGN_CACHE.pop(next(iter(_DESIGN_CACHE)))
@@ -204,86 +221,94 @@ def _design_and_gain(cfg: dict, plant, spec: RunSpec):
     return out
 
 
-def _make_cmpc(cfg: dict, plant, spec: RunSpec):
+def _make_cmpc(sc: Scenario, plant, spec: RunSpec):
+    """``type = "cmpc"`` (the registry's builder): the Laguerre CMPC on ``plant.model()``."""
     from controllers.cmpc import CMPCController
 
-    d, K = _design_and_gain(cfg, plant, spec)
-    dt = cfg["simulation"]["dt"]
-    cons = cfg["constraints"]
-    lim = _limits(cfg)
+    d, K = _design_and_gain(sc, plant, spec)
+    dt = sc.simulation.dt
+    cons = sc.constraints
+    lim = _limits(sc)
     cm = None
     if lim.any():
-        instants = cons.get("instants", CMPC_INSTANTS)  # the schema leaves the default to the design
+        instants = _or(cons.instants, CMPC_INSTANTS)  # the schema leaves the default to the design
         cm = build_constraints(
             d,
             lim,
             dt,
             instants if isinstance(instants, list) else [instants],
-            shrink_rate=cons["shrink_rate"],
-            shrink_amplitude=cons["shrink_amplitude"],
-            shrink_relative=cons["shrink_relative"],
-            amplitude=cons["amplitude"],
-            output_instants=_as_list(cons.get("output_instants")),
+            shrink_rate=cons.shrink_rate,
+            shrink_amplitude=cons.shrink_amplitude,
+            shrink_relative=cons.shrink_relative,
+            amplitude=cons.amplitude,
+            output_instants=_as_list(cons.output_instants),
         )
-    qp = cfg["qp"]
+    qp = sc.qp
     spec.design, spec.observer_gain = d, K
     return CMPCController(
-        d, dt, K, cm, method=qp.get("method"), policy=cons["policy"], qp_options=qp["options"], shortcut=qp["shortcut"]
+        d, dt, K, cm, method=qp.method, policy=cons.policy, qp_options=qp.options, shortcut=qp.shortcut
     )
 
 
-def _make_impc(cfg: dict, plant, spec: RunSpec):
+def _make_impc(sc: Scenario, plant, spec: RunSpec):
+    """``type = "impc"`` (the registry's builder): the intermittent MPC on ``plant.model()``."""
     from controllers.impc import IMPCController
 
-    d, K = _design_and_gain(cfg, plant, spec)
-    c = cfg["controller"]
-    cons = cfg["constraints"]
-    qp = cfg["qp"]
-    dt = cfg["simulation"]["dt"]
+    d, K = _design_and_gain(sc, plant, spec)
+    c = sc.controller_as(IMPCSection)
+    cons = sc.constraints
+    qp = sc.qp
+    dt = sc.simulation.dt
     spec.design, spec.observer_gain = d, K
     return IMPCController(
         d,
         dt,
         K,
-        open_loop_interval=c.get("open_loop_interval", dt),
-        predicted_steps=c.get("predicted_steps"),
-        limits=_limits(cfg),
-        instants=_as_list(cons.get("instants")),
-        method=qp.get("method"),
-        policy=cons["policy"],
-        qp_options=qp["options"],
-        shrink_rate=cons["shrink_rate"],
-        shrink_amplitude=cons["shrink_amplitude"],
-        shrink_relative=cons["shrink_relative"],
-        output_instants=_as_list(cons.get("output_instants")),
-        shortcut=qp["shortcut"],
+        open_loop_interval=_or(c.open_loop_interval, dt),
+        predicted_steps=c.predicted_steps,
+        limits=_limits(sc),
+        instants=_as_list(cons.instants),
+        method=qp.method,
+        policy=cons.policy,
+        qp_options=qp.options,
+        shrink_rate=cons.shrink_rate,
+        shrink_amplitude=cons.shrink_amplitude,
+        shrink_relative=cons.shrink_relative,
+        output_instants=_as_list(cons.output_instants),
+        shortcut=qp.shortcut,
     )
 
 
-def _check_units(cfg: dict, plant) -> None:
-    """A value written with an angle unit (``"15 deg"``) must land on an angle channel (``[rad]``), an angular
-    rate (``"20 deg/s"``) on a ``[rad/s]`` channel or on the rate of an angle input (u̇ limits)."""
+def _unit_checks(sc: Scenario, plant) -> list[tuple[str, Any, list[str], bool]]:
+    """(key, values, the channels they land on, whether they are rates of those channels) of every value that
+    may carry an angle unit."""
     ins, outs = list(plant.input_names), list(plant.output_names)
     states = list(getattr(plant, "state_names", ()))
-    c, sim, pl = cfg["constraints"], cfg["simulation"], cfg["plant"]
+    c, sim, pl = sc.constraints, sc.simulation, sc.plant
     checks: list[tuple[str, Any, list[str], bool]] = []
-    checks += [(f"constraints.{k}", c.get(k), ins, k.startswith("udot")) for k in LIMIT_KEYS if k[0] == "u"]
-    checks += [(f"constraints.{k}", c.get(k), outs, False) for k in ("y_min", "y_max")]
-    checks.append(("simulation.r", sim.get("r"), outs, False))
-    checks += [(f"simulation.setpoint[{i}].r", sp["r"], outs, False) for i, sp in enumerate(sim.get("setpoint", []))]
-    for i, d in enumerate(sim["disturbances"]):
-        names = ins if d["kind"] == "input" else outs
-        if "channel" in d and d["channel"] < len(names):
-            names = [names[d["channel"]]]
-        checks.append((f"simulation.disturbances[{i}].magnitude", d["magnitude"], names, False))
-    checks += [("plant.x0", pl.get("x0"), states, False), ("plant.u0", pl.get("u0"), ins, False)]
+    checks += [(f"constraints.{k}", getattr(c, k), ins, k.startswith("udot")) for k in LIMIT_KEYS if k[0] == "u"]
+    checks += [(f"constraints.{k}", getattr(c, k), outs, False) for k in ("y_min", "y_max")]
+    checks.append(("simulation.r", sim.r, outs, False))
+    checks += [(f"simulation.setpoint[{i}].r", sp.r, outs, False) for i, sp in enumerate(sim.setpoint or [])]
+    for i, d in enumerate(sim.disturbances):
+        names = ins if d.kind == "input" else outs
+        if d.channel is not None and d.channel < len(names):
+            names = [names[d.channel]]
+        checks.append((f"simulation.disturbances[{i}].magnitude", d.magnitude, names, False))
+    checks += [("plant.x0", getattr(pl, "x0", None), states, False), ("plant.u0", getattr(pl, "u0", None), ins, False)]
     bare = [split_channel(n)[0] for n in outs]
-    for ch, entry in (sim.get("reference_model") or {}).items():
+    for ch, entry in (sim.reference_model or {}).items():
         if ch in bare:
             full = [outs[bare.index(ch)]]
-            checks.append((f"simulation.reference_model.{ch}.start", entry.get("start"), full, False))
-            checks.append((f"simulation.reference_model.{ch}.rate_max", entry.get("rate_max"), full, True))
-    for key, vals, names, rate_of in checks:
+            checks.append((f"simulation.reference_model.{ch}.start", entry.start, full, False))
+            checks.append((f"simulation.reference_model.{ch}.rate_max", entry.rate_max, full, True))
+    return checks
+
+
+def _check_units(sc: Scenario, plant) -> None:
+    """A value written with an angle unit (``"15 deg"``) must land on an angle channel (``[rad]``), an angular
+    rate (``"20 deg/s"``) on a ``[rad/s]`` channel or on the rate of an angle input (u̇ limits)."""
+    for key, vals, names, rate_of in _unit_checks(sc, plant):
         if vals is None:
             continue
         vl = vals if isinstance(vals, list) else [vals] * len(names)
@@ -300,12 +325,12 @@ def _check_units(cfg: dict, plant) -> None:
                     f"{'[' + unit + ']' if unit else 'not given'} (an {what} needs "
                     f"[{want}]{' inputs' if rate_of else ''}); write a plain number in the "
                     f"channel's unit",
-                    source=_src(cfg),
+                    source=sc.source,
                     key=f"{key}[{i}]" if isinstance(vals, list) else key,
                 )
 
 
-def _check_ranges(cfg: dict, plant, spec: RunSpec) -> None:
+def _check_ranges(sc: Scenario, plant, spec: RunSpec) -> None:
     """Limits inside the actuators' range, set-points inside the outputs' physical range."""
     rng = getattr(plant, "input_range", None)
     if rng is not None:
@@ -323,94 +348,165 @@ def _check_ranges(cfg: dict, plant, spec: RunSpec) -> None:
                         f"{v:.6g} for {plant.input_names[i]!r} is outside the actuator's range [{lo:.6g}, "
                         f"{hi:.6g}] (the plant clips there, so the limit could never be tested against what "
                         f"it applies); use a limit inside the range",
-                        source=_src(cfg),
+                        source=sc.source,
                         key=f"constraints.{k}[{i}]",
                     )
     rng = getattr(plant, "output_range", None)
     if rng is not None:
-        sim = cfg["simulation"]
-        key = "simulation.setpoint" if "setpoint" in sim else "simulation.r"
+        key = "simulation.setpoint" if sc.simulation.setpoint is not None else "simulation.r"
         for i, (lo, hi) in enumerate(rng):
             vals = spec.setpoint.values[:, i]
             if np.any(vals < lo) or np.any(vals > hi):
                 raise ScenarioError(
                     f"set-point for {plant.output_names[i]} must lie in [{lo:g}, {hi:g}], got {vals.tolist()}",
-                    source=_src(cfg),
+                    source=sc.source,
                     key=key,
                 )
 
 
-def _guidance(cfg: dict, plant, base):
+def _guidance(sc: Scenario, plant, base):
     """The ``[guidance]`` section as a :class:`~auvsim.guidance.Guidance` on the scenario's schedule: the heading
     set-point (and the depth's, for 3-D waypoints) comes from the guidance, every other output's from ``base``
     (the schedule, smoothed where ``simulation.reference_model`` says)."""
     from auvsim.errors import AuvsimError
     from auvsim.guidance import Guidance, position_reader
-    from auvsim.trajectory import split_channel
 
-    g = cfg["guidance"]
+    g = sc.guidance
+    if g is None:
+        raise TypeError("_guidance needs a scenario with [guidance]")
     outs = [split_channel(n)[0] for n in plant.output_names]
     if "psi" not in outs:
         raise ScenarioError(
             f"guidance steers the heading: the plant's outputs must include psi, got {outs}",
-            source=_src(cfg),
+            source=sc.source,
             key="plant.outputs",
         )
-    three_d = len(g["waypoints"][0]) == 3
+    three_d = len(g.waypoints[0]) == 3
     if three_d and "z" not in outs:
         raise ScenarioError(
             f"3-D waypoints give a depth set-point: the plant's outputs must include z, got {outs}",
-            source=_src(cfg),
+            source=sc.source,
             key="guidance.waypoints",
         )
-    smoothed = cfg["simulation"].get("reference_model") or {}
+    smoothed = sc.simulation.reference_model or {}
     for ch in ("psi", "z") if three_d else ("psi",):
         if ch in smoothed:
             raise ScenarioError(
                 f"the guidance gives the {ch} set-point, so a reference model on {ch} would never act; "
                 "remove it (the guidance's turn_rate limits the heading set-point)",
-                source=_src(cfg),
+                source=sc.source,
                 key=f"simulation.reference_model.{ch}",
             )
     try:
         position = position_reader(plant)
         return Guidance(
-            g["waypoints"],
-            lookahead=g["lookahead"],
-            acceptance_radius=g["acceptance_radius"],
+            g.waypoints,
+            lookahead=g.lookahead,
+            acceptance_radius=g.acceptance_radius,
             base=base,
             psi_index=outs.index("psi"),
             z_index=outs.index("z") if three_d else None,
-            law=g["law"],
-            kappa=g.get("kappa", 0.0),
+            law=g.law,
+            kappa=_or(g.kappa, 0.0),
             position=position,
-            turn_rate=g.get("turn_rate"),
+            turn_rate=g.turn_rate,
         )
     except AuvsimError as exc:
-        raise ScenarioError(str(exc), source=_src(cfg), key="guidance") from None
+        raise ScenarioError(str(exc), source=sc.source, key="guidance") from None
 
 
-def _make_plant(cfg: dict, name: str, pl: dict):
-    if name == "python":  # user code: the factory is imported and called (auvsim.plugins)
-        from auvsim.plugins import python_plant
+def _make_plant(cfg: Any, name: str, pl: dict):
+    """Plant ``name`` from its ``[plant]`` options ``pl`` (the section as keyword arguments), by the registry.
 
-        return python_plant(pl["factory"], pl.get("options"), source=_src(cfg))
-    env = cfg.get("environment") or {}
-    if env.get("current") is not None:  # the schema allows [environment] only on the REMUS vehicles
-        pl["current"] = {k: env[k] for k in ("current", "current_variation") if k in env}
+    ``cfg`` is the validated :class:`~auvsim.schema.Scenario` (named and typed as :mod:`auvsim.sensitivity`'s
+    wrapper of this function expects).
+    """
+    sc: Scenario = cfg
+    if plant_entry(name).user_code:  # user code: the factory is imported and called (auvsim.plugins)
+        return make_plant(name, **pl, source=sc.source)
+    env = sc.environment
+    if env is not None and env.current is not None:  # the schema allows [environment] only on the REMUS vehicles
+        pl["current"] = env.model_dump(exclude_none=True)
     return make_plant(name, **pl)
 
 
-def build(cfg: dict, *, plant=None, controller=None) -> RunSpec:
-    """Plant, controller, set-point schedule, disturbances and limits of a scenario.
+def _typed(cfg: dict | Scenario) -> Scenario:
+    """The typed scenario: ``cfg`` itself, or a mapping validated (once) into one."""
+    if isinstance(cfg, Scenario):
+        return cfg
+    return validate_scenario(cfg, source=cfg.get("source") if isinstance(cfg, dict) else None)
 
-    ``cfg`` is validated (again) against the typed schema first, so a hand-made mapping gets the same
-    checks and defaults as a file.
+
+def _scenario_plant(sc: Scenario, cfg: dict, plant: Any) -> Any:
+    """The plant object: the caller's (checked), or the scenario's ``[plant]`` built by the registry; every
+    failure a ScenarioError naming the file and ``plant``."""
+    pl = dict(cfg["plant"])
+    name = pl.pop("name")
+    try:
+        if plant is not None:
+            from auvsim.plugins import check_plant
+
+            return check_plant(plant, f"the plant object {type(plant).__name__}", "plant")
+        return _make_plant(sc, name, pl)
+    except PlantError as exc:
+        raise ScenarioError(f"plant {name!r}: {exc}", source=sc.source, key="plant") from None
+    except ScenarioError as exc:
+        raise ScenarioError(exc.detail, source=sc.source, key=exc.key) from None
+    except (TypeError, ValueError, IndexError) as exc:  # a plant option the plant's own checks missed
+        raise ScenarioError(
+            f"plant {name!r} cannot be built from these options ({type(exc).__name__}: {exc})",
+            source=sc.source,
+            key="plant",
+        ) from None
+
+
+def _channel_limits(sc: Scenario, q: int, r: int) -> dict[str, list[float]]:
+    """The ``[constraints]`` limits, one value per channel (a scalar repeated)."""
+    limits = {}
+    for k in LIMIT_KEYS:
+        v = getattr(sc.constraints, k)
+        if v is not None:
+            size = q if k.startswith("y") else r
+            arr = np.atleast_1d(np.asarray(v, dtype=float))
+            if arr.size == 1:
+                arr = np.full(size, arr[0])
+            if arr.size != size:
+                raise ScenarioError(
+                    f"needs {size} values (one per channel), got {arr.size}", source=sc.source, key=f"constraints.{k}"
+                )
+            limits[k] = arr.tolist()
+    return limits
+
+
+def _attach_controller(sc: Scenario, spec: RunSpec, controller: Any) -> None:
+    """The caller's controller object (checked at every step), or the scenario's ``[controller]`` built by its
+    registry entry's builder (``builder(scenario, plant, spec)``)."""
+    if controller is not None:
+        from auvsim.plugins import check_controller
+
+        spec.controller = check_controller(
+            controller, f"the controller object {type(controller).__name__}", "controller"
+        )
+        spec.state_feedback = bool(getattr(controller, "state_feedback", False))
+        return
+    builder = controller_entry(sc.controller.type).load()
+    try:
+        spec.controller = builder(sc, spec.plant, spec)
+    except PlantError as exc:  # e.g. a user plant without model() under a model-based design
+        raise ScenarioError(f"plant {sc.plant.name!r}: {exc}", source=sc.source, key="plant") from None
+    except ControllersError as exc:
+        raise ScenarioError(f"{type(exc).__name__}: {exc}", source=sc.source, key="controller") from None
+
+
+def build(cfg: dict | Scenario, *, plant=None, controller=None) -> RunSpec:
+    """Plant, controller, set-point schedule, disturbances and limits of a scenario.
 
     Parameters
     ----------
-    cfg : dict
-        A scenario mapping (:func:`auvsim.scenario.load_scenario`).
+    cfg : auvsim.schema.Scenario or dict
+        The validated scenario (:func:`auvsim.scenario.load`), read as typed attributes; or a scenario mapping
+        (:func:`auvsim.scenario.load_scenario`, a hand-made one), validated once here, so that it gets the same
+        checks and defaults as a file.
     plant : Plant, optional
         Use this object instead of the scenario's ``[plant]`` (checked: :func:`auvsim.plugins.check_plant`);
         the scenario's controller is then designed on ``plant.model()``.
@@ -423,82 +519,38 @@ def build(cfg: dict, *, plant=None, controller=None) -> RunSpec:
     ScenarioError
         Anything wrong with the scenario, naming the file and the key, before any run.
     """
-    cfg = validate(cfg, source=_src(cfg))
-    pl = dict(cfg["plant"])
-    name = pl.pop("name")
-    cacheable = plant is None and name != "python"  # user plants may not be pure functions of their options
-    try:
-        if plant is not None:
-            from auvsim.plugins import check_plant
-
-            plant = check_plant(plant, f"the plant object {type(plant).__name__}", "plant")
-        else:
-            plant = _make_plant(cfg, name, pl)
-    except PlantError as exc:
-        raise ScenarioError(f"plant {name!r}: {exc}", source=_src(cfg), key="plant") from None
-    except ScenarioError as exc:
-        raise ScenarioError(exc.detail, source=_src(cfg), key=exc.key) from None
-    except (TypeError, ValueError, IndexError) as exc:  # a plant option the plant's own checks missed
-        raise ScenarioError(
-            f"plant {name!r} cannot be built from these options ({type(exc).__name__}: {exc})",
-            source=_src(cfg),
-            key="plant",
-        ) from None
+    sc = _typed(cfg)
+    cfg = to_config(sc)
+    cacheable = plant is None and not plant_entry(sc.plant.name).user_code  # user plants: not pure functions
+    plant = _scenario_plant(sc, cfg, plant)
     q = len(plant.output_names)
     r = len(plant.input_names)
-    ctype = cfg["controller"]["type"]
-    _check_units(cfg, plant)
-    limits = {}
-    for k in LIMIT_KEYS:
-        v = cfg["constraints"].get(k)
-        if v is not None:
-            size = q if k.startswith("y") else r
-            arr = np.atleast_1d(np.asarray(v, dtype=float))
-            if arr.size == 1:
-                arr = np.full(size, arr[0])
-            if arr.size != size:
-                raise ScenarioError(
-                    f"needs {size} values (one per channel), got {arr.size}", source=_src(cfg), key=f"constraints.{k}"
-                )
-            limits[k] = arr.tolist()
-    spec = RunSpec(cfg, plant, None, _reference_model(cfg, plant, _setpoint(cfg, q)), _disturbances(cfg, r, q), limits)
-    if cfg.get("sensors"):
+    _check_units(sc, plant)
+    limits = _channel_limits(sc, q, r)
+    spec = RunSpec(cfg, plant, None, _reference_model(sc, plant, _setpoint(sc, q)), _disturbances(sc, r, q), limits)
+    spec.scenario = sc
+    if sc.sensors is not None:
         from auvsim.sensors import SensorSuite
 
         spec.sensors = SensorSuite.from_config(
-            cfg["sensors"], list(plant.output_names), cfg["simulation"]["dt"], plant_name=name, source=_src(cfg)
+            cfg["sensors"], list(plant.output_names), sc.simulation.dt, plant_name=sc.plant.name, source=sc.source
         )
     if cacheable:
         spec.extra["design_key"] = json.dumps(
-            [cfg["plant"], cfg["controller"], cfg["simulation"]["dt"]], sort_keys=True, default=repr
+            [cfg["plant"], cfg["controller"], sc.simulation.dt], sort_keys=True, default=repr
         )
-    _check_ranges(cfg, plant, spec)
-    if cfg.get("guidance") is not None:
-        spec.guidance = _guidance(cfg, plant, spec.setpoint)
-    if controller is not None:
-        from auvsim.plugins import check_controller
-
-        spec.controller = check_controller(
-            controller, f"the controller object {type(controller).__name__}", "controller"
-        )
-        spec.state_feedback = bool(getattr(controller, "state_feedback", False))
-        return spec
-    mod, attr = CONTROLLERS[ctype].split(":")
-    factory = getattr(importlib.import_module(mod), attr)
-    try:
-        spec.controller = factory(cfg, plant, spec)
-    except PlantError as exc:  # e.g. a user plant without model() under a model-based design
-        raise ScenarioError(f"plant {name!r}: {exc}", source=_src(cfg), key="plant") from None
-    except ControllersError as exc:
-        raise ScenarioError(f"{type(exc).__name__}: {exc}", source=_src(cfg), key="controller") from None
+    _check_ranges(sc, plant, spec)
+    if sc.guidance is not None:
+        spec.guidance = _guidance(sc, plant, spec.setpoint)
+    _attach_controller(sc, spec, controller)
     return spec
 
 
 def run_config(
-    cfg: dict, *, progress=None, partial_dir=None, plant=None, controller=None, on_sample=None
+    cfg: dict | Scenario, *, progress=None, partial_dir=None, plant=None, controller=None, on_sample=None
 ) -> Trajectory:
-    """Build and run a scenario; returns its trajectory (``plant``/``controller``: as :func:`build`;
-    ``on_sample``: as :func:`auvsim.runner.run`)."""
+    """Build and run a scenario (the typed one, or a mapping: validated once); returns its trajectory
+    (``plant``/``controller``: as :func:`build`; ``on_sample``: as :func:`auvsim.runner.run`)."""
     spec = build(cfg, plant=plant, controller=controller)
     name = None if controller is None else type(controller).__name__
     return run_spec(spec, progress=progress, partial_dir=partial_dir, on_sample=on_sample, controller_name=name)
@@ -542,12 +594,12 @@ def run_spec(
     )
 
 
-def _observer_report(cfg: dict, design, gain: np.ndarray) -> dict:
+def _observer_report(sc: Scenario, design, gain: np.ndarray) -> dict:
     """``observer_gain_norm``, ``observer_eigenvector_condition`` (and ``observer_pole_residual`` for placed poles)."""
     from controllers.observer import observer_diagnostics
 
-    poles = _placed_poles(cfg, design) if cfg["controller"].get("observer") == "poles" else None
-    diag = observer_diagnostics(design.augmented, gain, cfg["simulation"]["dt"], poles, plant_model=design.model)
+    poles = _placed_poles(sc, design) if getattr(sc.controller, "observer", None) == "poles" else None
+    diag = observer_diagnostics(design.augmented, gain, sc.simulation.dt, poles, plant_model=design.model)
     return {f"observer_{k}": v for k, v in diag.items()}
 
 
@@ -581,7 +633,7 @@ def controller_summary(spec: RunSpec) -> dict:
         oe = spec.controller.observer.poles if hasattr(spec.controller, "observer") else np.zeros(0)
         out["observer_gain"] = spec.observer_gain.tolist()
         out["observer_poles"] = [[float(e.real), float(e.imag)] for e in oe]
-        out.update(_observer_report(spec.cfg, d, spec.observer_gain))
+        out.update(_observer_report(_typed(spec.scenario or spec.cfg), d, spec.observer_gain))
     cons = getattr(ctrl, "constraints", None)
     if cons is not None and not hasattr(cons, "labels"):
         cons = None

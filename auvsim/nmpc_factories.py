@@ -1,8 +1,9 @@
 """Scenario factories for the chapter 5 NMPC designs (``controller.type = "nmpcfl" | "nmpctaylor"``).
 
-``make_nmpcfl(cfg, plant, spec)`` builds a :class:`~controllers.nmpc.feedback_linearization.
-FeedbackLinearizationNMPC` on the plant's symbolic model, ``make_nmpctaylor`` a
-:class:`~controllers.nmpc.taylor.TaylorNMPC`. Both need the plant state, so they set
+``make_nmpcfl(scenario, plant, spec)`` (the registry's builder of the type, :mod:`auvsim.registry`;
+``scenario`` the validated :class:`auvsim.schema.Scenario`, read as typed attributes) builds a
+:class:`~controllers.nmpc.feedback_linearization.FeedbackLinearizationNMPC` on the plant's symbolic model,
+``make_nmpctaylor`` a :class:`~controllers.nmpc.taylor.TaylorNMPC`. Both need the plant state, so they set
 ``spec.state_feedback``; the sampling interval is ``[simulation] dt``.
 
 Scenario keys used
@@ -46,6 +47,7 @@ from typing import Any
 import numpy as np
 
 from auvsim.errors import ScenarioError
+from auvsim.schema import FLController, Scenario, TaylorController
 from controllers.base import Measurement, Move, MoveStatus
 from controllers.nmpc.feedback_linearization import FeedbackLinearizationNMPC
 from controllers.nmpc.lie import linearize_model
@@ -65,37 +67,33 @@ class ScenarioFLNMPC(FeedbackLinearizationNMPC):
         return mv
 
 
-def _src(cfg: dict) -> str | None:
-    return cfg.get("source")
+def _bad(sc: Scenario, key: str, msg: str) -> ScenarioError:
+    return ScenarioError(msg, source=sc.source, key=f"controller.options.{key}")
 
 
-def _bad(cfg: dict, key: str, msg: str) -> ScenarioError:
-    return ScenarioError(msg, source=_src(cfg), key=f"controller.options.{key}")
-
-
-def _theta_values(cfg: dict, v: Any, n: int) -> np.ndarray:
+def _theta_values(sc: Scenario, v: Any, n: int) -> np.ndarray:
     if v == "zero":
         return np.zeros(n)
     arr = np.atleast_1d(np.asarray(v, dtype=float))  # numbers, checked by the schema
     if arr.size == 1 and n > 1:
         arr = np.full(n, arr[0])
     if arr.shape != (n,):
-        raise _bad(cfg, "theta", f"the model has {n} θ symbol(s); got {arr.size} value(s)")
+        raise _bad(sc, "theta", f"the model has {n} θ symbol(s); got {arr.size} value(s)")
     return arr
 
 
-def _symbolic(cfg: dict, plant, opts: dict):
+def _symbolic(sc: Scenario, plant, design_model: str = "exact"):
     if not hasattr(plant, "symbolic"):
         raise ScenarioError(
             f"plant {getattr(plant, 'name', '?')!r} has no symbolic model; the NMPC designs need "
             "one of the auvsim.plants.nonlinear plants",
-            source=_src(cfg),
+            source=sc.source,
             key="plant.name",
         )
-    if opts.get("design_model", "exact") == "approximate":
+    if design_model == "approximate":
         if "approximate" not in inspect.signature(plant.symbolic).parameters:
             raise _bad(
-                cfg, "design_model", f"plant {plant.name!r} has only its exact model; 'approximate' exists for ballbeam"
+                sc, "design_model", f"plant {plant.name!r} has only its exact model; 'approximate' exists for ballbeam"
             )
         return plant.symbolic(approximate=True)
     return plant.symbolic()
@@ -106,12 +104,16 @@ def _limit(spec, key: str):
     return None if v is None else np.asarray(v, dtype=float)
 
 
-def _weight(c: dict, key: str) -> np.ndarray | None:
-    v = c.get(key)
+def _weight(v: Any) -> np.ndarray | None:
     return None if v is None else np.asarray(v, dtype=float)
 
 
-def make_nmpcfl(cfg: dict, plant, spec) -> FeedbackLinearizationNMPC:
+def _qp_method(sc: Scenario) -> str:
+    """``[qp] method``, the designs' own daqp when not given."""
+    return "daqp" if sc.qp.method is None else sc.qp.method
+
+
+def make_nmpcfl(sc: Scenario, plant, spec) -> FeedbackLinearizationNMPC:
     """Feedback-linearisation NMPC (§5.2) for a scenario; sets ``spec.state_feedback``.
 
     Raises
@@ -119,19 +121,21 @@ def make_nmpcfl(cfg: dict, plant, spec) -> FeedbackLinearizationNMPC:
     ScenarioError
         Missing p/N/Tp, an unknown or ill-typed option, or a key this design does not use.
     """
-    c = cfg["controller"]
-    opts = c["options"]  # every option checked and defaulted by auvsim.schema.FLOptions
-    model = _symbolic(cfg, plant, opts)
-    method, policy, zdot = opts["constraint_method"], opts["policy"], opts["zdot"]
-    solve_every, optimizer = opts["solve_every"], opts["optimizer"]
-    kw: dict[str, Any] = {k: float(opts[k]) for k in ("cond_max", "sigma_min", "damping") if k in opts}
+    c = sc.controller_as(FLController)
+    opts = c.options  # every option checked and defaulted by auvsim.schema.FLOptions
+    model = _symbolic(sc, plant, opts.design_model)
+    method, policy, zdot = opts.constraint_method, opts.policy, opts.zdot
+    solve_every, optimizer = opts.solve_every, opts.optimizer
+    kw: dict[str, Any] = {
+        k: float(getattr(opts, k)) for k in ("cond_max", "sigma_min", "damping") if getattr(opts, k) is not None
+    }
     n_th = len(getattr(model, "theta", ()))
-    theta_opt = opts["theta"]
+    theta_opt = opts.theta
     if theta_opt == "plant":
         theta = plant.theta if n_th and hasattr(plant, "theta") else None
     else:
-        theta = _theta_values(cfg, theta_opt, n_th)
-    N = c["N"]
+        theta = _theta_values(sc, theta_opt, n_th)
+    N = c.N
     lin = linearize_model(model)
     spec.state_feedback = True
     spec.extra["nmpc"] = {
@@ -142,17 +146,17 @@ def make_nmpcfl(cfg: dict, plant, spec) -> FeedbackLinearizationNMPC:
     }
     return ScenarioFLNMPC(
         lin,
-        c["p"],
+        c.p,
         N,
-        c["Tp"],
-        _weight(c, "Q"),
-        _weight(c, "R"),
-        dt=float(cfg["simulation"]["dt"]),
-        alpha=float(c["alpha"]),
+        c.Tp,
+        _weight(c.Q),
+        _weight(c.R),
+        dt=float(sc.simulation.dt),
+        alpha=float(c.alpha),
         u_min=_limit(spec, "u_min"),
         u_max=_limit(spec, "u_max"),
         constraint_method=method,
-        qp_method=cfg["qp"].get("method", "daqp"),
+        qp_method=_qp_method(sc),
         solve_every=solve_every,
         singular_policy=policy,
         theta=theta,
@@ -162,7 +166,7 @@ def make_nmpcfl(cfg: dict, plant, spec) -> FeedbackLinearizationNMPC:
     )
 
 
-def make_nmpctaylor(cfg: dict, plant, spec) -> TaylorNMPC:
+def make_nmpctaylor(sc: Scenario, plant, spec) -> TaylorNMPC:
     """Taylor-series prediction NMPC (§5.4) for a scenario; sets ``spec.state_feedback``.
 
     Raises
@@ -170,14 +174,14 @@ def make_nmpctaylor(cfg: dict, plant, spec) -> TaylorNMPC:
     ScenarioError
         An unknown or ill-typed option, or a key this design does not use.
     """
-    c = cfg["controller"]
-    opts = c["options"]  # checked and defaulted by auvsim.schema.TaylorOptions
-    model = _symbolic(cfg, plant, {})
-    dt = float(cfg["simulation"]["dt"])
-    order, Np, relin = opts["order"], opts["Np"], opts["relinearize"]
-    tau = float(opts.get("tau", dt))
+    c = sc.controller_as(TaylorController)
+    opts = c.options  # checked and defaulted by auvsim.schema.TaylorOptions
+    model = _symbolic(sc, plant)
+    dt = float(sc.simulation.dt)
+    order, Np, relin = opts.order, opts.Np, opts.relinearize
+    tau = float(dt if opts.tau is None else opts.tau)
     n_th = len(getattr(model, "theta", ()))
-    theta = _theta_values(cfg, opts["theta"], n_th) if "theta" in opts else None
+    theta = _theta_values(sc, opts.theta, n_th) if opts.theta is not None else None
     if theta is None and n_th and hasattr(plant, "theta"):
         theta = plant.theta(0.0)  # the Taylor design holds θ constant
     spec.state_feedback = True
@@ -188,13 +192,13 @@ def make_nmpctaylor(cfg: dict, plant, spec) -> TaylorNMPC:
         order=order,
         Np=Np,
         tau=tau,
-        Q=_weight(c, "Q"),
-        R=_weight(c, "R"),
+        Q=_weight(c.Q),
+        R=_weight(c.R),
         u_min=_limit(spec, "u_min"),
         u_max=_limit(spec, "u_max"),
         y_min=_limit(spec, "y_min"),
         y_max=_limit(spec, "y_max"),
-        qp_method=cfg["qp"].get("method", "daqp"),
+        qp_method=_qp_method(sc),
         relinearize=relin,
         theta=theta,
     )

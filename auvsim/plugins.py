@@ -286,15 +286,16 @@ def python_plant(factory: str, options: Mapping[str, Any] | None = None, *, sour
     return check_plant(obj, f"plant factory {factory!r}", "plant.factory", source)
 
 
-def make_python_controller(cfg: dict, plant, spec) -> CheckedController:
-    """The controller of ``[controller] type = "python"`` (the build's factory signature).
+def make_python_controller(scenario: Any, plant, spec) -> CheckedController:
+    """The controller of ``[controller] type = "python"`` (its builder in :mod:`auvsim.registry`).
 
     Calls ``factory(model, **options)`` with ``model = plant.model()`` (None when the plant has no
-    model), adding ``dt``, ``limits`` and ``plant`` when the factory's signature names them.
+    model), adding ``dt``, ``limits`` and ``plant`` when the factory's signature names them; ``scenario`` is the
+    validated :class:`auvsim.schema.Scenario` (its ``controller`` a :class:`auvsim.schema.PythonController`).
     """
-    c = cfg["controller"]
-    factory = c["factory"]
-    source = cfg.get("source")
+    c = scenario.controller
+    factory = c.factory
+    source = scenario.source
     fn = load_factory(factory, "controller.factory", source)
     model_fn = getattr(plant, "model", None)
     model = None
@@ -303,7 +304,7 @@ def make_python_controller(cfg: dict, plant, spec) -> CheckedController:
             model = model_fn()
         except (NotImplementedError, PlantError):
             model = None
-    spec.state_feedback = bool(c.get("state_feedback", False))
-    extra = {"dt": cfg["simulation"]["dt"], "limits": dict(spec.limits), "plant": plant}
-    obj = _call(fn, factory, "controller.factory", source, (model,), dict(c.get("options", {})), extra)
+    spec.state_feedback = bool(c.state_feedback)
+    extra = {"dt": scenario.simulation.dt, "limits": dict(spec.limits), "plant": plant}
+    obj = _call(fn, factory, "controller.factory", source, (model,), dict(c.options), extra)
     return check_controller(obj, f"controller factory {factory!r}", "controller.factory", source)

@@ -24,7 +24,15 @@ from pathlib import Path
 from typing import Any
 
 from auvsim.errors import ScenarioError
-from auvsim.schema import CONSTRAINT_KEYS_READ, QP_KEYS_READ, section_keys, validate_model
+from auvsim.schema import (
+    CONSTRAINT_KEYS_READ,
+    CONTROLLER_MODELS,
+    PLANT_BY_NAME,
+    QP_KEYS_READ,
+    Scenario,
+    section_keys,
+    validate_model,
+)
 
 __all__ = [
     "SCENARIO_DIR",
@@ -33,10 +41,13 @@ __all__ = [
     "apply_overrides",
     "dump_scenario",
     "list_scenarios",
+    "load",
     "load_scenario",
     "parse_value",
     "resolve_path",
+    "to_config",
     "validate",
+    "validate_scenario",
 ]
 
 SCENARIO_DIR = Path(__file__).resolve().parents[1] / "scenarios"
@@ -51,14 +62,14 @@ CONFLICTS = {("simulation", "r"): ("simulation", "setpoint"), ("simulation", "se
 _LOADER_KEYS = ("name", "source")
 
 
-def validate(raw: dict, source: str | None = None) -> dict:
-    """Check a scenario mapping against the typed schema (:mod:`auvsim.schema`).
+def validate_scenario(raw: dict, source: str | None = None) -> Scenario:
+    """Validate a scenario mapping against the typed schema (:mod:`auvsim.schema`), once.
 
     Returns
     -------
-    dict
-        The resolved configuration with every schema default filled in (keys whose default is
-        "the design's own" are left out), numbers normalised (fractions and angle units converted).
+    auvsim.schema.Scenario
+        The typed scenario (every default filled in, numbers normalised: fractions and angle units converted),
+        with the mapping's ``name`` and ``source`` (when given) set as its loader keys.
 
     Raises
     ------
@@ -72,10 +83,17 @@ def validate(raw: dict, source: str | None = None) -> dict:
         raise ScenarioError(
             "extends must be resolved before validation (load_scenario does it)", source=source, key="extends"
         )
-    model = validate_model(body, source)
+    return validate_model(body, source).locate(**{k: raw[k] for k in _LOADER_KEYS if k in raw})
+
+
+def to_config(model: Scenario) -> dict:
+    """A validated scenario as the resolved configuration mapping (no second validation).
+
+    Keys whose default is "the design's own" are left out; a design that does not read a section's keys gets only
+    the keys it reads (so that the dump round-trips); the loader keys (``name``, ``source``) come last.
+    """
     cfg = model.model_dump(exclude_none=True)
     ctype = cfg["controller"]["type"]
-    # a design that does not read a section's keys gets only the keys it reads (so that the dump round-trips)
     for section, table in (("constraints", CONSTRAINT_KEYS_READ), ("qp", QP_KEYS_READ)):
         allowed = table.get(ctype)
         if allowed is not None:
@@ -84,10 +102,25 @@ def validate(raw: dict, source: str | None = None) -> dict:
             }
     if not cfg.get("description"):
         cfg.pop("description", None)
-    for k in _LOADER_KEYS:
-        if k in raw:
-            cfg[k] = raw[k]
+    cfg.update(model.loader_keys)
     return cfg
+
+
+def validate(raw: dict, source: str | None = None) -> dict:
+    """Check a scenario mapping against the typed schema: :func:`validate_scenario` as a mapping (:func:`to_config`).
+
+    Returns
+    -------
+    dict
+        The resolved configuration with every schema default filled in (keys whose default is
+        "the design's own" are left out), numbers normalised (fractions and angle units converted).
+
+    Raises
+    ------
+    ScenarioError
+        Naming ``source`` and the offending key, what was expected and what came.
+    """
+    return to_config(validate_scenario(raw, source))
 
 
 def list_scenarios(directory: Path = SCENARIO_DIR) -> list[str]:
@@ -164,8 +197,6 @@ def _parent_path(parent: str, child: Path) -> Path:
 def _drop_foreign(base: dict, child: dict) -> None:
     """A child that changes ``controller.type`` (or ``plant.name``) inherits only the parent's keys that the
     new design (plant) accepts: the others belonged to the parent's design and nothing would read them."""
-    from auvsim.schema import CONTROLLER_MODELS, PLANT_BY_NAME
-
     for sec, tag, models, default in (
         ("controller", "type", CONTROLLER_MODELS, "cmpc"),
         ("plant", "name", PLANT_BY_NAME, None),
@@ -223,6 +254,46 @@ def parse_value(text: str) -> Any:
         return text
 
 
+#: the sections whose keys depend on a tag: section -> (tag key, its default, what the tag names)
+_TAGGED = {"controller": ("type", "cmpc", "controller type"), "plant": ("name", None, "plant")}
+
+
+def _tag_value(sec: str, raw: dict, overrides: Iterable[str]) -> Any:
+    """The ``controller.type`` (``plant.name``) the overridden scenario will have: the last override of it, else
+    the mapping's."""
+    tag, default, _ = _TAGGED[sec]
+    value = (raw.get(sec) or {}).get(tag, default) if isinstance(raw.get(sec, {}), dict) else None
+    for item in overrides:
+        if isinstance(item, str) and "=" in item and item.split("=", 1)[0].strip() == f"{sec}.{tag}":
+            value = parse_value(item.split("=", 1)[1].strip())
+    return value
+
+
+def _check_tagged_key(sec: str, name: str, value: Any, source: str | None, key: str) -> None:
+    """An unknown ``[controller]`` (``[plant]``) key names only the keys of the scenario's type (plant), as its
+    schema section (the registry entry's) declares them; for an unknown type, the keys of every type (the type
+    itself is reported when the scenario is validated)."""
+    tag, _, what = _TAGGED[sec]
+    models = CONTROLLER_MODELS if sec == "controller" else PLANT_BY_NAME
+    model = models.get(value) if isinstance(value, str) else None
+    if model is None:
+        if name not in SCHEMA[sec]:
+            raise ScenarioError(
+                f"unknown key {name!r} in [{sec}]; valid: {', '.join(sorted(SCHEMA[sec]))}", source=source, key=key
+            )
+        return
+    if name in model.model_fields:
+        return
+    if name in SCHEMA[sec]:  # another type's key: the message of the type's own section (as validation gives it)
+        raise ScenarioError(model._unknown(name, {tag: value}), source=source, key=key)
+    valid = sorted(k for k in model.model_fields if k != tag)
+    raise ScenarioError(
+        f"unknown key {name!r} in [{sec}] ({what} {value!r}); valid: {', '.join(valid) or '(none)'}",
+        source=source,
+        key=key,
+    )
+
+
 def apply_overrides(raw: dict, overrides: Iterable[str], source: str | None = None) -> dict:
     """Apply ``section.key=value`` overrides (``--set``) to a scenario mapping.
 
@@ -263,7 +334,9 @@ def apply_overrides(raw: dict, overrides: Iterable[str], source: str | None = No
         sec = parts[0]
         if sec not in SCHEMA:
             raise ScenarioError(f"unknown section {sec!r}; valid: {', '.join(SCHEMA)}", source=source, key=key)
-        if parts[1] not in SCHEMA[sec] and sec != "sensors":  # [sensors.<output name>]: any name (build checks)
+        if sec in _TAGGED:
+            _check_tagged_key(sec, parts[1], _tag_value(sec, raw, overrides), source, key)
+        elif parts[1] not in SCHEMA[sec] and sec != "sensors":  # [sensors.<output name>]: any name (build checks)
             raise ScenarioError(
                 f"unknown key {parts[1]!r} in [{sec}]; valid: {', '.join(sorted(SCHEMA[sec]))}", source=source, key=key
             )
@@ -288,22 +361,30 @@ def apply_overrides(raw: dict, overrides: Iterable[str], source: str | None = No
     return out
 
 
-def load_scenario(name_or_path: str, overrides: Iterable[str] = ()) -> dict:
-    """Read, merge (``extends``), override and validate a scenario.
+def load(name_or_path: str, overrides: Iterable[str] = ()) -> Scenario:
+    """Read, merge (``extends``), override and validate a scenario, once: the typed scenario the build takes.
 
     Returns
     -------
-    dict
-        The resolved configuration (:func:`validate`), with ``name`` set to the file's stem and
-        ``source`` to its path.
+    auvsim.schema.Scenario
+        With ``name`` set to the file's stem and ``source`` to its path.
     """
     path = resolve_path(name_or_path)
     raw = _read(path)
     raw = apply_overrides(raw, overrides, source=str(path))
-    cfg = validate(raw, source=str(path))
-    cfg["name"] = path.stem
-    cfg["source"] = str(path)
-    return cfg
+    return validate_scenario(raw, source=str(path)).locate(name=path.stem, source=str(path))
+
+
+def load_scenario(name_or_path: str, overrides: Iterable[str] = ()) -> dict:
+    """Read, merge (``extends``), override and validate a scenario (:func:`load`) as a mapping.
+
+    Returns
+    -------
+    dict
+        The resolved configuration (:func:`to_config`), with ``name`` set to the file's stem and
+        ``source`` to its path.
+    """
+    return to_config(load(name_or_path, overrides))
 
 
 def format_toml(value: Any) -> str:

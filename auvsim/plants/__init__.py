@@ -1,20 +1,23 @@
-"""The thesis plants and the REMUS vehicle, by scenario name.
+"""The thesis plants, by scenario name.
 
-``make_plant(name, **options)`` builds one; each factory's keyword arguments are
-the keys its ``[plant]`` section accepts.
+:data:`PLANTS` maps the thesis plants' scenario names to their factories (``"module:factory"``); each
+factory's keyword arguments are the keys its ``[plant]`` section accepts. This package is the layer below the
+REMUS vehicles (:mod:`auvsim.remus`) and knows nothing of them: the one registry of every plant a scenario can
+name, the vehicles and the user's ``name = "python"`` included, is :mod:`auvsim.registry`, and
+:func:`auvsim.registry.make_plant` builds any of them (``from auvsim.plants import make_plant`` still works, with
+a DeprecationWarning naming it).
 """
 
 from __future__ import annotations
 
-import importlib
+import warnings
 from typing import Any
 
-from auvsim.errors import ScenarioError
 from auvsim.plants.base import Plant, PlantBase
 
-__all__ = ["PLANTS", "Plant", "PlantBase", "make_plant"]
+__all__ = ["PLANTS", "Plant", "PlantBase"]
 
-#: scenario plant name -> "module:factory"
+#: scenario plant name -> "module:factory" (the thesis plants; :mod:`auvsim.registry` adds the vehicles)
 PLANTS: dict[str, str] = {
     "extruder": "auvsim.plants.extruder:extruder",
     "extruder_siso": "auvsim.plants.extruder:extruder_siso",
@@ -26,32 +29,18 @@ PLANTS: dict[str, str] = {
     "ballbeam_thesis": "auvsim.plants.nonlinear:BallBeamThesis",
     "ballbeam": "auvsim.plants.nonlinear:BallBeam",
     "cstr": "auvsim.plants.nonlinear:CSTR",
-    "remus_diveturn_nonlinear": "auvsim.remus.diveturn:RemusDiveTurnNonlinear",
-    "remus_linear": "auvsim.remus.linear:RemusLinear",
-    "remus": "auvsim.remus.vehicle:RemusVehicle",
-    "remus_mission": "auvsim.remus.missions:RemusMission",
-    "remus_vehicle_diveturn": "auvsim.remus.diveturn_vehicle:RemusVehicleDiveTurn",
 }
 
 
-def _factory(name: str):
-    if name not in PLANTS:
-        raise ScenarioError(f"unknown plant {name!r}; available: {', '.join(sorted(PLANTS))}", key="plant.name")
-    mod, attr = PLANTS[name].split(":")
-    try:
-        return getattr(importlib.import_module(mod), attr)
-    except (ImportError, AttributeError) as exc:
-        raise ScenarioError(f"plant {name!r} is not available in this build: {exc}", key="plant.name") from None
+def __getattr__(name: str) -> Any:
+    if name == "make_plant":
+        warnings.warn(
+            "auvsim.plants.make_plant moved to auvsim.registry.make_plant (the registry of every plant, the REMUS "
+            "vehicles included, is the layer above auvsim.plants)",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        import auvsim.registry
 
-
-def make_plant(name: str, **options: Any):
-    """Build plant ``name`` with its ``[plant]`` options.
-
-    The options of a scenario are checked by the typed schema (:mod:`auvsim.schema`) before this is
-    called; a library caller's unknown option is a ScenarioError too.
-    """
-    fn = _factory(name)
-    try:
-        return fn(**options)
-    except TypeError as exc:
-        raise ScenarioError(f"plant {name!r}: {exc}", key="plant") from None
+        return auvsim.registry.make_plant
+    raise AttributeError(f"module 'auvsim.plants' has no attribute {name!r}")

@@ -163,6 +163,7 @@ from auvsim.schema.validation import _ADAPTER as _ADAPTER
 from auvsim.schema.validation import _field_models as _field_models
 from auvsim.schema.validation import _loc as _loc
 from auvsim.schema.validation import check_key_value as check_key_value
+from auvsim.schema.validation import register_section as register_section
 from auvsim.schema.validation import section_keys as section_keys
 from auvsim.schema.validation import to_scenario_error as to_scenario_error
 from auvsim.schema.validation import validate_model as validate_model

@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Annotated, Any, TypeAlias
+from typing import TYPE_CHECKING, Annotated, Any, TypeAlias, TypeVar
 
 from pydantic import (
     Field,
     PlainValidator,
+    PrivateAttr,
     StrictStr,
     model_validator,
 )
@@ -14,7 +15,7 @@ from pydantic_core import PydanticCustomError
 
 from auvsim.schema.base import MAX_INTERVAL_SAMPLES, Section, _err, _got
 from auvsim.schema.constraints import Constraints
-from auvsim.schema.controller import CONSTRAINT_KEYS_READ, QP_KEYS_READ, SENSORLESS, ControllerSection
+from auvsim.schema.controller import CONSTRAINT_KEYS_READ, QP_KEYS_READ, SENSORLESS, ControllerSection, _Controller
 from auvsim.schema.environment import CURRENT_PLANTS, Environment
 from auvsim.schema.guidance import _DEFAULT_OUTPUTS, GUIDED_PLANTS, GuidanceSection
 from auvsim.schema.output import Output
@@ -37,8 +38,16 @@ def _sweep(v: Any) -> dict:
     return dict(v)
 
 
+_C = TypeVar("_C", bound=_Controller)
+
+
 class Scenario(Section):
-    """A whole scenario (after ``extends`` is resolved)."""
+    """A whole scenario (after ``extends`` is resolved), validated once: the build reads its typed sections
+    (``scenario.controller.p``, ``scenario.simulation.dt``).
+
+    ``name`` and ``source`` are not keys of a file: the loader sets them (:func:`auvsim.scenario.load`), to the
+    file's stem and path, with :meth:`locate`.
+    """
 
     description: StrictStr = ""
     plant: PlantSection
@@ -51,6 +60,47 @@ class Scenario(Section):
     guidance: OptGuidance = None
     sensors: OptSensors = None
     sweep: Annotated[Any, PlainValidator(_sweep)] = None
+    #: the loader's keys (``name``, ``source``) given with the scenario, in the order given
+    _loader: dict[str, Any] = PrivateAttr(default_factory=dict)
+
+    @property
+    def name(self) -> str | None:
+        """The scenario's name (its file's stem), None when not loaded from a file or named."""
+        return self._loader.get("name")
+
+    @property
+    def source(self) -> str | None:
+        """The file the scenario was read from (error messages name it), None for a mapping."""
+        return self._loader.get("source")
+
+    @property
+    def loader_keys(self) -> dict[str, Any]:
+        """A copy of the loader's keys (``name``, ``source``) set on this scenario."""
+        return dict(self._loader)
+
+    def controller_as(self, model: type[_C]) -> _C:
+        """The ``[controller]`` section as the model a builder takes (its registry entry's ``section``).
+
+        Raises
+        ------
+        TypeError
+            The section is of another type (a builder registered for one type and called for another).
+        """
+        c = self.controller
+        if not isinstance(c, model):
+            raise TypeError(f"[controller] is a {type(c).__name__} (type {c.type!r}), not a {model.__name__}")
+        return c
+
+    def relocated(self, **keys: Any) -> Scenario:
+        """A copy (the sections shared) with these loader keys (``name=``, ``source=``) set over this one's."""
+        out = self.model_copy()
+        out._loader = {**self._loader, **keys}
+        return out
+
+    def locate(self, **keys: Any) -> Scenario:
+        """Set the loader's keys (``name=``, ``source=``) and return this scenario."""
+        self._loader.update(keys)
+        return self
 
     @model_validator(mode="after")
     def _guided_plant(self) -> Scenario:

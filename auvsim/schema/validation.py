@@ -3,22 +3,21 @@
 
 from __future__ import annotations
 
-from typing import Annotated, Any
+import functools
+import operator
+from typing import Annotated, Any, get_args
 
-from pydantic import (
-    BaseModel,
-    TypeAdapter,
-    ValidationError,
-)
+from pydantic import BaseModel, Discriminator, Tag, TypeAdapter, ValidationError
+from pydantic.fields import FieldInfo
 
 from auvsim.errors import ScenarioError
 from auvsim.schema.base import _got
 from auvsim.schema.constraints import Constraints
-from auvsim.schema.controller import CONTROLLER_MODELS
+from auvsim.schema.controller import CONTROLLER_MODELS, _Controller, _controller_tag
 from auvsim.schema.environment import Environment
 from auvsim.schema.guidance import GuidanceSection
 from auvsim.schema.output import Output
-from auvsim.schema.plant import _TAGS, PLANT_BY_NAME, PLANT_MODELS
+from auvsim.schema.plant import _NAME_TO_TAG, _TAGS, PLANT_BY_NAME, _Plant, _plant_discriminator
 from auvsim.schema.qp import QPSection
 from auvsim.schema.scenario import Scenario
 from auvsim.schema.sensors import SENSOR_GROUPS, SensorEntry, Sensors
@@ -93,6 +92,56 @@ def to_scenario_error(exc: ValidationError, source: str | None) -> ScenarioError
 _ADAPTER = TypeAdapter(Scenario)
 
 
+def _plant_models() -> list[type[_Plant]]:
+    """Every plant model, in the order of :data:`PLANT_MODELS` (and then the registered ones)."""
+    return list(dict.fromkeys(PLANT_BY_NAME.values()))
+
+
+def register_section(kind: str, model: type[BaseModel]) -> list[str]:
+    """Add a ``[plant]`` (``kind = "plant"``) or ``[controller]`` model to the schema's tagged unions.
+
+    ``model`` subclasses the section's base (``auvsim.schema.plant._Plant``, ``auvsim.schema.controller._Controller``)
+    and declares its tag as ``name: Literal["..."]`` (plants, one or more names) or ``type: Literal["..."]``
+    (controllers); its other fields are the keys the section takes, so that an unknown key names only those.
+    :func:`auvsim.registry.register_plant` and :func:`~auvsim.registry.register_controller` call it.
+
+    Returns
+    -------
+    list of str
+        The names (plant) or types (controller) the model's tag accepts.
+
+    Raises
+    ------
+    TypeError
+        ``model`` is not a section model of that kind, or has no ``Literal`` tag.
+    """
+    global _ADAPTER
+    base, tag = (_Plant, "name") if kind == "plant" else (_Controller, "type")
+    if kind not in ("plant", "controller") or not (isinstance(model, type) and issubclass(model, base)):
+        raise TypeError(f"a {kind} section model subclasses {base.__module__}.{base.__name__}, got {model!r}")
+    field = model.model_fields.get(tag)
+    names = [n for n in get_args(field.annotation) if isinstance(n, str)] if field is not None else []
+    if not names:
+        raise TypeError(f'{model.__name__} must declare its tag: {tag}: Literal["..."]')
+    if kind == "plant":
+        for n in names:
+            PLANT_BY_NAME[n] = model  # type: ignore[assignment]
+            _NAME_TO_TAG[n] = names[0]
+        _TAGS[names[0]] = model  # type: ignore[assignment]
+        members = [Annotated[m, Tag(t)] for t, m in _TAGS.items()]
+        disc = Discriminator(_plant_discriminator)
+    else:
+        for n in names:
+            CONTROLLER_MODELS[n] = model  # type: ignore[assignment]
+        members = [Annotated[m, Tag(t)] for t, m in CONTROLLER_MODELS.items()]
+        disc = Discriminator(_controller_tag)
+    union: Any = Annotated[functools.reduce(operator.or_, members), disc]
+    Scenario.__pydantic_fields__[kind] = FieldInfo.from_annotation(union)
+    Scenario.model_rebuild(force=True)
+    _ADAPTER = TypeAdapter(Scenario)
+    return names
+
+
 def validate_model(raw: Any, source: str | None = None) -> Scenario:
     """Validate a resolved scenario mapping (``extends`` merged, overrides applied).
 
@@ -121,7 +170,7 @@ def section_keys() -> dict[str, dict[str, str]]:
 
     out: dict[str, dict[str, str]] = {"plant": {}, "controller": {}}
     m: type[BaseModel]
-    for m in PLANT_MODELS:
+    for m in _plant_models():
         for k in m.model_fields:
             out["plant"].setdefault(k, doc(m, k))
     for m in CONTROLLER_MODELS.values():
@@ -143,7 +192,7 @@ def section_keys() -> dict[str, dict[str, str]]:
 
 def _field_models(section: str) -> list[type[BaseModel]]:
     if section == "plant":
-        return list(PLANT_MODELS)
+        return list(_plant_models())
     if section == "controller":
         return list(CONTROLLER_MODELS.values())
     sections: dict[str, type[BaseModel]] = {
