@@ -39,20 +39,35 @@ class Scenario:
     config : dict
         The resolved configuration (defaults filled in, SI units, angles in radians); use
         :meth:`as_dict` for a copy to edit.
+    typed : auvsim.schema.Scenario or None
+        The validated scenario ``config`` was made from (validation happens once, when the scenario is loaded;
+        :func:`run` builds this one while ``config`` is unchanged).
     """
 
     name: str
     source: str | None
     overrides: tuple[str, ...] = ()
     config: dict = field(default_factory=dict, repr=False)
+    typed: Any = field(default=None, repr=False, compare=False)
 
     @property
     def model(self):
         """The typed scenario: the validated :class:`auvsim.schema.Scenario` pydantic model."""
+        current = self._current()
+        if current is not None:
+            return current
         from auvsim.schema import validate_model
 
         body = {k: v for k, v in self.config.items() if k not in ("name", "source")}
         return validate_model(body, self.source)
+
+    def _current(self):
+        """``typed`` while ``config`` is still its mapping (None once ``config`` was edited in place)."""
+        if self.typed is None:
+            return None
+        from auvsim.scenario import to_config
+
+        return self.typed if to_config(self.typed) == self.config else None
 
     def as_dict(self) -> dict:
         """A deep copy of the resolved configuration (the dict :func:`auvsim.scenario.load_scenario` returns)."""
@@ -62,23 +77,22 @@ class Scenario:
         """The same file loaded again with more overrides (for a file-less scenario: applied to its mapping)."""
         more = _override_strings(overrides)
         if self.source is None:
-            from auvsim.scenario import apply_overrides, validate
+            from auvsim.scenario import apply_overrides, to_config, validate_scenario
 
-            cfg = validate(apply_overrides(self.as_dict(), more))
-            cfg["name"] = self.name
-            return Scenario(self.name, None, (*self.overrides, *more), cfg)
+            typed = validate_scenario(apply_overrides(self.as_dict(), more)).locate(name=self.name)
+            return Scenario(self.name, None, (*self.overrides, *more), to_config(typed), typed)
         return load_scenario(self.source, [*self.overrides, *more])
 
     @classmethod
     def from_dict(cls, cfg: Mapping[str, Any], name: str = "scenario") -> Scenario:
         """Validate a mapping (the sections of a scenario file, ``extends`` resolved) into a Scenario."""
-        from auvsim.scenario import validate
+        from auvsim.scenario import to_config, validate_scenario
 
         raw = copy.deepcopy(dict(cfg))
         src = raw.get("source")
-        out = validate(raw, source=src)
-        out["name"] = str(raw.get("name") or name)
-        return cls(out["name"], src, (), out)
+        typed = validate_scenario(raw, source=src).locate(name=str(raw.get("name") or name))
+        out = to_config(typed)
+        return cls(out["name"], src, (), out, typed)
 
 
 def _override_strings(overrides: Mapping[str, Any] | Iterable[str] | None) -> list[str]:
@@ -121,11 +135,12 @@ def load_scenario(name_or_path: str | Path, overrides: Mapping[str, Any] | Itera
     ScenarioError
         Naming the file and the key, as the CLI's exit 2.
     """
-    from auvsim.scenario import load_scenario as _load
+    from auvsim.scenario import load, to_config
 
     ov = _override_strings(overrides)
-    cfg = _load(str(name_or_path), ov)
-    return Scenario(cfg["name"], cfg.get("source"), tuple(ov), cfg)
+    typed = load(str(name_or_path), ov)  # validated once
+    cfg = to_config(typed)
+    return Scenario(cfg["name"], cfg.get("source"), tuple(ov), cfg, typed)
 
 
 def list_scenarios() -> list[str]:
@@ -140,13 +155,13 @@ def load_trajectory(path: str | Path) -> Trajectory:
     return Trajectory.load(path)
 
 
-def _as_config(scenario: Scenario | Mapping[str, Any] | str | Path) -> dict:
+def _as_scenario(scenario: Scenario | Mapping[str, Any] | str | Path) -> Scenario:
     if isinstance(scenario, Scenario):
-        return scenario.as_dict()
+        return scenario
     if isinstance(scenario, str | Path):
-        return load_scenario(scenario).as_dict()
+        return load_scenario(scenario)
     if isinstance(scenario, Mapping):
-        return Scenario.from_dict(scenario).as_dict()
+        return Scenario.from_dict(scenario)
     raise ScenarioError(
         f"auvsim.run needs a Scenario, a scenario name or path, or a mapping; got {type(scenario).__name__}"
     )
@@ -201,9 +216,13 @@ def run(
     from auvsim.outputs import check_output, check_output_dir
     from auvsim.runner import partial_path
 
-    cfg = _as_config(scenario)
+    sc = _as_scenario(scenario)
+    cfg = sc.as_dict()
     name = str(cfg.get("name") or "scenario")
     cfg["name"] = name
+    typed = sc._current()  # the validated scenario, built as it is (a config edited in place: validated again)
+    if typed is not None and typed.name != name:
+        typed = typed.relocated(name=name)
     inputs = [cfg["source"]] if cfg.get("source") else []
     npz = None
     if out is not None:
@@ -216,7 +235,9 @@ def run(
     from auvsim.recording import record_partial, record_trajectory
 
     try:
-        traj = run_config(cfg, progress=progress, partial_dir=out, plant=plant, controller=controller)
+        traj = run_config(
+            cfg if typed is None else typed, progress=progress, partial_dir=out, plant=plant, controller=controller
+        )
     except SimulationError as exc:
         # what was computed is kept as the CLI keeps it: the partial .npz (written by the runner when ``out``
         # is given) and a partial recording, then the error goes to the caller with the trajectory

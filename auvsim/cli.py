@@ -10,9 +10,10 @@ import contextlib
 import json
 import os
 import sys
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -132,21 +133,32 @@ def cmd_run(args) -> int:
     return _cmd_run_many(args, names)
 
 
-def _cmd_run_one(args) -> int:
-    """``auvsim run``: check every output location, run, then save npz, recording, figure (in that order).
+def _load_typed(name: str | None, overrides: list[str]):
+    """The typed scenario (:func:`auvsim.scenario.load`): validated once, built as it is."""
+    from auvsim.scenario import load
 
-    Exit codes: 0 done; 2 bad input or an unusable output location (before anything runs);
-    3 stopped early (divergence, plant error, SIGINT or SIGTERM; the partial trajectory is in
-    ``<out>/<scenario>.partial.npz``, never over a complete ``<scenario>.npz``); 4 the run completed
-    but a recording or figure could not be written (the trajectory is saved). Signals that come
-    while the outputs are written are deferred until they are all written, then exit 3.
-    """
-    from auvsim.build import run_config
+    return load(DEFAULT_SCENARIO if name is None else name, overrides)
+
+
+@dataclass
+class _Outputs:
+    """Where ``auvsim run`` writes one run's files (every location checked before the run)."""
+
+    out_dir: Path
+    npz: Path
+    partial: Path
+    save: bool
+    record: Any
+    plot: Any
+    view: bool
+
+
+def _run_outputs(args, cfg: dict) -> _Outputs:
+    """The output locations of one run, each created and checked before anything runs (an OutputError: exit 2)."""
     from auvsim.errors import OutputError
-    from auvsim.outputs import check_output, check_output_dir, deferred_interrupts, figure_format, interrupt_signals
+    from auvsim.outputs import check_output, check_output_dir, figure_format
     from auvsim.runner import partial_path
 
-    cfg = _load(args.scenario, args.set or [])
     name = cfg["name"]
     out_cfg = cfg.get("output", {})
     record = args.record or out_cfg.get("record")
@@ -158,7 +170,6 @@ def _cmd_run_one(args) -> int:
         record = out_dir / f"{name}.rrd"
     npz = out_dir / f"{name}.npz"
     partial = partial_path(out_dir, {"scenario": name})
-    # every output location is created and checked before anything runs (an OutputError: exit 2)
     inputs = [cfg["source"]] if cfg.get("source") else []
     if save:
         check_output_dir(out_dir)
@@ -181,7 +192,11 @@ def _cmd_run_one(args) -> int:
         if key in seen:
             raise OutputError(f"{what} {p} is also the {seen[key]} output: give each output its own file")
         seen[key] = what
+    return _Outputs(out_dir, npz, partial, save, record, plot, view)
 
+
+def _progress(name: str, args) -> tuple[ProgressBar, Callable[[int, int], None]]:
+    """The progress bar of one run, and the callback that also writes READY_MARKER once the loop runs."""
     prog = ProgressBar(name, enabled=not args.json)
     ready = os.environ.get(READY_ENV) == "1"
     started = False
@@ -195,26 +210,87 @@ def _cmd_run_one(args) -> int:
                 sys.stderr.flush()
         prog(k, K)
 
+    return prog, progress
+
+
+def _write_run_outputs(
+    args, cfg: dict, o: _Outputs, traj, err: SimulationError | None, failures: list[str]
+) -> str | None:
+    """Save the npz (or the partial one), the recording and the figure of a finished or stopped run; what cannot be
+    written goes to ``failures``. Returns the path the trajectory is saved in (None when it is not)."""
+    saved: str | None = None
+    if traj is not None and err is None and o.save:
+        try:
+            saved = str(traj.save(o.npz))
+        except Exception as exc:
+            failures.append(f"cannot save the trajectory to {o.npz}: {exc}")
+    elif traj is not None and err is not None:
+        saved = err.partial_path
+        if saved is None and o.save:
+            try:
+                saved = str(traj.save(o.partial))
+            except Exception as exc:
+                failures.append(f"cannot save the partial trajectory to {o.partial}: {exc}")
+    if traj is None or not traj.n_samples:
+        return saved
+    if o.record:
+        from auvsim.recording import record_partial, record_trajectory
+
+        try:
+            if err is not None:
+                record_partial(err, o.record, info=_run_info(cfg), view=o.view)
+            else:
+                record_trajectory(traj, o.record, info=_run_info(cfg), view=o.view)
+        except Exception as exc:
+            failures.append(f"the recording {o.record} was not written: {exc}")
+    if o.plot:
+        from auvsim.plotting import plot_trajectory
+
+        try:
+            title = _title(cfg) + (f" (stopped: {err})" if err is not None else "")
+            plot_trajectory(traj, o.plot, title=title, tmax=getattr(args, "tmax", None), dpi=getattr(args, "dpi", None))
+        except Exception as exc:
+            failures.append(f"the figure {o.plot} was not written: {exc}")
+    return saved
+
+
+def _cmd_run_one(args) -> int:
+    """``auvsim run``: check every output location, run, then save npz, recording, figure (in that order).
+
+    Exit codes: 0 done; 2 bad input or an unusable output location (before anything runs);
+    3 stopped early (divergence, plant error, SIGINT or SIGTERM; the partial trajectory is in
+    ``<out>/<scenario>.partial.npz``, never over a complete ``<scenario>.npz``); 4 the run completed
+    but a recording or figure could not be written (the trajectory is saved). Signals that come
+    while the outputs are written are deferred until they are all written, then exit 3.
+    """
+    from auvsim.build import run_config
+    from auvsim.outputs import deferred_interrupts, interrupt_signals
+    from auvsim.scenario import to_config
+
+    scenario = _load_typed(args.scenario, args.set or [])  # validated once; run_config builds this one
+    cfg = to_config(scenario)  # the same scenario as a mapping, for the outputs and the recording's info
+    name = cfg["name"]
+    o = _run_outputs(args, cfg)
+    prog, progress = _progress(name, args)
     err: SimulationError | None = None
     traj = None
     failures: list[str] = []
-    saved: str | None = None
     live = None
-    if view:  # stream to a viewer as the run goes; without one, say so and keep to the file
+    if o.view:  # stream to a viewer as the run goes; without one, say so and keep to the file
         from auvsim.recording import LiveView
 
         live = LiveView(info=_run_info(cfg), t_range=(0.0, float(cfg["simulation"]["duration"])))
         print(
-            f"auvsim run: --view: {live.message}" + ("" if live.active else f"; falls back to the file {record}"),
+            f"auvsim run: --view: {live.message}" + ("" if live.active else f"; falls back to the file {o.record}"),
             file=sys.stderr,
         )
     # SIGTERM (kill, timeout, schedulers) behaves like Ctrl-C: the runner saves the partial trajectory
     with interrupt_signals() as sig:
         try:
             traj = run_config(
-                cfg,
+                scenario,
                 progress=progress,
-                partial_dir=out_dir,
+                partial_dir=o.out_dir,
                 on_sample=live if live is not None and live.active else None,
             )
         except SimulationError as exc:
@@ -227,43 +303,16 @@ def _cmd_run_one(args) -> int:
                     live.close()
                 except Exception as exc:  # the viewer went away: the file is still written below
                     print(f"auvsim run: --view: the live stream ended with {exc}", file=sys.stderr)
-        view = False  # the live stream (or its fallback message) is done: the file is written alone
+        o.view = False  # the live stream (or its fallback message) is done: the file is written alone
         # from here on a signal only takes effect once every output is written
         with deferred_interrupts(raise_pending=False):
-            if traj is not None and err is None and save:
-                try:
-                    saved = str(traj.save(npz))
-                except Exception as exc:
-                    failures.append(f"cannot save the trajectory to {npz}: {exc}")
-            elif traj is not None and err is not None:
-                saved = err.partial_path
-                if saved is None and save:
-                    try:
-                        saved = str(traj.save(partial))
-                    except Exception as exc:
-                        failures.append(f"cannot save the partial trajectory to {partial}: {exc}")
-            if traj is not None and traj.n_samples:
-                if record:
-                    from auvsim.recording import record_partial, record_trajectory
-
-                    try:
-                        if err is not None:
-                            record_partial(err, record, info=_run_info(cfg), view=view)
-                        else:
-                            record_trajectory(traj, record, info=_run_info(cfg), view=view)
-                    except Exception as exc:
-                        failures.append(f"the recording {record} was not written: {exc}")
-                if plot:
-                    from auvsim.plotting import plot_trajectory
-
-                    try:
-                        title = _title(cfg) + (f" (stopped: {err})" if err is not None else "")
-                        plot_trajectory(
-                            traj, plot, title=title, tmax=getattr(args, "tmax", None), dpi=getattr(args, "dpi", None)
-                        )
-                    except Exception as exc:
-                        failures.append(f"the figure {plot} was not written: {exc}")
+            saved = _write_run_outputs(args, cfg, o, traj, err, failures)
         late = sig.pending
+    return _run_one_report(args, name, o, traj, err, failures, saved, late)
+
+
+def _run_one_report(args, name: str, o: _Outputs, traj, err, failures: list[str], saved, late) -> int:
+    """Print what went wrong, the metrics (table or ``--json``) and return ``auvsim run``'s exit code."""
     for msg in failures:
         print(f"auvsim run: {msg}", file=sys.stderr)
     if failures and saved:
@@ -271,10 +320,10 @@ def _cmd_run_one(args) -> int:
     if err is not None:
         print(f"auvsim run: {err}", file=sys.stderr)
         return 3
-    if save and saved and partial.exists():
+    if o.save and saved and o.partial.exists():
         print(
-            f"auvsim run: note: {partial} is from an earlier run that stopped early; "
-            f"this run's complete result is {npz}",
+            f"auvsim run: note: {o.partial} is from an earlier run that stopped early; "
+            f"this run's complete result is {o.npz}",
             file=sys.stderr,
         )
     metrics = traj.metrics()
@@ -304,8 +353,10 @@ def _cmd_run_many(args, names: list[str]) -> int:
     from auvsim.errors import OutputError
     from auvsim.outputs import check_output, check_output_dir, deferred_interrupts, figure_format, interrupt_signals
     from auvsim.runner import partial_path
+    from auvsim.scenario import to_config
 
-    cfgs = [_load(n, args.set or []) for n in names]
+    scenarios = [_load_typed(n, args.set or []) for n in names]  # each validated once, built as it is
+    cfgs = [to_config(sc) for sc in scenarios]
     out_dir = Path(args.out or "out").expanduser()
     inputs = [c["source"] for c in cfgs if c.get("source")]
     record = args.record
@@ -325,10 +376,10 @@ def _cmd_run_many(args, names: list[str]) -> int:
     results: list[tuple[dict, Trajectory | None, SimulationError | None]] = []
     failures: list[str] = []
     with interrupt_signals() as sig:
-        for cfg in cfgs:
+        for sc, cfg in zip(scenarios, cfgs, strict=True):
             prog = ProgressBar(cfg["name"], enabled=not args.json)
             try:
-                traj, err = run_config(cfg, progress=prog, partial_dir=out_dir if args.out else None), None
+                traj, err = run_config(sc, progress=prog, partial_dir=out_dir if args.out else None), None
             except SimulationError as exc:
                 traj, err = exc.trajectory, exc
             finally:
@@ -347,35 +398,7 @@ def _cmd_run_many(args, names: list[str]) -> int:
             if sig.pending is not None:
                 break
         with deferred_interrupts(raise_pending=False):
-            drawn = [(c, t, e) for c, t, e in results if t is not None and t.n_samples]
-            if record and drawn:
-                from auvsim.recording import record_runs
-
-                try:
-                    record_runs(
-                        [e if e is not None else t for _, t, e in drawn],
-                        record,
-                        labels=[c["name"] for c, _, _ in drawn],
-                        infos=[_run_info(c) for c, _, _ in drawn],
-                        view=view,
-                    )
-                except Exception as exc:
-                    failures.append(f"the recording {record} was not written: {exc}")
-            if args.plot and drawn:
-                from auvsim.plotting import plot_sweep
-
-                try:
-                    plot_sweep(
-                        [t for _, t, _ in drawn],
-                        [c["name"] for c, _, _ in drawn],
-                        args.plot,
-                        title="side by side: " + ", ".join(c["name"] for c, _, _ in drawn),
-                        stopped=[None if e is None else float(t.t[-1]) for _, t, e in drawn],
-                        tmax=getattr(args, "tmax", None),
-                        dpi=getattr(args, "dpi", None),
-                    )
-                except Exception as exc:
-                    failures.append(f"the figure {args.plot} was not written: {exc}")
+            _record_and_plot_many(args, results, record, view, failures)
     for msg in failures:
         print(f"auvsim run: {msg}", file=sys.stderr)
     out = []
@@ -398,6 +421,40 @@ def _cmd_run_many(args, names: list[str]) -> int:
     if any(e is not None for _, _, e in results) or len(results) < len(cfgs):
         return 3
     return EXIT_OUTPUT_FAILED if failures else 0
+
+
+def _record_and_plot_many(args, results: list, record: Any, view: bool, failures: list[str]) -> None:
+    """The one recording and the one overlaid figure of several runs (what cannot be written goes to
+    ``failures``)."""
+    drawn = [(c, t, e) for c, t, e in results if t is not None and t.n_samples]
+    if record and drawn:
+        from auvsim.recording import record_runs
+
+        try:
+            record_runs(
+                [e if e is not None else t for _, t, e in drawn],
+                record,
+                labels=[c["name"] for c, _, _ in drawn],
+                infos=[_run_info(c) for c, _, _ in drawn],
+                view=view,
+            )
+        except Exception as exc:
+            failures.append(f"the recording {record} was not written: {exc}")
+    if args.plot and drawn:
+        from auvsim.plotting import plot_sweep
+
+        try:
+            plot_sweep(
+                [t for _, t, _ in drawn],
+                [c["name"] for c, _, _ in drawn],
+                args.plot,
+                title="side by side: " + ", ".join(c["name"] for c, _, _ in drawn),
+                stopped=[None if e is None else float(t.t[-1]) for _, t, e in drawn],
+                tmax=getattr(args, "tmax", None),
+                dpi=getattr(args, "dpi", None),
+            )
+        except Exception as exc:
+            failures.append(f"the figure {args.plot} was not written: {exc}")
 
 
 def cmd_list(args) -> int:
@@ -433,13 +490,13 @@ def cmd_show(args) -> int:
 def cmd_design(args) -> int:
     from auvsim.build import build, controller_summary
 
-    cfg = _load(args.scenario, args.set or [])
-    summary = controller_summary(build(cfg))
+    scenario = _load_typed(args.scenario, args.set or [])
+    summary = controller_summary(build(scenario))
     if args.json:
         _print_json(summary)
         return 0
     np.set_printoptions(precision=5, suppress=False, linewidth=140)
-    print(f"scenario {cfg['name']}")
+    print(f"scenario {scenario.name}")
     if "laguerre" not in summary:
         _print_json(summary)
         return 0
@@ -603,6 +660,19 @@ def cmd_sweep(args) -> int:
         )
     rows_ok = [r for r in rows if r["status"] == "ok"]
     rc = 0 if len(rows_ok) == len(rows) else 3
+    _sweep_figures(args, rows)
+    if args.json:
+        _print_json(_sweep_json(args.scenario, rows))
+        return rc
+    _print_sweep_table(rows, rows_ok)
+    if rc:
+        bad = len(rows) - len(rows_ok)
+        print(f"auvsim sweep: {bad} of {len(rows)} runs did not finish (exit 3)", file=sys.stderr)
+    return rc
+
+
+def _sweep_figures(args, rows: list[dict]) -> None:
+    """``auvsim sweep --plot`` (the runs overlaid) and ``--record`` (one recording of every run)."""
     drawn = [r for r in rows if r["status"] != "error" and r["samples"] > 0]
     if args.plot or args.record:
         from auvsim.scenario import load_scenario
@@ -635,28 +705,34 @@ def cmd_sweep(args) -> int:
             )
         else:
             print(f"auvsim sweep: no run to record, {args.record} not written", file=sys.stderr)
-    if args.json:
-        runs = []
-        for r in rows:
-            run = {
-                "overrides": r["overrides"],
-                "label": r["label"],
-                "status": r["status"],
-                "stop_reason": r["stop_reason"],
-                "error": r.get("error"),
-                "stopped_at": r["stopped_at"],
-                "samples": r["samples"],
-                "path": r["path"],
-            }
-            if r["status"] == "ok":
-                run.update(r["metrics"])  # outputs, constraints, qp, ... at the top level, as before
-            else:
-                run["partial_metrics"] = r["partial_metrics"]
-            runs.append(run)
-        path = rows[0]["path"] if rows else "single"
-        not_batched = rows[0]["not_batched"] if rows else None
-        _print_json({"scenario": args.scenario, "path": path, "not_batched": not_batched, "runs": runs})
-        return rc
+
+
+def _sweep_json(scenario: str, rows: list[dict]) -> dict:
+    """``auvsim sweep --json``: the scenario, the path the runs took and one object per run."""
+    runs = []
+    for r in rows:
+        run = {
+            "overrides": r["overrides"],
+            "label": r["label"],
+            "status": r["status"],
+            "stop_reason": r["stop_reason"],
+            "error": r.get("error"),
+            "stopped_at": r["stopped_at"],
+            "samples": r["samples"],
+            "path": r["path"],
+        }
+        if r["status"] == "ok":
+            run.update(r["metrics"])  # outputs, constraints, qp, ... at the top level, as before
+        else:
+            run["partial_metrics"] = r["partial_metrics"]
+        runs.append(run)
+    path = rows[0]["path"] if rows else "single"
+    not_batched = rows[0]["not_batched"] if rows else None
+    return {"scenario": scenario, "path": path, "not_batched": not_batched, "runs": runs}
+
+
+def _print_sweep_table(rows: list[dict], rows_ok: list[dict]) -> None:
+    """``auvsim sweep``'s table: rise time and IAE per output, or why a run did not finish."""
     from auvsim.tables import text_table
 
     q = len(rows_ok[0]["metrics"]["outputs"]) if rows_ok else 0
@@ -673,10 +749,6 @@ def cmd_sweep(args) -> int:
             continue
         table.append([r["label"], note, *([""] * (2 * q - 1))] if q else [r["label"]])
     print(text_table(columns, table))
-    if rc:
-        bad = len(rows) - len(rows_ok)
-        print(f"auvsim sweep: {bad} of {len(rows)} runs did not finish (exit 3)", file=sys.stderr)
-    return rc
 
 
 def cmd_campaign(args) -> int:
@@ -776,7 +848,14 @@ def _batch_option(p: argparse.ArgumentParser, what: str) -> None:
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="auvsim", description=__doc__.splitlines()[0])
     sub = ap.add_subparsers(dest="command", required=True)
+    _scenario_parsers(sub)
+    _campaign_parser(sub)
+    _tool_parsers(sub)
+    return ap
 
+
+def _scenario_parsers(sub) -> None:
+    """``run``, ``list``, ``show``, ``design`` and ``sweep``: the commands on scenarios."""
     p = sub.add_parser("run", help="run a scenario (default: the REMUS 10 m dive), or several side by side")
     p.add_argument(
         "scenario",
@@ -831,6 +910,9 @@ def build_parser() -> argparse.ArgumentParser:
     _figure_options(p)
     p.set_defaults(fn=cmd_sweep)
 
+
+def _campaign_parser(sub) -> None:
+    """``campaign run|status|report``."""
     p = sub.add_parser("campaign", help="Monte-Carlo and grid campaigns: serial, process pool or Dask; resumable")
     csub = p.add_subparsers(dest="action", required=True)
     c = csub.add_parser("run", help="run (or resume) a campaign into --out")
@@ -859,6 +941,9 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--json", action="store_true")
     c.set_defaults(fn=cmd_campaign)
 
+
+def _tool_parsers(sub) -> None:
+    """``bench``, ``sensitivity`` and ``validate``."""
     p = sub.add_parser("bench", help="benchmarks (medians; ratios against a baseline of the same run)")
     p.add_argument("what", choices=["design", "loop", "qp", "envs", "envelope", "peers", "campaign", "batch"])
     p.add_argument("--json", action="store_true")
@@ -902,7 +987,6 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--json", action="store_true")
     p.set_defaults(fn=cmd_validate)
-    return ap
 
 
 @contextlib.contextmanager
