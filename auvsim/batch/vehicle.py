@@ -4,10 +4,11 @@
 body of ``assets/remus100.xml`` is attached B times (``mujoco.MjSpec``, names ``remus_0`` …), with contact,
 gravity and the integrator as in the asset (contact off, gravity off, Euler) and the same physics step. Between
 ``mj_step1`` and ``mj_step2`` of every physics step the hydrodynamic wrench (Prestero's or Fossen's) and the
-implicit added mass of :mod:`auvsim.remus.vehicle` are evaluated for all bodies at once: the same formulas, written
-on arrays of shape (B,) in the same order of operations as the scalar code (``HydroModel.scalar``,
-``FossenModel.scalar``, ``added_mass_kernel``, ``HydroApplier._apply_current``), so each body's forces are the
-single vehicle's to rounding (the tests compare them to 1e-12 of the force scale).
+implicit added mass of :mod:`auvsim.remus.vehicle` are evaluated for all bodies at once by the single vehicle's
+own code on arrays of shape (B,): the force model's ``wrench`` with the :data:`~auvsim.remus.model.ARRAY`
+namespace, :func:`~auvsim.remus.vehicle.added_mass_algebra` and :func:`~auvsim.remus.vehicle.wrench_in_current`,
+so each body's forces are the single vehicle's to rounding (numpy's and math's elementary functions may differ in
+the last bit; the tests compare them to 1e-12 of the force scale).
 
 Layout (one free joint per body, bodies 1 … B in order): ``qpos`` is (B, 7), ``qvel`` and ``qfrc_bias`` and
 ``qfrc_applied`` are (B, 6) (body i's free joint at ``[6i, 6i + 6)``), ``xmat`` of body i is row i + 1 of
@@ -42,7 +43,6 @@ import math
 import numbers
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from types import SimpleNamespace
 from typing import Any
 
 import mujoco
@@ -50,19 +50,22 @@ import numpy as np
 
 from auvsim.errors import PlantError, SimulationError
 from auvsim.remus.current import OceanCurrent, make_current, moving_with_water
-from auvsim.remus.fossen import FossenModel, FossenParams
-from auvsim.remus.hydro import HydroModel, hydro_model
+from auvsim.remus.fossen import FossenParams
+from auvsim.remus.hydro import hydro_model
 from auvsim.remus.kinematics import rotation_ned
+from auvsim.remus.model import ARRAY, stack_coefficients
 from auvsim.remus.params import RemusParams, scale_hydro
 from auvsim.remus.vehicle import (
-    _MA_PATTERN,
     ASSETS,
     BODY,
     STATE_NAMES,
     STATE_UNITS,
+    added_mass_algebra,
+    added_mass_entries,
     apply_params,
     diverged_message,
     vehicle_params,
+    wrench_in_current,
 )
 from controllers.base import integer_ratio
 
@@ -85,96 +88,6 @@ _GROUP_MIN = 16
 #: the MjData arena (stack) of a batch, bytes: a base plus a share per body (measured need: ≈ 0.1 kB)
 _ARENA_BASE = 16 << 20
 _ARENA_PER_BODY = 8 << 10
-
-
-def _coef(rows: Sequence[Sequence[float]] | Sequence[np.ndarray]) -> tuple[Any, ...]:
-    """Per-body coefficient tuples (B rows of n) → n entries, each a float (equal in all bodies) or (B,) array."""
-    a = np.asarray(rows, dtype=float)
-    out: list[Any] = []
-    for j in range(a.shape[1]):
-        col = a[:, j]
-        out.append(float(col[0]) if np.all(col == col[0]) else np.ascontiguousarray(col))
-    return tuple(out)
-
-
-def _prestero(c: tuple, u, v, w, p, q, r, gx, gy, gz, dr, ds):
-    """:meth:`HydroModel.scalar` itself, on (B,) arrays: its arithmetic (``+ − ×`` and ``abs``) is numpy's on
-    arrays, so each body's forces are the single vehicle's by construction (one formula, not a copy of it)."""
-    return HydroModel.scalar(SimpleNamespace(_c=c), u, v, w, p, q, r, gx, gy, gz, dr, ds)  # type: ignore[arg-type]
-
-
-def _fossen(c: tuple, u, v, w, p, q, r, gx, gy, gz, dr, ds):
-    """:meth:`FossenModel.scalar` on (B,) arrays (same operations, same order). ``c`` is the model's
-    coefficient tuple followed by the strip positions (S, 1 or B) and their mask (None: all strips valid)."""
-    (
-        d1,
-        d2,
-        d3,
-        d4,
-        d5,
-        d6,
-        fade,
-        qS,
-        CL_alpha,
-        CD_0,
-        k_ind,
-        k_r,
-        k_s,
-        x_f,
-        X0,
-        X1,
-        K0,
-        K1,
-        prop_on,
-        cf,
-        A22,
-        A33,
-        A44,
-        A55,
-        A66,
-        WmB,
-        mg,
-        xs,
-        valid,
-    ) = c
-    uu, vv, ww = u * u, v * v, w * w
-    U = np.sqrt(uu + vv + ww)
-    ex = np.exp(-fade * U)
-    alpha = np.arctan2(w, u)
-    CL = CL_alpha * alpha
-    CD = CD_0 + CL * CL * k_ind
-    q2 = qS * U * U
-    FD, FL = q2 * CD, q2 * CL
-    ca, sa = np.cos(alpha), np.sin(alpha)
-    # cross-flow drag: the strips' terms summed in strip order (a reduction over the leading axis adds the rows
-    # one after the other, as the scalar loop does)
-    s = v + xs * r
-    t = np.abs(s) * s
-    if valid is not None:
-        t = np.where(valid, t, 0.0)
-    Ycf = np.add.reduce(t, axis=0) * cf
-    Ncf = np.add.reduce(xs * t, axis=0) * cf
-    uv2 = uu + vv
-    uw2 = uu + ww
-    Yr = k_r * uv2 * dr
-    Zs = -k_s * uw2 * ds
-    Xfin = -k_r * uv2 * dr * dr - k_s * uw2 * ds * ds
-    if isinstance(prop_on, float) and prop_on != 0.0:
-        Xp = X0 + X1 * U
-        Kp = K0 + K1 * U
-    elif isinstance(prop_on, float):
-        Xp = Kp = 0.0
-    else:
-        on = np.asarray(prop_on) != 0.0
-        Xp = np.where(on, X0 + X1 * U, 0.0)
-        Kp = np.where(on, K0 + K1 * U, 0.0)
-    X = WmB * gx - ca * FD + sa * FL + Xfin + Xp - d1 * ex * u
-    Y = WmB * gy + Ycf + Yr - d2 * ex * v + A33 * w * p
-    Z = WmB * gz - sa * FD - ca * FL + Zs - d3 * w - A22 * v * p
-    K = -mg * gy + Kp - d4 * p + (A22 - A33) * v * w + (A55 - A66) * q * r
-    M = mg * gx - x_f * Zs - d5 * q + (A66 - A44) * p * r
-    N = Ncf + x_f * Yr - d6 * r + (A44 - A55) * p * q
-    return X, Y, Z, K, M, N
 
 
 def _per_body(value: Any, B: int, what: str, scalar: tuple[type, ...]) -> list[Any]:
@@ -449,26 +362,11 @@ class BatchVehicle:
         self._xmat = d.xmat.reshape(B + 1, 9)[1:]
         self._off = m.qpos0.reshape(B, 7)[:, :3].copy()  # each body's grid offset (MJCF world)
 
-        # ---- the force model's coefficients and the added-mass algebra
+        # ---- the force model's coefficients and the added-mass algebra: the single vehicle's code on (B,) arrays
         models = {id(p): hydro_model(p) for p in resolved}
         hm = [models[id(p)] for p in resolved]
-        self._hydro_fn = _fossen if hd == "fossen" else _prestero
-        coefs = _coef([mod._c for mod in hm])
-        if hd == "fossen":
-            strips = [tuple(mod._strips) for mod in hm if isinstance(mod, FossenModel)]
-            ns = max(len(s) for s in strips)
-            if all(s == strips[0] for s in strips):
-                xs_, valid = np.array(strips[0])[:, None], None
-            else:
-                xs_ = np.zeros((ns, B))
-                valid = np.zeros((ns, B), dtype=bool)
-                for i, s in enumerate(strips):
-                    xs_[: len(s), i] = s
-                    valid[: len(s), i] = True
-            coefs = (*coefs, xs_, valid)
-        else:
-            assert all(isinstance(mod, HydroModel) for mod in hm)
-        self._hc = coefs
+        self._hydro_fn = hm[0].wrench
+        self._hc = type(hm[0]).stack(hm)
         # M_b of each body from MuJoCo at the identity pose at the origin (HydroApplier's), checked against M_RB
         d.qpos[:] = np.tile([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0], B)
         mujoco.mj_forward(m, d)
@@ -496,23 +394,17 @@ class BatchVehicle:
             if pkey not in per:
                 ma_fsd = mod.added_mass_matrix()
                 MA = _T6[:, None] * ma_fsd * _T6[None, :]
-                off = np.ones((6, 6), dtype=bool)
-                for a, b in _MA_PATTERN:
-                    off[a, b] = False
-                if np.any(MA[off] != 0.0):
-                    raise PlantError(f"BatchVehicle: M_A has entries outside {_MA_PATTERN}")
                 per[pkey] = (
                     MA,
-                    [float(MA[a, b]) for a, b in _MA_PATTERN],
+                    added_mass_entries(MA, "BatchVehicle"),
                     [float(ma_fsd[a, b]) for a, b in ((0, 0), (1, 1), (2, 2), (4, 2), (5, 1))],
                 )
             MA, ma_e, mac = per[pkey]
             kinv_rows.append(np.linalg.inv(M_b + MA).reshape(-1))
             ma_rows.append(ma_e)
             mac_rows.append(mac)
-        self._kinv = _coef(kinv_rows)
-        self._ma = _coef(ma_rows)
-        self._mac = _coef(mac_rows)
+        self._kernel_fn = added_mass_algebra(stack_coefficients(kinv_rows), stack_coefficients(ma_rows))
+        self._mac = stack_coefficients(mac_rows)
 
         self._setup_currents()
 
@@ -808,73 +700,34 @@ class BatchVehicle:
         bx = R00 * vx + R10 * vy + R20 * vz
         by = R01 * vx + R11 * vy + R21 * vz
         bz = R02 * vx + R12 * vy + R22 * vz
-        nwy, nwz = -wy, -wz
         if not self._has_current:
-            f = self._hydro_fn(self._hc, bx, -by, -bz, wx, nwy, nwz, -R20, R21, R22, dr, ds)
+            f = self._hydro_fn(self._hc, ARRAY, bx, -by, -bz, wx, -wy, -wz, -R20, R21, R22, dr, ds)
         else:
             c0, c1 = self._currents()
-            cN, cE, cD = c0
-            cx, cy, cz = cN, -cE, -cD
-            ux = R00 * cx + R10 * cy + R20 * cz
-            uy = R01 * cx + R11 * cy + R21 * cz
-            uz = R02 * cx + R12 * cy + R22 * cz
-            dx = -(wy * uz - wz * uy)
-            dy = -(wz * ux - wx * uz)
-            dz = -(wx * uy - wy * ux)
-            if len(self._var_idx):
-                hh = self.physics_dt
-                nN, nE, nD = c1
-                ax, ay, az = (nN - cN) / hh, (cE - nE) / hh, (cD - nD) / hh
-                dx += R00 * ax + R10 * ay + R20 * az
-                dy += R01 * ax + R11 * ay + R21 * az
-                dz += R02 * ax + R12 * ay + R22 * az
-            X, Y, Z, K, M, N = self._hydro_fn(self._hc, bx - ux, uy - by, uz - bz, wx, nwy, nwz, -R20, R21, R22, dr, ds)
-            m00, m11, m22, m42, m51 = self._mac
-            f = (X + m00 * dx, Y - m11 * dy, Z - m22 * dz, K, M - m42 * dz, N - m51 * dy)
-        self._kernel(bx, by, bz, wx, wy, wz, f)
-
-    def _kernel(self, bx, by, bz, wx, wy, wz, f) -> None:
-        """:func:`~auvsim.remus.vehicle.added_mass_kernel` on (B,) arrays, into ``qfrc_applied``."""
-        (
-            k00, k01, k02, k03, k04, k05,
-            k10, k11, k12, k13, k14, k15,
-            k20, k21, k22, k23, k24, k25,
-            k30, k31, k32, k33, k34, k35,
-            k40, k41, k42, k43, k44, k45,
-            k50, k51, k52, k53, k54, k55,
-        ) = self._kinv  # fmt: skip
-        m00, m11, m15, m22, m24, m33, m42, m44, m51, m55 = self._ma
-        R00, R01, R02, R10, R11, R12, R20, R21, R22 = self._R
-        b0, b1, b2, b3, b4, b5 = self._Bs
-        f0, f1, f2, f3, f4, f5 = f[0], -f[1], -f[2], f[3], -f[4], -f[5]
-        a0 = wz * by - wy * bz
-        a1 = wx * bz - wz * bx
-        a2 = wy * bx - wx * by
-        r0 = f0 - (R00 * b0 + R10 * b1 + R20 * b2) - m00 * a0
-        r1 = f1 - (R01 * b0 + R11 * b1 + R21 * b2) - m11 * a1
-        r2 = f2 - (R02 * b0 + R12 * b1 + R22 * b2) - m22 * a2
-        r3 = f3 - b3
-        r4 = f4 - b4 - m42 * a2
-        r5 = f5 - b5 - m51 * a1
-        nd = self._nd
-        n0, n1, n2, n3, n4, n5 = nd
-        np.add(k00 * r0 + k01 * r1 + k02 * r2 + k03 * r3 + k04 * r4 + k05 * r5, a0, out=n0)
-        np.add(k10 * r0 + k11 * r1 + k12 * r2 + k13 * r3 + k14 * r4 + k15 * r5, a1, out=n1)
-        np.add(k20 * r0 + k21 * r1 + k22 * r2 + k23 * r3 + k24 * r4 + k25 * r5, a2, out=n2)
-        np.copyto(n3, k30 * r0 + k31 * r1 + k32 * r2 + k33 * r3 + k34 * r4 + k35 * r5)
-        np.copyto(n4, k40 * r0 + k41 * r1 + k42 * r2 + k43 * r3 + k44 * r4 + k45 * r5)
-        np.copyto(n5, k50 * r0 + k51 * r1 + k52 * r2 + k53 * r3 + k54 * r4 + k55 * r5)
-        g0 = f0 - m00 * n0
-        g1 = f1 - (m11 * n1 + m15 * n5)
-        g2 = f2 - (m22 * n2 + m24 * n4)
+            f = wrench_in_current(
+                self._hydro_fn,
+                self._hc,
+                ARRAY,
+                self._R,
+                bx,
+                by,
+                bz,
+                wx,
+                wy,
+                wz,
+                dr,
+                ds,
+                self._mac,
+                c0,
+                c1 if len(self._var_idx) else None,
+                self.physics_dt,
+            )
+        g, nd = self._kernel_fn(*self._R, bx, by, bz, wx, wy, wz, f, self._Bs)
         out = self._out
-        out[0] = R00 * g0 + R01 * g1 + R02 * g2
-        out[1] = R10 * g0 + R11 * g1 + R12 * g2
-        out[2] = R20 * g0 + R21 * g1 + R22 * g2
-        out[3] = f3 - m33 * n3
-        out[4] = f4 - (m42 * n2 + m44 * n4)
-        out[5] = f5 - (m51 * n1 + m55 * n5)
-        if not float(np.abs(nd).max()) < ACC_GUARD:  # also NaN
+        for i in range(6):
+            out[i] = g[i]
+            self._nd[i] = nd[i]
+        if not float(np.abs(self._nd).max()) < ACC_GUARD:  # also NaN
             self._guard_acceleration()
         if len(self._frozen):
             out[:, self._frozen] = 0.0

@@ -9,9 +9,10 @@ sequences in the time one scalar rollout takes per candidate. The equations are 
     ṗ_NED = R(φ, θ, ψ) [u v w]ᵀ,   [φ̇ θ̇ ψ̇]ᵀ = T(φ, θ) [p q r]ᵀ     (kinematics, ZYX Euler)
 
 (in a constant current v_c: f_hydro of ν_r = ν − [Rᵀ v_c; 0], plus M_A ν̇_c with ν̇_c = [−ω × Rᵀ v_c; 0]), with
-f_hydro the force model of the parameter set (:meth:`HydroModel.scalar` on arrays, or Fossen's, written on
-arrays in :mod:`auvsim.batch.vehicle`), C_RB(ν) ν = [m(ω × v + ω × (ω × r_g)); ω × (I ω) + m r_g × (ω × v)] and
-M_A the added mass. The tests check every row against the scalar reference ODE on random states, for both models.
+f_hydro the force model of the parameter set (the one ``wrench`` of :class:`~auvsim.remus.hydro.HydroModel` or
+:class:`~auvsim.remus.fossen.FossenModel`, on arrays: :data:`~auvsim.remus.model.ARRAY`),
+C_RB(ν) ν = [m(ω × v + ω × (ω × r_g)); ω × (I ω) + m r_g × (ω × v)] and M_A the added mass. The tests check
+every row against the scalar reference ODE on random states, for both models.
 
 :func:`rk4_step` advances a batch one classical Runge–Kutta step with the fins held.
 """
@@ -21,10 +22,9 @@ from __future__ import annotations
 import numpy as np
 
 from auvsim.errors import PlantError
-from auvsim.remus.fossen import FossenModel, FossenParams
-from auvsim.remus.fossen import added_mass_matrix as fossen_added_mass
-from auvsim.remus.fossen import rigid_body_mass_matrix as fossen_rigid_body_mass
-from auvsim.remus.hydro import HydroModel, added_mass_matrix, total_mass_matrix
+from auvsim.remus.fossen import FossenParams
+from auvsim.remus.hydro import hydro_model
+from auvsim.remus.model import ARRAY
 from auvsim.remus.params import RemusParams
 
 __all__ = ["BatchDynamics", "rk4_step"]
@@ -45,22 +45,14 @@ class BatchDynamics:
     """
 
     def __init__(self, params: RemusParams | FossenParams) -> None:
-        from auvsim.batch.vehicle import _fossen, _prestero
-
-        self.params = params
-        if isinstance(params, FossenParams):
-            model = FossenModel(params)
-            self._coef: tuple = (*model._c, np.asarray(model._strips, dtype=float)[:, None], None)
-            self._forces = _fossen
-            MA = fossen_added_mass(params)
-            M = fossen_rigid_body_mass(params) + MA
-        elif isinstance(params, RemusParams):
-            self._coef = HydroModel(params)._c
-            self._forces = _prestero
-            MA = added_mass_matrix(params)
-            M = total_mass_matrix(params)
-        else:
+        if not isinstance(params, RemusParams | FossenParams):
             raise PlantError(f"BatchDynamics expects RemusParams or FossenParams, got {type(params).__name__}")
+        self.params = params
+        model = hydro_model(params)
+        self._coef = type(model).stack([model])
+        self._forces = model.wrench
+        MA = model.added_mass_matrix()
+        M = model.rigid_body_mass_matrix() + MA
         self.Minv = np.linalg.inv(M)
         self._MA = MA
         self.m = float(params.m)
@@ -94,7 +86,7 @@ class BatchDynamics:
             cn, ce, cd = current[0], current[1], current[2]
             uc, vc, wc = r11 * cn + r21 * ce + r31 * cd, r12 * cn + r22 * ce + r32 * cd, r13 * cn + r23 * ce + r33 * cd
             ur, vr, wr = u - uc, v - vc, w - wc
-        X, Y, Z, K, M, N = self._forces(self._coef, ur, vr, wr, p, q, r, r31, r32, r33, dr, ds)
+        X, Y, Z, K, M, N = self._forces(self._coef, ARRAY, ur, vr, wr, p, q, r, r31, r32, r33, dr, ds)
         if current is not None:
             # + M_A ν̇_c with ν̇_c = [−ω × ν_c; 0] for a constant v_c
             dc = np.stack([-(q * wc - r * vc), -(r * uc - p * wc), -(p * vc - q * uc)])

@@ -55,13 +55,14 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from auvsim.errors import PlantError
+from auvsim.remus.model import ForceModel, Ops, VehicleModel, stack_coefficients
 
 __all__ = ["FossenModel", "FossenParams", "added_mass_matrix", "rigid_body_mass_matrix"]
 
@@ -282,14 +283,15 @@ def added_mass_matrix(p: FossenParams) -> np.ndarray:
     return np.diag(p.added_mass_diagonal)
 
 
-class FossenModel:
+class FossenModel(ForceModel):
     """Fossen's force model (module docstring) with the coefficients of one :class:`FossenParams` bound.
 
-    The call signature is :class:`~auvsim.remus.hydro.HydroModel`'s: :meth:`scalar` takes the relative velocity,
-    the downward vertical in body axes and the fins and returns the body-frame wrench about the CB.
+    A :class:`~auvsim.remus.model.VehicleModel`, like :class:`~auvsim.remus.hydro.HydroModel`: :meth:`wrench` is
+    the one source of the forces (floats or (B,) arrays), :meth:`scalar` takes the relative velocity, the downward
+    vertical in body axes and the fins and returns the body-frame wrench about the CB.
     """
 
-    __slots__ = ("_c", "_strips", "params")
+    __slots__ = ()
 
     def __init__(self, params: FossenParams) -> None:
         if not isinstance(params, FossenParams):
@@ -323,10 +325,10 @@ class FossenModel:
         Q1 = p.rho * Dp**5 * (p.KQ_max - p.KQ_0) / p.Ja_max * p.wake / Dp * n
         ns = p.crossflow_strips
         dx = p.length / ns
-        self._strips = tuple(-a + (i + 0.5) * dx for i in range(ns))
+        strips = tuple(-a + (i + 0.5) * dx for i in range(ns))
         cf = -half_rho * p.diameter * p.Cd_crossflow * dx
         mg = p.W * p.z_g  # (W r_g − B r_b) = (0, 0, W z_g)
-        self._c = (
+        self.coefficients = (
             *d,
             p.damping_fade,
             half_rho * S,
@@ -349,46 +351,67 @@ class FossenModel:
             A66,
             p.W - p.B,
             mg,
+            strips,  # the cross-flow strips' midpoints, m (``xp.strip_sums``)
         )
 
-    def rigid_body_mass_matrix(self) -> np.ndarray:
-        """M_RB (6, 6) of :attr:`params` (:func:`rigid_body_mass_matrix`)."""
-        return rigid_body_mass_matrix(self.params)
+    @classmethod
+    def stack(cls, models: Sequence[Any]) -> tuple[Any, ...]:
+        """The coefficients of B models for :meth:`wrench` on (B,) arrays (floats where all agree, else (B,)
+        arrays), the strips as ``(positions, valid)``: positions (S, 1) when all models have the same strips,
+        else (S, B) padded to the most strips with ``valid`` (S, B) marking the real ones."""
+        rows = [m.coefficients for m in models]
+        c = stack_coefficients([r[:-1] for r in rows])
+        strips = [r[-1] for r in rows]
+        if all(st == strips[0] for st in strips):
+            xs: tuple[np.ndarray, np.ndarray | None] = (np.array(strips[0], dtype=float)[:, None], None)
+        else:
+            ns, B = max(len(st) for st in strips), len(strips)
+            pos = np.zeros((ns, B))
+            valid = np.zeros((ns, B), dtype=bool)
+            for i, st in enumerate(strips):
+                pos[: len(st), i] = st
+                valid[: len(st), i] = True
+            xs = (pos, valid)
+        return (*c, xs)
 
-    def added_mass_matrix(self) -> np.ndarray:
-        """M_A (6, 6) of :attr:`params` (:func:`added_mass_matrix`)."""
-        return added_mass_matrix(self.params)
-
-    def scalar(
-        self,
-        u: float,
-        v: float,
-        w: float,
-        p: float,
-        q: float,
-        r: float,
-        gx: float,
-        gy: float,
-        gz: float,
-        dr: float,
-        ds: float,
-    ) -> tuple[float, ...]:
-        """Forces and moments from plain floats (the per-physics-step entry point).
+    @staticmethod
+    def wrench(
+        c: tuple[Any, ...],
+        xp: Ops,
+        u: Any,
+        v: Any,
+        w: Any,
+        p: Any,
+        q: Any,
+        r: Any,
+        gx: Any,
+        gy: Any,
+        gz: Any,
+        dr: Any,
+        ds: Any,
+    ) -> tuple[Any, ...]:
+        """Fossen's forces and moments, written once on floats or on arrays of one shape (B,).
 
         Parameters
         ----------
-        u, v, w : float
+        c : tuple
+            :attr:`coefficients` (floats, the strips a tuple), or :meth:`stack` of B models.
+        xp : Ops
+            The namespace (:data:`~auvsim.remus.model.SCALAR` or :data:`~auvsim.remus.model.ARRAY`): ``sqrt``,
+            ``exp``, ``atan2``, ``cos``, ``sin``, ``where`` (the propeller on or off) and ``strip_sums`` (the
+            cross-flow integral).
+        u, v, w : float or ndarray (B,)
             Body-frame linear velocity relative to the water at the CB, m/s.
-        p, q, r : float
+        p, q, r : float or ndarray (B,)
             Body-frame angular velocity, rad/s.
-        gx, gy, gz : float
-            Downward vertical in body axes (:func:`~auvsim.remus.hydro.gravity_direction`).
-        dr, ds : float
+        gx, gy, gz : float or ndarray (B,)
+            Downward vertical in body axes (:func:`~auvsim.remus.model.gravity_direction`).
+        dr, ds : float or ndarray (B,)
             Rudder (project sign: positive turns to port) and stern-plane angles, rad.
 
         Returns
         -------
-        tuple of 6 floats
+        tuple of 6
             (X, Y, Z) in N and (K, M, N) in N·m, body frame, about the CB.
         """
         (
@@ -419,34 +442,29 @@ class FossenModel:
             A66,
             WmB,
             mg,
-        ) = self._c
+            xs,
+        ) = c
         uu, vv, ww = u * u, v * v, w * w
-        U = math.sqrt(uu + vv + ww)
-        ex = math.exp(-fade * U)
+        U = xp.sqrt(uu + vv + ww)
+        ex = xp.exp(-fade * U)
         # lift and drag of the hull (vertical plane)
-        alpha = math.atan2(w, u)
+        alpha = xp.atan2(w, u)
         CL = CL_alpha * alpha
         CD = CD_0 + CL * CL * k_ind
         q2 = qS * U * U
         FD, FL = q2 * CD, q2 * CL
-        ca, sa = math.cos(alpha), math.sin(alpha)
-        # cross-flow drag (sway, yaw)
-        Ycf = 0.0
-        Ncf = 0.0
-        for x in self._strips:
-            s = v + x * r
-            t = abs(s) * s
-            Ycf += t
-            Ncf += x * t
-        Ycf *= cf
-        Ncf *= cf
+        ca, sa = xp.cos(alpha), xp.sin(alpha)
+        # cross-flow drag (sway, yaw): the strips' sums
+        Ycf, Ncf = xp.strip_sums(xs, v, r)
+        Ycf = Ycf * cf
+        Ncf = Ncf * cf
         # fins
         Yr = k_r * (uu + vv) * dr
         Zs = -k_s * (uu + ww) * ds
         Xfin = -k_r * (uu + vv) * dr * dr - k_s * (uu + ww) * ds * ds
         # propeller (constant shaft speed)
-        Xp = X0 + X1 * U if prop_on else 0.0
-        Kp = K0 + K1 * U if prop_on else 0.0
+        Xp = xp.where(prop_on, X0 + X1 * U, 0.0)
+        Kp = xp.where(prop_on, K0 + K1 * U, 0.0)
         X = WmB * gx - ca * FD + sa * FL + Xfin + Xp - d1 * ex * u
         Y = WmB * gy + Ycf + Yr - d2 * ex * v + A33 * w * p
         Z = WmB * gz - sa * FD - ca * FL + Zs - d3 * w - A22 * v * p
@@ -456,14 +474,7 @@ class FossenModel:
         N = Ncf + x_f * Yr - d6 * r + (A44 - A55) * p * q
         return (X, Y, Z, K, M, N)
 
-    def __call__(self, nu: np.ndarray, att: np.ndarray, fins: np.ndarray) -> np.ndarray:
-        """Array front end of :meth:`scalar`: ν (6,), attitude (φ, θ, ψ) or R (3, 3), fins (2,) → wrench (6,)."""
-        from auvsim.remus.hydro import gravity_direction
 
-        n = np.asarray(nu, dtype=float).reshape(-1)
-        f = np.asarray(fins, dtype=float).reshape(-1)
-        if n.shape != (6,) or f.shape != (2,):
-            raise PlantError(f"FossenModel: nu must be (6,) and fins (2,), got {np.shape(nu)}, {np.shape(fins)}")
-        gx, gy, gz = gravity_direction(att)
-        u, v, w, p, q, r = (float(c) for c in n)
-        return np.array(self.scalar(u, v, w, p, q, r, gx, gy, gz, float(f[0]), float(f[1])))
+FossenModel._rigid_body = rigid_body_mass_matrix
+FossenModel._added_mass = added_mass_matrix
+_: type[VehicleModel] = FossenModel  # the protocol is met (checked by mypy)

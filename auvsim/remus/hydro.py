@@ -24,18 +24,21 @@ through :func:`rigid_body_mass_matrix` + :func:`added_mass_matrix`, as
 
 Weight is part of these hydrostatics, so the MuJoCo model runs with gravity off (see ``assets/remus100.xml``).
 
-Performance: :class:`HydroModel` flattens the coefficients once and evaluates in scalar Python
-arithmetic (about 3 µs per call), far below the small-array numpy overhead.
+The force function is written once, :meth:`HydroModel.wrench`, on floats or on arrays with a leading batch
+axis (:mod:`auvsim.remus.model`): :class:`HydroModel` flattens the coefficients once, and the single vehicle
+evaluates it in scalar Python arithmetic (about 3 µs per call, far below the small-array numpy overhead), the
+batched plant and :mod:`auvsim.remus.batch_dynamics` on (B,) arrays.
 """
 
 from __future__ import annotations
 
-import math
+from typing import Any
 
 import numpy as np
 
 from auvsim.errors import PlantError
 from auvsim.remus.fossen import FossenModel, FossenParams
+from auvsim.remus.model import ForceModel, Ops, VehicleModel, gravity_direction
 from auvsim.remus.params import RemusParams
 
 __all__ = [
@@ -51,38 +54,18 @@ __all__ = [
 ]
 
 
-def gravity_direction(att: np.ndarray) -> tuple[float, float, float]:
-    """The unit downward earth vertical in body axes, g_b = Rᵀ e_z.
-
-    Parameters
-    ----------
-    att : array_like, shape (3,) or (3, 3)
-        Euler angles (φ, θ, ψ) in rad (ZYX, NED), or the rotation matrix R (body → NED).
-
-    Returns
-    -------
-    tuple of 3 floats
-        (−sin θ, cos θ sin φ, cos θ cos φ).
-    """
-    a = np.asarray(att, dtype=float)
-    if a.shape == (3,):
-        phi, th = float(a[0]), float(a[1])
-        cth = math.cos(th)
-        return (-math.sin(th), cth * math.sin(phi), cth * math.cos(phi))
-    if a.shape == (3, 3):
-        return (float(a[2, 0]), float(a[2, 1]), float(a[2, 2]))
-    raise PlantError(f"hydro: attitude must be (phi, theta, psi) shape (3,) or a rotation (3, 3), got {a.shape}")
-
-
-class HydroModel:
+class HydroModel(ForceModel):
     """Prestero's force model with the coefficients of one :class:`RemusParams` flattened for speed.
+
+    A :class:`~auvsim.remus.model.VehicleModel`: :meth:`wrench` is the one source of the forces (floats or
+    (B,) arrays), :meth:`scalar` and ``__call__`` its single-vehicle front ends.
 
     Parameters
     ----------
     params : RemusParams
     """
 
-    __slots__ = ("_c", "params")
+    __slots__ = ()
 
     def __init__(self, params: RemusParams) -> None:
         if not isinstance(params, RemusParams):
@@ -91,7 +74,7 @@ class HydroModel:
         p = params
         xg, yg, zg = p.r_g
         xb, yb, zb = p.r_b
-        self._c = (
+        self.coefficients = (
             p.X_uu,
             p.X_wq,
             p.X_qq,
@@ -134,44 +117,43 @@ class HydroModel:
             p.W * zg - p.B * zb,
         )
 
-    def rigid_body_mass_matrix(self) -> np.ndarray:
-        """M_RB (6, 6) of :attr:`params` (:func:`rigid_body_mass_matrix`)."""
-        return rigid_body_mass_matrix(self.params)
-
-    def added_mass_matrix(self) -> np.ndarray:
-        """M_A (6, 6) of :attr:`params` (:func:`added_mass_matrix`)."""
-        return added_mass_matrix(self.params)
-
-    def scalar(
-        self,
-        u: float,
-        v: float,
-        w: float,
-        p: float,
-        q: float,
-        r: float,
-        gx: float,
-        gy: float,
-        gz: float,
-        dr: float,
-        ds: float,
-    ) -> tuple[float, ...]:
-        """Forces and moments from plain floats (the per-physics-step entry point).
+    @staticmethod
+    def wrench(
+        c: tuple[Any, ...],
+        xp: Ops,
+        u: Any,
+        v: Any,
+        w: Any,
+        p: Any,
+        q: Any,
+        r: Any,
+        gx: Any,
+        gy: Any,
+        gz: Any,
+        dr: Any,
+        ds: Any,
+    ) -> tuple[Any, ...]:
+        """Prestero's forces and moments, written once on floats or on arrays of one shape (B,).
 
         Parameters
         ----------
-        u, v, w : float
-            Body-frame linear velocity at the CB, m/s.
-        p, q, r : float
+        c : tuple
+            :attr:`coefficients` (floats), or :meth:`stack` of B models (floats or (B,) arrays).
+        xp : Ops
+            The namespace (:data:`~auvsim.remus.model.SCALAR` or :data:`~auvsim.remus.model.ARRAY`); this model
+            needs none of its functions (``+ − ×`` and ``abs`` only).
+        u, v, w : float or ndarray (B,)
+            Body-frame linear velocity relative to the water at the CB, m/s.
+        p, q, r : float or ndarray (B,)
             Body-frame angular velocity, rad/s.
-        gx, gy, gz : float
+        gx, gy, gz : float or ndarray (B,)
             Downward vertical in body axes, :func:`gravity_direction`.
-        dr, ds : float
+        dr, ds : float or ndarray (B,)
             Rudder and stern-plane angles, rad.
 
         Returns
         -------
-        tuple of 6 floats
+        tuple of 6
             (X, Y, Z) in N and (K, M, N) in N·m, body frame, about the CB.
         """
         (
@@ -215,7 +197,7 @@ class HydroModel:
             mx,
             my,
             mz,
-        ) = self._c
+        ) = c
         uu = u * u
         X = WmB * gx + X_uu * u * abs(u) + X_wq * w * q + X_qq * q * q + X_vr * v * r + X_rr * r * r + X_prop
         Y = (
@@ -262,17 +244,6 @@ class HydroModel:
         )
         return (X, Y, Z, K, M, N)
 
-    def __call__(self, nu: np.ndarray, att: np.ndarray, fins: np.ndarray) -> np.ndarray:
-        """Array front end of :meth:`scalar`; see :func:`hydro_forces`."""
-        n = np.asarray(nu, dtype=float).reshape(-1)
-        if n.shape != (6,):
-            raise PlantError(f"hydro: nu must have shape (6,) [u v w p q r], got {np.shape(nu)}")
-        f = np.asarray(fins, dtype=float).reshape(-1)
-        if f.shape != (2,):
-            raise PlantError(f"hydro: fins must have shape (2,) [delta_r, delta_s] rad, got {np.shape(fins)}")
-        gx, gy, gz = gravity_direction(att)
-        return np.array(self.scalar(n[0], n[1], n[2], n[3], n[4], n[5], gx, gy, gz, f[0], f[1]))
-
 
 #: the ``[plant] hydrodynamics`` choices: Prestero's table (:class:`HydroModel`) or Fossen's remus100
 #: (:class:`~auvsim.remus.fossen.FossenModel`)
@@ -282,15 +253,15 @@ HYDRODYNAMICS = ("prestero", "fossen")
 def hydro_model(params: RemusParams | FossenParams) -> HydroModel | FossenModel:
     """The force model of a parameter set: :class:`HydroModel` for RemusParams, FossenModel for FossenParams.
 
-    Both have ``scalar(u, v, w, p, q, r, gx, gy, gz, δr, δs)``, ``rigid_body_mass_matrix()`` and
-    ``added_mass_matrix()``.
+    Both are :class:`~auvsim.remus.model.VehicleModel`: ``wrench(c, xp, …)`` on floats or arrays,
+    ``scalar(u, v, w, p, q, r, gx, gy, gz, δr, δs)``, ``rigid_body_mass_matrix()`` and ``added_mass_matrix()``.
     """
     if isinstance(params, FossenParams):
         return FossenModel(params)
     return HydroModel(params)
 
 
-_last: list = [None, None]
+_last: list[Any] = [None, None]
 
 
 def _model(params: RemusParams) -> HydroModel:
@@ -387,3 +358,8 @@ def coriolis_rigid_body(nu: np.ndarray, params: RemusParams) -> np.ndarray:
     f = p.m * (wxv + np.cross(w, np.cross(w, rg)))
     t = np.cross(w, I * w) + p.m * np.cross(rg, wxv)
     return np.concatenate([f, t])
+
+
+HydroModel._rigid_body = rigid_body_mass_matrix
+HydroModel._added_mass = added_mass_matrix
+_: type[VehicleModel] = HydroModel  # the protocol is met (checked by mypy)

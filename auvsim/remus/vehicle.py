@@ -30,11 +30,11 @@ K = M_b + M_A, one physics step is::
 
     rhs = f_b − J bias − M_A a;   ν̇ = K⁻¹ rhs + a;   g = f_b − M_A ν̇;   qfrc_applied = Jᵀ g = [R g_lin; g_ang]
 
-:func:`added_mass_kernel` evaluates exactly this, in scalar arithmetic with K⁻¹ (dense) and M_A (its ten
-entries: the diagonal and the v–r, w–q couplings) bound once: a numpy matrix-vector product costs more than the
-whole scalar evaluation at this size, and the closed loops are sensitive enough to the last bit of the
-linearisation (a 1e-14 relative change of A moves the IMPC dive's IAE by a factor 2) that the order of the
-operations is kept as it was.
+:func:`added_mass_algebra` evaluates exactly this (written once: the batched plant runs it on (B,) arrays), in
+scalar arithmetic with K⁻¹ (dense) and M_A (its ten entries: the diagonal and the v–r, w–q couplings) bound once:
+a numpy matrix-vector product costs more than the whole scalar evaluation at this size, and the closed loops are
+sensitive enough to the last bit of the linearisation (a 1e-14 relative change of A moves the IMPC dive's IAE by a
+factor 2) that the order of the operations is kept as it was.
 """
 
 from __future__ import annotations
@@ -43,6 +43,7 @@ import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -54,6 +55,7 @@ from auvsim.remus.fins import FinActuator
 from auvsim.remus.fossen import FossenParams
 from auvsim.remus.hydro import HYDRODYNAMICS, hydro_model
 from auvsim.remus.kinematics import euler_from_rotation, euler_rates, rotation_ned
+from auvsim.remus.model import SCALAR, Ops
 from auvsim.remus.params import RemusParams, scale_hydro
 from controllers.base import integer_ratio
 from controllers.models import LinearModel
@@ -65,6 +67,8 @@ __all__ = [
     "HydroApplier",
     "RemusVehicle",
     "Trim",
+    "added_mass_algebra",
+    "added_mass_entries",
     "added_mass_kernel",
     "apply_params",
     "diverged_message",
@@ -143,43 +147,49 @@ def apply_params(model: mujoco.MjModel, params: RemusParams | FossenParams, body
 #: the entries of M_A (rows/columns u v w p q r) that :func:`added_mass_matrix` can fill (in any axes T₆)
 _MA_PATTERN = ((0, 0), (1, 1), (1, 5), (2, 2), (2, 4), (3, 3), (4, 2), (4, 4), (5, 1), (5, 5))
 
-_Kernel = Callable[..., tuple[float, float, float, float, float, float]]
+_Kernel = Callable[..., tuple[tuple[Any, ...], tuple[Any, ...]]]
 
 
-def added_mass_kernel(Kinv: np.ndarray, MA: np.ndarray) -> _Kernel:
-    """The per-step added-mass algebra of the module docstring with K⁻¹ and M_A bound (MJCF body axes).
-
-    Parameters
-    ----------
-    Kinv : ndarray, shape (6, 6)
-        (M_b + M_A)⁻¹, any pattern.
-    MA : ndarray, shape (6, 6)
-        M_A; nonzero only on :data:`_MA_PATTERN` (PlantError otherwise).
-
-    Returns
-    -------
-    callable
-        ``kernel(R00, …, R22, bx, by, bz, wx, wy, wz, f, bias)`` → qfrc_applied (6-tuple, q coordinates): R
-        row-major (MJCF world ← body), b the body-axes linear velocity (m/s), w the angular velocity (rad/s),
-        f the hydro wrench in FSD axes ((X, Y, Z) N, (K, M, N) N·m) and bias = qfrc_bias (q coordinates).
-    """
+def added_mass_entries(MA: np.ndarray, who: str = "added_mass_kernel") -> list[float]:
+    """The ten entries of M_A on :data:`_MA_PATTERN`, in its order; PlantError when M_A has others."""
     MA = np.asarray(MA, dtype=float)
     off = np.ones((6, 6), dtype=bool)
     for i, j in _MA_PATTERN:
         off[i, j] = False
     if np.any(MA[off] != 0.0):
-        raise PlantError(f"added_mass_kernel: M_A has entries outside {_MA_PATTERN}")
-    (
-        (k00, k01, k02, k03, k04, k05),
-        (k10, k11, k12, k13, k14, k15),
-        (k20, k21, k22, k23, k24, k25),
-        (k30, k31, k32, k33, k34, k35),
-        (k40, k41, k42, k43, k44, k45),
-        (k50, k51, k52, k53, k54, k55),
-    ) = np.asarray(Kinv, dtype=float).tolist()
-    m00, m11, m15, m22, m24, m33, m42, m44, m51, m55 = (float(MA[i, j]) for i, j in _MA_PATTERN)
+        raise PlantError(f"{who}: M_A has entries outside {_MA_PATTERN}")
+    return [float(MA[i, j]) for i, j in _MA_PATTERN]
 
-    def kernel(R00, R01, R02, R10, R11, R12, R20, R21, R22, bx, by, bz, wx, wy, wz, f, bias):
+
+def added_mass_algebra(kinv: Sequence[Any], ma: Sequence[Any]) -> _Kernel:
+    """The per-step added-mass algebra of the module docstring, written once on floats or on (B,) arrays.
+
+    Parameters
+    ----------
+    kinv : sequence of 36
+        (M_b + M_A)⁻¹ row-major (MJCF body axes): floats, or per entry a float or a (B,) array.
+    ma : sequence of 10
+        M_A on :data:`_MA_PATTERN` (:func:`added_mass_entries`), floats or (B,) arrays.
+
+    Returns
+    -------
+    callable
+        ``kernel(R00, …, R22, bx, by, bz, wx, wy, wz, f, bias)`` → (qfrc_applied, ν̇), two 6-tuples (q
+        coordinates; MJCF body axes, m/s², rad/s²): R row-major (MJCF world ← body), b the body-axes linear
+        velocity (m/s), w the angular velocity (rad/s), f the hydro wrench in FSD axes ((X, Y, Z) N, (K, M, N)
+        N·m) and bias = qfrc_bias (q coordinates); each a float, or a (B,) array for B bodies at once.
+    """
+    (
+        k00, k01, k02, k03, k04, k05,
+        k10, k11, k12, k13, k14, k15,
+        k20, k21, k22, k23, k24, k25,
+        k30, k31, k32, k33, k34, k35,
+        k40, k41, k42, k43, k44, k45,
+        k50, k51, k52, k53, k54, k55,
+    ) = kinv  # fmt: skip
+    m00, m11, m15, m22, m24, m33, m42, m44, m51, m55 = ma
+
+    def kernel(R00, R01, R02, R10, R11, R12, R20, R21, R22, bx, by, bz, wx, wy, wz, f, bias):  # type: ignore[no-untyped-def]
         b0, b1, b2, b3, b4, b5 = bias
         # FSD → MJCF body axes
         f0, f1, f2, f3, f4, f5 = f[0], -f[1], -f[2], f[3], -f[4], -f[5]
@@ -212,9 +222,90 @@ def added_mass_kernel(Kinv: np.ndarray, MA: np.ndarray) -> _Kernel:
             f3 - m33 * n3,
             f4 - (m42 * n2 + m44 * n4),
             f5 - (m51 * n1 + m55 * n5),
-        )
+        ), (n0, n1, n2, n3, n4, n5)
 
     return kernel
+
+
+def added_mass_kernel(Kinv: np.ndarray, MA: np.ndarray) -> _Kernel:
+    """:func:`added_mass_algebra` of one body with K⁻¹ and M_A bound as floats (MJCF body axes).
+
+    Parameters
+    ----------
+    Kinv : ndarray, shape (6, 6)
+        (M_b + M_A)⁻¹, any pattern.
+    MA : ndarray, shape (6, 6)
+        M_A; nonzero only on :data:`_MA_PATTERN` (PlantError otherwise).
+
+    Returns
+    -------
+    callable
+        ``kernel(R00, …, R22, bx, by, bz, wx, wy, wz, f, bias)`` → (qfrc_applied, ν̇), 6-tuples of floats
+        (:func:`added_mass_algebra`).
+    """
+    ma = added_mass_entries(MA)
+    return added_mass_algebra(np.asarray(Kinv, dtype=float).reshape(-1).tolist(), ma)
+
+
+def wrench_in_current(
+    wrench: Callable[..., tuple[Any, ...]],
+    c: tuple[Any, ...],
+    xp: Ops,
+    R: Sequence[Any] | np.ndarray,
+    bx: Any,
+    by: Any,
+    bz: Any,
+    wx: Any,
+    wy: Any,
+    wz: Any,
+    dr: Any,
+    ds: Any,
+    mac: Sequence[Any],
+    c0: Sequence[Any] | np.ndarray,
+    c1: Sequence[Any] | np.ndarray | None,
+    h: float,
+) -> tuple[Any, ...]:
+    """The wrench handed to the added-mass algebra in a current, f(ν_r) + M_A ν̇_c (FSD axes), on floats or (B,)
+    arrays (:meth:`HydroApplier.apply`'s Notes).
+
+    Parameters
+    ----------
+    wrench, c, xp
+        The force model's ``wrench``, its coefficients and the namespace (:mod:`auvsim.remus.model`).
+    R : sequence of 9
+        R00 … R22, MJCF world ← body, row-major.
+    bx, by, bz, wx, wy, wz
+        Body-axes (MJCF) linear velocity over the ground, m/s, and angular velocity, rad/s.
+    dr, ds
+        Fins, rad.
+    mac : sequence of 5
+        M_A's (0, 0), (1, 1), (2, 2), (4, 2), (5, 1) in FSD axes.
+    c0, c1 : sequence of 3
+        The current (N, E, D) m/s at the start and the end of the step; ``c1`` None: constant.
+    h : float
+        The physics step, s.
+    """
+    R00, R01, R02, R10, R11, R12, R20, R21, R22 = R
+    cN, cE, cD = c0
+    # the current in MJCF world axes (N, −E, −D), then body axes: c_b = Rᵀ c_w
+    cx, cy, cz = cN, -cE, -cD
+    ux = R00 * cx + R10 * cy + R20 * cz
+    uy = R01 * cx + R11 * cy + R21 * cz
+    uz = R02 * cx + R12 * cy + R22 * cz
+    # ν̇_c = Rᵀ v̇_c − ω × c_b (MJCF body axes)
+    dx = -(wy * uz - wz * uy)
+    dy = -(wz * ux - wx * uz)
+    dz = -(wx * uy - wy * ux)
+    if c1 is not None:
+        nN, nE, nD = c1
+        ax, ay, az = (nN - cN) / h, (cE - nE) / h, (cD - nD) / h
+        dx += R00 * ax + R10 * ay + R20 * az
+        dy += R01 * ax + R11 * ay + R21 * az
+        dz += R02 * ax + R12 * ay + R22 * az
+    X, Y, Z, K, M, N = wrench(c, xp, bx - ux, uy - by, uz - bz, wx, -wy, -wz, -R20, R21, R22, dr, ds)
+    # + M_A ν̇_c in FSD axes (ν̇_c,FSD = (dx, −dy, −dz, 0, 0, 0))
+    m00, m11, m22, m42, m51 = mac
+    return (X + m00 * dx, Y - m11 * dy, Z - m22 * dz, K, M - m42 * dz, N - m51 * dy)
 
 
 class HydroApplier:
@@ -251,6 +342,8 @@ class HydroApplier:
         self.data = data
         self.params = params
         self.hydro = hydro_model(params)  # Prestero's HydroModel or Fossen's FossenModel, by the params' type
+        self._wrench = self.hydro.wrench  # the model's one force function, here on floats (SCALAR)
+        self._hc = self.hydro.coefficients
         self.body_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, body)
         if self.body_id < 0:
             raise PlantError(f"REMUS model has no body named {body!r}")
@@ -326,54 +419,39 @@ class HydroApplier:
         M_RB ν̇ + C_RB(ν) ν + M_A ν̇_r = f(ν_r, Θ, δ) (rigid-body inertia and hydrostatics on ν, not ν_r).
         v_c is the current at the start of the step, v̇_c its change over the step divided by the step.
         """
-        if self.current is not None:
-            self._apply_current(fins)
-            return
         R00, R01, R02, R10, R11, R12, R20, R21, R22 = self._xmat.tolist()
         vx, vy, vz, wx, wy, wz = self._qvel.tolist()
         # body-frame (MJCF axes) linear velocity v = Rᵀ v_world
         bx = R00 * vx + R10 * vy + R20 * vz
         by = R01 * vx + R11 * vy + R21 * vz
         bz = R02 * vx + R12 * vy + R22 * vz
-        # FSD: u, v, w, p, q, r and the downward vertical
-        f = self.hydro.scalar(bx, -by, -bz, wx, -wy, -wz, -R20, R21, R22, fins[0], fins[1])
-        self._qfrc_applied[:] = self._kernel(
-            R00, R01, R02, R10, R11, R12, R20, R21, R22, bx, by, bz, wx, wy, wz, f, self._qfrc_bias.tolist()
-        )
-
-    def _apply_current(self, fins: Sequence[float] | np.ndarray) -> None:
-        """:meth:`apply` in a current (its Notes)."""
         cur = self.current
-        assert cur is not None
-        R00, R01, R02, R10, R11, R12, R20, R21, R22 = self._xmat.tolist()
-        vx, vy, vz, wx, wy, wz = self._qvel.tolist()
-        bx = R00 * vx + R10 * vy + R20 * vz
-        by = R01 * vx + R11 * vy + R21 * vz
-        bz = R02 * vx + R12 * vy + R22 * vz
-        k = int(self.data.time / self._h + 0.5)
-        cN, cE, cD = cur.sample(k)
-        # the current in MJCF world axes (N, −E, −D), then body axes: c_b = Rᵀ c_w
-        cx, cy, cz = cN, -cE, -cD
-        ux = R00 * cx + R10 * cy + R20 * cz
-        uy = R01 * cx + R11 * cy + R21 * cz
-        uz = R02 * cx + R12 * cy + R22 * cz
-        # ν̇_c = Rᵀ v̇_c − ω × c_b (MJCF body axes)
-        dx = -(wy * uz - wz * uy)
-        dy = -(wz * ux - wx * uz)
-        dz = -(wx * uy - wy * ux)
-        if not cur.constant:
-            nN, nE, nD = cur.sample(k + 1)
-            ax, ay, az = (nN - cN) / self._h, (cE - nE) / self._h, (cD - nD) / self._h
-            dx += R00 * ax + R10 * ay + R20 * az
-            dy += R01 * ax + R11 * ay + R21 * az
-            dz += R02 * ax + R12 * ay + R22 * az
-        X, Y, Z, K, M, N = self.hydro.scalar(bx - ux, uy - by, uz - bz, wx, -wy, -wz, -R20, R21, R22, fins[0], fins[1])
-        # + M_A ν̇_c in FSD axes (ν̇_c,FSD = (dx, −dy, −dz, 0, 0, 0))
-        m00, m11, m22, m42, m51 = self._ma_c
-        f = (X + m00 * dx, Y - m11 * dy, Z - m22 * dz, K, M - m42 * dz, N - m51 * dy)
+        if cur is None:
+            # FSD: u, v, w, p, q, r and the downward vertical
+            f = self._wrench(self._hc, SCALAR, bx, -by, -bz, wx, -wy, -wz, -R20, R21, R22, fins[0], fins[1])
+        else:
+            k = int(self.data.time / self._h + 0.5)
+            f = wrench_in_current(
+                self._wrench,
+                self._hc,
+                SCALAR,
+                (R00, R01, R02, R10, R11, R12, R20, R21, R22),
+                bx,
+                by,
+                bz,
+                wx,
+                wy,
+                wz,
+                fins[0],
+                fins[1],
+                self._ma_c,
+                cur.sample(k),
+                None if cur.constant else cur.sample(k + 1),
+                self._h,
+            )
         self._qfrc_applied[:] = self._kernel(
             R00, R01, R02, R10, R11, R12, R20, R21, R22, bx, by, bz, wx, wy, wz, f, self._qfrc_bias.tolist()
-        )
+        )[0]
 
     # -------------------------------------------------------------------------------------------
     def get_state(self) -> np.ndarray:
