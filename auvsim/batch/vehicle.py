@@ -64,10 +64,10 @@ from auvsim.remus.vehicle import (
     added_mass_entries,
     apply_params,
     diverged_message,
+    physics_substeps,
     vehicle_params,
     wrench_in_current,
 )
-from controllers.base import integer_ratio
 
 __all__ = ["ACC_GUARD", "BatchVehicle"]
 
@@ -704,29 +704,15 @@ class BatchVehicle:
             f = self._hydro_fn(self._hc, ARRAY, bx, -by, -bz, wx, -wy, -wz, -R20, R21, R22, dr, ds)
         else:
             c0, c1 = self._currents()
+            varying = c1 if len(self._var_idx) else None
+            b, om, fins = (bx, by, bz), (wx, wy, wz), (dr, ds)
             f = wrench_in_current(
-                self._hydro_fn,
-                self._hc,
-                ARRAY,
-                self._R,
-                bx,
-                by,
-                bz,
-                wx,
-                wy,
-                wz,
-                dr,
-                ds,
-                self._mac,
-                c0,
-                c1 if len(self._var_idx) else None,
-                self.physics_dt,
+                self._hydro_fn, self._hc, ARRAY, self._R, b, om, fins, self._mac, c0, varying, self.physics_dt
             )
-        g, nd = self._kernel_fn(*self._R, bx, by, bz, wx, wy, wz, f, self._Bs)
         out = self._out
-        for i in range(6):
-            out[i] = g[i]
-            self._nd[i] = nd[i]
+        out[0], out[1], out[2], out[3], out[4], out[5] = self._kernel_fn(
+            *self._R, bx, by, bz, wx, wy, wz, f, self._Bs, self._nd
+        )
         if not float(np.abs(self._nd).max()) < ACC_GUARD:  # also NaN
             self._guard_acceleration()
         if len(self._frozen):
@@ -796,13 +782,7 @@ class BatchVehicle:
         self._physics_step(np.ascontiguousarray(c.T))
 
     def _substeps(self, dt: float) -> int:
-        n = integer_ratio(dt, self.physics_dt, 1e-9 * max(dt, self.physics_dt))
-        if n is None:
-            raise PlantError(
-                f"BatchVehicle: control step {dt!r} s must be an integer multiple of the physics step "
-                f"{self.physics_dt!r} s"
-            )
-        return n
+        return physics_substeps("BatchVehicle", dt, self.physics_dt)
 
     def step(self, u: np.ndarray, dt: float) -> np.ndarray:
         """Hold fin commands ``u`` (B, 2), rad, for ``dt`` s (an integer multiple of ``physics_dt``).

@@ -24,7 +24,7 @@ import numpy as np
 from auvsim.errors import PlantError
 from auvsim.remus.fossen import FossenParams
 from auvsim.remus.hydro import hydro_model
-from auvsim.remus.model import ARRAY
+from auvsim.remus.model import ARRAY, coriolis_rigid_body_terms
 from auvsim.remus.params import RemusParams
 
 __all__ = ["BatchDynamics", "rk4_step"]
@@ -92,18 +92,14 @@ class BatchDynamics:
             dc = np.stack([-(q * wc - r * vc), -(r * uc - p * wc), -(p * vc - q * uc)])
             MAc = self._MA[:, :3] @ dc
             X, Y, Z, K, M, N = X + MAc[0], Y + MAc[1], Z + MAc[2], K + MAc[3], M + MAc[4], N + MAc[5]
-        m = self.m
-        xg, yg, zg = self.r_g
-        Ix, Iy, Iz = self.inertia
-        a1, a2, a3 = q * w - r * v, r * u - p * w, p * v - q * u  # ω × v
-        b1, b2, b3 = q * zg - r * yg, r * xg - p * zg, p * yg - q * xg  # ω × r_g
+        c0, c1, c2, c3, c4, c5 = coriolis_rigid_body_terms(self.m, self.r_g, self.inertia, u, v, w, p, q, r)
         F = np.empty((6, S.shape[1]))
-        F[0] = X - m * (a1 + q * b3 - r * b2)
-        F[1] = Y - m * (a2 + r * b1 - p * b3)
-        F[2] = Z - m * (a3 + p * b2 - q * b1)
-        F[3] = K - ((Iz - Iy) * q * r + m * (yg * a3 - zg * a2))
-        F[4] = M - ((Ix - Iz) * r * p + m * (zg * a1 - xg * a3))
-        F[5] = N - ((Iy - Ix) * p * q + m * (xg * a2 - yg * a1))
+        F[0] = X - c0
+        F[1] = Y - c1
+        F[2] = Z - c2
+        F[3] = K - c3
+        F[4] = M - c4
+        F[5] = N - c5
         out = np.empty_like(S)
         # R(φ, θ, ψ) [u v w]ᵀ (ZYX)
         out[0] = r11 * u + r12 * v + r13 * w

@@ -62,7 +62,7 @@ from typing import Any
 import numpy as np
 
 from auvsim.errors import PlantError
-from auvsim.remus.model import ForceModel, Ops, VehicleModel, stack_coefficients
+from auvsim.remus.model import Ops, VehicleModel, stack_coefficients
 
 __all__ = ["FossenModel", "FossenParams", "added_mass_matrix", "rigid_body_mass_matrix"]
 
@@ -283,7 +283,7 @@ def added_mass_matrix(p: FossenParams) -> np.ndarray:
     return np.diag(p.added_mass_diagonal)
 
 
-class FossenModel(ForceModel):
+class FossenModel(VehicleModel):
     """Fossen's force model (module docstring) with the coefficients of one :class:`FossenParams` bound.
 
     A :class:`~auvsim.remus.model.VehicleModel`, like :class:`~auvsim.remus.hydro.HydroModel`: :meth:`wrench` is
@@ -292,6 +292,8 @@ class FossenModel(ForceModel):
     """
 
     __slots__ = ()
+    _rigid_body = staticmethod(rigid_body_mass_matrix)
+    _added_mass = staticmethod(added_mass_matrix)
 
     def __init__(self, params: FossenParams) -> None:
         if not isinstance(params, FossenParams):
@@ -342,7 +344,7 @@ class FossenModel(ForceModel):
             (1.0 - p.t_prop) * T1,
             p.roll_torque_factor * Q0,
             p.roll_torque_factor * Q1,
-            n > 0,
+            1.0 if n > 0 else 0.0,  # the propeller turns
             cf,
             A22,
             A33,
@@ -376,43 +378,12 @@ class FossenModel(ForceModel):
 
     @staticmethod
     def wrench(
-        c: tuple[Any, ...],
-        xp: Ops,
-        u: Any,
-        v: Any,
-        w: Any,
-        p: Any,
-        q: Any,
-        r: Any,
-        gx: Any,
-        gy: Any,
-        gz: Any,
-        dr: Any,
-        ds: Any,
+        c: tuple, xp: Ops, u: Any, v: Any, w: Any, p: Any, q: Any, r: Any, gx: Any, gy: Any, gz: Any, dr: Any, ds: Any
     ) -> tuple[Any, ...]:
-        """Fossen's forces and moments, written once on floats or on arrays of one shape (B,).
-
-        Parameters
-        ----------
-        c : tuple
-            :attr:`coefficients` (floats, the strips a tuple), or :meth:`stack` of B models.
-        xp : Ops
-            The namespace (:data:`~auvsim.remus.model.SCALAR` or :data:`~auvsim.remus.model.ARRAY`): ``sqrt``,
-            ``exp``, ``atan2``, ``cos``, ``sin``, ``where`` (the propeller on or off) and ``strip_sums`` (the
-            cross-flow integral).
-        u, v, w : float or ndarray (B,)
-            Body-frame linear velocity relative to the water at the CB, m/s.
-        p, q, r : float or ndarray (B,)
-            Body-frame angular velocity, rad/s.
-        gx, gy, gz : float or ndarray (B,)
-            Downward vertical in body axes (:func:`~auvsim.remus.model.gravity_direction`).
-        dr, ds : float or ndarray (B,)
-            Rudder (project sign: positive turns to port) and stern-plane angles, rad.
-
-        Returns
-        -------
-        tuple of 6
-            (X, Y, Z) in N and (K, M, N) in N·m, body frame, about the CB.
+        """Fossen's forces and moments (the module docstring), on floats or on (B,) arrays: the parameters and the
+        result of :meth:`VehicleModel.wrench <auvsim.remus.model.VehicleModel.wrench>` (``dr`` with the project's
+        sign, positive turning to port). From the namespace ``xp`` it takes ``sqrt``, ``exp``, ``atan2``, ``cos``,
+        ``sin`` and ``strip_sums`` (the cross-flow integral over ``c``'s strips).
         """
         (
             d1,
@@ -463,8 +434,9 @@ class FossenModel(ForceModel):
         Zs = -k_s * (uu + ww) * ds
         Xfin = -k_r * (uu + vv) * dr * dr - k_s * (uu + ww) * ds * ds
         # propeller (constant shaft speed)
-        Xp = xp.where(prop_on, X0 + X1 * U, 0.0)
-        Kp = xp.where(prop_on, K0 + K1 * U, 0.0)
+        # (1.0 or 0.0) × …: X0 = X1 = K0 = K1 = 0 when the shaft stands, so this is exact for finite U
+        Xp = prop_on * (X0 + X1 * U)
+        Kp = prop_on * (K0 + K1 * U)
         X = WmB * gx - ca * FD + sa * FL + Xfin + Xp - d1 * ex * u
         Y = WmB * gy + Ycf + Yr - d2 * ex * v + A33 * w * p
         Z = WmB * gz - sa * FD - ca * FL + Zs - d3 * w - A22 * v * p
@@ -473,8 +445,3 @@ class FossenModel(ForceModel):
         M = mg * gx - x_f * Zs - d5 * q + (A66 - A44) * p * r
         N = Ncf + x_f * Yr - d6 * r + (A44 - A55) * p * q
         return (X, Y, Z, K, M, N)
-
-
-FossenModel._rigid_body = rigid_body_mass_matrix
-FossenModel._added_mass = added_mass_matrix
-_: type[VehicleModel] = FossenModel  # the protocol is met (checked by mypy)

@@ -1,9 +1,11 @@
 """An independent 6-DOF ODE of Fossen's remus100 equations: the yardstick for the MuJoCo vehicle on that model.
 
-Written in the matrix form of Fossen's Handbook (2nd ed., 2021, eqs. (6.1)-(6.2), ch. 8), without MuJoCo and
-without the force function of :mod:`auvsim.remus.fossen` (it shares only :class:`~auvsim.remus.fossen.FossenParams`,
-i.e. the parameters and the mass properties derived from the hull, and the kinematics of
-:mod:`auvsim.remus.kinematics`)::
+This module is an independent re-derivation of Fossen's model, kept apart from the model on purpose, for
+validation: it is not a second copy to be merged with :meth:`~auvsim.remus.fossen.FossenModel.wrench` (the tests
+compare the two). Written in the matrix form of Fossen's Handbook (2nd ed., 2021, eqs. (6.1)-(6.2), ch. 8),
+without MuJoCo and without the force function of :mod:`auvsim.remus.fossen` (it shares only
+:class:`~auvsim.remus.fossen.FossenParams`, i.e. the parameters and the mass properties derived from the hull, and
+the kinematics of :mod:`auvsim.remus.kinematics`)::
 
     M_RB ν̇ + C_RB(ν) ν + M_A ν̇_r + C_A*(ν_r) ν_r + D(ν_r) ν_r + g(η) = τ_fin + τ_prop + τ_liftdrag + τ_crossflow
 

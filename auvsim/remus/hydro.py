@@ -38,7 +38,7 @@ import numpy as np
 
 from auvsim.errors import PlantError
 from auvsim.remus.fossen import FossenModel, FossenParams
-from auvsim.remus.model import ForceModel, Ops, VehicleModel, gravity_direction
+from auvsim.remus.model import Ops, VehicleModel, coriolis_rigid_body_terms, gravity_direction
 from auvsim.remus.params import RemusParams
 
 __all__ = [
@@ -54,7 +54,48 @@ __all__ = [
 ]
 
 
-class HydroModel(ForceModel):
+def _skew(a: np.ndarray) -> np.ndarray:
+    return np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+
+
+def rigid_body_mass_matrix(params: RemusParams) -> np.ndarray:
+    """M_RB about the CB (body origin): [[m I, −m S(r_g)], [m S(r_g), I_CB]], shape (6, 6).
+
+    I_CB = diag(Ixx, Iyy, Izz) is Prestero's inertia about the CB. Units kg, kg·m, kg·m².
+    """
+    p = params
+    rg = np.asarray(p.r_g)
+    S = _skew(rg)
+    M = np.zeros((6, 6))
+    M[:3, :3] = p.m * np.eye(3)
+    M[:3, 3:] = -p.m * S
+    M[3:, :3] = p.m * S
+    M[3:, 3:] = np.diag([p.Ixx, p.Iyy, p.Izz])
+    return M
+
+
+def added_mass_matrix(params: RemusParams) -> np.ndarray:
+    """M_A (positive definite), shape (6, 6): minus the acceleration derivatives X_u̇ … N_ṙ.
+
+    Rows/columns [u v w p q r]; nonzero: the diagonal, (v, r) = −Y_ṙ, (r, v) = −N_v̇, (w, q) = −Z_q̇,
+    (q, w) = −M_ẇ. Units kg, kg·m, kg·m².
+    """
+    p = params
+    M = np.zeros((6, 6))
+    M[0, 0] = -p.X_udot
+    M[1, 1] = -p.Y_vdot
+    M[1, 5] = -p.Y_rdot
+    M[2, 2] = -p.Z_wdot
+    M[2, 4] = -p.Z_qdot
+    M[3, 3] = -p.K_pdot
+    M[4, 2] = -p.M_wdot
+    M[4, 4] = -p.M_qdot
+    M[5, 1] = -p.N_vdot
+    M[5, 5] = -p.N_rdot
+    return M
+
+
+class HydroModel(VehicleModel):
     """Prestero's force model with the coefficients of one :class:`RemusParams` flattened for speed.
 
     A :class:`~auvsim.remus.model.VehicleModel`: :meth:`wrench` is the one source of the forces (floats or
@@ -66,6 +107,8 @@ class HydroModel(ForceModel):
     """
 
     __slots__ = ()
+    _rigid_body = staticmethod(rigid_body_mass_matrix)
+    _added_mass = staticmethod(added_mass_matrix)
 
     def __init__(self, params: RemusParams) -> None:
         if not isinstance(params, RemusParams):
@@ -119,42 +162,11 @@ class HydroModel(ForceModel):
 
     @staticmethod
     def wrench(
-        c: tuple[Any, ...],
-        xp: Ops,
-        u: Any,
-        v: Any,
-        w: Any,
-        p: Any,
-        q: Any,
-        r: Any,
-        gx: Any,
-        gy: Any,
-        gz: Any,
-        dr: Any,
-        ds: Any,
+        c: tuple, xp: Ops, u: Any, v: Any, w: Any, p: Any, q: Any, r: Any, gx: Any, gy: Any, gz: Any, dr: Any, ds: Any
     ) -> tuple[Any, ...]:
-        """Prestero's forces and moments, written once on floats or on arrays of one shape (B,).
-
-        Parameters
-        ----------
-        c : tuple
-            :attr:`coefficients` (floats), or :meth:`stack` of B models (floats or (B,) arrays).
-        xp : Ops
-            The namespace (:data:`~auvsim.remus.model.SCALAR` or :data:`~auvsim.remus.model.ARRAY`); this model
-            needs none of its functions (``+ − ×`` and ``abs`` only).
-        u, v, w : float or ndarray (B,)
-            Body-frame linear velocity relative to the water at the CB, m/s.
-        p, q, r : float or ndarray (B,)
-            Body-frame angular velocity, rad/s.
-        gx, gy, gz : float or ndarray (B,)
-            Downward vertical in body axes, :func:`gravity_direction`.
-        dr, ds : float or ndarray (B,)
-            Rudder and stern-plane angles, rad.
-
-        Returns
-        -------
-        tuple of 6
-            (X, Y, Z) in N and (K, M, N) in N·m, body frame, about the CB.
+        """Prestero's forces and moments (the module docstring), on floats or on (B,) arrays: the parameters and
+        the result of :meth:`VehicleModel.wrench <auvsim.remus.model.VehicleModel.wrench>`. The namespace ``xp`` is
+        not used: the model needs only ``+ − ×`` and ``abs``.
         """
         (
             X_uu,
@@ -298,68 +310,17 @@ def hydro_forces(
 _DEFAULT = RemusParams()
 
 
-def _skew(a: np.ndarray) -> np.ndarray:
-    return np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
-
-
-def rigid_body_mass_matrix(params: RemusParams) -> np.ndarray:
-    """M_RB about the CB (body origin): [[m I, −m S(r_g)], [m S(r_g), I_CB]], shape (6, 6).
-
-    I_CB = diag(Ixx, Iyy, Izz) is Prestero's inertia about the CB. Units kg, kg·m, kg·m².
-    """
-    p = params
-    rg = np.asarray(p.r_g)
-    S = _skew(rg)
-    M = np.zeros((6, 6))
-    M[:3, :3] = p.m * np.eye(3)
-    M[:3, 3:] = -p.m * S
-    M[3:, :3] = p.m * S
-    M[3:, 3:] = np.diag([p.Ixx, p.Iyy, p.Izz])
-    return M
-
-
-def added_mass_matrix(params: RemusParams) -> np.ndarray:
-    """M_A (positive definite), shape (6, 6): minus the acceleration derivatives X_u̇ … N_ṙ.
-
-    Rows/columns [u v w p q r]; nonzero: the diagonal, (v, r) = −Y_ṙ, (r, v) = −N_v̇, (w, q) = −Z_q̇,
-    (q, w) = −M_ẇ. Units kg, kg·m, kg·m².
-    """
-    p = params
-    M = np.zeros((6, 6))
-    M[0, 0] = -p.X_udot
-    M[1, 1] = -p.Y_vdot
-    M[1, 5] = -p.Y_rdot
-    M[2, 2] = -p.Z_wdot
-    M[2, 4] = -p.Z_qdot
-    M[3, 3] = -p.K_pdot
-    M[4, 2] = -p.M_wdot
-    M[4, 4] = -p.M_qdot
-    M[5, 1] = -p.N_vdot
-    M[5, 5] = -p.N_rdot
-    return M
-
-
 def total_mass_matrix(params: RemusParams) -> np.ndarray:
     """M_RB + M_A, shape (6, 6)."""
     return rigid_body_mass_matrix(params) + added_mass_matrix(params)
 
 
 def coriolis_rigid_body(nu: np.ndarray, params: RemusParams) -> np.ndarray:
-    """C_RB(ν) ν about the CB, shape (6,): Newton–Euler with the CG at r_g.
+    """C_RB(ν) ν about the CB, shape (6,): Newton–Euler with the CG at r_g
+    (:func:`~auvsim.remus.model.coriolis_rigid_body_terms`, the terms the batched prediction model uses).
 
     [m(ω × v + ω × (ω × r_g)); ω × (I_CB ω) + m r_g × (ω × v)].
     """
     p = params
-    v = np.asarray(nu[:3], dtype=float)
-    w = np.asarray(nu[3:], dtype=float)
-    rg = np.asarray(p.r_g)
-    I = np.array([p.Ixx, p.Iyy, p.Izz])
-    wxv = np.cross(w, v)
-    f = p.m * (wxv + np.cross(w, np.cross(w, rg)))
-    t = np.cross(w, I * w) + p.m * np.cross(rg, wxv)
-    return np.concatenate([f, t])
-
-
-HydroModel._rigid_body = rigid_body_mass_matrix
-HydroModel._added_mass = added_mass_matrix
-_: type[VehicleModel] = HydroModel  # the protocol is met (checked by mypy)
+    u, v, w, pr, q, r = np.asarray(nu, dtype=float).reshape(6).tolist()
+    return np.array(coriolis_rigid_body_terms(p.m, p.r_g, (p.Ixx, p.Iyy, p.Izz), u, v, w, pr, q, r))

@@ -11,9 +11,9 @@ same source then runs
   :mod:`auvsim.remus.batch_dynamics`), the coefficients then floats (equal in every body) or (B,) arrays
   (:meth:`VehicleModel.stack`).
 
-The force functions use no Python ``if`` on a value and no loop over values: a choice is ``xp.where``, a strip
-integral ``xp.strip_sums``, so that a symbolic namespace (CasADi's ``if_else``, ``fabs`` …) can serve the same
-source. A namespace provides ``sqrt``, ``exp``, ``sin``, ``cos``, ``atan2(y, x)``, ``where(cond, a, b)`` and
+The force functions use no Python ``if`` on a value and no loop over values: a switch is arithmetic (a coefficient
+1.0 or 0.0 times the term), a strip integral is ``xp.strip_sums``, so that a symbolic namespace (CasADi's) can
+serve the same source. A namespace provides ``sqrt``, ``exp``, ``sin``, ``cos``, ``atan2(y, x)`` and
 ``strip_sums(xs, v, r)`` (:class:`Ops`); ``+ − ×``, unary minus and ``abs`` are the operands' own.
 
 Nothing here imports a force model: :mod:`auvsim.remus.hydro` and :mod:`auvsim.remus.fossen` both import this
@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from typing import Any, ClassVar, Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -33,9 +33,9 @@ from auvsim.errors import PlantError
 __all__ = [
     "ARRAY",
     "SCALAR",
-    "ForceModel",
     "Ops",
     "VehicleModel",
+    "coriolis_rigid_body_terms",
     "gravity_direction",
     "stack_coefficients",
 ]
@@ -71,27 +71,30 @@ class Ops:
     (Σ |s| s, Σ x |s| s) with s = v + x r, the strips added one after the other in their order.
     """
 
-    __slots__ = ("atan2", "cos", "exp", "name", "sin", "sqrt", "strip_sums", "where")
+    __slots__ = ("atan2", "cos", "exp", "name", "sin", "sqrt", "strip_sums")
     name: str
     sqrt: Callable[[Any], Any]
     exp: Callable[[Any], Any]
     sin: Callable[[Any], Any]
     cos: Callable[[Any], Any]
     atan2: Callable[[Any, Any], Any]
-    where: Callable[[Any, Any, Any], Any]
     strip_sums: Callable[[Any, Any, Any], tuple[Any, Any]]
 
-    def __init__(self, name: str, **functions: Callable[..., Any]) -> None:
-        self.name = name
-        for k in ("sqrt", "exp", "sin", "cos", "atan2", "where", "strip_sums"):
-            setattr(self, k, functions[k])
+    def __init__(
+        self,
+        name: str,
+        sqrt: Callable[[Any], Any],
+        exp: Callable[[Any], Any],
+        sin: Callable[[Any], Any],
+        cos: Callable[[Any], Any],
+        atan2: Callable[[Any, Any], Any],
+        strip_sums: Callable[[Any, Any, Any], tuple[Any, Any]],
+    ) -> None:
+        self.name, self.sqrt, self.exp, self.sin, self.cos = name, sqrt, exp, sin, cos
+        self.atan2, self.strip_sums = atan2, strip_sums
 
     def __repr__(self) -> str:
         return f"Ops({self.name!r})"
-
-
-def _where_scalar(cond: Any, a: Any, b: Any) -> Any:
-    return a if cond else b
 
 
 def _strip_sums_scalar(xs: Sequence[float], v: float, r: float) -> tuple[float, float]:
@@ -103,13 +106,6 @@ def _strip_sums_scalar(xs: Sequence[float], v: float, r: float) -> tuple[float, 
         sy += t
         sn += x * t
     return sy, sn
-
-
-def _where_array(cond: Any, a: Any, b: Any) -> Any:
-    # a coefficient equal in every body is a Python float: choose once instead of per body
-    if isinstance(cond, bool | float | int):
-        return a if cond else b
-    return np.where(np.asarray(cond) != 0.0, a, b)
 
 
 def _strip_sums_array(xs: tuple[np.ndarray, np.ndarray | None], v: np.ndarray, r: np.ndarray) -> tuple[Any, Any]:
@@ -124,28 +120,47 @@ def _strip_sums_array(xs: tuple[np.ndarray, np.ndarray | None], v: np.ndarray, r
 
 
 #: Python floats (``math``): the single vehicle's per-step path
-SCALAR = Ops(
-    "scalar",
-    sqrt=math.sqrt,
-    exp=math.exp,
-    sin=math.sin,
-    cos=math.cos,
-    atan2=math.atan2,
-    where=_where_scalar,
-    strip_sums=_strip_sums_scalar,
-)
+SCALAR = Ops("scalar", math.sqrt, math.exp, math.sin, math.cos, math.atan2, _strip_sums_scalar)
 #: numpy arrays with a leading batch axis (coefficients floats or (B,) arrays; Fossen's strips as
 #: ``(positions (S, 1 | B), valid (S, B) or None)``)
-ARRAY = Ops(
-    "array",
-    sqrt=np.sqrt,
-    exp=np.exp,
-    sin=np.sin,
-    cos=np.cos,
-    atan2=np.arctan2,
-    where=_where_array,
-    strip_sums=_strip_sums_array,
-)
+ARRAY = Ops("array", np.sqrt, np.exp, np.sin, np.cos, np.arctan2, _strip_sums_array)
+
+
+def coriolis_rigid_body_terms(
+    m: float, r_g: Sequence[float], inertia: Sequence[float], u: Any, v: Any, w: Any, p: Any, q: Any, r: Any
+) -> tuple[Any, ...]:
+    """C_RB(ν) ν about the CB by entries, on floats or (B,) arrays: Newton–Euler with the CG at r_g.
+
+    [m(ω × v + ω × (ω × r_g)); ω × (I ω) + m r_g × (ω × v)] for a diagonal inertia I about the CB.
+
+    Parameters
+    ----------
+    m : float
+        Mass, kg.
+    r_g : sequence of 3 floats
+        CG relative to the CB, m.
+    inertia : sequence of 3 floats
+        (I_xx, I_yy, I_zz) about the CB, kg·m².
+    u, v, w, p, q, r : float or ndarray (B,)
+        Body velocity, m/s and rad/s.
+
+    Returns
+    -------
+    tuple of 6
+        Forces (N) and moments (N·m), each of the velocities' shape.
+    """
+    xg, yg, zg = r_g
+    Ix, Iy, Iz = inertia
+    a1, a2, a3 = q * w - r * v, r * u - p * w, p * v - q * u  # ω × v
+    b1, b2, b3 = q * zg - r * yg, r * xg - p * zg, p * yg - q * xg  # ω × r_g
+    return (
+        m * (a1 + q * b3 - r * b2),
+        m * (a2 + r * b1 - p * b3),
+        m * (a3 + p * b2 - q * b1),
+        (Iz - Iy) * q * r + m * (yg * a3 - zg * a2),
+        (Ix - Iz) * r * p + m * (zg * a1 - xg * a3),
+        (Iy - Ix) * p * q + m * (xg * a2 - yg * a1),
+    )
 
 
 def stack_coefficients(rows: Sequence[Sequence[Any]] | Sequence[np.ndarray]) -> tuple[Any, ...]:
@@ -161,61 +176,60 @@ def stack_coefficients(rows: Sequence[Sequence[Any]] | Sequence[np.ndarray]) -> 
 class VehicleModel(Protocol):
     """A REMUS force model: the body-frame wrench of everything but the inertia terms, plus M_RB and M_A.
 
-    ``wrench(c, xp, u, v, w, p, q, r, gx, gy, gz, dr, ds)`` (static) is the one source of the forces:
-    velocities relative to the water at the CB (m/s, rad/s), the downward vertical in body axes
-    (:func:`gravity_direction`), rudder and stern plane (rad); returns (X, Y, Z) N and (K, M, N) N·m, each of
-    the inputs' shape (floats with :data:`SCALAR`, (B,) arrays with :data:`ARRAY`).
-    """
-
-    params: Any
-    #: the flattened coefficients ``wrench`` reads, for one vehicle (floats)
-    coefficients: tuple[Any, ...]
-
-    @staticmethod
-    def wrench(c: tuple[Any, ...], xp: Ops, *args: Any) -> tuple[Any, ...]: ...
-
-    @classmethod
-    def stack(cls, models: Sequence[Any]) -> tuple[Any, ...]: ...
-
-    def scalar(
-        self,
-        u: float,
-        v: float,
-        w: float,
-        p: float,
-        q: float,
-        r: float,
-        gx: float,
-        gy: float,
-        gz: float,
-        dr: float,
-        ds: float,
-    ) -> tuple[float, ...]: ...
-
-    def __call__(self, nu: np.ndarray, att: np.ndarray, fins: np.ndarray) -> np.ndarray: ...
-
-    def rigid_body_mass_matrix(self) -> np.ndarray: ...
-
-    def added_mass_matrix(self) -> np.ndarray: ...
-
-
-class ForceModel:
-    """The front ends every force model shares, around its static ``wrench`` (a :class:`VehicleModel`).
-
-    Subclasses set ``coefficients`` (a tuple of floats) and ``params`` in ``__init__`` and define ``wrench``,
-    ``_rigid_body`` and ``_added_mass`` (the module-level M_RB and M_A functions of their parameters).
+    :meth:`wrench` (static) is the one source of the forces; the other members are front ends around it, with
+    default implementations here that the force models inherit (they subclass this protocol explicitly and set
+    :attr:`params`, :attr:`coefficients` and the class hooks ``_rigid_body``, ``_added_mass``: their module's M_RB
+    and M_A functions of the parameters).
     """
 
     __slots__ = ("coefficients", "params")
-    coefficients: tuple[Any, ...]
+    #: the parameter set (RemusParams or FossenParams)
     params: Any
-    wrench: ClassVar[Callable[..., tuple[Any, ...]]]
-    _rigid_body: ClassVar[Callable[[Any], np.ndarray]]
-    _added_mass: ClassVar[Callable[[Any], np.ndarray]]
+    #: the flattened coefficients :meth:`wrench` reads, for one vehicle (floats)
+    coefficients: tuple[Any, ...]
+
+    @staticmethod
+    def _rigid_body(params: Any, /) -> np.ndarray:
+        """M_RB (6, 6) of a parameter set (the model module's function)."""
+        raise NotImplementedError
+
+    @staticmethod
+    def _added_mass(params: Any, /) -> np.ndarray:
+        """M_A (6, 6) of a parameter set (the model module's function)."""
+        raise NotImplementedError
+
+    @staticmethod
+    def wrench(
+        c: tuple, xp: Ops, u: Any, v: Any, w: Any, p: Any, q: Any, r: Any, gx: Any, gy: Any, gz: Any, dr: Any, ds: Any
+    ) -> tuple[Any, ...]:
+        """The forces and moments, on floats or on arrays of one shape (B,).
+
+        Parameters
+        ----------
+        c : tuple
+            :attr:`coefficients` (floats), or :meth:`stack` of B models (floats or (B,) arrays).
+        xp : Ops
+            The namespace of the elementary functions: :data:`SCALAR` or :data:`ARRAY`.
+        u, v, w : float or ndarray (B,)
+            Body-frame linear velocity relative to the water at the CB, m/s.
+        p, q, r : float or ndarray (B,)
+            Body-frame angular velocity, rad/s.
+        gx, gy, gz : float or ndarray (B,)
+            Downward vertical in body axes, :func:`gravity_direction`.
+        dr, ds : float or ndarray (B,)
+            Rudder (positive turns to port) and stern-plane angles, rad.
+
+        Returns
+        -------
+        tuple of 6
+            (X, Y, Z) in N and (K, M, N) in N·m, body frame, about the CB, each of the inputs' shape.
+        """
+        raise NotImplementedError
 
     @classmethod
     def stack(cls, models: Sequence[Any]) -> tuple[Any, ...]:
-        """The coefficients of B models for ``wrench`` on (B,) arrays: floats where all agree, else (B,) arrays."""
+        """The coefficients of B models for :meth:`wrench` on (B,) arrays: floats where all agree, else (B,)
+        arrays."""
         return stack_coefficients([m.coefficients for m in models])
 
     def rigid_body_mass_matrix(self) -> np.ndarray:
@@ -240,18 +254,8 @@ class ForceModel:
         dr: float,
         ds: float,
     ) -> tuple[float, ...]:
-        """Forces and moments from plain floats: ``wrench`` with :data:`SCALAR`.
-
-        Parameters
-        ----------
-        u, v, w : float
-            Body-frame linear velocity relative to the water at the CB, m/s.
-        p, q, r : float
-            Body-frame angular velocity, rad/s.
-        gx, gy, gz : float
-            Downward vertical in body axes, :func:`gravity_direction`.
-        dr, ds : float
-            Rudder (positive turns to port) and stern-plane angles, rad.
+        """Forces and moments from plain floats (the parameters of :meth:`wrench`): :meth:`wrench` with
+        :data:`SCALAR`.
 
         Returns
         -------

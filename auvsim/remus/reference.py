@@ -1,8 +1,11 @@
 """An independent 6-DOF ODE of Prestero's REMUS equations: the yardstick for the MuJoCo vehicle.
 
-Written without MuJoCo and independently of :mod:`auvsim.remus.vehicle`; it shares only
-:mod:`auvsim.remus.params`, :mod:`auvsim.remus.hydro` (through its term-by-term :meth:`HydroModel.scalar`, not
-the regressor matrix the vehicle uses) and the kinematics of :mod:`auvsim.remus.kinematics`. The equations::
+This module is an independent re-derivation of the vehicle's equations of motion, kept apart from the model on
+purpose, for validation: it is not a second copy to be merged with :mod:`auvsim.remus.vehicle` or
+:mod:`auvsim.remus.batch_dynamics`. It is written without MuJoCo and without the vehicle's rigid-body,
+added-mass and current algebra (its own matrix form below, integrated by scipy); it shares only
+:mod:`auvsim.remus.params`, Prestero's force terms (:meth:`HydroModel.scalar <auvsim.remus.hydro.HydroModel.scalar>`)
+and the kinematics of :mod:`auvsim.remus.kinematics`. The equations::
 
     (M_RB + M_A) ν̇ + C_RB(ν) ν = f_hydro(ν, φ, θ, δ)          (kinetics, body frame at the CB)
     ṗ_NED = R(φ, θ, ψ) [u v w]ᵀ,   [φ̇ θ̇ ψ̇]ᵀ = T(φ, θ) [p q r]ᵀ    (kinematics (6.3)-(6.4), ZYX Euler)

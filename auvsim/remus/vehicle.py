@@ -73,6 +73,7 @@ __all__ = [
     "apply_params",
     "diverged_message",
     "load_model",
+    "physics_substeps",
     "vehicle_params",
 ]
 
@@ -87,6 +88,17 @@ def diverged_message(who: str, t: float, detail: str) -> str:
     """The words of a vehicle's divergence, ``"<who>: diverged at t = … s: <detail>"`` (t in s): the single
     vehicle's SimulationError and the batch path's stops say it alike."""
     return f"{who}: diverged at t = {t:.4f} s: {detail}"
+
+
+def physics_substeps(who: str, dt: float, physics_dt: float) -> int:
+    """Physics steps in a control step ``dt`` (s), an integer multiple of ``physics_dt`` (s); PlantError naming
+    ``who`` otherwise."""
+    n = integer_ratio(dt, physics_dt, 1e-9 * max(dt, physics_dt))
+    if n is None:
+        raise PlantError(
+            f"{who}: control step {dt!r} s must be an integer multiple of the physics step {physics_dt!r} s"
+        )
+    return n
 
 
 @dataclass(frozen=True)
@@ -147,7 +159,7 @@ def apply_params(model: mujoco.MjModel, params: RemusParams | FossenParams, body
 #: the entries of M_A (rows/columns u v w p q r) that :func:`added_mass_matrix` can fill (in any axes T₆)
 _MA_PATTERN = ((0, 0), (1, 1), (1, 5), (2, 2), (2, 4), (3, 3), (4, 2), (4, 4), (5, 1), (5, 5))
 
-_Kernel = Callable[..., tuple[tuple[Any, ...], tuple[Any, ...]]]
+_Kernel = Callable[..., tuple[Any, ...]]
 
 
 def added_mass_entries(MA: np.ndarray, who: str = "added_mass_kernel") -> list[float]:
@@ -174,10 +186,11 @@ def added_mass_algebra(kinv: Sequence[Any], ma: Sequence[Any]) -> _Kernel:
     Returns
     -------
     callable
-        ``kernel(R00, …, R22, bx, by, bz, wx, wy, wz, f, bias)`` → (qfrc_applied, ν̇), two 6-tuples (q
-        coordinates; MJCF body axes, m/s², rad/s²): R row-major (MJCF world ← body), b the body-axes linear
-        velocity (m/s), w the angular velocity (rad/s), f the hydro wrench in FSD axes ((X, Y, Z) N, (K, M, N)
-        N·m) and bias = qfrc_bias (q coordinates); each a float, or a (B,) array for B bodies at once.
+        ``kernel(R00, …, R22, bx, by, bz, wx, wy, wz, f, bias, nd=None)`` → qfrc_applied, a 6-tuple (q
+        coordinates): R row-major (MJCF world ← body), b the body-axes linear velocity (m/s), w the angular
+        velocity (rad/s), f the hydro wrench in FSD axes ((X, Y, Z) N, (K, M, N) N·m) and bias = qfrc_bias (q
+        coordinates); each a float, or a (B,) array for B bodies at once. With ``nd`` (a (6, B) array) ν̇ (MJCF
+        body axes, m/s², rad/s²) is also written into its rows.
     """
     (
         k00, k01, k02, k03, k04, k05,
@@ -189,7 +202,7 @@ def added_mass_algebra(kinv: Sequence[Any], ma: Sequence[Any]) -> _Kernel:
     ) = kinv  # fmt: skip
     m00, m11, m15, m22, m24, m33, m42, m44, m51, m55 = ma
 
-    def kernel(R00, R01, R02, R10, R11, R12, R20, R21, R22, bx, by, bz, wx, wy, wz, f, bias):  # type: ignore[no-untyped-def]
+    def kernel(R00, R01, R02, R10, R11, R12, R20, R21, R22, bx, by, bz, wx, wy, wz, f, bias, nd=None):  # type: ignore[no-untyped-def]
         b0, b1, b2, b3, b4, b5 = bias
         # FSD → MJCF body axes
         f0, f1, f2, f3, f4, f5 = f[0], -f[1], -f[2], f[3], -f[4], -f[5]
@@ -215,6 +228,8 @@ def added_mass_algebra(kinv: Sequence[Any], ma: Sequence[Any]) -> _Kernel:
         g0 = f0 - m00 * n0
         g1 = f1 - (m11 * n1 + m15 * n5)
         g2 = f2 - (m22 * n2 + m24 * n4)
+        if nd is not None:
+            nd[0], nd[1], nd[2], nd[3], nd[4], nd[5] = n0, n1, n2, n3, n4, n5
         return (
             R00 * g0 + R01 * g1 + R02 * g2,
             R10 * g0 + R11 * g1 + R12 * g2,
@@ -222,7 +237,7 @@ def added_mass_algebra(kinv: Sequence[Any], ma: Sequence[Any]) -> _Kernel:
             f3 - m33 * n3,
             f4 - (m42 * n2 + m44 * n4),
             f5 - (m51 * n1 + m55 * n5),
-        ), (n0, n1, n2, n3, n4, n5)
+        )
 
     return kernel
 
@@ -240,7 +255,7 @@ def added_mass_kernel(Kinv: np.ndarray, MA: np.ndarray) -> _Kernel:
     Returns
     -------
     callable
-        ``kernel(R00, …, R22, bx, by, bz, wx, wy, wz, f, bias)`` → (qfrc_applied, ν̇), 6-tuples of floats
+        ``kernel(R00, …, R22, bx, by, bz, wx, wy, wz, f, bias)`` → qfrc_applied, a 6-tuple of floats
         (:func:`added_mass_algebra`).
     """
     ma = added_mass_entries(MA)
@@ -252,14 +267,9 @@ def wrench_in_current(
     c: tuple[Any, ...],
     xp: Ops,
     R: Sequence[Any] | np.ndarray,
-    bx: Any,
-    by: Any,
-    bz: Any,
-    wx: Any,
-    wy: Any,
-    wz: Any,
-    dr: Any,
-    ds: Any,
+    b: Sequence[Any],
+    om: Sequence[Any],
+    fins: Sequence[Any] | np.ndarray,
     mac: Sequence[Any],
     c0: Sequence[Any] | np.ndarray,
     c1: Sequence[Any] | np.ndarray | None,
@@ -274,10 +284,11 @@ def wrench_in_current(
         The force model's ``wrench``, its coefficients and the namespace (:mod:`auvsim.remus.model`).
     R : sequence of 9
         R00 … R22, MJCF world ← body, row-major.
-    bx, by, bz, wx, wy, wz
-        Body-axes (MJCF) linear velocity over the ground, m/s, and angular velocity, rad/s.
-    dr, ds
-        Fins, rad.
+    b, om : sequence of 3
+        Body-axes (MJCF) linear velocity over the ground (bx, by, bz), m/s, and angular velocity (wx, wy, wz),
+        rad/s.
+    fins : sequence of 2
+        (δr, δs), rad.
     mac : sequence of 5
         M_A's (0, 0), (1, 1), (2, 2), (4, 2), (5, 1) in FSD axes.
     c0, c1 : sequence of 3
@@ -286,6 +297,8 @@ def wrench_in_current(
         The physics step, s.
     """
     R00, R01, R02, R10, R11, R12, R20, R21, R22 = R
+    bx, by, bz = b
+    wx, wy, wz = om
     cN, cE, cD = c0
     # the current in MJCF world axes (N, −E, −D), then body axes: c_b = Rᵀ c_w
     cx, cy, cz = cN, -cE, -cD
@@ -302,7 +315,7 @@ def wrench_in_current(
         dx += R00 * ax + R10 * ay + R20 * az
         dy += R01 * ax + R11 * ay + R21 * az
         dz += R02 * ax + R12 * ay + R22 * az
-    X, Y, Z, K, M, N = wrench(c, xp, bx - ux, uy - by, uz - bz, wx, -wy, -wz, -R20, R21, R22, dr, ds)
+    X, Y, Z, K, M, N = wrench(c, xp, bx - ux, uy - by, uz - bz, wx, -wy, -wz, -R20, R21, R22, fins[0], fins[1])
     # + M_A ν̇_c in FSD axes (ν̇_c,FSD = (dx, −dy, −dz, 0, 0, 0))
     m00, m11, m22, m42, m51 = mac
     return (X + m00 * dx, Y - m11 * dy, Z - m22 * dz, K, M - m42 * dz, N - m51 * dy)
@@ -431,27 +444,14 @@ class HydroApplier:
             f = self._wrench(self._hc, SCALAR, bx, -by, -bz, wx, -wy, -wz, -R20, R21, R22, fins[0], fins[1])
         else:
             k = int(self.data.time / self._h + 0.5)
+            c0, c1 = cur.sample(k), None if cur.constant else cur.sample(k + 1)
+            R = (R00, R01, R02, R10, R11, R12, R20, R21, R22)
             f = wrench_in_current(
-                self._wrench,
-                self._hc,
-                SCALAR,
-                (R00, R01, R02, R10, R11, R12, R20, R21, R22),
-                bx,
-                by,
-                bz,
-                wx,
-                wy,
-                wz,
-                fins[0],
-                fins[1],
-                self._ma_c,
-                cur.sample(k),
-                None if cur.constant else cur.sample(k + 1),
-                self._h,
+                self._wrench, self._hc, SCALAR, R, (bx, by, bz), (wx, wy, wz), fins, self._ma_c, c0, c1, self._h
             )
         self._qfrc_applied[:] = self._kernel(
             R00, R01, R02, R10, R11, R12, R20, R21, R22, bx, by, bz, wx, wy, wz, f, self._qfrc_bias.tolist()
-        )[0]
+        )
 
     # -------------------------------------------------------------------------------------------
     def get_state(self) -> np.ndarray:
@@ -696,13 +696,7 @@ class RemusVehicle(PlantBase):
 
     # ------------------------------------------------------------------------------------------
     def _substeps(self, dt: float) -> int:
-        n = integer_ratio(dt, self.physics_dt, 1e-9 * max(dt, self.physics_dt))
-        if n is None:
-            raise PlantError(
-                f"RemusVehicle: control step {dt!r} s must be an integer multiple of the physics step "
-                f"{self.physics_dt!r} s"
-            )
-        return n
+        return physics_substeps("RemusVehicle", dt, self.physics_dt)
 
     def reset(self, x0: Sequence[float] | np.ndarray | None = None) -> np.ndarray:
         """Back to ``x0`` (or the given state) with neutral fins; returns y(0)."""
