@@ -202,7 +202,7 @@ def added_mass_algebra(kinv: Sequence[Any], ma: Sequence[Any]) -> _Kernel:
     ) = kinv  # fmt: skip
     m00, m11, m15, m22, m24, m33, m42, m44, m51, m55 = ma
 
-    def kernel(R00, R01, R02, R10, R11, R12, R20, R21, R22, bx, by, bz, wx, wy, wz, f, bias, nd=None):  # type: ignore[no-untyped-def]
+    def kernel(R00, R01, R02, R10, R11, R12, R20, R21, R22, bx, by, bz, wx, wy, wz, f, bias, nd=None):
         b0, b1, b2, b3, b4, b5 = bias
         # FSD → MJCF body axes
         f0, f1, f2, f3, f4, f5 = f[0], -f[1], -f[2], f[3], -f[4], -f[5]
