@@ -64,6 +64,7 @@ from auvsim.remus.vehicle import (
     added_mass_entries,
     apply_params,
     diverged_message,
+    output_selection,
     physics_substeps,
     vehicle_params,
     wrench_in_current,
@@ -268,13 +269,7 @@ class BatchVehicle:
         self.physics_dt = h = float(physics_dt)
         if not (math.isfinite(spacing) and spacing >= 0):
             raise PlantError(f"BatchVehicle: spacing must be a finite number ≥ 0 m, got {spacing!r}")
-        outs = tuple(outputs)
-        bad = [o for o in outs if o not in STATE_NAMES]
-        if bad or not outs:
-            raise PlantError(f"BatchVehicle: unknown output(s) {bad}; choose from {STATE_NAMES}")
-        self.outputs = outs
-        self._out_idx = [STATE_NAMES.index(o) for o in outs]
-        self.output_names = tuple(f"{o} [{STATE_UNITS[STATE_NAMES.index(o)]}]" for o in outs)
+        self.outputs, self._out_idx, self.output_names = output_selection("BatchVehicle", outputs)
 
         # ---- parameters per body
         plist = _per_body(params, B, "params", (RemusParams, FossenParams))

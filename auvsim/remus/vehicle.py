@@ -73,6 +73,7 @@ __all__ = [
     "apply_params",
     "diverged_message",
     "load_model",
+    "output_selection",
     "physics_substeps",
     "vehicle_params",
 ]
@@ -99,6 +100,17 @@ def physics_substeps(who: str, dt: float, physics_dt: float) -> int:
             f"{who}: control step {dt!r} s must be an integer multiple of the physics step {physics_dt!r} s"
         )
     return n
+
+
+def output_selection(who: str, outputs: Sequence[str]) -> tuple[tuple[str, ...], list[int], tuple[str, ...]]:
+    """The outputs of a vehicle plant: the names, their indices in :data:`STATE_NAMES` and their labels with units
+    (``"z [m]"``); PlantError naming ``who`` for an unknown name or none at all."""
+    outs = tuple(outputs)
+    bad = [o for o in outs if o not in STATE_NAMES]
+    if bad or not outs:
+        raise PlantError(f"{who}: unknown output(s) {bad}; choose from {STATE_NAMES}")
+    idx = [STATE_NAMES.index(o) for o in outs]
+    return outs, idx, tuple(f"{o} [{STATE_UNITS[i]}]" for o, i in zip(outs, idx, strict=True))
 
 
 @dataclass(frozen=True)
@@ -647,13 +659,7 @@ class RemusVehicle(PlantBase):
         self.control_dt = None if control_dt is None else float(control_dt)
         if self.control_dt is not None:
             self._substeps(self.control_dt)
-        outs = tuple(outputs)
-        bad = [o for o in outs if o not in STATE_NAMES]
-        if bad or not outs:
-            raise PlantError(f"RemusVehicle: unknown output(s) {bad}; choose from {STATE_NAMES}")
-        self.outputs = outs
-        self._out_idx = [STATE_NAMES.index(o) for o in outs]
-        self.output_names = tuple(f"{o} [{STATE_UNITS[STATE_NAMES.index(o)]}]" for o in outs)
+        self.outputs, self._out_idx, self.output_names = output_selection("RemusVehicle", outputs)
         self.fin_actuator = FinActuator.from_params(params, self.physics_dt, rate_limit)
         if not (speed_bound > 0 and rate_bound > 0):
             raise PlantError(f"RemusVehicle: bounds must be positive, got {speed_bound!r}, {rate_bound!r}")
