@@ -24,18 +24,21 @@ through :func:`rigid_body_mass_matrix` + :func:`added_mass_matrix`, as
 
 Weight is part of these hydrostatics, so the MuJoCo model runs with gravity off (see ``assets/remus100.xml``).
 
-Performance: :class:`HydroModel` flattens the coefficients once and evaluates in scalar Python
-arithmetic (about 3 µs per call), far below the small-array numpy overhead.
+The force function is written once, :meth:`HydroModel.wrench`, on floats or on arrays with a leading batch
+axis (:mod:`auvsim.remus.model`): :class:`HydroModel` flattens the coefficients once, and the single vehicle
+evaluates it in scalar Python arithmetic (about 3 µs per call, far below the small-array numpy overhead), the
+batched plant and :mod:`auvsim.remus.batch_dynamics` on (B,) arrays.
 """
 
 from __future__ import annotations
 
-import math
+from typing import Any
 
 import numpy as np
 
 from auvsim.errors import PlantError
 from auvsim.remus.fossen import FossenModel, FossenParams
+from auvsim.remus.model import Ops, VehicleModel, coriolis_rigid_body_terms, gravity_direction
 from auvsim.remus.params import RemusParams
 
 __all__ = [
@@ -51,38 +54,61 @@ __all__ = [
 ]
 
 
-def gravity_direction(att: np.ndarray) -> tuple[float, float, float]:
-    """The unit downward earth vertical in body axes, g_b = Rᵀ e_z.
+def _skew(a: np.ndarray) -> np.ndarray:
+    return np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
 
-    Parameters
-    ----------
-    att : array_like, shape (3,) or (3, 3)
-        Euler angles (φ, θ, ψ) in rad (ZYX, NED), or the rotation matrix R (body → NED).
 
-    Returns
-    -------
-    tuple of 3 floats
-        (−sin θ, cos θ sin φ, cos θ cos φ).
+def rigid_body_mass_matrix(params: RemusParams) -> np.ndarray:
+    """M_RB about the CB (body origin): [[m I, −m S(r_g)], [m S(r_g), I_CB]], shape (6, 6).
+
+    I_CB = diag(Ixx, Iyy, Izz) is Prestero's inertia about the CB. Units kg, kg·m, kg·m².
     """
-    a = np.asarray(att, dtype=float)
-    if a.shape == (3,):
-        phi, th = float(a[0]), float(a[1])
-        cth = math.cos(th)
-        return (-math.sin(th), cth * math.sin(phi), cth * math.cos(phi))
-    if a.shape == (3, 3):
-        return (float(a[2, 0]), float(a[2, 1]), float(a[2, 2]))
-    raise PlantError(f"hydro: attitude must be (phi, theta, psi) shape (3,) or a rotation (3, 3), got {a.shape}")
+    p = params
+    rg = np.asarray(p.r_g)
+    S = _skew(rg)
+    M = np.zeros((6, 6))
+    M[:3, :3] = p.m * np.eye(3)
+    M[:3, 3:] = -p.m * S
+    M[3:, :3] = p.m * S
+    M[3:, 3:] = np.diag([p.Ixx, p.Iyy, p.Izz])
+    return M
 
 
-class HydroModel:
+def added_mass_matrix(params: RemusParams) -> np.ndarray:
+    """M_A (positive definite), shape (6, 6): minus the acceleration derivatives X_u̇ … N_ṙ.
+
+    Rows/columns [u v w p q r]; nonzero: the diagonal, (v, r) = −Y_ṙ, (r, v) = −N_v̇, (w, q) = −Z_q̇,
+    (q, w) = −M_ẇ. Units kg, kg·m, kg·m².
+    """
+    p = params
+    M = np.zeros((6, 6))
+    M[0, 0] = -p.X_udot
+    M[1, 1] = -p.Y_vdot
+    M[1, 5] = -p.Y_rdot
+    M[2, 2] = -p.Z_wdot
+    M[2, 4] = -p.Z_qdot
+    M[3, 3] = -p.K_pdot
+    M[4, 2] = -p.M_wdot
+    M[4, 4] = -p.M_qdot
+    M[5, 1] = -p.N_vdot
+    M[5, 5] = -p.N_rdot
+    return M
+
+
+class HydroModel(VehicleModel):
     """Prestero's force model with the coefficients of one :class:`RemusParams` flattened for speed.
+
+    A :class:`~auvsim.remus.model.VehicleModel`: :meth:`wrench` is the one source of the forces (floats or
+    (B,) arrays), :meth:`scalar` and ``__call__`` its single-vehicle front ends.
 
     Parameters
     ----------
     params : RemusParams
     """
 
-    __slots__ = ("_c", "params")
+    __slots__ = ()
+    _rigid_body = staticmethod(rigid_body_mass_matrix)
+    _added_mass = staticmethod(added_mass_matrix)
 
     def __init__(self, params: RemusParams) -> None:
         if not isinstance(params, RemusParams):
@@ -91,7 +117,7 @@ class HydroModel:
         p = params
         xg, yg, zg = p.r_g
         xb, yb, zb = p.r_b
-        self._c = (
+        self.coefficients = (
             p.X_uu,
             p.X_wq,
             p.X_qq,
@@ -134,45 +160,13 @@ class HydroModel:
             p.W * zg - p.B * zb,
         )
 
-    def rigid_body_mass_matrix(self) -> np.ndarray:
-        """M_RB (6, 6) of :attr:`params` (:func:`rigid_body_mass_matrix`)."""
-        return rigid_body_mass_matrix(self.params)
-
-    def added_mass_matrix(self) -> np.ndarray:
-        """M_A (6, 6) of :attr:`params` (:func:`added_mass_matrix`)."""
-        return added_mass_matrix(self.params)
-
-    def scalar(
-        self,
-        u: float,
-        v: float,
-        w: float,
-        p: float,
-        q: float,
-        r: float,
-        gx: float,
-        gy: float,
-        gz: float,
-        dr: float,
-        ds: float,
-    ) -> tuple[float, ...]:
-        """Forces and moments from plain floats (the per-physics-step entry point).
-
-        Parameters
-        ----------
-        u, v, w : float
-            Body-frame linear velocity at the CB, m/s.
-        p, q, r : float
-            Body-frame angular velocity, rad/s.
-        gx, gy, gz : float
-            Downward vertical in body axes, :func:`gravity_direction`.
-        dr, ds : float
-            Rudder and stern-plane angles, rad.
-
-        Returns
-        -------
-        tuple of 6 floats
-            (X, Y, Z) in N and (K, M, N) in N·m, body frame, about the CB.
+    @staticmethod
+    def wrench(
+        c: tuple, xp: Ops, u: Any, v: Any, w: Any, p: Any, q: Any, r: Any, gx: Any, gy: Any, gz: Any, dr: Any, ds: Any
+    ) -> tuple[Any, ...]:
+        """Prestero's forces and moments (the module docstring), on floats or on (B,) arrays: the parameters and
+        the result of :meth:`VehicleModel.wrench <auvsim.remus.model.VehicleModel.wrench>`. The namespace ``xp`` is
+        not used: the model needs only ``+ − ×`` and ``abs``.
         """
         (
             X_uu,
@@ -215,7 +209,7 @@ class HydroModel:
             mx,
             my,
             mz,
-        ) = self._c
+        ) = c
         uu = u * u
         X = WmB * gx + X_uu * u * abs(u) + X_wq * w * q + X_qq * q * q + X_vr * v * r + X_rr * r * r + X_prop
         Y = (
@@ -262,17 +256,6 @@ class HydroModel:
         )
         return (X, Y, Z, K, M, N)
 
-    def __call__(self, nu: np.ndarray, att: np.ndarray, fins: np.ndarray) -> np.ndarray:
-        """Array front end of :meth:`scalar`; see :func:`hydro_forces`."""
-        n = np.asarray(nu, dtype=float).reshape(-1)
-        if n.shape != (6,):
-            raise PlantError(f"hydro: nu must have shape (6,) [u v w p q r], got {np.shape(nu)}")
-        f = np.asarray(fins, dtype=float).reshape(-1)
-        if f.shape != (2,):
-            raise PlantError(f"hydro: fins must have shape (2,) [delta_r, delta_s] rad, got {np.shape(fins)}")
-        gx, gy, gz = gravity_direction(att)
-        return np.array(self.scalar(n[0], n[1], n[2], n[3], n[4], n[5], gx, gy, gz, f[0], f[1]))
-
 
 #: the ``[plant] hydrodynamics`` choices: Prestero's table (:class:`HydroModel`) or Fossen's remus100
 #: (:class:`~auvsim.remus.fossen.FossenModel`)
@@ -282,15 +265,15 @@ HYDRODYNAMICS = ("prestero", "fossen")
 def hydro_model(params: RemusParams | FossenParams) -> HydroModel | FossenModel:
     """The force model of a parameter set: :class:`HydroModel` for RemusParams, FossenModel for FossenParams.
 
-    Both have ``scalar(u, v, w, p, q, r, gx, gy, gz, δr, δs)``, ``rigid_body_mass_matrix()`` and
-    ``added_mass_matrix()``.
+    Both are :class:`~auvsim.remus.model.VehicleModel`: ``wrench(c, xp, …)`` on floats or arrays,
+    ``scalar(u, v, w, p, q, r, gx, gy, gz, δr, δs)``, ``rigid_body_mass_matrix()`` and ``added_mass_matrix()``.
     """
     if isinstance(params, FossenParams):
         return FossenModel(params)
     return HydroModel(params)
 
 
-_last: list = [None, None]
+_last: list[Any] = [None, None]
 
 
 def _model(params: RemusParams) -> HydroModel:
@@ -327,63 +310,17 @@ def hydro_forces(
 _DEFAULT = RemusParams()
 
 
-def _skew(a: np.ndarray) -> np.ndarray:
-    return np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
-
-
-def rigid_body_mass_matrix(params: RemusParams) -> np.ndarray:
-    """M_RB about the CB (body origin): [[m I, −m S(r_g)], [m S(r_g), I_CB]], shape (6, 6).
-
-    I_CB = diag(Ixx, Iyy, Izz) is Prestero's inertia about the CB. Units kg, kg·m, kg·m².
-    """
-    p = params
-    rg = np.asarray(p.r_g)
-    S = _skew(rg)
-    M = np.zeros((6, 6))
-    M[:3, :3] = p.m * np.eye(3)
-    M[:3, 3:] = -p.m * S
-    M[3:, :3] = p.m * S
-    M[3:, 3:] = np.diag([p.Ixx, p.Iyy, p.Izz])
-    return M
-
-
-def added_mass_matrix(params: RemusParams) -> np.ndarray:
-    """M_A (positive definite), shape (6, 6): minus the acceleration derivatives X_u̇ … N_ṙ.
-
-    Rows/columns [u v w p q r]; nonzero: the diagonal, (v, r) = −Y_ṙ, (r, v) = −N_v̇, (w, q) = −Z_q̇,
-    (q, w) = −M_ẇ. Units kg, kg·m, kg·m².
-    """
-    p = params
-    M = np.zeros((6, 6))
-    M[0, 0] = -p.X_udot
-    M[1, 1] = -p.Y_vdot
-    M[1, 5] = -p.Y_rdot
-    M[2, 2] = -p.Z_wdot
-    M[2, 4] = -p.Z_qdot
-    M[3, 3] = -p.K_pdot
-    M[4, 2] = -p.M_wdot
-    M[4, 4] = -p.M_qdot
-    M[5, 1] = -p.N_vdot
-    M[5, 5] = -p.N_rdot
-    return M
-
-
 def total_mass_matrix(params: RemusParams) -> np.ndarray:
     """M_RB + M_A, shape (6, 6)."""
     return rigid_body_mass_matrix(params) + added_mass_matrix(params)
 
 
 def coriolis_rigid_body(nu: np.ndarray, params: RemusParams) -> np.ndarray:
-    """C_RB(ν) ν about the CB, shape (6,): Newton–Euler with the CG at r_g.
+    """C_RB(ν) ν about the CB, shape (6,): Newton–Euler with the CG at r_g
+    (:func:`~auvsim.remus.model.coriolis_rigid_body_terms`, the terms the batched prediction model uses).
 
     [m(ω × v + ω × (ω × r_g)); ω × (I_CB ω) + m r_g × (ω × v)].
     """
     p = params
-    v = np.asarray(nu[:3], dtype=float)
-    w = np.asarray(nu[3:], dtype=float)
-    rg = np.asarray(p.r_g)
-    I = np.array([p.Ixx, p.Iyy, p.Izz])
-    wxv = np.cross(w, v)
-    f = p.m * (wxv + np.cross(w, np.cross(w, rg)))
-    t = np.cross(w, I * w) + p.m * np.cross(rg, wxv)
-    return np.concatenate([f, t])
+    u, v, w, pr, q, r = np.asarray(nu, dtype=float).reshape(6).tolist()
+    return np.array(coriolis_rigid_body_terms(p.m, p.r_g, (p.Ixx, p.Iyy, p.Izz), u, v, w, pr, q, r))
