@@ -10,6 +10,7 @@ a DeprecationWarning naming it).
 
 from __future__ import annotations
 
+import importlib
 import warnings
 from typing import Any
 
@@ -40,7 +41,6 @@ def __getattr__(name: str) -> Any:
             DeprecationWarning,
             stacklevel=2,
         )
-        import auvsim.registry
-
-        return auvsim.registry.make_plant
+        # a deprecated alias, not a dependency: the registry is the layer above this package
+        return importlib.import_module("auvsim.registry").make_plant
     raise AttributeError(f"module 'auvsim.plants' has no attribute {name!r}")

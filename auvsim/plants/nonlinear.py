@@ -18,13 +18,14 @@ class                      eq.     notes
 Shapes: ``u`` (r,), ``y`` (q,), ``state`` (n,) for SISO and MIMO alike.
 
 The REMUS dive/turn model (6.16), built on :class:`SymbolicPlant` too, lives with the other vehicle models in
-:mod:`auvsim.remus.diveturn`. ``RemusDiveTurnNonlinear`` is still importable from here, deprecated: the name is
-looked up through the plant registry (:data:`auvsim.plants.PLANTS`, ``"remus_diveturn_nonlinear"``), because this
-module is the layer below the vehicle's and imports nothing of :mod:`auvsim.remus`.
+:mod:`auvsim.remus.diveturn`. ``RemusDiveTurnNonlinear`` is still importable from here, deprecated (a warning
+names the new place): the alias loads it by name, because this module is the layer below the vehicle's and
+imports nothing of :mod:`auvsim.remus`.
 """
 
 from __future__ import annotations
 
+import importlib
 import math
 import warnings
 from collections.abc import Callable
@@ -355,8 +356,8 @@ class CSTR(SymbolicPlant):
 
 
 def __getattr__(name: str) -> object:
-    # the REMUS (6.16) plant moved to auvsim.remus.diveturn; the old name resolves through the plant registry
-    # (auvsim.plants, where plant names are resolved) so that this layer imports nothing of the vehicle's
+    # the REMUS (6.16) plant moved to auvsim.remus.diveturn; the old name is a deprecated alias, not a dependency
+    # (auvsim.remus is the layer above this one)
     if name == "RemusDiveTurnNonlinear":
         warnings.warn(
             "auvsim.plants.nonlinear.RemusDiveTurnNonlinear moved to auvsim.remus.diveturn.RemusDiveTurnNonlinear "
@@ -364,8 +365,6 @@ def __getattr__(name: str) -> object:
             DeprecationWarning,
             stacklevel=2,
         )
-        from auvsim.plants import _factory
-
-        cls: object = _factory("remus_diveturn_nonlinear")
+        cls: object = importlib.import_module("auvsim.remus.diveturn").RemusDiveTurnNonlinear
         return cls
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

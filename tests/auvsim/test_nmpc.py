@@ -8,7 +8,8 @@ import scipy.linalg as sla
 import sympy as sp
 
 from auvsim.errors import PlantError
-from auvsim.plants.nonlinear import CSTR, BallBeam, BallBeamThesis, Mimo515, Mimo517, RemusDiveTurnNonlinear
+from auvsim.plants.nonlinear import CSTR, BallBeam, BallBeamThesis, Mimo515, Mimo517
+from auvsim.remus.diveturn import RemusDiveTurnNonlinear
 from auvsim.runner import Disturbance, Schedule, run
 from controllers.base import Measurement
 from controllers.cmpc import design

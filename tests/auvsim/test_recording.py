@@ -12,7 +12,6 @@ from rerun.chunk import RrdReader
 
 from auvsim.build import run_config
 from auvsim.errors import RecordingError, SimulationError
-from auvsim.plants import make_plant
 from auvsim.recording import (
     Recorder,
     check_writable,
@@ -20,6 +19,7 @@ from auvsim.recording import (
     record_partial,
     record_trajectory,
 )
+from auvsim.registry import make_plant
 from auvsim.runner import Schedule, run
 from auvsim.scenario import load_scenario
 from auvsim.trajectory import Trajectory

@@ -434,7 +434,7 @@ def _outcome(name: str, overrides: list[str], tmp: Path, quantity: str | None) -
 
 def _plant_outcome(name: str, overrides: list[str], tmp: Path) -> tuple:
     """The bare vehicle's options act on the plant: 0.5 s open loop with the fins at (+0.1, −0.1) rad."""
-    from auvsim.plants import make_plant
+    from auvsim.registry import make_plant
 
     try:
         pl = dict(load_scenario(_scenario(name, tmp), overrides)["plant"])

@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 
 from auvsim.build import build, run_config, run_spec
 from auvsim.errors import ScenarioError
-from auvsim.plants import make_plant
+from auvsim.registry import make_plant
 from auvsim.scenario import SCENARIO_DIR, _read, load_scenario, validate
 from auvsim.sensors import SensorChannel, SensorSuite
 from auvsim.trajectory import Trajectory
