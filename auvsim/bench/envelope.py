@@ -25,18 +25,19 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from auvsim.bench.envs import (
-    DEFAULT_CONTROL_TIMESTEP,
-    MPC_PITCH_CONSTRAINT,
-    MPC_PITCH_MAX,
+from auvsim.autopilot import make_agent
+from auvsim.autopilot.base import DEFAULT_CONTROL_TIMESTEP
+from auvsim.autopilot.laguerre import MPC_PITCH_CONSTRAINT, MPC_PITCH_MAX, MPCAgent
+from auvsim.autopilot.pid import (
+    OPTIMUM_K_Q,
+    OPTIMUM_K_THETA,
     PID_ENVELOPE_GAINS,
     PID_TUNING,
     EnvelopePIDAgent,
-    MPCAgent,
     PIDAgent,
-    make_agent,
-    run_episode,
+    PitchProfileAgent,
 )
+from auvsim.bench.envs import run_episode
 from auvsim.envs.dmc import load
 from auvsim.remus.fossen import FossenParams
 from auvsim.remus.params import RemusParams
@@ -57,11 +58,6 @@ __all__ = [
 FRONTIER_MPC_LIMITS_DEG: tuple[float, ...] = (27.0, 28.0, 29.0, 30.0, 31.0)
 #: the PID's pitch command limit about trim swept by :func:`pitch_frontier`, degrees (30° is ``pid``, 28° ``pid30``)
 FRONTIER_PID_LIMITS_DEG: tuple[float, ...] = (24.0, 26.0, 28.0, 30.0)
-#: the pitch loop of :class:`PitchProfileAgent`: stern plane per rad of pitch error and per rad/s of pitch rate,
-#: those of ``pid30`` (so that its own pitch command, the optimiser's start, flies as ``pid30`` does); the command
-#: may go to ±1.2 rad, so the profile can drive the plane to its travel whenever it gains
-OPTIMUM_K_THETA = 2.0
-OPTIMUM_K_Q = 1.5
 #: Powell's objective: −return + this × Σ_steps (|θ| − θ_max)² over the steps past the envelope (1/rad²); the
 #: result is the best point found with no step past it, so the weight only steers the search
 _VIOLATION_WEIGHT = 2.0e5
@@ -154,65 +150,6 @@ def pitch_frontier(
                     }
                 )
     return rows
-
-
-class PitchProfileAgent(PIDAgent):
-    """The PID with its depth loop replaced by a given pitch-command profile until the profile's last knot.
-
-    Until ``knots[-1]`` the stern plane is δs = δs_trim + K_θ (θ − θ_c(t)) + K_q q (clipped to the travel), with
-    θ_c linear between the knots; the rudder is the PID's heading loop throughout. From ``knots[-1]`` on the PID
-    cascade flies (its depth integrator starting from zero).
-
-    Parameters
-    ----------
-    task : str
-    params : RemusParams or FossenParams
-    control_timestep : float
-        s.
-    knots : ndarray, shape (K,)
-        Times of the profile, s, increasing from 0.
-    commands : ndarray, shape (K,)
-        Pitch command θ_c at the knots, rad.
-    k_theta, k_q : float
-        The pitch loop's gains (rad/rad, rad/(rad/s)).
-    """
-
-    name = "pitch_profile"
-
-    def __init__(
-        self,
-        task: str,
-        params: RemusParams | FossenParams,
-        control_timestep: float,
-        knots: np.ndarray,
-        commands: np.ndarray,
-        k_theta: float = OPTIMUM_K_THETA,
-        k_q: float = OPTIMUM_K_Q,
-    ) -> None:
-        super().__init__(task, params, control_timestep)
-        self.knots = np.asarray(knots, dtype=float)
-        self.commands = np.asarray(commands, dtype=float)
-        if self.knots.shape != self.commands.shape or self.knots.ndim != 1 or self.knots.size < 2:
-            raise ValueError(
-                f"knots and commands must be 1-D of one length ≥ 2, got {self.knots.shape} and {self.commands.shape}"
-            )
-        self.k_theta, self.k_q = float(k_theta), float(k_q)
-
-    def reset(self, obs) -> None:
-        super().reset(obs)
-        self.t = 0.0
-
-    def act(self, obs) -> np.ndarray:
-        a = super().act(obs)
-        if self.t < self.knots[-1]:
-            ds0 = float(self.trim.fins[1])
-            theta, q = float(obs["pitch"][0]), float(obs["velocity"][4])
-            thc = float(np.interp(self.t, self.knots, self.commands))
-            fm = self.params.fin_max
-            a[1] = min(fm, max(-fm, ds0 + self.k_theta * (theta - thc) + self.k_q * q))
-            self.iz = 0.0
-        self.t += self.dt
-        return a
 
 
 def _envelope_pid_commands(task, params, seed, episode_seconds, control_timestep, knots) -> np.ndarray:

@@ -7,9 +7,11 @@ target, leg, current), and returns one row per (task, agent) with the figures si
 
 Agents
 ------
-Every agent sees only the observation dict (plus the trim point, which a controller designer has) and
-returns fin commands (rad) within the action spec. Every agent controls both fins: on the depth task
-it holds the initial heading, on the heading task the initial depth.
+The agents are the autopilots of :mod:`auvsim.autopilot` (built by :func:`auvsim.autopilot.make_agent`; their
+classes and tunings are re-exported here under their old names). Every agent sees only the observation dict
+(plus the trim point, which a controller designer has) and returns fin commands (rad) within the action spec.
+Every agent controls both fins: on the depth task it holds the initial heading, on the heading task the initial
+depth.
 
 ``mpc``
     Laguerre CMPC (:class:`controllers.impc.IMPCController` with Δ_ol = Δt = 0.05 s, i.e. one QP per control
@@ -27,8 +29,8 @@ it holds the initial heading, on the heading task the initial depth.
     Q, R, observer pole scale {0.5, 1, 2}, Δ_ol ∈ {0.05, 0.25} s, the outputs measured, and the reference
     model (ω ∈ {0.7, 1.5}, rate limit none or 0.75 m/s); the best mean return was kept.
 ``nmpc``
-    Shooting NMPC on the vehicle's own 12-state ODE (:class:`auvsim.bench.nmpc_agent.NMPCAgent`,
-    :data:`~auvsim.bench.nmpc_agent.NMPC_TUNING`): every 0.25 s it predicts 12–15 s ahead, in one batched RK4
+    Shooting NMPC on the vehicle's own 12-state ODE (:class:`auvsim.autopilot.nmpc.NMPCAgent`,
+    :data:`~auvsim.autopilot.nmpc.NMPC_TUNING`): every 0.25 s it predicts 12–15 s ahead, in one batched RK4
     rollout, every candidate of a manoeuvre policy (on the depth tasks a pitch-over: a pitch target about trim, two
     pitch-loop stiffnesses, a switch time to ``pid30``'s depth loop; on ``heading`` and ``path`` a turn at a held yaw
     rate, then the PID's heading loop), scores each with the task's reward and the pitch envelope (|θ| ≤ 29.7°
@@ -77,26 +79,33 @@ cross-track error in m on ``path``), ``final_abs_error``
 
 from __future__ import annotations
 
-import functools
 import math
 import statistics
 from collections.abc import Sequence
-from typing import TYPE_CHECKING
 
 import numpy as np
 
+from auvsim.autopilot import AGENTS, make_agent
+from auvsim.autopilot.base import DEFAULT_CONTROL_TIMESTEP, RandomAgent
+from auvsim.autopilot.laguerre import (
+    IMPC_TUNING,
+    MPC_PITCH_CONSTRAINT,
+    MPC_PITCH_INSTANTS,
+    MPC_PITCH_MAX,
+    MPC_TUNING,
+    IMPCAgent,
+    MPCAgent,
+)
+from auvsim.autopilot.pid import PID_ENVELOPE_GAINS, PID_TASK_GAINS, PID_TUNING, EnvelopePIDAgent, PIDAgent
 from auvsim.bench.timing import stopwatch
-from auvsim.envs.dmc import DEFAULT_CONTROL_TIMESTEP, load, trim_point
-from auvsim.remus.fossen import FossenParams
-from auvsim.remus.params import RemusParams
-
-if TYPE_CHECKING:
-    from auvsim.bench.nmpc_agent import NMPCAgent
+from auvsim.envs.dmc import load
 
 __all__ = [
     "AGENTS",
+    "DEFAULT_CONTROL_TIMESTEP",
     "IMPC_TUNING",
     "MPC_PITCH_CONSTRAINT",
+    "MPC_PITCH_INSTANTS",
     "MPC_PITCH_MAX",
     "MPC_TUNING",
     "PID_ENVELOPE_GAINS",
@@ -111,405 +120,6 @@ __all__ = [
     "make_agent",
     "run_episode",
 ]
-
-#: the agents of the bench, in its row order
-AGENTS = ("mpc", "nmpc", "pid", "pid30", "impc", "random")
-
-#: IMPC design (inputs δr, δs rad; outputs z m, θ rad, ψ rad)
-IMPC_TUNING: dict = {
-    "outputs": ("z", "theta", "psi"),
-    "p": 1.0,  # 1/s, Laguerre pole (both inputs)
-    "N": 3,  # Laguerre terms per input
-    "Tp": 6.0,  # s, prediction horizon
-    "Q": (1.0, 1.0, 10.0),  # output weights (z, θ, ψ)
-    "R": (1.0, 1.0),  # input-rate weights (δr, δs)
-    "alpha": 0.0,  # 1/s, exponential data weighting
-    "open_loop_interval": 0.25,  # s, Δ_ol
-    "depth_rate": 0.4,  # m/s, the depth set-point moves toward the target at this rate (None: a step)
-    "method": "daqp",
-}
-
-#: cascaded PID (gains in SI: rad per m, rad per rad, rad per rad/s)
-PID_TUNING: dict = {
-    "kz": 0.4,  # rad/m, depth error → pitch command
-    "kiz": 0.01,  # rad/(m·s), integral of the depth error
-    "theta_max": math.radians(30.0),  # rad, pitch command limit about trim
-    "ktheta": 2.0,  # rad/rad, pitch error → stern plane
-    "kq": 1.0,  # rad/(rad/s), pitch rate damping
-    "kpsi": 2.0,  # rad/rad, heading error → rudder
-    "kipsi": 0.0,  # rad/(rad·s), integral of the heading error
-    "kr": 1.0,  # rad/(rad/s), yaw rate damping
-}
-#: per-task overrides of :data:`PID_TUNING` (the same gain-grid procedure on seeds 10–13, one task at a time)
-PID_TASK_GAINS: dict[str, dict] = {"depth": {}, "heading": {}, "path": {"kpsi": 4.0, "kr": 0.5}, "depth_current": {}}
-#: the PID held to |θ| ≤ 30° (agent ``pid30``, :class:`EnvelopePIDAgent`): overrides of :data:`PID_TUNING` from its
-#: gain grid on seeds 10–13 with max |θ| ≤ 30° there (depth: 1055.7 at 29.8°; ``pid`` 1058.8 at 32.5°)
-PID_ENVELOPE_GAINS: dict = {"theta_max": math.radians(28.0), "kq": 1.5}
-
-
-class _HeadingUnwrap:
-    """Continuous heading from the wrapped observation."""
-
-    def __init__(self, psi0: float) -> None:
-        self.prev = float(psi0)
-
-    def __call__(self, psi: float) -> float:
-        k = round((self.prev - psi) / (2 * math.pi))
-        psi = psi + 2 * math.pi * k
-        self.prev = psi
-        return psi
-
-
-def _setpoints(task: str, obs) -> tuple[float, float]:
-    """(depth, heading) set-points: the target for the task's channel, the current value for the other.
-
-    On the path task the heading set-point is the target, the LOS heading; the depth is held.
-    """
-    if task in ("depth", "depth_current"):
-        return float(obs["target"][0]), float(obs["heading"][0])
-    return float(obs["depth"][0]), float(obs["target"][0])
-
-
-class IMPCAgent:
-    """Laguerre IMPC on the trim linearisation (module docstring, :data:`IMPC_TUNING`)."""
-
-    name = "impc"
-
-    def __init__(
-        self,
-        task: str,
-        params: RemusParams | FossenParams | None = None,
-        control_timestep: float = DEFAULT_CONTROL_TIMESTEP,
-    ) -> None:
-        from controllers.constraints import Limits
-        from controllers.impc import IMPCController
-
-        self.task = task
-        self.params = RemusParams() if params is None else params
-        self.dt = float(control_timestep)
-        self.trim = trim_point(self.params)
-        d, K = _laguerre_design(self.params, self.dt, _design_key(IMPC_TUNING))
-        fm, fr = self.params.fin_max, self.params.fin_rate_max
-        lim = Limits(udot_min=[-fr, -fr], udot_max=[fr, fr], u_min=[-fm, -fm], u_max=[fm, fm])
-        self.controller = IMPCController(
-            d,
-            self.dt,
-            K,
-            open_loop_interval=IMPC_TUNING["open_loop_interval"],
-            limits=lim,
-            method=IMPC_TUNING["method"],
-            policy="hold",
-        )
-        self.fin_max = fm
-
-    def _y(self, obs) -> np.ndarray:
-        return np.array([obs["depth"][0], obs["pitch"][0], self._psi(float(obs["heading"][0]))])
-
-    def reset(self, obs) -> None:
-        self._psi = _HeadingUnwrap(float(obs["heading"][0]))
-        z_ref, psi_ref = _setpoints(self.task, obs)
-        psi_ref = self._psi.prev + math.remainder(psi_ref - self._psi.prev, 2 * math.pi)
-        self.z_goal = z_ref
-        rate = IMPC_TUNING["depth_rate"]
-        self.r = np.array([z_ref if rate is None else float(obs["depth"][0]), float(self.trim.state[4]), psi_ref])
-        self.u = np.asarray(obs["fins"], dtype=float).copy()
-        self.controller.reset(self._y(obs), self.u)
-
-    def act(self, obs) -> np.ndarray:
-        from controllers.base import Measurement
-
-        rate = IMPC_TUNING["depth_rate"]
-        if self.task == "path":  # the LOS heading, as the PID
-            self.r[2] = self._psi.prev + math.remainder(float(obs["target"][0]) - self._psi.prev, 2 * math.pi)
-        if rate is not None:
-            step = rate * self.dt
-            self.r[0] += max(-step, min(step, self.z_goal - self.r[0]))
-        move = self.controller.step(Measurement(t=0.0, y=self._y(obs), u_prev=self.u), self.r)
-        self.u = np.clip(self.u + self.dt * np.asarray(move.udot, dtype=float), -self.fin_max, self.fin_max)
-        return self.u.copy()
-
-
-#: MPC agent (:class:`MPCAgent`): Laguerre CMPC/IMPC with the pitch held by an output constraint in the QP.
-#: One entry per task; ``outputs`` names the linearisation's outputs (``y`` on the path task is the cross-track
-#: error in the leg's frame), Q their weights, R the input-rate weights (δr, δs).
-_MPC_OUTPUTS = ("z", "theta", "psi", "v", "w", "p", "q", "r")
-MPC_TUNING: dict[str, dict] = {
-    "depth": {
-        "outputs": _MPC_OUTPUTS,  # z, θ, ψ tracked; v, w, p, q, r measured (weight 0) for the observer
-        "p": 1.0,  # 1/s, Laguerre pole (both inputs)
-        "N": 3,  # Laguerre terms per input
-        # s, prediction horizon, and the output weights: Tp 8 s and θ weight 7 hold |θ| ≤ 30° on seeds 10–15 of
-        # both depth tasks (max 28.0°, 29.7°) with the closed-form observer gain; Tp 6 s and 5 reached 30.6° and
-        # 31.3° (seed 14, the rudder at its stop) and the nearest grid points (Tp 7 s; θ weight 6) 28.6–30.2°
-        "Tp": 8.0,
-        "Q": (1.0, 7.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0),
-        "R": (10.0, 1.0),  # input-rate weights (δr, δs): a calm rudder during the dive
-        "open_loop_interval": 0.05,  # s: Δ_ol = Δt, i.e. CMPC
-        "pole_scale": 2.0,  # observer poles: the thesis's −2p − 0.5k times this (1.0: 1055.5 on seeds 10–13)
-        "depth_omega": None,  # rad/s, Fossen's reference model on the depth set-point (None: the step)
-        # the pitch constraint from τ = 1 s on: the pitch's momentum makes rows at τ < 1 s infeasible at the end
-        # of the pitch-over, and the soft fallback then brakes at full plane and steers the rudder to full travel
-        # (the trim roll φ ≈ −5° couples yaw rate into pitch, θ̇ = q cos φ − r sin φ); 1057.8 against 1055.7
-        "pitch_instants": (1.0, 1.5, 2.0, 3.0, 4.0, 6.0),
-    },
-    "heading": {
-        "outputs": _MPC_OUTPUTS,
-        "p": 1.0,
-        "N": 3,
-        "Tp": 2.0,  # s: a short horizon for the minimum-time turn (6 s: 1119.9 against 1121.9 on seeds 10–13)
-        "Q": (1.0, 5.0, 30.0, 0.0, 0.0, 0.0, 0.0, 0.0),
-        "R": (0.03, 0.3),  # a free rudder (0.3: 1121.0 at Tp = 3 s)
-        "open_loop_interval": 0.05,
-        "pole_scale": 1.0,
-        "depth_omega": None,
-    },
-    "path": {
-        # ψ relative to the leg and y = the cross-track error e in the leg's frame: the MPC steers e to 0 itself
-        "outputs": ("z", "theta", "psi", "y", "v", "w", "p", "q", "r"),
-        "p": 1.0,
-        "N": 3,
-        "Tp": 6.0,
-        "Q": (1.0, 5.0, 1.0, 0.1, 0.0, 0.0, 0.0, 0.0, 0.0),
-        "R": (1.0, 1.0),
-        "open_loop_interval": 0.05,
-        "pole_scale": 1.0,
-        "depth_omega": None,
-    },
-}
-MPC_TUNING["depth_current"] = dict(MPC_TUNING["depth"])
-#: the pitch the MPC must hold, rad (|θ| ≤ 30°)
-MPC_PITCH_MAX = math.radians(30.0)
-#: the output constraint in the QP, rad: 3° inside MPC_PITCH_MAX for the linear prediction's error at large
-#: pitch (measured with the depth tuning above on seeds 10–15, 15 s: at 27.5° depth_current seed 14 reached
-#: 30.2°, at 27° 29.7°; with the constraint at 30° the vehicle reached 31.2° on a 10 m dive)
-MPC_PITCH_CONSTRAINT = math.radians(27.0)
-#: the future instants (s) where the pitch constraint is imposed (a task's ``pitch_instants`` overrides them)
-MPC_PITCH_INSTANTS: tuple[float, ...] = (0.25, 0.5, 1.0, 1.5, 2.0, 3.0, 4.0, 6.0)
-
-
-@functools.lru_cache(maxsize=16)
-def _laguerre_design(params: RemusParams | FossenParams, dt: float, key: tuple):
-    """The Laguerre design and observer gain of one tuning (:func:`_design_key` of an agent's tuning dict), on
-    the linearisation at trim; ``alpha`` (default 0) and ``pole_scale`` (default 1) are optional in the key."""
-    from auvsim.remus.missions import design_states
-    from auvsim.remus.vehicle import RemusVehicle
-    from controllers.cmpc import design
-    from controllers.observer import default_poles, discrete_gain
-
-    tu = dict(key)
-    trim = trim_point(params)
-    veh = RemusVehicle(params)
-    model = veh.linearize(trim, outputs=tu["outputs"], states=design_states(tu["outputs"]))
-    Q, R = (np.asarray(tu[k], dtype=float) for k in ("Q", "R"))
-    d = design(model, tu["p"], tu["N"], tu["Tp"], Q, R, alpha=float(tu.get("alpha", 0.0)))
-    poles = default_poles(tu["p"], d.augmented.n) * float(tu.get("pole_scale", 1.0))
-    K = discrete_gain(d.augmented, dt, poles, plant_model=model)
-    return d, K
-
-
-_DESIGN_KEYS = ("outputs", "p", "N", "Tp", "Q", "R", "alpha", "pole_scale")
-
-
-def _design_key(tuning: dict) -> tuple:
-    """The hashable part of a tuning dict that :func:`_laguerre_design` reads."""
-    return tuple(sorted((k, tuple(v) if isinstance(v, list) else v) for k, v in tuning.items() if k in _DESIGN_KEYS))
-
-
-_VELOCITIES = ("u", "v", "w", "p", "q", "r")
-
-
-class MPCAgent:
-    """Laguerre MPC on the trim linearisation with |θ| ≤ 30° as an output constraint (:data:`MPC_TUNING`)."""
-
-    name = "mpc"
-
-    def __init__(
-        self,
-        task: str,
-        params: RemusParams | FossenParams | None = None,
-        control_timestep: float = DEFAULT_CONTROL_TIMESTEP,
-        tuning: dict | None = None,
-    ) -> None:
-        from controllers.constraints import Limits
-        from controllers.impc import IMPCController
-
-        self.task = task
-        self.params = RemusParams() if params is None else params
-        self.dt = float(control_timestep)
-        self.trim = trim_point(self.params)
-        self.tuning = {**MPC_TUNING[task], **(tuning or {})}
-        tu = self.tuning
-        d, K = _laguerre_design(self.params, self.dt, _design_key(tu))
-        fm, fr = self.params.fin_max, self.params.fin_rate_max
-        q = len(tu["outputs"])
-        y_lo, y_hi = np.full(q, -np.inf), np.full(q, np.inf)
-        it = list(tu["outputs"]).index("theta")
-        pm = float(tu.get("pitch_limit", MPC_PITCH_CONSTRAINT))
-        y_lo[it], y_hi[it] = -pm, pm
-        lim = Limits(udot_min=[-fr, -fr], udot_max=[fr, fr], u_min=[-fm, -fm], u_max=[fm, fm], y_min=y_lo, y_max=y_hi)
-        self.controller = IMPCController(
-            d,
-            self.dt,
-            K,
-            open_loop_interval=tu["open_loop_interval"],
-            limits=lim,
-            output_instants=tuple(tu.get("pitch_instants", MPC_PITCH_INSTANTS)),
-            method="daqp",
-            policy="soft",
-        )
-        self.fin_max = fm
-        self.path = "y" in tu["outputs"]
-
-    def _y(self, obs) -> np.ndarray:
-        psi = self._psi(float(obs["heading"][0]))
-        vals = {"z": float(obs["depth"][0]), "theta": float(obs["pitch"][0]), "psi": psi}
-        if self.path:  # the leg's frame: heading relative to the leg, y = the cross-track error
-            vals["psi"] = psi - self.leg
-            vals["y"] = float(obs["cross_track"][0])
-        vals.update(zip(_VELOCITIES, (float(v) for v in obs["velocity"]), strict=True))
-        return np.array([vals[k] for k in self.tuning["outputs"]])
-
-    def _psi_ref(self, obs) -> float:
-        """Heading set-point (continuous): the target (heading task) or the initial heading."""
-        _, psi_ref = _setpoints(self.task, obs)
-        return self._psi.prev + math.remainder(psi_ref - self._psi.prev, 2 * math.pi)
-
-    def reset(self, obs) -> None:
-        self._psi = _HeadingUnwrap(float(obs["heading"][0]))
-        self.t = 0.0
-        z_ref, _ = _setpoints(self.task, obs)
-        th0 = float(self.trim.state[4])
-        ref = {"z": z_ref, "theta": th0, "psi": self._psi_ref(obs), "y": 0.0}
-        if self.path:
-            self.leg = self._psi.prev + math.remainder(float(obs["leg_heading"][0]) - self._psi.prev, 2 * math.pi)
-            ref["psi"] = 0.0
-        ref.update(zip(_VELOCITIES, (float(v) for v in self.trim.state[6:12]), strict=True))
-        self.r = np.array([ref[k] for k in self.tuning["outputs"]])
-        self.z_model = None
-        om = self.tuning.get("depth_omega")
-        if om is not None:
-            from auvsim.reference_model import ChannelModel, ReferenceModel
-
-            goal = np.array([z_ref])
-            vmax = self.tuning.get("depth_rate_max")
-            channel = ChannelModel(float(om), float(self.tuning.get("depth_zeta", 1.0)), vmax, float(obs["depth"][0]))
-            self.z_model = ReferenceModel(lambda t: goal, {0: channel})
-        self.u = np.asarray(obs["fins"], dtype=float).copy()
-        self.controller.reset(self._y(obs), self.u)
-
-    def act(self, obs) -> np.ndarray:
-        from controllers.base import Measurement
-
-        y = self._y(obs)
-        if self.z_model is not None:
-            self.r[0] = float(self.z_model(self.t)[0])
-        move = self.controller.step(Measurement(t=self.t, y=y, u_prev=self.u), self.r)
-        self.t += self.dt
-        self.u = np.clip(self.u + self.dt * np.asarray(move.udot, dtype=float), -self.fin_max, self.fin_max)
-        return self.u.copy()
-
-
-class PIDAgent:
-    """Cascaded PID (module docstring, :data:`PID_TUNING`)."""
-
-    name = "pid"
-
-    def __init__(
-        self,
-        task: str,
-        params: RemusParams | FossenParams | None = None,
-        control_timestep: float = DEFAULT_CONTROL_TIMESTEP,
-        gains: dict | None = None,
-    ) -> None:
-        self.task = task
-        self.params = RemusParams() if params is None else params
-        self.dt = float(control_timestep)
-        self.trim = trim_point(self.params)
-        self.g = {**PID_TUNING, **PID_TASK_GAINS.get(task, {}), **(gains or {})}
-
-    def reset(self, obs) -> None:
-        self.z_ref, self.psi_ref = _setpoints(self.task, obs)
-        self.iz = 0.0
-        self.ipsi = 0.0
-
-    def act(self, obs) -> np.ndarray:
-        g, fm = self.g, self.params.fin_max
-        th0, (dr0, ds0) = float(self.trim.state[4]), self.trim.fins
-        z, theta, psi = float(obs["depth"][0]), float(obs["pitch"][0]), float(obs["heading"][0])
-        q, r = float(obs["velocity"][4]), float(obs["velocity"][5])
-        if self.task == "path":
-            self.psi_ref = float(obs["target"][0])  # the LOS heading
-        ez = self.z_ref - z  # > 0: go deeper, nose down (θ < θ_trim)
-        self.iz += ez * self.dt
-        dth = -(g["kz"] * ez + g["kiz"] * self.iz)
-        tm = g["theta_max"]
-        if abs(dth) > tm:  # anti-windup: undo the integration that pushed into the limit
-            self.iz -= ez * self.dt
-            dth = max(-tm, min(tm, dth))
-        ds = ds0 + g["ktheta"] * (theta - (th0 + dth)) + g["kq"] * q  # δs > 0 pitches the nose down
-        epsi = math.remainder(psi - self.psi_ref, 2 * math.pi)
-        self.ipsi += epsi * self.dt
-        dr = dr0 + g["kpsi"] * epsi + g["kipsi"] * self.ipsi + g["kr"] * r  # δr > 0 turns to port
-        return np.clip(np.array([dr, ds]), -fm, fm)
-
-
-class EnvelopePIDAgent(PIDAgent):
-    """The cascaded PID held to the MPC's pitch envelope, |θ| ≤ 30° (:data:`PID_ENVELOPE_GAINS`)."""
-
-    name = "pid30"
-
-    def __init__(
-        self,
-        task: str,
-        params: RemusParams | FossenParams | None = None,
-        control_timestep: float = DEFAULT_CONTROL_TIMESTEP,
-        gains: dict | None = None,
-    ) -> None:
-        super().__init__(task, params, control_timestep, gains={**PID_ENVELOPE_GAINS, **(gains or {})})
-
-
-class RandomAgent:
-    """Uniform random fin commands within the action spec."""
-
-    name = "random"
-
-    def __init__(self, task: str, spec, seed: int) -> None:
-        self.spec = spec
-        self.rng = np.random.RandomState(seed)
-
-    def reset(self, obs) -> None:
-        pass
-
-    def act(self, obs) -> np.ndarray:
-        return self.rng.uniform(self.spec.minimum, self.spec.maximum)
-
-
-def make_agent(
-    name: str,
-    task: str,
-    params: RemusParams | FossenParams,
-    control_timestep: float = DEFAULT_CONTROL_TIMESTEP,
-    env=None,
-    seed: int = 0,
-) -> MPCAgent | IMPCAgent | PIDAgent | RandomAgent | NMPCAgent:
-    """The bench's agent ``name`` (one of :data:`AGENTS`) for ``task``; ``random`` needs ``env`` (its action spec)."""
-    if name == "mpc":
-        return MPCAgent(task, params, control_timestep)
-    if name == "nmpc":
-        from auvsim.bench.nmpc_agent import NMPCAgent
-
-        return NMPCAgent(task, params, control_timestep)
-    if name == "impc":
-        return IMPCAgent(task, params, control_timestep)
-    if name == "pid":
-        return PIDAgent(task, params, control_timestep)
-    if name == "pid30":
-        return EnvelopePIDAgent(task, params, control_timestep)
-    if name == "random":
-        if env is None:
-            raise ValueError("make_agent('random', ...) needs env (the random agent samples its action spec)")
-        return RandomAgent(task, env.action_spec(), int(seed))
-    raise ValueError(f"unknown agent {name!r}; available: {', '.join(AGENTS)}")
 
 
 def run_episode(env, agent) -> dict:

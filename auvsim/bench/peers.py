@@ -9,14 +9,14 @@ set-point schedule, disturbances, limits and plant:
 ``discrete_daqp`` / ``discrete_osqp``
     A conventional discrete-time MPC on the same augmented model, prediction step h (stated per plant
     in :data:`CASES`), condensed DAQP or sparse OSQP
-    (:class:`auvsim.bench.peer_controllers.discrete_mpc.DiscreteMPC`).
+    (:class:`auvsim.autopilot.peers.discrete_mpc.DiscreteMPC`).
 ``do_mpc``
     do-mpc (CasADi + IPOPT) on the continuous velocity-form model
-    (:class:`auvsim.bench.peer_controllers.dompc.DoMPCController`).
+    (:class:`auvsim.autopilot.peers.dompc.DoMPCController`).
 ``python_control``
     ``control.optimal.create_mpc_iosystem`` on the discrete model [X; u] at step
     max(h, Tp/:data:`PC_STEPS`) (its SLSQP with finite-difference gradients is too slow for more)
-    (:class:`auvsim.bench.peer_controllers.pycontrol.PythonControlMPC`).
+    (:class:`auvsim.autopilot.peers.pycontrol.PythonControlMPC`).
 
 All use CMPC's observer gain and the scenario's Q and R.
 
@@ -38,8 +38,8 @@ from typing import Any
 
 import numpy as np
 
-from auvsim.bench.peer_controllers import dompc, pycontrol
-from auvsim.bench.peer_controllers.discrete_mpc import DiscreteMPC
+from auvsim.autopilot.peers import dompc, pycontrol
+from auvsim.autopilot.peers.discrete_mpc import DiscreteMPC
 from auvsim.bench.table import make_table, render
 from auvsim.bench.timing import TimedController, ratio
 from controllers.constraints import Limits

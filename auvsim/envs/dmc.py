@@ -101,7 +101,6 @@ Example
 from __future__ import annotations
 
 import collections
-import functools
 import math
 import os
 from collections.abc import Mapping, Sequence
@@ -120,13 +119,14 @@ from dm_control.suite import base
 from dm_control.utils import rewards
 from dm_env import specs
 
+from auvsim.autopilot.base import trim_point
 from auvsim.errors import PlantError
 from auvsim.guidance import Guidance
 from auvsim.remus.current import GaussMarkov, OceanCurrent, make_current, moving_with_water
 from auvsim.remus.fins import FinActuator
 from auvsim.remus.fossen import FossenParams
 from auvsim.remus.params import RemusParams
-from auvsim.remus.vehicle import ASSETS, HydroApplier, RemusVehicle, Trim, apply_params, load_model, vehicle_params
+from auvsim.remus.vehicle import ASSETS, HydroApplier, apply_params, load_model, vehicle_params
 from controllers.base import integer_ratio
 
 __all__ = [
@@ -148,7 +148,7 @@ __all__ = [
 
 DOMAINS = ("remus",)
 DEFAULT_PHYSICS_TIMESTEP = 0.01  # s
-DEFAULT_CONTROL_TIMESTEP = 0.05  # s
+DEFAULT_CONTROL_TIMESTEP = 0.05  # s (the autopilots' default step, auvsim.autopilot.base, is the same)
 DEFAULT_TIME_LIMIT = 60.0  # s
 #: relative tolerance of "control step = n × physics step"
 _MULTIPLE_TOL = 1e-9
@@ -167,12 +167,6 @@ OBSERVATION_UNITS: dict[str, tuple[str, ...]] = {
 def _wrap(a: float) -> float:
     """Angle wrapped to (−π, π]."""
     return math.atan2(math.sin(a), math.cos(a))
-
-
-@functools.lru_cache(maxsize=8)
-def trim_point(params: RemusParams | FossenParams) -> Trim:
-    """Straight-and-level trim of the MuJoCo vehicle (``RemusVehicle.trim``), cached per parameter set."""
-    return RemusVehicle(params).trim()
 
 
 # ---------------------------------------------------------------------------------------------------

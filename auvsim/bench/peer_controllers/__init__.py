@@ -1,11 +1,9 @@
-"""The peers CMPC is benchmarked against in ``auvsim bench peers``, one controller per module.
+"""The peer controllers moved to :mod:`auvsim.autopilot.peers` (one autopilot package).
 
-:mod:`.discrete_mpc`
-    :class:`~.discrete_mpc.DiscreteMPC`: a conventional discrete-time MPC (condensed DAQP or sparse OSQP).
-:mod:`.dompc`
-    :class:`~.dompc.DoMPCController`: do-mpc (CasADi + IPOPT).
-:mod:`.pycontrol`
-    :class:`~.pycontrol.PythonControlMPC`: python-control's ``create_mpc_iosystem``.
-
-Each follows the ``reset(y0, u0)`` / ``step(meas, r) -> Move`` controller protocol and uses CMPC's observer.
+``auvsim.bench.peer_controllers`` and its modules ``discrete_mpc``, ``dompc`` and ``pycontrol`` stay importable:
+each old module is the new module itself (the same object, so patching one patches the other).
 """
+
+from auvsim.autopilot.peers import discrete_mpc, dompc, pycontrol
+
+__all__ = ["discrete_mpc", "dompc", "pycontrol"]
