@@ -101,6 +101,7 @@ Example
 from __future__ import annotations
 
 import collections
+import dataclasses
 import math
 import os
 from collections.abc import Mapping, Sequence
@@ -119,7 +120,7 @@ from dm_control.suite import base
 from dm_control.utils import rewards
 from dm_env import specs
 
-from auvsim.autopilot.base import trim_point
+from auvsim.autopilot.base import OBSERVATION_KEYS, observation, trim_point, wrap_angle
 from auvsim.errors import PlantError
 from auvsim.guidance import Guidance
 from auvsim.remus.current import GaussMarkov, OceanCurrent, make_current, moving_with_water
@@ -139,6 +140,7 @@ __all__ = [
     "TASKS",
     "DepthCurrentTask",
     "DepthTask",
+    "Episode",
     "HeadingTask",
     "PathTask",
     "RemusPhysics",
@@ -162,11 +164,6 @@ OBSERVATION_UNITS: dict[str, tuple[str, ...]] = {
     "fins": ("rad", "rad"),
     "target": ("m or rad",),
 }
-
-
-def _wrap(a: float) -> float:
-    """Angle wrapped to (−π, π]."""
-    return math.atan2(math.sin(a), math.cos(a))
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -332,8 +329,36 @@ def _action(action: Any) -> np.ndarray:
     return a
 
 
+@dataclasses.dataclass
+class Episode:
+    """One episode's draws (:meth:`_RemusTask.draw`): the start state, the set-point, the leg, the current.
+
+    Attributes
+    ----------
+    start : ndarray, shape (12,)
+        The NED start state: trim at the drawn depth, moving with the water in a current.
+    target : float
+        The set-point (m or rad); NaN on the path task (its LOS heading follows the cross-track error).
+    guidance : Guidance or None
+        The path task's leg.
+    current : OceanCurrent or None
+        The current drawn for the episode (``depth_current``), else None (the environment's own current holds).
+    """
+
+    start: np.ndarray
+    target: float
+    guidance: Guidance | None = None
+    current: OceanCurrent | None = None
+
+
 class _RemusTask(base.Task):
-    """Shared by the depth and heading tasks: trim start, observations; subclasses set target and reward."""
+    """Shared by the tasks: trim start, the episode draws, observations, rewards; subclasses set target and error.
+
+    The task's definitions are written once on a leading batch axis (:meth:`draw` per episode, :meth:`observe`,
+    :meth:`errors`, :meth:`rewards` on B vehicles): the dm_control methods (``initialize_episode``,
+    ``get_observation``, ``get_reward``) are their B = 1 case, and :class:`auvsim.envs.vector.RemusVectorEnv`
+    calls them on its B bodies.
+    """
 
     target_name = ""
 
@@ -355,44 +380,77 @@ class _RemusTask(base.Task):
             raise ValueError(f"{what} reward: bounds must be >= 0 and margin > 0 ({unit}), got {bounds}, {margin}")
         self.bounds, self.margin = float(bounds), float(margin)
 
-    def _draw_target(self) -> float:
+    # ---- the task's definitions, on a leading batch axis
+    def _draw_target(self, rng: np.random.RandomState) -> float:
         raise NotImplementedError
 
-    def _draw_episode(self, physics: RemusPhysics) -> None:
-        """Further per-episode draws from ``self.random`` (after the initial depth and the target; none here)."""
+    def _draw_more(self, rng: np.random.RandomState, episode: Episode, physics_timestep: float) -> None:
+        """Further per-episode draws from ``rng`` (after the initial depth and the target; none here)."""
 
-    def initialize_episode(self, physics: RemusPhysics) -> None:
+    def draw(self, rng: np.random.RandomState, physics_timestep: float, current: OceanCurrent | None = None) -> Episode:
+        """One episode's draws from ``rng``, in their fixed order: initial depth, target, then the task's own (the
+        leg, the current); ``current`` is the environment's (None: still water), which a drawn one replaces."""
         x = self.trim.state.copy()
-        x[2] = self.random.uniform(*self.initial_depth)
-        self.target = float(self._draw_target())
-        self._draw_episode(physics)
-        x = moving_with_water(x, physics.current)  # in a current the trim is relative to the water
-        physics.set_ned_state(x, self.trim.fins)
-        self.start_state = x
+        x[2] = rng.uniform(*self.initial_depth)
+        episode = Episode(x, float(self._draw_target(rng)))
+        self._draw_more(rng, episode, physics_timestep)
+        episode.start = moving_with_water(x, current if episode.current is None else episode.current)
+        return episode
+
+    def errors(self, x: np.ndarray, target: np.ndarray, legs: Any = None) -> np.ndarray:
+        """Signed errors (B,) of the tracked quantity (m or rad, heading wrapped) of the states ``x`` (B, 12) from
+        the set-points ``target`` (B,); ``legs`` (the path task's leg origins (B, 2) and angles (B,)) unused here."""
+        raise NotImplementedError
+
+    def rewards(self, err: np.ndarray) -> np.ndarray:
+        """Rewards (B,) in [0, 1] of the errors (B,): ``tolerance(err, bounds=(−bounds, bounds), margin)``."""
+        b = self.bounds
+        return np.asarray(rewards.tolerance(err, bounds=(-b, b), margin=self.margin), dtype=np.float64)
+
+    def observe(
+        self, x: np.ndarray, fins: np.ndarray, target: np.ndarray, legs: Any = None
+    ) -> tuple[collections.OrderedDict[str, np.ndarray], np.ndarray]:
+        """(The observation, every entry (B, k); the errors (B,)) of the states ``x`` (B, 12) with the applied fins
+        (B, 2) and the set-points ``target`` (B,) (:func:`auvsim.autopilot.base.observation`)."""
+        return observation(x, fins, target), self.errors(x, target, legs)
+
+    # ---- dm_control's Task: the B = 1 case
+    def initialize_episode(self, physics: RemusPhysics) -> None:
+        episode = self.draw(self.random, float(physics.model.opt.timestep), physics.current)
+        self._begin(episode, physics)
+        physics.set_ned_state(episode.start, self.trim.fins)
+        self.start_state = episode.start
         super().initialize_episode(physics)
+
+    def _begin(self, episode: Episode, physics: RemusPhysics) -> None:
+        """Take the episode's draws (the target; the leg or the current of the tasks that draw one)."""
+        self.target = episode.target
+
+    def _legs(self) -> Any:
+        return None
 
     def before_step(self, action: Any, physics: RemusPhysics) -> None:
         """Write the fin command (shape (2,), rad, finite; else PlantError) into ``data.ctrl``."""
         physics.set_control(_action(action))
 
+    def _observe_one(self, physics: RemusPhysics) -> tuple[collections.OrderedDict[str, np.ndarray], float]:
+        obs, err = self.observe(physics.ned_state()[None], physics.fins[None], np.array([self.target]), self._legs())
+        return collections.OrderedDict((k, v[0]) for k, v in obs.items()), float(err[0])
+
     def get_observation(self, physics: RemusPhysics) -> collections.OrderedDict:
-        x = physics.ned_state()
-        obs = collections.OrderedDict()
-        obs["depth"] = np.array([x[2]])
-        obs["pitch"] = np.array([x[4]])
-        obs["heading"] = np.array([_wrap(x[5])])
-        obs["velocity"] = x[6:12].copy()
-        obs["fins"] = np.array(physics.fins, dtype=float)
-        obs["target"] = np.array([self.target])
+        obs, _ = self._observe_one(physics)
+        self.target = float(obs["target"][0])
         return obs
 
     def observation_spec(self, physics: RemusPhysics) -> collections.OrderedDict:
-        shapes = {"depth": 1, "pitch": 1, "heading": 1, "velocity": 6, "fins": 2, "target": 1}
-        return collections.OrderedDict((k, specs.Array((n,), np.float64, name=k)) for k, n in shapes.items())
+        return collections.OrderedDict((k, specs.Array((n,), np.float64, name=k)) for k, n in OBSERVATION_KEYS.items())
 
     def tracking_error(self, physics: RemusPhysics) -> float:
-        """Signed error of the tracked quantity (m or rad, heading wrapped)."""
-        raise NotImplementedError
+        """Signed error of the tracked quantity (m or rad, heading wrapped): :meth:`errors` of B = 1."""
+        return float(self.errors(physics.ned_state()[None], np.array([self.target]), self._legs())[0])
+
+    def get_reward(self, physics: RemusPhysics) -> float:
+        return float(self.rewards(np.array([self.tracking_error(physics)]))[0])
 
     def get_termination(self, physics: RemusPhysics) -> None:
         return None
@@ -417,16 +475,11 @@ class DepthTask(_RemusTask):
         self.target_depth = _range("target_depth", target_depth)
         self._reward_shape("depth", "m", bounds, margin)
 
-    def _draw_target(self) -> float:
-        return self.random.uniform(*self.target_depth)
+    def _draw_target(self, rng: np.random.RandomState) -> float:
+        return rng.uniform(*self.target_depth)
 
-    def tracking_error(self, physics: RemusPhysics) -> float:
-        return physics.depth() - self.target
-
-    def get_reward(self, physics: RemusPhysics) -> float:
-        return float(
-            rewards.tolerance(self.tracking_error(physics), bounds=(-self.bounds, self.bounds), margin=self.margin)
-        )
+    def errors(self, x: np.ndarray, target: np.ndarray, legs: Any = None) -> np.ndarray:
+        return x[:, 2] - target
 
 
 class HeadingTask(_RemusTask):
@@ -448,16 +501,11 @@ class HeadingTask(_RemusTask):
         self.target_heading = _range("target_heading", target_heading)
         self._reward_shape("heading", "rad", bounds, margin)
 
-    def _draw_target(self) -> float:
-        return self.random.uniform(*self.target_heading)
+    def _draw_target(self, rng: np.random.RandomState) -> float:
+        return rng.uniform(*self.target_heading)
 
-    def tracking_error(self, physics: RemusPhysics) -> float:
-        return _wrap(physics.ned_state()[5] - self.target)
-
-    def get_reward(self, physics: RemusPhysics) -> float:
-        return float(
-            rewards.tolerance(self.tracking_error(physics), bounds=(-self.bounds, self.bounds), margin=self.margin)
-        )
+    def errors(self, x: np.ndarray, target: np.ndarray, legs: Any = None) -> np.ndarray:
+        return wrap_angle(x[:, 5] - target)
 
 
 class PathTask(_RemusTask):
@@ -467,10 +515,12 @@ class PathTask(_RemusTask):
     distance e_0 ~ U(cross_track) (m, > 0: the vehicle starts starboard of the leg) from the start position
     (x, y) = (0, 0); its first waypoint lies 20 m behind the start's projection on the leg and it is
     :data:`PATH_LEG_LENGTH` long (an episode covers ≈ 90 m, so it never switches). The cross-track error
-    e and the LOS heading χ_d = π_p − atan(e / Δ) come from :class:`~auvsim.guidance.Guidance`
-    (``leg_coordinates``, ``course``). The reward is ``tolerance(e, bounds=(−bounds, bounds), margin=margin)``.
-    The observation adds ``cross_track`` (e, m) and ``leg_heading`` (π_p, rad) and its ``target`` is the LOS
-    heading χ_d (rad, wrapped): a heading controller that tracks ``target`` follows the leg by LOS.
+    e = −Δx sin π_p + Δy cos π_p from the leg's first waypoint (:meth:`cross_track_errors`, as
+    :meth:`~auvsim.guidance.Guidance.leg_coordinates`) and the LOS heading χ_d = wrap(π_p − atan(e / Δ))
+    (:meth:`los_heading`, as :meth:`~auvsim.guidance.Guidance.course`) are written on a batch axis. The reward is
+    ``tolerance(e, bounds=(−bounds, bounds), margin=margin)``. The observation adds ``cross_track`` (e, m) and
+    ``leg_heading`` (π_p, rad) and its ``target`` is the LOS heading χ_d (rad, wrapped): a heading controller that
+    tracks ``target`` follows the leg by LOS.
     """
 
     target_name = "los_heading"
@@ -497,8 +547,8 @@ class PathTask(_RemusTask):
         self.guidance: Guidance | None = None
         self.leg_angle = float("nan")
 
-    def _draw_target(self) -> float:
-        return float("nan")  # the LOS heading, set by _draw_episode once the leg is drawn
+    def _draw_target(self, rng: np.random.RandomState) -> float:
+        return float("nan")  # the LOS heading, set once the leg is drawn
 
     @staticmethod
     def leg(angle: float, e0: float, lookahead: float) -> Guidance:
@@ -516,41 +566,59 @@ class PathTask(_RemusTask):
             law="los",
         )
 
-    def _draw_episode(self, physics: RemusPhysics) -> None:
-        a = float(self.random.uniform(*self.leg_heading))
-        e0 = float(self.random.uniform(*self.cross_track))
-        self.guidance = self.leg(a, e0, self.lookahead)
-        self.leg_angle = float(self.guidance.angles[0])
-        self.target = self.guidance.course(0, e0)
+    def _draw_more(self, rng: np.random.RandomState, episode: Episode, physics_timestep: float) -> None:
+        a = float(rng.uniform(*self.leg_heading))
+        e0 = float(rng.uniform(*self.cross_track))
+        episode.guidance = self.leg(a, e0, self.lookahead)
+        episode.target = float(self.los_heading(episode.guidance.angles[:1], np.array([e0]))[0])
+
+    @staticmethod
+    def legs_of(guidance: Guidance) -> tuple[np.ndarray, float]:
+        """The leg's first waypoint (2,) m and angle (rad) as ``legs`` of :meth:`errors` (origins, angles)."""
+        return guidance.waypoints[0, :2].copy(), float(guidance.angles[0])
+
+    @staticmethod
+    def cross_track_errors(x: np.ndarray, origin: np.ndarray, angle: np.ndarray) -> np.ndarray:
+        """e (B,), m, > 0 starboard of the leg, of the states x (B, 12) from legs with first waypoints ``origin``
+        (B, 2) and angles ``angle`` (B,), rad."""
+        dx, dy = x[:, 0] - origin[:, 0], x[:, 1] - origin[:, 1]
+        return -dx * np.sin(angle) + dy * np.cos(angle)
+
+    def los_heading(self, angle: np.ndarray, e: np.ndarray) -> np.ndarray:
+        """χ_d (B,) = wrap(π_p − atan(e / Δ)), rad, of the legs' angles (B,) at the cross-track errors e (B,)."""
+        return wrap_angle(angle - np.arctan(e / self.lookahead))
+
+    def errors(self, x: np.ndarray, target: np.ndarray, legs: Any = None) -> np.ndarray:
+        origin, angle = legs
+        return self.cross_track_errors(x, origin, angle)
+
+    def observe(
+        self, x: np.ndarray, fins: np.ndarray, target: np.ndarray, legs: Any = None
+    ) -> tuple[collections.OrderedDict[str, np.ndarray], np.ndarray]:
+        origin, angle = legs
+        e = self.cross_track_errors(x, origin, angle)
+        extra = {"cross_track": e, "leg_heading": angle}
+        return observation(x, fins, self.los_heading(angle, e), extra), e
+
+    def _begin(self, episode: Episode, physics: RemusPhysics) -> None:
+        super()._begin(episode, physics)
+        self.guidance = episode.guidance
+        self.leg_angle = float(self.guidance.angles[0]) if self.guidance is not None else float("nan")
+
+    def _legs(self) -> Any:
+        assert self.guidance is not None  # set by initialize_episode
+        o, a = self.legs_of(self.guidance)
+        return o[None], np.array([a])
 
     def cross_track_error(self, physics: RemusPhysics) -> float:
         """e, m: the signed distance from the leg (> 0 starboard of it)."""
-        assert self.guidance is not None  # set by initialize_episode
-        x = physics.ned_state()
-        return float(self.guidance.leg_coordinates(0, float(x[0]), float(x[1]))[1])
-
-    def get_observation(self, physics: RemusPhysics) -> collections.OrderedDict:
-        e = self.cross_track_error(physics)
-        assert self.guidance is not None
-        self.target = self.guidance.course(0, e)
-        obs = super().get_observation(physics)
-        obs["cross_track"] = np.array([e])
-        obs["leg_heading"] = np.array([self.leg_angle])
-        return obs
+        return self.tracking_error(physics)
 
     def observation_spec(self, physics: RemusPhysics) -> collections.OrderedDict:
         out = super().observation_spec(physics)
         for k in ("cross_track", "leg_heading"):
             out[k] = specs.Array((1,), np.float64, name=k)
         return out
-
-    def tracking_error(self, physics: RemusPhysics) -> float:
-        return self.cross_track_error(physics)
-
-    def get_reward(self, physics: RemusPhysics) -> float:
-        return float(
-            rewards.tolerance(self.tracking_error(physics), bounds=(-self.bounds, self.bounds), margin=self.margin)
-        )
 
 
 class DepthCurrentTask(DepthTask):
@@ -589,14 +657,18 @@ class DepthCurrentTask(DepthTask):
         self.current_sigma, self.current_tau = float(current_sigma), float(current_tau)
         self.current: OceanCurrent | None = None
 
-    def _draw_episode(self, physics: RemusPhysics) -> None:
-        speed = float(self.random.uniform(*self.current_speed))
-        beta = float(self.random.uniform(-math.pi, math.pi))
-        down = float(self.random.uniform(*self.current_vertical))
-        seed = int(self.random.randint(0, 2**31 - 1))
+    def _draw_more(self, rng: np.random.RandomState, episode: Episode, physics_timestep: float) -> None:
+        speed = float(rng.uniform(*self.current_speed))
+        beta = float(rng.uniform(-math.pi, math.pi))
+        down = float(rng.uniform(*self.current_vertical))
+        seed = int(rng.randint(0, 2**31 - 1))
         mean = (speed * math.cos(beta), speed * math.sin(beta), down)
         variation = GaussMarkov(self.current_tau, self.current_sigma, seed)
-        self.current = OceanCurrent(mean, variation, float(physics.model.opt.timestep))
+        episode.current = OceanCurrent(mean, variation, float(physics_timestep))
+
+    def _begin(self, episode: Episode, physics: RemusPhysics) -> None:
+        super()._begin(episode, physics)
+        self.current = episode.current
         physics.set_current(self.current)
 
 

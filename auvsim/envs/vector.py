@@ -9,8 +9,9 @@ per-environment Python objects on the hot path), and gives per sample what B sin
   ``depth_current`` the current) from its own ``numpy.random.RandomState`` in the order of
   ``_RemusTask.initialize_episode``; a later reset continues that stream, as ``RemusEnv.reset()`` does;
 - the same flat observation (``RemusEnv.observation_slices``: depth, pitch, heading, u v w p q r, δr δs, target,
-  and on ``path`` cross_track, leg_heading; float64), the same rewards (``dm_control.utils.rewards.tolerance``
-  with the task's bounds and margin), the same actions (``Box(-1, 1)`` normalised to the fin travel, or rad
+  and on ``path`` cross_track, leg_heading; float64) and the same rewards, from the task's own definitions on a
+  batch axis (:meth:`~auvsim.envs.dmc._RemusTask.observe`, ``errors``, ``rewards``, ``draw``: written once, in
+  :mod:`auvsim.envs.dmc`), the same actions (``Box(-1, 1)`` normalised to the fin travel, or rad
   with ``normalize_action=False``) and the same time limit (``ceil(time_limit / control_timestep)`` steps, then
   ``truncated``; no task terminates);
 - the same ``info``: ``{"discount": (B,), "_discount": (B,) bool}`` as :class:`gymnasium.vector.SyncVectorEnv`
@@ -49,13 +50,11 @@ and per-body time (``set_current``; both backends have them).
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from dm_control.utils import rewards
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
@@ -70,7 +69,7 @@ from auvsim.envs.dmc import (
 )
 from auvsim.envs.gym import RemusEnv, ResetNeeded
 from auvsim.errors import PlantError, SimulationError
-from auvsim.remus.current import GaussMarkov, OceanCurrent, make_current, moving_with_water
+from auvsim.remus.current import OceanCurrent, make_current
 from auvsim.remus.fossen import FossenParams
 from auvsim.remus.params import RemusParams
 from auvsim.remus.vehicle import ASSETS, STATE_NAMES, RemusVehicle
@@ -84,11 +83,6 @@ __all__ = ["BACKENDS", "LoopBatchVehicle", "RemusVectorEnv", "make_backend"]
 
 #: the ``backend=`` choices of :class:`RemusVectorEnv`
 BACKENDS = ("auto", "batch", "loop")
-
-
-def _wrap(a: np.ndarray) -> np.ndarray:
-    """Angles wrapped to (−π, π], elementwise (the single environment's ``atan2(sin a, cos a)``)."""
-    return np.arctan2(np.sin(a), np.cos(a))
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -391,7 +385,6 @@ class RemusVectorEnv(VectorEnv):
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self._centre = proto._action_centre
         self._half = proto._action_half
-        self._n_obs = sum(s.stop - s.start for s in self.observation_slices.values())
         self.dt = float(dm.control_timestep())
         self._step_limit: float = dm._step_limit  # ceil(time_limit / control step), inf for no limit
         self._params = physics.params
@@ -426,67 +419,35 @@ class RemusVectorEnv(VectorEnv):
         self._autoreset = np.zeros(B, dtype=bool)  # NEXT_STEP: reset at the next step
         self._ended = np.zeros(B, dtype=bool)  # DISABLED: ended, waiting for a reset_mask
         self._running = False
-        if isinstance(self._task, PathTask):
-            self._leg_origin = np.zeros((B, 2))
-            self._leg_angle = np.full(B, np.nan)
-            self._lookahead = float(self._task.lookahead)
+        self._leg_origin = np.zeros((B, 2))  # the path task's legs (unused by the others)
+        self._leg_angle = np.full(B, np.nan)
 
     # ------------------------------------------------------------------------------------------ episodes
     def _draw(self, i: int) -> None:
-        """Episode draws of sub-environment i from its stream, in ``_RemusTask.initialize_episode``'s order."""
-        t, rng = self._task, self._rngs[i]
-        x = self._trim.state.copy()
-        x[2] = rng.uniform(*t.initial_depth)
-        current = self._current
-        if isinstance(t, PathTask):
-            a = float(rng.uniform(*t.leg_heading))
-            e0 = float(rng.uniform(*t.cross_track))
-            g = PathTask.leg(a, e0, self._lookahead)
-            self._leg_origin[i] = g.waypoints[0, :2]
-            self._leg_angle[i] = float(g.angles[0])
-        else:
-            self._target[i] = float(rng.uniform(*(t.target_heading if isinstance(t, HeadingTask) else t.target_depth)))
-        if isinstance(t, DepthCurrentTask):
-            speed = float(rng.uniform(*t.current_speed))
-            beta = float(rng.uniform(-math.pi, math.pi))
-            down = float(rng.uniform(*t.current_vertical))
-            seed = int(rng.randint(0, 2**31 - 1))
-            mean = (speed * math.cos(beta), speed * math.sin(beta), down)
-            current = OceanCurrent(mean, GaussMarkov(t.current_tau, t.current_sigma, seed), self.backend.physics_dt)
-            self.backend.set_current(i, current)
-        self._x0[i] = moving_with_water(x, current)
+        """Episode draws of sub-environment i from its stream: the task's own :meth:`~auvsim.envs.dmc._RemusTask.draw`
+        (the order of the single environment's ``initialize_episode``)."""
+        episode = self._task.draw(self._rngs[i], self.backend.physics_dt, self._current)
+        self._target[i] = episode.target
+        if episode.guidance is not None:
+            self._leg_origin[i], self._leg_angle[i] = PathTask.legs_of(episode.guidance)
+        if episode.current is not None:
+            self.backend.set_current(i, episode.current)
+        self._x0[i] = episode.start
 
     def _restart(self, mask: np.ndarray) -> None:
         """Put the masked bodies at their drawn start states with the fins at trim."""
         self.backend.reset(self._x0, mask, u0=self._trim.fins)
 
     def _observe(self) -> tuple[np.ndarray, np.ndarray]:
-        """(observation (B, n), the tracking error (B,)) of the current states."""
-        x = self.backend.state
-        obs = np.empty((self.num_envs, self._n_obs))
-        obs[:, 0] = x[:, 2]
-        obs[:, 1] = x[:, 4]
-        obs[:, 2] = _wrap(x[:, 5])
-        obs[:, 3:9] = x[:, 6:12]
-        obs[:, 9:11] = self.backend.fins
-        if isinstance(self._task, PathTask):
-            ang = self._leg_angle
-            dx, dy = x[:, 0] - self._leg_origin[:, 0], x[:, 1] - self._leg_origin[:, 1]
-            e = -dx * np.sin(ang) + dy * np.cos(ang)
-            self._target = _wrap(ang - np.arctan(e / self._lookahead))
-            obs[:, 12] = e
-            obs[:, 13] = ang
-            err = e
-        elif isinstance(self._task, HeadingTask):
-            err = _wrap(x[:, 5] - self._target)
-        else:
-            err = x[:, 2] - self._target
-        obs[:, 11] = self._target
-        return obs, err
+        """(observation (B, n), the tracking error (B,)) of the current states: the task's
+        :meth:`~auvsim.envs.dmc._RemusTask.observe` on the batch, flattened in the observation's key order."""
+        legs = (self._leg_origin, self._leg_angle) if isinstance(self._task, PathTask) else None
+        obs, err = self._task.observe(self.backend.state, self.backend.fins, self._target, legs)
+        self._target = obs["target"][:, 0].copy()
+        return np.concatenate([obs[k] for k in self.observation_slices], axis=1), err
 
     def _reward(self, err: np.ndarray) -> np.ndarray:
-        t = self._task
-        return np.asarray(rewards.tolerance(err, bounds=(-t.bounds, t.bounds), margin=t.margin), dtype=np.float64)
+        return self._task.rewards(err)
 
     def _out(self, flat: np.ndarray) -> Any:
         if self.flatten:

@@ -119,3 +119,28 @@ def test_mpc_agent_leaves_the_rudder_alone_in_a_dive() -> None:
         pitch = max(pitch, abs(float(ts.observation["pitch"][0])))
     assert pitch <= MPC_PITCH_MAX
     assert rudder < MPC_DIVE_RUDDER_MAX
+
+
+@pytest.mark.parametrize("task", ["depth", "heading", "path", "depth_current"])
+def test_the_task_definitions_on_a_batch_are_the_single_environments(task: str) -> None:
+    """observe / errors / rewards on B states give, row by row, what the dm_control environment gives (B = 1)."""
+    envs = [load("remus", task, random=s) for s in (3, 4, 5)]
+    rows = []
+    for env in envs:
+        ts = env.reset()
+        for _ in range(5):
+            ts = env.step(np.array([0.1, -0.05]))
+        t = env.task
+        legs = None if task != "path" else tuple(np.array([v]) for v in t.legs_of(t.guidance))
+        rows.append((ts, env.physics.ned_state(), env.physics.fins.copy(), t.target, legs))
+    x = np.stack([r[1] for r in rows])
+    fins = np.stack([r[2] for r in rows])
+    target = np.array([r[3] for r in rows])
+    legs = None if task != "path" else tuple(np.concatenate([r[4][i] for r in rows]) for i in range(2))
+    obs, err = envs[0].task.observe(x, fins, target, legs)
+    for i, (ts, *_) in enumerate(rows):
+        assert list(obs) == list(ts.observation)
+        for k, v in ts.observation.items():
+            np.testing.assert_array_equal(obs[k][i], v, err_msg=k)
+        assert envs[i].task.rewards(err)[i] == ts.reward
+        assert err[i] == envs[i].task.tracking_error(envs[i].physics)
