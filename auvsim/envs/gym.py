@@ -47,8 +47,9 @@ draws the next episode from the same stream. The physics has no other randomness
 
 from __future__ import annotations
 
+import collections
 from collections.abc import Mapping
-from typing import Any, SupportsFloat
+from typing import Any, SupportsFloat, TypedDict
 
 import gymnasium
 import numpy as np
@@ -58,7 +59,7 @@ from gymnasium import spaces
 from auvsim.envs.dmc import DEFAULT_CONTROL_TIMESTEP, DEFAULT_PHYSICS_TIMESTEP, DEFAULT_TIME_LIMIT, TASKS, load
 from auvsim.errors import AuvsimError, PlantError
 
-__all__ = ["ENV_IDS", "RemusEnv", "ResetNeeded", "env_id", "register_envs", "spec_to_box"]
+__all__ = ["ENV_IDS", "RemusEnv", "RemusEnvOptions", "ResetNeeded", "env_id", "register_envs", "spec_to_box"]
 
 #: Gymnasium namespace and version of the registered ids
 NAMESPACE = "auvsim"
@@ -67,6 +68,19 @@ VERSION = 0
 
 class ResetNeeded(AuvsimError, gymnasium.error.ResetNeeded):
     """``step`` was called before ``reset`` or after the episode ended (catchable as Gymnasium's ResetNeeded)."""
+
+
+class RemusEnvOptions(TypedDict, total=False):
+    """The keywords of :class:`RemusEnv` after the task, shared by :class:`auvsim.envs.vector.RemusVectorEnv`
+    (defaults and meaning: :class:`RemusEnv`)."""
+
+    time_limit: float
+    control_timestep: float
+    physics_timestep: float
+    task_kwargs: Mapping[str, Any] | None
+    flatten: bool
+    normalize_action: bool
+    render_mode: str | None
 
 
 def env_id(task: str) -> str:
@@ -155,6 +169,8 @@ class RemusEnv(gymnasium.Env[Any, np.ndarray]):
 
         ospec = self.dm_env.observation_spec()
         boxes = {key: spec_to_box(s) for key, s in ospec.items()}
+        # the keys in the spec's order (an OrderedDict: Gymnasium's Dict sorts a plain dict's keys), flattened
+        self._spec_order = spaces.Dict(collections.OrderedDict(boxes))
         self.observation_keys: tuple[str, ...] = tuple(ospec)
         #: key → slice of the flat observation vector
         self.observation_slices: dict[str, slice] = {}
@@ -163,13 +179,10 @@ class RemusEnv(gymnasium.Env[Any, np.ndarray]):
             n = int(np.prod(box.shape))
             self.observation_slices[key] = slice(start, start + n)
             start += n
-        self._obs_dtype = np.result_type(*(b.dtype for b in boxes.values()))
         self.observation_space: spaces.Space[Any]
-        if self.flatten:
-            low = np.concatenate([b.low.ravel() for b in boxes.values()]).astype(self._obs_dtype)
-            high = np.concatenate([b.high.ravel() for b in boxes.values()]).astype(self._obs_dtype)
-            self.observation_space = spaces.Box(low=low, high=high, dtype=self._obs_dtype)  # type: ignore[arg-type]
-        else:
+        if self.flatten:  # Gymnasium's own flattening (what FlattenObservation does): the keys concatenated
+            self.observation_space = spaces.flatten_space(self._spec_order)
+        else:  # a plain dict: Gymnasium sorts the keys
             sub: dict[str, spaces.Space[Any]] = dict(boxes)
             self.observation_space = spaces.Dict(sub)
 
@@ -208,13 +221,21 @@ class RemusEnv(gymnasium.Env[Any, np.ndarray]):
             )
         if not np.all(np.isfinite(a)):
             raise PlantError(f"action must be finite, got {a.tolist()}")
+        return self.to_physical(a)
+
+    def to_physical(self, action: np.ndarray) -> np.ndarray:
+        """The fin command in rad of a checked action of the action space's shape, or of a batch of them (..., 2):
+        δ = c + a·h with c, h the centre and half-range of the action spec (``normalize_action``), else ``action``.
+
+        Not Gymnasium's ``RescaleAction``: its inverse map, (a − intercept) / gradient with the gradient formed in
+        extended precision, rounds differently from c + a·h and so would move every trajectory by round-off."""
         if self.normalize_action:
-            return self._action_centre + a * self._action_half
-        return a
+            return self._action_centre + action * self._action_half
+        return action
 
     def _observation(self, obs: Mapping[str, np.ndarray]) -> Any:
         if self.flatten:
-            return np.concatenate([np.asarray(obs[k], dtype=self._obs_dtype).ravel() for k in self.observation_keys])
+            return spaces.flatten(self._spec_order, obs)
         return {k: np.array(obs[k]) for k in self.observation_keys}
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:

@@ -50,24 +50,22 @@ and per-body time (``set_current``; both backends have them).
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, Unpack
 
 import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from auvsim.envs.dmc import (
-    DEFAULT_CONTROL_TIMESTEP,
     DEFAULT_PHYSICS_TIMESTEP,
-    DEFAULT_TIME_LIMIT,
     DepthCurrentTask,
     DepthTask,
     HeadingTask,
     PathTask,
 )
-from auvsim.envs.gym import RemusEnv, ResetNeeded
+from auvsim.envs.gym import RemusEnv, RemusEnvOptions, ResetNeeded
 from auvsim.errors import PlantError, SimulationError
 from auvsim.remus.current import OceanCurrent, make_current
 from auvsim.remus.fossen import FossenParams
@@ -312,9 +310,10 @@ class RemusVectorEnv(VectorEnv):
         B, the number of sub-environments (≥ 1).
     task : str
         ``"depth"``, ``"heading"``, ``"path"`` or ``"depth_current"``.
-    time_limit, control_timestep, physics_timestep, task_kwargs, flatten, normalize_action, render_mode
-        As :class:`auvsim.envs.gym.RemusEnv` (same defaults, same validation: one ``RemusEnv`` is built to
-        check them and to give the single spaces).
+    **options
+        ``time_limit``, ``control_timestep``, ``physics_timestep``, ``task_kwargs``, ``flatten``,
+        ``normalize_action``, ``render_mode``: :class:`~auvsim.envs.gym.RemusEnvOptions`, passed to one
+        :class:`auvsim.envs.gym.RemusEnv` (its defaults and validation), which gives the single spaces.
     autoreset_mode : AutoresetMode or str
         ``NEXT_STEP`` (default), ``SAME_STEP`` or ``DISABLED``.
     backend : {"auto", "batch", "loop"}
@@ -334,15 +333,9 @@ class RemusVectorEnv(VectorEnv):
         num_envs: int = 1,
         task: str = "depth",
         *,
-        time_limit: float = DEFAULT_TIME_LIMIT,
-        control_timestep: float = DEFAULT_CONTROL_TIMESTEP,
-        physics_timestep: float = DEFAULT_PHYSICS_TIMESTEP,
-        task_kwargs: Mapping[str, Any] | None = None,
-        flatten: bool = True,
-        normalize_action: bool = True,
         autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
         backend: str = "auto",
-        render_mode: str | None = None,
+        **options: Unpack[RemusEnvOptions],
     ) -> None:
         if not (isinstance(num_envs, int | np.integer) and not isinstance(num_envs, bool) and num_envs >= 1):
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
@@ -354,17 +347,8 @@ class RemusVectorEnv(VectorEnv):
             ) from None
         if backend not in BACKENDS:
             raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
-        # one single environment: the same validation, spaces, task parameters and step limit
-        proto = RemusEnv(
-            task,
-            time_limit=time_limit,
-            control_timestep=control_timestep,
-            physics_timestep=physics_timestep,
-            task_kwargs=task_kwargs,
-            flatten=flatten,
-            normalize_action=normalize_action,
-            render_mode=render_mode,
-        )
+        # one single environment: the same options, validation, spaces, task parameters and step limit
+        proto = RemusEnv(task, **options)
         dm = proto.dm_env
         self._task = dm.task
         if not isinstance(self._task, DepthTask | HeadingTask | PathTask):
@@ -383,8 +367,7 @@ class RemusVectorEnv(VectorEnv):
         self.single_action_space = proto.action_space
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
-        self._centre = proto._action_centre
-        self._half = proto._action_half
+        self._to_physical = proto.to_physical
         self.dt = float(dm.control_timestep())
         self._step_limit: float = dm._step_limit  # ceil(time_limit / control step), inf for no limit
         self._params = physics.params
@@ -513,8 +496,7 @@ class RemusVectorEnv(VectorEnv):
         if not np.all(np.isfinite(a[live])):
             bad = np.flatnonzero(~np.all(np.isfinite(a), axis=1) & live).tolist()
             raise PlantError(f"actions must be finite; sub-environments {bad} got NaN or inf")
-        if self.normalize_action:
-            a = self._centre + a * self._half
+        a = self._to_physical(a)
         return np.where(live[:, None], a, self._trim.fins)  # rows being reset hold the trim fins
 
     def step(self, actions: Any) -> tuple[Any, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
