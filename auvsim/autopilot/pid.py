@@ -14,8 +14,8 @@ its batched form :class:`BatchPIDAgent` and the pitch-profile variant :class:`Pi
     of the PID's gain grid (θ_max ∈ {26, 27, 28, 29}°, kz ∈ {0.4, 0.6}, kθ ∈ {2, 3}, kq ∈ {1, 1.5, 2}) on seeds
     10–13 among the gains whose true pitch stayed within 30° there.
 
-:class:`BatchPIDAgent` is :class:`PIDAgent` with its state held as arrays of shape (B,): the same actions as B
-single agents, one per sub-environment of a vector environment.
+The PID is written once, on a batch axis: :class:`BatchPIDAgent` flies B vehicles (its state arrays of shape (B,),
+one per sub-environment of a vector environment), and :class:`PIDAgent` is its B = 1 case on one observation dict.
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from auvsim.autopilot.base import DEFAULT_CONTROL_TIMESTEP, setpoints, trim_point
+from auvsim.autopilot.base import DEFAULT_CONTROL_TIMESTEP, DEPTH_TASKS, trim_point
 from auvsim.remus.fossen import FossenParams
 from auvsim.remus.params import RemusParams
 
@@ -61,65 +61,6 @@ PID_TASK_GAINS: dict[str, dict] = {"depth": {}, "heading": {}, "path": {"kpsi": 
 PID_ENVELOPE_GAINS: dict = {"theta_max": math.radians(28.0), "kq": 1.5}
 
 
-class PIDAgent:
-    """Cascaded PID (module docstring, :data:`PID_TUNING`), on one observation dict."""
-
-    name = "pid"
-
-    def __init__(
-        self,
-        task: str,
-        params: RemusParams | FossenParams | None = None,
-        control_timestep: float = DEFAULT_CONTROL_TIMESTEP,
-        gains: dict | None = None,
-    ) -> None:
-        self.task = task
-        self.params = RemusParams() if params is None else params
-        self.dt = float(control_timestep)
-        self.trim = trim_point(self.params)
-        self.g = {**PID_TUNING, **PID_TASK_GAINS.get(task, {}), **(gains or {})}
-
-    def reset(self, obs) -> None:
-        self.z_ref, self.psi_ref = setpoints(self.task, obs)
-        self.iz = 0.0
-        self.ipsi = 0.0
-
-    def act(self, obs) -> np.ndarray:
-        g, fm = self.g, self.params.fin_max
-        th0, (dr0, ds0) = float(self.trim.state[4]), self.trim.fins
-        z, theta, psi = float(obs["depth"][0]), float(obs["pitch"][0]), float(obs["heading"][0])
-        q, r = float(obs["velocity"][4]), float(obs["velocity"][5])
-        if self.task == "path":
-            self.psi_ref = float(obs["target"][0])  # the LOS heading
-        ez = self.z_ref - z  # > 0: go deeper, nose down (θ < θ_trim)
-        self.iz += ez * self.dt
-        dth = -(g["kz"] * ez + g["kiz"] * self.iz)
-        tm = g["theta_max"]
-        if abs(dth) > tm:  # anti-windup: undo the integration that pushed into the limit
-            self.iz -= ez * self.dt
-            dth = max(-tm, min(tm, dth))
-        ds = ds0 + g["ktheta"] * (theta - (th0 + dth)) + g["kq"] * q  # δs > 0 pitches the nose down
-        epsi = math.remainder(psi - self.psi_ref, 2 * math.pi)
-        self.ipsi += epsi * self.dt
-        dr = dr0 + g["kpsi"] * epsi + g["kipsi"] * self.ipsi + g["kr"] * r  # δr > 0 turns to port
-        return np.clip(np.array([dr, ds]), -fm, fm)
-
-
-class EnvelopePIDAgent(PIDAgent):
-    """The cascaded PID held to the MPC's pitch envelope, |θ| ≤ 30° (:data:`PID_ENVELOPE_GAINS`)."""
-
-    name = "pid30"
-
-    def __init__(
-        self,
-        task: str,
-        params: RemusParams | FossenParams | None = None,
-        control_timestep: float = DEFAULT_CONTROL_TIMESTEP,
-        gains: dict | None = None,
-    ) -> None:
-        super().__init__(task, params, control_timestep, gains={**PID_ENVELOPE_GAINS, **(gains or {})})
-
-
 #: the flat observation's layout of the depth, heading and depth_current tasks (``RemusEnv.observation_slices``)
 FLAT_SLICES: dict[str, slice] = {
     "depth": slice(0, 1),
@@ -134,16 +75,20 @@ _TWO_PI = 2.0 * np.pi
 
 
 class BatchPIDAgent:
-    """:class:`PIDAgent` over B sub-environments (arrays (B,) for its set-points and integrals).
+    """The cascaded PID (module docstring) on B vehicles at once: arrays (B,) for its set-points and integrals.
 
     Parameters
     ----------
     task : str
-        As ``PIDAgent`` (picks :data:`PID_TASK_GAINS` and the set-points).
+        The task (picks :data:`PID_TASK_GAINS` and the set-points).
     num_envs : int
         B.
-    params, control_timestep, gains
-        As ``PIDAgent``.
+    params : RemusParams or FossenParams, optional
+        The vehicle (default Prestero's): its trim fins and pitch are the loops' feed-forward.
+    control_timestep : float
+        s, the integrators' step.
+    gains : mapping, optional
+        Overrides of :data:`PID_TUNING` (after the task's :data:`PID_TASK_GAINS`).
     observation_slices : mapping, optional
         Key → slice of a flat observation (default :data:`FLAT_SLICES`; pass the env's ``observation_slices``).
 
@@ -186,7 +131,7 @@ class BatchPIDAgent:
         """Set-points from the (reset) observation and zero integrals, for the masked sub-environments (all)."""
         m = np.ones(self.num_envs, dtype=bool) if mask is None else np.asarray(mask, dtype=bool)
         target, depth, heading = self._get(obs, "target"), self._get(obs, "depth"), self._get(obs, "heading")
-        if self.task in ("depth", "depth_current"):  # PIDAgent's _setpoints
+        if self.task in DEPTH_TASKS:  # setpoints() on a batch
             z_ref, psi_ref = target, heading
         else:
             z_ref, psi_ref = depth, target
@@ -194,27 +139,84 @@ class BatchPIDAgent:
         self.iz[m] = 0.0
         self.ipsi[m] = 0.0
 
+    def _depth_loop(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The depth loop at depths z (B,): (the pitch offset command about trim (B,) rad, clipped to ±θ_max; the
+        depth error's integral after this step (B,); the error (B,) m), with conditional-integration anti-windup
+        (integrate, then undo the step that pushed into the limit). Changes nothing."""
+        g, dt = self.g, self.dt
+        ez = self.z_ref - z  # > 0: go deeper, nose down (θ < θ_trim)
+        iz = self.iz + ez * dt
+        dth = -(g["kz"] * ez + g["kiz"] * iz)
+        tm = g["theta_max"]
+        over = np.abs(dth) > tm
+        return np.where(over, np.clip(dth, -tm, tm), dth), np.where(over, iz - ez * dt, iz), ez
+
+    def pitch_command(self, obs: Any) -> np.ndarray:
+        """The pitch command θ_trim + Δθ (B,) rad the depth loop would give at ``obs`` (its state unchanged)."""
+        return float(self.trim.state[4]) + self._depth_loop(self._get(obs, "depth"))[0]
+
     def act(self, obs: Any) -> np.ndarray:
-        """Fin commands (B, 2) rad, clipped to ±fin_max: ``PIDAgent.act`` elementwise."""
+        """Fin commands (B, 2) rad, clipped to ±fin_max."""
         g, fm, dt = self.g, self.params.fin_max, self.dt
         th0, (dr0, ds0) = float(self.trim.state[4]), self.trim.fins
         z, theta, psi = self._get(obs, "depth"), self._get(obs, "pitch"), self._get(obs, "heading")
         q, r = self._get(obs, "velocity", 4), self._get(obs, "velocity", 5)
         if self.task == "path":
-            self.psi_ref = self._get(obs, "target").copy()
-        ez = self.z_ref - z
-        iz = self.iz + ez * dt
-        dth = -(g["kz"] * ez + g["kiz"] * iz)
-        tm = g["theta_max"]
-        over = np.abs(dth) > tm
-        self.iz = np.where(over, iz - ez * dt, iz)  # PIDAgent: integrate, then undo the step into the limit
-        dth = np.where(over, np.clip(dth, -tm, tm), dth)
-        ds = ds0 + g["ktheta"] * (theta - (th0 + dth)) + g["kq"] * q
+            self.psi_ref = self._get(obs, "target").copy()  # the LOS heading
+        dth, self.iz, _ = self._depth_loop(z)
+        ds = ds0 + g["ktheta"] * (theta - (th0 + dth)) + g["kq"] * q  # δs > 0 pitches the nose down
         d = psi - self.psi_ref
         epsi = d - _TWO_PI * np.rint(d / _TWO_PI)  # math.remainder(d, 2π) (ties to even, as np.rint)
         self.ipsi = self.ipsi + epsi * dt
-        dr = dr0 + g["kpsi"] * epsi + g["kipsi"] * self.ipsi + g["kr"] * r
+        dr = dr0 + g["kpsi"] * epsi + g["kipsi"] * self.ipsi + g["kr"] * r  # δr > 0 turns to port
         return np.clip(np.stack([dr, ds], axis=1), -fm, fm)
+
+
+class PIDAgent(BatchPIDAgent):
+    """The cascaded PID (module docstring, :data:`PID_TUNING`) on one observation dict: :class:`BatchPIDAgent`
+    with B = 1 (one code for both), its set-points and integrals arrays of shape (1,)."""
+
+    def __init__(
+        self,
+        task: str,
+        params: RemusParams | FossenParams | None = None,
+        control_timestep: float = DEFAULT_CONTROL_TIMESTEP,
+        gains: Mapping[str, float] | None = None,
+    ) -> None:
+        super().__init__(task, 1, params, control_timestep, gains)
+
+    def reset(self, obs: Any, mask: np.ndarray | None = None) -> None:
+        """Set-points from the first observation, integrals zero (``mask``: as :class:`BatchPIDAgent`, of one)."""
+        super().reset(_one(obs), mask)
+
+    def pitch_command(self, obs: Any) -> np.ndarray:
+        return super().pitch_command(_one(obs))
+
+    def act(self, obs: Any) -> np.ndarray:
+        """Fin commands (2,) rad, clipped to ±fin_max."""
+        return super().act(_one(obs))[0]
+
+
+class EnvelopePIDAgent(PIDAgent):
+    """The cascaded PID held to the MPC's pitch envelope, |θ| ≤ 30° (:data:`PID_ENVELOPE_GAINS`)."""
+
+    name = "pid30"
+
+    def __init__(
+        self,
+        task: str,
+        params: RemusParams | FossenParams | None = None,
+        control_timestep: float = DEFAULT_CONTROL_TIMESTEP,
+        gains: Mapping[str, float] | None = None,
+    ) -> None:
+        super().__init__(task, params, control_timestep, gains={**PID_ENVELOPE_GAINS, **(gains or {})})
+
+
+def _one(obs: Any) -> Any:
+    """One observation (a dict of (k,) arrays or a flat (n,) array) as a batch of one."""
+    if isinstance(obs, Mapping):
+        return {k: np.asarray(v, dtype=float)[None] for k, v in obs.items()}
+    return np.asarray(obs, dtype=float)[None]
 
 
 #: the pitch loop of :class:`PitchProfileAgent`: stern plane per rad of pitch error and per rad/s of pitch rate,
@@ -266,8 +268,8 @@ class PitchProfileAgent(PIDAgent):
             )
         self.k_theta, self.k_q = float(k_theta), float(k_q)
 
-    def reset(self, obs) -> None:
-        super().reset(obs)
+    def reset(self, obs: Any, mask: np.ndarray | None = None) -> None:
+        super().reset(obs, mask)
         self.t = 0.0
 
     def act(self, obs) -> np.ndarray:
@@ -278,6 +280,6 @@ class PitchProfileAgent(PIDAgent):
             thc = float(np.interp(self.t, self.knots, self.commands))
             fm = self.params.fin_max
             a[1] = min(fm, max(-fm, ds0 + self.k_theta * (theta - thc) + self.k_q * q))
-            self.iz = 0.0
+            self.iz[:] = 0.0
         self.t += self.dt
         return a

@@ -158,15 +158,12 @@ def _envelope_pid_commands(task, params, seed, episode_seconds, control_timestep
     agent = EnvelopePIDAgent(task, params, control_timestep)
     ts = env.reset()
     agent.reset(ts.observation)
-    th0, g = float(agent.trim.state[4]), agent.g
     times, cmds = [], []
     t = 0.0
     while t <= knots[-1] + 1e-9 and not ts.last():
         obs = ts.observation
-        ez = agent.z_ref - float(obs["depth"][0])
-        dth = -(g["kz"] * ez + g["kiz"] * (agent.iz + ez * agent.dt))
         times.append(t)
-        cmds.append(th0 + max(-g["theta_max"], min(g["theta_max"], dth)))
+        cmds.append(float(agent.pitch_command(obs)[0]))
         ts = env.step(agent.act(obs))
         t += agent.dt
     return np.interp(knots, times, cmds)
