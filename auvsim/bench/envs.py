@@ -14,55 +14,24 @@ Every agent controls both fins: on the depth task it holds the initial heading, 
 depth.
 
 ``mpc``
-    Laguerre CMPC (:class:`controllers.impc.IMPCController` with Δ_ol = Δt = 0.05 s, i.e. one QP per control
-    step), :class:`MPCAgent`, :data:`MPC_TUNING` per task, on the trim linearisation with outputs
-    (z, θ, ψ, v, w, p, q, r): z, θ, ψ tracked (set-points: depth, trim pitch, heading), the body velocities
-    measured with weight 0 so that the observer (poles −2p − 0.5k) sees them. The pitch is held by an output
-    constraint in the QP, θ ∈ ±:data:`MPC_PITCH_CONSTRAINT` (27°, inside the 30° goal by the linear
-    prediction's error at large pitch) at τ = :data:`MPC_PITCH_INSTANTS` (on the depth tasks τ = 1 … 6 s, with
-    observer poles 2× the default: see ``pitch_instants`` in :data:`MPC_TUNING`), with the fin travel and rate
-    limits at τ = 0 ("soft" policy on an infeasible QP). The depth set-point is the target, a step (no ramp, no
-    reference model: Fossen's reference model, ``depth_omega``, made the return lower in the tuning). On
-    ``path`` the model has the NED y as a further output, written in the leg's frame: ψ − π_p and the
-    cross-track error e, both with set-point 0, so the MPC steers e to 0 itself rather than through the LOS
-    heading. Tuning on seeds 10–13 (not the bench seeds): grids over p ∈ {0.5, 1}, N ∈ {3, 5}, Tp ∈ {4 … 15} s,
-    Q, R, observer pole scale {0.5, 1, 2}, Δ_ol ∈ {0.05, 0.25} s, the outputs measured, and the reference
-    model (ω ∈ {0.7, 1.5}, rate limit none or 0.75 m/s); the best mean return was kept.
+    Laguerre CMPC with the pitch held by an output constraint in the QP (|θ| ≤ 27° predicted, inside the 30° goal):
+    :class:`~auvsim.autopilot.laguerre.MPCAgent`, :data:`~auvsim.autopilot.laguerre.MPC_TUNING` per task (the
+    design and its tuning procedure: :mod:`auvsim.autopilot.laguerre`).
 ``nmpc``
-    Shooting NMPC on the vehicle's own 12-state ODE (:class:`auvsim.autopilot.nmpc.NMPCAgent`,
-    :data:`~auvsim.autopilot.nmpc.NMPC_TUNING`): every 0.25 s it predicts 12–15 s ahead, in one batched RK4
-    rollout, every candidate of a manoeuvre policy (on the depth tasks a pitch-over: a pitch target about trim, two
-    pitch-loop stiffnesses, a switch time to ``pid30``'s depth loop; on ``heading`` and ``path`` a turn at a held yaw
-    rate, then the PID's heading loop), scores each with the task's reward and the pitch envelope (|θ| ≤ 29.7°
-    predicted), and flies the best until the next solve. Depth settings chosen on seeds 10–13.
+    Shooting NMPC on the vehicle's own 12-state ODE, a search over a manoeuvre policy every 0.25 s:
+    :class:`~auvsim.autopilot.nmpc.NMPCAgent`, :data:`~auvsim.autopilot.nmpc.NMPC_TUNING`
+    (:mod:`auvsim.autopilot.nmpc`).
 ``impc`` (the earlier agent, kept for comparison; superseded by ``mpc``)
-    Laguerre IMPC (:class:`controllers.impc.IMPCController`, thesis ch. 4) designed on the
-    linearisation of the MuJoCo vehicle about straight-and-level trim
-    (:meth:`RemusVehicle.linearize` at :meth:`RemusVehicle.trim`, states: all but x, y), MIMO with
-    inputs (δr, δs) and outputs (z, θ, ψ). Set-points: (depth, trim pitch, heading); level flight at any
-    depth has the trim pitch, so all three are reachable. :data:`IMPC_TUNING`: p = 1 /s, N = 3 per
-    input, Tp = 6 s, Q = diag(1, 1, 10), R = diag(1, 1), α = 0, Δ_ol = 0.25 s, Δt = the control step
-    (0.05 s), the thesis's default observer poles −2p − 0.5k, limits ``|δ| ≤ fin_max`` and
-    ``|δ̇| ≤ fin_rate_max`` at every fast sample of the open-loop interval (QP by daqp, "hold" on failure).
-    The agent integrates u = u_prev + Δt·u̇ and sends u. The depth set-point is not stepped: it moves
-    toward the target at ``depth_rate`` = 0.4 m/s (a reference governor) — with a step the linear
-    design drives the pitch-unstable vehicle past 70° on the 4.5 m climb of seed 2 and loses it.
-    Tuning: a grid over p ∈ {0.2 … 2}, N ∈ {3, 5}, Tp ∈ {6 … 40}, α ∈ {0, 1.2}, Q, R and the
-    ramp rate on depth seeds 0–7 (Tp ≥ 40 without α leaves Ω numerically indefinite: the model has unstable poles
-    0.91, 0.23 ± 0.22j, 0.12 /s); the best mean return with no seed below 900 was kept.
+    Laguerre IMPC on the trim linearisation with a depth reference governor:
+    :class:`~auvsim.autopilot.laguerre.IMPCAgent`, :data:`~auvsim.autopilot.laguerre.IMPC_TUNING`.
 ``pid``
-    Cascaded PID, :data:`PID_TUNING`: depth → pitch command (PI on the depth error, 0.4 rad/m and
-    0.01 rad/(m·s), command clipped to ±30° about trim with conditional-integration anti-windup), pitch
-    → stern plane (2 rad/rad on the pitch error, 1 rad/(rad/s) on q); heading → rudder (2 rad/rad on
-    the wrapped heading error, 1 rad/(rad/s) on r). Both loops add the trim fin angles (feed-forward)
-    and clip to the fin travel. Tuning: a grid over the gains on seeds 10–13 (not the bench seeds),
-    best mean return kept.
+    The tuned cascaded PID (depth → pitch → stern plane, heading → rudder, trim feed-forward):
+    :class:`~auvsim.autopilot.pid.PIDAgent`, :data:`~auvsim.autopilot.pid.PID_TUNING` with
+    :data:`~auvsim.autopilot.pid.PID_TASK_GAINS` (:mod:`auvsim.autopilot.pid`).
 ``pid30``
-    The same cascaded PID held to the MPC's pitch envelope, |θ| ≤ 30°: :data:`PID_ENVELOPE_GAINS` (pitch command
-    limit ±28° about trim, pitch-rate gain 1.5 rad/(rad/s); the other gains those of ``pid``), the best mean return
-    of the PID's gain grid (θ_max ∈ {26, 27, 28, 29}°, kz ∈ {0.4, 0.6}, kθ ∈ {2, 3}, kq ∈ {1, 1.5, 2}) on seeds
-    10–13 among the gains whose true pitch stayed within 30° there. It is the baseline at equal envelope: ``pid``
-    may pitch past 30° (its command limit is on the command, and the pitch overshoots it), the MPC may not.
+    The same PID held to the MPC's pitch envelope, |θ| ≤ 30°: :class:`~auvsim.autopilot.pid.EnvelopePIDAgent`,
+    :data:`~auvsim.autopilot.pid.PID_ENVELOPE_GAINS`. It is the baseline at equal envelope: ``pid`` may pitch past
+    30° (its limit is on the command, and the pitch overshoots it), the MPC may not.
 ``random``
     Uniform in the action spec (``numpy.random.RandomState(seed)``), a new command every control step.
 
