@@ -222,27 +222,14 @@ def pitch_optimum(
     from scipy.optimize import minimize
 
     _check_task(task)
-    if not (horizon > 0 and knot_spacing > 0 and horizon >= knot_spacing):
-        raise ValueError(f"need 0 < knot_spacing ≤ horizon, got knot_spacing={knot_spacing!r}, horizon={horizon!r}")
-    if int(max_evaluations) < 1:
-        raise ValueError(f"max_evaluations must be ≥ 1, got {max_evaluations!r}")
+    knots = _knots(horizon, knot_spacing, max_evaluations)
     params, _ = _params(hydrodynamics)
-    knots = np.arange(0.0, float(horizon) + 1e-9, float(knot_spacing))
     pm = float(pitch_max)
 
     def fly(commands: np.ndarray) -> tuple[float, float, float]:
         env = _env(task, seed, params, episode_seconds, control_timestep)
         agent = PitchProfileAgent(task, params, control_timestep, knots, commands, k_theta, k_q)
-        ts = env.reset()
-        agent.reset(ts.observation)
-        ret, worst, excess = 0.0, 0.0, 0.0
-        while not ts.last():
-            ts = env.step(agent.act(ts.observation))
-            ret += float(ts.reward)
-            th = abs(float(ts.observation["pitch"][0]))
-            worst = max(worst, th)
-            excess += max(th - pm, 0.0) ** 2
-        return ret, worst, excess
+        return _fly(env, agent, pm)
 
     best: dict = {"return": -math.inf, "commands": None, "pitch": math.nan}
     count = [0]
@@ -265,14 +252,7 @@ def pitch_optimum(
         bounds=[(-1.2, 1.2)] * knots.size,
         options={"maxfev": int(max_evaluations), "xtol": 1e-3, "ftol": 1e-5},
     )
-    reference, ref_pitch = {}, {}
-    for name in ("mpc", "pid", "pid30"):
-        res = run_episode(
-            _env(task, seed, params, episode_seconds, control_timestep),
-            make_agent(name, task, params, control_timestep),
-        )
-        reference[name] = float(res["return"])
-        ref_pitch[name] = math.degrees(res["max_abs_pitch"])
+    reference, ref_pitch = _references(task, seed, params, episode_seconds, control_timestep)
     found = best["commands"] is not None
     return {
         "task": task,
@@ -289,6 +269,42 @@ def pitch_optimum(
         "reference": reference,
         "reference_max_abs_pitch_deg": ref_pitch,
     }
+
+
+def _knots(horizon: float, knot_spacing: float, max_evaluations: int) -> np.ndarray:
+    """The profile's knots (s) of :func:`pitch_optimum`; ValueError for a bad horizon, spacing or budget."""
+    if not (horizon > 0 and knot_spacing > 0 and horizon >= knot_spacing):
+        raise ValueError(f"need 0 < knot_spacing ≤ horizon, got knot_spacing={knot_spacing!r}, horizon={horizon!r}")
+    if int(max_evaluations) < 1:
+        raise ValueError(f"max_evaluations must be ≥ 1, got {max_evaluations!r}")
+    return np.arange(0.0, float(horizon) + 1e-9, float(knot_spacing))
+
+
+def _fly(env, agent: PitchProfileAgent, pitch_max: float) -> tuple[float, float, float]:
+    """One episode of ``agent``: (its return, the max |θ| rad, Σ_steps (|θ| − pitch_max)² over the steps past it)."""
+    ts = env.reset()
+    agent.reset(ts.observation)
+    ret, worst, excess = 0.0, 0.0, 0.0
+    while not ts.last():
+        ts = env.step(agent.act(ts.observation))
+        ret += float(ts.reward)
+        th = abs(float(ts.observation["pitch"][0]))
+        worst = max(worst, th)
+        excess += max(th - pitch_max, 0.0) ** 2
+    return ret, worst, excess
+
+
+def _references(task, seed, params, episode_seconds, control_timestep) -> tuple[dict, dict]:
+    """The returns and max |θ| (degrees) of ``mpc``, ``pid`` and ``pid30`` on the episode."""
+    reference, ref_pitch = {}, {}
+    for name in ("mpc", "pid", "pid30"):
+        res = run_episode(
+            _env(task, seed, params, episode_seconds, control_timestep),
+            make_agent(name, task, params, control_timestep),
+        )
+        reference[name] = float(res["return"])
+        ref_pitch[name] = math.degrees(res["max_abs_pitch"])
+    return reference, ref_pitch
 
 
 #: the bench agents' own limits, degrees: the MPC's output constraint and the PID's pitch command limit

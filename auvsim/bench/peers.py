@@ -261,135 +261,168 @@ def bench_peers(
     for nm in names:
         if nm not in CASES:
             raise ValueError(f"unknown plant {nm!r}; choose from {sorted(CASES)}")
-    out = []
-    for nm in names:
-        case = CASES[nm]
-        cfg, spec = scenario_spec(case)  # one plant and CMPC per case: run() resets both
-        sim = cfg["simulation"]
-        dt = float(sim["dt"])
-        d = spec.design
-        model, K = d.model, spec.observer_gain
-        lim = Limits(**{k: spec.limits.get(k) for k in ("udot_min", "udot_max", "u_min", "u_max", "y_min", "y_max")})
-        Q, R = d.Q, d.R  # the scenario's weights as the CMPC design took them
-        Tp = float(d.Tp)
-        rows = []
-        # 1. CMPC (after an untimed warm-up run that pays the imports and first-call costs)
-        timed_closed_loop(cfg, spec, spec.controller, 20 * dt)
-        times, traj_c = [], None
+    grids = (nc_grid, dt_grid)
+    return {"plants": [_bench_case(nm, repeats, duration, grids, slow_budget_s, peers) for nm in names]}
+
+
+def _bench_case(
+    nm: str,
+    repeats: int,
+    duration: float | None,
+    grids: tuple[tuple[int, ...], tuple[int, ...]],
+    slow_budget_s: float,
+    peers: tuple[str, ...],
+) -> dict:
+    """One plant of :func:`bench_peers`: CMPC's row, then the peers' rows, with their ratios to CMPC."""
+    case = CASES[nm]
+    cfg, spec = scenario_spec(case)  # one plant and CMPC per case: run() resets both
+    dt = float(cfg["simulation"]["dt"])
+    d = spec.design
+    lim = Limits(**{k: spec.limits.get(k) for k in ("udot_min", "udot_max", "u_min", "u_max", "y_min", "y_max")})
+    # the scenario's model, observer gain, limits, horizon and weights as the CMPC design took them
+    problem = (d.model, dt, spec.observer_gain, lim, float(d.Tp))
+    rows, traj_c = _cmpc_row(cfg, spec, repeats, duration)
+    if "discrete" in peers:
+        rows += _discrete_rows(cfg, spec, case, problem, repeats, duration, grids, rows[0]["iae_total"])
+    rows += _slow_rows(cfg, spec, case, problem, traj_c, slow_budget_s, duration, peers)
+    base = rows[0]["median_us"]
+    for row in rows:
+        if row["median_us"] is not None:
+            row["ratio_to_cmpc"] = ratio(row["median_us"], base)
+    return {"plant": nm, "rows": rows}
+
+
+def _cmpc_row(cfg: dict, spec: Any, repeats: int, duration: float | None) -> tuple[list[dict], Any]:
+    """CMPC's row (after an untimed warm-up run that pays the imports and first-call costs) and its last run."""
+    dt = float(cfg["simulation"]["dt"])
+    d = spec.design
+    timed_closed_loop(cfg, spec, spec.controller, 20 * dt)
+    times, traj_c = [], None
+    for _ in range(max(1, repeats)):
+        traj_c, t = timed_closed_loop(cfg, spec, spec.controller, duration)
+        times.append(t)
+    cons = spec.controller.constraints
+    row = _row(
+        "cmpc",
+        None,
+        times,
+        traj_c,
+        int(d.n_eta),
+        int(cons.m) if cons is not None else 0,
+        N=[int(v) for v in d.laguerre.N],
+        p=[float(v) for v in d.laguerre.p],
+        Tp_s=float(d.Tp),
+    )
+    return [row], traj_c
+
+
+def _sweep_entry(nc: int, tr: Any, t: Any) -> dict:
+    return {
+        "n_c": nc,
+        "iae_total": float(sum(_iae(tr))),
+        "median_us": float(np.median(t) * 1e6),
+        "max_violation": _max_violation(tr),
+    }
+
+
+def _discrete_rows(
+    cfg: dict,
+    spec: Any,
+    case: Any,
+    problem: tuple,
+    repeats: int,
+    duration: float | None,
+    grids: tuple[tuple[int, ...], tuple[int, ...]],
+    ref_iae: float,
+) -> list[dict]:
+    """The discrete MPC's rows (DAQP, OSQP) at the smallest N_c matching CMPC's IAE, with both N_c sweeps."""
+    model, dt, K, lim, Tp = problem
+    nc_grid, dt_grid = grids
+    Q, R = spec.design.Q, spec.design.R
+    sweep, iae_by, chosen = [], {}, None
+    for nc in nc_grid:
+        ctrl = DiscreteMPC(model, dt, K, lim, Tp, case.h, nc, Q, R, solver="daqp")
+        if ctrl.n_c != nc:
+            break
+        tr, t = timed_closed_loop(cfg, spec, ctrl, duration)
+        sweep.append(_sweep_entry(nc, tr, t))
+        iae_by[nc] = sweep[-1]["iae_total"]
+        if smallest_matching_nc(iae_by, ref_iae) is not None:
+            chosen = nc
+            break
+    matched = chosen is not None
+    if chosen is None:
+        chosen = max(iae_by) if iae_by else nc_grid[0]
+    # the textbook set-up for comparison: prediction step h = Δt, moves at the first N_c samples
+    sweep_dt = []
+    for nc in dt_grid:
+        ctrl = DiscreteMPC(model, dt, K, lim, Tp, dt, nc, Q, R, solver="daqp")
+        tr, t = timed_closed_loop(cfg, spec, ctrl, duration)
+        sweep_dt.append(_sweep_entry(nc, tr, t))
+        if sweep_dt[-1]["iae_total"] <= (1.0 + IAE_TOL) * ref_iae:
+            break
+    rows = []
+    for solver in ("daqp", "osqp"):
+        times = []  # max(1, repeats) runs: tr and ctrl are the last one's
         for _ in range(max(1, repeats)):
-            traj_c, t = timed_closed_loop(cfg, spec, spec.controller, duration)
+            ctrl = DiscreteMPC(model, dt, K, lim, Tp, case.h, chosen, Q, R, solver=solver)
+            tr, t = timed_closed_loop(cfg, spec, ctrl, duration)
             times.append(t)
-        cons = spec.controller.constraints
-        rows.append(
-            _row(
-                "cmpc",
-                None,
-                times,
-                traj_c,
-                int(d.n_eta),
-                int(cons.m) if cons is not None else 0,
-                N=[int(v) for v in d.laguerre.N],
-                p=[float(v) for v in d.laguerre.p],
-                Tp_s=Tp,
+        extra: dict[str, Any] = {"h_s": ctrl.h, "Np": ctrl.Np, "iae_matched": matched}
+        if solver == "daqp":
+            extra["nc_sweep"] = sweep
+            extra["nc_sweep_h_dt"] = sweep_dt
+        size = (ctrl.decision_variables, ctrl.constraints_per_step)
+        rows.append(_row(f"discrete_{solver}", int(chosen), times, tr, *size, **extra))
+    return rows
+
+
+def _slow_rows(
+    cfg: dict,
+    spec: Any,
+    case: Any,
+    problem: tuple,
+    traj_c: Any,
+    slow_budget_s: float,
+    duration: float | None,
+    peers: tuple[str, ...],
+) -> list[dict]:
+    """do-mpc's and python-control's rows (a peer that is missing or fails is a skipped row, not an error)."""
+    model, dt, K, lim, Tp = problem
+    Q, R = spec.design.Q, spec.design.R
+    # SLSQP with finite-difference gradients grows ~cubically with the number of input values:
+    # python-control gets at most PC_STEPS prediction steps over the same Tp
+    h_pc = max(case.h, dt * math.ceil(Tp / PC_STEPS / dt - 1e-9))
+    slow_peers = (
+        ("do_mpc", dompc, partial(dompc.DoMPCController, model, dt, K, lim, Tp, case.h, Q, R)),
+        ("python_control", pycontrol, partial(pycontrol.PythonControlMPC, model, dt, K, lim, Tp, h_pc, Q, R)),
+    )
+    rows = []
+    for name, module, make in slow_peers:
+        if name not in peers:
+            continue
+        why = module.unavailable()
+        if why:
+            rows.append(_skipped(name, why))
+            continue
+        try:
+            ctrl, tr, t, extra = _run_slow(make, cfg, spec, traj_c, slow_budget_s, duration)
+            rows.append(
+                _row(
+                    name,
+                    None,
+                    [t],
+                    tr,
+                    ctrl.decision_variables,
+                    ctrl.constraints_per_step,
+                    h_s=ctrl.h,
+                    Np=ctrl.Np,
+                    **extra,
+                )
             )
-        )
-        ref_iae = rows[0]["iae_total"]
-        if "discrete" in peers:
-            sweep, iae_by, chosen = [], {}, None
-            for nc in nc_grid:
-                ctrl = DiscreteMPC(model, dt, K, lim, Tp, case.h, nc, Q, R, solver="daqp")
-                if ctrl.n_c != nc:
-                    break
-                tr, t = timed_closed_loop(cfg, spec, ctrl, duration)
-                iae_by[nc] = float(sum(_iae(tr)))
-                sweep.append(
-                    {
-                        "n_c": nc,
-                        "iae_total": iae_by[nc],
-                        "median_us": float(np.median(t) * 1e6),
-                        "max_violation": _max_violation(tr),
-                    }
-                )
-                if smallest_matching_nc(iae_by, ref_iae) is not None:
-                    chosen = nc
-                    break
-            matched = chosen is not None
-            if chosen is None:
-                chosen = max(iae_by) if iae_by else nc_grid[0]
-            # the textbook set-up for comparison: prediction step h = Δt, moves at the first N_c samples
-            sweep_dt = []
-            for nc in dt_grid:
-                ctrl = DiscreteMPC(model, dt, K, lim, Tp, dt, nc, Q, R, solver="daqp")
-                tr, t = timed_closed_loop(cfg, spec, ctrl, duration)
-                tot = float(sum(_iae(tr)))
-                sweep_dt.append(
-                    {
-                        "n_c": nc,
-                        "iae_total": tot,
-                        "median_us": float(np.median(t) * 1e6),
-                        "max_violation": _max_violation(tr),
-                    }
-                )
-                if tot <= (1.0 + IAE_TOL) * ref_iae:
-                    break
-            for solver in ("daqp", "osqp"):
-                times = []  # max(1, repeats) runs: tr and ctrl are the last one's
-                for _ in range(max(1, repeats)):
-                    ctrl = DiscreteMPC(model, dt, K, lim, Tp, case.h, chosen, Q, R, solver=solver)
-                    tr, t = timed_closed_loop(cfg, spec, ctrl, duration)
-                    times.append(t)
-                extra: dict[str, Any] = {"h_s": ctrl.h, "Np": ctrl.Np, "iae_matched": matched}
-                if solver == "daqp":
-                    extra["nc_sweep"] = sweep
-                    extra["nc_sweep_h_dt"] = sweep_dt
-                rows.append(
-                    _row(
-                        f"discrete_{solver}",
-                        int(chosen),
-                        times,
-                        tr,
-                        ctrl.decision_variables,
-                        ctrl.constraints_per_step,
-                        **extra,
-                    )
-                )
-        # SLSQP with finite-difference gradients grows ~cubically with the number of input values:
-        # python-control gets at most PC_STEPS prediction steps over the same Tp
-        h_pc = max(case.h, dt * math.ceil(Tp / PC_STEPS / dt - 1e-9))
-        slow_peers = (
-            ("do_mpc", dompc, partial(dompc.DoMPCController, model, dt, K, lim, Tp, case.h, Q, R)),
-            ("python_control", pycontrol, partial(pycontrol.PythonControlMPC, model, dt, K, lim, Tp, h_pc, Q, R)),
-        )
-        for name, module, make in slow_peers:
-            if name not in peers:
-                continue
-            why = module.unavailable()
-            if why:
-                rows.append(_skipped(name, why))
-                continue
-            try:
-                ctrl, tr, t, extra = _run_slow(make, cfg, spec, traj_c, slow_budget_s, duration)
-                rows.append(
-                    _row(
-                        name,
-                        None,
-                        [t],
-                        tr,
-                        ctrl.decision_variables,
-                        ctrl.constraints_per_step,
-                        h_s=ctrl.h,
-                        Np=ctrl.Np,
-                        **extra,
-                    )
-                )
-            except Exception as exc:  # a peer that cannot run is reported, not fatal
-                rows.append(_skipped(name, f"failed: {type(exc).__name__}: {exc}"))
-        base = rows[0]["median_us"]
-        for row in rows:
-            if row["median_us"] is not None:
-                row["ratio_to_cmpc"] = ratio(row["median_us"], base)
-        out.append({"plant": nm, "rows": rows})
-    return {"plants": out}
+        except Exception as exc:  # a peer that cannot run is reported, not fatal
+            rows.append(_skipped(name, f"failed: {type(exc).__name__}: {exc}"))
+    return rows
 
 
 def format_peers(result: dict, *, terminal: bool | None = None) -> str:
