@@ -32,6 +32,7 @@ from collections.abc import Mapping
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
+from dm_control.utils import rewards
 
 from auvsim.remus.fossen import FossenParams
 from auvsim.remus.params import RemusParams
@@ -41,11 +42,13 @@ __all__ = [
     "DEFAULT_CONTROL_TIMESTEP",
     "DEPTH_TASKS",
     "OBSERVATION_KEYS",
+    "REWARD_SHAPES",
     "Agent",
     "HeadingUnwrap",
     "RandomAgent",
     "observation",
     "setpoints",
+    "tolerance_reward",
     "trim_point",
     "wrap_angle",
 ]
@@ -56,6 +59,21 @@ DEFAULT_CONTROL_TIMESTEP = 0.05
 DEPTH_TASKS = ("depth", "depth_current")
 #: the observation's keys, in order, and their sizes (the path task adds ``cross_track`` and ``leg_heading``)
 OBSERVATION_KEYS: dict[str, int] = {"depth": 1, "pitch": 1, "heading": 1, "velocity": 6, "fins": 2, "target": 1}
+
+#: the tasks' reward shapes (bounds, margin) of ``tolerance`` on their error: m for the depth tasks and the path's
+#: cross-track error, rad for the heading (the dm_control tasks' defaults; the NMPC scores its predictions on them)
+REWARD_SHAPES: dict[str, tuple[float, float]] = {
+    "depth": (0.25, 2.0),
+    "heading": (math.radians(2.0), math.radians(30.0)),
+    "path": (1.0, 10.0),
+    "depth_current": (0.25, 2.0),
+}
+
+
+def tolerance_reward(err: Any, bounds: float, margin: float) -> Any:
+    """The tasks' reward of errors ``err`` (any shape; a leading batch axis): ``dm_control.utils.rewards.tolerance``
+    with bounds (−bounds, bounds) and ``margin`` (Gaussian sigmoid, 1 inside the bounds, 0.1 at bounds + margin)."""
+    return rewards.tolerance(err, bounds=(-bounds, bounds), margin=margin)
 
 
 @runtime_checkable

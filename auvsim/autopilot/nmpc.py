@@ -31,7 +31,8 @@ The cost of a candidate over the horizon, in reward-steps (the reward's own scal
 
     J = Σ_k h (1 − r(x_k)) + w_θ Σ_k h max(0, |θ_k| − θ_c)²
 
-with r the task's reward (the formulas of :mod:`auvsim.envs.dmc`) and θ_c = ``pitch_limit``, inside the 30° goal
+with r the task's reward (:func:`~auvsim.autopilot.base.tolerance_reward`, the tasks' shapes)
+and θ_c = ``pitch_limit``, inside the 30° goal
 by the prediction's error (the loops close at the model step, 0.1 s, not at the 0.05 s control step). The weight
 w_θ makes any candidate past θ_c lose to every one within it.
 
@@ -53,9 +54,8 @@ import itertools
 import math
 
 import numpy as np
-from dm_control.utils import rewards
 
-from auvsim.autopilot.base import DEFAULT_CONTROL_TIMESTEP, setpoints, trim_point
+from auvsim.autopilot.base import DEFAULT_CONTROL_TIMESTEP, REWARD_SHAPES, setpoints, tolerance_reward, trim_point
 from auvsim.autopilot.pid import PID_ENVELOPE_GAINS, PID_TASK_GAINS, PID_TUNING
 from auvsim.remus.batch_dynamics import BatchDynamics, rk4_step
 from auvsim.remus.fossen import FossenParams
@@ -222,13 +222,13 @@ class NMPCAgent:
         return self.e0 - math.sin(self.leg) * S[0] + math.cos(self.leg) * S[1]
 
     def _reward(self, S: np.ndarray) -> np.ndarray:
-        """The task's reward at the predicted states S (12, B) (the formulas of :mod:`auvsim.envs.dmc`)."""
+        """The task's reward at the predicted states S (12, B): :func:`~auvsim.autopilot.base.tolerance_reward` of the
+        task's error with its :data:`~auvsim.autopilot.base.REWARD_SHAPES` (the dm_control tasks' defaults)."""
         if self.depth_task:
-            return rewards.tolerance(S[2] - self.z_ref, bounds=(-0.25, 0.25), margin=2.0)
+            return tolerance_reward(S[2] - self.z_ref, *REWARD_SHAPES[self.task])
         if self.task == "heading":
-            b, m = math.radians(2.0), math.radians(30.0)
-            return rewards.tolerance(_wrap(S[5] - self.psi_ref), bounds=(-b, b), margin=m)
-        return rewards.tolerance(self._cross_track(S), bounds=(-1.0, 1.0), margin=10.0)
+            return tolerance_reward(_wrap(S[5] - self.psi_ref), *REWARD_SHAPES["heading"])
+        return tolerance_reward(self._cross_track(S), *REWARD_SHAPES["path"])
 
     def cost(self, cand: np.ndarray, S0: np.ndarray, fins0: np.ndarray) -> np.ndarray:
         """Predicted cost J of each candidate, shape (B,), for candidates (6, B) (rows as :attr:`grid`) from the

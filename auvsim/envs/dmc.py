@@ -117,10 +117,16 @@ from dm_control import mujoco
 from dm_control.mujoco import wrapper
 from dm_control.rl import control
 from dm_control.suite import base
-from dm_control.utils import rewards
 from dm_env import specs
 
-from auvsim.autopilot.base import OBSERVATION_KEYS, observation, trim_point, wrap_angle
+from auvsim.autopilot.base import (
+    OBSERVATION_KEYS,
+    REWARD_SHAPES,
+    observation,
+    tolerance_reward,
+    trim_point,
+    wrap_angle,
+)
 from auvsim.errors import PlantError
 from auvsim.guidance import Guidance
 from auvsim.remus.current import GaussMarkov, OceanCurrent, make_current, moving_with_water
@@ -405,7 +411,7 @@ class _RemusTask(base.Task):
     def rewards(self, err: np.ndarray) -> np.ndarray:
         """Rewards (B,) in [0, 1] of the errors (B,): ``tolerance(err, bounds=(−bounds, bounds), margin)``."""
         b = self.bounds
-        return np.asarray(rewards.tolerance(err, bounds=(-b, b), margin=self.margin), dtype=np.float64)
+        return np.asarray(tolerance_reward(err, b, self.margin), dtype=np.float64)
 
     def observe(
         self, x: np.ndarray, fins: np.ndarray, target: np.ndarray, legs: Any = None
@@ -467,8 +473,8 @@ class DepthTask(_RemusTask):
         *,
         target_depth=(5.0, 15.0),
         initial_depth=(8.0, 12.0),
-        bounds: float = 0.25,
-        margin: float = 2.0,
+        bounds: float = REWARD_SHAPES["depth"][0],
+        margin: float = REWARD_SHAPES["depth"][1],
         random=None,
     ) -> None:
         super().__init__(params, initial_depth=initial_depth, random=random)
@@ -493,8 +499,8 @@ class HeadingTask(_RemusTask):
         *,
         target_heading=(-math.pi / 2, math.pi / 2),
         initial_depth=(8.0, 12.0),
-        bounds: float = math.radians(2.0),
-        margin: float = math.radians(30.0),
+        bounds: float = REWARD_SHAPES["heading"][0],
+        margin: float = REWARD_SHAPES["heading"][1],
         random=None,
     ) -> None:
         super().__init__(params, initial_depth=initial_depth, random=random)
@@ -533,8 +539,8 @@ class PathTask(_RemusTask):
         cross_track=(-10.0, 10.0),
         lookahead: float = 20.0,
         initial_depth=(8.0, 12.0),
-        bounds: float = 1.0,
-        margin: float = 10.0,
+        bounds: float = REWARD_SHAPES["path"][0],
+        margin: float = REWARD_SHAPES["path"][1],
         random=None,
     ) -> None:
         super().__init__(params, initial_depth=initial_depth, random=random)
@@ -642,8 +648,8 @@ class DepthCurrentTask(DepthTask):
         current_tau: float = 30.0,
         target_depth=(5.0, 15.0),
         initial_depth=(8.0, 12.0),
-        bounds: float = 0.25,
-        margin: float = 2.0,
+        bounds: float = REWARD_SHAPES["depth"][0],
+        margin: float = REWARD_SHAPES["depth"][1],
         random=None,
     ) -> None:
         super().__init__(
