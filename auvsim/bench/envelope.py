@@ -25,18 +25,19 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from auvsim.bench.envs import (
-    DEFAULT_CONTROL_TIMESTEP,
-    MPC_PITCH_CONSTRAINT,
-    MPC_PITCH_MAX,
+from auvsim.autopilot import make_agent
+from auvsim.autopilot.base import DEFAULT_CONTROL_TIMESTEP
+from auvsim.autopilot.laguerre import MPC_PITCH_CONSTRAINT, MPC_PITCH_MAX, MPCAgent
+from auvsim.autopilot.pid import (
+    OPTIMUM_K_Q,
+    OPTIMUM_K_THETA,
     PID_ENVELOPE_GAINS,
     PID_TUNING,
     EnvelopePIDAgent,
-    MPCAgent,
     PIDAgent,
-    make_agent,
-    run_episode,
+    PitchProfileAgent,
 )
+from auvsim.bench.envs import run_episode
 from auvsim.envs.dmc import load
 from auvsim.remus.fossen import FossenParams
 from auvsim.remus.params import RemusParams
@@ -57,11 +58,6 @@ __all__ = [
 FRONTIER_MPC_LIMITS_DEG: tuple[float, ...] = (27.0, 28.0, 29.0, 30.0, 31.0)
 #: the PID's pitch command limit about trim swept by :func:`pitch_frontier`, degrees (30° is ``pid``, 28° ``pid30``)
 FRONTIER_PID_LIMITS_DEG: tuple[float, ...] = (24.0, 26.0, 28.0, 30.0)
-#: the pitch loop of :class:`PitchProfileAgent`: stern plane per rad of pitch error and per rad/s of pitch rate,
-#: those of ``pid30`` (so that its own pitch command, the optimiser's start, flies as ``pid30`` does); the command
-#: may go to ±1.2 rad, so the profile can drive the plane to its travel whenever it gains
-OPTIMUM_K_THETA = 2.0
-OPTIMUM_K_Q = 1.5
 #: Powell's objective: −return + this × Σ_steps (|θ| − θ_max)² over the steps past the envelope (1/rad²); the
 #: result is the best point found with no step past it, so the weight only steers the search
 _VIOLATION_WEIGHT = 2.0e5
@@ -156,80 +152,18 @@ def pitch_frontier(
     return rows
 
 
-class PitchProfileAgent(PIDAgent):
-    """The PID with its depth loop replaced by a given pitch-command profile until the profile's last knot.
-
-    Until ``knots[-1]`` the stern plane is δs = δs_trim + K_θ (θ − θ_c(t)) + K_q q (clipped to the travel), with
-    θ_c linear between the knots; the rudder is the PID's heading loop throughout. From ``knots[-1]`` on the PID
-    cascade flies (its depth integrator starting from zero).
-
-    Parameters
-    ----------
-    task : str
-    params : RemusParams or FossenParams
-    control_timestep : float
-        s.
-    knots : ndarray, shape (K,)
-        Times of the profile, s, increasing from 0.
-    commands : ndarray, shape (K,)
-        Pitch command θ_c at the knots, rad.
-    k_theta, k_q : float
-        The pitch loop's gains (rad/rad, rad/(rad/s)).
-    """
-
-    name = "pitch_profile"
-
-    def __init__(
-        self,
-        task: str,
-        params: RemusParams | FossenParams,
-        control_timestep: float,
-        knots: np.ndarray,
-        commands: np.ndarray,
-        k_theta: float = OPTIMUM_K_THETA,
-        k_q: float = OPTIMUM_K_Q,
-    ) -> None:
-        super().__init__(task, params, control_timestep)
-        self.knots = np.asarray(knots, dtype=float)
-        self.commands = np.asarray(commands, dtype=float)
-        if self.knots.shape != self.commands.shape or self.knots.ndim != 1 or self.knots.size < 2:
-            raise ValueError(
-                f"knots and commands must be 1-D of one length ≥ 2, got {self.knots.shape} and {self.commands.shape}"
-            )
-        self.k_theta, self.k_q = float(k_theta), float(k_q)
-
-    def reset(self, obs) -> None:
-        super().reset(obs)
-        self.t = 0.0
-
-    def act(self, obs) -> np.ndarray:
-        a = super().act(obs)
-        if self.t < self.knots[-1]:
-            ds0 = float(self.trim.fins[1])
-            theta, q = float(obs["pitch"][0]), float(obs["velocity"][4])
-            thc = float(np.interp(self.t, self.knots, self.commands))
-            fm = self.params.fin_max
-            a[1] = min(fm, max(-fm, ds0 + self.k_theta * (theta - thc) + self.k_q * q))
-            self.iz = 0.0
-        self.t += self.dt
-        return a
-
-
 def _envelope_pid_commands(task, params, seed, episode_seconds, control_timestep, knots) -> np.ndarray:
     """``pid30``'s pitch command (its depth loop's output plus trim) at the knots: the optimiser's start."""
     env = _env(task, seed, params, episode_seconds, control_timestep)
     agent = EnvelopePIDAgent(task, params, control_timestep)
     ts = env.reset()
     agent.reset(ts.observation)
-    th0, g = float(agent.trim.state[4]), agent.g
     times, cmds = [], []
     t = 0.0
     while t <= knots[-1] + 1e-9 and not ts.last():
         obs = ts.observation
-        ez = agent.z_ref - float(obs["depth"][0])
-        dth = -(g["kz"] * ez + g["kiz"] * (agent.iz + ez * agent.dt))
         times.append(t)
-        cmds.append(th0 + max(-g["theta_max"], min(g["theta_max"], dth)))
+        cmds.append(float(agent.pitch_command(obs)[0]))
         ts = env.step(agent.act(obs))
         t += agent.dt
     return np.interp(knots, times, cmds)
@@ -288,27 +222,14 @@ def pitch_optimum(
     from scipy.optimize import minimize
 
     _check_task(task)
-    if not (horizon > 0 and knot_spacing > 0 and horizon >= knot_spacing):
-        raise ValueError(f"need 0 < knot_spacing ≤ horizon, got knot_spacing={knot_spacing!r}, horizon={horizon!r}")
-    if int(max_evaluations) < 1:
-        raise ValueError(f"max_evaluations must be ≥ 1, got {max_evaluations!r}")
+    knots = _knots(horizon, knot_spacing, max_evaluations)
     params, _ = _params(hydrodynamics)
-    knots = np.arange(0.0, float(horizon) + 1e-9, float(knot_spacing))
     pm = float(pitch_max)
 
     def fly(commands: np.ndarray) -> tuple[float, float, float]:
         env = _env(task, seed, params, episode_seconds, control_timestep)
         agent = PitchProfileAgent(task, params, control_timestep, knots, commands, k_theta, k_q)
-        ts = env.reset()
-        agent.reset(ts.observation)
-        ret, worst, excess = 0.0, 0.0, 0.0
-        while not ts.last():
-            ts = env.step(agent.act(ts.observation))
-            ret += float(ts.reward)
-            th = abs(float(ts.observation["pitch"][0]))
-            worst = max(worst, th)
-            excess += max(th - pm, 0.0) ** 2
-        return ret, worst, excess
+        return _fly(env, agent, pm)
 
     best: dict = {"return": -math.inf, "commands": None, "pitch": math.nan}
     count = [0]
@@ -331,14 +252,7 @@ def pitch_optimum(
         bounds=[(-1.2, 1.2)] * knots.size,
         options={"maxfev": int(max_evaluations), "xtol": 1e-3, "ftol": 1e-5},
     )
-    reference, ref_pitch = {}, {}
-    for name in ("mpc", "pid", "pid30"):
-        res = run_episode(
-            _env(task, seed, params, episode_seconds, control_timestep),
-            make_agent(name, task, params, control_timestep),
-        )
-        reference[name] = float(res["return"])
-        ref_pitch[name] = math.degrees(res["max_abs_pitch"])
+    reference, ref_pitch = _references(task, seed, params, episode_seconds, control_timestep)
     found = best["commands"] is not None
     return {
         "task": task,
@@ -355,6 +269,42 @@ def pitch_optimum(
         "reference": reference,
         "reference_max_abs_pitch_deg": ref_pitch,
     }
+
+
+def _knots(horizon: float, knot_spacing: float, max_evaluations: int) -> np.ndarray:
+    """The profile's knots (s) of :func:`pitch_optimum`; ValueError for a bad horizon, spacing or budget."""
+    if not (horizon > 0 and knot_spacing > 0 and horizon >= knot_spacing):
+        raise ValueError(f"need 0 < knot_spacing ≤ horizon, got knot_spacing={knot_spacing!r}, horizon={horizon!r}")
+    if int(max_evaluations) < 1:
+        raise ValueError(f"max_evaluations must be ≥ 1, got {max_evaluations!r}")
+    return np.arange(0.0, float(horizon) + 1e-9, float(knot_spacing))
+
+
+def _fly(env, agent: PitchProfileAgent, pitch_max: float) -> tuple[float, float, float]:
+    """One episode of ``agent``: (its return, the max |θ| rad, Σ_steps (|θ| − pitch_max)² over the steps past it)."""
+    ts = env.reset()
+    agent.reset(ts.observation)
+    ret, worst, excess = 0.0, 0.0, 0.0
+    while not ts.last():
+        ts = env.step(agent.act(ts.observation))
+        ret += float(ts.reward)
+        th = abs(float(ts.observation["pitch"][0]))
+        worst = max(worst, th)
+        excess += max(th - pitch_max, 0.0) ** 2
+    return ret, worst, excess
+
+
+def _references(task, seed, params, episode_seconds, control_timestep) -> tuple[dict, dict]:
+    """The returns and max |θ| (degrees) of ``mpc``, ``pid`` and ``pid30`` on the episode."""
+    reference, ref_pitch = {}, {}
+    for name in ("mpc", "pid", "pid30"):
+        res = run_episode(
+            _env(task, seed, params, episode_seconds, control_timestep),
+            make_agent(name, task, params, control_timestep),
+        )
+        reference[name] = float(res["return"])
+        ref_pitch[name] = math.degrees(res["max_abs_pitch"])
+    return reference, ref_pitch
 
 
 #: the bench agents' own limits, degrees: the MPC's output constraint and the PID's pitch command limit

@@ -9,8 +9,9 @@ per-environment Python objects on the hot path), and gives per sample what B sin
   ``depth_current`` the current) from its own ``numpy.random.RandomState`` in the order of
   ``_RemusTask.initialize_episode``; a later reset continues that stream, as ``RemusEnv.reset()`` does;
 - the same flat observation (``RemusEnv.observation_slices``: depth, pitch, heading, u v w p q r, δr δs, target,
-  and on ``path`` cross_track, leg_heading; float64), the same rewards (``dm_control.utils.rewards.tolerance``
-  with the task's bounds and margin), the same actions (``Box(-1, 1)`` normalised to the fin travel, or rad
+  and on ``path`` cross_track, leg_heading; float64) and the same rewards, from the task's own definitions on a
+  batch axis (:meth:`~auvsim.envs.dmc._RemusTask.observe`, ``errors``, ``rewards``, ``draw``: written once, in
+  :mod:`auvsim.envs.dmc`), the same actions (``Box(-1, 1)`` normalised to the fin travel, or rad
   with ``normalize_action=False``) and the same time limit (``ceil(time_limit / control_timestep)`` steps, then
   ``truncated``; no task terminates);
 - the same ``info``: ``{"discount": (B,), "_discount": (B,) bool}`` as :class:`gymnasium.vector.SyncVectorEnv`
@@ -49,28 +50,24 @@ and per-body time (``set_current``; both backends have them).
 
 from __future__ import annotations
 
-import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, Unpack
 
 import numpy as np
-from dm_control.utils import rewards
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from auvsim.envs.dmc import (
-    DEFAULT_CONTROL_TIMESTEP,
     DEFAULT_PHYSICS_TIMESTEP,
-    DEFAULT_TIME_LIMIT,
     DepthCurrentTask,
     DepthTask,
     HeadingTask,
     PathTask,
 )
-from auvsim.envs.gym import RemusEnv, ResetNeeded
+from auvsim.envs.gym import RemusEnv, RemusEnvOptions, ResetNeeded
 from auvsim.errors import PlantError, SimulationError
-from auvsim.remus.current import GaussMarkov, OceanCurrent, make_current, moving_with_water
+from auvsim.remus.current import OceanCurrent, make_current
 from auvsim.remus.fossen import FossenParams
 from auvsim.remus.params import RemusParams
 from auvsim.remus.vehicle import ASSETS, STATE_NAMES, RemusVehicle
@@ -84,11 +81,6 @@ __all__ = ["BACKENDS", "LoopBatchVehicle", "RemusVectorEnv", "make_backend"]
 
 #: the ``backend=`` choices of :class:`RemusVectorEnv`
 BACKENDS = ("auto", "batch", "loop")
-
-
-def _wrap(a: np.ndarray) -> np.ndarray:
-    """Angles wrapped to (−π, π], elementwise (the single environment's ``atan2(sin a, cos a)``)."""
-    return np.arctan2(np.sin(a), np.cos(a))
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -318,9 +310,10 @@ class RemusVectorEnv(VectorEnv):
         B, the number of sub-environments (≥ 1).
     task : str
         ``"depth"``, ``"heading"``, ``"path"`` or ``"depth_current"``.
-    time_limit, control_timestep, physics_timestep, task_kwargs, flatten, normalize_action, render_mode
-        As :class:`auvsim.envs.gym.RemusEnv` (same defaults, same validation: one ``RemusEnv`` is built to
-        check them and to give the single spaces).
+    **options
+        ``time_limit``, ``control_timestep``, ``physics_timestep``, ``task_kwargs``, ``flatten``,
+        ``normalize_action``, ``render_mode``: :class:`~auvsim.envs.gym.RemusEnvOptions`, passed to one
+        :class:`auvsim.envs.gym.RemusEnv` (its defaults and validation), which gives the single spaces.
     autoreset_mode : AutoresetMode or str
         ``NEXT_STEP`` (default), ``SAME_STEP`` or ``DISABLED``.
     backend : {"auto", "batch", "loop"}
@@ -340,15 +333,9 @@ class RemusVectorEnv(VectorEnv):
         num_envs: int = 1,
         task: str = "depth",
         *,
-        time_limit: float = DEFAULT_TIME_LIMIT,
-        control_timestep: float = DEFAULT_CONTROL_TIMESTEP,
-        physics_timestep: float = DEFAULT_PHYSICS_TIMESTEP,
-        task_kwargs: Mapping[str, Any] | None = None,
-        flatten: bool = True,
-        normalize_action: bool = True,
         autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
         backend: str = "auto",
-        render_mode: str | None = None,
+        **options: Unpack[RemusEnvOptions],
     ) -> None:
         if not (isinstance(num_envs, int | np.integer) and not isinstance(num_envs, bool) and num_envs >= 1):
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
@@ -360,17 +347,8 @@ class RemusVectorEnv(VectorEnv):
             ) from None
         if backend not in BACKENDS:
             raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
-        # one single environment: the same validation, spaces, task parameters and step limit
-        proto = RemusEnv(
-            task,
-            time_limit=time_limit,
-            control_timestep=control_timestep,
-            physics_timestep=physics_timestep,
-            task_kwargs=task_kwargs,
-            flatten=flatten,
-            normalize_action=normalize_action,
-            render_mode=render_mode,
-        )
+        # one single environment: the same options, validation, spaces, task parameters and step limit
+        proto = RemusEnv(task, **options)
         dm = proto.dm_env
         self._task = dm.task
         if not isinstance(self._task, DepthTask | HeadingTask | PathTask):
@@ -389,9 +367,7 @@ class RemusVectorEnv(VectorEnv):
         self.single_action_space = proto.action_space
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
-        self._centre = proto._action_centre
-        self._half = proto._action_half
-        self._n_obs = sum(s.stop - s.start for s in self.observation_slices.values())
+        self._to_physical = proto.to_physical
         self.dt = float(dm.control_timestep())
         self._step_limit: float = dm._step_limit  # ceil(time_limit / control step), inf for no limit
         self._params = physics.params
@@ -426,67 +402,35 @@ class RemusVectorEnv(VectorEnv):
         self._autoreset = np.zeros(B, dtype=bool)  # NEXT_STEP: reset at the next step
         self._ended = np.zeros(B, dtype=bool)  # DISABLED: ended, waiting for a reset_mask
         self._running = False
-        if isinstance(self._task, PathTask):
-            self._leg_origin = np.zeros((B, 2))
-            self._leg_angle = np.full(B, np.nan)
-            self._lookahead = float(self._task.lookahead)
+        self._leg_origin = np.zeros((B, 2))  # the path task's legs (unused by the others)
+        self._leg_angle = np.full(B, np.nan)
 
     # ------------------------------------------------------------------------------------------ episodes
     def _draw(self, i: int) -> None:
-        """Episode draws of sub-environment i from its stream, in ``_RemusTask.initialize_episode``'s order."""
-        t, rng = self._task, self._rngs[i]
-        x = self._trim.state.copy()
-        x[2] = rng.uniform(*t.initial_depth)
-        current = self._current
-        if isinstance(t, PathTask):
-            a = float(rng.uniform(*t.leg_heading))
-            e0 = float(rng.uniform(*t.cross_track))
-            g = PathTask.leg(a, e0, self._lookahead)
-            self._leg_origin[i] = g.waypoints[0, :2]
-            self._leg_angle[i] = float(g.angles[0])
-        else:
-            self._target[i] = float(rng.uniform(*(t.target_heading if isinstance(t, HeadingTask) else t.target_depth)))
-        if isinstance(t, DepthCurrentTask):
-            speed = float(rng.uniform(*t.current_speed))
-            beta = float(rng.uniform(-math.pi, math.pi))
-            down = float(rng.uniform(*t.current_vertical))
-            seed = int(rng.randint(0, 2**31 - 1))
-            mean = (speed * math.cos(beta), speed * math.sin(beta), down)
-            current = OceanCurrent(mean, GaussMarkov(t.current_tau, t.current_sigma, seed), self.backend.physics_dt)
-            self.backend.set_current(i, current)
-        self._x0[i] = moving_with_water(x, current)
+        """Episode draws of sub-environment i from its stream: the task's own :meth:`~auvsim.envs.dmc._RemusTask.draw`
+        (the order of the single environment's ``initialize_episode``)."""
+        episode = self._task.draw(self._rngs[i], self.backend.physics_dt, self._current)
+        self._target[i] = episode.target
+        if episode.guidance is not None:
+            self._leg_origin[i], self._leg_angle[i] = PathTask.legs_of(episode.guidance)
+        if episode.current is not None:
+            self.backend.set_current(i, episode.current)
+        self._x0[i] = episode.start
 
     def _restart(self, mask: np.ndarray) -> None:
         """Put the masked bodies at their drawn start states with the fins at trim."""
         self.backend.reset(self._x0, mask, u0=self._trim.fins)
 
     def _observe(self) -> tuple[np.ndarray, np.ndarray]:
-        """(observation (B, n), the tracking error (B,)) of the current states."""
-        x = self.backend.state
-        obs = np.empty((self.num_envs, self._n_obs))
-        obs[:, 0] = x[:, 2]
-        obs[:, 1] = x[:, 4]
-        obs[:, 2] = _wrap(x[:, 5])
-        obs[:, 3:9] = x[:, 6:12]
-        obs[:, 9:11] = self.backend.fins
-        if isinstance(self._task, PathTask):
-            ang = self._leg_angle
-            dx, dy = x[:, 0] - self._leg_origin[:, 0], x[:, 1] - self._leg_origin[:, 1]
-            e = -dx * np.sin(ang) + dy * np.cos(ang)
-            self._target = _wrap(ang - np.arctan(e / self._lookahead))
-            obs[:, 12] = e
-            obs[:, 13] = ang
-            err = e
-        elif isinstance(self._task, HeadingTask):
-            err = _wrap(x[:, 5] - self._target)
-        else:
-            err = x[:, 2] - self._target
-        obs[:, 11] = self._target
-        return obs, err
+        """(observation (B, n), the tracking error (B,)) of the current states: the task's
+        :meth:`~auvsim.envs.dmc._RemusTask.observe` on the batch, flattened in the observation's key order."""
+        legs = (self._leg_origin, self._leg_angle) if isinstance(self._task, PathTask) else None
+        obs, err = self._task.observe(self.backend.state, self.backend.fins, self._target, legs)
+        self._target = obs["target"][:, 0].copy()
+        return np.concatenate([obs[k] for k in self.observation_slices], axis=1), err
 
     def _reward(self, err: np.ndarray) -> np.ndarray:
-        t = self._task
-        return np.asarray(rewards.tolerance(err, bounds=(-t.bounds, t.bounds), margin=t.margin), dtype=np.float64)
+        return self._task.rewards(err)
 
     def _out(self, flat: np.ndarray) -> Any:
         if self.flatten:
@@ -552,8 +496,7 @@ class RemusVectorEnv(VectorEnv):
         if not np.all(np.isfinite(a[live])):
             bad = np.flatnonzero(~np.all(np.isfinite(a), axis=1) & live).tolist()
             raise PlantError(f"actions must be finite; sub-environments {bad} got NaN or inf")
-        if self.normalize_action:
-            a = self._centre + a * self._half
+        a = self._to_physical(a)
         return np.where(live[:, None], a, self._trim.fins)  # rows being reset hold the trim fins
 
     def step(self, actions: Any) -> tuple[Any, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
