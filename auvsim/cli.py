@@ -540,7 +540,7 @@ def cmd_bench(args) -> int:
         "envs": ("auvsim.bench.envs", "bench_envs"),
         "envelope": ("auvsim.bench.envelope", "bench_envelope"),
         "peers": ("auvsim.bench.peers", "bench_peers"),
-        "campaign": ("auvsim.bench.campaign", "bench_campaign"),
+        "campaign": ("auvsim.campaign.benchmark", "bench_campaign"),
         "batch": ("auvsim.bench.batch", "bench_batch"),
     }[args.what]
     mod = importlib.import_module(module)

@@ -29,8 +29,15 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     # 4 the scenario schema, guidance, reference models
     ("auvsim/schema/", "auvsim/guidance", "auvsim/reference_model"),
     # 5 the one closed loop; scenario files; sensors; recordings; the vehicle's autopilots
-    ("auvsim/loop/", "auvsim/runner", "auvsim/batch/", "auvsim/scenario", "auvsim/sensors", "auvsim/recording/",
-     "auvsim/autopilot/"),
+    (
+        "auvsim/loop/",
+        "auvsim/runner",
+        "auvsim/batch/",
+        "auvsim/scenario",
+        "auvsim/sensors",
+        "auvsim/recording/",
+        "auvsim/autopilot/",
+    ),
     # 6 the builders (one registry) and the environments
     ("auvsim/build", "auvsim/registry", "auvsim/plugins", "auvsim/batch_build", "auvsim/sweepgrid", "auvsim/envs/"),
     # 7 front ends over one run or many: the Python API, sweeps, campaigns, sensitivity, benchmarks

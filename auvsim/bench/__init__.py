@@ -13,14 +13,16 @@ module              what it measures
                     tasks (``bench envs``)
 :mod:`.envelope`    what the pitch envelope |θ| ≤ 30° is worth on the depth tasks (``bench envelope``)
 :mod:`.peers`       CMPC against discrete MPC, do-mpc and python-control (``bench peers``)
-:mod:`.campaign`    serial against Dask campaign execution (``bench campaign``)
 ==================  =====================================================================================
+
+``bench campaign`` (serial against Dask campaign execution) lives with what it measures, in
+:mod:`auvsim.campaign.benchmark`: the campaign layer sits beside the benchmarks, not below them.
 
 The benches only measure: every controller they run is an autopilot of :mod:`auvsim.autopilot` (the PID, MPC,
 IMPC and NMPC agents, the peer MPCs), built there. The old homes of those controllers (``bench.envs``'s agent
 classes and tunings, ``bench.nmpc_agent``, ``bench.peer_controllers``, ``bench.vector_env.BatchPIDAgent``,
 ``bench.envelope.PitchProfileAgent``) re-export them.
 
-Every module times through :mod:`.timing` (medians, a baseline of the same run) and prints through
+Every module times through :mod:`auvsim.timing` (medians, a baseline of the same run) and prints through
 :mod:`.table` (rich tables rendered to plain text).
 """

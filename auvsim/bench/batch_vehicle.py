@@ -1,4 +1,4 @@
-"""Speed of the batched REMUS (:class:`~auvsim.batch.vehicle.BatchVehicle`) against the single vehicle.
+"""Speed of the batched REMUS (:class:`~auvsim.remus.batch_vehicle.BatchVehicle`) against the single vehicle.
 
 Each row times B bodies' physics steps (fin rate limit, ``mj_step1``, vectorised hydrodynamics and added mass,
 ``mj_step2``, the bounds test) and, as the baseline of the same call, :meth:`RemusVehicle.physics_step` of one
@@ -12,8 +12,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from auvsim.batch.vehicle import BatchVehicle
 from auvsim.bench.timing import median_time, ratio, stopwatch
+from auvsim.remus.batch_vehicle import BatchVehicle
 from auvsim.remus.vehicle import RemusVehicle
 
 __all__ = ["bench_batch_vehicle"]

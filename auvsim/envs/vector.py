@@ -34,7 +34,7 @@ accepts it); stepping one that has ended raises :class:`~auvsim.envs.gym.ResetNe
 
 Backend
 -------
-``backend="batch"``: :class:`auvsim.batch.vehicle.BatchVehicle` (B free bodies in one MuJoCo model, vectorised
+``backend="batch"``: :class:`auvsim.remus.batch_vehicle.BatchVehicle` (B free bodies in one MuJoCo model, vectorised
 hydrodynamics); ``"loop"``: :class:`LoopBatchVehicle`, the same interface over B
 :class:`~auvsim.remus.vehicle.RemusVehicle` (exact, slow: the reference); ``"auto"`` (default): the batch one
 when it is installed. Either way each body starts from its episode's state with the fins at the trim angles
@@ -73,7 +73,7 @@ from auvsim.remus.params import RemusParams
 from auvsim.remus.vehicle import ASSETS, STATE_NAMES, RemusVehicle
 
 try:  # the vectorised backend (auvsim.batch); the loop backend below stands in for it when it is absent
-    from auvsim.batch.vehicle import BatchVehicle  # type: ignore[import-not-found,unused-ignore]
+    from auvsim.remus.batch_vehicle import BatchVehicle  # type: ignore[import-not-found,unused-ignore]
 except ImportError:  # pragma: no cover - depends on the installed tree
     BatchVehicle = None  # type: ignore[assignment,misc,unused-ignore]
 
@@ -287,12 +287,12 @@ def make_backend(backend: str, B: int, **kwargs: Any) -> Any:
     Raises
     ------
     ValueError
-        An unknown backend, or ``"batch"`` when :mod:`auvsim.batch.vehicle` is not installed.
+        An unknown backend, or ``"batch"`` when :mod:`auvsim.remus.batch_vehicle` is not installed.
     """
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
     if backend == "batch" and BatchVehicle is None:
-        raise ValueError("backend 'batch' needs auvsim.batch.vehicle.BatchVehicle, which is not installed")
+        raise ValueError("backend 'batch' needs auvsim.remus.batch_vehicle.BatchVehicle, which is not installed")
     if backend == "loop" or BatchVehicle is None:
         return LoopBatchVehicle(B, **kwargs)
     return BatchVehicle(B, **kwargs)
