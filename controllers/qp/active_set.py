@@ -156,7 +156,10 @@ def _core(
             lam = _EMPTY
             p = -g
         pmax = float(abs(p).max())
-        if pmax > 1e-11 * (1.0 + gmax):
+        # with as many independent rows in W as dimensions p is 0 exactly, whatever rounding leaves in it: a
+        # step along it would add a row that makes W dependent (at a degenerate vertex the method then drops
+        # that row and adds it again forever)
+        if len(W) < A.shape[1] and pmax > 1e-11 * (1.0 + gmax):
             Ap = A @ p
             cand = Ap > 1e-12 * pmax
             cand[inW] = False

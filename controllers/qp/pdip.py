@@ -14,7 +14,7 @@ One step length is used for primal and dual variables: in a QP the dual residual
 ``Ex + Mᵀλ + F`` couples x and λ, so the separate lengths of (3.16), exact for
 LPs, would spoil the Newton decrease of r_d.
 
-Rows with γ = +inf are dropped. Termination (the 1e-8 of §3.3): ‖r_d‖∞ ≤ tol·(1+‖F‖∞),
+Rows with γ = +inf are dropped. Termination (the 1e-8 of §3.3): ‖r_d‖∞ ≤ tol·max(1+‖F‖∞, ‖Ex‖∞, ‖Mᵀλ‖∞),
 ‖r_p‖∞ ≤ tol·(1+‖γ‖∞), μ ≤ tol. Infeasibility: a Farkas certificate y = λ/‖λ‖₁ ≥ 0 with
 Mᵀy ≈ 0 and γᵀy < 0 appears as λ diverges; when the iteration stalls or hits its
 limit without one, a phase-1 LP decides between ``"infeasible"`` and
@@ -153,15 +153,23 @@ def solve(
 
     status = Status.MAX_ITERATIONS
     best = (np.inf, x.copy(), lam.copy())
+    # the smallest of each residual so far: an iteration that halves any of them makes progress (on a QP with
+    # large multipliers μ can hold while the iteration closes r_d and r_p, and the largest alone would stall)
+    least = np.full(3, np.inf)
     stall = 0
     it = 0
     tol_now = tol
     polished: tuple[np.ndarray, np.ndarray] | None = None
-    for it in range(1, max_iter + 1):  # noqa: B007 - it is reported
-        rd = E @ x + F + GT @ lam
+    # the iterate that met the stopping test at ``tol`` while the iteration refines past it for the polish
+    converged: tuple[np.ndarray, np.ndarray, np.ndarray, int] | None = None
+    for it in range(1, max_iter + 1):
+        Ex, Glam = E @ x, GT @ lam
+        rd = Ex + F + Glam
         rp = G @ x - h + t
         mu = float(t @ lam) / mk
-        nd = float(abs(rd).max()) / scale_d
+        # relative to the largest term of r_d (as OSQP and Clarabel measure it): with large multipliers or
+        # rows of very different scales Ex and Gᵀλ cancel to a rounding floor above tol·(1 + ‖F‖∞)
+        nd = float(abs(rd).max()) / max(scale_d, float(abs(Ex).max()), float(abs(Glam).max()))
         npr = float(abs(rp).max()) / scale_p
         if nd <= tol_now and npr <= tol_now and mu <= tol_now:
             status = Status.OPTIMAL
@@ -172,14 +180,18 @@ def solve(
                 polished = pol
                 break
             # the rows with λ > t were not yet the active set: a few more Newton steps
+            converged = (x.copy(), lam.copy(), t.copy(), it)
             tol_now = tol * _REFINE
             status = Status.MAX_ITERATIONS
         merit = max(nd, npr, mu)
         if merit < 0.5 * best[0]:
             best = (merit, x.copy(), lam.copy())
+        now = np.array([nd, npr, mu])
+        if np.any(now < 0.5 * least):
             stall = 0
         else:
             stall += 1
+        np.minimum(least, now, out=least)
         # λ diverging along y = λ/‖λ‖₁ with γᵀy < 0 suggests a Farkas certificate (Gᵀy = 0, hᵀy < 0);
         # stop and let the phase-1 LP below decide
         lsum = float(lam.sum())
@@ -211,6 +223,12 @@ def solve(
         np.maximum(t, 1e-300, out=t)
         np.maximum(lam, 1e-300, out=lam)
 
+    if status != Status.OPTIMAL and converged is not None:
+        # refining past tol broke down (at a degenerate vertex or with rows of very different scales the
+        # residuals have a rounding floor above tol·_REFINE, and λ/t then overflows K): the iterate that met
+        # the stopping test at tol stands, and its answer is the one certified
+        x, lam, t, it = converged
+        status = Status.OPTIMAL
     if status != Status.OPTIMAL:
         if not np.all(np.isfinite(x)):
             x, lam = best[1], best[2]

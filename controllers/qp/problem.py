@@ -301,7 +301,9 @@ class QP:
         return float(0.5 * x @ self.E @ x + x @ self.F)
 
     def unconstrained(self) -> np.ndarray:
-        """The unconstrained minimiser −E⁻¹F (:class:`ProblemError` when E is singular)."""
+        """The unconstrained minimiser −E⁻¹F (:class:`ProblemError` when E is singular); ``[]`` when n = 0."""
+        if self.n == 0:  # LAPACK refuses empty right-hand sides
+            return np.zeros(0)
         L = self.cholesky("the unconstrained minimiser")
         x: np.ndarray = -dpotrs(L, self.F, lower=1)[0]
         return x

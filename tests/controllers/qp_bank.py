@@ -154,6 +154,17 @@ def with_zero_rows(rng: np.random.Generator, n: int, m: int, infeasible: bool = 
     return BankQP(QP(base.E, base.F, M, gamma), "zero_rows", feasible=not infeasible)
 
 
+def degenerate_vertex(rng: np.random.Generator, n: int, m: int) -> BankQP:
+    """All m > n rows pass through one point x₀ (a maximally degenerate vertex, no row redundant): the primal
+    active set must not cycle there (rows in the span of its working set are never added), and PDIP's
+    residuals have a rounding floor there that its refinement past tol cannot beat."""
+    E = hessian(rng, n)
+    F = 3.0 * rng.standard_normal(n)
+    x0 = rng.standard_normal(n)
+    M = rng.standard_normal((m, n))
+    return BankQP(QP(E, F, M, M @ x0), "degenerate_vertex")
+
+
 def quadprog_cycle() -> BankQP:
     """The ``redundant`` draw (one row, repeated, scaled by 2, loosened by 0.5; n = 6) on which quadprog 0.1.13
     and 0.1.14 loop forever: kept to the last digit, as the hang depends on it."""

@@ -351,3 +351,19 @@ def test_only_rows_of_one_direction_are_merged_for_quadprog() -> None:
     M = np.vstack([a, 2.0 * a, a, tilt, -a])
     g = np.array([1.0, 1.0, 0.7, 0.7, 1.0])  # 2a·x ≤ 1 is the tightest of the three copies
     assert _not_parallel_duplicate(M, g).tolist() == [False, True, False, True, True]
+
+
+#: the textbook methods on degenerate vertices: seeds 3, 16 and 58 cycled the active set (max_iterations at
+#: 650 working-set changes) and seeds 5 and 67 (of 1000 + seed) stopped PDIP with numerical_error before
+VERTEX_SEEDS = (3, 16, 58, 1005, 1067)
+
+
+@pytest.mark.parametrize("method", ["active_set", "pdip"])
+@pytest.mark.parametrize("seed", sorted({*VERTEX_SEEDS, *range(20)}))
+def test_textbook_methods_terminate_on_a_degenerate_vertex(method: str, seed: int) -> None:
+    bank = qp_bank.degenerate_vertex(np.random.default_rng(seed), 15, 40)
+    ref = solve(bank.qp, method="daqp")
+    res = solve(bank.qp, method=method)
+    assert ref.status == Status.OPTIMAL
+    assert res.status == Status.OPTIMAL, f"{method} on seed {seed}: {res.status} after {res.iterations}"
+    assert np.linalg.norm(res.x - ref.x) <= X_TOL * max(1.0, float(np.linalg.norm(ref.x)))

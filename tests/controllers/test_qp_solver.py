@@ -210,3 +210,14 @@ def test_no_module_level_state_keyed_on_arrays() -> None:
             QPSolver(qp.E, qp.M, method=method).solve(qp.F, qp.gamma)
     after = {mod.__name__: _containers(mod) for mod in mods}
     assert after == before
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_a_qp_without_variables_is_solved_by_every_method(method: str) -> None:
+    """QP(0×0, []) is optimal at x = [] (LAPACK refuses the empty solve, so the library must not call it)."""
+    for res in (
+        solve(QP(np.zeros((0, 0)), np.zeros(0)), method=method),
+        QPSolver(np.zeros((0, 0)), method=method).solve(np.zeros(0), np.zeros(0)),
+    ):
+        assert res.status == Status.OPTIMAL
+        assert res.x.shape == (0,) and res.lam.shape == (0,)
