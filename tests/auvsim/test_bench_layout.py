@@ -1,4 +1,6 @@
-"""Every benchmark lives in ``auvsim/bench/``: the modules ``auvsim bench`` runs, and every ``bench_*`` function."""
+"""Every benchmark lives in ``auvsim/bench/``: the modules ``auvsim bench`` runs, and every ``bench_*`` function —
+but one: ``bench campaign`` measures the campaign layer and lives in it (``auvsim/campaign/benchmark.py``), because
+the import layers put the benchmarks beside the campaigns, not above them (tests/test_import_layers.py)."""
 
 from __future__ import annotations
 
@@ -13,6 +15,8 @@ from auvsim import cli
 
 AUVSIM = Path(auvsim.__file__).parent
 BENCH = AUVSIM / "bench"
+#: the one benchmark outside bench/: it measures the campaign layer, which bench/ may not import
+CAMPAIGN_BENCH = AUVSIM / "campaign" / "benchmark.py"
 ROOTS = (AUVSIM, Path(controllers.__file__).parent)
 
 
@@ -47,10 +51,13 @@ def test_every_benchmark_cmd_bench_names_is_a_module_of_auvsim_bench():
         }
     )
     for what, (module, name) in targets.items():
-        assert module.startswith("auvsim.bench."), (what, module)
         mod = importlib.import_module(module)
         path = Path(mod.__file__).resolve()
-        assert path.parent == BENCH.resolve(), (what, path)
+        if what == "campaign":
+            assert path == CAMPAIGN_BENCH.resolve(), (what, path)
+        else:
+            assert module.startswith("auvsim.bench."), (what, module)
+            assert path.parent == BENCH.resolve(), (what, path)
         assert callable(getattr(mod, name)), (what, module, name)
 
 
@@ -58,7 +65,7 @@ def _bench_functions_outside() -> list[str]:
     found = []
     for root in ROOTS:
         for path in sorted(root.rglob("*.py")):
-            if BENCH in path.parents:
+            if BENCH in path.parents or path == CAMPAIGN_BENCH:
                 continue
             for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
                 if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef) and node.name.startswith("bench_"):
