@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from auvsim.errors import AuvsimError
-from auvsim.runner import Schedule
+from auvsim.schedule import Schedule
 
 __all__ = ["ChannelModel", "ReferenceModel"]
 
@@ -72,7 +72,7 @@ class ReferenceModel:
     Parameters
     ----------
     schedule : callable
-        The scheduled set-point ``schedule(t) -> ndarray (q,)`` (a :class:`~auvsim.runner.Schedule`).
+        The scheduled set-point ``schedule(t) -> ndarray (q,)`` (a :class:`~auvsim.schedule.Schedule`).
         Its ``times`` and ``values`` attributes, when it has them, are exposed unchanged.
     channels : mapping of int to ChannelModel
         Output index → its reference model.
@@ -122,7 +122,7 @@ class ReferenceModel:
         self._t = 0.0
 
     def _raw(self, t: float) -> list[float]:
-        """The scheduled set-point of the filtered channels at t (a :class:`~auvsim.runner.Schedule` is read by
+        """The scheduled set-point of the filtered channels at t (a :class:`~auvsim.schedule.Schedule` is read by
         bisection on its times, with its own rule: the entry from its time − 1e-12 on)."""
         if self._table is None:
             return [float(v) for v in np.asarray(self.schedule(t), dtype=float)[self._idx]]

@@ -37,6 +37,7 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 
 from auvsim.errors import AuvsimError, SimulationError
+from auvsim.schedule import Schedule
 from auvsim.trajectory import Trajectory
 from controllers.base import Measurement
 from controllers.errors import ControllersError
@@ -45,35 +46,6 @@ __all__ = ["Disturbance", "GuidedSetpoint", "Schedule", "partial_path", "run"]
 
 #: |y| or |u| above this is divergence
 DIVERGENCE_BOUND = 1e9
-
-
-@dataclass
-class Schedule:
-    """A piecewise-constant set-point schedule.
-
-    Parameters
-    ----------
-    times : sequence of float, shape (S,)
-        Switching times, s, increasing; the first entry applies from t = −∞.
-    values : array_like, shape (S, q)
-        Set-point from each switching time on.
-    """
-
-    times: Sequence[float] | np.ndarray
-    values: np.ndarray
-
-    def __post_init__(self) -> None:
-        times = np.asarray(self.times, dtype=float).reshape(-1)
-        self.times = times
-        self.values = np.atleast_2d(np.asarray(self.values, dtype=float))
-        if self.values.shape[0] != times.size:
-            raise AuvsimError(f"set-point schedule: {times.size} times but {self.values.shape[0]} values")
-        if np.any(np.diff(times) < 0):
-            raise AuvsimError(f"set-point schedule times must increase, got {times.tolist()}")
-
-    def __call__(self, t: float) -> np.ndarray:
-        k = int(np.searchsorted(self.times, t + 1e-12, side="right")) - 1
-        return self.values[max(k, 0)]
 
 
 @runtime_checkable

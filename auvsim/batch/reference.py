@@ -5,7 +5,7 @@ operations in the same order to arrays, so each sample's set-point is the single
 arithmetic is the same on a float and on an array element; ``min(max(v, −v_max), v_max)`` becomes
 ``minimum(maximum(v, −v_max), v_max)``). What must be shared: the smoothed channels and the call times (the
 batch runner calls it once per sample time for every sample); ω, ζ, v_max, the start and the schedule may differ
-per sample (the schedules as a :class:`~auvsim.batch.runner.BatchSchedule`).
+per sample (the schedules as a :class:`~auvsim.schedule.BatchSchedule`).
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ import numpy as np
 
 from auvsim.errors import AuvsimError
 from auvsim.reference_model import MAX_SUBSTEP, ReferenceModel
-from auvsim.runner import Schedule
+from auvsim.schedule import BatchSchedule, Schedule
 
 __all__ = ["BatchReferenceModel"]
 
@@ -49,15 +49,13 @@ class BatchReferenceModel:
 
     @classmethod
     def from_models(cls, models: Sequence[ReferenceModel]) -> BatchReferenceModel:
-        """Stack B reference models over :class:`~auvsim.runner.Schedule` schedules with the same channels.
+        """Stack B reference models over :class:`~auvsim.schedule.Schedule` schedules with the same channels.
 
         Raises
         ------
         AuvsimError
             A source that is not such a model, or channels that differ (the caller calls them one by one).
         """
-        from auvsim.batch.runner import BatchSchedule
-
         models = list(models)
         if not models or not all(type(m) is ReferenceModel and type(m.schedule) is Schedule for m in models):
             raise AuvsimError("batch reference model: every source must be a ReferenceModel over a Schedule")

@@ -23,8 +23,11 @@ from typing import Any
 import numpy as np
 
 from auvsim.batch.linear import BatchLinearPlant
+from auvsim.batch.reference import BatchReferenceModel
 from auvsim.errors import AuvsimError
-from auvsim.runner import DIVERGENCE_BOUND, Disturbance, Schedule
+from auvsim.reference_model import ReferenceModel
+from auvsim.runner import DIVERGENCE_BOUND, Disturbance
+from auvsim.schedule import BatchSchedule, Schedule
 from auvsim.trajectory import Trajectory
 from controllers.batch import STATUS_CODES, BatchCMPC, BatchIMPC
 
@@ -34,56 +37,6 @@ __all__ = ["BatchResult", "BatchSchedule", "BatchSpec", "build_batch", "run_batc
 NOISE_CHUNK = 256
 _LIMITS = (("udot_min", "udot", -1), ("udot_max", "udot", 1), ("u_min", "u", -1), ("u_max", "u", 1))
 _YLIMITS = (("y_min", "y", -1), ("y_max", "y", 1))
-
-
-class BatchSchedule:
-    """B piecewise-constant set-point schedules: values (B, S, q) from switching times (S,) or (B, S).
-
-    Each sample follows :class:`auvsim.runner.Schedule`'s rule (the entry from its time − 1e-12 on; the first
-    applies from t = −∞). Schedules with fewer entries are padded with +inf times.
-    """
-
-    def __init__(self, times: np.ndarray, values: np.ndarray) -> None:
-        self.times = np.asarray(times, dtype=float)
-        self.values = np.asarray(values, dtype=float)
-        if self.values.ndim != 3 or self.times.shape[-1] != self.values.shape[1]:
-            raise AuvsimError(f"batch schedule: times {self.times.shape} do not match values {self.values.shape}")
-        self._rows = np.arange(self.values.shape[0])
-
-    @classmethod
-    def from_schedules(cls, schedules: Sequence[Schedule]) -> BatchSchedule:
-        """Stack B :class:`~auvsim.runner.Schedule` (same q)."""
-        S = max(len(s.times) for s in schedules)
-        q = {np.asarray(s.values).shape[1] for s in schedules}
-        if len(q) != 1:
-            raise AuvsimError(f"batch schedule: set-point sizes differ: {sorted(q)}")
-        times = np.full((len(schedules), S), np.inf)
-        values = np.zeros((len(schedules), S, q.pop()))
-        for i, s in enumerate(schedules):
-            n = len(s.times)
-            times[i, :n] = s.times
-            values[i, :n] = s.values
-            values[i, n:] = s.values[-1]
-        if np.all(times == times[0]):
-            return cls(times[0], values)
-        return cls(times, values)
-
-    def select(self, idx: np.ndarray) -> None:
-        """Keep only the samples ``idx``, in place."""
-        self.values = self.values[idx]
-        if self.times.ndim == 2:
-            self.times = self.times[idx]
-        self._rows = np.arange(self.values.shape[0])
-
-    def __call__(self, t: float) -> np.ndarray:
-        """The set-points at t, shape (B, q)."""
-        if self.times.ndim == 1:
-            k = int(np.searchsorted(self.times, t + 1e-12, side="right")) - 1
-            out: np.ndarray = self.values[:, max(k, 0)]
-            return out
-        k = np.maximum(np.count_nonzero(self.times <= t + 1e-12, axis=1) - 1, 0)
-        out = self.values[self._rows, k]
-        return out
 
 
 class _PerSample:
@@ -101,9 +54,6 @@ class _PerSample:
 
 def _setpoint_source(srcs: list) -> Any:
     """B set-point sources as one: stacked schedules, stacked reference models, or called one by one."""
-    from auvsim.batch.reference import BatchReferenceModel
-    from auvsim.reference_model import ReferenceModel
-
     if all(type(s) is Schedule for s in srcs):
         return BatchSchedule.from_schedules(srcs)
     if all(type(s) is ReferenceModel for s in srcs):
