@@ -37,6 +37,7 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 
 from auvsim.errors import AuvsimError, SimulationError
+from auvsim.plants.bounds import input_bounds as _input_bounds  # the old name stays importable here
 from auvsim.schedule import Schedule
 from auvsim.trajectory import Trajectory
 from controllers.base import Measurement
@@ -94,26 +95,6 @@ class Disturbance:
         if self.start - 1e-12 <= t < self.stop - 1e-12:
             return self.magnitude
         return None
-
-
-def _input_bounds(plant, r_dim: int) -> tuple[np.ndarray, np.ndarray] | None:
-    """(lo, hi), each (r,), of ``plant.input_range`` (None or ±inf where unbounded); None without one."""
-    rng = getattr(plant, "input_range", None)
-    if rng is None:
-        return None
-    pairs = list(rng)
-    if len(pairs) != r_dim:
-        raise AuvsimError(f"{getattr(plant, 'name', 'plant')}.input_range has {len(pairs)} entries for {r_dim} inputs")
-    lo, hi = np.full(r_dim, -np.inf), np.full(r_dim, np.inf)
-    for i, pair in enumerate(pairs):
-        if pair is None:
-            continue
-        a, b = pair
-        lo[i] = -np.inf if a is None else float(a)
-        hi[i] = np.inf if b is None else float(b)
-    if np.all(np.isinf(lo)) and np.all(np.isinf(hi)):
-        return None
-    return lo, hi
 
 
 def partial_path(partial_dir: str | Path, meta: dict | None = None) -> Path:

@@ -7,6 +7,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from auvsim.errors import AuvsimError
+from auvsim.plants.bounds import input_bounds
 from auvsim.plants.linear import LinearPlant
 from controllers.batch import stack
 
@@ -73,8 +74,6 @@ class BatchLinearPlant:
         AuvsimError
             Not all linear plants (a subclass must not change ``step``), or their dimensions differ.
         """
-        from auvsim.runner import _input_bounds
-
         plants = list(plants)
         if not plants:
             raise AuvsimError("batch plant: no plants")
@@ -88,7 +87,7 @@ class BatchLinearPlant:
             raise AuvsimError(f"batch plant: dimensions (n, r, q) differ: {sorted(dims)}")
         pairs = [p.model().discretize(float(dt)) for p in plants]
         r = plants[0].model().r
-        bounds = [_input_bounds(p, r) for p in plants]
+        bounds = [input_bounds(p, r) for p in plants]
         rng = None
         if any(b is not None for b in bounds):
             rng = np.empty((len(plants), r, 2))
