@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from auvsim.batch import build_batch, stack_specs
+from auvsim.batch_build import build_batch, stack_specs
 from auvsim.build import build, run_spec
 from auvsim.errors import AuvsimError, SimulationError
 from auvsim.scenario import load_scenario
@@ -201,3 +201,18 @@ def test_ten_thousand_samples_fit_in_two_gigabytes():
     tracemalloc.stop()
     assert len(res) == B and all(r.status == "ok" for r in res)
     assert peak < 2 * 1024**3, f"peak {peak / 1024**2:.0f} MiB"
+
+
+@pytest.mark.parametrize("module", ["auvsim.batch", "auvsim.batch.runner"])
+@pytest.mark.parametrize("name", ["build_batch", "stack_specs", "BatchSpec"])
+def test_moved_names_still_import_with_a_deprecation(module: str, name: str) -> None:
+    import importlib
+
+    import auvsim.batch_build
+
+    mod = importlib.import_module(module)
+    with pytest.warns(DeprecationWarning, match=f"from auvsim.batch_build import {name}"):
+        obj = getattr(mod, name)
+    assert obj is getattr(auvsim.batch_build, name)
+    with pytest.raises(AttributeError):
+        mod.no_such_name  # noqa: B018
