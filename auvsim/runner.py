@@ -30,23 +30,33 @@ from __future__ import annotations
 import os
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
 from auvsim.errors import AuvsimError, SimulationError
-from auvsim.plants.bounds import input_bounds as _input_bounds  # the old name stays importable here
+from auvsim.loop import (
+    DIVERGENCE_BOUND,
+    ClosedLoop,
+    Disturbance,
+    Disturbances,
+    MeasurementNoise,
+    divergence_stop,
+    error_stop,
+    input_rate,
+    nonfinite_stop,
+)
+from auvsim.plants.bounds import input_bounds
 from auvsim.schedule import Schedule
 from auvsim.trajectory import Trajectory
 from controllers.base import Measurement
 from controllers.errors import ControllersError
 
-__all__ = ["Disturbance", "GuidedSetpoint", "Schedule", "partial_path", "run"]
+#: the old private name of :func:`auvsim.plants.bounds.input_bounds`, still importable here
+_input_bounds = input_bounds
 
-#: |y| or |u| above this is divergence
-DIVERGENCE_BOUND = 1e9
+__all__ = ["DIVERGENCE_BOUND", "Disturbance", "GuidedSetpoint", "Schedule", "partial_path", "run"]
 
 
 @runtime_checkable
@@ -69,32 +79,6 @@ class GuidedSetpoint(Protocol):
     def log(self, k: int) -> np.ndarray: ...
 
     def describe(self) -> dict: ...
-
-
-@dataclass
-class Disturbance:
-    """A step or pulse added to the inputs or to the measured outputs.
-
-    Attributes
-    ----------
-    kind : {"input", "output"}
-    magnitude : ndarray, shape (r,) or (q,)
-        Added value per channel while active.
-    start : float
-        s.
-    stop : float
-        s (inf for a step).
-    """
-
-    kind: str
-    magnitude: np.ndarray
-    start: float
-    stop: float = float("inf")
-
-    def value(self, t: float) -> np.ndarray | None:
-        if self.start - 1e-12 <= t < self.stop - 1e-12:
-            return self.magnitude
-        return None
 
 
 def partial_path(partial_dir: str | Path, meta: dict | None = None) -> Path:
@@ -214,135 +198,258 @@ def run(
         )
 
 
-def _run(
-    plant,
-    controller,
-    *,
-    duration,
-    dt,
-    setpoint,
-    disturbances,
-    noise_std,
-    seed,
-    limits,
-    names,
-    meta,
-    progress,
-    partial_dir,
-    state_feedback,
-    on_sample=None,
-    sensors=None,
-) -> Trajectory:
-    K = round(duration / dt) + 1
-    rng = np.random.default_rng(seed)
-    y0 = np.asarray(plant.reset(), dtype=float)
-    q = y0.size
-    u_prev = np.asarray(plant.u0, dtype=float).copy()
-    r_dim = u_prev.size
-    x_dim = np.asarray(plant.state).size
-    noise = None
-    if noise_std is not None and np.any(np.asarray(noise_std) > 0):
-        noise = np.broadcast_to(np.asarray(noise_std, dtype=float), (q,))
-    if sensors is not None:
-        sensors.reset()
-        if hasattr(sensors, "describe"):  # the sensors' parameters travel with the trajectory (and its .npz)
-            meta = {**(meta or {}), "sensors": sensors.describe()}
-    controller.reset(y0, u_prev)
-    guided = isinstance(setpoint, GuidedSetpoint)
-    if guided:
-        setpoint.reset()
-    xhat_dim = 0
-    T = np.arange(K) * dt
-    Y = np.zeros((q, K))
-    YM = np.zeros((q if sensors is not None else 0, K))  # what the controller saw (sensors only)
-    R = np.zeros((q, K))
-    U = np.zeros((r_dim, K))
-    UD = np.zeros((r_dim, K))
-    UC = np.zeros((r_dim, K))  # the command, kept when it differs from U anywhere
-    bounds = _input_bounds(plant, r_dim)
-    # input bookkeeping: [applied over the previous interval, it equalled the command, U differs from UC]
-    inp = [u_prev.copy(), True, False]
-    X = np.zeros((x_dim, K))
-    XH: np.ndarray | None = None
-    solved = np.zeros(K, dtype=bool)
-    ok = np.ones(K, dtype=bool)
-    iters = np.zeros(K, dtype=int)
-    qtime = np.zeros(K)
-    active = np.zeros(K, dtype=int)
-    status: list[str] = []
-    in_dist = [d for d in disturbances if d.kind == "input"]
-    out_dist = [d for d in disturbances if d.kind == "output"]
-    y_true = y0
-    k = 0
-    t_wall = time.perf_counter()
-    ctrl_time = 0.0
+def _run(plant, controller, **kw) -> Trajectory:
+    loop = _SingleLoop(plant, controller, **kw)
+    loop.run()
+    return loop.result()
 
-    def make(kk: int) -> Trajectory:
-        xh = XH[:, :kk] if XH is not None else np.zeros((0, kk))
-        chan, info = dict(names or {}), dict(meta or {})
-        if guided:
-            chan["path"] = list(setpoint.row_names)
-            info["guidance"] = setpoint.describe()
+
+class _SingleLoop(ClosedLoop):
+    """One run of :func:`run`: the phases of :class:`~auvsim.loop.ClosedLoop` on arrays (q,), (r,), logged into
+    (·, K) arrays; a stop raises :class:`~auvsim.errors.SimulationError` with the trajectory so far."""
+
+    def __init__(
+        self,
+        plant,
+        controller,
+        *,
+        duration,
+        dt,
+        setpoint,
+        disturbances,
+        noise_std,
+        seed,
+        limits,
+        names,
+        meta,
+        progress,
+        partial_dir,
+        state_feedback,
+        on_sample=None,
+        sensors=None,
+    ) -> None:
+        K = round(duration / dt) + 1
+        self.plant, self.controller, self.setpoint, self.sensors = plant, controller, setpoint, sensors
+        self.dt, self.limits, self.names, self.progress = dt, limits, names, progress
+        self.partial_dir, self.state_feedback, self.on_sample = partial_dir, state_feedback, on_sample
+        y0 = np.asarray(plant.reset(), dtype=float)
+        q = self.q = y0.size
+        self.u_prev = np.asarray(plant.u0, dtype=float).copy()
+        r_dim = self.u_prev.size
+        x_dim = np.asarray(plant.state).size
+        self.noise = MeasurementNoise([noise_std], [seed], q)
+        if sensors is not None:
+            sensors.reset()
+            if hasattr(sensors, "describe"):  # the sensors' parameters travel with the trajectory (and its .npz)
+                meta = {**(meta or {}), "sensors": sensors.describe()}
+        self.meta = meta
+        controller.reset(y0, self.u_prev)
+        self.guided = isinstance(setpoint, GuidedSetpoint)
+        if self.guided:
+            setpoint.reset()
+        self.T = np.arange(K) * dt
+        self.Y = np.zeros((q, K))
+        self.YM = np.zeros((q if sensors is not None else 0, K))  # what the controller saw (sensors only)
+        self.R = np.zeros((q, K))
+        self.U = np.zeros((r_dim, K))
+        self.UD = np.zeros((r_dim, K))
+        self.UC = np.zeros((r_dim, K))  # the command, kept when it differs from U anywhere
+        self.bounds = input_bounds(plant, r_dim)
+        # input bookkeeping: (applied over the previous interval, it equalled the command, U differs from UC)
+        self.inp: tuple = (self.u_prev.copy(), True, False)
+        self.X = np.zeros((x_dim, K))
+        self.XH: np.ndarray | None = None
+        self.solved = np.zeros(K, dtype=bool)
+        self.ok = np.ones(K, dtype=bool)
+        self.iters = np.zeros(K, dtype=int)
+        self.qtime = np.zeros(K)
+        self.active = np.zeros(K, dtype=int)
+        self.status: list[str] = []
+        self.din = Disturbances([disturbances], "input", r_dim, single=True)
+        self.dout = Disturbances([disturbances], "output", q, single=True)
+        self.out_names = (names or {}).get("outputs", [f"y{j + 1}" for j in range(q)])
+        self.y_true = y0
+        self.y_meas = y0
+        self.k = 0
+        self.t_wall = time.perf_counter()
+        self.ctrl_time = 0.0
+        if on_sample is not None and hasattr(on_sample, "begin"):
+            on_sample.begin(dict(names or {}), dict(limits or {}), dict(meta or {}))
+
+    # -- the phases -----------------------------------------------------------------------------------------
+
+    def measure(self, k: int, t: float) -> np.ndarray:
+        self.k = k
+        y = self.dout.add(t, self.y_true.copy())
+        if self.noise.noisy:
+            y = self.noise.add(k, y, 0)
+        sensors = self.sensors
+        self.y_meas = y if sensors is None else np.asarray(sensors.measure(t, y), dtype=float).reshape(self.q)
+        return y
+
+    def reference(self, t: float, y: np.ndarray) -> np.ndarray:
+        # the guidance reads what the controller reads: the measured outputs
+        r: np.ndarray = self.setpoint.reference(t, self.y_meas, self.plant) if self.guided else self.setpoint(t)
+        return r
+
+    def control(self, k: int, t: float, y: np.ndarray, r: np.ndarray) -> tuple:
+        plant, u_prev, dt = self.plant, self.u_prev, self.dt
+        meas = Measurement(t=t, y=self.y_meas, u_prev=u_prev, x=plant.state if self.state_feedback else None)
+        c0 = time.perf_counter()
+        move = self.controller.step(meas, r)
+        self.ctrl_time += time.perf_counter() - c0
+        if move.u is not None:
+            u = np.asarray(move.u, dtype=float)
+            udot = (u - u_prev) / dt
+        else:
+            udot = np.asarray(move.udot, dtype=float)
+            u = u_prev + dt * udot
+        chk = float(u.sum()) + float(udot.sum())  # NaN or inf if any entry is
+        if chk != chk or chk in (np.inf, -np.inf):
+            raise self.fail(*nonfinite_stop(u, udot, t))
+        if move.xhat is not None:
+            if self.XH is None:
+                self.XH = np.zeros((np.asarray(move.xhat).size, self.T.size))
+            self.XH[:, k] = move.xhat
+        # the command as recorded: the law's own u when the controller saturated it (sent: the saturated u)
+        u_rec = u if move.u_unsaturated is None else np.asarray(move.u_unsaturated, dtype=float).reshape(u.shape)
+        return y, r, u, udot, u_rec, move
+
+    def record_input(self, k: int, u_cmd: np.ndarray, udot: np.ndarray, u_app: np.ndarray, before: tuple) -> None:
+        """U, UD, UC at sample k: the applied input, its rate, the command (``before``: :attr:`inp` at k − 1)."""
+        rate, same = input_rate(u_app, u_cmd, udot, before[0], before[1], self.dt)
+        self.U[:, k] = u_app
+        self.UC[:, k] = u_cmd
+        self.UD[:, k] = rate
+        self.inp = (u_app, same, before[2] or not same)
+
+    def record(self, k, y, r, u_cmd, udot, u_sat, move) -> None:
+        self.pending = (u_cmd, udot, u_sat, self.inp)  # a plant's report of what it held re-records the input
+        self.record_input(k, u_cmd, udot, u_sat, self.inp)
+        self.Y[:, k] = y
+        if self.sensors is not None:
+            self.YM[:, k] = self.y_meas
+        self.R[:, k] = r
+        self.X[:, k] = self.plant.state
+        self.solved[k] = move.solved
+        # a singular decoupling matrix (feedback-linearisation NMPC) is reported, not a QP failure
+        self.ok[k] = move.ok
+        self.iters[k] = move.iterations
+        self.qtime[k] = move.solve_time
+        self.active[k] = move.active
+        self.status.append(move.logged_status())
+
+    def advance(self, k: int, t: float, u_applied: np.ndarray) -> None:
+        plant = self.plant
+        y_true = self.y_true = np.asarray(plant.step(u_applied, self.dt), dtype=float)
+        held = getattr(plant, "applied_input", None)
+        if held is not None:
+            u_cmd, udot, u_sat, before = self.pending
+            held = np.asarray(held, dtype=float).reshape(-1)
+            if held.shape == u_sat.shape and not np.array_equal(held, u_sat):
+                self.record_input(k, u_cmd, udot, held, before)
+        if not float(np.abs(y_true).max()) <= DIVERGENCE_BOUND:  # also catches NaN
+            self.k = k + 1
+            raise self.fail(*divergence_stop(y_true, t + self.dt, self.out_names))
+
+    def finished(self, k: int, *, last: bool) -> bool:
+        if self.on_sample is not None:
+            self.on_sample(k, self.sample_record(k))
+        if not last and self.progress is not None:
+            self.progress(k + 1, self.T.size)
+        return True
+
+    # -- the record and the stops ---------------------------------------------------------------------------
+
+    def run(self) -> None:
+        T = self.T
+        try:
+            super().run()
+        except SimulationError as exc:
+            if isinstance(exc.trajectory, Trajectory):
+                raise
+            # a plant's own divergence report (e.g. the vehicle's speed bound): keep its time and quantity,
+            # and return (and save) the closed-loop trajectory up to the stop
+            raise self.fail(str(exc), exc.time if np.isfinite(exc.time) else T[self.k], exc.quantity, exc) from exc
+        except KeyboardInterrupt as exc:
+            # Ctrl-C, or SIGTERM under auvsim.outputs.interrupt_signals (str(exc) is then the signal's name)
+            how = f"interrupted ({exc})" if str(exc) else "interrupted"
+            raise self.fail(f"{how} at t = {T[self.k]:.4g} s", T[self.k], "interrupt", exc) from exc
+        except (ControllersError, AuvsimError) as exc:
+            raise self.fail(*error_stop(exc, T[self.k]), exc) from exc
+        except (ArithmeticError, np.linalg.LinAlgError) as exc:
+            # a numerical failure inside a controller or plant (an overflow of an extreme tuning, a singular
+            # solve): the run stops like any other, with what was computed, instead of a traceback
+            t = T[self.k]
+            msg = f"numerical failure ({type(exc).__name__}) at t = {t:.4g} s: {exc}"
+            raise self.fail(msg, t, type(exc).__name__, exc) from exc
+
+    def result(self) -> Trajectory:
+        """The whole run's trajectory, with its wall and controller time."""
+        traj = self.make(self.T.size)
+        traj.meta["wall_time_s"] = time.perf_counter() - self.t_wall
+        traj.meta["controller_time_s"] = self.ctrl_time
+        return traj
+
+    def make(self, kk: int) -> Trajectory:
+        """The trajectory of the first kk samples."""
+        xh = self.XH[:, :kk] if self.XH is not None else np.zeros((0, kk))
+        chan, info = dict(self.names or {}), dict(self.meta or {})
+        if self.guided:
+            chan["path"] = list(self.setpoint.row_names)
+            info["guidance"] = self.setpoint.describe()
         return Trajectory(
-            T[:kk],
-            Y[:, :kk],
-            R[:, :kk],
-            U[:, :kk],
-            UD[:, :kk],
+            self.T[:kk],
+            self.Y[:, :kk],
+            self.R[:, :kk],
+            self.U[:, :kk],
+            self.UD[:, :kk],
             xh,
-            X[:, :kk],
-            solved[:kk],
-            iters[:kk],
-            qtime[:kk],
-            active[:kk],
-            ok[:kk],
-            status[:kk],
+            self.X[:, :kk],
+            self.solved[:kk],
+            self.iters[:kk],
+            self.qtime[:kk],
+            self.active[:kk],
+            self.ok[:kk],
+            self.status[:kk],
             names=chan,
-            limits=dict(limits or {}),
+            limits=dict(self.limits or {}),
             meta=info,
-            u_cmd=UC[:, :kk] if inp[2] else np.zeros((0, kk)),
-            path=setpoint.log(kk) if guided else np.zeros((0, kk)),
-            y_meas=YM[:, :kk],
+            u_cmd=self.UC[:, :kk] if self.inp[2] else np.zeros((0, kk)),
+            path=self.setpoint.log(kk) if self.guided else np.zeros((0, kk)),
+            y_meas=self.YM[:, :kk],
         )
 
-    def record_input(kk: int, u_cmd: np.ndarray, udot_cmd: np.ndarray, u_app: np.ndarray, before: tuple) -> None:
-        """U, UD, UC at sample kk: the applied input, its rate, the command (``before``: inp at kk − 1)."""
-        same = u_app is u_cmd or bool(np.array_equal(u_app, u_cmd))
-        U[:, kk] = u_app
-        UC[:, kk] = u_cmd
-        # the controller's own u̇ where nothing was clipped or disturbed (bit-identical to it), else the
-        # rate of what the plant received
-        UD[:, kk] = udot_cmd if (same and before[1]) else (u_app - before[0]) / dt
-        inp[0], inp[1], inp[2] = u_app, same, before[2] or not same
-
-    def sample(kk: int) -> dict:
-        """Sample kk as recorded (views into the arrays: read, do not keep)."""
+    def sample_record(self, k: int) -> dict:
+        """Sample k as recorded (views into the arrays: read, do not keep)."""
         return {
-            "t": T[kk],
-            "y": Y[:, kk],
-            "y_meas": YM[:, kk] if sensors is not None else None,
-            "r": R[:, kk],
-            "u": U[:, kk],
-            "udot": UD[:, kk],
-            "xhat": XH[:, kk] if XH is not None else None,
-            "x": X[:, kk],
-            "qp_solved": bool(solved[kk]),
-            "qp_iterations": int(iters[kk]),
-            "qp_time": float(qtime[kk]),
-            "qp_active": int(active[kk]),
+            "t": self.T[k],
+            "y": self.Y[:, k],
+            "y_meas": self.YM[:, k] if self.sensors is not None else None,
+            "r": self.R[:, k],
+            "u": self.U[:, k],
+            "udot": self.UD[:, k],
+            "xhat": self.XH[:, k] if self.XH is not None else None,
+            "x": self.X[:, k],
+            "qp_solved": bool(self.solved[k]),
+            "qp_iterations": int(self.iters[k]),
+            "qp_time": float(self.qtime[k]),
+            "qp_active": int(self.active[k]),
         }
 
-    def fail(msg: str, t: float, quantity: str, cause: BaseException | None = None) -> SimulationError:
-        traj = make(k)
+    def fail(self, msg: str, t: float, quantity: str, cause: BaseException | None = None) -> SimulationError:
+        """The SimulationError of a stop at t, carrying (and, with ``partial_dir``, saving) the first k samples."""
+        k = self.k
+        traj = self.make(k)
         traj.meta["stopped"] = msg
         path = None
-        if partial_dir is not None:
+        if self.partial_dir is not None:
             from auvsim.outputs import deferred_interrupts
 
             # a second Ctrl-C/SIGTERM while saving is acted on after the save (the write is atomic anyway)
             with deferred_interrupts(raise_pending=False):
                 try:
-                    path = str(traj.save(partial_path(partial_dir, meta)))
+                    path = str(traj.save(partial_path(self.partial_dir, self.meta)))
                 except (OSError, AuvsimError):
                     path = None
         where = f"; partial trajectory ({k} samples) saved to {path}" if path else f" after {k} samples"
@@ -350,104 +457,3 @@ def _run(
         if cause is not None:
             err.__cause__ = cause
         return err
-
-    if on_sample is not None and hasattr(on_sample, "begin"):
-        on_sample.begin(dict(names or {}), dict(limits or {}), dict(meta or {}))
-    try:
-        for k in range(K):
-            t = T[k]
-            y = y_true.copy()
-            for d in out_dist:
-                v = d.value(t)
-                if v is not None:
-                    y = y + v
-            if noise is not None:
-                y = y + noise * rng.standard_normal(q)
-            y_meas = y if sensors is None else np.asarray(sensors.measure(t, y), dtype=float).reshape(q)
-            # the guidance reads what the controller reads: the measured outputs
-            r = setpoint.reference(t, y_meas, plant) if guided else setpoint(t)
-            meas = Measurement(t=t, y=y_meas, u_prev=u_prev, x=plant.state if state_feedback else None)
-            c0 = time.perf_counter()
-            move = controller.step(meas, r)
-            ctrl_time += time.perf_counter() - c0
-            if move.u is not None:
-                u = np.asarray(move.u, dtype=float)
-                udot = (u - u_prev) / dt
-            else:
-                udot = np.asarray(move.udot, dtype=float)
-                u = u_prev + dt * udot
-            chk = float(u.sum()) + float(udot.sum())  # NaN or inf if any entry is
-            if chk != chk or chk in (np.inf, -np.inf):
-                bad = int(np.flatnonzero(~np.isfinite(u + udot))[0])
-                raise fail(f"controller returned a non-finite input at t = {t:.4g} s", t, f"u[{bad}]")
-            if move.xhat is not None:
-                if XH is None:
-                    xhat_dim = np.asarray(move.xhat).size
-                    XH = np.zeros((xhat_dim, K))
-                XH[:, k] = move.xhat
-            u_applied = u
-            for d in in_dist:
-                v = d.value(t)
-                if v is not None:
-                    u_applied = u_applied + v
-            before = (inp[0], inp[1], inp[2])
-            # what the plant will apply; replaced by its own report (applied_input) after the step
-            u_sat = u_applied if bounds is None else np.minimum(np.maximum(u_applied, bounds[0]), bounds[1])
-            # the command as recorded: the law's own u when the controller saturated it (sent: the saturated u)
-            u_rec = u if move.u_unsaturated is None else np.asarray(move.u_unsaturated, dtype=float).reshape(u.shape)
-            record_input(k, u_rec, udot, u_sat, before)
-            Y[:, k] = y
-            if sensors is not None:
-                YM[:, k] = y_meas
-            R[:, k] = r
-            X[:, k] = plant.state
-            solved[k] = move.solved
-            # a singular decoupling matrix (feedback-linearisation NMPC) is reported, not a QP failure
-            ok[k] = move.ok
-            iters[k] = move.iterations
-            qtime[k] = move.solve_time
-            active[k] = move.active
-            status.append(move.logged_status())
-            # the next integration base: the command as the actuator saturates it (no disturbance)
-            u_prev = u if bounds is None else np.minimum(np.maximum(u, bounds[0]), bounds[1])
-            if k == K - 1:
-                if on_sample is not None:
-                    on_sample(k, sample(k))
-                break
-            y_true = np.asarray(plant.step(u_applied, dt), dtype=float)
-            held = getattr(plant, "applied_input", None)
-            if held is not None:
-                held = np.asarray(held, dtype=float).reshape(-1)
-                if held.shape == u_sat.shape and not np.array_equal(held, u_sat):
-                    record_input(k, u_rec, udot, held, before)
-            if not float(np.abs(y_true).max()) <= DIVERGENCE_BOUND:  # also catches NaN
-                i = int(np.argmax(~np.isfinite(y_true) | (np.abs(y_true) > DIVERGENCE_BOUND)))
-                name = (names or {}).get("outputs", [f"y{j + 1}" for j in range(q)])[i]
-                k += 1
-                raise fail(f"the simulation diverged at t = {t + dt:.4g} s: {name} = {y_true[i]!r}", t + dt, f"y[{i}]")
-            if on_sample is not None:
-                on_sample(k, sample(k))
-            if progress is not None:
-                progress(k + 1, K)
-    except SimulationError as exc:
-        if isinstance(exc.trajectory, Trajectory):
-            raise
-        # a plant's own divergence report (e.g. the vehicle's speed bound): keep its time and quantity,
-        # and return (and save) the closed-loop trajectory up to the stop
-        raise fail(str(exc), exc.time if np.isfinite(exc.time) else T[k], exc.quantity, exc) from exc
-    except KeyboardInterrupt as exc:
-        # Ctrl-C, or SIGTERM under auvsim.outputs.interrupt_signals (str(exc) is then the signal's name)
-        how = f"interrupted ({exc})" if str(exc) else "interrupted"
-        raise fail(f"{how} at t = {T[k]:.4g} s", T[k], "interrupt", exc) from exc
-    except (ControllersError, AuvsimError) as exc:
-        raise fail(f"{type(exc).__name__} at t = {T[k]:.4g} s: {exc}", T[k], type(exc).__name__, exc) from exc
-    except (ArithmeticError, np.linalg.LinAlgError) as exc:
-        # a numerical failure inside a controller or plant (an overflow of an extreme tuning, a singular solve):
-        # the run stops like any other, with what was computed, instead of a traceback
-        raise fail(
-            f"numerical failure ({type(exc).__name__}) at t = {T[k]:.4g} s: {exc}", T[k], type(exc).__name__, exc
-        ) from exc
-    traj = make(K)
-    traj.meta["wall_time_s"] = time.perf_counter() - t_wall
-    traj.meta["controller_time_s"] = ctrl_time
-    return traj

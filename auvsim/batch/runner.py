@@ -27,16 +27,24 @@ import numpy as np
 from auvsim.batch.linear import BatchLinearPlant
 from auvsim.batch.reference import BatchReferenceModel
 from auvsim.errors import AuvsimError
+from auvsim.loop import (
+    ClosedLoop,
+    Disturbance,
+    Disturbances,
+    MeasurementNoise,
+    diverged,
+    divergence_stop,
+    error_stop,
+    input_rate,
+    nonfinite_stop,
+)
 from auvsim.reference_model import ReferenceModel
-from auvsim.runner import DIVERGENCE_BOUND, Disturbance
 from auvsim.schedule import BatchSchedule, Schedule
 from auvsim.trajectory import Trajectory
 from controllers.batch import STATUS_CODES, BatchCMPC
 
 __all__ = ["BatchResult", "BatchSchedule", "run_batch"]
 
-#: noise draws per refill of a sample's buffer (the stream is the single run's: one (q,) draw per sample time)
-NOISE_CHUNK = 256
 _LIMITS = (("udot_min", "udot", -1), ("udot_max", "udot", 1), ("u_min", "u", -1), ("u_max", "u", 1))
 _YLIMITS = (("y_min", "y", -1), ("y_max", "y", 1))
 
@@ -64,33 +72,6 @@ def _setpoint_source(srcs: list) -> Any:
         except AuvsimError:  # channels differ, or a schedule that is not a Schedule: one by one
             pass
     return _PerSample(srcs)
-
-
-class _Slots:
-    """The d-th disturbance of a kind of every sample: start, stop (B,), magnitude (B, size); zero where absent."""
-
-    def __init__(self, per_sample: Sequence[Sequence[Disturbance]], kind: str, size: int) -> None:
-        lists = [[d for d in ds if d.kind == kind] for ds in per_sample]
-        B, D = len(lists), max((len(x) for x in lists), default=0)
-        self.start = np.full((D, B), np.inf)
-        self.stop = np.full((D, B), np.inf)
-        self.mag = np.zeros((D, B, size))
-        for i, ds in enumerate(lists):
-            for j, d in enumerate(ds):
-                mag = np.asarray(d.magnitude, dtype=float).reshape(-1)
-                if mag.shape != (size,):
-                    raise AuvsimError(f"batch: {kind} disturbance {j} of sample {i} has {mag.size} values, not {size}")
-                self.start[j, i], self.stop[j, i], self.mag[j, i] = d.start, d.stop, mag
-
-    def select(self, idx: np.ndarray) -> None:
-        self.start, self.stop, self.mag = self.start[:, idx], self.stop[:, idx], self.mag[:, idx]
-
-    def add(self, t: float, v: np.ndarray) -> np.ndarray:
-        for j in range(self.start.shape[0]):
-            act = (self.start[j] - 1e-12 <= t) & (t < self.stop[j] - 1e-12)
-            if act.any():
-                v = v + np.where(act[:, None], self.mag[j], 0.0)
-        return v
 
 
 @dataclass
@@ -233,293 +214,321 @@ def run_batch(
 
 def _run_batch(
     plant, controller, *, duration, dt, setpoints, disturbances, noise_std, seeds, limits, names, meta, keep
-) -> list[BatchResult]:
-    B = plant.n_samples
-    if controller.n_samples != B:
-        raise AuvsimError(f"run_batch: the plant has {B} samples, the controller {controller.n_samples}")
-    if abs(controller.dt - dt) > 1e-12 * dt or abs(plant.dt - dt) > 1e-12 * dt:
-        raise AuvsimError(f"run_batch: dt = {dt} but the controller has {controller.dt}, the plant {plant.dt}")
-    K = round(duration / dt) + 1
-    T = np.arange(K) * dt
-    y_true = plant.reset()
-    q = y_true.shape[1]
-    u_prev = plant.u0.copy()
-    r_dim = u_prev.shape[1]
-    n_x = plant.x.shape[1]
-    names = dict(names or plant.names)
-    out_names = list(names.get("outputs") or [f"y{j + 1}" for j in range(q)])
-    # set-points
-    if isinstance(setpoints, BatchSchedule):
-        sp: Any = BatchSchedule(setpoints.times, setpoints.values)  # select() must not change the caller's
-    else:
-        srcs = list(setpoints)
-        if len(srcs) != B:
-            raise AuvsimError(f"run_batch: {len(srcs)} set-point sources for {B} samples")
-        sp = _setpoint_source(srcs)
-    dist = [list(d) for d in disturbances] if disturbances is not None else [[] for _ in range(B)]
-    if len(dist) != B:
-        raise AuvsimError(f"run_batch: {len(dist)} disturbance lists for {B} samples")
-    din, dout = _Slots(dist, "input", r_dim), _Slots(dist, "output", q)
-    # noise: per sample its own generator, drawn in chunks (the same stream as one (q,) draw per sample time)
+):
+    loop = _BatchLoop(
+        plant, controller, duration=duration, dt=dt, setpoints=setpoints, disturbances=disturbances, keep=keep
+    )
+    B, q = loop.y_true.shape
     stds = _per_sample(noise_std, B, "noise_std")
     seeds_l = [0] * B if seeds is None else [int(s) for s in seeds]
     if len(seeds_l) != B:
         raise AuvsimError(f"run_batch: {len(seeds_l)} seeds for {B} samples")
-    noise = np.zeros((B, q))
-    noisy = np.zeros(B, dtype=bool)
-    for i, s in enumerate(stds):
-        if s is not None and np.any(np.asarray(s) > 0):
-            noise[i] = np.broadcast_to(np.asarray(s, dtype=float), (q,))
-            noisy[i] = True
-    rngs = {int(i): np.random.default_rng(seeds_l[i]) for i in np.flatnonzero(noisy)}
-    zbuf = np.zeros((B, NOISE_CHUNK, q))
+    # noise: per sample its own generator, drawn in chunks (the same stream as one (q,) draw per sample time)
+    loop.noise = MeasurementNoise(stds, seeds_l, q)
     lims_raw = [limits] * B if limits is None or isinstance(limits, dict) else _per_sample(list(limits), B, "limits")
     lims: list[dict] = [dict(x or {}) for x in lims_raw]
     metas = [dict(meta or {})] * B if meta is None or isinstance(meta, dict) else [dict(m or {}) for m in meta]
-    bounds = plant.input_range  # (B, r, 2) or None
-    controller.reset(y_true, u_prev)
-
-    alive = np.arange(B)  # original index of each current row
-    n_rec = np.full(B, K)  # samples recorded per original sample
-    stops: dict[int, tuple[str, float, str]] = {}
-    # input bookkeeping (per current row): applied over the previous interval, it equalled the command
-    inp_u, inp_same = u_prev.copy(), np.ones(B, dtype=bool)
-    differs = np.zeros(B, dtype=bool)  # per original sample: U differs from UC somewhere
-    logged: dict[tuple[int, int], str] = {}
-    if keep:
-        Y = np.zeros((K, B, q))
-        R = np.zeros((K, B, q))
-        U = np.zeros((K, B, r_dim))
-        UD = np.zeros((K, B, r_dim))
-        UC = np.zeros((K, B, r_dim))
-        XS = np.zeros((K, B, n_x))
-        XH = np.zeros((K, B, controller.observer.n))
-        solved = np.zeros((K, B), dtype=bool)
-        ok = np.ones((K, B), dtype=bool)
-        iters = np.zeros((K, B), dtype=int)
-        qtime = np.zeros((K, B))
-        active = np.zeros((K, B), dtype=int)
-        status = np.zeros((K, B), dtype=np.int8)
-    else:
-        iae, ise = np.zeros((B, q)), np.zeros((B, q))
-        prev_err, last_err = np.zeros((B, q)), np.zeros((B, q))
-        acc = {"solves": np.zeros(B, int), "qp_calls": np.zeros(B, int), "failures": np.zeros(B, int)}
-        acc.update(held=np.zeros(B, int), softened=np.zeros(B, int), iterations=np.zeros(B, int))
-        lim_rows = {}
-        for key, _, _ in _LIMITS:
-            lr = _limit_rows(lims, key, r_dim)
-            if lr is not None:
-                lim_rows[key] = lr
-        for key, _, _ in _YLIMITS:
-            lr = _limit_rows(lims, key, q)
-            if lr is not None:
-                lim_rows[key] = lr
-        viol = {key: np.full(B, -np.inf) for key in lim_rows}
-    full = True  # every sample alive: record with slices, not fancy indices
-
-    def drop(rows: np.ndarray, k_rec: int, msgs: list[tuple[str, float, str]]) -> np.ndarray:
-        """Stop the current rows ``rows`` (k_rec samples recorded); returns the rows kept."""
-        nonlocal alive, full
-        for row, m in zip(rows, msgs, strict=True):
-            o = int(alive[row])
-            stops[o] = m
-            n_rec[o] = k_rec
-        keep_rows = np.setdiff1d(np.arange(alive.size), rows)
-        alive = alive[keep_rows]
-        full = False
-        controller.select(keep_rows)
-        plant.select(keep_rows)
-        sp.select(keep_rows)
-        din.select(keep_rows)
-        dout.select(keep_rows)
-        return keep_rows
-
-    take_stops = getattr(plant, "take_stops", None)  # a plant that stops samples itself (BatchMissionPlant)
+    names = dict(names or plant.names)
+    loop.out_names = list(names.get("outputs") or [f"y{j + 1}" for j in range(q)])
+    loop.log = _Kept(loop) if keep else _Accumulated(loop, lims)
+    controller.reset(loop.y_true, loop.u_prev)
     t_wall = time.perf_counter()
-    ctrl_time = 0.0
-    for k in range(K):
-        if alive.size == 0:
-            break
-        t = T[k]
-        y = dout.add(t, y_true.copy())
-        if noisy.any():
-            c = k % NOISE_CHUNK
-            if c == 0:
-                for o, g in rngs.items():
-                    if o in stops:
-                        continue
-                    zbuf[o] = g.standard_normal((NOISE_CHUNK, q))
-            y = y + noise[alive] * zbuf[alive, c] if not full else y + noise * zbuf[:, c]
-        r = sp(t)
-        c0 = time.perf_counter()
-        mv = controller.step(t, y, u_prev, r)
-        ctrl_time += time.perf_counter() - c0
-        udot = mv.udot
-        u = u_prev + dt * udot
-        bad = ~np.isfinite(u + udot).all(axis=1)
-        if mv.errors or bad.any():
-            rows, msgs = [], []
-            for row, exc in mv.errors.items():
-                rows.append(row)
-                msgs.append((f"{type(exc).__name__} at t = {t:.4g} s: {exc}", float(t), type(exc).__name__))
-            for row in np.flatnonzero(bad):
-                if int(row) in mv.errors:
-                    continue
-                j = int(np.flatnonzero(~np.isfinite(u[row] + udot[row]))[0])
-                rows.append(int(row))
-                msgs.append((f"controller returned a non-finite input at t = {t:.4g} s", float(t), f"u[{j}]"))
-            kr = drop(np.array(rows, dtype=int), k, msgs)
-            if alive.size == 0:
-                break
-            y, r, u, udot, u_prev, y_true = y[kr], r[kr], u[kr], udot[kr], u_prev[kr], y_true[kr]
-            inp_u, inp_same = inp_u[kr], inp_same[kr]
-            mv = _rows(mv, kr)
-        u_applied = din.add(t, u)
-        u_sat = (
-            u_applied
-            if bounds is None
-            else np.minimum(np.maximum(u_applied, plant.input_range[:, :, 0]), plant.input_range[:, :, 1])
-        )
-        same = (u_sat == u).all(axis=1)
-        rate = np.where((same & inp_same)[:, None], udot, (u_sat - inp_u) / dt)
-        inp_u, inp_same = u_sat, same
-        if not same.all():
-            differs[alive[~same]] = True
-        for row, s in mv.logged.items():
-            logged[(k, int(alive[row]))] = s
-        if keep:
-            a = slice(None) if full else alive
-            Y[k, a], R[k, a], U[k, a], UD[k, a], UC[k, a] = y, r, u_sat, rate, u
-            XS[k, a], XH[k, a] = plant.state, mv.xhat
-            solved[k, a], ok[k, a], iters[k, a] = mv.solved, mv.ok, mv.iterations
-            qtime[k, a], active[k, a], status[k, a] = mv.solve_time, mv.active, mv.status
-        else:
-            a = slice(None) if full else alive
-            err = r - y
-            if k > 0:
-                h = T[k] - T[k - 1]
-                pe = prev_err[a]
-                iae[a] += np.abs(pe) * h
-                ise[a] += pe * pe * h
-            prev_err[a] = err
-            last_err[a] = err
-            acc["solves"][a] += mv.solved
-            acc["qp_calls"][a] += mv.solved & (mv.solve_time > 0)
-            acc["failures"][a] += mv.solved & ~mv.ok
-            acc["iterations"][a] += np.where(mv.solved, mv.iterations, 0)
-            for row, s in mv.logged.items():
-                o = int(alive[row])
-                acc["held"][o] += s.startswith("hold")
-                acc["softened"][o] += s.startswith("soft")
-            series = {"u": u_sat, "udot": rate, "y": y}
-            for key, sig_name, sign in _LIMITS + _YLIMITS:
-                lr = lim_rows.get(key)
-                if lr is None:
-                    continue
-                lr = lr[a]
-                dv = np.where(np.isfinite(lr), sign * (series[sig_name] - lr), -np.inf)
-                viol[key][a] = np.maximum(viol[key][a], dv.max(axis=1))
-        u_prev = (
-            u if bounds is None else np.minimum(np.maximum(u, plant.input_range[:, :, 0]), plant.input_range[:, :, 1])
-        )
-        if k == K - 1:
-            break
-        y_true = plant.step(u_applied, dt)
-        pstops = take_stops() if take_stops is not None else None
-        if pstops:
-            # the plant's own stop (the vehicle's speed or rate bound): as the single runner's, the samples up to
-            # this one are kept (its record is cut), with the plant's message, time and quantity
-            kr = drop(np.array([row for row, _ in pstops], dtype=int), k, [m for _, m in pstops])
-            y_true, u_prev, inp_u, inp_same = y_true[kr], u_prev[kr], inp_u[kr], inp_same[kr]
-            if alive.size == 0:
-                break
-        big = ~(np.abs(y_true).max(axis=1) <= DIVERGENCE_BOUND)
-        if big.any():
-            big_rows = np.flatnonzero(big)
-            msgs = []
-            for row in big_rows:
-                yi = y_true[row]
-                j = int(np.argmax(~np.isfinite(yi) | (np.abs(yi) > DIVERGENCE_BOUND)))
-                msgs.append(
-                    (
-                        f"the simulation diverged at t = {t + dt:.4g} s: {out_names[j]} = {yi[j]!r}",
-                        float(t + dt),
-                        f"y[{j}]",
-                    )
-                )
-            kr = drop(big_rows, k + 1, msgs)
-            y_true, u_prev, inp_u, inp_same = y_true[kr], u_prev[kr], inp_u[kr], inp_same[kr]
+    loop.run()
     wall = time.perf_counter() - t_wall
-
     results = []
     for i in range(B):
-        n = int(n_rec[i])
+        n = int(loop.n_rec[i])
         info = {**metas[i], "batch_index": i, "batch_size": B}
-        stop = stops.get(i)
-        traj = None
-        metrics: dict | None = None  # a sample stopped before its first record has no metrics (as a sweep row's)
-        if keep:
-            qs = [STATUS_CODES[c] if c != 3 else logged[(k, i)] for k, c in enumerate(status[:n, i].tolist())]
-            traj = Trajectory(
-                T[:n].copy(),
-                Y[:n, i].T.copy(),
-                R[:n, i].T.copy(),
-                U[:n, i].T.copy(),
-                UD[:n, i].T.copy(),
-                XH[:n, i].T.copy(),
-                XS[:n, i].T.copy(),
-                solved[:n, i].copy(),
-                iters[:n, i].copy(),
-                qtime[:n, i].copy(),
-                active[:n, i].copy(),
-                ok[:n, i].copy(),
-                qs,
-                names=dict(names),
-                limits=dict(lims[i]),
-                meta=info,
-                u_cmd=UC[:n, i].T.copy() if differs[i] else np.zeros((0, n)),
-            )
+        stop = loop.stops.get(i)
+        traj, metrics = loop.log.result(i, n, names=names, limits=lims[i], meta=info)
+        if traj is not None:
             if stop is None:
                 traj.meta["wall_time_s"] = wall
-                traj.meta["controller_time_s"] = ctrl_time
+                traj.meta["controller_time_s"] = loop.ctrl_time
             else:
                 traj.meta["stopped"] = stop[0]
-            if n:
-                metrics = traj.metrics()
-        elif n:
-            outs = [
-                {
-                    "name": out_names[j],
-                    "iae": float(iae[i, j]),
-                    "ise": float(ise[i, j]),
-                    "final_error": float(last_err[i, j]),
-                }
-                for j in range(q)
-            ]
-            solves = int(acc["solves"][i])
-            cons = {}
-            for key in lim_rows:
-                if np.isfinite(lim_rows[key][i]).any():
-                    cons[key] = float(max(0.0, viol[key][i]))
-            metrics = {
-                "outputs": outs,
-                "constraints": cons,
-                "qp": {
-                    "solves": solves,
-                    "qp_calls": int(acc["qp_calls"][i]),
-                    "failures": int(acc["failures"][i]),
-                    "mean_iterations": float(acc["iterations"][i] / solves) if solves else 0.0,
-                    "held": int(acc["held"][i]),
-                    "softened": int(acc["softened"][i]),
-                },
-                "samples": n,
-            }
         if stop is None:
             results.append(BatchResult("ok", traj, metrics, samples=n))
         else:
             msg, t_stop, quantity = stop
             results.append(BatchResult("stopped", traj, metrics, f"{msg} after {n} samples", t_stop, quantity, n))
     return results
+
+
+def _bounds(plant) -> tuple[np.ndarray, np.ndarray] | None:
+    """The current samples' (lo, hi), each (B, r), of ``plant.input_range`` (B, r, 2); None without one."""
+    rng = plant.input_range
+    return None if rng is None else (rng[:, :, 0], rng[:, :, 1])
+
+
+class _BatchLoop(ClosedLoop):
+    """B runs of :func:`run_batch`: the phases of :class:`~auvsim.loop.ClosedLoop` on arrays (B, ·); a stop drops
+    the sample's row (:meth:`drop`) and the others go on.
+
+    Attributes
+    ----------
+    alive : ndarray of int
+        The original index of each current row.
+    full : bool
+        Every sample alive (records with slices, not fancy indices).
+    n_rec : ndarray of int, shape (B,)
+        Samples recorded per original sample.
+    stops : dict
+        Original index → (message, time s, quantity) of its stop.
+    """
+
+    def __init__(self, plant, controller, *, duration, dt, setpoints, disturbances, keep) -> None:
+        B = plant.n_samples
+        if controller.n_samples != B:
+            raise AuvsimError(f"run_batch: the plant has {B} samples, the controller {controller.n_samples}")
+        if abs(controller.dt - dt) > 1e-12 * dt or abs(plant.dt - dt) > 1e-12 * dt:
+            raise AuvsimError(f"run_batch: dt = {dt} but the controller has {controller.dt}, the plant {plant.dt}")
+        self.plant, self.controller, self.dt = plant, controller, dt
+        K = round(duration / dt) + 1
+        self.T = np.arange(K) * dt
+        self.y_true = plant.reset()
+        q = self.y_true.shape[1]
+        self.u_prev = plant.u0.copy()
+        r_dim = self.u_prev.shape[1]
+        if isinstance(setpoints, BatchSchedule):
+            self.sp: Any = BatchSchedule(setpoints.times, setpoints.values)  # select() must not change the caller's
+        else:
+            srcs = list(setpoints)
+            if len(srcs) != B:
+                raise AuvsimError(f"run_batch: {len(srcs)} set-point sources for {B} samples")
+            self.sp = _setpoint_source(srcs)
+        dist = [list(d) for d in disturbances] if disturbances is not None else [[] for _ in range(B)]
+        if len(dist) != B:
+            raise AuvsimError(f"run_batch: {len(dist)} disturbance lists for {B} samples")
+        self.din, self.dout = Disturbances(dist, "input", r_dim), Disturbances(dist, "output", q)
+        self.bounds = _bounds(plant)
+        self.alive = np.arange(B)
+        self.full = True
+        self.n_rec = np.full(B, K)
+        self.stops: dict[int, tuple[str, float, str]] = {}
+        # input bookkeeping (per current row): applied over the previous interval, it equalled the command
+        self.inp_u, self.inp_same = self.u_prev.copy(), np.ones(B, dtype=bool)
+        self.differs = np.zeros(B, dtype=bool)  # per original sample: U differs from UC somewhere
+        self.logged: dict[tuple[int, int], str] = {}
+        self.take_stops = getattr(plant, "take_stops", None)  # a plant that stops samples itself (BatchMissionPlant)
+        self.ctrl_time = 0.0
+        self.noise: MeasurementNoise
+        self.out_names: list[str]
+        self.log: _Kept | _Accumulated
+
+    def drop(self, rows: Any, k_rec: int, msgs: list[tuple[str, float, str]]) -> np.ndarray:
+        """Stop the current rows ``rows`` (k_rec samples recorded); returns the rows kept."""
+        rows = np.asarray(rows, dtype=int)
+        for row, m in zip(rows, msgs, strict=True):
+            o = int(self.alive[row])
+            self.stops[o] = m
+            self.n_rec[o] = k_rec
+            self.noise.stop(o)
+        keep_rows = np.setdiff1d(np.arange(self.alive.size), rows)
+        self.alive = self.alive[keep_rows]
+        self.full = False
+        for part in (self.controller, self.plant, self.sp, self.din, self.dout):
+            part.select(keep_rows)
+        self.bounds = _bounds(self.plant)
+        self.y_true, self.u_prev = self.y_true[keep_rows], self.u_prev[keep_rows]
+        self.inp_u, self.inp_same = self.inp_u[keep_rows], self.inp_same[keep_rows]
+        return keep_rows
+
+    # -- the phases -----------------------------------------------------------------------------------------
+
+    def measure(self, k: int, t: float) -> np.ndarray:
+        y = self.dout.add(t, self.y_true.copy())
+        if self.noise.noisy:
+            y = self.noise.add(k, y, slice(None) if self.full else self.alive)
+        return y
+
+    def reference(self, t: float, y: np.ndarray) -> np.ndarray:
+        r: np.ndarray = self.sp(t)
+        return r
+
+    def control(self, k: int, t: float, y: np.ndarray, r: np.ndarray) -> tuple | None:
+        c0 = time.perf_counter()
+        mv = self.controller.step(t, y, self.u_prev, r)
+        self.ctrl_time += time.perf_counter() - c0
+        udot = mv.udot
+        u = self.u_prev + self.dt * udot
+        bad = ~np.isfinite(u + udot).all(axis=1)
+        if mv.errors or bad.any():
+            rows = list(mv.errors)
+            msgs = [error_stop(exc, t) for exc in mv.errors.values()]
+            for row in np.flatnonzero(bad).tolist():
+                if row not in mv.errors:
+                    rows.append(row)
+                    msgs.append(nonfinite_stop(u[row], udot[row], t))
+            kr = self.drop(rows, k, msgs)
+            if self.alive.size == 0:
+                return None
+            y, r, u, udot, mv = y[kr], r[kr], u[kr], udot[kr], _rows(mv, kr)
+        return y, r, u, udot, u, mv
+
+    def record(self, k, y, r, u_cmd, udot, u_sat, move) -> None:
+        rate, same = input_rate(u_sat, u_cmd, udot, self.inp_u, self.inp_same, self.dt)
+        self.inp_u, self.inp_same = u_sat, same
+        if not same.all():
+            self.differs[self.alive[~same]] = True
+        for row, s in move.logged.items():
+            self.logged[(k, int(self.alive[row]))] = s
+        a = slice(None) if self.full else self.alive
+        self.log.record(k, a, y, r, u_sat, rate, u_cmd, move)
+
+    def advance(self, k: int, t: float, u_applied: np.ndarray) -> None:
+        self.y_true = self.plant.step(u_applied, self.dt)
+        pstops = self.take_stops() if self.take_stops is not None else None
+        if pstops:
+            # the plant's own stop (the vehicle's speed or rate bound): as the single runner's, the samples up to
+            # this one are kept (its record is cut), with the plant's message, time and quantity
+            self.drop([row for row, _ in pstops], k, [m for _, m in pstops])
+            if self.alive.size == 0:
+                return
+        big = diverged(self.y_true)
+        if big.any():
+            rows = np.flatnonzero(big)
+            self.drop(rows, k + 1, [divergence_stop(self.y_true[row], t + self.dt, self.out_names) for row in rows])
+
+    def finished(self, k: int, *, last: bool) -> bool:
+        return bool(self.alive.size)
+
+
+class _Kept:
+    """The per-sample record of a batch, (K, B, ·) arrays, and each sample's trajectory."""
+
+    def __init__(self, loop: _BatchLoop) -> None:
+        K, (B, q), r_dim = loop.T.size, loop.y_true.shape, loop.u_prev.shape[1]
+        self.loop = loop
+        self.Y = np.zeros((K, B, q))
+        self.R = np.zeros((K, B, q))
+        self.U = np.zeros((K, B, r_dim))
+        self.UD = np.zeros((K, B, r_dim))
+        self.UC = np.zeros((K, B, r_dim))
+        self.XS = np.zeros((K, B, loop.plant.x.shape[1]))
+        self.XH = np.zeros((K, B, loop.controller.observer.n))
+        self.solved = np.zeros((K, B), dtype=bool)
+        self.ok = np.ones((K, B), dtype=bool)
+        self.iters = np.zeros((K, B), dtype=int)
+        self.qtime = np.zeros((K, B))
+        self.active = np.zeros((K, B), dtype=int)
+        self.status = np.zeros((K, B), dtype=np.int8)
+
+    def record(self, k, a, y, r, u_sat, rate, u, mv) -> None:
+        self.Y[k, a], self.R[k, a], self.U[k, a], self.UD[k, a], self.UC[k, a] = y, r, u_sat, rate, u
+        self.XS[k, a], self.XH[k, a] = self.loop.plant.state, mv.xhat
+        self.solved[k, a], self.ok[k, a], self.iters[k, a] = mv.solved, mv.ok, mv.iterations
+        self.qtime[k, a], self.active[k, a], self.status[k, a] = mv.solve_time, mv.active, mv.status
+
+    def result(self, i: int, n: int, *, names: dict, limits: dict, meta: dict) -> tuple[Trajectory, dict | None]:
+        """Sample i's trajectory (its first n samples) and its metrics (None without samples)."""
+        logged = self.loop.logged
+        qs = [STATUS_CODES[c] if c != 3 else logged[(k, i)] for k, c in enumerate(self.status[:n, i].tolist())]
+        traj = Trajectory(
+            self.loop.T[:n].copy(),
+            self.Y[:n, i].T.copy(),
+            self.R[:n, i].T.copy(),
+            self.U[:n, i].T.copy(),
+            self.UD[:n, i].T.copy(),
+            self.XH[:n, i].T.copy(),
+            self.XS[:n, i].T.copy(),
+            self.solved[:n, i].copy(),
+            self.iters[:n, i].copy(),
+            self.qtime[:n, i].copy(),
+            self.active[:n, i].copy(),
+            self.ok[:n, i].copy(),
+            qs,
+            names=dict(names),
+            limits=dict(limits),
+            meta=meta,
+            u_cmd=self.UC[:n, i].T.copy() if self.loop.differs[i] else np.zeros((0, n)),
+        )
+        # a sample stopped before its first record has no metrics (as a sweep row's)
+        return traj, (traj.metrics() if n else None)
+
+
+class _Accumulated:
+    """The metrics of a batch accumulated on the fly (``keep_trajectories=False``): O(B) memory."""
+
+    def __init__(self, loop: _BatchLoop, lims: list[dict]) -> None:
+        (B, q), r_dim = loop.y_true.shape, loop.u_prev.shape[1]
+        self.loop = loop
+        self.iae, self.ise = np.zeros((B, q)), np.zeros((B, q))
+        self.prev_err, self.last_err = np.zeros((B, q)), np.zeros((B, q))
+        acc = {"solves": np.zeros(B, int), "qp_calls": np.zeros(B, int), "failures": np.zeros(B, int)}
+        acc.update(held=np.zeros(B, int), softened=np.zeros(B, int), iterations=np.zeros(B, int))
+        self.acc = acc
+        self.lim_rows = {}
+        for key, _, _ in _LIMITS:
+            lr = _limit_rows(lims, key, r_dim)
+            if lr is not None:
+                self.lim_rows[key] = lr
+        for key, _, _ in _YLIMITS:
+            lr = _limit_rows(lims, key, q)
+            if lr is not None:
+                self.lim_rows[key] = lr
+        self.viol = {key: np.full(B, -np.inf) for key in self.lim_rows}
+
+    def record(self, k, a, y, r, u_sat, rate, u, mv) -> None:
+        T, acc, viol = self.loop.T, self.acc, self.viol
+        err = r - y
+        if k > 0:
+            h = T[k] - T[k - 1]
+            pe = self.prev_err[a]
+            self.iae[a] += np.abs(pe) * h
+            self.ise[a] += pe * pe * h
+        self.prev_err[a] = err
+        self.last_err[a] = err
+        acc["solves"][a] += mv.solved
+        acc["qp_calls"][a] += mv.solved & (mv.solve_time > 0)
+        acc["failures"][a] += mv.solved & ~mv.ok
+        acc["iterations"][a] += np.where(mv.solved, mv.iterations, 0)
+        for row, s in mv.logged.items():
+            o = int(self.loop.alive[row])
+            acc["held"][o] += s.startswith("hold")
+            acc["softened"][o] += s.startswith("soft")
+        series = {"u": u_sat, "udot": rate, "y": y}
+        for key, sig_name, sign in _LIMITS + _YLIMITS:
+            lr = self.lim_rows.get(key)
+            if lr is None:
+                continue
+            lr = lr[a]
+            dv = np.where(np.isfinite(lr), sign * (series[sig_name] - lr), -np.inf)
+            viol[key][a] = np.maximum(viol[key][a], dv.max(axis=1))
+
+    def result(self, i: int, n: int, *, names: dict, limits: dict, meta: dict) -> tuple[None, dict | None]:
+        """No trajectory; sample i's accumulated metrics (None without samples)."""
+        if not n:
+            return None, None
+        acc = self.acc
+        outs = [
+            {
+                "name": self.loop.out_names[j],
+                "iae": float(self.iae[i, j]),
+                "ise": float(self.ise[i, j]),
+                "final_error": float(self.last_err[i, j]),
+            }
+            for j in range(self.iae.shape[1])
+        ]
+        solves = int(acc["solves"][i])
+        cons = {}
+        for key in self.lim_rows:
+            if np.isfinite(self.lim_rows[key][i]).any():
+                cons[key] = float(max(0.0, self.viol[key][i]))
+        metrics = {
+            "outputs": outs,
+            "constraints": cons,
+            "qp": {
+                "solves": solves,
+                "qp_calls": int(acc["qp_calls"][i]),
+                "failures": int(acc["failures"][i]),
+                "mean_iterations": float(acc["iterations"][i] / solves) if solves else 0.0,
+                "held": int(acc["held"][i]),
+                "softened": int(acc["softened"][i]),
+            },
+            "samples": n,
+        }
+        return None, metrics
 
 
 def _rows(mv, kr: np.ndarray):
