@@ -62,25 +62,15 @@ def _unsupported(what: str) -> AuvsimError:
     return AuvsimError(f"not batchable: {what} (run these scenarios one by one)")
 
 
-def stack_specs(specs: Sequence[Any], *, qp: str = "batched") -> BatchSpec:
-    """Stack B built scenarios (:class:`auvsim.build.RunSpec`) into a batch.
-
-    Raises
-    ------
-    AuvsimError
-        ``not batchable: …`` naming what they do not share or what the batch path does not support (a
-        non-linear plant, a controller other than CMPC/IMPC, differing dimensions, Δt, duration, sample
-        per open-loop interval, guidance, sensors, state feedback).
-    """
+def _check_batchable(specs: list) -> None:
+    """Refuse (``not batchable: …``) what the batch path does not support or what the runs do not share."""
     from auvsim.plants.linear import LinearPlant
+    from auvsim.remus.vehicle import RemusVehicle
     from controllers.cmpc import CMPCController
     from controllers.impc import IMPCController
 
-    specs = list(specs)
     if not specs:
         raise _unsupported("no scenarios")
-    from auvsim.remus.vehicle import RemusVehicle
-
     for s in specs:
         name = s.cfg.get("name") or "scenario"
         if not isinstance(s.plant, LinearPlant | RemusVehicle):
@@ -120,6 +110,23 @@ def stack_specs(specs: Sequence[Any], *, qp: str = "batched") -> BatchSpec:
         if any(v != vals[0] for v in vals[1:]):
             uniq = sorted({repr(v) for v in vals})
             raise _unsupported(f"the runs do not share their {what}: {', '.join(uniq)}")
+
+
+def stack_specs(specs: Sequence[Any], *, qp: str = "batched") -> BatchSpec:
+    """Stack B built scenarios (:class:`auvsim.build.RunSpec`) into a batch.
+
+    Raises
+    ------
+    AuvsimError
+        ``not batchable: …`` naming what they do not share or what the batch path does not support (a
+        non-linear plant, a controller other than CMPC/IMPC, differing dimensions, Δt, duration, sample
+        per open-loop interval, guidance, sensors, state feedback).
+    """
+    from auvsim.remus.vehicle import RemusVehicle
+    from controllers.impc import IMPCController
+
+    specs = list(specs)
+    _check_batchable(specs)
     sim = specs[0].cfg["simulation"]
     dt, duration = float(sim["dt"]), float(sim["duration"])
     plant: Any
