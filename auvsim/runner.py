@@ -1,6 +1,8 @@
-"""The closed loop: the only place that knows both plant and controller.
+"""The closed loop of one run: the only place that knows both plant and controller.
 
-One step at t_i = iΔt:
+One step at t_i = iΔt (the order is :meth:`auvsim.loop.ClosedLoop.sample`, shared with the batched runner
+:func:`auvsim.batch.runner.run_batch`; this module says how one run's plant, controller and set-point are read
+and logged):
 
 1. the plant's output y(t_i) (plus output disturbance and ``noise_std`` noise) is measured by the sensors, when
    there are any (:mod:`auvsim.sensors`): the controller sees their output, the trajectory keeps both;

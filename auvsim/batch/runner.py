@@ -1,12 +1,15 @@
 """B closed loops of one structure in one loop: the per-sample semantics of :func:`auvsim.runner.run`.
 
+Both runners are subclasses of :class:`auvsim.loop.ClosedLoop`, whose ``sample`` is the one order of a sample;
+this module says how B runs are read and logged on a leading batch axis and what a stop does to a row.
+
 Per sample and sample time t_i, exactly as the single runner: y = plant output + active output disturbances
 (in their order) + ``noise_std``·N(0, 1) (the sample's own ``numpy.random.default_rng(seed)`` stream, drawn in
 the single run's order); the controller's step; u = u_prev + Δt·u̇; input disturbances added; the plant
 saturates to its ``input_range``; recorded u is what the plant received, u̇ its rate (the controller's own where
 nothing was clipped or disturbed), u_cmd the command when it differs anywhere; u_prev is the saturated command.
 
-A sample that stops early — divergence (|y| > :data:`auvsim.runner.DIVERGENCE_BOUND` or non-finite), a
+A sample that stops early — divergence (|y| > :data:`auvsim.loop.DIVERGENCE_BOUND` or non-finite), a
 non-finite input, a controller error (the ``raise`` QP policy's QPFailure) — is dropped from the batch at that
 sample; the others run on. Its :class:`BatchResult` has ``status = "stopped"``, ``stop_reason`` the single
 runner's :class:`~auvsim.errors.SimulationError` message, ``stopped_at`` and ``quantity`` as that error's, and
