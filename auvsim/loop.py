@@ -1,6 +1,6 @@
 """The closed loop's one sample, written once for one run and for B runs on a leading batch axis.
 
-:meth:`ClosedLoop.sample` is the only place where a sample's phases happen, in this order at t_i = iΔt:
+:meth:`ClosedLoop.run` is the only place where a sample's phases happen, in this order at t_i = iΔt:
 
 1. **measurement**: y = the plant's output + the active output disturbances (in their order) + white noise
    (:class:`MeasurementNoise`, each run's own ``numpy.random.default_rng(seed)`` stream); the set-point source
@@ -76,7 +76,7 @@ class Disturbance:
     stop: float = float("inf")
 
     def value(self, t: float) -> np.ndarray | None:
-        if self.start - 1e-12 <= t < self.stop - 1e-12:
+        if _active(self.start, self.stop, t):
             return self.magnitude
         return None
 
@@ -110,8 +110,11 @@ class Disturbances:
                 if mag.shape != (size,):
                     raise AuvsimError(f"batch: {kind} disturbance {j} of sample {i} has {mag.size} values, not {size}")
                 self.start[j, i], self.stop[j, i], self.mag[j, i] = d.start, d.stop, mag
+        #: one run's disturbances as (start, stop, magnitude (size,)) in plain floats (its per-step cost)
+        self._one = None
         if single:
             self.start, self.stop, self.mag = self.start[:, 0], self.stop[:, 0], self.mag[:, 0]
+            self._one = [(float(a), float(b), m) for a, b, m in zip(self.start, self.stop, self.mag, strict=True)]
 
     def select(self, idx: np.ndarray) -> None:
         """Keep only the runs ``idx`` (int array), in place."""
@@ -119,11 +122,21 @@ class Disturbances:
 
     def add(self, t: float, v: np.ndarray) -> np.ndarray:
         """v (B, size) or (size,) plus the disturbances active at t, in their order (v itself when none is)."""
+        if self._one is not None:
+            for start, stop, mag in self._one:
+                if _active(start, stop, t):
+                    v = v + mag
+            return v
         for j in range(self.start.shape[0]):
-            act = (self.start[j] - 1e-12 <= t) & (t < self.stop[j] - 1e-12)
+            act = _active(self.start[j], self.stop[j], t)
             if act.any():
-                v = v + np.where(act[..., None], self.mag[j], 0.0)
+                v = v + np.where(act[:, None], self.mag[j], 0.0)
         return v
+
+
+def _active(start: Any, stop: Any, t: float) -> Any:
+    """A disturbance is active on [start, stop) (less 1e-12 s at both ends), per run or for one."""
+    return (start - 1e-12 <= t) & (t < stop - 1e-12)
 
 
 class MeasurementNoise:
@@ -202,11 +215,14 @@ def input_rate(
     rate : ndarray, shape (B, r) or (r,)
         The controller's own u̇ where nothing was clipped or disturbed (now and at the previous sample: bit for
         bit), else the rate of what the plant received, (u_app − prev_u)/Δt.
-    same : ndarray of bool (B,) or numpy bool
+    same : ndarray of bool (B,) or bool
         u_app equals u_cmd.
     """
-    same = (u_app == u_cmd).all(axis=-1)
-    rate: np.ndarray = np.where((same & prev_same)[..., None], udot, (u_app - prev_u) / dt)
+    if u_app.ndim == 1:  # one run: the same rule on its one row, without the batch axis's masks (per-step cost)
+        one = u_app is u_cmd or bool(np.array_equal(u_app, u_cmd))
+        return (udot if one and prev_same else (u_app - prev_u) / dt), one
+    same = (u_app == u_cmd).all(axis=1)
+    rate: np.ndarray = np.where((same & prev_same)[:, None], udot, (u_app - prev_u) / dt)
     return rate, same
 
 
@@ -233,7 +249,7 @@ def error_stop(exc: BaseException, t: float) -> Stop:
 
 
 class ClosedLoop:
-    """One run's or B runs' closed loop: :meth:`sample` is the order of a sample, the subclasses its phases.
+    """One run's or B runs' closed loop: :meth:`run` is the order of a sample, the subclasses its phases.
 
     A subclass sets the attributes below before :meth:`run` and implements :meth:`measure`, :meth:`reference`,
     :meth:`control`, :meth:`record`, :meth:`advance` and :meth:`finished`.
@@ -262,31 +278,34 @@ class ClosedLoop:
     din: Disturbances
 
     def run(self) -> None:
-        """Every sample in order, until the last one or a stop of every run."""
-        for k in range(self.T.size):
-            if not self.sample(k):
+        """Every sample in order, until the last one or a stop of every run; sample k: measure, estimate and
+        control, actuate, log, advance (the phases bound once: a sample's cost is the phases', not the dispatch's).
+        """
+        measure, reference, control, record = self.measure, self.reference, self.control, self.record
+        advance, finished, disturb = self.advance, self.finished, self.din.add
+        T = self.T
+        last = T.size - 1
+        for k in range(T.size):
+            t = T[k]
+            y = measure(k, t)
+            r = reference(t, y)
+            got = control(k, t, y, r)
+            if got is None:  # every run has stopped
                 break
-
-    def sample(self, k: int) -> bool:
-        """Sample k: measure, estimate and control, actuate, log, advance. False: the loop ends here."""
-        t = self.T[k]
-        y = self.measure(k, t)
-        r = self.reference(t, y)
-        got = self.control(k, t, y, r)
-        if got is None:  # every run has stopped
-            return False
-        y, r, u, udot, u_cmd, move = got
-        u_applied = self.din.add(t, u)
-        # what the plant will apply (a plant's own report may replace it after the step: record's caller)
-        u_sat = saturate(u_applied, self.bounds)
-        self.record(k, y, r, u_cmd, udot, u_sat, move)
-        # the next integration base: the command as the actuator saturates it (no disturbance)
-        self.u_prev = saturate(u, self.bounds)
-        if k == self.T.size - 1:
-            self.finished(k, last=True)
-            return False
-        self.advance(k, t, u_applied)
-        return self.finished(k, last=False)
+            y, r, u, udot, u_cmd, move = got
+            u_applied = disturb(t, u)
+            bounds = self.bounds  # (of the runs that go on)
+            # what the plant will apply (a plant's own report may replace it after the step: record's caller)
+            u_sat = saturate(u_applied, bounds)
+            record(k, y, r, u_cmd, udot, u_sat, move)
+            # the next integration base: the command as the actuator saturates it (no disturbance)
+            self.u_prev = saturate(u, bounds)
+            if k == last:
+                finished(k, last=True)
+                break
+            advance(k, t, u_applied)
+            if not finished(k, last=False):
+                break
 
     def measure(self, k: int, t: float) -> np.ndarray:
         """y at sample k: :attr:`y_true` plus output disturbances and noise (what is recorded as ``y``)."""

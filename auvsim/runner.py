@@ -1,6 +1,6 @@
 """The closed loop of one run: the only place that knows both plant and controller.
 
-One step at t_i = iΔt (the order is :meth:`auvsim.loop.ClosedLoop.sample`, shared with the batched runner
+One step at t_i = iΔt (the order is :meth:`auvsim.loop.ClosedLoop.run`, shared with the batched runner
 :func:`auvsim.batch.runner.run_batch`; this module says how one run's plant, controller and set-point are read
 and logged):
 

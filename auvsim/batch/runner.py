@@ -1,6 +1,6 @@
 """B closed loops of one structure in one loop: the per-sample semantics of :func:`auvsim.runner.run`.
 
-Both runners are subclasses of :class:`auvsim.loop.ClosedLoop`, whose ``sample`` is the one order of a sample;
+Both runners are subclasses of :class:`auvsim.loop.ClosedLoop`, whose ``run`` is the one order of a sample;
 this module says how B runs are read and logged on a leading batch axis and what a stop does to a row.
 
 Per sample and sample time t_i, exactly as the single runner: y = plant output + active output disturbances
