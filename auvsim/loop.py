@@ -101,6 +101,8 @@ class Disturbances:
     def __init__(self, per_run: Sequence[Sequence[Disturbance]], kind: str, size: int, *, single: bool = False):
         lists = [[d for d in ds if d.kind == kind] for ds in per_run]
         B, D = len(lists), max((len(x) for x in lists), default=0)
+        #: D, the most disturbances of this kind a run has (0: :meth:`add` adds nothing)
+        self.n = D
         self.start = np.full((D, B), np.inf)
         self.stop = np.full((D, B), np.inf)
         self.mag = np.zeros((D, B, size))
@@ -282,7 +284,8 @@ class ClosedLoop:
         control, actuate, log, advance (the phases bound once: a sample's cost is the phases', not the dispatch's).
         """
         measure, reference, control, record = self.measure, self.reference, self.control, self.record
-        advance, finished, disturb = self.advance, self.finished, self.din.add
+        advance, finished = self.advance, self.finished
+        disturb = self.din.add if self.din.n else None
         T = self.T
         last = T.size - 1
         for k in range(T.size):
@@ -293,7 +296,7 @@ class ClosedLoop:
             if got is None:  # every run has stopped
                 break
             y, r, u, udot, u_cmd, move = got
-            u_applied = disturb(t, u)
+            u_applied = u if disturb is None else disturb(t, u)
             bounds = self.bounds  # (of the runs that go on)
             # what the plant will apply (a plant's own report may replace it after the step: record's caller)
             u_sat = saturate(u_applied, bounds)

@@ -282,7 +282,9 @@ class _SingleLoop(ClosedLoop):
 
     def measure(self, k: int, t: float) -> np.ndarray:
         self.k = k
-        y = self.dout.add(t, self.y_true.copy())
+        y = self.y_true.copy()
+        if self.dout.n:
+            y = self.dout.add(t, y)
         if self.noise.noisy:
             y = self.noise.add(k, y, 0)
         sensors = self.sensors
