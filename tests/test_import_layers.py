@@ -6,8 +6,10 @@ draws them. A *room* is a top-level module of ``auvsim`` (``auvsim/runner``) or 
 the graph has no cycle between rooms and is at most ``len(LAYERS)`` deep; inside every package no two modules
 import each other, directly or around a loop. Every ``import`` statement counts, at module level or inside a
 function (a lazy import is a dependency too). The one kind not seen is ``importlib.import_module`` with a
-string: the project uses it only in the module ``__getattr__`` of a package that keeps an old import path alive
-as a deprecated alias (it warns), never as a dependency.
+string, which the project uses in three ways that are not dependencies of the importing layer: the module
+``__getattr__`` that keeps an old import path alive as a deprecated alias (it warns and names the new place),
+``Trajectory.plot``'s figure backend (``auvsim.plotting`` registers itself; loaded by name on first use, as
+pandas loads its plotting backend), and the CLI's table of benchmarks.
 """
 
 from __future__ import annotations
@@ -20,28 +22,23 @@ PACKAGES = ("auvsim", "controllers")
 
 #: the layers, bottom to top: each room imports only rooms of the layers below it
 LAYERS: tuple[tuple[str, ...], ...] = (
-    # 1 the ground: the control library, errors, terminal and file helpers
-    ("controllers/", "auvsim/errors", "auvsim/progress", "auvsim/tables", "auvsim/blas_threads", "auvsim/outputs"),
-    # 2 the plant protocol and the thesis's plants, the library's examples, what a run leaves (trajectories)
-    ("auvsim/plants/", "auvsim/examples/", "auvsim/nmpc_factories", "auvsim/trajectory", "auvsim/schedule"),
-    # 3 the vehicle (force models, MuJoCo plant, batched dynamics, currents); figures of a trajectory
-    ("auvsim/remus/", "auvsim/plotting"),
-    # 4 the scenario schema, guidance, reference models
-    ("auvsim/schema/", "auvsim/guidance", "auvsim/reference_model"),
-    # 5 the one closed loop; scenario files; sensors; recordings; the vehicle's autopilots
-    (
-        "auvsim/loop/",
-        "auvsim/runner",
-        "auvsim/batch/",
-        "auvsim/scenario",
-        "auvsim/sensors",
-        "auvsim/recording/",
-        "auvsim/autopilot/",
-    ),
-    # 6 the builders (one registry) and the environments
-    ("auvsim/build", "auvsim/registry", "auvsim/plugins", "auvsim/batch_build", "auvsim/sweepgrid", "auvsim/envs/"),
-    # 7 front ends over one run or many: the Python API, sweeps, campaigns, sensitivity, benchmarks
-    ("auvsim/api", "auvsim/sweep", "auvsim/campaign/", "auvsim/sensitivity", "auvsim/bench/"),
+    # 1 the ground: the control library, errors, terminal tables, progress bars, timing
+    ("controllers/", "auvsim/errors", "auvsim/progress", "auvsim/tables", "auvsim/timing"),
+    # 2 the plant protocol and the thesis plants; the one closed-loop sample order (loop); set-point schedules;
+    #   atomic outputs; user-code loading; the library's examples
+    ("auvsim/plants/", "auvsim/loop", "auvsim/schedule", "auvsim/outputs", "auvsim/plugins", "auvsim/examples/"),
+    # 3 the vehicle's models (forces, MuJoCo plant, batched plant and dynamics, currents); trajectories; reference
+    #   models
+    ("auvsim/remus/", "auvsim/trajectory", "auvsim/reference_model"),
+    # 4 the scenario schema; guidance; the vehicle's autopilots; the batched loop; figures and recordings
+    ("auvsim/schema/", "auvsim/guidance", "auvsim/autopilot/", "auvsim/batch/", "auvsim/plotting", "auvsim/recording/"),
+    # 5 scenario files; the registry of plants and controllers (and the ch. 5 builders); the single-run loop;
+    #   sensors; the environments
+    ("auvsim/scenario", "auvsim/registry", "auvsim/nmpc_factories", "auvsim/runner", "auvsim/sensors", "auvsim/envs/"),
+    # 6 the builders (one scenario, a batch of them); sweep grids and executors
+    ("auvsim/build/", "auvsim/sweepgrid"),
+    # 7 front ends over one run or many: the Python API, sensitivity, sweeps, campaigns, benchmarks
+    ("auvsim/api", "auvsim/sensitivity", "auvsim/sweep", "auvsim/campaign/", "auvsim/bench/"),
     # 8 the command line
     ("auvsim/cli",),
 )
@@ -160,5 +157,16 @@ def test_every_room_has_a_layer_and_imports_only_below_it() -> None:
     assert bad == []
 
 
-def test_the_layers_are_at_most_max_depth() -> None:
+def test_the_layers_are_at_most_max_depth_and_name_only_rooms_that_exist() -> None:
     assert len(LAYERS) <= MAX_DEPTH
+    rooms = {r for m in _graph() if (r := _room(m))}
+    assert sorted({r for layer in LAYERS for r in layer} - rooms) == []
+
+
+def test_the_checks_see_a_cycle_and_an_import_up() -> None:
+    """The rules themselves, on a toy graph: a loop is found, and so is an import from a lower layer up."""
+    assert _cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
+    assert _cycles({"a": {"b"}, "b": set()}) == []
+    layer = {room: i for i, rooms in enumerate(LAYERS, start=1) for room in rooms}
+    assert layer[_room("auvsim.remus.vehicle")] < layer[_room("auvsim.runner")] < layer[_room("auvsim.cli")]
+    assert _room("controllers.qp.pdip") == "controllers/" and _room("auvsim") is None

@@ -3,7 +3,7 @@
 :class:`~auvsim.batch.linear.BatchLinearPlant` (exact ZOH), :class:`~auvsim.batch.vehicle.BatchVehicle` (B REMUS
 vehicles as B free bodies of one MuJoCo model) and :func:`~auvsim.batch.runner.run_batch` (the per-sample semantics
 of :func:`auvsim.runner.run`). Scenario mappings become a batch in the builder layer,
-:func:`auvsim.batch_build.build_batch` (or an :class:`~auvsim.errors.AuvsimError` naming what they do not share);
+:func:`auvsim.build.batch.build_batch` (or an :class:`~auvsim.errors.AuvsimError` naming what they do not share);
 ``from auvsim.batch import build_batch`` (also ``stack_specs``, ``BatchSpec``) still works with a
 DeprecationWarning. The batched controllers live in :mod:`controllers.batch`.
 """

@@ -552,20 +552,20 @@ def _rows(mv, kr: np.ndarray):
     )
 
 
-#: names that moved to the builder layer (:mod:`auvsim.batch_build`), still importable from here with a warning
+#: names that moved to the builder layer (:mod:`auvsim.build.batch`), still importable from here with a warning
 MOVED_TO_BATCH_BUILD = ("BatchSpec", "build_batch", "stack_specs")
 
 
 def moved_to_batch_build(module: str, name: str) -> Any:
     """``module.name`` for a name of :data:`MOVED_TO_BATCH_BUILD`: a DeprecationWarning naming the new place,
-    then the object imported from :mod:`auvsim.batch_build` (a deprecated alias, not a dependency of this layer).
+    then the object imported from :mod:`auvsim.build.batch` (a deprecated alias, not a dependency of this layer).
     """
     warnings.warn(
-        f"{module}.{name} has moved: import it from auvsim.batch_build (from auvsim.batch_build import {name})",
+        f"{module}.{name} has moved: import it from auvsim.build.batch (from auvsim.build.batch import {name})",
         DeprecationWarning,
         stacklevel=3,
     )
-    return getattr(importlib.import_module("auvsim.batch_build"), name)
+    return getattr(importlib.import_module("auvsim.build.batch"), name)
 
 
 def __getattr__(name: str) -> Any:

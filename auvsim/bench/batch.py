@@ -50,9 +50,9 @@ def mission_rows(Bs: Sequence[int], repeats: int = 1) -> list[dict[str, Any]]:
         vehicle physics steps (B × duration / physics step) per second of the loop's wall time, the single
         run's (``auvsim.build.run_config``), their ratio, and how many runs stopped (0 expected).
     """
-    from auvsim.batch_build import build_batch
     from auvsim.bench.timing import median_time, ratio, stopwatch
     from auvsim.build import build, run_spec
+    from auvsim.build.batch import build_batch
     from auvsim.scenario import load_scenario
 
     name, base = MISSION
