@@ -95,10 +95,10 @@ def _run_point(name: str, overrides: list[str]) -> tuple[str, Any, str | None, f
     Returns (status, trajectory or None, error text, stop time in s or None).
     """
     from auvsim.build import run_config
+    from auvsim.scenario import load
 
     try:
-        cfg = load_scenario(name, overrides)
-        return "ok", run_config(cfg), None, None
+        return "ok", run_config(load(name, overrides)), None, None  # the typed scenario: validated once
     except SimulationError as exc:
         if exc.quantity == "interrupt":  # Ctrl-C stops the sweep, not just this point
             raise KeyboardInterrupt(str(exc)) from exc

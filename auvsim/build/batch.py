@@ -17,6 +17,7 @@ from typing import Any
 from auvsim.batch.linear import BatchLinearPlant
 from auvsim.batch.runner import BatchResult, run_batch
 from auvsim.errors import AuvsimError
+from auvsim.schema import Scenario
 from controllers.batch import BatchCMPC, BatchIMPC
 
 __all__ = ["BatchSpec", "build_batch", "stack_specs"]
@@ -171,8 +172,9 @@ def stack_specs(specs: Sequence[Any], *, qp: str = "batched") -> BatchSpec:
     )
 
 
-def build_batch(cfgs: Sequence[dict], *, qp: str = "batched") -> BatchSpec:
-    """Build each scenario mapping with :func:`auvsim.build.build` and stack them (:func:`stack_specs`).
+def build_batch(cfgs: Sequence[dict | Scenario], *, qp: str = "batched") -> BatchSpec:
+    """Build each scenario (typed, or a mapping: validated once) with :func:`auvsim.build.build` and stack them
+    (:func:`stack_specs`).
 
     Raises
     ------

@@ -22,6 +22,7 @@ from collections.abc import Callable, Mapping
 from typing import Any
 
 from auvsim.errors import AuvsimError, SimulationError
+from auvsim.schema import Scenario
 from auvsim.sweepgrid import BATCH_MODES  # ``task["batch"]`` / ``--batch``: the batch path, or runs one by one
 
 __all__ = ["BATCH_MODES", "TIMING_COLUMNS", "flat_metrics", "rows_to_parquet", "run_batch", "run_one"]
@@ -110,16 +111,15 @@ def _encode(v: Any) -> Any:
     return v if isinstance(v, bool | int | float | str) or v is None else json.dumps(v)
 
 
-def _load(raw: dict, scenario_path: str, overrides: list[str]) -> dict:
-    """One run's scenario mapping from the already-read ``raw`` and its overrides."""
+def _load(raw: dict, scenario_path: str, overrides: list[str]) -> Scenario:
+    """One run's typed scenario from the already-read ``raw`` and its overrides (validated once; the build takes
+    it as it is)."""
     from pathlib import Path
 
-    from auvsim.scenario import apply_overrides, validate
+    from auvsim.scenario import apply_overrides, validate_scenario
 
-    cfg = validate(apply_overrides(raw, overrides, source=scenario_path), source=scenario_path)
-    cfg["name"] = Path(scenario_path).stem
-    cfg["source"] = scenario_path
-    return cfg
+    sc = validate_scenario(apply_overrides(raw, overrides, source=scenario_path), source=scenario_path)
+    return sc.locate(name=Path(scenario_path).stem, source=scenario_path)
 
 
 def run_one(raw: dict, scenario_path: str, overrides: list[str]) -> tuple[str, Any, str | None, float | None]:

@@ -266,12 +266,29 @@ class BatchVehicle:
         self.B = B = int(B)
         if not (physics_dt > 0 and math.isfinite(physics_dt)):
             raise PlantError(f"BatchVehicle: physics_dt must be positive, got {physics_dt!r}")
-        self.physics_dt = h = float(physics_dt)
+        self.physics_dt = float(physics_dt)
         if not (math.isfinite(spacing) and spacing >= 0):
             raise PlantError(f"BatchVehicle: spacing must be a finite number ≥ 0 m, got {spacing!r}")
         self.outputs, self._out_idx, self.output_names = output_selection("BatchVehicle", outputs)
 
-        # ---- parameters per body
+        self._resolve_params(params, hydro_scale, hydrodynamics)
+        self._xml = xml
+        self._make_currents(current)
+        self._set_fins_and_states(rate_limit, speed_bound, rate_bound, x0, u0)
+        m, d = self._build_mujoco(xml, float(spacing))
+        self._set_forces(m, d)
+        self._setup_currents()
+
+        self._allocate()
+        self._warn0 = self._warnings()
+        self.reset()
+
+    def _resolve_params(
+        self, params: Any, hydro_scale: Any, hydrodynamics: str | None
+    ) -> list[RemusParams | FossenParams]:
+        """Each body's parameters (``hydro_scale`` applied; bodies given the same objects share one), and the one
+        hydrodynamics they all use."""
+        B = self.B
         plist = _per_body(params, B, "params", (RemusParams, FossenParams))
         hlist = _per_body(hydro_scale, B, "hydro_scale", ())
         resolved: list[RemusParams | FossenParams] = []
@@ -298,9 +315,11 @@ class BatchVehicle:
         assert hd is not None
         self.hydrodynamics = hd
         self.params = resolved
-        self._xml = xml
+        return resolved
 
-        # ---- currents per body
+    def _make_currents(self, current: Any) -> None:
+        """Each body's current (one object per given spec), sampled at the physics step."""
+        B, h = self.B, self.physics_dt
         made: dict[int, OceanCurrent | None] = {}  # one object per given spec: bodies given the same share it
         cspecs = _per_body_current(current, B)
         for c in cspecs:
@@ -311,7 +330,9 @@ class BatchVehicle:
             if c is not None and not c.constant and c.dt != h:
                 self.current[i] = c.with_dt(h)
 
-        # ---- fins, bounds, initial states
+    def _set_fins_and_states(self, rate_limit: Any, speed_bound: Any, rate_bound: Any, x0: Any, u0: Any) -> None:
+        """Fin travel and slew per body, the divergence bounds, the initial states and fins."""
+        B, h, resolved = self.B, self.physics_dt, self.params
         self.fin_max = np.array([p.fin_max for p in resolved])
         rl = np.array(_per_body(rate_limit, B, "rate_limit", (bool, np.bool_)), dtype=bool)
         rates = np.array([p.fin_rate_max for p in resolved])
@@ -340,7 +361,9 @@ class BatchVehicle:
             raise PlantError("BatchVehicle: u0 must lie within each body's fin travel ±fin_max")
         self.u0 = u0a
 
-        # ---- the MuJoCo model
+    def _build_mujoco(self, xml: str | Path | None, spacing: float) -> tuple[mujoco.MjModel, mujoco.MjData]:
+        """The MuJoCo model of the B free bodies and the views of its data this class reads and writes."""
+        B, h, resolved = self.B, self.physics_dt, self.params
         m = _build_model(B, xml, float(spacing))
         m.opt.timestep = h
         m.opt.gravity[:] = 0.0
@@ -356,8 +379,11 @@ class BatchVehicle:
         self._qfrc = d.qfrc_applied.reshape(B, 6)
         self._xmat = d.xmat.reshape(B + 1, 9)[1:]
         self._off = m.qpos0.reshape(B, 7)[:, :3].copy()  # each body's grid offset (MJCF world)
+        return m, d
 
-        # ---- the force model's coefficients and the added-mass algebra: the single vehicle's code on (B,) arrays
+    def _set_forces(self, m: mujoco.MjModel, d: mujoco.MjData) -> None:
+        """The force model's coefficients and the added-mass algebra: the single vehicle's code on (B,) arrays."""
+        B, resolved = self.B, self.params
         models = {id(p): hydro_model(p) for p in resolved}
         hm = [models[id(p)] for p in resolved]
         self._hydro_fn = hm[0].wrench
@@ -401,9 +427,9 @@ class BatchVehicle:
         self._kernel_fn = added_mass_algebra(stack_coefficients(kinv_rows), stack_coefficients(ma_rows))
         self._mac = stack_coefficients(mac_rows)
 
-        self._setup_currents()
-
-        # ---- buffers
+    def _allocate(self) -> None:
+        """The per-step buffers and the per-body stop records."""
+        B = self.B
         self._R = np.empty((9, B))
         self._V = np.empty((6, B))
         self._Bs = np.empty((6, B))
@@ -422,8 +448,6 @@ class BatchVehicle:
         self.applied_input = np.zeros((B, 2))
         self._psi_prev = np.zeros(B)
         self._psi_turns = np.zeros(B)
-        self._warn0 = self._warnings()
-        self.reset()
 
     # ------------------------------------------------------------------------------------------
     @classmethod

@@ -239,8 +239,8 @@ def test_ctrl_c_stops_the_whole_sweep(monkeypatch) -> None:
 
     calls = []
 
-    def interrupted(cfg, **kw):
-        calls.append(cfg["controller"]["p"])
+    def interrupted(scenario, **kw):  # a sweep point hands the build its typed scenario
+        calls.append(scenario.controller.p)
         raise SimulationError("interrupted at t = 0 s", quantity="interrupt")
 
     monkeypatch.setattr(auvsim.build, "run_config", interrupted)

@@ -155,3 +155,24 @@ def test_a_user_registered_controller_type_validates_builds_and_runs() -> None:
     assert lines[0] == "ran 11 gain"
     assert lines[1] == ("error controller.kk | 'kk' is not used by controller type 'gain' (unknown key); valid keys: k")
     assert lines[2].startswith("error controller.k | expected a finite number > 0")
+
+
+def test_a_sweep_point_and_a_campaign_run_are_validated_once(monkeypatch) -> None:
+    """The single-run paths of sweeps and campaigns hand the typed scenario to the build: one validation a run."""
+    from auvsim.campaign.worker import run_one
+    from auvsim.scenario import _read, resolve_path
+    from auvsim.sweep import _run_point
+
+    calls = []
+    real = scenario_mod.validate_model
+
+    def counting(raw, source=None):
+        calls.append(source)
+        return real(raw, source)
+
+    monkeypatch.setattr(scenario_mod, "validate_model", counting)
+    status, traj, _, _ = _run_point("extruder_cmpc_case2", ["simulation.duration=2", "controller.p=0.5"])
+    assert status == "ok" and traj is not None and len(calls) == 1
+    path = resolve_path("extruder_cmpc_case2")
+    status, traj, _, _ = run_one(_read(path), str(path), ["simulation.duration=2"])
+    assert status == "ok" and traj is not None and len(calls) == 2
