@@ -28,7 +28,7 @@ returns one row per run in grid order (the points run on the executors of :mod:`
 Ctrl-C stops the whole sweep (``KeyboardInterrupt``).
 
 ``batch="auto"`` (the default; ``auvsim sweep --batch auto|off``) first tries the batch path: every grid point's
-scenario goes to :func:`auvsim.build.batch.build_batch`; when they share a structure, all points run as one batch in
+scenario goes to :func:`auvsim.build.build_batch`; when they share a structure, all points run as one batch in
 this process (``workers`` is then not used: one batch on one core is faster than the single loops on several) and the
 rows are those of the single path (a stopped sample is a ``"stopped"`` row with the single run's
 :class:`~auvsim.errors.SimulationError` message). When ``build_batch`` refuses (``not batchable: …``, or a point
@@ -173,7 +173,7 @@ def run_sweep(
     on_result : callable(index, row), optional
         Called as each run finishes (in completion order; the returned list is in grid order).
     batch : {"auto", "off"}
-        ``"auto"``: run the grid as one batch (:func:`auvsim.build.batch.build_batch`) when its points share a
+        ``"auto"``: run the grid as one batch (:func:`auvsim.build.build_batch`) when its points share a
         structure, in this process, else point by point; ``"off"``: point by point.
 
     Returns
@@ -241,14 +241,15 @@ def run_sweep(
 
 def _run_batched(full: list[tuple[str, list[str]]]) -> tuple[list[tuple] | None, str | None]:
     """The grid points ``(scenario, overrides)`` as one batch: (per point the result of :func:`_run_point`,
-    None), or (None, why not) when :func:`auvsim.build.batch.build_batch` refuses them or the batch cannot run.
+    None), or (None, why not) when :func:`auvsim.build.build_batch` refuses them or the batch cannot run.
 
     Ctrl-C (``KeyboardInterrupt``) propagates: it stops the sweep, as on the single path.
     """
-    from auvsim.build.batch import build_batch
+    from auvsim.build import build_batch
+    from auvsim.scenario import load
 
     try:
-        spec = build_batch([load_scenario(n, ov) for n, ov in full])
+        spec = build_batch([load(n, ov) for n, ov in full])  # typed scenarios: each validated once
         results = spec.run(keep_trajectories=True)
     except Exception as exc:  # not batchable, or a point that cannot be built: the single path says which
         return None, f"{type(exc).__name__}: {exc}"

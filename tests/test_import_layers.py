@@ -5,11 +5,11 @@ draws them. A *room* is a top-level module of ``auvsim`` (``auvsim/runner``) or 
 (``auvsim/remus/``); ``controllers/`` is one room. A room may import only rooms of strictly lower layers, so
 the graph has no cycle between rooms and is at most ``len(LAYERS)`` deep; inside every package no two modules
 import each other, directly or around a loop. Every ``import`` statement counts, at module level or inside a
-function (a lazy import is a dependency too). The one kind not seen is ``importlib.import_module`` with a
-string, which the project uses in three ways that are not dependencies of the importing layer: the module
-``__getattr__`` that keeps an old import path alive as a deprecated alias (it warns and names the new place),
-``Trajectory.plot``'s figure backend (``auvsim.plotting`` registers itself; loaded by name on first use, as
-pandas loads its plotting backend), and the CLI's table of benchmarks.
+function (a lazy import is a dependency too), and so does ``importlib.import_module`` called with a literal name.
+Not seen are the two lookups by a name held as data, which are not dependencies of the importing layer: an old
+import path kept alive as a deprecated alias (:mod:`auvsim.moved`: one table of the names that moved up a layer,
+one warning naming the new import), and ``Trajectory.plot``'s figure backend (``PLOT_BACKEND``: the module that
+registers a plotter, loaded on first use as pandas loads its plotting backend).
 """
 
 from __future__ import annotations
@@ -22,8 +22,8 @@ PACKAGES = ("auvsim", "controllers")
 
 #: the layers, bottom to top: each room imports only rooms of the layers below it
 LAYERS: tuple[tuple[str, ...], ...] = (
-    # 1 the ground: the control library, errors, terminal tables, progress bars, timing
-    ("controllers/", "auvsim/errors", "auvsim/progress", "auvsim/tables", "auvsim/timing"),
+    # 1 the ground: the control library, errors, terminal tables, progress bars, timing, the moved names
+    ("controllers/", "auvsim/errors", "auvsim/progress", "auvsim/tables", "auvsim/timing", "auvsim/moved"),
     # 2 the plant protocol and the thesis plants; the one closed-loop sample order (loop); set-point schedules;
     #   atomic outputs; user-code loading; the library's examples
     ("auvsim/plants/", "auvsim/loop", "auvsim/schedule", "auvsim/outputs", "auvsim/plugins", "auvsim/examples/"),
@@ -36,7 +36,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     #   sensors; the environments
     ("auvsim/scenario", "auvsim/registry", "auvsim/nmpc_factories", "auvsim/runner", "auvsim/sensors", "auvsim/envs/"),
     # 6 the builders (one scenario, a batch of them); sweep grids and executors
-    ("auvsim/build/", "auvsim/sweepgrid"),
+    ("auvsim/build", "auvsim/sweepgrid"),
     # 7 front ends over one run or many: the Python API, sensitivity, sweeps, campaigns, benchmarks
     ("auvsim/api", "auvsim/sensitivity", "auvsim/sweep", "auvsim/campaign/", "auvsim/bench/"),
     # 8 the command line
@@ -70,6 +70,15 @@ def _imports(name: str, path: Path, known: dict[str, Path]) -> set[str]:
     for node in ast.walk(tree):
         if isinstance(node, ast.Import):
             cands = [a.name for a in node.names]
+        elif (
+            isinstance(node, ast.Call)
+            and isinstance(node.func, ast.Attribute)
+            and node.func.attr == "import_module"
+            and node.args
+            and isinstance(node.args[0], ast.Constant)
+            and isinstance(node.args[0].value, str)
+        ):
+            cands = [node.args[0].value]  # importlib.import_module("a.b"): an import written as a call
         elif isinstance(node, ast.ImportFrom):
             if node.level:
                 base = package.split(".")[: len(package.split(".")) - node.level + 1]

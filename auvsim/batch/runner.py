@@ -18,9 +18,7 @@ its trajectory (truncated where the single run's would be) has ``meta["stopped"]
 
 from __future__ import annotations
 
-import importlib
 import time
-import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -41,6 +39,7 @@ from auvsim.loop import (
     input_rate,
     nonfinite_stop,
 )
+from auvsim.moved import moved
 from auvsim.reference_model import ReferenceModel
 from auvsim.schedule import BatchSchedule, Schedule
 from auvsim.trajectory import Trajectory
@@ -552,23 +551,5 @@ def _rows(mv, kr: np.ndarray):
     )
 
 
-#: names that moved to the builder layer (:mod:`auvsim.build.batch`), still importable from here with a warning
-MOVED_TO_BATCH_BUILD = ("BatchSpec", "build_batch", "stack_specs")
-
-
-def moved_to_batch_build(module: str, name: str) -> Any:
-    """``module.name`` for a name of :data:`MOVED_TO_BATCH_BUILD`: a DeprecationWarning naming the new place,
-    then the object imported from :mod:`auvsim.build.batch` (a deprecated alias, not a dependency of this layer).
-    """
-    warnings.warn(
-        f"{module}.{name} has moved: import it from auvsim.build.batch (from auvsim.build.batch import {name})",
-        DeprecationWarning,
-        stacklevel=3,
-    )
-    return getattr(importlib.import_module("auvsim.build.batch"), name)
-
-
 def __getattr__(name: str) -> Any:
-    if name in MOVED_TO_BATCH_BUILD:
-        return moved_to_batch_build(__name__, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    return moved(__name__, name)  # the names that moved to a higher layer (auvsim.moved.MOVED), with a warning

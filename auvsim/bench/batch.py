@@ -51,8 +51,7 @@ def mission_rows(Bs: Sequence[int], repeats: int = 1) -> list[dict[str, Any]]:
         run's (``auvsim.build.run_config``), their ratio, and how many runs stopped (0 expected).
     """
     from auvsim.bench.timing import median_time, ratio, stopwatch
-    from auvsim.build import build, run_spec
-    from auvsim.build.batch import build_batch
+    from auvsim.build import build, build_batch, run_spec
     from auvsim.scenario import load_scenario
 
     name, base = MISSION

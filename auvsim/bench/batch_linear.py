@@ -70,7 +70,7 @@ def bench_batch_linear(
         ``{case, B, us_per_sample_step, single_us_per_step, ratio, samples}`` (``ratio`` = single/batch,
         ``samples`` the K of the batch run).
     """
-    from auvsim.build.batch import build_batch
+    from auvsim.build import build_batch
     from auvsim.scenario import load_scenario
 
     rows = []

@@ -1,20 +1,14 @@
 """Deprecated: ``auvsim bench campaign`` moved to :mod:`auvsim.campaign.benchmark` (it measures the campaign layer,
-which sits beside the benchmarks, not below them). The names here load it by name, with a DeprecationWarning.
+which sits beside the benchmarks, not below them); ``bench_campaign`` is still importable from here, with a
+DeprecationWarning (:mod:`auvsim.moved`).
 """
 
 from __future__ import annotations
 
-import importlib
-import warnings
 from typing import Any
+
+from auvsim.moved import moved
 
 
 def __getattr__(name: str) -> Any:
-    if name.startswith("__"):
-        raise AttributeError(name)
-    warnings.warn(
-        f"auvsim.bench.campaign.{name} moved to auvsim.campaign.benchmark.{name}; import it from there",
-        DeprecationWarning,
-        stacklevel=2,
-    )
-    return getattr(importlib.import_module("auvsim.campaign.benchmark"), name)
+    return moved(__name__, name)

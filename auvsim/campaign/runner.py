@@ -164,7 +164,7 @@ def run_campaign(
     task_fn : callable, optional
         Replaces :func:`auvsim.campaign.worker.run_batch` (tests inject faults with it).
     batch : {"auto", "off"}
-        ``"auto"``: each task's runs (``batch_size`` of them) run as one batch (:func:`auvsim.build.batch.build_batch`)
+        ``"auto"``: each task's runs (``batch_size`` of them) run as one batch (:func:`auvsim.build.build_batch`)
         when they share a structure, else one by one; ``"off"``: one by one. The rows are the same either way
         (``wall_time_s`` on the batch path: the batch's wall time divided by its runs). An interrupt inside a
         batch keeps none of its runs (they rerun on resume); finished tasks' rows are kept.

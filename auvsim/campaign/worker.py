@@ -5,7 +5,7 @@ pickled Python objects; the client writes them atomically into ``<out>/parts/``.
 
 With ``task["batch"] == "auto"`` (the default of :func:`auvsim.campaign.run_campaign`), a task of two or more runs
 first tries the batch path: its runs (one scenario, different overrides and draws) go to
-:func:`auvsim.build.batch.build_batch` and, when they share a structure, run together; the rows are the single path's
+:func:`auvsim.build.build_batch` and, when they share a structure, run together; the rows are the single path's
 (same columns and values; ``wall_time_s`` is the batch's wall time, loading and building included, divided by its
 runs). When the runs do not share a structure (or one cannot be built), they run one by one. An interrupt inside a
 batch keeps nothing of that batch (its runs rerun on resume); rows of earlier tasks are already written.
@@ -144,7 +144,7 @@ def run_one(raw: dict, scenario_path: str, overrides: list[str]) -> tuple[str, A
 
 
 def run_batched(task: Mapping[str, Any]) -> tuple[list[tuple] | None, str | None]:
-    """A task's runs as one batch (:func:`auvsim.build.batch.build_batch`).
+    """A task's runs as one batch (:func:`auvsim.build.build_batch`).
 
     Returns
     -------
@@ -158,7 +158,7 @@ def run_batched(task: Mapping[str, Any]) -> tuple[list[tuple] | None, str | None
     KeyboardInterrupt
         Ctrl-C during the batch: nothing of it is kept.
     """
-    from auvsim.build.batch import build_batch
+    from auvsim.build import build_batch
 
     try:
         cfgs = [_load(task["raw"], task["scenario_path"], [*task["base"], *r[3]]) for r in task["runs"]]

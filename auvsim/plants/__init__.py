@@ -10,10 +10,9 @@ a DeprecationWarning naming it).
 
 from __future__ import annotations
 
-import importlib
-import warnings
 from typing import Any
 
+from auvsim.moved import moved
 from auvsim.plants.base import Plant, PlantBase
 
 __all__ = ["PLANTS", "Plant", "PlantBase"]
@@ -34,13 +33,4 @@ PLANTS: dict[str, str] = {
 
 
 def __getattr__(name: str) -> Any:
-    if name == "make_plant":
-        warnings.warn(
-            "auvsim.plants.make_plant moved to auvsim.registry.make_plant (the registry of every plant, the REMUS "
-            "vehicles included, is the layer above auvsim.plants)",
-            DeprecationWarning,
-            stacklevel=2,
-        )
-        # a deprecated alias, not a dependency: the registry is the layer above this package
-        return importlib.import_module("auvsim.registry").make_plant
-    raise AttributeError(f"module 'auvsim.plants' has no attribute {name!r}")
+    return moved(__name__, name)  # the names that moved to a higher layer (auvsim.moved.MOVED), with a warning

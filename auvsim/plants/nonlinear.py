@@ -25,9 +25,7 @@ imports nothing of :mod:`auvsim.remus`.
 
 from __future__ import annotations
 
-import importlib
 import math
-import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -35,6 +33,7 @@ import numpy as np
 import sympy as sp
 
 from auvsim.errors import PlantError
+from auvsim.moved import moved
 from auvsim.plants.base import PlantBase
 from controllers.models import LinearModel
 
@@ -356,15 +355,4 @@ class CSTR(SymbolicPlant):
 
 
 def __getattr__(name: str) -> object:
-    # the REMUS (6.16) plant moved to auvsim.remus.diveturn; the old name is a deprecated alias, not a dependency
-    # (auvsim.remus is the layer above this one)
-    if name == "RemusDiveTurnNonlinear":
-        warnings.warn(
-            "auvsim.plants.nonlinear.RemusDiveTurnNonlinear moved to auvsim.remus.diveturn.RemusDiveTurnNonlinear "
-            '(plant name "remus_diveturn_nonlinear"); import it from there',
-            DeprecationWarning,
-            stacklevel=2,
-        )
-        cls: object = importlib.import_module("auvsim.remus.diveturn").RemusDiveTurnNonlinear
-        return cls
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    return moved(__name__, name)  # the names that moved to a higher layer (auvsim.moved.MOVED), with a warning

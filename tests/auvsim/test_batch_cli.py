@@ -122,7 +122,7 @@ def test_sweep_not_batchable_falls_back_and_says_why() -> None:
 
 
 def test_sweep_ctrl_c_inside_a_batch_stops_the_sweep(monkeypatch) -> None:
-    import auvsim.build.batch as br
+    import auvsim.build as br
 
     def interrupted(self, **kw):
         raise KeyboardInterrupt

@@ -1,7 +1,7 @@
 """REMUS missions on the batch path: B vehicles of one MuJoCo model and their IMPC loops against B single runs.
 
 The reference is :func:`auvsim.build.run_config` of each scenario (the single runner on a RemusMission): the batch
-of the same scenarios (:func:`auvsim.build.batch.build_batch`) must give every sample's trajectory.
+of the same scenarios (:func:`auvsim.build.build_batch`) must give every sample's trajectory.
 """
 
 from __future__ import annotations
@@ -11,8 +11,7 @@ import pytest
 
 from auvsim.batch.mission import BatchMissionPlant
 from auvsim.bench.batch_vehicle import _resident_mb
-from auvsim.build import run_config
-from auvsim.build.batch import build_batch
+from auvsim.build import build_batch, run_config
 from auvsim.errors import SimulationError
 from auvsim.scenario import load_scenario
 

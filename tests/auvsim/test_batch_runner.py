@@ -5,8 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from auvsim.build import build, run_spec
-from auvsim.build.batch import build_batch, stack_specs
+from auvsim.build import build, build_batch, run_spec, stack_specs
 from auvsim.errors import AuvsimError, SimulationError
 from auvsim.scenario import load_scenario
 
@@ -208,11 +207,11 @@ def test_ten_thousand_samples_fit_in_two_gigabytes():
 def test_moved_names_still_import_with_a_deprecation(module: str, name: str) -> None:
     import importlib
 
-    import auvsim.build.batch
+    import auvsim.build
 
     mod = importlib.import_module(module)
-    with pytest.warns(DeprecationWarning, match=f"from auvsim.build.batch import {name}"):
+    with pytest.warns(DeprecationWarning, match=f"from auvsim.build import {name}"):
         obj = getattr(mod, name)
-    assert obj is getattr(auvsim.build.batch, name)
+    assert obj is getattr(auvsim.build, name)
     with pytest.raises(AttributeError):
         mod.no_such_name  # noqa: B018
