@@ -32,6 +32,7 @@ from auvsim.registry import CONTROLLERS as REGISTERED_CONTROLLERS
 from auvsim.registry import controller_entry, make_plant, plant_entry
 from auvsim.runner import Disturbance, Schedule, run
 from auvsim.scenario import to_config, validate_scenario
+from auvsim.schema import AutopilotController as AutopilotSection
 from auvsim.schema import IMPCController as IMPCSection
 from auvsim.schema import Quantity, Scenario, _Laguerre
 from auvsim.trajectory import Trajectory, channel_unit, split_channel
@@ -296,6 +297,36 @@ def _make_impc(sc: Scenario, plant, spec: RunSpec):
         output_instants=_as_list(cons.output_instants),
         shortcut=qp.shortcut,
     )
+
+
+def _make_autopilot(sc: Scenario, plant, spec: RunSpec):
+    """``type = "autopilot"`` (the registry's builder): an autopilot agent of :mod:`auvsim.autopilot` on a REMUS
+    vehicle plant, fed the vehicle's state (:class:`auvsim.autopilot.controller.AgentController`)."""
+    from auvsim.autopilot import make_agent
+    from auvsim.autopilot.controller import AgentController
+    from auvsim.remus.fossen import FossenParams
+    from auvsim.remus.params import RemusParams
+
+    c = sc.controller_as(AutopilotSection)
+    params = getattr(plant, "params", None)
+    if not isinstance(params, RemusParams | FossenParams) or len(getattr(plant, "input_names", ())) != 2:
+        raise ScenarioError(
+            f"controller type 'autopilot' flies a REMUS vehicle (plant name 'remus' or 'remus_mission'), got plant "
+            f"{sc.plant.name!r}",
+            key="controller.type",
+            source=sc.source,
+        )
+    want = "psi" if c.task == "heading" else "z"
+    names = [split_channel(n)[0] for n in plant.output_names]
+    if want not in names:
+        raise ScenarioError(
+            f"controller type 'autopilot', task {c.task!r}: its target is the set-point of output {want!r}, which "
+            f"the plant's outputs {names} do not include (add it to plant.outputs)",
+            key="controller.task",
+            source=sc.source,
+        )
+    spec.state_feedback = True
+    return AgentController(make_agent(c.agent, c.task, params, sc.simulation.dt), names.index(want))
 
 
 def _unit_checks(sc: Scenario, plant) -> list[tuple[str, Any, list[str], bool]]:

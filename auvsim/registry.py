@@ -203,6 +203,7 @@ for _type, _builder in (
     ("nmpcfl", "auvsim.nmpc_factories:make_nmpcfl"),
     ("nmpctaylor", "auvsim.nmpc_factories:make_nmpctaylor"),
     ("python", "auvsim.plugins:make_python_controller"),
+    ("autopilot", "auvsim.build:_make_autopilot"),
 ):
     register_controller(_type, _builder)
 for _name, _factory in {**THESIS_PLANTS, **REMUS_PLANTS}.items():

@@ -85,6 +85,7 @@ from auvsim.schema.controller import FL_CONSTRAINT_METHODS as FL_CONSTRAINT_METH
 from auvsim.schema.controller import FL_POLICIES as FL_POLICIES
 from auvsim.schema.controller import QP_KEYS_READ as QP_KEYS_READ
 from auvsim.schema.controller import SENSORLESS as SENSORLESS
+from auvsim.schema.controller import AutopilotController as AutopilotController
 from auvsim.schema.controller import CMPCController as CMPCController
 from auvsim.schema.controller import ControllerSection as ControllerSection
 from auvsim.schema.controller import FLController as FLController

@@ -163,6 +163,21 @@ class PythonController(_Controller):
     state_feedback: StrictBool = False
 
 
+class AutopilotController(_Controller):
+    """``type = "autopilot"``: one of the vehicle's autopilots (:mod:`auvsim.autopilot`), flown as the environments and
+    benches fly it, on a REMUS vehicle plant (``remus`` or ``remus_mission``).
+
+    ``agent`` names it (:func:`auvsim.autopilot.make_agent`: ``pid``, ``pid30``, ``mpc``, ``impc``, ``nmpc``) and
+    ``task`` the dm_control task whose tuning it uses (``depth``, ``depth_current``: the target is the set-point of
+    the plant's ``z`` output; ``heading``: of its ``psi``). The agent reads the plant state (its observation: depth,
+    pitch, heading, body velocities, fins, target) and sets the fin angles itself, within its own fin limits.
+    """
+
+    type: Literal["autopilot"]
+    agent: Literal["pid", "pid30", "mpc", "impc", "nmpc"]
+    task: Literal["depth", "depth_current", "heading"] = "depth"
+
+
 def _controller_tag(v: Any) -> str | None:
     if isinstance(v, dict):
         return v.get("type", "cmpc") if isinstance(v.get("type", "cmpc"), str) else None
@@ -175,13 +190,15 @@ CONTROLLER_MODELS: dict[str, type[_Controller]] = {
     "nmpcfl": FLController,
     "nmpctaylor": TaylorController,
     "python": PythonController,
+    "autopilot": AutopilotController,
 }
 ControllerSection = Annotated[
     Annotated[CMPCController, Tag("cmpc")]
     | Annotated[IMPCController, Tag("impc")]
     | Annotated[FLController, Tag("nmpcfl")]
     | Annotated[TaylorController, Tag("nmpctaylor")]
-    | Annotated[PythonController, Tag("python")],
+    | Annotated[PythonController, Tag("python")]
+    | Annotated[AutopilotController, Tag("autopilot")],
     Discriminator(_controller_tag),
 ]
 
@@ -191,10 +208,14 @@ CONSTRAINT_KEYS_READ = {
     "nmpctaylor": {"u_min", "u_max", "y_min", "y_max"},
     # a user controller gets the limits (its factory's ``limits``) and is checked against them; no QP keys
     "python": {"udot_min", "udot_max", "u_min", "u_max", "y_min", "y_max"},
+    # an autopilot holds its own fin travel and rate (the vehicle's), as in the environments
+    "autopilot": set(),
 }
 #: designs that never read the measured outputs (so a sensor could change nothing)
 SENSORLESS = {
+    "autopilot": "controller type 'autopilot' reads the vehicle state (its observation) and never the measured "
+    "outputs, so a sensor would change nothing; remove [sensors] (sensors act on the outputs y only)",
     "nmpctaylor": "controller type 'nmpctaylor' reads the plant state (Measurement.x) and never the measured "
-    "outputs, so a sensor would change nothing; remove [sensors] (sensors act on the outputs y only)"
+    "outputs, so a sensor would change nothing; remove [sensors] (sensors act on the outputs y only)",
 }
-QP_KEYS_READ = {"nmpcfl": {"method"}, "nmpctaylor": {"method"}, "python": set()}
+QP_KEYS_READ = {"nmpcfl": {"method"}, "nmpctaylor": {"method"}, "python": set(), "autopilot": set()}

@@ -343,6 +343,8 @@ ELSEWHERE = {
         "factory",
     ): "tests/auvsim/test_api.py::test_plant_factory_from_a_temporary_module_runs_through_the_cli",
     ("PythonController", "state_feedback"): "tests/auvsim/test_api.py::test_state_feedback_passes_the_plant_state",
+    ("AutopilotController", "agent"): "tests/auvsim/test_autopilot_scenario.py::test_agent_and_task_take_effect",
+    ("AutopilotController", "task"): "tests/auvsim/test_autopilot_scenario.py::test_agent_and_task_take_effect",
     **{("Output", k): "test_output_keys_take_effect" for k in ("dir", "save", "record", "plot")},
 }
 #: how long each short loop runs, s (a few dozen samples)
