@@ -6,10 +6,11 @@ draws them. A *room* is a top-level module of ``auvsim`` (``auvsim/runner``) or 
 the graph has no cycle between rooms and is at most ``len(LAYERS)`` deep; inside every package no two modules
 import each other, directly or around a loop. Every ``import`` statement counts, at module level or inside a
 function (a lazy import is a dependency too), and so does ``importlib.import_module`` called with a literal name.
-Not seen are the two lookups by a name held as data, which are not dependencies of the importing layer: an old
-import path kept alive as a deprecated alias (:mod:`auvsim.moved`: one table of the names that moved up a layer,
-one warning naming the new import), and ``Trajectory.plot``'s figure backend (``PLOT_BACKEND``: the module that
-registers a plotter, loaded on first use as pandas loads its plotting backend).
+Not seen are lookups by a name held as data: an old import path kept alive as a deprecated alias (:mod:`auvsim.moved`:
+one table of the names that moved up a layer, one warning naming the new import) and ``Trajectory.plot``'s figure
+backend (``PLOT_BACKEND``: the module that registers a plotter, loaded on first use as pandas loads its plotting
+backend) point up, and are no dependency of their layer; the dispatch tables of the CLI's benchmarks, of
+``bench qp``'s methods and of the package's lazy API (``auvsim/__init__.py``) point down.
 """
 
 from __future__ import annotations
