@@ -236,7 +236,7 @@ def diverged(y: np.ndarray) -> Any:
 def divergence_stop(y: np.ndarray, t: float, names: Sequence[str]) -> Stop:
     """The stop of a run whose outputs y (q,) at t diverged (:func:`diverged`): the first offending output."""
     j = int(np.argmax(~np.isfinite(y) | (np.abs(y) > DIVERGENCE_BOUND)))
-    return f"the simulation diverged at t = {t:.4g} s: {names[j]} = {y[j]!r}", float(t), f"y[{j}]"
+    return f"the simulation diverged at t = {t:.4g} s: {names[j]} = {float(y[j])!r}", float(t), f"y[{j}]"
 
 
 def nonfinite_stop(u: np.ndarray, udot: np.ndarray, t: float) -> Stop:

@@ -11,6 +11,7 @@ from __future__ import annotations
 import importlib
 import json
 import re
+import zipfile
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -533,11 +534,24 @@ class Trajectory:
 
     @classmethod
     def load(cls, path: str | Path) -> Trajectory:
-        """Read a trajectory written by :meth:`save`."""
+        """Read a trajectory written by :meth:`save` (:class:`~auvsim.errors.AuvsimError` naming the file and what
+        is wrong with it when it is not one: missing, not a ``.npz`` archive, truncated, or without its arrays)."""
+        p = Path(path)
         try:
-            with np.load(Path(path), allow_pickle=False) as z:
+            with p.open("rb") as f:
+                magic = f.read(4)
+        except OSError as exc:
+            raise AuvsimError(f"cannot read trajectory {path}: {exc.strerror or exc}") from None
+        if magic != b"PK\x03\x04":  # np.load would take any other file for pickled data or a bare array
+            raise AuvsimError(
+                f"cannot read trajectory {path}: not a trajectory file (a .npz archive written by Trajectory.save); "
+                f"it starts with {magic!r}"
+            )
+        try:
+            with np.load(p, allow_pickle=False) as z:
                 header = json.loads(str(z["header"]))
                 arrays = {a: z[a] for a in _ARRAYS if a in z.files or a not in _OPTIONAL}
-        except (OSError, KeyError, ValueError) as exc:
-            raise AuvsimError(f"cannot read trajectory {path}: {exc}") from None
+        except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+            what = "truncated or damaged archive" if isinstance(exc, zipfile.BadZipFile | EOFError) else str(exc)
+            raise AuvsimError(f"cannot read trajectory {path}: {what}") from None
         return cls(**arrays, **header)

@@ -58,6 +58,8 @@ __all__ = [
 CAMPAIGN_DIR = Path(__file__).resolve().parents[2] / "scenarios" / "campaigns"
 
 Dist = Literal["uniform", "normal", "truncnormal", "choice", "integers"]
+#: the largest |low|, |high| of an ``integers`` draw: numpy's int64 draws (``rng.integers(low, high, endpoint=True)``)
+INTEGERS_BOUND = 2**62
 
 #: the parameters each distribution takes (all required)
 DIST_PARAMS: dict[str, tuple[str, ...]] = {
@@ -111,6 +113,11 @@ class Draw(_Strict):
             raise ValueError("truncnormal needs std > 0 and low < high")
         if self.dist == "integers" and any(v != int(v) for v in (self._param("low"), self._param("high"))):
             raise ValueError("integers: low and high must be integers")
+        if self.dist == "integers" and any(abs(v) > INTEGERS_BOUND for v in (self._param("low"), self._param("high"))):
+            # numpy draws int64: a bound past 2**63 passed this check and then failed inside numpy, after the plan
+            raise ValueError(
+                f"integers: low and high must lie within ±{INTEGERS_BOUND} (int64), got {self.low}, {self.high}"
+            )
         if self.dist == "choice" and not self.values:
             raise ValueError("choice needs a non-empty list of values")
         if (

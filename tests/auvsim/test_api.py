@@ -423,3 +423,28 @@ def test_a_run_that_stops_early_keeps_its_partial_npz_and_recording(tmp_path) ->
     np.testing.assert_array_equal(saved.y, exc.value.trajectory.y)
     assert not (tmp_path / "tanks_impc_case1.npz").exists()
     assert RrdReader(rec).recordings()
+
+
+def test_load_trajectory_names_what_is_wrong_with_a_file_that_is_not_one(tmp_path: Path) -> None:
+    """A text file, a truncated archive, an archive without a trajectory and a missing file: each an AuvsimError
+    naming the file (before: "pickled (object) data" for text, zipfile.BadZipFile for a truncated archive)."""
+    from auvsim.errors import AuvsimError
+
+    good = tmp_path / "run.npz"
+    auvsim.run(auvsim.load_scenario("extruder_cmpc_case2", {"simulation.duration": 2.0})).save(good)
+    assert auvsim.load_trajectory(good).n_samples > 0
+    text = tmp_path / "text.npz"
+    text.write_text("hello\n")
+    cut = tmp_path / "cut.npz"
+    cut.write_bytes(good.read_bytes()[: good.stat().st_size // 2])
+    other = tmp_path / "other.npz"
+    np.savez(other, a=np.arange(3))
+    for path, what in (
+        (text, "not a trajectory file"),
+        (cut, "truncated or damaged"),
+        (other, "header"),
+        (tmp_path / "none.npz", "No such file"),
+    ):
+        with pytest.raises(AuvsimError, match=what) as info:
+            auvsim.load_trajectory(path)
+        assert str(path) in str(info.value)

@@ -105,6 +105,8 @@ def test_draws_reproducible_by_seed(tmp_path):
         (("samples = 4", "samples = 0"), "samples"),
         (('dist = "uniform"', 'dist = "gamma"'), "dist"),
         (("seed = 7", "seed = 7\nsamplez = 3"), "samplez"),
+        # an integers bound past int64 passed the check, then failed inside numpy after the plan was made
+        (("low = 0\nhigh = 100000", "low = 0\nhigh = 1e30"), "int64"),
     ],
 )
 def test_bad_input_exit_2_naming_the_key(tmp_path, capsys, edit, needle):

@@ -74,3 +74,6 @@ def test_divergence_names_the_first_offending_output() -> None:
     assert diverged(y).tolist() == [False, True]
     msg, t, quantity = divergence_stop(y[1], 2.5, ["depth", "pitch"])
     assert quantity == "y[0]" and t == 2.5 and msg.startswith("the simulation diverged at t = 2.5 s: depth = ")
+    assert msg.endswith("depth = nan")  # a plain number, not numpy's repr (np.float64(nan))
+    msg, _, quantity = divergence_stop(np.array([0.0, 3661215937.79]), 1.0, ["depth", "pitch"])
+    assert quantity == "y[1]" and msg.endswith("pitch = 3661215937.79") and "np." not in msg
