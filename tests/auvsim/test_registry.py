@@ -46,8 +46,10 @@ def test_plants_package_knows_nothing_of_remus() -> None:
     assert old("extruder").output_names == make_plant("extruder").output_names
 
 
-def test_the_scenario_is_validated_once_on_the_command_line(monkeypatch, capsys) -> None:
-    calls = []
+@pytest.fixture
+def validations(monkeypatch) -> list:
+    """The sources of every scenario validation from here on (scenario.validate_model, counted)."""
+    calls: list = []
     real = scenario_mod.validate_model
 
     def counting(raw, source=None):
@@ -55,6 +57,11 @@ def test_the_scenario_is_validated_once_on_the_command_line(monkeypatch, capsys)
         return real(raw, source)
 
     monkeypatch.setattr(scenario_mod, "validate_model", counting)
+    return calls
+
+
+def test_the_scenario_is_validated_once_on_the_command_line(validations, capsys) -> None:
+    calls = validations
     assert main(["run", "extruder_cmpc_case2", "--json", "--set", "simulation.duration=5"]) == 0
     assert len(calls) == 1
     capsys.readouterr()
@@ -157,20 +164,13 @@ def test_a_user_registered_controller_type_validates_builds_and_runs() -> None:
     assert lines[2].startswith("error controller.k | expected a finite number > 0")
 
 
-def test_a_sweep_point_and_a_campaign_run_are_validated_once(monkeypatch) -> None:
+def test_a_sweep_point_and_a_campaign_run_are_validated_once(validations) -> None:
     """The single-run paths of sweeps and campaigns hand the typed scenario to the build: one validation a run."""
     from auvsim.campaign.worker import run_one
     from auvsim.scenario import _read, resolve_path
     from auvsim.sweep import _run_point
 
-    calls = []
-    real = scenario_mod.validate_model
-
-    def counting(raw, source=None):
-        calls.append(source)
-        return real(raw, source)
-
-    monkeypatch.setattr(scenario_mod, "validate_model", counting)
+    calls = validations
     status, traj, _, _ = _run_point("extruder_cmpc_case2", ["simulation.duration=2", "controller.p=0.5"])
     assert status == "ok" and traj is not None and len(calls) == 1
     path = resolve_path("extruder_cmpc_case2")
